@@ -1,0 +1,62 @@
+"""The ``granular-dos`` console script: a thin dispatcher over subcommands.
+
+``granular-dos invert ...`` runs :mod:`invert.cli`; ``granular-dos simulate ...``
+and ``granular-dos validate ...`` import :mod:`simulate` only when asked for, so
+that :mod:`invert` stays usable without the simulator.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Sequence
+
+#: subcommand -> (module with ``main(argv)``, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "invert": ("invert.cli", "measured complex frequencies -> xi, undamped DOS, deviation"),
+    "simulate": ("simulate.cli", "Hertz packings, their spectra and effective mass"),
+    "validate": ("simulate.validate", "simulate -> invert -> compare with the truth"),
+}
+
+USAGE = "usage: granular-dos {" + ",".join(COMMANDS) + "} [-h] ...\n"
+
+
+def _help() -> str:
+    lines = [USAGE, "subcommands:"]
+    lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
+    lines.append("\nRun `granular-dos COMMAND --help` for the options of one command.")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch ``granular-dos COMMAND ...`` to the command's ``main``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments after the program name; ``sys.argv[1:]`` when None.
+
+    Returns
+    -------
+    int
+        The exit status: 0 success, 2 bad input or usage, 1 other failure.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help"):
+        sys.stdout.write(_help())
+        return 0 if args else 2
+    if args[0] == "--version":
+        from invert import __version__
+
+        sys.stdout.write(f"granular-dos {__version__}\n")
+        return 0
+    name = args[0]
+    if name not in COMMANDS:
+        sys.stderr.write(f"granular-dos: error: unknown command {name!r}\n{USAGE}")
+        return 2
+    module = importlib.import_module(COMMANDS[name][0])
+    return int(module.main(args[1:]) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

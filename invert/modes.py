@@ -1,0 +1,253 @@
+"""The mode set: measured complex frequencies in one convention, and their classes.
+
+Every measured mode is held as a complex angular frequency ω in rad/s with
+time dependence e^{-iωt}, so a decaying mode has Im ω < 0 (Sec. II A of
+Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015)). Underdamped modes come
+in pairs ω⁺ (4th quadrant) and ω⁻ = −(ω⁺)* (3rd quadrant); overdamped modes
+lie on the negative imaginary axis in pairs with |ω⁺| < 2/ξ < |ω⁻| (Eqs. 9,
+24). Near-zero modes (rattlers, free slides) are kept but never counted.
+
+This module holds :class:`ModeSet` and the classification of each mode:
+
+* ``zero``        — |ω| ≤ ``zero_atol`` or |ω| ≤ ``zero_rtol`` · max |ω| of its dataset;
+* ``overdamped``  — on the negative imaginary axis: |Re ω| ≤ max(``axis_rtol`` · |ω|,
+  ``axis_nsigma`` · σ(Re ω));
+* ``underdamped`` — everything else.
+
+For an overdamped root the branch is ``+`` if |ω| < 2/ξ and ``−`` if |ω| > 2/ξ
+(Eq. 24); it needs ξ and is given by :func:`overdamped_branch`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+UNDERDAMPED = "underdamped"
+OVERDAMPED = "overdamped"
+ZERO = "zero"
+CLASSES = (UNDERDAMPED, OVERDAMPED, ZERO)
+
+#: Default tolerances of :func:`classify` (relative to |ω|, to σ, to max |ω|).
+AXIS_RTOL = 1e-6
+AXIS_NSIGMA = 3.0
+ZERO_RTOL = 1e-6
+
+
+@dataclass(frozen=True)
+class ModeSet:
+    """Measured complex frequencies of one or several datasets.
+
+    Attributes
+    ----------
+    omega : ndarray of complex, shape (n,)
+        Complex angular frequency in rad/s, convention e^{-iωt} (Im ω ≤ 0),
+        as listed in the input (3rd-quadrant entries are kept as they are).
+    sigma_re, sigma_im : ndarray of float, shape (n,)
+        1σ uncertainty of Re ω and Im ω in rad/s; NaN where none was given.
+    dataset : ndarray of str, shape (n,)
+        Dataset label of each mode (one damping level of one medium).
+    row : ndarray of int, shape (n,)
+        1-based data row of the mode in its input (header and comment lines
+        not counted), for messages and for ``modes.csv``.
+    mode_id : ndarray of object, shape (n,)
+        The input's ``mode_id`` where given, else None.
+    partner : ndarray of int, shape (n,)
+        For a 3rd-quadrant entry recognised as the mirror −ω* of another
+        listed 4th-quadrant entry, the index of that entry; −1 otherwise.
+        Such a mirror is counted once (through its partner).
+    source : str
+        Path of the input file, or ``"<DataFrame>"``/``"<array>"``.
+    unit : str
+        Frequency unit of the input (``Hz``, ``kHz``, ``MHz``, ``rad/s``).
+    quantity : str
+        ``f`` (cyclic) or ``omega`` (angular) in the input.
+    convention : str
+        The input's convention (``exp(-iwt)``, ``exp(+iwt)``, ``laplace``, ``zeta``, ``Q``).
+    """
+
+    omega: np.ndarray
+    sigma_re: np.ndarray
+    sigma_im: np.ndarray
+    dataset: np.ndarray
+    row: np.ndarray
+    mode_id: np.ndarray
+    partner: np.ndarray
+    source: str = "<array>"
+    unit: str = "rad/s"
+    quantity: str = "omega"
+    convention: str = "exp(-iwt)"
+    meta: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_omega(
+        cls,
+        omega: np.ndarray,
+        sigma_re: np.ndarray | float | None = None,
+        sigma_im: np.ndarray | float | None = None,
+        dataset: np.ndarray | str | None = None,
+        **kwargs,
+    ) -> ModeSet:
+        """Build a mode set from complex ω already in rad/s and e^{-iωt}.
+
+        Parameters
+        ----------
+        omega : array_like of complex
+            Angular frequencies in rad/s, Im ω ≤ 0.
+        sigma_re, sigma_im : array_like or float, optional
+            1σ of Re ω and Im ω in rad/s.
+        dataset : array_like of str or str, optional
+            Dataset labels (default ``"0"`` for all).
+        **kwargs
+            Other :class:`ModeSet` fields (``source``, ``unit``, ...).
+        """
+        omega = np.asarray(omega, dtype=complex).ravel()
+        n = omega.size
+
+        def _sig(s):
+            if s is None:
+                return np.full(n, np.nan)
+            return np.broadcast_to(np.asarray(s, dtype=float), (n,)).copy()
+
+        if dataset is None:
+            labels = np.full(n, "0", dtype=object)
+        else:
+            labels = np.broadcast_to(np.asarray(dataset, dtype=object), (n,)).astype(str)
+            labels = labels.astype(object)
+        kwargs.setdefault("row", np.arange(1, n + 1))
+        kwargs.setdefault("mode_id", np.full(n, None, dtype=object))
+        kwargs.setdefault("partner", np.full(n, -1, dtype=int))
+        return cls(omega=omega, sigma_re=_sig(sigma_re), sigma_im=_sig(sigma_im),
+                   dataset=labels, **kwargs)
+
+    def __len__(self) -> int:
+        return int(self.omega.size)
+
+    @property
+    def names(self) -> list[str]:
+        """Dataset labels in order of first appearance."""
+        _, first = np.unique(self.dataset.astype(str), return_index=True)
+        return [str(self.dataset[i]) for i in sorted(first)]
+
+    def take(self, index: np.ndarray) -> ModeSet:
+        """A mode set of the entries ``index`` (bool mask or integer indices).
+
+        ``partner`` indices are renumbered; a partner outside the selection
+        becomes −1.
+        """
+        idx = np.arange(len(self))[index]
+        new_pos = np.full(len(self), -1, dtype=int)
+        new_pos[idx] = np.arange(idx.size)
+        partner = self.partner[idx]
+        partner = np.where(partner >= 0, new_pos[np.maximum(partner, 0)], -1)
+        return replace(
+            self,
+            omega=self.omega[idx], sigma_re=self.sigma_re[idx], sigma_im=self.sigma_im[idx],
+            dataset=self.dataset[idx], row=self.row[idx], mode_id=self.mode_id[idx],
+            partner=partner,
+        )
+
+    def select(self, name: str) -> ModeSet:
+        """The modes of dataset ``name``."""
+        return self.take(self.dataset.astype(str) == str(name))
+
+    def split(self) -> dict[str, ModeSet]:
+        """One mode set per dataset label, in order of first appearance."""
+        return {name: self.select(name) for name in self.names}
+
+    @property
+    def omega4(self) -> np.ndarray:
+        """ω folded into the 4th quadrant: −ω* where Re ω < 0 (same |ω|, same Im ω)."""
+        return np.where(self.omega.real < 0, -np.conj(self.omega), self.omega)
+
+
+@dataclass(frozen=True)
+class Classification:
+    """Class of every mode of a :class:`ModeSet`.
+
+    Attributes
+    ----------
+    cls : ndarray of str
+        ``underdamped``, ``overdamped`` or ``zero`` per mode.
+    axis_rtol, axis_nsigma, zero_rtol, zero_atol : float
+        The tolerances used (``zero_atol`` in rad/s).
+    """
+
+    cls: np.ndarray
+    axis_rtol: float
+    axis_nsigma: float
+    zero_rtol: float
+    zero_atol: float
+
+    def mask(self, name: str) -> np.ndarray:
+        """Boolean mask of the modes of class ``name``."""
+        return self.cls == name
+
+    def counts(self) -> dict[str, int]:
+        """Number of modes per class."""
+        return {c: int(np.count_nonzero(self.cls == c)) for c in CLASSES}
+
+
+def classify(
+    modes: ModeSet,
+    *,
+    axis_rtol: float = AXIS_RTOL,
+    axis_nsigma: float = AXIS_NSIGMA,
+    zero_rtol: float = ZERO_RTOL,
+    zero_atol: float = 0.0,
+) -> Classification:
+    """Classify each mode as underdamped, overdamped or near-zero.
+
+    Parameters
+    ----------
+    modes : ModeSet
+        The modes (ω in rad/s).
+    axis_rtol : float
+        A mode is on the imaginary axis when |Re ω| ≤ ``axis_rtol`` · |ω| ...
+    axis_nsigma : float
+        ... or |Re ω| ≤ ``axis_nsigma`` · σ(Re ω) where σ is given.
+    zero_rtol : float
+        A mode is near-zero when |ω| ≤ ``zero_rtol`` · max |ω| of its dataset ...
+    zero_atol : float
+        ... or |ω| ≤ ``zero_atol`` (rad/s).
+
+    Returns
+    -------
+    Classification
+    """
+    for name, val in (("axis_rtol", axis_rtol), ("axis_nsigma", axis_nsigma),
+                      ("zero_rtol", zero_rtol), ("zero_atol", zero_atol)):
+        if not np.isfinite(val) or val < 0:
+            raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+    absw = np.abs(modes.omega)
+    scale = np.zeros(len(modes))
+    labels = modes.dataset.astype(str)
+    for name in np.unique(labels):
+        sel = labels == name
+        scale[sel] = absw[sel].max(initial=0.0)
+    zero = (absw <= zero_atol) | (absw <= zero_rtol * scale)
+    sig = np.where(np.isfinite(modes.sigma_re), modes.sigma_re, 0.0)
+    on_axis = np.abs(modes.omega.real) <= np.maximum(axis_rtol * absw, axis_nsigma * sig)
+    cls = np.where(zero, ZERO, np.where(on_axis, OVERDAMPED, UNDERDAMPED)).astype(object)
+    return Classification(cls=cls, axis_rtol=axis_rtol, axis_nsigma=axis_nsigma,
+                          zero_rtol=zero_rtol, zero_atol=zero_atol)
+
+
+def overdamped_branch(absw: np.ndarray, xi: float) -> np.ndarray:
+    """Branch of overdamped roots: ``"+"`` if |ω| < 2/ξ, ``"-"`` if |ω| > 2/ξ (Eq. 24).
+
+    Parameters
+    ----------
+    absw : array_like of float
+        |ω| of overdamped roots in rad/s.
+    xi : float
+        Damping parameter ξ in s.
+
+    Returns
+    -------
+    ndarray of str
+        ``"+"`` or ``"-"`` per root (``"-"`` at exactly 2/ξ, the coalescence).
+    """
+    absw = np.asarray(absw, dtype=float)
+    return np.where(absw * xi < 2.0, "+", "-").astype(object)

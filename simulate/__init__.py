@@ -1,0 +1,8 @@
+"""granular-dos simulator: the synthetic truth for the inversion.
+
+Frictionless Hertz spheres settled under gravity in a container, their
+stiffness and damping matrices, and the damped complex frequencies at any ξ
+(Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015), Sec. III).
+"""
+
+__version__ = "0.1.0"
