@@ -1,0 +1,7 @@
+"""``python -m invert FILE ...``: the same as ``granular-dos invert FILE ...``."""
+
+import sys
+
+from invert.cli import main
+
+sys.exit(main())

@@ -1,0 +1,7 @@
+"""``python -m simulate ...``: the same as ``granular-dos simulate ...``."""
+
+import sys
+
+from simulate.cli import main
+
+sys.exit(main())
