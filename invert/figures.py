@@ -1,0 +1,559 @@
+"""Figures of an inversion, in the input's units (matplotlib, no screen needed).
+
+Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015):
+
+1. :func:`complex_plane_figure` — the paper's Fig. 1: measured modes, the
+   circle of Eq. 11, |ω + i/ξ| = 1/ξ, with a band from ξ's 68 % interval, the
+   circles |ω| = ω_n0 of Eq. 10 for a few modes, overdamped roots on the axis.
+2. :func:`dos_figure` — Figs. 2–4: the undamped DOS from underdamped modes
+   (Eq. 18), from overdamped ones (Eq. 25) and the total, overlaid across
+   datasets.
+3. :func:`deviation_figure` — Fig. 6: ΔB̃_nn (Eq. 17) against ω0 with the
+   bounds of the method (dashed).
+4. :func:`xi_figure` — per-mode ξ_n = −2 Im ω_n/|ω_n|² (Eq. 11 solved for ξ)
+   against |ω|, with the fitted ξ and the Rayleigh curve ξ_n = β + α/|ω|²
+   (−2 Im ω = α + β|ω|²): flat means proportional damping.
+
+Every function takes plain data — the per-mode table (modes.csv columns, SI),
+the DOS table (dos.csv columns, SI) and the report's dataset entries (SI) —
+and a :class:`invert.report.DisplayUnits`, so figures can be redrawn from the
+written files alone. With cyclic input in kHz the axes are in kHz and ξ is
+shown as 2πξ in ms, as in the paper.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # no screen; must precede any pyplot import anywhere
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import PathPatch  # noqa: E402
+from matplotlib.path import Path as MplPath  # noqa: E402
+
+from invert.report import DisplayUnits  # noqa: E402
+
+#: Figure name -> file stem; the order is the report's.
+FIGURES = ("complex_plane", "dos", "deviation", "xi_per_mode")
+FORMATS = ("png", "svg", "pdf")
+
+#: rcParams that make output reproducible and legible.
+RC = {
+    "svg.hashsalt": "granular-dos",
+    "svg.fonttype": "path",
+    "pdf.fonttype": 42,
+    "font.size": 9.5,
+    "axes.titlesize": 10.5,
+    "legend.fontsize": 8.5,
+    "figure.dpi": 100,
+    "savefig.dpi": 150,
+}
+_METADATA = {
+    "png": {"Software": None},
+    "svg": {"Date": None, "Creator": None},
+    "pdf": {"CreationDate": None, "ModDate": None, "Creator": None, "Producer": None},
+}
+_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
+           "#17becf", "#7f7f7f", "#bcbd22")
+
+
+def _color(i: int) -> str:
+    return _COLORS[i % len(_COLORS)]
+
+
+def _names(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> list[str]:
+    names = [str(d.get("name")) for d in datasets]
+    if not names:
+        names = list(dict.fromkeys(table["dataset"].astype(str)))
+    return names
+
+
+def _xi_of(ds: Mapping[str, Any]) -> tuple[float, float, float]:
+    """(ξ, lo68, hi68) in s; NaN where missing."""
+    est = ds.get("xi") or {}
+    v = est.get("value")
+    v = float(v) if v is not None else np.nan
+    lo, hi = (est.get("ci68") or [None, None])[:2]
+    lo = float(lo) if lo is not None else v
+    hi = float(hi) if hi is not None else v
+    return v, lo, hi
+
+
+def _legend_label(name: str, ds: Mapping[str, Any], units: DisplayUnits) -> str:
+    v, lo, hi = _xi_of(ds)
+    if not np.isfinite(v):
+        return name
+    f = units.xi_factor
+    return f"{name}: {units.xi_symbol} = {v * f:.4g} {units.xi_unit}"
+
+
+def _circle_xy(cx: float, cy: float, r: float, t0: float, t1: float, n: int = 721
+               ) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(t0, t1, n)
+    return cx + r * np.cos(t), cy + r * np.sin(t)
+
+
+# --------------------------------------------------------------------------- 1. complex plane
+
+
+def complex_plane_figure(
+    table: pd.DataFrame,
+    datasets: Sequence[Mapping[str, Any]],
+    units: DisplayUnits,
+    *,
+    n_const_circles: int = 3,
+) -> Figure:
+    """The complex plane of the measured modes (the paper's Fig. 1).
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table with columns ``dataset``, ``re``, ``im`` (rad/s),
+        ``class`` and ``branch`` (modes.csv).
+    datasets : sequence of dict
+        Report dataset entries: ``name`` and ``xi`` (``value``, ``ci68`` in s).
+    units : DisplayUnits
+        Axes in the input's unit (e.g. kHz for cyclic input).
+    n_const_circles : int
+        How many circles |ω| = |ω_n| (Eq. 10) to draw, for modes spread over
+        the frequency range of the most damped dataset.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    f = units.freq_factor
+    s, u = units.freq_symbol, units.freq_unit
+    fig = Figure(figsize=(7.2, 7.0), layout="constrained")
+    ax = fig.add_subplot()
+    names = _names(table, datasets)
+    by_name = {str(d.get("name")): d for d in datasets}
+    cls = table["class"].astype(str).to_numpy()
+    lab = table["dataset"].astype(str).to_numpy()
+    re = table["re"].to_numpy(float) * f
+    im = table["im"].to_numpy(float) * f
+    branch = table["branch"].fillna("").astype(str).to_numpy() if "branch" in table else \
+        np.full(len(table), "")
+    absw = np.hypot(re, im)
+    under = cls == "underdamped"
+    over = cls == "overdamped"
+    zero = cls == "zero"
+    # plotted extent: underdamped modes and + branch roots; far − roots are clipped
+    keep = under | (over & (branch != "-"))
+    big = float(np.max(absw[keep | over], initial=0.0))
+    R = float(np.max(absw[keep], initial=0.0)) or big or 1.0
+    ymin = -1.08 * R
+    xneg = bool(np.any(re[under] < 0))
+    xmin = -1.05 * R if xneg else -0.03 * R
+    xmax = 1.05 * R
+    handles: list[Any] = []
+    for i, name in enumerate(names):
+        c = _color(i)
+        sel = lab == name
+        ds = by_name.get(name, {})
+        xi, lo, hi = _xi_of(ds)
+        ax.plot(re[sel & under], im[sel & under], "o", ms=3.2, mec="none", color=c, alpha=0.85,
+                zorder=3)
+        ax.plot(re[sel & over], im[sel & over], "D", ms=4.0, mfc="none", mew=1.0, color=c,
+                zorder=3)
+        handles.append(Line2D([], [], marker="o", ls="-", ms=4, color=c,
+                              label=_legend_label(name, ds, units)))
+        if np.isfinite(xi) and xi > 0:
+            # Eq. 11 in display units: centre −i/ξ', radius 1/ξ' with 1/ξ' = f/ξ (rad/s -> unit)
+            r = f / xi
+            # parametrised about its centre (0, −r): the right half is t in [−π/2, π/2]
+            x, y = _circle_xy(0.0, -r, r, *((0.0, 2 * np.pi) if xneg else
+                                            (-np.pi / 2, np.pi / 2)))
+            ax.plot(x, y, "-", lw=1.2, color=c, zorder=2)
+            if np.isfinite(lo) and np.isfinite(hi) and lo > 0 and hi > lo:
+                r_out, r_in = f / lo, f / hi
+                xo, yo = _circle_xy(0.0, -r_out, r_out, 0, 2 * np.pi)
+                xi_, yi_ = _circle_xy(0.0, -r_in, r_in, 2 * np.pi, 0)
+                verts = np.concatenate([np.c_[xo, yo], np.c_[xi_, yi_]])
+                codes = np.full(len(verts), MplPath.LINETO)
+                codes[0] = codes[len(xo)] = MplPath.MOVETO
+                ax.add_patch(PathPatch(MplPath(verts, codes), fc=c, ec="none", alpha=0.22,
+                                       zorder=1))
+    if np.any(over):
+        handles.append(Line2D([], [], marker="D", mfc="none", ls="none", color="0.25",
+                              label="overdamped roots (on the −Im axis)"))
+    if np.any(zero):
+        ax.plot(re[zero], im[zero], "x", ms=5, color="0.4", zorder=3)
+        handles.append(Line2D([], [], marker="x", ls="none", color="0.4",
+                              label="near-zero modes (not counted)"))
+    handles.append(Line2D([], [], ls="-", color="0.25", lw=1.2,
+                          label="Eq. 11: |ω + i/ξ| = 1/ξ (fit; band: 68 % of ξ)"))
+    # Eq. 10 circles for a few underdamped modes of the most damped dataset
+    if n_const_circles > 0 and np.any(under):
+        xis = [(_xi_of(by_name.get(n, {}))[0], n) for n in names]
+        xis = [(x, n) for x, n in xis if np.isfinite(x)]
+        pick_name = max(xis)[1] if xis else names[0]
+        cand = np.sort(absw[under & (lab == pick_name)])
+        if cand.size == 0:
+            cand = np.sort(absw[under])
+        q = np.linspace(0.25, 0.9, n_const_circles)
+        radii = np.unique(cand[np.clip((q * (cand.size - 1)).round().astype(int), 0,
+                                       cand.size - 1)])
+        for rad in radii:
+            x, y = _circle_xy(0.0, 0.0, rad, -np.pi if xneg else -np.pi / 2, 0.0)
+            ax.plot(x, y, "--", lw=0.9, color="0.45", zorder=1.5)
+        handles.append(Line2D([], [], ls="--", lw=0.9, color="0.45",
+                              label=f"Eq. 10: |{s}| = const for {radii.size} modes of "
+                                    f"{pick_name}"))
+    below = over & (im < ymin)
+    if np.any(below):
+        ax.annotate(f"{int(below.sum())} overdamped roots below, down to "
+                    f"{im[below].min():.3g} {u} (− branch)",
+                    xy=(0.02, 0.015), xycoords="axes fraction", fontsize=8, color="0.2",
+                    ha="left", va="bottom")
+        ax.plot(np.zeros(int(below.sum())), np.full(int(below.sum()), ymin * 0.995), "v",
+                ms=5, color="0.25", clip_on=False, zorder=4)
+    ax.axhline(0, color="0.6", lw=0.6, zorder=0)
+    ax.axvline(0, color="0.6", lw=0.6, zorder=0)
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, 0.05 * R)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel(f"Re {s}  ({u})")
+    ax.set_ylabel(f"Im {s}  ({u})")
+    ax.set_title(f"Measured complex frequencies (convention e$^{{-i\\omega t}}$) and the circle "
+                 f"of Eq. 11\nfitted per dataset ({units.xi_symbol} in {units.xi_unit})")
+    ax.legend(handles=handles, loc="lower right", framealpha=0.92)
+    ax.grid(alpha=0.25)
+    return fig
+
+
+# --------------------------------------------------------------------------- 2. DOS
+
+
+def _density_label(norm: str, units: DisplayUnits) -> str:
+    u = units.freq_unit
+    return {"count": "modes per bin", "density": f"modes per {u}",
+            "area": f"fraction of modes per {u}"}.get(norm, "DOS")
+
+
+def dos_figure(
+    dos: pd.DataFrame,
+    units: DisplayUnits,
+    *,
+    norm: str = "count",
+    log_bins: bool = False,
+    collapse: Mapping[str, Any] | None = None,
+    datasets: Sequence[str] | None = None,
+) -> Figure:
+    """Undamped DOS: underdamped part, overdamped part and total (Figs. 2, 3, 4).
+
+    Parameters
+    ----------
+    dos : DataFrame
+        dos.csv columns: ``dataset``, ``part``, ``omega0_lo``, ``omega0_hi``
+        (rad/s), ``count``, ``density``, ``density_err`` (per rad/s unless
+        ``norm`` is ``count``).
+    units : DisplayUnits
+        x axis in the input's unit; densities per that unit.
+    norm : {"count", "density", "area"}
+        How ``density`` was normalised.
+    log_bins : bool
+        Log-scaled frequency axis.
+    collapse : dict, optional
+        ``{"ks", "pair"}``: the largest pairwise KS distance, shown in the title.
+    datasets : sequence of str, optional
+        Dataset order (default: order of appearance).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    f = units.freq_factor
+    yscale = 1.0 if norm == "count" else 1.0 / f  # per rad/s -> per display unit
+    names = list(datasets) if datasets else list(dict.fromkeys(dos["dataset"].astype(str)))
+    fig = Figure(figsize=(7.2, 8.4), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    titles = {"underdamped": "from underdamped modes, ω0 = |ω| (Eq. 18; Fig. 2)",
+              "overdamped": "from overdamped roots, − branch, Eq. 25 (Fig. 3)",
+              "total": "total = underdamped + overdamped (Fig. 4)"}
+    lab = dos["dataset"].astype(str).to_numpy()
+    part = dos["part"].astype(str).to_numpy()
+    for ax, p in zip(axes, ("underdamped", "overdamped", "total"), strict=True):
+        drawn = False
+        for i, name in enumerate(names):
+            d = dos[(lab == name) & (part == p)]
+            if d.empty or not np.any(d["count"].to_numpy(float) > 0):
+                continue
+            lo = d["omega0_lo"].to_numpy(float) * f
+            hi = d["omega0_hi"].to_numpy(float) * f
+            y = d["density"].to_numpy(float) * yscale
+            e = d["density_err"].to_numpy(float) * yscale
+            c = _color(i)
+            ax.stairs(y, np.append(lo, hi[-1]), color=c, lw=1.3, label=name)
+            mid = np.sqrt(lo * hi) if log_bins else 0.5 * (lo + hi)
+            ax.errorbar(mid, y, yerr=e, fmt="none", ecolor=c, elinewidth=0.8, capsize=1.5,
+                        alpha=0.8)
+            drawn = True
+        ax.set_title(titles[p], loc="left")
+        ax.set_ylabel(_density_label(norm, units))
+        if drawn:
+            ax.legend(loc="upper right", title="dataset")
+        else:
+            ax.text(0.5, 0.5, f"no {p} modes", transform=ax.transAxes, ha="center",
+                    va="center", color="0.4")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.25)
+        if log_bins:
+            ax.set_xscale("log")
+    axes[-1].set_xlabel(f"undamped frequency {units.freq_symbol}0  ({units.freq_unit})")
+    title = "Undamped density of states deduced from the damped modes"
+    if collapse and collapse.get("ks") is not None:
+        pair = collapse.get("pair") or []
+        title += (f"\ncollapse: largest Kolmogorov–Smirnov distance D = {collapse['ks']:.3f}"
+                  + (f" ({' vs '.join(map(str, pair))})" if pair else ""))
+    title += "  · error bars: Poisson 1σ"
+    fig.suptitle(title, fontsize=10.5)
+    return fig
+
+
+# --------------------------------------------------------------------------- 3. deviation
+
+
+def deviation_figure(
+    table: pd.DataFrame,
+    datasets: Sequence[Mapping[str, Any]],
+    units: DisplayUnits,
+) -> Figure:
+    """ΔB̃_nn from Eq. 17 against ω0 with the Fig. 6 bounds dashed, one panel per dataset.
+
+    Parameters
+    ----------
+    table : DataFrame
+        modes.csv columns ``dataset``, ``class``, ``omega0`` (rad/s), ``dB_nn``,
+        ``dB_nn_err``, ``dB_nn_lo``, ``dB_nn_hi`` ((rad/s)²), ``flags``.
+    datasets : sequence of dict
+        Report dataset entries (for names and ξ in the panel titles).
+    units : DisplayUnits
+        Axes in the input's units (ΔB̃_nn/(2π)² in unit² for cyclic input).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    f, g = units.freq_factor, units.db_factor
+    names = _names(table, datasets)
+    by_name = {str(d.get("name")): d for d in datasets}
+    n = max(len(names), 1)
+    ncol = 1 if n == 1 else 2
+    nrow = int(np.ceil(n / ncol))
+    fig = Figure(figsize=(7.2 if ncol == 2 else 6.4, 2.9 * nrow + 0.9), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrow, ncol, squeeze=False)).ravel()
+    lab = table["dataset"].astype(str).to_numpy()
+    for k, ax in enumerate(axes):
+        if k >= len(names):
+            ax.set_visible(False)
+            continue
+        name = names[k]
+        c = _color(k)
+        d = table[lab == name]
+        w0 = d["omega0"].to_numpy(float) * f
+        db = d["dB_nn"].to_numpy(float) * g
+        err = d["dB_nn_err"].to_numpy(float) * g if "dB_nn_err" in d else np.zeros_like(db)
+        blo = d["dB_nn_lo"].to_numpy(float) * g
+        bhi = d["dB_nn_hi"].to_numpy(float) * g
+        flags = d["flags"].fillna("").astype(str).to_numpy() if "flags" in d else \
+            np.full(len(d), "")
+        ok = np.isfinite(w0) & np.isfinite(db)
+        flagged = ok & (flags != "")
+        plain = ok & ~flagged
+        err = np.where(np.isfinite(err), err, 0.0)
+        if np.any(plain):
+            ax.errorbar(w0[plain], db[plain], yerr=err[plain], fmt="o", ms=3, color=c,
+                        mec="none", elinewidth=0.7, label="ΔB̃ₙₙ (Eq. 17), ±1σ")
+        if np.any(flagged):
+            ax.errorbar(w0[flagged], db[flagged], yerr=err[flagged], fmt="o", ms=3.5,
+                        mfc="none", color=c, elinewidth=0.7,
+                        label="flagged: first order doubtful")
+        b = np.isfinite(w0) & np.isfinite(blo) & np.isfinite(bhi)
+        if np.any(b):
+            order = np.argsort(w0[b])
+            ax.plot(w0[b][order], bhi[b][order], "--", color="0.3", lw=1.0,
+                    label="bounds of the method (Fig. 6)")
+            ax.plot(w0[b][order], blo[b][order], "--", color="0.3", lw=1.0)
+        ax.axhline(0, color="0.6", lw=0.6)
+        if np.any(ok):
+            span = float(np.max(np.abs(db[ok]) + err[ok]))
+            bound = float(np.max(np.abs(np.r_[blo[b], bhi[b]]), initial=0.0)) if np.any(b) \
+                else 0.0
+            top = span * 1.25 if span > 0 else 1.0
+            if 0 < bound <= 4 * top:
+                top = bound * 1.08
+            elif bound > 4 * top:
+                ax.text(0.98, 0.03, "bounds partly off scale", transform=ax.transAxes,
+                        ha="right", va="bottom", fontsize=7.5, color="0.3")
+            ax.set_ylim(-top, top)
+            ax.legend(loc="upper left", fontsize=7.5)
+        else:
+            ax.text(0.5, 0.5, "no mode with a deducible ΔB̃ₙₙ\n(circles of Eqs. 10, 11 do not "
+                    "intersect)", transform=ax.transAxes, ha="center", va="center",
+                    color="0.4", fontsize=8.5)
+        v = _xi_of(by_name.get(name, {}))[0]
+        xi_s = f", {units.xi_symbol} = {v * units.xi_factor:.4g} {units.xi_unit}" \
+            if np.isfinite(v) else ""
+        ax.set_title(f"{name}{xi_s}", loc="left", fontsize=9.5)
+        ax.set_xlabel(f"{units.freq_symbol}0  ({units.freq_unit})")
+        ax.set_ylabel(units.db_label)
+        ax.grid(alpha=0.25)
+    fig.suptitle("Deviation from proportional damping ΔB̃ₙₙ = ẽᵀΔB̃ẽ per mode, deduced from "
+                 "Δθₙ (Eq. 17)", fontsize=10.5)
+    return fig
+
+
+# --------------------------------------------------------------------------- 4. ξ_n vs |ω|
+
+
+def xi_figure(
+    table: pd.DataFrame,
+    datasets: Sequence[Mapping[str, Any]],
+    units: DisplayUnits,
+) -> Figure:
+    """Per-mode ξ_n = −2 Im ω/|ω|² against |ω|: the proportional-damping diagnostic.
+
+    Parameters
+    ----------
+    table : DataFrame
+        modes.csv columns ``dataset``, ``re``, ``im`` (rad/s), ``class``.
+    datasets : sequence of dict
+        Report dataset entries: ``xi`` (value, ci68 in s) and ``rayleigh``
+        (``alpha`` in 1/s, ``beta`` in s).
+    units : DisplayUnits
+        |ω| in the input's unit, ξ as 2πξ (cyclic) or ξ in the reciprocal unit.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    f, fx = units.freq_factor, units.xi_factor
+    names = _names(table, datasets)
+    by_name = {str(d.get("name")): d for d in datasets}
+    fig = Figure(figsize=(7.2, 5.4), layout="constrained")
+    ax = fig.add_subplot()
+    lab = table["dataset"].astype(str).to_numpy()
+    under = table["class"].astype(str).to_numpy() == "underdamped"
+    w = table["re"].to_numpy(float) + 1j * table["im"].to_numpy(float)
+    absw = np.abs(w)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xin = -2.0 * w.imag / absw**2
+    allv = []
+    for i, name in enumerate(names):
+        c = _color(i)
+        sel = under & (lab == name) & np.isfinite(xin)
+        ds = by_name.get(name, {})
+        ax.plot(absw[sel] * f, xin[sel] * fx, "o", ms=3, mec="none", color=c, alpha=0.8,
+                label=f"{name}: ξₙ of each mode")
+        allv.append(xin[sel] * fx)
+        if not np.any(sel):
+            continue
+        x = np.linspace(absw[sel].min(), absw[sel].max(), 300)
+        v, lo, hi = _xi_of(ds)
+        if np.isfinite(v):
+            ax.plot(x * f, np.full_like(x, v * fx), "-", color=c, lw=1.3,
+                    label=f"fitted {units.xi_symbol} = {v * fx:.4g} {units.xi_unit} "
+                          f"({(ds.get('xi') or {}).get('estimator', '')})")
+            if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+                ax.fill_between(x * f, lo * fx, hi * fx, color=c, alpha=0.2, lw=0)
+            allv.append(np.array([v * fx]))
+        r = ds.get("rayleigh") or {}
+        a, b = r.get("alpha"), r.get("beta")
+        if a is not None and b is not None and np.isfinite(a) and np.isfinite(b):
+            ax.plot(x * f, (b + a / x**2) * fx, ":", color=c, lw=1.6,
+                    label="Rayleigh: −2 Im ω = α + β|ω|²")
+    vals = np.concatenate(allv) if allv else np.array([])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size and vals.max() / vals.min() > 30:
+        ax.set_yscale("log")
+    ax.set_xlabel(f"|{units.freq_symbol}|  ({units.freq_unit})")
+    ax.set_ylabel(f"per-mode {units.xi_symbol}ₙ  ({units.xi_unit})")
+    ax.set_title("Per-mode damping ξₙ = −2 Im ωₙ/|ωₙ|² against |ω|: flat at the fitted ξ "
+                 "under\nproportional damping; a slope or a Rayleigh α ≠ 0 means it is not",
+                 loc="left")
+    ax.legend(loc="best", fontsize=7.5, ncol=2 if len(names) > 2 else 1)
+    ax.grid(alpha=0.25, which="both")
+    return fig
+
+
+# --------------------------------------------------------------------------- output
+
+
+def save_figure(fig: Figure, path: str | os.PathLike, fmt: str | None = None) -> Path:
+    """Save a figure reproducibly (no dates or software stamps in the file).
+
+    Parameters
+    ----------
+    fig : Figure
+        The figure.
+    path : path-like
+        Destination; its suffix gives the format unless ``fmt`` is given.
+    fmt : {"png", "svg", "pdf"}, optional
+        File format.
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    fmt = (fmt or path.suffix.lstrip(".")).lower()
+    if fmt not in FORMATS:
+        raise ValueError(f"figure format must be one of {FORMATS}, got {fmt!r}")
+    with matplotlib.rc_context(RC):
+        fig.savefig(path, format=fmt, metadata=_METADATA[fmt])
+    return path
+
+
+def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
+    """The figure as file content (PNG or PDF bytes, SVG as UTF-8), reproducibly."""
+    buf = io.BytesIO()
+    with matplotlib.rc_context(RC):
+        fig.savefig(buf, format=fmt, metadata=_METADATA[fmt])
+    return buf.getvalue()
+
+
+def make_figures(
+    table: pd.DataFrame,
+    dos: pd.DataFrame,
+    datasets: Sequence[Mapping[str, Any]],
+    units: DisplayUnits,
+    *,
+    norm: str = "count",
+    log_bins: bool = False,
+    collapse: Mapping[str, Any] | None = None,
+) -> dict[str, Figure]:
+    """All four figures, keyed by :data:`FIGURES` names.
+
+    Parameters
+    ----------
+    table, dos : DataFrame
+        modes.csv and dos.csv content (SI).
+    datasets : sequence of dict
+        Report dataset entries (SI).
+    units : DisplayUnits
+        The input's units.
+    norm, log_bins, collapse
+        As for :func:`dos_figure`.
+
+    Returns
+    -------
+    dict of str to Figure
+    """
+    with matplotlib.rc_context(RC):
+        names = [str(d.get("name")) for d in datasets] or None
+        return {
+            "complex_plane": complex_plane_figure(table, datasets, units),
+            "dos": dos_figure(dos, units, norm=norm, log_bins=log_bins, collapse=collapse,
+                              datasets=names),
+            "deviation": deviation_figure(table, datasets, units),
+            "xi_per_mode": xi_figure(table, datasets, units),
+        }

@@ -1,0 +1,730 @@
+"""Reports of an inversion: report.json, modes.csv, dos.csv, report.md, report.html, summary.
+
+Machine-readable files (``report.json``, ``modes.csv``, ``dos.csv``) are in SI
+units and the e^{-iωt} convention (DESIGN.md, "Files a program reads");
+human-readable ones (Markdown, HTML, the terminal summary) are in the input's
+units: with cyclic frequency f in kHz, ξ is quoted as 2πξ in ms, so that the
+circle of Eq. 11 of Johnson, Hu & Makse, PRE 91, 062208 (2015) reads
+|f + i/(2πξ)| = 1/(2πξ).
+
+Everything here works on plain data: the report dict (what ``report.json``
+holds) and the per-mode and DOS tables; no fitting happens in this module.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+SCHEMA = "granular-dos/report/1"
+
+#: Columns of modes.csv and dos.csv, in order (DESIGN.md).
+MODES_COLUMNS = ("dataset", "row", "re", "im", "class", "branch", "omega0", "omega0_err",
+                 "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi", "flags")
+DOS_COLUMNS = ("dataset", "part", "omega0_lo", "omega0_hi", "count", "density", "density_err")
+
+#: Frequency unit -> multiplier to Hz (cyclic) or rad/s (angular).
+UNIT_MULTIPLIER = {"hz": 1.0, "khz": 1e3, "mhz": 1e6, "ghz": 1e9,
+                   "rad/s": 1.0, "krad/s": 1e3, "mrad/s": 1e6}
+_TIME_UNIT = {1.0: "s", 1e3: "ms", 1e6: "µs", 1e9: "ns"}
+
+
+@dataclass(frozen=True)
+class DisplayUnits:
+    """The input's units, used by every human-readable output.
+
+    Attributes
+    ----------
+    unit : str
+        Frequency unit of the input: ``Hz``, ``kHz``, ``MHz``, ``GHz``, ``rad/s``.
+    quantity : str
+        ``f`` (cyclic frequency, ω = 2πf) or ``omega`` (angular).
+
+    Notes
+    -----
+    A value in SI (rad/s) times :attr:`freq_factor` is the value in the input's
+    unit; ξ in s times :attr:`xi_factor` is 2πξ (cyclic input) or ξ (angular
+    input) in the reciprocal time unit (kHz -> ms).
+    """
+
+    unit: str = "rad/s"
+    quantity: str = "omega"
+
+    @classmethod
+    def from_input(cls, unit: str | None, quantity: str | None) -> DisplayUnits:
+        """Normalise the unit and quantity an input declared.
+
+        Parameters
+        ----------
+        unit : str or None
+            ``Hz``, ``kHz``, ``MHz``, ``GHz``, ``rad/s`` (any case); None -> rad/s.
+        quantity : str or None
+            ``f`` or ``omega``; None -> ``omega`` for rad/s, ``f`` otherwise.
+        """
+        u = (unit or "rad/s").strip()
+        key = u.lower()
+        if key not in UNIT_MULTIPLIER:
+            raise ValueError(f"unknown frequency unit {unit!r}")
+        canonical = {"hz": "Hz", "khz": "kHz", "mhz": "MHz", "ghz": "GHz",
+                     "rad/s": "rad/s", "krad/s": "krad/s", "mrad/s": "Mrad/s"}[key]
+        q = (quantity or ("omega" if "rad" in key else "f")).strip().lower()
+        if q in ("omega", "w", "angular"):
+            q = "omega"
+        elif q in ("f", "cyclic", "freq", "frequency"):
+            q = "f"
+        else:
+            raise ValueError(f"unknown quantity {quantity!r} (use f or omega)")
+        if "rad" in key:
+            q = "omega"
+        return cls(unit=canonical, quantity=q)
+
+    @property
+    def multiplier(self) -> float:
+        """The unit's multiplier (kHz -> 1e3)."""
+        return UNIT_MULTIPLIER[self.unit.lower()]
+
+    @property
+    def cyclic(self) -> bool:
+        """True when the input gave cyclic frequencies f = ω/2π."""
+        return self.quantity == "f"
+
+    @property
+    def freq_factor(self) -> float:
+        """Multiply rad/s by this to get the input's unit (1/(2π·1e3) for kHz)."""
+        return 1.0 / ((2.0 * np.pi if self.cyclic else 1.0) * self.multiplier)
+
+    @property
+    def freq_symbol(self) -> str:
+        """``f`` or ``ω``."""
+        return "f" if self.cyclic else "ω"
+
+    @property
+    def freq_unit(self) -> str:
+        """The frequency unit label (``kHz``, ``rad/s``)."""
+        if self.cyclic and "rad" in self.unit:
+            return "Hz"
+        return self.unit
+
+    @property
+    def xi_factor(self) -> float:
+        """Multiply ξ in s by this to get :attr:`xi_symbol` in :attr:`xi_unit`."""
+        return (2.0 * np.pi if self.cyclic else 1.0) * self.multiplier
+
+    @property
+    def xi_symbol(self) -> str:
+        """``2πξ`` (cyclic input) or ``ξ`` (angular input)."""
+        return "2πξ" if self.cyclic else "ξ"
+
+    @property
+    def xi_unit(self) -> str:
+        """Reciprocal of the frequency unit (kHz -> ms, rad/s -> s)."""
+        return _TIME_UNIT.get(self.multiplier, f"{1 / self.multiplier:g} s")
+
+    @property
+    def db_factor(self) -> float:
+        """Multiply ΔB̃_nn in (rad/s)² by this for the unit of :attr:`db_label`."""
+        return self.freq_factor ** 2
+
+    @property
+    def db_label(self) -> str:
+        """Axis label of ΔB̃_nn in the input's unit."""
+        if self.cyclic:
+            return f"ΔB̃ₙₙ/(2π)²  ({self.freq_unit}²)"
+        return f"ΔB̃ₙₙ  (({self.freq_unit})²)"
+
+    def freq(self, omega: Any) -> Any:
+        """Angular frequency in rad/s -> the input's unit."""
+        return np.asarray(omega) * self.freq_factor if np.ndim(omega) else omega * self.freq_factor
+
+    def xi(self, xi_s: Any) -> Any:
+        """ξ in s -> 2πξ (or ξ) in :attr:`xi_unit`."""
+        return xi_s * self.xi_factor
+
+
+# --------------------------------------------------------------------------- JSON
+
+
+def jsonable(obj: Any) -> Any:
+    """Convert to plain JSON types, keeping key order; NaN and ±inf become None.
+
+    Parameters
+    ----------
+    obj : any
+        Nested dicts, lists, tuples, numpy scalars and arrays, objects with a
+        ``to_dict()`` method, dataclasses.
+
+    Returns
+    -------
+    Any
+        The same structure with only dict, list, str, int, float, bool, None.
+    """
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    if isinstance(obj, (complex, np.complexfloating)):
+        return [jsonable(obj.real), jsonable(obj.imag)]
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return [jsonable(v) for v in obj.tolist()]
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if hasattr(obj, "to_dict") and not isinstance(obj, pd.DataFrame):
+        return jsonable(obj.to_dict())
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    return str(obj)
+
+
+def build_report(
+    datasets: Sequence[Mapping[str, Any]],
+    *,
+    inputs: Sequence[Mapping[str, Any]],
+    settings: Mapping[str, Any],
+    software: Mapping[str, Any],
+    collapse: Any = None,
+    warnings: Sequence[str] = (),
+    created: str = "",
+) -> dict[str, Any]:
+    """The report.json dict, in its stable key order (all numbers SI).
+
+    Parameters
+    ----------
+    datasets : sequence of dict
+        One entry per dataset (``Analysis.to_dict()``): name, n_modes, counts,
+        xi (s), xi_estimators, rayleigh, proportional_damping, ...
+    inputs : sequence of dict
+        One entry per input file: path, sha256, unit, quantity, convention, ...
+    settings : dict
+        Estimator, bins, seed, n_boot, ... as used.
+    software : dict
+        Name and versions.
+    collapse : dict or None
+        Largest pairwise KS distance between the datasets' ω0 (None for one dataset).
+    warnings : sequence of str
+        Warnings raised while reading and analysing.
+    created : str
+        ISO 8601 timestamp; the only entry that differs between identical runs.
+
+    Returns
+    -------
+    dict
+    """
+    return jsonable({
+        "schema": SCHEMA,
+        "software": dict(software),
+        "created": created,
+        "inputs": list(inputs),
+        "settings": dict(settings),
+        "datasets": list(datasets),
+        "collapse": collapse,
+        "warnings": list(warnings),
+    })
+
+
+def dumps_json(report: Mapping[str, Any]) -> str:
+    """Serialise a report dict: 2-space indent, key order kept, floats at repr precision."""
+    return json.dumps(jsonable(report), indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write text atomically (temp file in the same folder, then os.replace).
+
+    Parameters
+    ----------
+    path : path-like
+        Destination.
+    text : str
+        Content (UTF-8, ``\\n`` line ends).
+
+    Returns
+    -------
+    Path
+    """
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write bytes atomically (temp file in the same folder, then os.replace)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def table_csv(df: pd.DataFrame, columns: Sequence[str]) -> str:
+    """CSV text of ``df`` with ``columns`` first (in order), then any others.
+
+    Floats are written at repr precision (they read back bit-identical);
+    NaN and None are empty fields.
+
+    Parameters
+    ----------
+    df : DataFrame
+        The table (SI units).
+    columns : sequence of str
+        Required leading columns; a missing one raises KeyError.
+
+    Returns
+    -------
+    str
+    """
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise KeyError(f"table lacks columns {missing}")
+    order = list(columns) + [c for c in df.columns if c not in columns]
+    out = df.loc[:, order].copy()
+    for c in out.columns:
+        if pd.api.types.is_float_dtype(out[c]):
+            out[c] = [("" if not math.isfinite(v) else repr(float(v))) for v in out[c]]
+    return out.to_csv(index=False, na_rep="", lineterminator="\n")
+
+
+# --------------------------------------------------------------------------- numbers for people
+
+
+def fmt(x: Any, digits: int = 4) -> str:
+    """A number for people: ``digits`` significant digits, ``–`` for missing."""
+    if x is None:
+        return "–"
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if not math.isfinite(v):
+        return "–"
+    return f"{v:.{digits}g}"
+
+
+def _digits_for(value: float, lo: float, hi: float) -> int:
+    """Enough significant digits to tell ``lo``, ``value`` and ``hi`` apart."""
+    try:
+        width = abs(float(hi) - float(lo))
+        v = abs(float(value))
+    except (TypeError, ValueError):
+        return 4
+    if not (math.isfinite(width) and math.isfinite(v)) or width == 0 or v == 0:
+        return 4
+    return int(min(10, max(3, math.ceil(math.log10(v / width)) + 2)))
+
+
+def xi_text(est: Mapping[str, Any] | None, units: DisplayUnits, *, ci: str = "ci68") -> str:
+    """``0.2112 [0.2104, 0.2120]`` — ξ as 2πξ (or ξ) in the input's time unit.
+
+    Parameters
+    ----------
+    est : dict
+        A report ``xi`` entry (value, ci68, ci95 in s).
+    units : DisplayUnits
+        The input's units.
+    ci : {"ci68", "ci95"}
+        Which interval to show.
+    """
+    if not est:
+        return "–"
+    v = est.get("value")
+    lo, hi = (est.get(ci) or [None, None])[:2]
+    if v is None:
+        return "–"
+    f = units.xi_factor
+    if lo is None or hi is None:
+        return fmt(v * f)
+    d = _digits_for(v, lo, hi)
+    return f"{fmt(v * f, d)} [{fmt(lo * f, d)}, {fmt(hi * f, d)}]"
+
+
+def _xi_si_text(est: Mapping[str, Any]) -> str:
+    v = est.get("value")
+    lo, hi = (est.get("ci68") or [None, None])[:2]
+    d = _digits_for(v, lo, hi) if lo is not None and hi is not None else 4
+    return f"{fmt(v, d)} s"
+
+
+def _counts(ds: Mapping[str, Any]) -> tuple[int, int, int]:
+    c = ds.get("counts") or {}
+    return int(c.get("underdamped", 0)), int(c.get("overdamped", 0)), int(c.get("zero", 0))
+
+
+def _verdict(ds: Mapping[str, Any]) -> tuple[str, str]:
+    p = ds.get("proportional_damping") or {}
+    consistent = p.get("consistent")
+    word = {True: "consistent", False: "NOT consistent", None: "undecided"}.get(consistent,
+                                                                               "undecided")
+    return word, str(p.get("reason", ""))
+
+
+def _collapse_text(collapse: Any, units: DisplayUnits) -> str:
+    if not collapse:
+        return ""
+    if isinstance(collapse, Mapping):
+        ks = collapse.get("ks", collapse.get("ks_distance", collapse.get("value")))
+        pair = collapse.get("pair") or collapse.get("datasets")
+        part = collapse.get("part")
+        text = ("largest pairwise Kolmogorov–Smirnov distance between the datasets' ω0: "
+                f"{fmt(ks, 3)}")
+        if pair:
+            text += f" ({' vs '.join(str(p) for p in pair)})"
+        if part:
+            text += f", {part} modes"
+        return text
+    return f"largest pairwise Kolmogorov–Smirnov distance between the datasets' ω0: {fmt(collapse)}"
+
+
+def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str = "",
+                   written: Sequence[str] = ()) -> str:
+    """The compact terminal summary.
+
+    Parameters
+    ----------
+    report : dict
+        The report.json dict (SI).
+    units : DisplayUnits
+        Units of the input, for ξ (2πξ in ms beside kHz).
+    out : str
+        The output folder, named in the last line.
+    written : sequence of str
+        File names written there.
+
+    Returns
+    -------
+    str
+        Lines ending in ``\\n``: per dataset the counts by class, ξ with its
+        68 % interval from every estimator (recommended one marked ``*``), and
+        the verdict on proportional damping.
+    """
+    ds_list = report.get("datasets", [])
+    inputs = report.get("inputs", [])
+    sym = f"{units.xi_symbol} ({units.xi_unit})"
+    lines = [f"granular-dos invert: {len(inputs)} file(s), {len(ds_list)} dataset(s); "
+             f"{units.freq_symbol} in {units.freq_unit}, {sym} with 68 % intervals"]
+    for ds in ds_list:
+        under, over, zero = _counts(ds)
+        lines.append(f"{ds.get('name')}: {ds.get('n_modes', under + over + zero)} modes "
+                     f"({under} underdamped, {over} overdamped, {zero} zero)")
+        rec = ds.get("xi") or {}
+        ests = ds.get("xi_estimators") or {}
+        rec_name = rec.get("estimator")
+        parts = []
+        for name, est in ests.items():
+            mark = "*" if name == rec_name else ""
+            parts.append(f"{name}{mark} {xi_text(est, units)}")
+        if rec_name not in ests:
+            parts.insert(0, f"{rec_name}* {xi_text(rec, units)}")
+        lines.append(f"  {sym}: " + "   ".join(parts))
+        word, reason = _verdict(ds)
+        lines.append(f"  proportional damping: {word}" + (f" — {reason}" if reason else ""))
+    col = _collapse_text(report.get("collapse"), units)
+    if col:
+        lines.append("DOS collapse: " + col)
+    if out:
+        lines.append(f"wrote {out}/: " + ", ".join(written))
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- tables for people
+
+
+def _xi_rows(ds: Mapping[str, Any], units: DisplayUnits) -> list[list[str]]:
+    rows = []
+    rec = ds.get("xi") or {}
+    ests = dict(ds.get("xi_estimators") or {})
+    if rec.get("estimator") not in ests:
+        ests = {rec.get("estimator", "recommended"): rec, **ests}
+    for name, est in ests.items():
+        mark = "yes" if name == rec.get("estimator") else ""
+        f = units.xi_factor
+        stderr = est.get("stderr")
+        rows.append([str(name), mark, xi_text(est, units, ci="ci68"),
+                     xi_text(est, units, ci="ci95").split(" ", 1)[-1],
+                     fmt(stderr * f if stderr is not None else None, 3),
+                     _xi_si_text(est), str(est.get("n_modes", ""))])
+    return rows
+
+
+XI_HEADER = ("estimator", "recommended", "{sym} [68 %] ({u})", "95 % ({u})", "1σ ({u})",
+             "ξ (SI)", "modes used")
+
+
+def _xi_header(units: DisplayUnits) -> list[str]:
+    return [h.format(sym=units.xi_symbol, u=units.xi_unit) for h in XI_HEADER]
+
+
+def _diagnostic_rows(ds: Mapping[str, Any], units: DisplayUnits) -> list[list[str]]:
+    rows = []
+    r = ds.get("rayleigh") or {}
+    if r:
+        rows.append(["Rayleigh fit −2 Im ω = α + β|ω|²",
+                     f"α = {fmt(r.get('alpha'))} ± {fmt(r.get('alpha_err'), 2)} 1/s, "
+                     f"β = {fmt(r.get('beta'))} ± {fmt(r.get('beta_err'), 2)} s"
+                     + (f"; α/σ(α) = {fmt(r.get('significance'), 3)}"
+                        if r.get("significance") is not None else "")])
+    fc = ds.get("free_circle") or {}
+    if fc:
+        bits = []
+        for key, label in (("centre_offset_sigma", "centre off the imaginary axis"),
+                           ("center_offset_sigma", "centre off the imaginary axis"),
+                           ("origin_offset_sigma", "origin off the circle"),
+                           ("origin_distance_sigma", "origin off the circle")):
+            if fc.get(key) is not None:
+                bits.append(f"{label}: {fmt(fc[key], 3)} σ")
+        if not bits:
+            bits = [f"{k} = {fmt(v)}" for k, v in fc.items() if isinstance(v, (int, float))]
+        rows.append(["free circle fit (centre and radius free)", "; ".join(bits)])
+    t = ds.get("trend") or {}
+    if t:
+        bits = [f"{k} = {fmt(v, 3)}" for k, v in t.items() if isinstance(v, (int, float))
+                and not isinstance(v, bool)]
+        rows.append(["trend of ξ_n with |ω|", ", ".join(bits)])
+    return rows
+
+
+def _modes_display(table: pd.DataFrame, units: DisplayUnits) -> tuple[list[str], list[list[str]]]:
+    f = units.freq_factor
+    s = units.freq_symbol
+    u = units.freq_unit
+    header = ["dataset", "row", "class", "branch", f"Re {s} ({u})", f"Im {s} ({u})",
+              f"{s}0 ({u})", f"σ {s}0 ({u})", "Δθ (rad)", units.db_label, "flags"]
+    rows = []
+    for d in table.to_dict("records"):
+        get = d.get
+        rows.append([
+            str(get("dataset", "")), str(get("row", "")), str(get("class", "")),
+            _s(get("branch")), fmt(_num(get("re")) * f, 7), fmt(_num(get("im")) * f, 7),
+            fmt(_num(get("omega0")) * f, 7), fmt(_num(get("omega0_err")) * f, 2),
+            fmt(get("delta_theta"), 3), fmt(_num(get("dB_nn")) * units.db_factor, 3),
+            _s(get("flags")),
+        ])
+    return header, rows
+
+
+def _num(x: Any) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _s(x: Any) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return ""
+    return str(x)
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    def esc(c: str) -> str:
+        return str(c).replace("|", "\\|")
+    out = ["| " + " | ".join(esc(h) for h in header) + " |",
+           "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]], cls: str = "") -> str:
+    c = f' class="{cls}"' if cls else ""
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    body = "\n".join("<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in r) + "</tr>"
+                     for r in rows)
+    return f"<table{c}>\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>"
+
+
+FIGURE_CAPTIONS = {
+    "complex_plane": "Measured complex frequencies, the fitted circle of Eq. 11 (band: 68 % "
+                     "interval of ξ) and circles |ω| = const of Eq. 10 (dashed) for a few modes; "
+                     "overdamped roots lie on the negative imaginary axis.",
+    "dos": "Undamped density of states from the underdamped modes (Eq. 18), from the "
+           "overdamped ones (Eq. 25, − branch) and their total, per dataset, with Poisson "
+           "error bars; datasets of one medium should collapse (the paper's Figs. 2–4).",
+    "deviation": "Deviation from proportional damping ΔB̃ₙₙ (Eq. 17) against ω0, with the "
+                 "largest values the method can deduce (dashed, the paper's Fig. 6).",
+    "xi_per_mode": "Per-mode ξₙ = −2 Im ω/|ω|² against |ω| with the fitted ξ (line and 68 % "
+                   "band) and the Rayleigh curve ξₙ = β + α/|ω|²; flat points mean "
+                   "proportional damping.",
+}
+
+
+def _reading_rows(report: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
+    header = ["file", "sha256", "unit", "quantity", "convention", "rows"]
+    rows = []
+    for inp in report.get("inputs", []):
+        rows.append([str(inp.get("path", "")), str(inp.get("sha256", ""))[:16] + "…",
+                     str(inp.get("unit", "")), str(inp.get("quantity", "")),
+                     str(inp.get("convention", "")), str(inp.get("n_rows", ""))])
+    return header, rows
+
+
+def _count_rows(report: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
+    header = ["dataset", "modes", "underdamped", "overdamped", "zero"]
+    rows = []
+    for ds in report.get("datasets", []):
+        u, o, z = _counts(ds)
+        rows.append([str(ds.get("name")), str(ds.get("n_modes", u + o + z)), str(u), str(o),
+                     str(z)])
+    return header, rows
+
+
+def _settings_text(report: Mapping[str, Any]) -> str:
+    s = report.get("settings") or {}
+    return ", ".join(f"{k} = {v}" for k, v in s.items() if not isinstance(v, (dict, list)))
+
+
+def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUnits,
+                    figures: Mapping[str, str]) -> str:
+    """report.md: the same content as report.html, figures referenced as files.
+
+    Parameters
+    ----------
+    report : dict
+        The report.json dict (SI).
+    table : DataFrame
+        The per-mode table (modes.csv columns, SI).
+    units : DisplayUnits
+        The input's units for every number shown.
+    figures : dict
+        Figure name -> file name relative to the report (e.g. ``complex_plane.png``).
+
+    Returns
+    -------
+    str
+    """
+    sw = report.get("software") or {}
+    out = ["# granular-dos invert report", "",
+           f"{sw.get('name', 'granular-dos')} {sw.get('version', '')} · created "
+           f"{report.get('created', '')} · method of Johnson, Hu & Makse, PRE 91, 062208 (2015)",
+           "", "## What was read", ""]
+    h, r = _reading_rows(report)
+    out += [_md_table(h, r), ""]
+    h, r = _count_rows(report)
+    out += [_md_table(h, r), "", f"Settings: {_settings_text(report)}.", ""]
+    if report.get("warnings"):
+        out += ["Warnings:", ""] + [f"- {w}" for w in report["warnings"]] + [""]
+    out += ["## Damping parameter ξ (circle of Eq. 11)", "",
+            f"Shown as {units.xi_symbol} in {units.xi_unit} (matching {units.freq_symbol} in "
+            f"{units.freq_unit}) and as ξ in s.", ""]
+    for ds in report.get("datasets", []):
+        out += [f"### {ds.get('name')}", "", _md_table(_xi_header(units), _xi_rows(ds, units)),
+                ""]
+        word, reason = _verdict(ds)
+        out += [f"**Proportional damping: {word}.** {reason}", ""]
+        diag = _diagnostic_rows(ds, units)
+        if diag:
+            out += [_md_table(["diagnostic", "result"], diag), ""]
+    col = _collapse_text(report.get("collapse"), units)
+    if col:
+        out += ["## DOS collapse", "", col[0].upper() + col[1:] + ".", ""]
+    out += ["## Figures", ""]
+    if figures:
+        for name, path in figures.items():
+            out += [f"![{name}]({path})", "", FIGURE_CAPTIONS.get(name, ""), ""]
+    else:
+        out += ["(no figure format was requested)", ""]
+    h, r = _modes_display(table, units)
+    out += ["## Modes", "",
+            "One row per input row, in the input's units (SI values in modes.csv).", "",
+            _md_table(h, r), ""]
+    return "\n".join(out)
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;max-width:72rem;
+margin:2rem auto;padding:0 1rem;color:#1b1b1b;line-height:1.45}
+h1{font-size:1.6rem}h2{margin-top:2rem;border-bottom:1px solid #ccc}h3{margin-bottom:.3rem}
+table{border-collapse:collapse;margin:.5rem 0 1rem;font-size:.9rem}
+th,td{border:1px solid #ccc;padding:.2rem .5rem;text-align:left}
+th{background:#f2f2f2}td{font-variant-numeric:tabular-nums}
+.verdict{padding:.4rem .7rem;border-left:4px solid #888;background:#f7f7f7}
+.ok{border-color:#2a7d2a}.bad{border-color:#b03030}
+figure{margin:1rem 0}figure img,figure svg{max-width:100%;height:auto}
+figcaption{font-size:.9rem;color:#444}
+.modes{max-height:32rem;overflow:auto;display:block}
+.meta{color:#555;font-size:.9rem}
+"""
+
+
+def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUnits,
+                figures: Mapping[str, bytes | str]) -> str:
+    """report.html: one self-contained page (no external resources), read top to bottom.
+
+    Parameters
+    ----------
+    report : dict
+        The report.json dict (SI).
+    table : DataFrame
+        The per-mode table (modes.csv columns, SI).
+    units : DisplayUnits
+        The input's units for every number shown.
+    figures : dict
+        Figure name -> PNG bytes (embedded as base64) or SVG text (inlined).
+
+    Returns
+    -------
+    str
+    """
+    esc = html.escape
+    sw = report.get("software") or {}
+    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+             "<title>granular-dos invert report</title>", f"<style>{_CSS}</style>",
+             "</head><body>", "<h1>granular-dos invert report</h1>",
+             f'<p class="meta">{esc(str(sw.get("name", "granular-dos")))} '
+             f'{esc(str(sw.get("version", "")))} · created {esc(str(report.get("created", "")))}'
+             " · method of Johnson, Hu &amp; Makse, Phys. Rev. E 91, 062208 (2015)</p>",
+             "<h2>What was read</h2>"]
+    h, r = _reading_rows(report)
+    parts.append(_html_table(h, r))
+    h, r = _count_rows(report)
+    parts.append(_html_table(h, r))
+    parts.append(f"<p>Settings: {esc(_settings_text(report))}.</p>")
+    if report.get("warnings"):
+        parts.append("<p>Warnings:</p><ul>" + "".join(f"<li>{esc(w)}</li>"
+                                                      for w in report["warnings"]) + "</ul>")
+    parts += ["<h2>Damping parameter ξ (circle of Eq. 11)</h2>",
+              f"<p>Shown as {esc(units.xi_symbol)} in {esc(units.xi_unit)} (matching "
+              f"{esc(units.freq_symbol)} in {esc(units.freq_unit)}) and as ξ in s.</p>"]
+    for ds in report.get("datasets", []):
+        parts.append(f"<h3>{esc(str(ds.get('name')))}</h3>")
+        parts.append(_html_table(_xi_header(units), _xi_rows(ds, units)))
+        word, reason = _verdict(ds)
+        cls = {"consistent": "ok", "NOT consistent": "bad"}.get(word, "")
+        parts.append(f'<p class="verdict {cls}"><b>Proportional damping: {esc(word)}.</b> '
+                     f"{esc(reason)}</p>")
+        diag = _diagnostic_rows(ds, units)
+        if diag:
+            parts.append(_html_table(["diagnostic", "result"], diag))
+    col = _collapse_text(report.get("collapse"), units)
+    if col:
+        parts += ["<h2>DOS collapse</h2>", f"<p>{esc(col[0].upper() + col[1:])}.</p>"]
+    parts.append("<h2>Figures</h2>")
+    for name, data in figures.items():
+        cap = esc(FIGURE_CAPTIONS.get(name, name))
+        if isinstance(data, bytes):
+            b64 = base64.b64encode(data).decode("ascii")
+            img = f'<img alt="{esc(name)}" src="data:image/png;base64,{b64}">'
+        else:
+            img = data[data.find("<svg"):] if "<svg" in data else data
+        parts.append(f'<figure id="fig-{esc(name)}">{img}<figcaption>{cap}</figcaption></figure>')
+    h, r = _modes_display(table, units)
+    parts += ["<h2>Modes</h2>",
+              "<p>One row per input row, in the input's units (SI values in modes.csv).</p>",
+              _html_table(h, r, cls="modes"), "</body></html>"]
+    return "\n".join(parts) + "\n"
