@@ -210,12 +210,12 @@ def complex_plane_figure(
                                     f"{pick_name}"))
     below = over & (im < ymin)
     if np.any(below):
-        ax.annotate(f"{int(below.sum())} overdamped roots below, down to "
-                    f"{im[below].min():.3g} {u} (− branch)",
-                    xy=(0.02, 0.015), xycoords="axes fraction", fontsize=8, color="0.2",
-                    ha="left", va="bottom")
-        ax.plot(np.zeros(int(below.sum())), np.full(int(below.sum()), ymin * 0.995), "v",
-                ms=5, color="0.25", clip_on=False, zorder=4)
+        nb = int(below.sum())
+        ax.plot(np.zeros(nb), np.full(nb, ymin * 0.995), "v", ms=5, color="0.25",
+                clip_on=False, zorder=4)
+        handles.append(Line2D([], [], marker="v", ls="none", color="0.25",
+                              label=f"{nb} overdamped roots below, down to "
+                                    f"{im[below].min():.3g} {u}"))
     ax.axhline(0, color="0.6", lw=0.6, zorder=0)
     ax.axvline(0, color="0.6", lw=0.6, zorder=0)
     ax.set_xlim(xmin, xmax)
@@ -225,7 +225,7 @@ def complex_plane_figure(
     ax.set_ylabel(f"Im {s}  ({u})")
     ax.set_title(f"Measured complex frequencies (convention e$^{{-i\\omega t}}$) and the circle "
                  f"of Eq. 11\nfitted per dataset ({units.xi_symbol} in {units.xi_unit})")
-    ax.legend(handles=handles, loc="lower right", framealpha=0.92)
+    ax.legend(handles=handles, loc="best", framealpha=0.92)
     ax.grid(alpha=0.25)
     return fig
 
@@ -309,12 +309,12 @@ def dos_figure(
         if log_bins:
             ax.set_xscale("log")
     axes[-1].set_xlabel(f"undamped frequency {units.freq_symbol}0  ({units.freq_unit})")
-    title = "Undamped density of states deduced from the damped modes"
+    title = "Undamped density of states deduced from the damped modes (error bars: Poisson 1σ)"
     if collapse and collapse.get("ks") is not None:
         pair = collapse.get("pair") or []
-        title += (f"\ncollapse: largest Kolmogorov–Smirnov distance D = {collapse['ks']:.3f}"
-                  + (f" ({' vs '.join(map(str, pair))})" if pair else ""))
-    title += "  · error bars: Poisson 1σ"
+        title += (f"\ncollapse of the datasets: largest Kolmogorov–Smirnov distance of ω0 "
+                  f"D = {collapse['ks']:.3f}" + (f"\n({' vs '.join(map(str, pair))})"
+                                                 if pair else ""))
     fig.suptitle(title, fontsize=10.5)
     return fig
 
@@ -448,29 +448,30 @@ def xi_figure(
     with np.errstate(divide="ignore", invalid="ignore"):
         xin = -2.0 * w.imag / absw**2
     allv = []
+    fitted = rayleigh = False
     for i, name in enumerate(names):
         c = _color(i)
         sel = under & (lab == name) & np.isfinite(xin)
         ds = by_name.get(name, {})
+        v, lo, hi = _xi_of(ds)
         ax.plot(absw[sel] * f, xin[sel] * fx, "o", ms=3, mec="none", color=c, alpha=0.8,
-                label=f"{name}: ξₙ of each mode")
+                label=_legend_label(name, ds, units)
+                + (f" ({(ds.get('xi') or {}).get('estimator', '')})" if np.isfinite(v) else ""))
         allv.append(xin[sel] * fx)
         if not np.any(sel):
             continue
         x = np.linspace(absw[sel].min(), absw[sel].max(), 300)
-        v, lo, hi = _xi_of(ds)
         if np.isfinite(v):
-            ax.plot(x * f, np.full_like(x, v * fx), "-", color=c, lw=1.3,
-                    label=f"fitted {units.xi_symbol} = {v * fx:.4g} {units.xi_unit} "
-                          f"({(ds.get('xi') or {}).get('estimator', '')})")
+            fitted = True
+            ax.plot(x * f, np.full_like(x, v * fx), "-", color=c, lw=1.3)
             if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
                 ax.fill_between(x * f, lo * fx, hi * fx, color=c, alpha=0.2, lw=0)
             allv.append(np.array([v * fx]))
         r = ds.get("rayleigh") or {}
         a, b = r.get("alpha"), r.get("beta")
         if a is not None and b is not None and np.isfinite(a) and np.isfinite(b):
-            ax.plot(x * f, (b + a / x**2) * fx, ":", color=c, lw=1.6,
-                    label="Rayleigh: −2 Im ω = α + β|ω|²")
+            rayleigh = True
+            ax.plot(x * f, (b + a / x**2) * fx, ":", color=c, lw=1.6)
     vals = np.concatenate(allv) if allv else np.array([])
     vals = vals[np.isfinite(vals) & (vals > 0)]
     if vals.size and vals.max() / vals.min() > 30:
@@ -480,7 +481,14 @@ def xi_figure(
     ax.set_title("Per-mode damping ξₙ = −2 Im ωₙ/|ωₙ|² against |ω|: flat at the fitted ξ "
                  "under\nproportional damping; a slope or a Rayleigh α ≠ 0 means it is not",
                  loc="left")
-    ax.legend(loc="best", fontsize=7.5, ncol=2 if len(names) > 2 else 1)
+    handles, _ = ax.get_legend_handles_labels()
+    if fitted:
+        handles.append(Line2D([], [], ls="-", color="0.25", lw=1.3,
+                              label=f"fitted {units.xi_symbol} (band: 68 % interval)"))
+    if rayleigh:
+        handles.append(Line2D([], [], ls=":", color="0.25", lw=1.6,
+                              label="Rayleigh fit −2 Im ω = α + β|ω|², i.e. ξₙ = β + α/|ω|²"))
+    ax.legend(handles=handles, loc="best", fontsize=7.5)
     ax.grid(alpha=0.25, which="both")
     return fig
 

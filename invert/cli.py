@@ -1,0 +1,647 @@
+"""``granular-dos invert``: measured complex frequencies -> ξ, undamped DOS, deviation.
+
+The command runs :func:`invert.analysis.analyze` (Johnson, Hu & Makse,
+Phys. Rev. E 91, 062208 (2015): ξ from the circle of Eq. 11, ω0 from Eqs. 18
+and 25, the DOS of Figs. 2–4, ΔB̃_nn from Eq. 17 with the Fig. 6 bounds) on one
+or several CSV files and writes the reports of :mod:`invert.report` and the
+figures of :mod:`invert.figures` into one output folder, atomically.
+
+Euphonic-style: :func:`get_parser` builds the parser, :func:`main` runs it
+and returns the exit status (0 success, 2 bad input or usage, 1 any other
+failure), so tests call ``main([...])`` in-process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import os
+import platform
+import re
+import secrets
+import shutil
+import sys
+import traceback
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PROG = "granular-dos invert"
+DEFAULT_OUT = "granular-dos-out"
+ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
+DEFAULT_FORMATS = ("json", "csv", "md", "html", "png")
+IMAGE_FORMATS = ("png", "svg", "pdf")
+ESTIMATORS = ("auto", "wls", "robust", "bootstrap")
+NORMS = ("count", "density", "area")
+
+#: --xi-unit -> seconds per unit of the given value (2π-forms divide by 2π).
+XI_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9,
+            "2pi-s": 1.0 / (2 * np.pi), "2pi-ms": 1e-3 / (2 * np.pi),
+            "2pi-us": 1e-6 / (2 * np.pi), "2pi-µs": 1e-6 / (2 * np.pi),
+            "2pi-ns": 1e-9 / (2 * np.pi)}
+
+DESCRIPTION = """\
+Invert measured complex resonance frequencies of a damped granular medium
+(Johnson, Hu & Makse, Phys. Rev. E 91, 062208, 2015): fit the damping
+parameter xi from the circle of Eq. 11, turn every mode into its undamped
+frequency (Eqs. 18, 25), histogram the undamped density of states, and deduce
+the deviation from proportional damping (Eq. 17).
+
+Each FILE is a CSV with one row per measured mode: columns re,im (or omega as
+"1.2-0.3j", or f_n with zeta or Q, or Laplace s_re,s_im), optional 1-sigma
+columns re_err,im_err, an optional dataset column (several damping levels of
+one medium in one file) and mode_id. Header lines "# unit: kHz",
+"# quantity: f", "# convention: exp(-iwt)" give units and sign convention;
+the flags below override them. Several files, or several datasets, are
+several damping levels of one medium: each gets its own xi and their DOS are
+overlaid and compared."""
+
+EPILOG = """\
+examples:
+  granular-dos invert sample_data/spring_network.csv
+      the shipped sample (4 damping levels, f in kHz); writes ./granular-dos-out/
+  granular-dos invert sample_data/spring_network.csv --dataset 2pi_xi_0.2ms \\
+      --out out/one-level --format json,csv,html,png,svg --force
+  granular-dos invert run1.csv run2.csv --unit Hz --quantity f --convention "exp(+iwt)"
+  granular-dos invert modes.csv --xi 0.2 --xi-unit 2pi-ms     # xi known: no fit
+  granular-dos invert modes.csv --estimator bootstrap --n-boot 2000 --seed 1
+
+written into --out DIR (built in a temporary folder and moved into place):
+  report.json, modes.csv, dos.csv   machine-readable, SI units (rad/s, s, (rad/s)^2)
+  report.html (self-contained), report.md   for people, in the input's units
+  complex_plane, dos, deviation, xi_per_mode   figures (.png by default)
+
+exit status: 0 success; 2 bad input or usage (one line on stderr naming the
+file, row, column or flag); 1 any other failure (--verbose for a traceback)."""
+
+
+class UsageError(Exception):
+    """A bad flag value or output folder: exit status 2."""
+
+
+def get_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``granular-dos invert``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    p = argparse.ArgumentParser(
+        prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="CSV file(s) of measured complex frequencies")
+    g = p.add_argument_group("reading (override the files' '# key: value' header)")
+    g.add_argument("--unit", metavar="UNIT",
+                   help="frequency unit of the file: Hz, kHz, MHz or rad/s")
+    g.add_argument("--quantity", choices=("f", "omega"),
+                   help="f = cyclic frequency (omega = 2 pi f), omega = angular")
+    g.add_argument("--convention", metavar="CONV",
+                   help='sign convention: "exp(-iwt)" (decay: Im < 0, the default), '
+                        '"exp(+iwt)", "laplace" (poles s, e^{st})')
+    g.add_argument("--dataset", action="append", metavar="NAME", default=None,
+                   help="analyse only this dataset (repeatable; default: all)")
+    g = p.add_argument_group("damping parameter xi")
+    g.add_argument("--estimator", choices=ESTIMATORS, default="auto",
+                   help="circle fit: wls (weighted least squares), robust (median-based, "
+                        "survives outliers), bootstrap, auto (the library's pick) "
+                        "[default: %(default)s]")
+    g.add_argument("--xi", metavar="VALUE",
+                   help="fix xi instead of fitting it, in --xi-unit (or with a suffix, "
+                        "e.g. 3.2e-5s, 0.2ms)")
+    g.add_argument("--xi-err", metavar="VALUE", default="0",
+                   help="1-sigma of the fixed xi, same unit [default: 0]")
+    g.add_argument("--xi-unit", choices=sorted(XI_UNITS, key=lambda k: (k.startswith("2pi"),
+                                                                        XI_UNITS[k])),
+                   default="s", metavar="UNIT",
+                   help="unit of --xi/--xi-err: s, ms, us, or 2pi-s, 2pi-ms, 2pi-us for "
+                        "2*pi*xi as the paper quotes it beside f in kHz (2pi-ms) "
+                        "[default: s]")
+    g.add_argument("--n-boot", type=int, default=1000, metavar="N",
+                   help="bootstrap resamples [default: %(default)s]")
+    g.add_argument("--seed", type=int, default=0,
+                   help="seed of the bootstrap [default: %(default)s]")
+    g = p.add_argument_group("density of states")
+    b = g.add_mutually_exclusive_group()
+    b.add_argument("--bins", type=int, metavar="N", help="number of bins [default: auto]")
+    b.add_argument("--bin-width", metavar="W",
+                   help="bin width in the input's frequency unit (e.g. 0.5 for 0.5 kHz); "
+                        "with --log-bins in decades")
+    g.add_argument("--log-bins", action="store_true", help="logarithmic bins")
+    g.add_argument("--norm", choices=NORMS, default="count",
+                   help="count = modes per bin, density = per unit frequency, "
+                        "area = density with unit area [default: %(default)s]")
+    g.add_argument("--smear", metavar="W",
+                   help="Gaussian smearing width in the input's frequency unit")
+    g = p.add_argument_group("classification of modes (advanced)")
+    g.add_argument("--zero-rtol", type=float, metavar="R",
+                   help="a mode is near-zero when |omega| <= R * max|omega| [default: 1e-6]")
+    g.add_argument("--axis-rtol", type=float, metavar="R",
+                   help="a mode is overdamped (on the imaginary axis) when |Re omega| <= "
+                        "R * |omega| [default: 1e-6] ...")
+    g.add_argument("--axis-nsigma", type=float, metavar="K",
+                   help="... or |Re omega| <= K * sigma(Re omega) [default: 3]")
+    g = p.add_argument_group("output")
+    g.add_argument("--out", "-o", default=DEFAULT_OUT, metavar="DIR",
+                   help="output folder, must be new or empty [default: ./%(default)s]")
+    g.add_argument("--format", "-f", action="append", metavar="LIST", dest="formats",
+                   help="comma list (or repeat) of " + ",".join(ALL_FORMATS)
+                        + " [default: " + ",".join(DEFAULT_FORMATS) + "]")
+    g.add_argument("--force", action="store_true",
+                   help="replace a non-empty DIR (only once the new one is complete)")
+    v = g.add_mutually_exclusive_group()
+    v.add_argument("--quiet", "-q", action="store_true",
+                   help="no summary or progress on the terminal (warnings still go to stderr)")
+    v.add_argument("--verbose", "-v", action="store_true",
+                   help="more detail; a traceback on unexpected failures")
+    return p
+
+
+# --------------------------------------------------------------------------- flag parsing
+
+
+def parse_formats(values: Sequence[str] | None) -> tuple[str, ...]:
+    """Output formats from ``--format`` values (comma lists, repeatable), in canonical order.
+
+    Parameters
+    ----------
+    values : sequence of str or None
+        Raw flag values; None gives :data:`DEFAULT_FORMATS`.
+
+    Returns
+    -------
+    tuple of str
+    """
+    if not values:
+        return DEFAULT_FORMATS
+    got = [x.strip().lower().lstrip(".") for v in values for x in v.split(",") if x.strip()]
+    bad = [x for x in got if x not in ALL_FORMATS]
+    if bad:
+        raise UsageError(f"--format: unknown format {bad[0]!r} (choose from "
+                         f"{', '.join(ALL_FORMATS)})")
+    if not got:
+        raise UsageError("--format: no format given")
+    return tuple(f for f in ALL_FORMATS if f in got)
+
+
+_NUM_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-zµ/\-0-9]*)\s*$")
+
+
+def parse_xi(text: str | None, unit: str = "s", *, flag: str = "--xi") -> float | None:
+    """ξ in seconds from a flag value such as ``3.2e-5``, ``0.2`` (with a unit) or ``0.2ms``.
+
+    Parameters
+    ----------
+    text : str or None
+        The value, optionally with a unit suffix from :data:`XI_UNITS`.
+    unit : str
+        Unit of a bare number (``--xi-unit``); ``2pi-ms`` means the number is 2πξ in ms.
+    flag : str
+        Flag name for messages.
+
+    Returns
+    -------
+    float or None
+        ξ in s (None when ``text`` is None).
+    """
+    if text is None:
+        return None
+    m = _NUM_UNIT.match(str(text))
+    if not m:
+        raise UsageError(f"{flag}: cannot read {text!r} as a number (e.g. 3.2e-5 or 0.2ms)")
+    num, suffix = float(m.group(1)), m.group(2) or unit
+    if suffix not in XI_UNITS:
+        raise UsageError(f"{flag}: unknown unit {suffix!r} (use one of "
+                         f"{', '.join(k for k in XI_UNITS if 'µ' not in k)})")
+    value = num * XI_UNITS[suffix]
+    if not np.isfinite(value) or value < 0 or (flag == "--xi" and value == 0):
+        raise UsageError(f"{flag}: must be a finite number {'> 0' if flag == '--xi' else '>= 0'}"
+                         f", got {text!r}")
+    return value
+
+
+def parse_frequency(text: str | None, si_per_unit: float, *, flag: str, log: bool = False
+                    ) -> float | None:
+    """A positive width in the input's frequency unit -> rad/s (or decades with ``log``).
+
+    Parameters
+    ----------
+    text : str or None
+        A number, e.g. ``0.5`` for 0.5 kHz when the input is in kHz.
+    si_per_unit : float
+        rad/s per input unit (2π·1e3 for cyclic kHz).
+    flag : str
+        Flag name for messages.
+    log : bool
+        The value is in decades (no conversion).
+
+    Returns
+    -------
+    float or None
+    """
+    if text is None:
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise UsageError(f"{flag}: cannot read {text!r} as a number") from None
+    if not np.isfinite(v) or v <= 0:
+        raise UsageError(f"{flag}: must be a finite number > 0, got {text!r}")
+    return v if log else v * si_per_unit
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if args.n_boot < 1:
+        raise UsageError(f"--n-boot: must be >= 1, got {args.n_boot}")
+    if args.bins is not None and args.bins < 1:
+        raise UsageError(f"--bins: must be >= 1, got {args.bins}")
+    for flag in ("zero_rtol", "axis_rtol", "axis_nsigma"):
+        v = getattr(args, flag)
+        if v is not None and (not np.isfinite(v) or v < 0):
+            raise UsageError(f"--{flag.replace('_', '-')}: must be a finite number >= 0, "
+                             f"got {v}")
+    if args.xi is None and args.xi_err not in (None, "0", "0.0"):
+        raise UsageError("--xi-err: only meaningful together with --xi")
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _concat(parts: Sequence[Any]) -> Any:
+    """One ModeSet from several (partner indices shifted; source/unit from the first)."""
+    if len(parts) == 1:
+        return parts[0]
+    offsets = np.cumsum([0] + [len(m) for m in parts[:-1]])
+    partner = np.concatenate([np.where(m.partner >= 0, m.partner + o, -1)
+                              for m, o in zip(parts, offsets, strict=True)])
+    meta = {"sources": [m.source for m in parts]}
+    return replace(
+        parts[0],
+        omega=np.concatenate([m.omega for m in parts]),
+        sigma_re=np.concatenate([m.sigma_re for m in parts]),
+        sigma_im=np.concatenate([m.sigma_im for m in parts]),
+        dataset=np.concatenate([m.dataset.astype(object) for m in parts]),
+        row=np.concatenate([m.row for m in parts]),
+        mode_id=np.concatenate([m.mode_id.astype(object) for m in parts]),
+        partner=partner.astype(int),
+        source="; ".join(m.source for m in parts),
+        meta=meta,
+    )
+
+
+def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
+                convention: str | None) -> tuple[Any, list[dict[str, Any]]]:
+    """Read every input file into one mode set.
+
+    A file without a ``dataset`` column becomes one dataset named after the file
+    (its stem) when several files are given; labels repeated across files are
+    prefixed with the file's stem.
+
+    Parameters
+    ----------
+    paths : sequence of str
+        Input files.
+    unit, quantity, convention : str or None
+        Overrides of the files' headers.
+
+    Returns
+    -------
+    modes : ModeSet
+        All modes (ω in rad/s, e^{-iωt}).
+    inputs : list of dict
+        Per file: path, sha256, unit, quantity, convention, n_rows, datasets.
+    """
+    from invert.io import read_modes
+
+    parts, inputs = [], []
+    stems = [Path(p).stem for p in paths]
+    for k, path in enumerate(paths):
+        pth = Path(path)
+        if not pth.is_file():
+            why = "no such file" if not pth.exists() else "not a file"
+            raise UsageError(f"{path}: cannot read input: {why}")
+        ms = read_modes(pth, unit=unit, quantity=quantity, convention=convention)
+        names = ms.names
+        if len(paths) > 1:
+            label = stems[k] if stems.count(stems[k]) == 1 else str(path)
+            has_column = bool(ms.meta.get("dataset_column", names != ["0"]))
+            if not has_column:
+                ms = replace(ms, dataset=np.full(len(ms), label, dtype=object))
+        parts.append(ms)
+        inputs.append({"path": os.fspath(path), "sha256": _sha256(pth), "unit": ms.unit,
+                       "quantity": ms.quantity, "convention": ms.convention,
+                       "n_rows": len(ms), "datasets": ms.names})
+    if len(parts) > 1:
+        seen: dict[str, int] = {}
+        for ms in parts:
+            for n in ms.names:
+                seen[n] = seen.get(n, 0) + 1
+        for k, ms in enumerate(parts):
+            dup = [n for n in ms.names if seen[n] > 1]
+            if dup:
+                lab = ms.dataset.astype(str)
+                new = np.array([f"{stems[k]}:{x}" if x in dup else x for x in lab], dtype=object)
+                parts[k] = replace(ms, dataset=new)
+                inputs[k]["datasets"] = parts[k].names
+    return _concat(parts), inputs
+
+
+# --------------------------------------------------------------------------- output folder
+
+
+def _is_nonempty_dir(p: Path) -> bool:
+    return p.is_dir() and any(p.iterdir())
+
+
+def check_out(out: Path, force: bool) -> None:
+    """Refuse an output path that is a file, or a non-empty folder without ``force``."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} exists and is not a folder")
+    if _is_nonempty_dir(out) and not force:
+        raise UsageError(f"--out: folder {out} is not empty; use --force to replace it or "
+                         "choose another --out")
+
+
+def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool) -> list[str]:
+    """Build the output in a temporary folder beside ``out`` and move it into place.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    build : callable
+        ``build(tmp) -> written file names``; writes everything into ``tmp``.
+    force : bool
+        Replace a non-empty ``out`` (after the new one is complete).
+
+    Returns
+    -------
+    list of str
+        The file names written.
+
+    Notes
+    -----
+    On any failure neither the temporary folder nor (a new) ``out`` is left
+    behind, and an existing ``out`` is as it was.
+    """
+    out = Path(os.path.abspath(out))
+    created: list[Path] = []
+    parent = out.parent
+    while not parent.exists():
+        created.append(parent)
+        parent = parent.parent
+    for d in reversed(created):
+        d.mkdir()
+    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+    old: Path | None = None
+    try:
+        tmp.mkdir()
+        written = build(tmp)
+        check_out(out, force)  # again: it may have appeared while we computed
+        if out.is_dir():
+            if any(out.iterdir()):
+                old = out.parent / f".{out.name}.old-{os.getpid()}-{secrets.token_hex(4)}"
+                os.replace(out, old)
+            else:
+                out.rmdir()
+        try:
+            os.replace(tmp, out)
+        except BaseException:
+            if old is not None and not out.exists():
+                os.replace(old, out)
+                old = None
+            raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return written
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        for d in created:
+            with contextlib.suppress(OSError):
+                d.rmdir()
+        raise
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def software_versions() -> dict[str, str]:
+    """Name and versions of the software that made a report."""
+    import lmfit
+    import matplotlib
+    import pandas
+    import scipy
+
+    from invert import __version__
+
+    return {"name": "granular-dos", "version": __version__,
+            "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "pandas": pandas.__version__,
+            "lmfit": lmfit.__version__, "matplotlib": matplotlib.__version__}
+
+
+def _analysis_kwargs(args: argparse.Namespace, si_per_unit: float) -> dict[str, Any]:
+    xi = parse_xi(args.xi, args.xi_unit, flag="--xi")
+    xi_err = parse_xi(args.xi_err, args.xi_unit, flag="--xi-err") if xi is not None else 0.0
+    if args.bins is not None:
+        bins: Any = int(args.bins)
+    elif args.bin_width is not None:
+        bins = parse_frequency(args.bin_width, si_per_unit, flag="--bin-width",
+                               log=args.log_bins)
+    else:
+        bins = "auto"
+    kw: dict[str, Any] = {
+        "estimator": args.estimator, "xi": xi, "xi_err": xi_err or 0.0, "bins": bins,
+        "log_bins": bool(args.log_bins), "norm": args.norm,
+        "smear": parse_frequency(args.smear, si_per_unit, flag="--smear"),
+        "n_boot": int(args.n_boot), "seed": int(args.seed),
+    }
+    for flag in ("zero_rtol", "axis_rtol", "axis_nsigma"):
+        if getattr(args, flag) is not None:
+            kw[flag] = float(getattr(args, flag))
+    return kw
+
+
+def _settings(kw: dict[str, Any], args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
+    s = {"estimator": kw["estimator"], "xi_fixed": kw["xi"], "xi_err": kw["xi_err"],
+         "bins": kw["bins"], "log_bins": kw["log_bins"], "norm": kw["norm"],
+         "smear": kw["smear"], "n_boot": kw["n_boot"], "seed": kw["seed"],
+         "datasets": names}
+    for flag in ("zero_rtol", "axis_rtol", "axis_nsigma"):
+        if flag in kw:
+            s[flag] = kw[flag]
+    s["units"] = {"frequency": "rad/s", "xi": "s", "dB_nn": "(rad/s)^2",
+                  "bins": "decades" if kw["log_bins"] and isinstance(kw["bins"], float)
+                  else "rad/s", "smear": "rad/s"}
+    return s
+
+
+def _warn_line(w: warnings.WarningMessage) -> str:
+    return str(w.message).strip().replace("\n", " ")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``granular-dos invert`` on parsed arguments (exceptions propagate)."""
+    from invert.analysis import analyze
+    from invert.report import (
+        DOS_COLUMNS,
+        MODES_COLUMNS,
+        DisplayUnits,
+        build_report,
+        dumps_json,
+        format_summary,
+        render_html,
+        render_markdown,
+        table_csv,
+        write_bytes,
+        write_text,
+    )
+
+    formats = parse_formats(args.formats)
+    _check_args(args)
+    out = Path(args.out)
+    check_out(out, args.force)
+    user_warnings: list[str] = []
+
+    def emit(lines: Sequence[warnings.WarningMessage]) -> None:
+        for w in lines:
+            if issubclass(w.category, (UserWarning,)) or args.verbose:
+                text = _warn_line(w)
+                if text not in user_warnings:
+                    user_warnings.append(text)
+                    sys.stderr.write(f"{PROG}: warning: {text}\n")
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        modes, inputs = read_inputs(args.files, unit=args.unit, quantity=args.quantity,
+                                    convention=args.convention)
+    emit(caught)
+    if args.dataset:
+        names = modes.names
+        missing = [d for d in args.dataset if d not in names]
+        if missing:
+            raise UsageError(f"--dataset: no dataset named {missing[0]!r} in the input "
+                             f"(available: {', '.join(names)})")
+        keep = np.isin(modes.dataset.astype(str), list(args.dataset))
+        modes = modes.take(keep)
+    try:
+        units = DisplayUnits.from_input(modes.unit, modes.quantity)
+    except ValueError:
+        units = DisplayUnits()
+    si_per_unit = 1.0 / units.freq_factor
+    kw = _analysis_kwargs(args, si_per_unit)
+    progress = not args.quiet and sys.stderr.isatty()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        analysis = analyze(modes, progress=progress, **kw)
+    emit(caught)
+    datasets = analysis.to_dict()
+    report = build_report(
+        datasets, inputs=inputs, settings=_settings(kw, args, modes.names),
+        software=software_versions(), collapse=analysis.collapse, warnings=user_warnings,
+        created=datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
+    )
+    table = analysis.table
+    dos = analysis.dos
+
+    def build(tmp: Path) -> list[str]:
+        written: list[str] = []
+        if "json" in formats:
+            write_text(tmp / "report.json", dumps_json(report))
+            written.append("report.json")
+        if "csv" in formats:
+            write_text(tmp / "modes.csv", table_csv(table, MODES_COLUMNS))
+            write_text(tmp / "dos.csv", table_csv(dos, DOS_COLUMNS))
+            written += ["modes.csv", "dos.csv"]
+        images = [f for f in IMAGE_FORMATS if f in formats]
+        need_png = "html" in formats
+        if images or need_png:
+            from invert.figures import figure_bytes, make_figures
+
+            figs = make_figures(table, dos, report["datasets"], units, norm=kw["norm"],
+                                log_bins=kw["log_bins"], collapse=report["collapse"])
+            png: dict[str, bytes] = {}
+            for name, fig in figs.items():
+                for fmt in images:
+                    data = figure_bytes(fig, fmt)
+                    write_bytes(tmp / f"{name}.{fmt}", data)
+                    written.append(f"{name}.{fmt}")
+                    if fmt == "png":
+                        png[name] = data
+                if need_png and name not in png:
+                    png[name] = figure_bytes(fig, "png")
+        else:
+            figs, png = {}, {}
+        if "md" in formats:
+            ref = next((f for f in IMAGE_FORMATS if f in images), None)
+            fig_files = {name: f"{name}.{ref}" for name in figs} if ref else {}
+            write_text(tmp / "report.md", render_markdown(report, table, units, fig_files))
+            written.append("report.md")
+        if "html" in formats:
+            write_text(tmp / "report.html", render_html(report, table, units, png))
+            written.append("report.html")
+        return written
+
+    written = publish(out, build, force=args.force)
+    if not args.quiet:
+        sys.stdout.write(format_summary(report, units, out=os.fspath(args.out),
+                                        written=written))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``granular-dos invert``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments after ``invert``; ``sys.argv[1:]`` when None.
+
+    Returns
+    -------
+    int
+        Exit status: 0 success; 2 bad input or usage (one line on stderr naming
+        the file, row, column or flag); 1 any other failure.
+    """
+    parser = get_parser()
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, message printed)
+        return int(exc.code or 0) if isinstance(exc.code, int) else 2
+    from invert.io import InputError
+
+    try:
+        return run(args)
+    except UsageError as exc:
+        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        return 2
+    except InputError as exc:
+        sys.stderr.write(f"{PROG}: error: {str(exc).strip()}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{PROG}: interrupted\n")
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        if args.verbose:
+            traceback.print_exc(file=sys.stderr)
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {exc}"
+                         + ("" if args.verbose else " (run with --verbose for details)") + "\n")
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
