@@ -124,7 +124,7 @@ def get_parser() -> argparse.ArgumentParser:
                         "2*pi*xi as the paper quotes it beside f in kHz (2pi-ms) "
                         "[default: s]")
     g.add_argument("--n-boot", type=int, default=1000, metavar="N",
-                   help="bootstrap resamples [default: %(default)s]")
+                   help="bootstrap resamples (0: no bootstrap estimate) [default: %(default)s]")
     g.add_argument("--seed", type=int, default=0,
                    help="seed of the bootstrap [default: %(default)s]")
     g = p.add_argument_group("density of states")
@@ -257,8 +257,9 @@ def parse_frequency(text: str | None, si_per_unit: float, *, flag: str, log: boo
 
 
 def _check_args(args: argparse.Namespace) -> None:
-    if args.n_boot < 1:
-        raise UsageError(f"--n-boot: must be >= 1, got {args.n_boot}")
+    if args.n_boot < 0 or (args.n_boot == 0 and args.estimator == "bootstrap"):
+        raise UsageError(f"--n-boot: must be >= 1 (>= 0 unless --estimator bootstrap), "
+                         f"got {args.n_boot}")
     if args.bins is not None and args.bins < 1:
         raise UsageError(f"--bins: must be >= 1, got {args.bins}")
     for flag in ("zero_rtol", "axis_rtol", "axis_nsigma"):
@@ -476,17 +477,13 @@ def _analysis_kwargs(args: argparse.Namespace, si_per_unit: float) -> dict[str, 
     return kw
 
 
-def _settings(kw: dict[str, Any], args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
-    s = {"estimator": kw["estimator"], "xi_fixed": kw["xi"], "xi_err": kw["xi_err"],
+def _settings(kw: dict[str, Any], names: list[str]) -> dict[str, Any]:
+    s = {"estimator": kw["estimator"], "xi": kw["xi"], "xi_err": kw["xi_err"],
          "bins": kw["bins"], "log_bins": kw["log_bins"], "norm": kw["norm"],
          "smear": kw["smear"], "n_boot": kw["n_boot"], "seed": kw["seed"],
-         "datasets": names}
-    for flag in ("zero_rtol", "axis_rtol", "axis_nsigma"):
-        if flag in kw:
-            s[flag] = kw[flag]
-    s["units"] = {"frequency": "rad/s", "xi": "s", "dB_nn": "(rad/s)^2",
-                  "bins": "decades" if kw["log_bins"] and isinstance(kw["bins"], float)
-                  else "rad/s", "smear": "rad/s"}
+         "datasets": names,
+         "units": {"xi": "s", "bins": "decades" if kw["log_bins"]
+                   and isinstance(kw["bins"], float) else "rad/s", "smear": "rad/s"}}
     return s
 
 
@@ -549,9 +546,12 @@ def run(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         analysis = analyze(modes, progress=progress, **kw)
     emit(caught)
-    datasets = analysis.to_dict()
+    full = analysis.to_dict()
+    datasets = full["datasets"] if isinstance(full, dict) else full
+    settings = dict(getattr(analysis, "settings", None) or {})
+    settings.update(_settings(kw, modes.names))
     report = build_report(
-        datasets, inputs=inputs, settings=_settings(kw, args, modes.names),
+        datasets, inputs=inputs, settings=settings,
         software=software_versions(), collapse=analysis.collapse, warnings=user_warnings,
         created=datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
     )

@@ -367,7 +367,7 @@ def deviation_figure(
         flags = d["flags"].fillna("").astype(str).to_numpy() if "flags" in d else \
             np.full(len(d), "")
         ok = np.isfinite(w0) & np.isfinite(db)
-        flagged = ok & (flags != "")
+        flagged = ok & np.char.find(flags.astype(str), "first_order_doubt") >= 0
         plain = ok & ~flagged
         err = np.where(np.isfinite(err), err, 0.0)
         if np.any(plain):
