@@ -34,6 +34,7 @@ Conventions of :func:`dos_histogram`:
 from __future__ import annotations
 
 import itertools
+import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -298,7 +299,10 @@ def ks_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     b = np.asarray(b, dtype=float).ravel()
     if a.size == 0 or b.size == 0:
         raise ValueError("ks_distance needs at least one value in each sample")
-    res = stats.ks_2samp(a, b)
+    with warnings.catch_warnings():
+        # the exact p-value can fail for large or tied samples: scipy then uses the asymptotic one
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = stats.ks_2samp(a, b)
     return float(res.statistic), float(res.pvalue)
 
 
