@@ -68,7 +68,7 @@ ESTIMATOR_CHOICES = ("auto", "wls", "robust", "bootstrap")
 FLAGS = ("partner", "folded", "zero", "plus_branch", "no_xi", "no_intersection",
          "first_order_doubt", "no_sigma")
 #: fewest usable underdamped modes the fit of ξ needs (one parameter and one dof)
-MIN_FIT_MODES = 2
+MIN_FIT_MODES = circle.MIN_MODES["xi"]
 
 
 def jsonable(obj: Any) -> Any:
@@ -251,16 +251,16 @@ class Analysis:
         })
 
 
-def _input_error(modes: ModeSet, message: str) -> InputError:
-    return InputError(message, file=modes.source, row=None, column=None)
+def _input_error(modes: ModeSet, reason: str) -> InputError:
+    # InputError's message starts with the file name
+    return InputError(reason, file=modes.source)
 
 
 def _fit_xi(name: str, sub: ModeSet, w4: np.ndarray, sre: np.ndarray, sim: np.ndarray, *,
             estimator: str, n_boot: int, seed: int, progress: bool):
     if w4.size < MIN_FIT_MODES:
-        raise _input_error(sub, f"{sub.source}: dataset {name!r} has {w4.size} usable underdamped "
-                                f"mode(s); the fit of xi needs at least {MIN_FIT_MODES} "
-                                "(or give xi)")
+        raise _input_error(sub, f"dataset {name!r} has {w4.size} usable underdamped mode(s); "
+                                f"the fit of xi needs at least {MIN_FIT_MODES} (or give xi)")
     ests: dict[str, Any] = {}
     try:
         ests["wls"] = circle.fit_xi_wls(w4, sre, sim)
@@ -269,7 +269,7 @@ def _fit_xi(name: str, sub: ModeSet, w4: np.ndarray, sre: np.ndarray, sim: np.nd
             ests["bootstrap"] = circle.fit_xi_bootstrap(w4, sre, sim, n_boot=n_boot, seed=seed,
                                                         progress=progress)
     except ValueError as exc:
-        raise _input_error(sub, f"{sub.source}: dataset {name!r}: {exc}") from exc
+        raise _input_error(sub, f"dataset {name!r}: {exc}") from exc
     pick = circle.recommend(ests) if estimator == "auto" else estimator
     return ests[pick], ests
 
@@ -357,7 +357,7 @@ def analyze(
     if xi is not None:
         fixed_xi(xi, xi_err)  # validates
     if len(modes) == 0:
-        raise _input_error(modes, f"{modes.source}: no modes to analyse")
+        raise _input_error(modes, "no modes to analyse")
 
     n = len(modes)
     labels = modes.dataset.astype(str)

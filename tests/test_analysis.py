@@ -234,8 +234,8 @@ def test_scaling_all_frequencies_scales_xi_inversely():
             assert sc.datasets["0"].xi_estimators[name].value == pytest.approx(
                 est.value / c, rel=1e-9), name
         np.testing.assert_allclose(sc.table.omega0, base.table.omega0 * c, rtol=1e-9)
-        np.testing.assert_allclose(sc.table.dB_nn, base.table.dB_nn * c**2, rtol=1e-7,
-                                   atol=1e-12 * c**2 * np.nanmax(np.abs(base.table.dB_nn)))
+        # ΔB̃ ∝ Δθ is small here (noise 1e-3): ξ's 1e-9 fit tolerance gives ~1e-6 in ΔB̃
+        np.testing.assert_allclose(sc.table.dB_nn, base.table.dB_nn * c**2, rtol=1e-5)
         assert (sc.table.branch == base.table.branch).all()
 
 
@@ -260,3 +260,80 @@ def test_permuting_rows_changes_nothing(seed, n_under, n_over):
     for col in ("omega0", "omega0_err", "dB_nn", "dB_nn_err"):
         np.testing.assert_allclose(tb[col], ta[col], rtol=1e-8, equal_nan=True)
     np.testing.assert_array_equal(a.dos["count"], b.dos["count"])
+
+
+@pytest.fixture(scope="module")
+def nonprop_spectrum():
+    """B = K + εD network: underdamped modes (with ΔB̃ ≠ 0) and overdamped roots."""
+    rng = np.random.default_rng(12)
+    n = 50
+    m = random_masses(rng, n)
+    K = gram_stiffness(rng, n, shift=0.2)
+    D = psd_perturbation(rng, n, scale=0.05)
+    truth = undamped_truth(K, m)
+    xi = 1.3 * 2.0 / truth.omega0.max()
+    assert critical_margin(truth.omega0, xi) > 1e-2
+    meas = measured_modes(damped_roots(K, m, xi * (K + D)))
+    return meas.omega, meas.kind
+
+
+def _frames(omega):
+    """The same modes written in every input form and unit the reader knows."""
+    import pandas as pd
+
+    two_pi = 2 * np.pi
+    yield "re/im rad/s", pd.DataFrame({"re": omega.real, "im": omega.imag}), {}
+    f = omega / (two_pi * 1e3)
+    yield "re/im kHz cyclic", pd.DataFrame({"re": f.real, "im": f.imag}), dict(
+        unit="kHz", quantity="f")
+    z = np.conj(omega / two_pi)
+    yield "exp(+iwt) Hz", pd.DataFrame({"re": z.real, "im": z.imag}), dict(
+        unit="Hz", quantity="f", convention="exp(+iwt)")
+    s = -1j * omega / 1e6
+    yield "laplace MHz angular", pd.DataFrame({"s_re": s.real, "s_im": s.imag}), dict(
+        unit="MHz", quantity="omega")
+    yield "complex strings", pd.DataFrame({"omega": [repr(complex(w)) for w in omega]}), {}
+
+
+def test_same_modes_in_every_convention_and_unit_give_the_same_analysis(nonprop_spectrum,
+                                                                         tmp_path):
+    import pandas as pd
+
+    from invert.io import modes_from_frame, read_modes, write_modes_csv
+
+    omega, kind = nonprop_spectrum
+    ref = analyze(ModeSet.from_omega(omega), n_boot=0)
+    ref_t = ref.table
+
+    def same(res, ref_res, label):
+        a, b = res.datasets[next(iter(res.datasets))], ref_res.datasets["0"]
+        for name in ("wls", "robust"):
+            assert a.xi_estimators[name].value == pytest.approx(
+                b.xi_estimators[name].value, rel=1e-9), (label, name)
+        ta, tb = res.table, ref_res.table
+        np.testing.assert_allclose(ta["re"], tb["re"], rtol=1e-12, atol=1e-12 * np.abs(omega).max())
+        for col in ("omega0", "dB_nn", "dB_nn_lo", "dB_nn_hi"):
+            np.testing.assert_allclose(ta[col], tb[col], rtol=1e-7, equal_nan=True,
+                                       err_msg=f"{label}: {col}")
+        assert (ta["branch"] == tb["branch"]).all() and (ta["class"] == tb["class"]).all()
+
+    assert np.isfinite(ref_t["dB_nn"]).sum() > 10 and (ref_t["branch"] == "-").sum() > 2
+    for label, df, kw in _frames(omega):
+        same(analyze(modes_from_frame(df, **kw), n_boot=0), ref, label)
+
+    # natural frequency with ζ or Q: underdamped modes only (one row cannot say which
+    # overdamped root was measured), compared with the analysis of the same subset
+    under = omega[kind == "underdamped"]
+    sub_ref = analyze(ModeSet.from_omega(under), n_boot=0)
+    wn = np.abs(under)
+    zeta = -under.imag / wn
+    same(analyze(modes_from_frame(pd.DataFrame({"f_n": wn / (2e3 * np.pi), "zeta": zeta}),
+                                  unit="kHz", quantity="f"), n_boot=0), sub_ref, "f_n zeta")
+    same(analyze(modes_from_frame(pd.DataFrame({"f_n": wn / (2 * np.pi), "Q": 0.5 / zeta}),
+                                  unit="Hz", quantity="f"), n_boot=0), sub_ref, "f_n Q")
+
+    # through a file with a header, as a user brings it
+    path = write_modes_csv(tmp_path / "modes.csv", omega, unit="kHz", quantity="f")
+    res = analyze(read_modes(path), n_boot=0)
+    same(res, ref, "file kHz")
+    assert str(path) in res.datasets[next(iter(res.datasets))].modes.source
