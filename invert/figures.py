@@ -292,10 +292,17 @@ def dos_figure(
             y = d["density"].to_numpy(float) * yscale
             e = d["density_err"].to_numpy(float) * yscale
             c = _color(i)
-            ax.stairs(y, np.append(lo, hi[-1]), color=c, lw=1.3, label=name)
-            mid = np.sqrt(lo * hi) if log_bins else 0.5 * (lo + hi)
-            ax.errorbar(mid, y, yerr=e, fmt="none", ecolor=c, elinewidth=0.8, capsize=1.5,
-                        alpha=0.8)
+            # earlier datasets drawn wider, so identical histograms (a collapse) stay visible
+            lw = max(1.0, 2.6 - 1.6 * i / max(len(names) - 1, 1))
+            ax.stairs(y, np.append(lo, hi[-1]), color=c, lw=lw, label=name)
+            # error bars dodged within the bin, one position per dataset
+            shift = (i - (len(names) - 1) / 2) / max(len(names), 1) * 0.5
+            if log_bins:
+                mid = np.sqrt(lo * hi) * (hi / lo) ** shift
+            else:
+                mid = 0.5 * (lo + hi) + shift * (hi - lo)
+            ax.errorbar(mid, y, yerr=e, fmt="none", ecolor=c, elinewidth=0.9, capsize=1.5,
+                        alpha=0.9)
             drawn = True
         ax.set_title(titles[p], loc="left")
         ax.set_ylabel(_density_label(norm, units))
@@ -367,7 +374,7 @@ def deviation_figure(
         flags = d["flags"].fillna("").astype(str).to_numpy() if "flags" in d else \
             np.full(len(d), "")
         ok = np.isfinite(w0) & np.isfinite(db)
-        flagged = ok & np.char.find(flags.astype(str), "first_order_doubt") >= 0
+        flagged = ok & (np.char.find(flags.astype(str), "first_order_doubt") >= 0)
         plain = ok & ~flagged
         err = np.where(np.isfinite(err), err, 0.0)
         if np.any(plain):

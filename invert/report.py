@@ -330,6 +330,35 @@ def _digits_for(value: float, lo: float, hi: float) -> int:
     return int(min(10, max(3, math.ceil(math.log10(v / width)) + 2)))
 
 
+def _fixed(x: float, decimals: int) -> str:
+    return f"{x:.{decimals}f}"
+
+
+def interval_text(value: float, lo: float | None, hi: float | None) -> str:
+    """``value [lo, hi]`` with a common number of decimals that resolves the interval.
+
+    Parameters
+    ----------
+    value, lo, hi : float
+        A value and its interval (any unit); ``lo``/``hi`` None: value only.
+
+    Returns
+    -------
+    str
+    """
+    if lo is None or hi is None or not all(math.isfinite(float(x)) for x in (value, lo, hi)):
+        return fmt(value)
+    half = abs(float(hi) - float(lo)) / 2
+    big = max(abs(float(value)), abs(float(lo)), abs(float(hi)))
+    if half == 0 or big == 0:
+        return f"{fmt(value)} [{fmt(lo)}, {fmt(hi)}]"
+    decimals = 1 - math.floor(math.log10(half))
+    if 1e-4 <= big < 1e6 and 0 <= decimals <= 12:
+        return f"{_fixed(value, decimals)} [{_fixed(lo, decimals)}, {_fixed(hi, decimals)}]"
+    d = _digits_for(value, lo, hi)
+    return f"{fmt(value, d)} [{fmt(lo, d)}, {fmt(hi, d)}]"
+
+
 def xi_text(est: Mapping[str, Any] | None, units: DisplayUnits, *, ci: str = "ci68") -> str:
     """``0.2112 [0.2104, 0.2120]`` — ξ as 2πξ (or ξ) in the input's time unit.
 
@@ -351,8 +380,7 @@ def xi_text(est: Mapping[str, Any] | None, units: DisplayUnits, *, ci: str = "ci
     f = units.xi_factor
     if lo is None or hi is None:
         return fmt(v * f)
-    d = _digits_for(v, lo, hi)
-    return f"{fmt(v * f, d)} [{fmt(lo * f, d)}, {fmt(hi * f, d)}]"
+    return interval_text(v * f, lo * f, hi * f)
 
 
 def _xi_si_text(est: Mapping[str, Any]) -> str:
@@ -434,7 +462,9 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
             parts.insert(0, f"{rec_name}* {xi_text(rec, units)}")
         lines.append(f"  {sym}: " + "   ".join(parts))
         word, reason = _verdict(ds)
-        lines.append(f"  proportional damping: {word}" + (f" — {reason}" if reason else ""))
+        first = reason.split(";")[0].strip()
+        more = " (…; full reason in report.md)" if first != reason.strip() else ""
+        lines.append(f"  proportional damping: {word}" + (f" — {first}{more}" if first else ""))
     col = _collapse_text(report.get("collapse"), units)
     if col:
         lines.append("DOS collapse: " + col)
@@ -471,32 +501,42 @@ def _xi_header(units: DisplayUnits) -> list[str]:
     return [h.format(sym=units.xi_symbol, u=units.xi_unit) for h in XI_HEADER]
 
 
+def _sig(x: Any) -> str:
+    return f"{fmt(x, 3)} σ" if x is not None else "–"
+
+
 def _diagnostic_rows(ds: Mapping[str, Any], units: DisplayUnits) -> list[list[str]]:
+    """Rows (diagnostic, result) of the tests of the paper's proportional-damping assumption."""
     rows = []
+    fx, sym, tu = units.xi_factor, units.xi_symbol, units.xi_unit
     r = ds.get("rayleigh") or {}
     if r:
-        rows.append(["Rayleigh fit −2 Im ω = α + β|ω|²",
-                     f"α = {fmt(r.get('alpha'))} ± {fmt(r.get('alpha_err'), 2)} 1/s, "
-                     f"β = {fmt(r.get('beta'))} ± {fmt(r.get('beta_err'), 2)} s"
-                     + (f"; α/σ(α) = {fmt(r.get('significance'), 3)}"
-                        if r.get("significance") is not None else "")])
+        sig = r.get("alpha_significance", r.get("significance"))
+        beta = r.get("beta")
+        rows.append(["Rayleigh fit −2 Im ω = α + β|ω|² (α = 0 under the paper's circle)",
+                     f"α = {fmt(r.get('alpha'))} ± {fmt(r.get('alpha_err'), 2)} 1/s "
+                     f"(|α|/σ = {fmt(sig, 3)}); β = {fmt(beta)} ± {fmt(r.get('beta_err'), 2)} s"
+                     + (f" ({sym} = {fmt(beta * fx)} {tu})" if beta is not None else "")])
     fc = ds.get("free_circle") or {}
     if fc:
         bits = []
-        for key, label in (("centre_offset_sigma", "centre off the imaginary axis"),
-                           ("center_offset_sigma", "centre off the imaginary axis"),
-                           ("origin_offset_sigma", "origin off the circle"),
-                           ("origin_distance_sigma", "origin off the circle")):
-            if fc.get(key) is not None:
-                bits.append(f"{label}: {fmt(fc[key], 3)} σ")
-        if not bits:
-            bits = [f"{k} = {fmt(v)}" for k, v in fc.items() if isinstance(v, (int, float))]
-        rows.append(["free circle fit (centre and radius free)", "; ".join(bits)])
+        off = fc.get("centre_offaxis_sigma", fc.get("centre_offset_sigma"))
+        if off is not None:
+            bits.append(f"centre off the imaginary axis by {_sig(off)}")
+        org = fc.get("origin_offset_sigma")
+        if org is not None:
+            bits.append(f"origin off the circle by {_sig(org)}")
+        xr = fc.get("xi_from_radius")
+        if xr is not None:
+            bits.append(f"{sym} from its radius {fmt(xr * fx)} {tu}")
+        rows.append(["free circle fit (centre and radius free)", "; ".join(bits) or "–"])
     t = ds.get("trend") or {}
     if t:
-        bits = [f"{k} = {fmt(v, 3)}" for k, v in t.items() if isinstance(v, (int, float))
-                and not isinstance(v, bool)]
-        rows.append(["trend of ξ_n with |ω|", ", ".join(bits)])
+        rel = t.get("relative_change")
+        txt = (f"ξₙ changes by {fmt(100 * rel, 3)} % across the modes" if rel is not None
+               else f"slope {fmt(t.get('slope'))} ± {fmt(t.get('slope_err'), 2)} s²")
+        rows.append(["trend of ξₙ = −2 Im ω/|ω|² with |ω|",
+                     f"{txt} (slope/σ = {fmt(t.get('significance'), 3)})"])
     return rows
 
 
