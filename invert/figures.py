@@ -49,7 +49,6 @@ FORMATS = ("png", "svg", "pdf")
 RC = {
     "svg.hashsalt": "granular-dos",
     "svg.fonttype": "path",
-    "pdf.fonttype": 42,
     "font.size": 9.5,
     "axes.titlesize": 10.5,
     "legend.fontsize": 8.5,
@@ -503,6 +502,18 @@ def xi_figure(
 # --------------------------------------------------------------------------- output
 
 
+def _settle(fig: Figure) -> None:
+    """Let the layout engine and legend placement settle before the first save.
+
+    The constrained layout converges over draws: without this, the first save of a
+    figure differs (slightly) from later ones.
+    """
+    if not getattr(fig, "_granular_dos_settled", False):
+        fig.draw_without_rendering()
+        fig.draw_without_rendering()
+        fig._granular_dos_settled = True
+
+
 def save_figure(fig: Figure, path: str | os.PathLike, fmt: str | None = None) -> Path:
     """Save a figure reproducibly (no dates or software stamps in the file).
 
@@ -524,14 +535,18 @@ def save_figure(fig: Figure, path: str | os.PathLike, fmt: str | None = None) ->
     if fmt not in FORMATS:
         raise ValueError(f"figure format must be one of {FORMATS}, got {fmt!r}")
     with matplotlib.rc_context(RC):
+        _settle(fig)
         fig.savefig(path, format=fmt, metadata=_METADATA[fmt])
     return path
 
 
 def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
     """The figure as file content (PNG or PDF bytes, SVG as UTF-8), reproducibly."""
+    if fmt not in FORMATS:
+        raise ValueError(f"figure format must be one of {FORMATS}, got {fmt!r}")
     buf = io.BytesIO()
     with matplotlib.rc_context(RC):
+        _settle(fig)
         fig.savefig(buf, format=fmt, metadata=_METADATA[fmt])
     return buf.getvalue()
 
