@@ -131,7 +131,8 @@ def assemble(contacts: Contacts, n_spheres: int, blocks: np.ndarray) -> sp.csr_a
     mat = sp.coo_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(n, n)).tocsr()
     mat.sum_duplicates()
-    return mat
+    # summation order of duplicates differs between (a, b) and (b, a): make it exactly symmetric
+    return sp.csr_array((mat + mat.T) * 0.5)
 
 
 def normal_blocks(normals: np.ndarray, coefficient: np.ndarray) -> np.ndarray:

@@ -135,7 +135,8 @@ def null_translations(Kt: sp.sparray, Bt: sp.sparray | None, masses: np.ndarray,
         Unit mass-weighted vectors s̃ = M^{1/2} t/‖M^{1/2} t‖ (t a unit translation
         along ``axis`` of the cluster ``spheres``), one per null translation;
         clusters are the connected components of the sphere–sphere contacts
-        among spheres that have any contact. Mutually orthogonal.
+        among spheres that have any contact; isolated DOFs are left out of t
+        (they are deflated separately). Mutually orthogonal.
     """
     n3 = Kt.shape[0]
     n = n3 // 3
@@ -155,6 +156,9 @@ def null_translations(Kt: sp.sparray, Bt: sp.sparray | None, masses: np.ndarray,
         for axis in range(3):
             t = np.zeros((n, 3))
             t[spheres, axis] = 1.0
+            t[iso] = 0.0                 # isolated DOFs are deflated on their own
+            if not t.any():
+                continue
             s = sqrt_m3 * t.ravel()
             s /= np.linalg.norm(s)
             if all(np.linalg.norm(m @ s) <= rtol * nm for m, nm in zip(mats, norms, strict=True)):
