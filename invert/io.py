@@ -483,6 +483,14 @@ def _settings(form: str, unit: _Setting, quantity: _Setting, convention: _Settin
 # Numbers
 # ---------------------------------------------------------------------------------------
 
+def _cplx(re_part: np.ndarray, im_part: np.ndarray) -> np.ndarray:
+    """Complex array from its parts, component by component (keeps −0.0, no 0·∞)."""
+    out = np.empty(np.shape(re_part), dtype=complex)
+    out.real = re_part
+    out.imag = im_part
+    return out
+
+
 def _first(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])
 
@@ -650,7 +658,7 @@ def _zeta_to_omega(wn: np.ndarray, zeta: np.ndarray, s_wn: np.ndarray, s_zeta: n
         d_im_zeta = np.where(s_zeta == 0, 0.0,
                              np.where(under, wn, wn * (1.0 + zeta / g)) * s_zeta)
         s_im = np.hypot(d_im_wn, d_im_zeta)
-    return re_w + 1j * im_w, s_re, s_im
+    return _cplx(re_w, im_w), s_re, s_im
 
 
 def _convert(df: pd.DataFrame, form: str, roles: dict, conv: str, c: float,
@@ -698,7 +706,7 @@ def _convert(df: pd.DataFrame, form: str, roles: dict, conv: str, c: float,
         re_col, im_col = roles[re_role], roles[im_role]
         zr = _real_column(df[re_col], re_col, ctx)
         zi = _real_column(df[im_col], im_col, ctx)
-        z = zr + 1j * zi
+        z = _cplx(zr, zi)
         s_zre = _sigma(df, roles, re_role + "_err", ctx, n)
         s_zim = _sigma(df, roles, im_role + "_err", ctx, n)
     omega, s_re, s_im = _apply_convention(z, s_zre, s_zim, conv, c)
@@ -708,16 +716,16 @@ def _convert(df: pd.DataFrame, form: str, roles: dict, conv: str, c: float,
 def _apply_convention(z: np.ndarray, s_zre: np.ndarray, s_zim: np.ndarray, conv: str,
                       c: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if conv == "exp(-iwt)":
-        return c * z, c * s_zre, c * s_zim
+        return _cplx(c * z.real, c * z.imag), c * s_zre, c * s_zim
     if conv == "exp(+iwt)":
-        return c * np.conj(z), c * s_zre, c * s_zim
+        return _cplx(c * z.real, -c * z.imag), c * s_zre, c * s_zim
     # Laplace: e^{st} = e^{-iωt} with ω = i s: Re ω = −Im s, Im ω = Re s.
-    return (-c * z.imag) + 1j * (c * z.real), c * s_zim, c * s_zre
+    return _cplx(-c * z.imag, c * z.real), c * s_zim, c * s_zre
 
 
 def _sign_tolerance(omega: np.ndarray, s_im: np.ndarray) -> np.ndarray:
     scale = float(np.abs(omega).max(initial=0.0))
-    return np.maximum(IM_RTOL * scale, IM_NSIGMA * np.nan_to_num(s_im, nan=0.0))
+    return np.fmax(IM_RTOL * scale, IM_NSIGMA * s_im)  # fmax: NaN σ (none given) ignored
 
 
 def _check_sign(omega: np.ndarray, s_im: np.ndarray, z: np.ndarray, s_zre: np.ndarray,
@@ -783,68 +791,88 @@ def _mode_ids(series: pd.Series) -> np.ndarray:
 # Mirrored partners
 # ---------------------------------------------------------------------------------------
 
-def _match_mirrors(omega: np.ndarray, codes: np.ndarray, rtol: float) -> np.ndarray:
+def _match_mirrors(omega: np.ndarray, codes: np.ndarray | None, rtol: float) -> np.ndarray:
     """partner[q] = p where Re ω_q < 0 and −ω_q* matches ω_p (Re ω_p > 0), same code.
 
-    Sort-and-binary-search, O(n log n): targets sorted by (code, Re ω), every query
-    searches the window of Re within its tolerance; candidates in the window are
-    compared in 2D; one-to-one by rounds (each target takes its closest query, the
-    others try again with that target gone).
+    Sort and binary search, O(n log n): the targets (Re ω > 0) are sorted by
+    (code, Re ω); each query −ω_q* takes the window of targets whose Re lies within
+    its tolerance, and the window's candidates are compared in the complex plane.
+    One-to-one by rounds: each target takes its closest query, the others try again
+    with that target gone (degenerate modes pair off in turn). ``codes`` None means
+    one dataset.
     """
     n = omega.size
     partner = np.full(n, -1, dtype=np.intp)
-    q_idx = np.flatnonzero(omega.real < 0)
-    p_idx = np.flatnonzero(omega.real > 0)
-    if q_idx.size == 0 or p_idx.size == 0:
+    re_w = omega.real
+    qmask = re_w < 0
+    if not qmask.any():
         return partner
+    pmask = re_w > 0
+    if not pmask.any():
+        return partner
+    q_idx, p_idx = np.flatnonzero(qmask), np.flatnonzero(pmask)
     absmax = float(np.abs(omega).max())
-    m = -np.conj(omega[q_idx])  # mirrors, Re > 0
-    tol = np.maximum(rtol * np.abs(m), MIRROR_ATOL_REL * absmax)
-    # Exact composite keys: code·(N+1) + rank of Re among the targets.
-    p_re = omega.real[p_idx]
-    o = np.argsort(p_re, kind="stable")
-    o = o[np.argsort(codes[p_idx][o], kind="stable")]
-    p_sorted = p_idx[o]
-    re_sorted = np.sort(p_re)
-    big = np.int64(p_idx.size + 1)
-    p_key = codes[p_sorted].astype(np.int64) * big + np.searchsorted(
-        re_sorted, omega.real[p_sorted], side="left")
-    qo = np.argsort(m.real, kind="stable")
-    qo = qo[np.argsort(codes[q_idx][qo], kind="stable")]
-    q_idx, m, tol = q_idx[qo], m[qo], tol[qo]
-    q_code = codes[q_idx].astype(np.int64) * big
-    lo = np.searchsorted(p_key, q_code + np.searchsorted(re_sorted, m.real - tol, "left"),
-                         "left")
-    hi = np.searchsorted(p_key, q_code + np.searchsorted(re_sorted, m.real + tol, "right"),
-                         "left")
+    m = _cplx(-re_w[q_idx], omega.imag[q_idx])  # the mirrors −ω*, Re > 0
+    if codes is None or not codes.any():
+        p_sorted = p_idx[np.argsort(re_w[p_idx])]
+        qo = np.argsort(m.real)  # sorted queries: cache-friendly binary search
+        q_idx, m = q_idx[qo], m[qo]
+        tol = np.maximum(rtol * np.abs(m), MIRROR_ATOL_REL * absmax)
+        w_sorted = omega[p_sorted]
+        re_sorted = w_sorted.real
+        lo = np.searchsorted(re_sorted, m.real - tol, "left")
+        hi = np.searchsorted(re_sorted, m.real + tol, "right")
+    else:
+        # Exact composite keys: code·(N+1) + rank of Re among the targets.
+        o = np.argsort(re_w[p_idx], kind="stable")
+        o = o[np.argsort(codes[p_idx][o], kind="stable")]
+        p_sorted = p_idx[o]
+        w_sorted = omega[p_sorted]
+        re_sorted = np.sort(re_w[p_idx])
+        big = np.int64(p_idx.size + 1)
+        p_key = codes[p_sorted].astype(np.int64) * big + np.searchsorted(
+            re_sorted, w_sorted.real, "left")
+        qo = np.argsort(m.real, kind="stable")
+        qo = qo[np.argsort(codes[q_idx][qo], kind="stable")]
+        q_idx, m = q_idx[qo], m[qo]
+        tol = np.maximum(rtol * np.abs(m), MIRROR_ATOL_REL * absmax)
+        q_code = codes[q_idx].astype(np.int64) * big
+        lo = np.searchsorted(
+            p_key, q_code + np.searchsorted(re_sorted, m.real - tol, "left"), "left")
+        hi = np.searchsorted(
+            p_key, q_code + np.searchsorted(re_sorted, m.real + tol, "right"), "left")
     width = hi - lo
     taken = np.zeros(p_sorted.size, dtype=bool)
     free = np.flatnonzero(width > 0)  # positions into the query arrays
     while free.size:
-        free = free[np.argsort(-width[free], kind="stable")]
+        wf = width[free]
+        if wf.max() > 1:
+            order = np.argsort(-wf, kind="stable")
+            free, wf = free[order], wf[order]
         best = np.full(free.size, -1, dtype=np.intp)
         best_d = np.full(free.size, np.inf)
-        wf = width[free]
-        for k in range(int(wf[0])):
+        for k in range(int(wf.max())):
             act = np.flatnonzero(wf > k) if k else np.arange(free.size)
-            cand = lo[free[act]] + k
-            d = np.abs(m[free[act]] - omega[p_sorted[cand]])
-            ok = ~taken[cand] & (d <= tol[free[act]]) & (d < best_d[act])
+            fa = free[act]
+            cand = lo[fa] + k
+            d = np.abs(m[fa] - w_sorted[cand])
+            ok = ~taken[cand] & (d <= tol[fa]) & (d < best_d[act])
             best[act[ok]] = cand[ok]
             best_d[act[ok]] = d[ok]
-        prop = best >= 0
-        if not prop.any():
+        prop = np.flatnonzero(best >= 0)
+        if not prop.size:
             break
-        qf, pc, dd = free[prop], best[prop], best_d[prop]
-        order = np.lexsort((qf, dd, pc))
+        pc, dd = best[prop], best_d[prop]
+        order = np.lexsort((free[prop], dd, pc))
         pc_s = pc[order]
         first = np.r_[True, pc_s[1:] != pc_s[:-1]]
-        win_q, win_p = qf[order][first], pc_s[first]
-        partner[q_idx[win_q]] = p_sorted[win_p]
-        taken[win_p] = True
-        lost = np.ones(free.size, dtype=bool)
-        lost[np.flatnonzero(prop)[order][first]] = False
-        free = free[lost & prop]  # unmatched queries without a candidate are done
+        win = prop[order[first]]
+        partner[q_idx[free[win]]] = p_sorted[best[win]]
+        taken[best[win]] = True
+        again = np.zeros(free.size, dtype=bool)
+        again[prop] = True
+        again[win] = False
+        free = free[again]  # losers retry; queries without any candidate are done
     return partner
 
 
@@ -875,7 +903,7 @@ def _build(df: pd.DataFrame, ctx: _Context, *, unit: _Setting, quantity: _Settin
         dataset = np.full(n, text, dtype=object)
     mode_id = _mode_ids(df[roles["mode_id"]]) if "mode_id" in roles else \
         np.full(n, None, dtype=object)
-    codes = pd.factorize(dataset)[0] if "dataset" in roles else np.zeros(n, dtype=np.intp)
+    codes = pd.factorize(dataset)[0] if "dataset" in roles else None
     partner = _match_mirrors(omega, codes, mirror_rtol)
     k = int(np.count_nonzero(partner >= 0))
     if k:
@@ -1030,7 +1058,7 @@ def read_modes(
     text_cols = [roles[r] for r in ("dataset", "mode_id") if r in roles]
     try:
         df = pd.read_csv(path, sep=sep, skiprows=skip, na_filter=False,
-                         skipinitialspace=True, encoding="utf-8-sig",
+                         encoding="utf-8-sig",
                          dtype={c: str for c in text_cols} or None)
     except pd.errors.ParserError as exc:
         raise _parser_error(exc, path, skip, ctx) from None
