@@ -84,7 +84,8 @@ Checks (each raises :class:`InputError` naming file, data row and column)
 -----------------------------------------------------------------------
 Missing or ambiguous columns; text where a number belongs; NaN or inf; f_n ≤ 0;
 ζ < 0; Q ≤ 0; negative or infinite σ; an empty label; a growing mode — Im ω >
-max(10⁻⁹·max|ω|, 3σ(Im ω)) after conversion (Im ω = 0 is allowed: undamped or
+max(10⁻⁹·M, 3σ(Im ω)) after conversion, M = max(|Re ω|, |Im ω|) over the input
+(≈ max |ω|, without overflow), (Im ω = 0 is allowed: undamped or
 zero modes; smaller positive round-off is kept as given) — with the
 convention that would fit named; a file without data rows; a bad header value
 (naming the header line); a file that cannot be read. Data rows are counted
@@ -93,7 +94,8 @@ from 1 at the first line after the column names, blank lines not counted.
 Mirrored partners
 -----------------
 An entry with Re ω < 0 whose mirror −ω* equals a listed entry with Re ω > 0
-of the same dataset within max(``mirror_rtol``·|ω|, 10⁻¹²·max|ω|) gets that
+of the same dataset within max(``mirror_rtol``·max(|Re ω|, |Im ω|), 10⁻¹²·M)
+(default ``mirror_rtol`` 10⁻⁹; distance in the complex plane) gets that
 entry's index in ``ModeSet.partner`` and is counted once; one
 :class:`MirroredModeWarning` says how many were found. The two poles of a
 real system are exact mirrors (they come from one real response), so a
@@ -723,8 +725,15 @@ def _apply_convention(z: np.ndarray, s_zre: np.ndarray, s_zim: np.ndarray, conv:
     return _cplx(-c * z.imag, c * z.real), c * s_zim, c * s_zre
 
 
+def _scale(omega: np.ndarray) -> float:
+    """max(|Re ω|, |Im ω|) over the input: ≈ max |ω| without overflow."""
+    if omega.size == 0:
+        return 0.0
+    return float(max(np.abs(omega.real).max(), np.abs(omega.imag).max()))
+
+
 def _sign_tolerance(omega: np.ndarray, s_im: np.ndarray) -> np.ndarray:
-    scale = float(np.abs(omega).max(initial=0.0))
+    scale = _scale(omega)
     return np.fmax(IM_RTOL * scale, IM_NSIGMA * s_im)  # fmax: NaN σ (none given) ignored
 
 
@@ -811,13 +820,13 @@ def _match_mirrors(omega: np.ndarray, codes: np.ndarray | None, rtol: float) -> 
     if not pmask.any():
         return partner
     q_idx, p_idx = np.flatnonzero(qmask), np.flatnonzero(pmask)
-    absmax = float(np.abs(omega).max())
+    absmax = _scale(omega)
     m = _cplx(-re_w[q_idx], omega.imag[q_idx])  # the mirrors −ω*, Re > 0
     if codes is None or not codes.any():
         p_sorted = p_idx[np.argsort(re_w[p_idx])]
         qo = np.argsort(m.real)  # sorted queries: cache-friendly binary search
         q_idx, m = q_idx[qo], m[qo]
-        tol = np.maximum(rtol * np.abs(m), MIRROR_ATOL_REL * absmax)
+        tol = np.maximum(rtol * np.maximum(m.real, np.abs(m.imag)), MIRROR_ATOL_REL * absmax)
         w_sorted = omega[p_sorted]
         re_sorted = w_sorted.real
         lo = np.searchsorted(re_sorted, m.real - tol, "left")
@@ -835,7 +844,7 @@ def _match_mirrors(omega: np.ndarray, codes: np.ndarray | None, rtol: float) -> 
         qo = np.argsort(m.real, kind="stable")
         qo = qo[np.argsort(codes[q_idx][qo], kind="stable")]
         q_idx, m = q_idx[qo], m[qo]
-        tol = np.maximum(rtol * np.abs(m), MIRROR_ATOL_REL * absmax)
+        tol = np.maximum(rtol * np.maximum(m.real, np.abs(m.imag)), MIRROR_ATOL_REL * absmax)
         q_code = codes[q_idx].astype(np.int64) * big
         lo = np.searchsorted(
             p_key, q_code + np.searchsorted(re_sorted, m.real - tol, "left"), "left")
@@ -904,7 +913,8 @@ def _build(df: pd.DataFrame, ctx: _Context, *, unit: _Setting, quantity: _Settin
     mode_id = _mode_ids(df[roles["mode_id"]]) if "mode_id" in roles else \
         np.full(n, None, dtype=object)
     codes = pd.factorize(dataset)[0] if "dataset" in roles else None
-    partner = _match_mirrors(omega, codes, mirror_rtol)
+    with np.errstate(over="ignore"):  # bounds near the largest double may overflow to ∞
+        partner = _match_mirrors(omega, codes, mirror_rtol)
     k = int(np.count_nonzero(partner >= 0))
     if k:
         warnings.warn(MirroredModeWarning(
