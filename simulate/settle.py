@@ -50,6 +50,7 @@ from simulate.forces import (
     DynamicsKernel,
     Grains,
     NeighbourList,
+    _two_sum,
     fast_contacts,
     hessian,
     precise_contacts,
@@ -484,7 +485,10 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_start:
                         alpha *= 0.5
                     if ok:
                         accepted = True
-                        disp, state = trial, st_t
+                        # fold the step into the reference (exactly): keeps disp tiny, so
+                        # disp_j − disp_i is computed without rounding error
+                        ref, disp = _two_sum(ref, trial)
+                        state = st_t
                         lam = max(lam * 1e-3, 1e-14) if alpha == 1.0 else lam * 10.0
                     else:
                         lam *= 100.0
@@ -616,8 +620,6 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
         logs.append(log)
     finally:
         monitor.close()
-    from simulate.forces import _two_sum
-
     hi, lo = _two_sum(nr.ref, nr.disp)
     contacts = nr.state.to_contacts(grains)
     res_all = float(residual(nr.state.net, grains).max())

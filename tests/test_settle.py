@@ -1,0 +1,238 @@
+"""Settled packings against independent truth: a plain-Python force loop, Hertz depths, weights."""
+
+import json
+import math
+from decimal import Decimal, getcontext
+
+import numpy as np
+import pytest
+
+from simulate.container import Container
+from simulate.material import get_material
+from simulate.packing_params import PackingParams
+from simulate.settle import NotConvergedError, settle
+
+GLASS = get_material("glass")
+R = 1e-3
+
+
+def small_params(**kw):
+    base = dict(n_spheres=40, radius=R, container=Container(0.006, 0.0065), seed=3)
+    base.update(kw)
+    return PackingParams(**base)
+
+
+@pytest.fixture(scope="module")
+def packing():
+    return settle(small_params(), progress=False)
+
+
+def independent_net_forces(pos_hi, pos_lo, radii, width, length, g_acc, mat):
+    """Net force on every sphere by a plain O(N²) loop in 40-digit decimal arithmetic.
+
+    Works from the exact configuration positions + positions_lo, the radii and
+    the material constants only (Hertz: F = 4/3 E* sqrt(R*) delta^1.5).
+    """
+    getcontext().prec = 40
+    dec = Decimal
+    e = dec(2) * dec(mat.shear_modulus) * (dec(1) + dec(mat.poisson))
+    plane = e / (dec(1) - dec(mat.poisson) ** 2)
+    e_pair, e_wall = plane / 2, plane
+    n = len(radii)
+    p = [[dec(float(pos_hi[i, k])) + dec(float(pos_lo[i, k])) for k in range(3)]
+         for i in range(n)]
+    rad = [dec(float(r)) for r in radii]
+    ly, lx = dec(float(length)), dec(float(width))
+    forces = [[dec(0), dec(0), dec(0)] for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = [p[j][k] - p[i][k] for k in range(3)]
+            d[1] -= ly * (d[1] / ly).to_integral_value()  # nearest image (round half even)
+            r = (d[0] ** 2 + d[1] ** 2 + d[2] ** 2).sqrt()
+            delta = rad[i] + rad[j] - r
+            if delta <= 0:
+                continue
+            rs = rad[i] * rad[j] / (rad[i] + rad[j])
+            f = dec(4) / 3 * e_pair * rs.sqrt() * delta * delta.sqrt()
+            for k in range(3):
+                forces[i][k] -= f * d[k] / r
+                forces[j][k] += f * d[k] / r
+    out = np.zeros((n, 3))
+    for i in range(n):
+        ri = rad[i]
+        for delta, axis, sign in ((ri - p[i][2], 2, 1), (ri - p[i][0], 0, 1),
+                                  (ri - (lx - p[i][0]), 0, -1)):
+            if delta > 0:
+                forces[i][axis] += sign * dec(4) / 3 * e_wall * ri.sqrt() * delta * delta.sqrt()
+        m = dec(mat.density) * dec(4) / 3 * dec(math.pi) * ri ** 3
+        forces[i][2] -= m * dec(g_acc)
+        out[i] = [float(v) for v in forces[i]]
+    return out
+
+
+def test_every_sphere_in_balance_by_independent_loop(packing):
+    pk = packing
+    assert pk.converged
+    c = pk.params.container
+    net = independent_net_forces(pk.positions, pk.positions_lo, pk.radii, c.width, c.length,
+                                 pk.params.gravity, GLASS)
+    weight = GLASS.density * 4 / 3 * math.pi * pk.radii ** 3 * pk.params.gravity
+    res = np.linalg.norm(net, axis=1) / weight
+    assert res.max() <= pk.params.tol
+    # the reported residual is the true one (to the precision of the check)
+    assert res.max() == pytest.approx(pk.residual, rel=1e-3, abs=1e-14)
+    # every sphere, rattlers included, is in balance
+    assert pk.residual_nonrattler <= pk.residual <= pk.params.tol
+
+
+def test_contact_list_matches_the_configuration(packing):
+    pk = packing
+    c = pk.contacts
+    pair = c.j >= 0
+    assert np.all(c.j[pair] > c.i[pair])
+    np.testing.assert_allclose(np.linalg.norm(c.normal, axis=1), 1.0, rtol=1e-14)
+    assert np.all(c.overlap > 0) and np.all(c.force > 0) and np.all(c.stiffness > 0)
+    e_star = np.where(pair, GLASS.plane_strain_modulus / 2, GLASS.plane_strain_modulus)
+    ri = pk.radii[c.i]
+    rj = pk.radii[np.maximum(c.j, 0)]
+    r_star = np.where(pair, ri * rj / (ri + rj), ri)
+    np.testing.assert_allclose(c.force, 4 / 3 * e_star * np.sqrt(r_star) * c.overlap ** 1.5,
+                               rtol=1e-13)
+    np.testing.assert_allclose(c.stiffness, 2 * e_star * np.sqrt(r_star * c.overlap), rtol=1e-13)
+    # pair normals point from i to j through the nearest y image
+    d = pk.positions[c.j[pair]] - pk.positions[c.i[pair]]
+    d[:, 1] -= pk.params.container.length * np.rint(d[:, 1] / pk.params.container.length)
+    np.testing.assert_allclose(d / np.linalg.norm(d, axis=1)[:, None], c.normal[pair],
+                               atol=1e-9)
+    # wall normals point from the centre to the wall
+    for code, normal in ((-1, (0, 0, -1)), (-2, (-1, 0, 0)), (-3, (1, 0, 0))):
+        assert np.all(c.normal[c.j == code] == normal)
+
+
+def test_floor_and_walls_carry_the_weight(packing):
+    pk = packing
+    c = pk.contacts
+    total_weight = float(np.sum(pk.masses)) * pk.params.gravity
+    floor = math.fsum(c.force[c.j == -1])
+    assert floor == pytest.approx(total_weight, rel=1e-10)
+    lo, hi = math.fsum(c.force[c.j == -2]), math.fsum(c.force[c.j == -3])
+    assert abs(lo - hi) <= 1e-10 * total_weight
+    assert lo > 0  # the bed pushes on its walls
+
+
+def test_one_sphere_sinks_by_the_hertz_depth():
+    p = PackingParams(1, radius=R, container=Container(0.0025, 0.0045), seed=0)
+    pk = settle(p, progress=False)
+    m = GLASS.density * 4 / 3 * math.pi * R ** 3
+    e_wall = 2 * GLASS.shear_modulus * (1 + GLASS.poisson) / (1 - GLASS.poisson ** 2)
+    depth = (3 * m * p.gravity / (4 * e_wall * math.sqrt(R))) ** (2 / 3)
+    sunk = math.fsum([R, -float(pk.positions[0, 2]), -float(pk.positions_lo[0, 2])])
+    assert sunk == pytest.approx(depth, rel=1e-9)
+    assert len(pk.contacts) == 1 and pk.contacts.j[0] == -1
+    assert pk.rattlers[0]  # one contact: floppy sideways (but in balance)
+    assert pk.residual <= p.tol
+
+
+def test_vertical_stack_against_analytic_overlaps():
+    n = 6
+    width, length = 2.2 * R, 4.5 * R
+    start = np.array([[width / 2, length / 2, R * (1.0 + 2.02 * k)] for k in range(n)])
+    p = PackingParams(n, radius=R, container=Container(width, length), seed=0)
+    pk = settle(p, initial_positions=start, progress=False)
+    m = GLASS.density * 4 / 3 * math.pi * R ** 3
+    w = m * p.gravity
+    plane = GLASS.youngs_modulus / (1 - GLASS.poisson ** 2)
+    c = pk.contacts
+    z = pk.positions[:, 2] + pk.positions_lo[:, 2]
+    order = np.argsort(z)
+    for rank, sphere in enumerate(order):
+        carried_below = (n - rank) * w  # the sphere and everything above it
+        if rank == 0:
+            sel = (c.i == sphere) & (c.j == -1)
+            expect = (3 * carried_below / (4 * plane * math.sqrt(R))) ** (2 / 3)
+        else:
+            below = order[rank - 1]
+            sel = ((c.i == min(sphere, below)) & (c.j == max(sphere, below)))
+            expect = (3 * carried_below / (4 * (plane / 2) * math.sqrt(R / 2))) ** (2 / 3)
+        assert sel.sum() == 1
+        assert c.overlap[sel][0] == pytest.approx(expect, rel=1e-9)
+        assert c.force[sel][0] == pytest.approx(carried_below, rel=1e-9)
+    assert np.all(pk.positions[:, :2] == start[:, :2])  # the stack stays a stack
+    assert len(c) == n  # n - 1 pairs and the floor, no side walls
+    assert pk.residual <= p.tol
+
+
+def test_same_seed_same_files(tmp_path):
+    p = small_params(n_spheres=12, seed=7)
+    a = settle(p, progress=False).save(tmp_path / "a")
+    b = settle(p, progress=False).save(tmp_path / "b")
+    assert (a / "packing.npz").read_bytes() == (b / "packing.npz").read_bytes()
+    ja = json.loads((a / "packing.json").read_text())
+    jb = json.loads((b / "packing.json").read_text())
+    ja.pop("timing")
+    jb.pop("timing")
+    assert ja == jb
+    c = settle(small_params(n_spheres=12, seed=8), progress=False).save(tmp_path / "c")
+    assert (c / "packing.npz").read_bytes() != (a / "packing.npz").read_bytes()
+
+
+def test_limits_reached_raise_with_the_unconverged_packing():
+    p = small_params(n_spheres=12, max_newton_steps=1)
+    with pytest.raises(NotConvergedError, match="did not converge") as info:
+        settle(p, progress=False)
+    pk = info.value.packing
+    assert not pk.converged and pk.residual > p.tol
+    with pytest.raises(ValueError, match="not converged"):
+        pk.require_converged()
+    pk2 = settle(p, progress=False, raise_on_failure=False)
+    assert not pk2.converged
+
+
+def test_callback_sees_the_residual_fall():
+    seen = []
+    pk = settle(small_params(n_spheres=12), progress=False,
+                callback=lambda stage, step, res: seen.append((stage, res)))
+    stages = [s for s, _ in seen]
+    assert stages[0] == "deposition" and stages[-1] == "Newton"
+    assert {"deposition", "FIRE", "Newton"} <= set(stages)
+    assert seen[-1][1] == pytest.approx(pk.residual, rel=1e-12)
+    assert set(pk.timing["seconds"]) >= {"placement", "deposition", "FIRE", "Newton", "total"}
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(n_spheres=0), "n_spheres must be > 0"),
+    (dict(n_spheres=-5), "n_spheres must be > 0"),
+    (dict(n_spheres=2.5), "integer"),
+    (dict(container=Container(0.0015, 0.01)), "narrower than a sphere"),
+    (dict(container=Container(0.01, 0.003)), "periodic length"),
+    (dict(n_spheres=10_000, container=Container(0.01, 0.01, height=0.01)), "cannot fit"),
+    (dict(radius=-1e-3), "radius"),
+    (dict(gravity=0.0), "gravity"),
+    (dict(tol=-1.0), "tol"),
+    (dict(polydispersity=0.7), "polydispersity"),
+    (dict(size_distribution="bimodal"), "size_distribution"),
+])
+def test_bad_parameters_fail_before_any_work(kw, match):
+    with pytest.raises(ValueError, match=match):
+        small_params(**kw)
+
+
+def test_capacity_uses_kepler_bound_for_equal_spheres():
+    # 0.70 of the cup is fillable in principle (< pi/sqrt(18) = 0.7405); 0.76 is not
+    vol = 4 / 3 * math.pi * R ** 3
+    cup = Container(0.01, 0.01, height=0.01)
+    n_ok = int(0.70 * 1e-6 / vol)
+    n_bad = int(0.76 * 1e-6 / vol)
+    small_params(n_spheres=n_ok, container=cup)
+    with pytest.raises(ValueError, match="cannot fit"):
+        small_params(n_spheres=n_bad, container=cup)
+
+
+def test_bad_initial_arrays():
+    p = small_params(n_spheres=3)
+    with pytest.raises(ValueError, match="initial positions"):
+        settle(p, initial_positions=np.zeros((2, 3)), progress=False)
+    with pytest.raises(ValueError, match="inside the container"):
+        settle(p, initial_positions=np.full((3, 3), -1.0), progress=False)
+    with pytest.raises(ValueError, match="radii"):
+        settle(p, radii=np.array([1e-3, -1e-3, 1e-3]), progress=False)
