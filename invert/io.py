@@ -773,8 +773,9 @@ def _check_sign(omega: np.ndarray, s_im: np.ndarray, z: np.ndarray, s_zre: np.nd
 # Labels
 # ---------------------------------------------------------------------------------------
 
-def _labels(series: pd.Series, column: object, ctx: _Context) -> np.ndarray:
-    """Dataset labels (text, surrounding spaces removed) as an object array."""
+def _labels(series: pd.Series, column: object, ctx: _Context) -> tuple[np.ndarray, np.ndarray]:
+    """Dataset labels (text, surrounding spaces removed) as an object array, and their
+    integer codes (0, 1, ... in order of first appearance)."""
     codes, uniques = pd.factorize(series, use_na_sentinel=True)
     if (codes < 0).any():
         i = _first(codes < 0)
@@ -784,7 +785,10 @@ def _labels(series: pd.Series, column: object, ctx: _Context) -> np.ndarray:
     if empty.any():
         i = _first(np.isin(codes, np.flatnonzero(empty)))
         raise ctx.err("an empty dataset label", row=i + 1, column=column)
-    return clean[codes]
+    merged, names = pd.factorize(clean)  # labels equal once stripped are one dataset
+    if names.size < clean.size:
+        codes, clean = merged[codes], np.asarray(names, dtype=object)
+    return clean[codes], codes
 
 
 def _mode_ids(series: pd.Series) -> np.ndarray:
@@ -906,13 +910,12 @@ def _build(df: pd.DataFrame, ctx: _Context, *, unit: _Setting, quantity: _Settin
             raise ctx.setting_err(
                 f"the input has a dataset column {str(roles['dataset'])!r}; "
                 f"{label.describe('dataset')} would override it", ("dataset", label))
-        dataset = _labels(df[roles["dataset"]], roles["dataset"], ctx)
+        dataset, codes = _labels(df[roles["dataset"]], roles["dataset"], ctx)
     else:
         text = label.value if label.value is not None else default_label
-        dataset = np.full(n, text, dtype=object)
+        dataset, codes = np.full(n, text, dtype=object), None
     mode_id = _mode_ids(df[roles["mode_id"]]) if "mode_id" in roles else \
         np.full(n, None, dtype=object)
-    codes = pd.factorize(dataset)[0] if "dataset" in roles else None
     with np.errstate(over="ignore"):  # bounds near the largest double may overflow to ∞
         partner = _match_mirrors(omega, codes, mirror_rtol)
     k = int(np.count_nonzero(partner >= 0))
