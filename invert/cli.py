@@ -308,9 +308,10 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
                 convention: str | None) -> tuple[Any, list[dict[str, Any]]]:
     """Read every input file into one mode set.
 
-    A file without a ``dataset`` column becomes one dataset named after the file
-    (its stem) when several files are given; labels repeated across files are
-    prefixed with the file's stem.
+    A file without a ``dataset`` column is one dataset named after the file (its
+    stem, by :func:`invert.io.read_modes`). Labels that several files share are
+    made distinct with the file's stem (or its path when stems coincide):
+    ``run`` -> ``a/run.csv``, ``lvl1`` -> ``run2:lvl1``.
 
     Parameters
     ----------
@@ -322,42 +323,43 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
     Returns
     -------
     modes : ModeSet
-        All modes (ω in rad/s, e^{-iωt}).
+        All modes (ω in rad/s, e^{-iωt}); ``unit``/``quantity`` of the first file.
     inputs : list of dict
         Per file: path, sha256, unit, quantity, convention, n_rows, datasets.
     """
     from invert.io import read_modes
 
     parts, inputs = [], []
-    stems = [Path(p).stem for p in paths]
-    for k, path in enumerate(paths):
+    for path in paths:
         pth = Path(path)
         if not pth.is_file():
             why = "no such file" if not pth.exists() else "not a file"
             raise UsageError(f"{path}: cannot read input: {why}")
         ms = read_modes(pth, unit=unit, quantity=quantity, convention=convention)
-        names = ms.names
-        if len(paths) > 1:
-            label = stems[k] if stems.count(stems[k]) == 1 else str(path)
-            has_column = bool(ms.meta.get("dataset_column", names != ["0"]))
-            if not has_column:
-                ms = replace(ms, dataset=np.full(len(ms), label, dtype=object))
         parts.append(ms)
         inputs.append({"path": os.fspath(path), "sha256": _sha256(pth), "unit": ms.unit,
                        "quantity": ms.quantity, "convention": ms.convention,
                        "n_rows": len(ms), "datasets": ms.names})
     if len(parts) > 1:
+        stems = [Path(p).stem for p in paths]
         seen: dict[str, int] = {}
         for ms in parts:
             for n in ms.names:
                 seen[n] = seen.get(n, 0) + 1
         for k, ms in enumerate(parts):
-            dup = [n for n in ms.names if seen[n] > 1]
-            if dup:
-                lab = ms.dataset.astype(str)
-                new = np.array([f"{stems[k]}:{x}" if x in dup else x for x in lab], dtype=object)
-                parts[k] = replace(ms, dataset=new)
-                inputs[k]["datasets"] = parts[k].names
+            dup = {n for n in ms.names if seen[n] > 1}
+            if not dup:
+                continue
+            tag = stems[k] if stems.count(stems[k]) == 1 else os.fspath(paths[k])
+            new = np.array([(tag if x == stems[k] else f"{tag}:{x}") if x in dup else x
+                            for x in ms.dataset.astype(str)], dtype=object)
+            parts[k] = replace(ms, dataset=new)
+            inputs[k]["datasets"] = parts[k].names
+        kinds = {(m.unit, m.quantity) for m in parts}
+        if len(kinds) > 1:
+            warnings.warn(f"the inputs use different units {sorted(kinds)}; the reports for "
+                          f"people use the first file's ({parts[0].unit}, {parts[0].quantity})",
+                          UserWarning, stacklevel=2)
     return _concat(parts), inputs
 
 

@@ -626,7 +626,18 @@ def _count_rows(report: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
 
 def _settings_text(report: Mapping[str, Any]) -> str:
     s = report.get("settings") or {}
-    return ", ".join(f"{k} = {v}" for k, v in s.items() if not isinstance(v, (dict, list)))
+    return ", ".join(f"{k} = {v}" for k, v in s.items()
+                     if v is not None and not isinstance(v, (dict, list)))
+
+
+def _xi_intro(units: DisplayUnits) -> str:
+    if units.cyclic:
+        return (f"ξ (unit: time) is shown as {units.xi_symbol} in {units.xi_unit}, matching "
+                f"{units.freq_symbol} in {units.freq_unit} as in the paper (the circle reads "
+                f"|f + i/(2πξ)| = 1/(2πξ)), and in SI (s). The recommended estimate is used "
+                "for everything downstream.")
+    return (f"ξ is shown in {units.xi_unit}, matching ω in {units.freq_unit}, and in SI (s). "
+            "The recommended estimate is used for everything downstream.")
 
 
 def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUnits,
@@ -659,9 +670,7 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     out += [_md_table(h, r), "", f"Settings: {_settings_text(report)}.", ""]
     if report.get("warnings"):
         out += ["Warnings:", ""] + [f"- {w}" for w in report["warnings"]] + [""]
-    out += ["## Damping parameter ξ (circle of Eq. 11)", "",
-            f"Shown as {units.xi_symbol} in {units.xi_unit} (matching {units.freq_symbol} in "
-            f"{units.freq_unit}) and as ξ in s.", ""]
+    out += ["## Damping parameter ξ (circle of Eq. 11)", "", _xi_intro(units), ""]
     for ds in report.get("datasets", []):
         out += [f"### {ds.get('name')}", "", _md_table(_xi_header(units), _xi_rows(ds, units)),
                 ""]
@@ -739,8 +748,7 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
         parts.append("<p>Warnings:</p><ul>" + "".join(f"<li>{esc(w)}</li>"
                                                       for w in report["warnings"]) + "</ul>")
     parts += ["<h2>Damping parameter ξ (circle of Eq. 11)</h2>",
-              f"<p>Shown as {esc(units.xi_symbol)} in {esc(units.xi_unit)} (matching "
-              f"{esc(units.freq_symbol)} in {esc(units.freq_unit)}) and as ξ in s.</p>"]
+              f"<p>{esc(_xi_intro(units))}</p>"]
     for ds in report.get("datasets", []):
         parts.append(f"<h3>{esc(str(ds.get('name')))}</h3>")
         parts.append(_html_table(_xi_header(units), _xi_rows(ds, units)))

@@ -325,10 +325,11 @@ FIGS = ("complex_plane", "dos", "deviation", "xi_per_mode")
 
 def test_all_formats_are_valid_and_reruns_are_identical(capsys, tmp_path, truth_case):
     runs = []
-    for k in range(2):
+    for k, formats in enumerate((["json,csv,md,html", "--format", "png,svg,pdf"],
+                                 ["json,csv,md,html,png"])):
         out = tmp_path / f"run{k}"
         rc, stdout, err = _run(capsys, truth_case[0], "--out", out, "--n-boot", "20",
-                               "--format", "json,csv,md,html", "--format", "png,svg,pdf")
+                               "--format", *formats)
         assert rc == 0, err
         runs.append(_listing(out))
     a, b = runs
@@ -336,7 +337,7 @@ def test_all_formats_are_valid_and_reruns_are_identical(capsys, tmp_path, truth_
     assert set(a) == names | {"report.json", "modes.csv", "dos.csv", "report.md",
                               "report.html"}
     created = [json.loads(r["report.json"])["created"] for r in runs]
-    for name in a:
+    for name in b:  # svg/pdf reproducibility: tests/test_figures.py
         x, y = a[name], b[name]
         if name.startswith("report."):  # the timestamp is the only allowed difference
             x = x.replace(created[0].encode(), b"T")
@@ -401,6 +402,19 @@ def test_several_files_are_several_datasets_with_a_collapse(capsys, tmp_path):
     assert rc == 0, err
     rep = json.loads((tmp_path / "p" / "report.json").read_text())
     assert [d["name"] for d in rep["datasets"]] == ["lvl0.2"] and rep["collapse"] is None
+
+
+def test_files_with_the_same_name_get_distinct_datasets(capsys, tmp_path, truth_case):
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "prop.csv").write_bytes(truth_case[0].read_bytes())
+    files = [tmp_path / "a" / "prop.csv", tmp_path / "b" / "prop.csv"]
+    rc, stdout, err = _run(capsys, *files, "--out", tmp_path / "o", *FAST)
+    assert rc == 0, err
+    rep = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert [d["name"] for d in rep["datasets"]] == [str(f) for f in files]
+    assert rep["datasets"][0]["xi"] == rep["datasets"][1]["xi"]
+    assert rep["collapse"]["ks"] == 0.0  # bit-identical inputs
 
 
 def test_mirrored_modes_warn_on_stderr_and_count_once(capsys, tmp_path, truth_case):
