@@ -144,6 +144,9 @@ class DatasetAnalysis:
         This dataset's rows of :attr:`Analysis.table`.
     dos : pandas.DataFrame
         This dataset's rows of :attr:`Analysis.dos`.
+    summary : dict
+        ``n_counted`` (undamped modes counted per part) and ``deviation``
+        (number of ΔB̃_nn, flags, median/mean/min/max in (rad/s)²).
     """
 
     name: str
@@ -159,6 +162,7 @@ class DatasetAnalysis:
     proportional: Any
     table: pd.DataFrame
     dos: pd.DataFrame = field(default_factory=pd.DataFrame)
+    summary: dict = field(default_factory=dict)
 
     def omega0(self, part: str = "total") -> np.ndarray:
         """Counted undamped frequencies in rad/s (``underdamped``, ``overdamped`` or ``total``)."""
@@ -172,31 +176,14 @@ class DatasetAnalysis:
 
     def to_dict(self) -> dict:
         """A ``report.json`` dataset entry (JSON-ready; SI units)."""
-        t = self.table
-        dB = t["dB_nn"].to_numpy(dtype=float)
-        fl = t["flags"].to_numpy(dtype=str)
-        has = np.isfinite(dB)
         w0 = self.omega0()
         xi = self.xi.value
-        dev: dict[str, Any] = {
-            "n": int(has.sum()),
-            "n_no_intersection": int((np.char.find(fl, "no_intersection") >= 0).sum()),
-            "n_first_order_doubt": int((np.char.find(fl, "first_order_doubt") >= 0).sum()),
-            "unit": "(rad/s)^2",
-        }
-        if has.any():
-            rel = dB[has] / t["omega0"].to_numpy(dtype=float)[has] ** 2
-            dev.update({"median": float(np.median(dB[has])), "mean": float(dB[has].mean()),
-                        "min": float(dB[has].min()), "max": float(dB[has].max()),
-                        "median_relative": float(np.median(rel))})
         out = {
             "name": self.name,
             "n_modes": len(self.modes),
             "counts": dict(self.counts),
             "n_partners": self.n_partners,
-            "n_counted": {"underdamped": int(self.omega0(UNDERDAMPED).size),
-                          "overdamped": int(self.omega0(OVERDAMPED).size),
-                          "total": int(w0.size)},
+            "n_counted": self.summary.get("n_counted"),
             "xi": self.xi.to_dict(),
             "xi_estimators": {k: v.to_dict() for k, v in self.xi_estimators.items()},
             "recommended_estimator": self.xi.estimator,
@@ -208,7 +195,7 @@ class DatasetAnalysis:
             "critical_frequency": {"value": 2.0 / xi if xi > 0 else None, "unit": "rad/s",
                                    "meaning": "2/xi: overdamped above, Eq. 24"},
             "omega0_range": ([float(w0.min()), float(w0.max())] if w0.size else None),
-            "deviation": dev,
+            "deviation": self.summary.get("deviation"),
         }
         return jsonable(out)
 
@@ -285,11 +272,10 @@ def _diagnostics(w4, sre, sim):
 
 
 def _flag_strings(mask: np.ndarray) -> np.ndarray:
-    """Turn bit masks into ';'-joined flag words (vectorised through the unique masks)."""
-    uniq, inv = np.unique(mask, return_inverse=True)
-    words = np.array([";".join(f for i, f in enumerate(FLAGS) if (u >> i) & 1) for u in uniq],
-                     dtype=object)
-    return words[inv.ravel()]
+    """Turn bit masks into ';'-joined flag words (a lookup table over all masks)."""
+    words = np.array([";".join(f for i, f in enumerate(FLAGS) if (m >> i) & 1)
+                      for m in range(1 << len(FLAGS))], dtype=object)
+    return words[mask]
 
 
 def analyze(
@@ -360,117 +346,140 @@ def analyze(
         raise _input_error(modes, "no modes to analyse")
 
     n = len(modes)
-    labels = modes.dataset.astype(str)
+    codes, uniq = pd.factorize(np.asarray(modes.dataset, dtype=object))  # first-appearance order
+    names = [str(u) for u in uniq]
+    labels = np.asarray(names, dtype=object)[codes]
+    col_cls = np.empty(n, dtype=object)
     col_branch = np.full(n, "", dtype=object)
     col_w0 = np.full(n, np.nan)
     col_w0e = np.full(n, np.nan)
-    col_dt = np.full(n, np.nan)
-    col_db = np.full(n, np.nan)
-    col_dbe = np.full(n, np.nan)
-    col_lo = np.full(n, np.nan)
-    col_hi = np.full(n, np.nan)
-    col_cls = np.empty(n, dtype=object)
+    col_dev = {k: np.full(n, np.nan) for k in ("dt", "db", "dbe", "lo", "hi")}
     col_mask = np.zeros(n, dtype=np.int64)
     bit = {f: np.int64(1 << i) for i, f in enumerate(FLAGS)}
 
     results: dict[str, dict[str, Any]] = {}
-    names = modes.names
-    for name in tqdm(names, desc="datasets", disable=not progress or len(names) < 2):
-        idx = np.flatnonzero(labels == name)
-        sub = modes.take(idx)
+    for k, name in enumerate(tqdm(names, desc="datasets", disable=not progress or len(names) < 2)):
+        if len(names) == 1:
+            idx, sub = None, modes
+        else:
+            idx = np.flatnonzero(codes == k)
+            sub = modes.take(idx)
         cl = classify(sub, **classify_kw)
         cls = cl.cls
         partner = sub.partner >= 0
         om = sub.omega
         sre, sim = sub.sigma_re, sub.sigma_im
-        no_sig = ~np.isfinite(sre) & ~np.isfinite(sim)
-        mask = np.where(partner, bit["partner"], 0)
-        mask |= np.where(no_sig, bit["no_sigma"], 0)
-
         ud = (cls == UNDERDAMPED) & ~partner
         od = (cls == OVERDAMPED) & ~partner
-        mask |= np.where(cls == ZERO, bit["zero"], 0)
-        mask |= np.where(ud & (om.real < 0), bit["folded"], 0)
-        w4 = np.where(om.real < 0, -np.conj(om), om)[ud]
+        zero = (cls == ZERO) & ~partner
+        neg = om.real < 0
+        mask = np.zeros(om.size, dtype=np.int64)
+        mask[partner] |= bit["partner"]
+        mask[~np.isfinite(sre) & ~np.isfinite(sim)] |= bit["no_sigma"]
+        mask[cls == ZERO] |= bit["zero"]
+        mask[ud & neg] |= bit["folded"]
+        w4 = om[ud]
+        w4 = np.where(w4.real < 0, -np.conj(w4), w4)
         u_sre, u_sim = sre[ud], sim[ud]
 
         if xi is None:
             est, ests = _fit_xi(name, sub, w4, u_sre, u_sim, estimator=estimator,
                                 n_boot=int(n_boot), seed=seed, progress=progress)
         else:
-            est = fixed_xi(xi, xi_err, int(ud.sum()))
+            est = fixed_xi(xi, xi_err, w4.size)
             ests = {"fixed": est}
         rayleigh, free, trend = _diagnostics(w4, u_sre, u_sim)
         verdict = circle.proportional_verdict(rayleigh, free, trend)
 
         xv = float(est.value)
         xe = float(est.stderr) if np.isfinite(est.stderr) else 0.0
-        w0 = np.full(idx.size, np.nan)
-        w0e = np.full(idx.size, np.nan)
+        have_xi = bool(np.isfinite(xv) and xv > 0)
+        w0 = np.full(om.size, np.nan)
+        w0e = np.full(om.size, np.nan)
         w0[ud], w0e[ud] = omega0_underdamped(w4, u_sre, u_sim)
-        branch = np.full(idx.size, "", dtype=object)
+        branch = np.full(om.size, "", dtype=object)
+        n_minus = 0
         if od.any():
-            if xv > 0 and np.isfinite(xv):
-                a = np.abs(om[od])
-                br = np.where(a * xv < 2.0, "+", "-").astype(object)
-                branch[od] = br
-                o0, o0e = omega0_overdamped(a, abs_omega_err(om[od], sre[od], sim[od]), xv, xe)
-                w0[od], w0e[od] = o0, o0e
-                mask[np.flatnonzero(od)[br == "+"]] |= bit["plus_branch"]
+            if have_xi:
+                od_pos = np.flatnonzero(od)
+                a = np.abs(om[od_pos])
+                plus = a * xv < 2.0
+                n_minus = int(np.count_nonzero(~plus))
+                branch[od_pos] = np.where(plus, "+", "-").astype(object)
+                w0[od_pos], w0e[od_pos] = omega0_overdamped(
+                    a, abs_omega_err(om[od_pos], sre[od_pos], sim[od_pos]), xv, xe)
+                mask[od_pos[plus]] |= bit["plus_branch"]
             else:
-                mask |= np.where(od, bit["no_xi"], 0)
-        if ud.any() and xv > 0 and np.isfinite(xv):
+                mask[od] |= bit["no_xi"]
+        dev_summary = {"n": 0, "n_no_intersection": 0, "n_first_order_doubt": 0}
+        dev_cols = None
+        if ud.any() and have_xi:
             dev = deviation(w4, xv, sigma_re=u_sre, sigma_im=u_sim, xi_err=xe,
                             doubt_threshold=doubt_threshold)
-            for col, val in ((col_dt, dev.delta_theta), (col_db, dev.dB), (col_dbe, dev.dB_err),
-                             (col_lo, dev.dB_lo), (col_hi, dev.dB_hi)):
-                tmp = np.full(idx.size, np.nan)
-                tmp[ud] = val
-                col[idx] = tmp
             ud_pos = np.flatnonzero(ud)
+            dev_cols = (ud_pos, dev)
             mask[ud_pos[dev.no_intersection]] |= bit["no_intersection"]
             mask[ud_pos[dev.first_order_doubt]] |= bit["first_order_doubt"]
+            ok = np.isfinite(dev.dB)
+            dev_summary = {"n": int(ok.sum()),
+                           "n_no_intersection": int(dev.no_intersection.sum()),
+                           "n_first_order_doubt": int(dev.first_order_doubt.sum())}
+            if ok.any():
+                db = dev.dB[ok]
+                dev_summary.update({
+                    "median": float(np.median(db)), "mean": float(db.mean()),
+                    "min": float(db.min()), "max": float(db.max())})
         elif ud.any():
-            mask |= np.where(ud, bit["no_xi"], 0)
+            mask[ud] |= bit["no_xi"]
 
-        col_cls[idx] = cls
-        col_branch[idx] = branch
-        col_w0[idx] = w0
-        col_w0e[idx] = w0e
-        col_mask[idx] = mask
-        counts = {c: int(np.count_nonzero((cls == c) & ~partner))
-                  for c in (UNDERDAMPED, OVERDAMPED, ZERO)}
-        results[name] = dict(idx=idx, sub=sub, cl=cl, counts=counts,
-                             n_partners=int(partner.sum()), est=est, ests=ests,
-                             rayleigh=rayleigh, free=free, trend=trend, verdict=verdict)
+        sel = slice(None) if idx is None else idx
+        col_cls[sel] = cls
+        col_branch[sel] = branch
+        col_w0[sel] = w0
+        col_w0e[sel] = w0e
+        col_mask[sel] = mask
+        if dev_cols is not None:
+            pos = dev_cols[0] if idx is None else idx[dev_cols[0]]
+            d = dev_cols[1]
+            for key, val in (("dt", d.delta_theta), ("db", d.dB), ("dbe", d.dB_err),
+                             ("lo", d.dB_lo), ("hi", d.dB_hi)):
+                col_dev[key][pos] = val
+        counts = {UNDERDAMPED: int(ud.sum()), OVERDAMPED: int(od.sum()), ZERO: int(zero.sum())}
+        results[name] = dict(
+            idx=idx, sub=sub, cl=cl, counts=counts, n_partners=int(partner.sum()), est=est,
+            ests=ests, rayleigh=rayleigh, free=free, trend=trend, verdict=verdict,
+            dos_in={UNDERDAMPED: w0[ud], OVERDAMPED: w0[od][np.isfinite(w0[od])]},
+            summary={"n_counted": {UNDERDAMPED: int(ud.sum()), OVERDAMPED: n_minus,
+                                   "total": int(ud.sum()) + n_minus},
+                     "deviation": {**dev_summary, "unit": "(rad/s)^2"}},
+        )
+
+    def text(a: np.ndarray) -> pd.Series:
+        # object dtype as built: skips pandas' per-element conversion to its str dtype
+        return pd.Series(a, dtype=object, copy=False)
 
     table = pd.DataFrame({
-        "dataset": labels.astype(object), "row": np.asarray(modes.row, dtype=np.int64),
-        "re": modes.omega.real, "im": modes.omega.imag, "class": col_cls,
-        "branch": col_branch, "omega0": col_w0, "omega0_err": col_w0e,
-        "delta_theta": col_dt, "dB_nn": col_db, "dB_nn_err": col_dbe,
-        "dB_nn_lo": col_lo, "dB_nn_hi": col_hi, "flags": _flag_strings(col_mask),
-    })
+        "dataset": text(labels), "row": np.asarray(modes.row, dtype=np.int64),
+        "re": modes.omega.real, "im": modes.omega.imag, "class": text(col_cls),
+        "branch": text(col_branch), "omega0": col_w0, "omega0_err": col_w0e,
+        "delta_theta": col_dev["dt"], "dB_nn": col_dev["db"], "dB_nn_err": col_dev["dbe"],
+        "dB_nn_lo": col_dev["lo"], "dB_nn_hi": col_dev["hi"],
+        "flags": text(_flag_strings(col_mask)),
+    }, copy=False)  # no consolidation copy of the fresh column arrays
 
-    counted = np.isfinite(col_w0)
-    dos_in = {}
-    for name, r in results.items():
-        sel = np.zeros(n, dtype=bool)
-        sel[r["idx"]] = True
-        dos_in[name] = {UNDERDAMPED: col_w0[sel & counted & (col_cls == UNDERDAMPED)],
-                        OVERDAMPED: col_w0[sel & counted & (col_cls == OVERDAMPED)]}
+    dos_in = {name: r["dos_in"] for name, r in results.items()}
     dos = dos_histogram(dos_in, bins=bins, log_bins=log_bins, norm=norm, smear=smear)
     coll = collapse({k: np.concatenate(list(v.values())) for k, v in dos_in.items()})
 
     datasets = {}
     for name, r in results.items():
-        dt = table.iloc[r["idx"]].reset_index(drop=True)
+        dt = table if r["idx"] is None else table.iloc[r["idx"]].reset_index(drop=True)
         dd = dos[dos["dataset"] == name].reset_index(drop=True) if len(dos) else dos
         datasets[name] = DatasetAnalysis(
             name=name, modes=r["sub"], classification=r["cl"], counts=r["counts"],
             n_partners=r["n_partners"], xi=r["est"], xi_estimators=r["ests"],
             rayleigh=r["rayleigh"], free_circle=r["free"], trend=r["trend"],
-            proportional=r["verdict"], table=dt, dos=dd,
+            proportional=r["verdict"], table=dt, dos=dd, summary=r["summary"],
         )
     settings = {
         "estimator": estimator, "xi": xi, "xi_err": xi_err if xi is not None else None,

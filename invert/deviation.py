@@ -290,19 +290,47 @@ def deviation(
     _check_xi(xi, xi_err)
     if not (0.0 < doubt_threshold <= 1.0):
         raise ValueError(f"doubt_threshold must be in (0, 1], got {doubt_threshold!r}")
-    omega = np.asarray(omega, dtype=complex)
-    omega = np.where(omega.real < 0, -np.conj(omega), omega)
-    omega0 = np.abs(omega)
-    tc = critical_angle(omega0, xi)
-    dtheta = np.angle(omega) - tc
-    dB = -dtheta * _lever(omega0, xi)
-    lo, hi = delta_b_bounds(omega0, xi)
-    meas, xpart = delta_b_err(omega, sigma_re, sigma_im, xi, xi_err)
-    err = np.hypot(np.where(np.isfinite(meas), meas, 0.0), xpart)
-    err = np.where(np.isnan(meas) & (xi_err == 0.0), np.nan, err)
-    no_int = 0.5 * xi * omega0 > 1.0
-    xpart = np.where(no_int, np.nan, xpart)
-    err = np.where(no_int, np.nan, err)
+    omega = np.asarray(omega, dtype=complex).ravel()
+    n = omega.size
+    sre = np.broadcast_to(np.asarray(np.nan if sigma_re is None else sigma_re, float), (n,))
+    sim = np.broadcast_to(np.asarray(np.nan if sigma_im is None else sigma_im, float), (n,))
+    # the formulas of critical_angle, delta_b, delta_b_bounds and delta_b_err, sharing
+    # their intermediate arrays (this runs on up to millions of modes)
+    x = np.abs(omega.real)  # folded to the 4th quadrant
+    y = omega.imag
+    r = np.hypot(x, y)
+    u = (0.5 * xi) * r
+    no_int = u > 1.0
+    uc = np.minimum(u, 1.0)
+    s = np.sqrt(1.0 - uc * uc)
+    asn = np.arcsin(uc)
+    g = (2.0 / xi) * r * s
+    dtheta = np.arctan2(y, x) + asn
+    dB = -dtheta * g
+    lo = -asn * g
+    hi = (0.5 * np.pi - asn) * g
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rus = r * u / s
+        f_r = -r - dtheta * ((2.0 / xi) * s - rus)
+        gy = g * y / r
+        gx = g * x / r
+        f_x = (f_r * x + gy) / r
+        f_y = (f_r * y - gx) / r
+        given_re, given_im = np.isfinite(sre), np.isfinite(sim)
+        meas = np.hypot(f_x * np.where(given_re, sre, 0.0), f_y * np.where(given_im, sim, 0.0))
+        meas[~given_re & ~given_im] = np.nan
+        if xi_err > 0:
+            f_xi = -r * r / xi + dtheta * (g + r * rus) / xi
+            xpart = np.abs(f_xi) * xi_err
+            err = np.hypot(np.where(np.isnan(meas), 0.0, meas), xpart)
+        else:
+            xpart = np.zeros(n)
+            err = meas.copy()
+    tc = -asn
+    if no_int.any():
+        for arr in (tc, dtheta, dB, lo, hi, meas, xpart, err):
+            arr[no_int] = np.nan
+    omega0 = r
     return Deviation(
         omega0=omega0, theta_c=tc, delta_theta=dtheta, dB=dB, dB_err=err, dB_err_meas=meas,
         dB_err_xi=xpart, dB_lo=lo, dB_hi=hi, no_intersection=no_int,
