@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 import os
 import platform
 import shutil
@@ -303,7 +302,8 @@ class Packing:
         Parameters
         ----------
         bin_width : float, optional
-            Slab thickness in m; default one mean diameter.
+            Approximate slab thickness in m (default one mean radius); the bed from
+            the floor to the free surface is cut into equal slabs.
 
         Returns
         -------
@@ -311,11 +311,10 @@ class Packing:
             The profiles.
         """
         z, r = self.positions[:, 2], self.radii
-        width = bin_width or 2.0 * float(r.mean())
+        width = bin_width or float(r.mean())
         surface = float(np.max(z + r))
-        nb = max(1, math.ceil(surface / width))
-        heights = surface - width * np.arange(nb + 1)[::-1]
-        heights[0] = min(heights[0], 0.0)
+        nb = max(1, round(surface / width))
+        heights = np.linspace(0.0, surface, nb + 1)  # nb equal slabs from floor to surface
         vol = slab_volumes(z, r, heights)  # (N, nb) from the bottom up
         area = self.params.container.area
         slab = area * np.diff(heights)

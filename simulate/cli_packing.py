@@ -1,0 +1,130 @@
+"""``granular-dos simulate packing``: settle frictionless Hertz spheres under gravity.
+
+Builds the paper's Sec. III system (Eq. 19 contacts, gravity, rigid floor and
+side walls, periodic y), settles it with :func:`simulate.settle.settle` and
+writes ``packing.npz``, ``packing.json``, ``side_view.png`` and
+``profiles.png`` into ``--out`` (through a temporary folder and a rename).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from simulate.container import Container
+from simulate.material import PRESETS, get_material
+from simulate.packing_params import STANDARD_GRAVITY, PackingParams
+
+PROG = "granular-dos simulate packing"
+
+
+def get_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``granular-dos simulate packing``."""
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Settle N frictionless Hertz spheres under gravity in a box with rigid walls"
+                    " at x=0 and x=width, a rigid floor at z=0 and periodic y (length), to"
+                    " max_i |F_net,i| <= tol m_i g. All lengths in metres.")
+    p.add_argument("--spheres", type=int, default=314, help="number of spheres N (default 314)")
+    p.add_argument("--material", default="glass", choices=sorted(PRESETS),
+                   help="grain material preset (default glass)")
+    p.add_argument("--radius", type=float, default=1e-3, help="mean radius in m (default 1e-3)")
+    p.add_argument("--width", type=float, default=None,
+                   help="distance between the walls in m (default 10 mean diameters)")
+    p.add_argument("--length", type=float, default=None,
+                   help="periodic length along y in m (default 10 mean diameters)")
+    p.add_argument("--height", type=float, default=None,
+                   help="depth of the cup in m, only checked against the spheres' volume")
+    p.add_argument("--polydispersity", type=float, default=0.0,
+                   help="relative standard deviation of the radii (default 0)")
+    p.add_argument("--distribution", default="uniform", choices=["uniform", "lognormal"],
+                   help="radius distribution when polydisperse (default uniform)")
+    p.add_argument("--gravity", type=float, default=STANDARD_GRAVITY,
+                   help=f"g in m/s^2 (default {STANDARD_GRAVITY})")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--tol", type=float, default=1e-10,
+                   help="force tolerance in units of m_i g (default 1e-10)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p
+
+
+def _fail(message: str) -> int:
+    sys.stderr.write(f"{PROG}: error: {message}\n")
+    return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (``sys.argv[1:]`` when None).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad parameters, 1 if the packing did not converge.
+    """
+    parser = get_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed its message
+        return int(exc.code or 0)
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        return _fail(f"output folder {out} exists (use --force to replace it)")
+    try:
+        side = 20.0 * args.radius if args.radius > 0 else 1.0
+        container = Container(args.width if args.width is not None else side,
+                              args.length if args.length is not None else side, args.height)
+        params = PackingParams(
+            n_spheres=args.spheres, radius=args.radius, container=container,
+            material=get_material(args.material), polydispersity=args.polydispersity,
+            size_distribution=args.distribution, gravity=args.gravity, seed=args.seed,
+            tol=args.tol)
+    except ValueError as exc:
+        return _fail(str(exc))
+
+    from simulate.figures_packing import profile_figure, side_view
+    from simulate.packing import replace_dir
+    from simulate.settle import NotConvergedError, settle
+
+    try:
+        packing = settle(params, progress=not args.quiet)
+    except NotConvergedError as exc:
+        sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
+        return 1
+    except ValueError as exc:
+        return _fail(str(exc))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        packing.write_files(tmp)
+        side_view(packing, tmp / "side_view.png")
+        profile_figure(packing, tmp / "profiles.png")
+        replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    counts = packing.contact_counts()
+    t = packing.timing["seconds"]
+    if not args.quiet:
+        sys.stdout.write(
+            f"{packing.n} spheres settled: residual {packing.residual:.2e} m g"
+            f" (tol {params.tol:g}), {counts['total']} contacts"
+            f" ({counts['contacts_nonrattler']} among non-rattlers vs 3N = "
+            f"{counts['isostatic_count']}), {counts['rattlers']} rattlers,"
+            f" {t['total']:.1f} s\nwrote {out}/packing.npz, packing.json, side_view.png,"
+            f" profiles.png\n")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

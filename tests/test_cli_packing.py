@@ -1,0 +1,85 @@
+"""``granular-dos simulate packing`` in-process: files, figures, exit codes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from simulate.cli import main as simulate_main
+from simulate.cli_packing import main
+from simulate.packing import Packing
+
+SMALL = ["--spheres", "12", "--radius", "1e-3", "--width", "0.006", "--length", "0.0065",
+         "--seed", "2", "--quiet"]
+
+
+def test_writes_packing_and_figures(tmp_path):
+    out = tmp_path / "run"
+    assert simulate_main(["packing", *SMALL, "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["packing.json", "packing.npz", "profiles.png", "side_view.png"]
+    for png in ("profiles.png", "side_view.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    meta = json.loads((out / "packing.json").read_text())
+    assert meta["n_spheres"] == 12 and meta["seed"] == 2 and meta["converged"] is True
+    assert meta["residual"]["max_all"] <= 1e-10
+    assert meta["material"]["name"] == "glass"
+    pk = Packing.load(out)
+    assert pk.positions.shape == (12, 3)
+    assert np.all(pk.positions[:, 0] > 0) and np.all(pk.positions[:, 0] < 0.006)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp folder left
+
+
+def test_existing_folder_needs_force(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    assert main([*SMALL, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "exists" in err and "--force" in err and "Traceback" not in err
+    assert main([*SMALL, "--out", str(out), "--force", "--tol", "1e-8"]) == 0
+    assert json.loads((out / "packing.json").read_text())["tolerance"] == 1e-8
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--spheres", "0"], "n_spheres must be > 0"),
+    (["--spheres", "-3"], "n_spheres must be > 0"),
+    (["--width", "0.001"], "narrower than a sphere"),
+    (["--radius", "-1"], "radius"),
+    (["--gravity", "-9.8"], "gravity"),
+    (["--spheres", "5000", "--height", "0.005"], "cannot fit"),
+    (["--polydispersity", "0.9"], "polydispersity"),
+])
+def test_bad_parameters_exit_2_with_one_line(tmp_path, capsys, args, words):
+    out = tmp_path / "run"
+    argv = [*SMALL, "--out", str(out)]
+    for k in range(0, len(args), 2):  # override
+        i = argv.index(args[k]) if args[k] in argv else None
+        if i is None:
+            argv += args[k:k + 2]
+        else:
+            argv[i + 1] = args[k + 1]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and "Traceback" not in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_unknown_material_is_a_usage_error(tmp_path, capsys):
+    assert main([*SMALL, "--material", "cheese", "--out", str(tmp_path / "x")]) == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_not_converged_exit_1_writes_nothing(tmp_path, capsys, monkeypatch):
+    import simulate.packing_params as pp
+
+    orig = pp.PackingParams.__init__
+
+    def one_newton_step(self, *a, **kw):
+        kw["max_newton_steps"] = 1
+        orig(self, *a, **kw)
+
+    monkeypatch.setattr(pp.PackingParams, "__init__", one_newton_step)
+    out = tmp_path / "run"
+    assert main([*SMALL, "--out", str(out)]) == 1
+    assert "did not converge" in capsys.readouterr().err
+    assert not out.exists()
