@@ -493,6 +493,11 @@ def _cplx(re_part: np.ndarray, im_part: np.ndarray) -> np.ndarray:
     return out
 
 
+def _filled(n: int, value: object) -> np.ndarray:
+    """Object array of n references to ``value`` (faster than np.full for objects)."""
+    return np.broadcast_to(np.array(value, dtype=object), (n,)).copy()
+
+
 def _first(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])
 
@@ -718,6 +723,8 @@ def _convert(df: pd.DataFrame, form: str, roles: dict, conv: str, c: float,
 def _apply_convention(z: np.ndarray, s_zre: np.ndarray, s_zim: np.ndarray, conv: str,
                       c: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if conv == "exp(-iwt)":
+        if c == 1.0:
+            return z, s_zre, s_zim
         return _cplx(c * z.real, c * z.imag), c * s_zre, c * s_zim
     if conv == "exp(+iwt)":
         return _cplx(c * z.real, -c * z.imag), c * s_zre, c * s_zim
@@ -729,7 +736,8 @@ def _scale(omega: np.ndarray) -> float:
     """max(|Re ω|, |Im ω|) over the input: ≈ max |ω| without overflow."""
     if omega.size == 0:
         return 0.0
-    return float(max(np.abs(omega.real).max(), np.abs(omega.imag).max()))
+    re_w, im_w = omega.real, omega.imag
+    return float(max(re_w.max(), -re_w.min(), im_w.max(), -im_w.min()))
 
 
 def _sign_tolerance(omega: np.ndarray, s_im: np.ndarray) -> np.ndarray:
@@ -741,8 +749,10 @@ def _check_sign(omega: np.ndarray, s_im: np.ndarray, z: np.ndarray, s_zre: np.nd
                 s_zim: np.ndarray, conv: str, c: float, column: object,
                 ctx: _Context) -> None:
     """Reject growing modes (Im ω > tolerance) and name the convention that would fit."""
-    tol = _sign_tolerance(omega, s_im)
-    bad = omega.imag > tol
+    bad = omega.imag > IM_RTOL * _scale(omega)
+    if not bad.any():
+        return
+    bad &= ~(omega.imag <= IM_NSIGMA * s_im)  # within 3σ of 0 is no sign error
     if not bad.any():
         return
     i = _first(bad)
@@ -913,9 +923,8 @@ def _build(df: pd.DataFrame, ctx: _Context, *, unit: _Setting, quantity: _Settin
         dataset, codes = _labels(df[roles["dataset"]], roles["dataset"], ctx)
     else:
         text = label.value if label.value is not None else default_label
-        dataset, codes = np.full(n, text, dtype=object), None
-    mode_id = _mode_ids(df[roles["mode_id"]]) if "mode_id" in roles else \
-        np.full(n, None, dtype=object)
+        dataset, codes = _filled(n, text), None
+    mode_id = _mode_ids(df[roles["mode_id"]]) if "mode_id" in roles else _filled(n, None)
     with np.errstate(over="ignore"):  # bounds near the largest double may overflow to ∞
         partner = _match_mirrors(omega, codes, mirror_rtol)
     k = int(np.count_nonzero(partner >= 0))

@@ -407,10 +407,16 @@ def test_dataset_and_mode_id_columns(tmp_path):
     np.testing.assert_array_equal(sub.row, [3, 4])
 
 
-def test_tab_and_semicolon_separators(tmp_path):
+def test_separators_line_endings_and_bom(tmp_path):
     for sep in ("\t", ";"):
         m = read_modes(write(tmp_path, f"re{sep}im\n1{sep}-0.5\n", f"s{ord(sep)}.csv"))
         assert m.omega[0] == 1 - 0.5j
+    for k, text in enumerate([b"\xef\xbb\xbf# unit: kHz\r\nre,im\r\n1,-0.5\r\n",
+                              b"\xef\xbb\xbfRe,Im\r\n1,-0.5\r\n"]):
+        (tmp_path / f"b{k}.csv").write_bytes(text)
+        m = read_modes(tmp_path / f"b{k}.csv")
+        scale = TWO_PI * 1e3 if k == 0 else 1.0
+        assert m.omega[0] == pytest.approx(scale * (1 - 0.5j), rel=1e-15)
 
 
 # ---------------------------------------------------------------------------------------
