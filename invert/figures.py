@@ -352,11 +352,7 @@ def deviation_figure(
     f, g = units.freq_factor, units.db_factor
     names = _names(table, datasets)
     by_name = {str(d.get("name")): d for d in datasets}
-    n = max(len(names), 1)
-    ncol = 1 if n == 1 else 2
-    nrow = int(np.ceil(n / ncol))
-    fig = Figure(figsize=(7.2 if ncol == 2 else 6.4, 2.9 * nrow + 0.9), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(nrow, ncol, squeeze=False)).ravel()
+    fig, axes = _panels(len(names))
     lab = table["dataset"].astype(str).to_numpy()
     for k, ax in enumerate(axes):
         if k >= len(names):
@@ -445,58 +441,67 @@ def xi_figure(
     f, fx = units.freq_factor, units.xi_factor
     names = _names(table, datasets)
     by_name = {str(d.get("name")): d for d in datasets}
-    fig = Figure(figsize=(7.2, 5.4), layout="constrained")
-    ax = fig.add_subplot()
+    fig, axes = _panels(len(names))
     lab = table["dataset"].astype(str).to_numpy()
     under = table["class"].astype(str).to_numpy() == "underdamped"
     w = table["re"].to_numpy(float) + 1j * table["im"].to_numpy(float)
     absw = np.abs(w)
     with np.errstate(divide="ignore", invalid="ignore"):
         xin = -2.0 * w.imag / absw**2
-    allv = []
-    fitted = rayleigh = False
-    for i, name in enumerate(names):
+    for i, (ax, name) in enumerate(zip(axes, names, strict=False)):
         c = _color(i)
         sel = under & (lab == name) & np.isfinite(xin)
         ds = by_name.get(name, {})
         v, lo, hi = _xi_of(ds)
-        ax.plot(absw[sel] * f, xin[sel] * fx, "o", ms=3, mec="none", color=c, alpha=0.8,
-                label=_legend_label(name, ds, units)
-                + (f" ({(ds.get('xi') or {}).get('estimator', '')})" if np.isfinite(v) else ""))
-        allv.append(xin[sel] * fx)
+        y = xin[sel] * fx
+        ax.plot(absw[sel] * f, y, "o", ms=3, mec="none", color=c, alpha=0.8,
+                label="ξₙ of each underdamped mode")
+        est = (ds.get("xi") or {}).get("estimator", "")
+        ax.set_title(_legend_label(name, ds, units) + (f" ({est})" if est else ""), loc="left",
+                     fontsize=9.5)
         if not np.any(sel):
+            ax.text(0.5, 0.5, "no underdamped modes", transform=ax.transAxes, ha="center",
+                    va="center", color="0.4")
             continue
         x = np.linspace(absw[sel].min(), absw[sel].max(), 300)
+        span = [np.percentile(y, 1), np.percentile(y, 99)]
         if np.isfinite(v):
-            fitted = True
-            ax.plot(x * f, np.full_like(x, v * fx), "-", color=c, lw=1.3)
+            ax.plot(x * f, np.full_like(x, v * fx), "-", color="0.15", lw=1.3,
+                    label=f"fitted {units.xi_symbol} (band: 68 % interval)")
             if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
-                ax.fill_between(x * f, lo * fx, hi * fx, color=c, alpha=0.2, lw=0)
-            allv.append(np.array([v * fx]))
+                ax.fill_between(x * f, lo * fx, hi * fx, color="0.15", alpha=0.2, lw=0)
+            span += [lo * fx, hi * fx]
         r = ds.get("rayleigh") or {}
         a, b = r.get("alpha"), r.get("beta")
         if a is not None and b is not None and np.isfinite(a) and np.isfinite(b):
-            rayleigh = True
-            ax.plot(x * f, (b + a / x**2) * fx, ":", color=c, lw=1.6)
-    vals = np.concatenate(allv) if allv else np.array([])
-    vals = vals[np.isfinite(vals) & (vals > 0)]
-    if vals.size and vals.max() / vals.min() > 30:
-        ax.set_yscale("log")
-    ax.set_xlabel(f"|{units.freq_symbol}|  ({units.freq_unit})")
-    ax.set_ylabel(f"per-mode {units.xi_symbol}ₙ  ({units.xi_unit})")
-    ax.set_title("Per-mode damping ξₙ = −2 Im ωₙ/|ωₙ|² against |ω|: flat at the fitted ξ "
-                 "under\nproportional damping; a slope or a Rayleigh α ≠ 0 means it is not",
-                 loc="left")
-    handles, _ = ax.get_legend_handles_labels()
-    if fitted:
-        handles.append(Line2D([], [], ls="-", color="0.25", lw=1.3,
-                              label=f"fitted {units.xi_symbol} (band: 68 % interval)"))
-    if rayleigh:
-        handles.append(Line2D([], [], ls=":", color="0.25", lw=1.6,
-                              label="Rayleigh fit −2 Im ω = α + β|ω|², i.e. ξₙ = β + α/|ω|²"))
-    ax.legend(handles=handles, loc="best", fontsize=7.5)
-    ax.grid(alpha=0.25, which="both")
+            ax.plot(x * f, (b + a / x**2) * fx, ":", color="0.15", lw=1.6,
+                    label="Rayleigh fit: ξₙ = β + α/|ω|²")
+        low, top = float(np.min(span)), float(np.max(span))
+        pad = 0.15 * (top - low) if top > low else 0.05 * abs(top) or 1.0
+        ax.set_ylim(low - pad, top + pad)
+        ax.set_xlabel(f"|{units.freq_symbol}|  ({units.freq_unit})")
+        ax.set_ylabel(f"{units.xi_symbol}ₙ  ({units.xi_unit})")
+        ax.grid(alpha=0.25)
+    for ax in axes[len(names):]:
+        ax.set_visible(False)
+    handles, labels = axes[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncol=len(handles),
+                   fontsize=8)
+    fig.suptitle("Per-mode damping ξₙ = −2 Im ωₙ/|ωₙ|² (Eq. 11 solved for ξ) against |ω|:\n"
+                 "flat at the fitted ξ under proportional damping; a slope, or a Rayleigh "
+                 "α ≠ 0, means it is not", fontsize=10.5)
     return fig
+
+
+def _panels(n: int) -> tuple[Figure, list[Any]]:
+    """A figure with one panel per dataset (1 or 2 columns)."""
+    n = max(n, 1)
+    ncol = 1 if n == 1 else 2
+    nrow = int(np.ceil(n / ncol))
+    fig = Figure(figsize=(7.2 if ncol == 2 else 6.4, 2.9 * nrow + 1.0), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrow, ncol, squeeze=False)).ravel()
+    return fig, list(axes)
 
 
 # --------------------------------------------------------------------------- output

@@ -18,6 +18,7 @@ import html
 import json
 import math
 import os
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -446,30 +447,33 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
     inputs = report.get("inputs", [])
     sym = f"{units.xi_symbol} ({units.xi_unit})"
     lines = [f"granular-dos invert: {len(inputs)} file(s), {len(ds_list)} dataset(s); "
-             f"{units.freq_symbol} in {units.freq_unit}, {sym} with 68 % intervals"]
+             f"{units.freq_symbol} in {units.freq_unit}; {sym} [68 % interval], "
+             "* = recommended"]
     for ds in ds_list:
         under, over, zero = _counts(ds)
         lines.append(f"{ds.get('name')}: {ds.get('n_modes', under + over + zero)} modes "
                      f"({under} underdamped, {over} overdamped, {zero} zero)")
         rec = ds.get("xi") or {}
-        ests = ds.get("xi_estimators") or {}
+        ests = dict(ds.get("xi_estimators") or {})
         rec_name = rec.get("estimator")
-        parts = []
-        for name, est in ests.items():
-            mark = "*" if name == rec_name else ""
-            parts.append(f"{name}{mark} {xi_text(est, units)}")
         if rec_name not in ests:
-            parts.insert(0, f"{rec_name}* {xi_text(rec, units)}")
-        lines.append(f"  {sym}: " + "   ".join(parts))
+            ests = {rec_name: rec, **ests}
+        width = max(len(str(n)) for n in ests) + 1
+        for k, (name, est) in enumerate(ests.items()):
+            mark = "*" if name == rec_name else " "
+            head = f"  {sym}" if k == 0 else " " * (len(sym) + 2)
+            lines.append(f"{head}  {str(name) + mark:<{width}} {xi_text(est, units)}")
         word, reason = _verdict(ds)
         first = reason.split(";")[0].strip()
-        more = " (…; full reason in report.md)" if first != reason.strip() else ""
-        lines.append(f"  proportional damping: {word}" + (f" — {first}{more}" if first else ""))
+        more = " (…; all reasons in report.md)" if first != reason.strip() else ""
+        text = f"  proportional damping: {word}" + (f" — {first}{more}" if first else "")
+        lines += textwrap.wrap(text, width=100, subsequent_indent="    ")
     col = _collapse_text(report.get("collapse"), units)
     if col:
-        lines.append("DOS collapse: " + col)
+        lines += textwrap.wrap("DOS collapse: " + col, width=100, subsequent_indent="    ")
     if out:
-        lines.append(f"wrote {out}/: " + ", ".join(written))
+        lines += textwrap.wrap(f"wrote {out}/: " + ", ".join(written), width=100,
+                               subsequent_indent="    ")
     return "\n".join(lines) + "\n"
 
 

@@ -155,7 +155,7 @@ def test_recovers_the_truth_of_an_independent_proportional_system(capsys, tmp_pa
     dos = pd.read_csv(out / "dos.csv")
     assert dos.loc[dos["part"] == "total", "count"].sum() == w0.size  # conservation
     # the summary quotes 2πξ in s beside f in Hz (in ms beside kHz)
-    shown = re.search(r"2πξ \(s\): wls\* ([\d.]+) \[", stdout)
+    shown = re.search(r"2πξ \(s\)\s+wls\*\s+([\d.]+) \[", stdout)
     assert shown and float(shown.group(1)) == pytest.approx(2 * math.pi * xi, rel=1e-4)
     assert "proportional damping: consistent" in stdout
     assert rep["inputs"][0]["unit"] == "Hz" and rep["inputs"][0]["quantity"] == "f"
@@ -215,10 +215,19 @@ def test_report_numbers_equal_the_librarys(capsys, tmp_path):
     assert rep["schema"] == "granular-dos/report/1"
     assert {"numpy", "scipy", "lmfit", "python", "version"} <= set(rep["software"])
     assert rep["settings"]["seed"] == 7 and rep["settings"]["n_boot"] == 30
-    # terminal summary: every dataset with 2πξ in ms (sample is f in kHz)
-    for d in rep["datasets"]:
-        assert d["name"] in stdout
-        assert f"{d['xi']['value'] * 2 * math.pi * 1e3:.3f}" in stdout
+    # terminal summary: every dataset with its recommended 2πξ in ms (sample: f in kHz)
+    blocks = re.split(r"^(?=2pi_xi_)", stdout, flags=re.M)[1:]
+    assert len(blocks) == 4
+    for d, block in zip(rep["datasets"], blocks, strict=True):
+        assert block.startswith(d["name"] + ":")
+        c = d["counts"]
+        assert (f"({c['underdamped']} underdamped, {c['overdamped']} overdamped, "
+                f"{c['zero']} zero)") in block
+        rec = re.search(r"(\w+)\*\s+([\d.]+) \[([\d.]+), ([\d.]+)\]", block)
+        assert rec.group(1) == d["xi"]["estimator"]
+        shown = [float(x) for x in rec.groups()[1:]]
+        want = [2 * math.pi * 1e3 * x for x in (d["xi"]["value"], *d["xi"]["ci68"])]
+        np.testing.assert_allclose(shown, want, rtol=2e-4)
     assert "2πξ (ms)" in stdout and "DOS collapse" in stdout
 
 
@@ -369,7 +378,11 @@ def test_sample_html_holds_figures_and_key_numbers(capsys, tmp_path):
     rep = json.loads(files["report.json"])
     for d in rep["datasets"]:
         assert f"<h3>{d['name']}</h3>" in page
-        assert f"{d['xi']['value'] * 2 * math.pi * 1e3:.3f}" in page  # 2πξ in ms (kHz input)
+        section = page.split(f"<h3>{d['name']}</h3>")[1]
+        row = re.search(r"<td>(\w+)</td><td>yes</td><td>([\d.]+) \[", section)
+        assert row.group(1) == d["xi"]["estimator"]
+        assert float(row.group(2)) == pytest.approx(2 * math.pi * 1e3 * d["xi"]["value"],
+                                                    rel=2e-4)  # 2πξ in ms (kHz input)
         word = "consistent" if d["proportional_damping"]["consistent"] else "NOT consistent"
         assert f"Proportional damping: {word}." in page
         assert html.escape(d["proportional_damping"]["reason"]) in page

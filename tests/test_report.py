@@ -160,7 +160,8 @@ def test_summary_gives_xi_in_the_papers_units_counts_and_verdict():
     assert "NOT consistent — Rayleigh alpha is 6.0 sigma from 0" in text
     assert "wls*" in text and "robust " in text  # recommended one marked
     assert "0.125" in text and "outdir/" in text
-    assert len(text.splitlines()) <= 2 + 3 * 2 + 1  # compact
+    lines = text.splitlines()
+    assert len(lines) <= 1 + 2 * 5 + 2 and max(map(len, lines)) <= 100  # compact
 
 
 def test_xi_text_interval_digits_resolve_the_interval():
