@@ -33,11 +33,13 @@ def _modes(n: int, seed: int = 0):
 
 
 def _time(fn, repeat: int = 3) -> float:
+    """Best CPU time (s) of ``repeat`` calls: CPU time, not wall time, so that other
+    processes on a shared machine disturb the comparison less."""
     best = np.inf
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return best
 
 
@@ -52,22 +54,31 @@ def main(argv: list[str] | None = None) -> None:
             path, index=False)
         t_csv = _time(lambda: pd.read_csv(path))
     rows = [("pandas.read_csv (baseline)", t_csv)]
-    for name, fn in [
-        ("xi_per_mode", lambda: circle.xi_per_mode(om)),
-        ("fit_xi_wls (sigma)", lambda: circle.fit_xi_wls(om, s, s)),
-        ("fit_xi_wls (no sigma)", lambda: circle.fit_xi_wls(om)),
-        ("fit_xi_robust (sigma)", lambda: circle.fit_xi_robust(om, s, s)),
-        ("fit_rayleigh (sigma)", lambda: circle.fit_rayleigh(om, s, s)),
-        ("fit_free_circle (sigma)", lambda: circle.fit_free_circle(om, s, s)),
-        ("xi_trend (sigma)", lambda: circle.xi_trend(om, s, s)),
-    ]:
-        rows.append((name, _time(fn)))
-    total = sum(t for name, t in rows[2:] if "no sigma" not in name)
-    rows.append(("all non-bootstrap fits (sigma)", total))
+    rows.append(("xi_per_mode", _time(lambda: circle.xi_per_mode(om))))
+    rows.append(("fit_xi_wls (arrays, no sigma)", _time(lambda: circle.fit_xi_wls(om))))
+    rows.append(("fit_xi_wls (arrays, sigma)", _time(lambda: circle.fit_xi_wls(om, s, s))))
+
+    def everything():
+        d = circle.CircleData.from_arrays(om, s, s)
+        est = {"wls": circle.fit_xi_wls(d), "robust": circle.fit_xi_robust(d)}
+        circle.recommend(est)
+        circle.proportional_verdict(circle.fit_rayleigh(d), circle.fit_free_circle(d),
+                                    circle.xi_trend(d))
+
+    d = circle.CircleData.from_arrays(om, s, s)
+    steps = [("CircleData.from_arrays (sigma)", lambda: circle.CircleData.from_arrays(om, s, s)),
+             ("fit_xi_wls", lambda: circle.fit_xi_wls(d)),
+             ("fit_xi_robust", lambda: circle.fit_xi_robust(d)),
+             ("fit_rayleigh", lambda: circle.fit_rayleigh(d)),
+             ("fit_free_circle", lambda: circle.fit_free_circle(d)),
+             ("xi_trend", lambda: circle.xi_trend(d))]
+    for name, fn in steps:
+        rows.append((f"  {name}", _time(fn)))
+    rows.append(("all non-bootstrap (one CircleData)", _time(everything)))
     rows.append((f"fit_xi_bootstrap n_boot={n_boot}",
-                 _time(lambda: circle.fit_xi_bootstrap(om, s, s, n_boot=n_boot), repeat=1)))
+                 _time(lambda: circle.fit_xi_bootstrap(d, n_boot=n_boot), repeat=1)))
     print(f"n_modes = {n}")
-    print(f"{'step':40s} {'seconds':>9s} {'x read_csv':>10s}")
+    print(f"{'step':40s} {'CPU s':>9s} {'x read_csv':>10s}")
     for name, t in rows:
         print(f"{name:40s} {t:9.3f} {t / t_csv:10.2f}")
 

@@ -52,22 +52,24 @@ missing σ: missing entries of a component are filled with the median of that
 component's given entries (a component given nowhere takes the other
 component's value of the same mode); the count is recorded in ``details``.
 
-* ``wls`` — weighted least squares with lmfit (Parameter ``xi``, min 0) on
-  r_n = e_n(ξ)/σ_e,n(ξ), started from the closed-form weighted estimate
-  ξ = −Σ w a b / Σ w a² (a = |ω|², b = 2 Im ω, w = 1/σ_e²) and an analytic
-  Jacobian. σ given: lmfit's covariance is not scaled (``scale_covar=False``)
-  and the stated σ are trusted unless reduced χ² > 1, in which case every error
-  is multiplied by the Birge ratio S = √(χ²/ν) (as the Particle Data Group
-  does): σ that underestimate the scatter do not give over-confident intervals,
-  and correct σ keep ≈ nominal coverage (slightly above, by the chance of
-  χ²/ν > 1). No σ: lmfit's ``scale_covar=True``. Intervals from the profile of
-  χ²(ξ) — with one parameter the profile likelihood is χ²(ξ) itself (lmfit's
-  ``conf_interval`` needs ≥ 2 variables, so the profile is solved here with
-  Brent's method): χ²(ξ) − χ²_min = (S z)² for given σ, χ²(ξ) = χ²_min (1 + t²/ν)
-  (lmfit's F-test) for scatter-scaled σ. For n > ``PROFILE_MAX_N`` modes the
-  interval is ±z·stderr (the effective-variance χ² is quadratic in ξ to
-  O(stderr/ξ) there), and for a zero-residual problem without σ (exact data) the
-  interval collapses to value ± t·stderr; ``details["ci_method"]`` says which.
+* ``wls`` — weighted least squares with lmfit (Parameter ``xi``, min 0).
+  The weights w_n = 1/σ_e,n²(ξ) depend on ξ; they are iterated to
+  self-consistency (Orear's effective-variance iteration: ξ ← −Σ w a b / Σ w a²
+  with a = |ω|², b = 2 Im ω, w at the previous ξ, from the unweighted closed
+  form), and lmfit then fits r_n = (ξ a_n + b_n)·√w_n with the weights frozen
+  at the converged ξ — a model linear in ξ, started at its solution, with an
+  exact Jacobian (cheap on 10⁶ modes). σ given: lmfit's covariance is not
+  scaled (``scale_covar=False``) and the stated σ are trusted unless reduced
+  χ² > 1, in which case every error is multiplied by the Birge ratio
+  S = √(χ²/ν) (as the Particle Data Group does): σ that underestimate the
+  scatter do not give over-confident intervals, and correct σ keep ≈ nominal
+  coverage (slightly above, by the chance of χ²/ν > 1). No σ: lmfit's
+  ``scale_covar=True``. Intervals: the model being linear in ξ, its profile
+  likelihood is exactly quadratic, so the profile interval is ξ ± q·stderr with
+  q = z (given σ; Δχ² = (S z)²) or q = t_ν (scatter-scaled σ; this is lmfit's
+  F-test ``conf_interval``, which itself refuses one-parameter models) — no
+  numerical profile is needed; on a zero-residual problem (exact data, no σ)
+  the interval collapses to ξ ± t·stderr ≈ ξ. ``details["ci_method"]`` says so.
 * ``robust`` — a skipped weighted mean (Hampel's X84 rule): start from the
   weighted median of ξ_n (weights 1/σ(ξ_n)), normalised residuals
   u_n = (ξ_n − ξ)/σ(ξ_n) at that ξ, robust scale s = 1.4826·median|u_n|; modes
@@ -108,13 +110,14 @@ from dataclasses import dataclass, field
 
 import lmfit
 import numpy as np
-from scipy import optimize, special, stats
+from scipy import special, stats
+from tqdm.auto import tqdm
 
 __all__ = [
+    "CircleData",
     "ESTIMATORS",
     "EXACT_RTOL",
     "FreeCircleFit",
-    "PROFILE_MAX_N",
     "RayleighFit",
     "TrendFit",
     "Verdict",
@@ -140,8 +143,6 @@ Z95 = float(stats.norm.ppf(0.975))
 
 #: Fewest modes each fit accepts.
 MIN_MODES = {"xi": 2, "rayleigh": 3, "trend": 3, "free_circle": 4}
-#: Above this many modes the WLS interval is ±z·stderr instead of the χ² profile.
-PROFILE_MAX_N = 20000
 #: Relative floor below which a deviation (α, centre offset, trend) counts as zero.
 EXACT_RTOL = 1e-9
 #: Default rejection threshold of the robust estimator, in robust standard deviations.
@@ -433,35 +434,121 @@ class Verdict:
 # --------------------------------------------------------------------------- inputs
 
 
-@dataclass(frozen=True)
-class _Modes:
-    """Validated 4th-quadrant modes with their σ and precomputed terms."""
+@dataclass(frozen=True, eq=False)
+class CircleData:
+    """Validated underdamped modes for the circle fits: build once, pass to every fit.
 
-    x: np.ndarray       # Re ω ≥ 0, rad/s
-    y: np.ndarray       # Im ω ≤ 0, rad/s
-    a: np.ndarray       # |ω|²
-    b: np.ndarray       # 2 Im ω
-    sx: np.ndarray      # σ(Re ω) (1 where no σ given)
-    sy: np.ndarray      # σ(Im ω)
-    P: np.ndarray       # σ_e²(k) = k² P + k Q + R
+    Every fit of this module accepts either ``(omega, sigma_re, sigma_im)`` or a
+    ``CircleData`` in place of ``omega`` (then without σ arguments), which saves
+    repeating the validation and the precomputed terms on large mode sets.
+
+    Attributes
+    ----------
+    x, y : ndarray of float
+        |Re ω| (folded to the 4th quadrant) and Im ω ≤ 0, rad/s.
+    a, b : ndarray of float
+        |ω|² in (rad/s)² and 2 Im ω in rad/s.
+    sx, sy : ndarray of float or float
+        σ(Re ω), σ(Im ω) in rad/s (1.0 when none was given).
+    P, Q, R : ndarray of float or float
+        σ_e²(ξ) = ξ² P + ξ Q + R, the effective variance of e = ξ a + b.
+    weighted : bool
+        Whether σ were given (else errors are scaled from the scatter).
+    n_filled : int
+        Modes whose missing σ component(s) were filled in.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    sx: np.ndarray | float
+    sy: np.ndarray | float
+    P: np.ndarray
     Q: np.ndarray
-    R: np.ndarray
+    R: np.ndarray | float
     weighted: bool
     n_filled: int
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def from_arrays(cls, omega, sigma_re=None, sigma_im=None) -> CircleData:
+        """Validate modes and their σ.
+
+        Parameters
+        ----------
+        omega : array_like of complex
+            Underdamped modes in rad/s, e^{-iωt} (Im ω ≤ 0); 3rd-quadrant entries
+            are folded onto the 4th (−ω*), which changes nothing in Eq. 11.
+        sigma_re, sigma_im : array_like of float or float, optional
+            1σ of Re ω and Im ω in rad/s; None/NaN = not given. Where some but
+            not all are given, missing entries of a component get the median of
+            its given entries (a component given nowhere takes the other's).
+
+        Returns
+        -------
+        CircleData
+
+        Raises
+        ------
+        ValueError
+            Non-finite ω, Im ω > 0, ω = 0, σ < 0 or inf, σ_re = σ_im = 0 for a
+            mode, or σ of the wrong length (the message names the index).
+        """
+        w = _omega_array(omega)
+        n = w.size
+        x, y, a = _fold(w)
+        sx = _sigma_array(sigma_re, n, "sigma_re")
+        sy = _sigma_array(sigma_im, n, "sigma_im")
+        if sx is None and sy is None:
+            return cls(x=x, y=y, a=a, b=2.0 * y, sx=1.0, sy=1.0, P=4.0 * a, Q=8.0 * y,
+                       R=4.0, weighted=False, n_filled=0)
+        gx, gy = _given(sx, n), _given(sy, n)     # None: every entry given
+        n_filled = 0
+        if gx is not None or gy is not None:
+            gx = np.ones(n, dtype=bool) if gx is None else gx
+            gy = np.ones(n, dtype=bool) if gy is None else gy
+            sx = np.full(n, np.nan) if sx is None else sx
+            sy = np.full(n, np.nan) if sy is None else sy
+            n_filled = int(n - np.count_nonzero(gx & gy))
+            sx, sy = _fill(sx, gx, sy, gy), _fill(sy, gy, sx, gx)
+        if sx.min() == 0 and sy.min() == 0:
+            both0 = (sx == 0) & (sy == 0)
+            if both0.any():
+                i = int(np.flatnonzero(both0)[0])
+                raise ValueError(f"sigma_re[{i}] = sigma_im[{i}] = 0: the mode would get an "
+                                 "infinite weight; give its uncertainty or leave it out")
+        R = sy * sy
+        R *= 4.0
+        P = x * sx
+        P *= P
+        P *= 4.0
+        t = y * y
+        t *= R
+        P += t
+        Q = R * y
+        Q *= 2.0
+        return cls(x=x, y=y, a=a, b=2.0 * y, sx=sx, sy=sy, P=P, Q=Q, R=R,
+                   weighted=True, n_filled=n_filled)
 
     @property
     def n(self) -> int:
+        """Number of modes."""
         return int(self.x.size)
 
     @property
     def xi_n(self) -> np.ndarray:
-        return -self.b / self.a
+        """Per-mode ξ_n = −2 Im ω/|ω|² in s."""
+        if "xi_n" not in self._cache:
+            self._cache["xi_n"] = -self.b / self.a
+        return self._cache["xi_n"]
 
     def var_e(self, k: float) -> np.ndarray:
-        """σ_e,n²(ξ=k) of the circle residual e_n."""
+        """σ_e,n² of the circle residual e_n = ξ|ω_n|² + 2 Im ω_n at ξ = ``k`` (s)."""
         return (k * self.P + self.Q) * k + self.R
 
     def sigma_info(self) -> dict:
+        """How the uncertainties were treated (for ``details``)."""
         return {"weighted": self.weighted,
                 "sigma_source": "given" if self.weighted else "scatter (no sigma given)",
                 "n_sigma_filled": self.n_filled}
@@ -471,91 +558,91 @@ def _omega_array(omega) -> np.ndarray:
     w = np.asarray(omega)
     if w.ndim != 1:
         w = w.ravel()
-    w = w.astype(complex, copy=False)
-    if w.size and not np.all(np.isfinite(w)):
-        i = int(np.flatnonzero(~np.isfinite(w))[0])
-        raise ValueError(f"omega[{i}] = {w[i]!r} is not finite")
-    return w
+    return w.astype(complex, copy=False)
 
 
-def _check_modes(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    x = np.abs(w.real)              # fold the 3rd quadrant onto the 4th: −ω* has Re ≥ 0
-    y = w.imag
-    if y.size and y.max() > 0:
+def _fold(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """|Re ω|, Im ω and |ω|² as contiguous arrays; non-finite ω, Im ω > 0 and ω = 0 raise."""
+    x = np.abs(w.real)
+    y = np.ascontiguousarray(w.imag)
+    a = x * x
+    a += y * y
+    if not a.size:
+        return x, y, a
+    if not math.isfinite(a.max()):
+        bad = ~np.isfinite(w)
+        i = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(a))
+        raise ValueError(f"omega[{i}] = {w[i]!r} is not finite (or |ω|² overflows)")
+    if y.max() > 0:
         i = int(np.argmax(y))
         raise ValueError(
             f"omega[{i}] = {w[i]!r} has Im ω > 0: not a decaying mode in the e^(-iωt) "
-            "convention (convert e^(+iωt) data by conjugation before fitting)")
-    zero = (x == 0) & (y == 0)
-    if zero.any():
-        i = int(np.flatnonzero(zero)[0])
+            "convention (conjugate e^(+iωt) data before fitting)")
+    if not a.min() > 0:
+        i = int(np.argmin(a))
         raise ValueError(f"omega[{i}] = 0: a zero-frequency mode carries no ξ (Eq. 11); "
                          "leave near-zero modes out")
-    return x, y
+    return x, y, a
 
 
-def _sigma_array(s, n: int, name: str) -> np.ndarray:
+def _given(s: np.ndarray | None, n: int) -> np.ndarray | None:
+    """Mask of given (non-NaN) entries; None when all are given."""
     if s is None:
-        return np.full(n, np.nan)
+        return np.zeros(n, dtype=bool)
+    if not np.isnan(s.min()):
+        return None
+    return ~np.isnan(s)
+
+
+def _sigma_array(s, n: int, name: str) -> np.ndarray | None:
+    """σ as a float array of n entries, or None when not given (None or all NaN)."""
+    if s is None:
+        return None
     arr = np.asarray(s, dtype=float)
-    try:
-        arr = np.broadcast_to(arr, (n,)) if arr.ndim == 0 else arr.ravel()
-    except ValueError as exc:  # pragma: no cover - broadcast_to of a scalar cannot fail
-        raise ValueError(f"{name} must be a scalar or have one entry per mode") from exc
+    if arr.ndim == 0:
+        if np.isnan(arr):
+            return None
+        arr = np.full(n, float(arr))
+    else:
+        arr = arr.ravel()
     if arr.size != n:
         raise ValueError(f"{name} has {arr.size} entries for {n} modes")
-    bad = np.isinf(arr) | (arr < 0)
-    if bad.any():
+    if not n:
+        return arr
+    lo, hi = arr.min(), arr.max()
+    if np.isnan(lo):                      # some NaN: look at the given ones
+        given = ~np.isnan(arr)
+        if not given.any():
+            return None
+        lo, hi = arr[given].min(), arr[given].max()
+    if lo < 0 or hi == np.inf:
+        bad = np.isinf(arr) | (arr < 0)
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(f"{name}[{i}] = {arr[i]!r}: a 1σ uncertainty must be finite and >= 0 "
                          "(NaN = not given)")
-    return np.array(arr, dtype=float)
+    return arr
 
 
-def _fill(s: np.ndarray, other: np.ndarray) -> tuple[np.ndarray, int]:
-    miss = np.isnan(s)
-    k = int(miss.sum())
-    if not k:
-        return s, 0
-    if k < s.size:
-        s = np.where(miss, np.median(s[~miss]), s)
+def _fill(s: np.ndarray, given: np.ndarray, other: np.ndarray,
+          other_given: np.ndarray) -> np.ndarray:
+    """Missing σ of one component: median of its given ones, else the other component's."""
+    if given.all():
+        return s
+    if given.any():
+        return np.where(given, s, np.median(s[given]))
+    return np.where(other_given, other, np.median(other[other_given]))
+
+
+def _data(omega, sigma_re, sigma_im, *, need: int, what: str) -> CircleData:
+    if isinstance(omega, CircleData):
+        if sigma_re is not None or sigma_im is not None:
+            raise ValueError(f"{what}: pass σ either inside the CircleData or with the arrays")
+        d = omega
     else:
-        s = np.where(np.isnan(other), np.nanmedian(other), other)
-    return s, k
-
-
-def _prepare(omega, sigma_re, sigma_im, *, need: int, what: str) -> _Modes:
-    w = _omega_array(omega)
-    n = w.size
-    if n < need:
-        raise ValueError(f"{what} needs at least {need} underdamped modes, got {n}")
-    x, y = _check_modes(w)
-    sx = _sigma_array(sigma_re, n, "sigma_re")
-    sy = _sigma_array(sigma_im, n, "sigma_im")
-    given_x, given_y = ~np.isnan(sx), ~np.isnan(sy)
-    weighted = bool(given_x.any() or given_y.any())
-    n_filled = 0
-    if weighted:
-        sx_f, kx = _fill(sx, sy)
-        sy_f, ky = _fill(sy, sx)
-        sx, sy = sx_f, sy_f
-        n_filled = int(np.count_nonzero(~(given_x & given_y)))
-        del kx, ky
-        both0 = (sx == 0) & (sy == 0)
-        if both0.any():
-            i = int(np.flatnonzero(both0)[0])
-            raise ValueError(f"sigma_re[{i}] = sigma_im[{i}] = 0: the mode would get an "
-                             "infinite weight; give its uncertainty or leave it out")
-    else:
-        sx = np.ones(n)
-        sy = sx
-    a = x * x + y * y
-    sx2, sy2 = sx * sx, sy * sy
-    P = 4.0 * (x * x * sx2 + y * y * sy2)
-    Q = 8.0 * y * sy2
-    R = 4.0 * sy2
-    return _Modes(x=x, y=y, a=a, b=2.0 * y, sx=sx, sy=sy, P=P, Q=Q, R=R,
-                  weighted=weighted, n_filled=n_filled)
+        d = CircleData.from_arrays(omega, sigma_re, sigma_im)
+    if d.n < need:
+        raise ValueError(f"{what} needs at least {need} underdamped modes, got {d.n}")
+    return d
 
 
 # --------------------------------------------------------------------------- per mode
@@ -580,9 +667,8 @@ def xi_per_mode(omega: np.ndarray) -> np.ndarray:
     ValueError
         For a non-finite ω, Im ω > 0, or ω = 0.
     """
-    w = _omega_array(omega)
-    x, y = _check_modes(w)
-    return -2.0 * y / (x * x + y * y)
+    x, y, a = _fold(_omega_array(omega))
+    return -2.0 * y / a
 
 
 def xi_per_mode_err(omega: np.ndarray, sigma_re, sigma_im) -> np.ndarray:
@@ -604,11 +690,12 @@ def xi_per_mode_err(omega: np.ndarray, sigma_re, sigma_im) -> np.ndarray:
         exactly zero derivative is not needed).
     """
     w = _omega_array(omega)
-    x, y = _check_modes(w)
+    x, y, a = _fold(w)
     n = w.size
     sx = _sigma_array(sigma_re, n, "sigma_re")
     sy = _sigma_array(sigma_im, n, "sigma_im")
-    a = x * x + y * y
+    sx = np.full(n, np.nan) if sx is None else sx
+    sy = np.full(n, np.nan) if sy is None else sy
     xi = -2.0 * y / a
     dx = 2.0 * xi * x
     dy = 2.0 + 2.0 * xi * y
@@ -621,7 +708,7 @@ def xi_per_mode_err(omega: np.ndarray, sigma_re, sigma_im) -> np.ndarray:
 # --------------------------------------------------------------------------- helpers
 
 
-def _t_or_z(weighted: bool, nu: int, p: float) -> float:
+def _q(weighted: bool, nu: int, p: float) -> float:
     """Two-sided quantile: normal for trusted σ, Student t(ν) for scatter-scaled σ."""
     q = 0.5 + 0.5 * p
     return float(stats.norm.ppf(q)) if weighted else float(stats.t.ppf(q, max(nu, 1)))
@@ -631,22 +718,34 @@ def _birge(redchi: float) -> float:
     return math.sqrt(max(1.0, redchi)) if math.isfinite(redchi) else 1.0
 
 
-def _wls_start(m: _Modes, k: float | None = None, iters: int = 3) -> float:
-    """Fixed-point of the effective-variance weighted mean ξ = −Σ w a b / Σ w a²."""
-    if k is None:
-        k = float(-np.dot(m.a, m.b) / np.dot(m.a, m.a))
-    for _ in range(iters):
-        w = m.a / m.var_e(k)
-        k_new = float(-np.dot(w, m.b) / np.dot(w, m.a))
-        if abs(k_new - k) <= 1e-14 * abs(k_new):
-            k = k_new
+def _orear(d: CircleData, tol: float = 1e-13, maxiter: int = 50) -> tuple[float, np.ndarray]:
+    """Self-consistent effective-variance weighted estimate of ξ and its weights 1/σ_e².
+
+    Iterates ξ ← −Σ w a b / Σ w a², w = 1/σ_e²(ξ) from the unweighted closed form
+    (Orear 1982); cached on ``d``.
+    """
+    if "orear" in d._cache:
+        return d._cache["orear"]
+    a, b = d.a, d.b
+    k = float(-np.dot(a, b) / np.dot(a, a))
+    converged = False
+    for _ in range(maxiter):
+        w = 1.0 / d.var_e(k)
+        wa = w * a
+        k_new = float(-np.dot(wa, b) / np.dot(wa, a))
+        step, k = abs(k_new - k), k_new
+        if step <= tol * abs(k) or k == 0.0:
+            converged = True
             break
-        k = k_new
-    return k
+    if not converged:
+        w = 1.0 / d.var_e(k)
+    d._cache["orear"] = (k, w)
+    d._cache["orear_converged"] = converged
+    return k, w
 
 
 def _stat(result, name: str) -> float:
-    v = getattr(result, name, np.nan)
+    v = getattr(result, name, None)
     return float(v) if v is not None else float("nan")
 
 
@@ -659,8 +758,7 @@ def _fit_stats(result) -> dict:
 
 def _minimize(fcn, jac, params: lmfit.Parameters, scale_covar: bool):
     mini = lmfit.Minimizer(fcn, params, scale_covar=scale_covar, nan_policy="propagate")
-    res = mini.minimize(method="leastsq", Dfun=jac, col_deriv=1)
-    return mini, res
+    return mini.minimize(method="leastsq", Dfun=jac, col_deriv=1)
 
 
 def _significance(value: float, err: float, floor: float) -> float:
@@ -673,7 +771,7 @@ def _significance(value: float, err: float, floor: float) -> float:
     return abs(value) / err
 
 
-def _cov_err(result, names: list[str], scale: float) -> dict[str, float]:
+def _errors(result, names: list[str], scale: float) -> dict[str, float]:
     """1σ of each parameter from lmfit (times ``scale``), NaN where lmfit has none."""
     out = {}
     for nm in names:
@@ -682,134 +780,98 @@ def _cov_err(result, names: list[str], scale: float) -> dict[str, float]:
     return out
 
 
+def _interval(value: float, se: float, q: float) -> tuple[float, float]:
+    return (float(value - q * se), float(value + q * se))
+
+
+def _clip_at_zero(ci68, ci95, details: dict):
+    """ξ ≥ 0: clip interval ends below 0 (noted in ``details``)."""
+    if ci95[0] < 0 or ci68[0] < 0:
+        details["clipped_at_zero"] = True
+        return (max(ci68[0], 0.0), ci68[1]), (max(ci95[0], 0.0), ci95[1])
+    return ci68, ci95
+
+
 # --------------------------------------------------------------------------- ξ: WLS
 
 
-def fit_xi_wls(omega: np.ndarray, sigma_re=None, sigma_im=None) -> XiEstimate:
+def fit_xi_wls(omega, sigma_re=None, sigma_im=None) -> XiEstimate:
     """ξ by weighted least squares on the circle residual of Eq. 11 (lmfit).
 
-    Minimises Σ_n [e_n(ξ)/σ_e,n(ξ)]² with e_n = ξ|ω_n|² + 2 Im ω_n and σ_e,n its
-    effective standard deviation (module docstring).
+    Fits e_n(ξ) = ξ|ω_n|² + 2 Im ω_n over its effective standard deviation
+    σ_e,n, with the weights iterated to self-consistency (module docstring).
 
     Parameters
     ----------
-    omega : array_like of complex
+    omega : array_like of complex, or CircleData
         Underdamped modes in rad/s, e^{-iωt}, folded to the 4th quadrant (Im ω ≤ 0).
     sigma_re, sigma_im : array_like of float or float, optional
-        1σ of Re ω and Im ω in rad/s; None/NaN = not given (then unweighted
-        geometric fit, errors scaled from the scatter).
+        1σ of Re ω and Im ω in rad/s; None/NaN = not given (then an unweighted,
+        geometric fit with errors scaled from the scatter).
 
     Returns
     -------
     XiEstimate
         ``estimator="wls"``; value, stderr and intervals in s; ``details`` holds
-        lmfit's chisqr, redchi, aic, bic, the χ² p-value (σ given), the Birge
-        factor, ``ci_method``; ``fit_report`` and ``result`` hold lmfit's.
+        lmfit's chisqr, redchi, aic, bic, the χ² p-value and Birge factor (σ
+        given), ``ci_method``; ``fit_report`` and ``result`` hold lmfit's.
 
     Raises
     ------
     ValueError
-        Fewer than 2 modes, or bad ω / σ (message names the index).
+        Fewer than 2 modes, or bad ω / σ (the message names the index).
     """
-    m = _prepare(omega, sigma_re, sigma_im, need=MIN_MODES["xi"], what="fit_xi_wls")
-    a, b, P, Q, R = m.a, m.b, m.P, m.Q, m.R
-    k0 = _wls_start(m)
-    cache: dict = {}
-
-    def resid_k(k: float) -> np.ndarray:
-        s2 = (k * P + Q) * k + R
-        s = np.sqrt(s2)
-        r = (k * a + b) / s
-        cache.update(k=k, s2=s2, s=s, r=r)
-        return r
+    d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["xi"], what="fit_xi_wls")
+    k, w = _orear(d)
+    jac_m = np.empty((1, d.n))
+    A = jac_m[0]
+    np.sqrt(w, out=A)
+    B = d.b * A
+    A *= d.a
+    buf = np.empty(d.n)
 
     def fcn(p):
-        return resid_k(p["xi"].value)
-
-    def jac(p):
-        k = p["xi"].value
-        if cache.get("k") != k:
-            resid_k(k)
-        s2, s, r = cache["s2"], cache["s"], cache["r"]
-        return ((a - r * s * (k * P + 0.5 * Q) / s2) / s)[None, :]
+        np.multiply(A, p["xi"].value, out=buf)
+        np.add(buf, B, out=buf)
+        return buf
 
     params = lmfit.Parameters()
-    params.add("xi", value=max(k0, 0.0), min=0.0)
-    _, res = _minimize(fcn, jac, params, scale_covar=not m.weighted)
+    params.add("xi", value=max(k, 0.0), min=0.0)
+    res = _minimize(fcn, lambda p: jac_m, params, scale_covar=not d.weighted)
     xi = float(res.params["xi"].value)
-    nu = m.n - 1
-    chi2 = float(np.dot(resid_k(xi), resid_k(xi)))
-    redchi = chi2 / nu
-    details = {**m.sigma_info(), **_fit_stats(res), "residual": "effective-variance circle "
-               "residual (xi|w|^2 + 2 Im w)/sigma_e"}
-    S = _birge(redchi) if m.weighted else 1.0
+    nu = d.n - 1
+    chi2, redchi = float(res.chisqr), float(res.redchi)
+    details = {**d.sigma_info(), **_fit_stats(res),
+               "residual": "(xi |w|^2 + 2 Im w) / sigma_e, weights iterated to "
+                           "self-consistency (effective variance)",
+               "weights_converged": bool(d._cache.get("orear_converged", True))}
     se = res.params["xi"].stderr
     if se is None or not np.isfinite(se):
-        # e.g. at the bound ξ = 0: Fisher information from the analytic Jacobian
-        J = jac(res.params)[0]
-        se = 1.0 / math.sqrt(float(np.dot(J, J)))
-        if not m.weighted:
+        # e.g. at the bound ξ = 0, where lmfit's bound transformation has zero slope
+        se = 1.0 / math.sqrt(float(np.dot(A, A)))
+        if not d.weighted:
             se *= math.sqrt(redchi)
-        details["stderr_method"] = "analytic Jacobian (lmfit gave no stderr)"
+        details["stderr_method"] = "analytic (lmfit gave no stderr)"
     else:
         details["stderr_method"] = "lmfit covariance"
+    S = _birge(redchi) if d.weighted else 1.0
     se = float(se) * S
-    if m.weighted:
+    if d.weighted:
         details["p_value"] = float(stats.chi2.sf(chi2, nu))
         details["birge_factor"] = S
-        details["scale_covar"] = "no (sigma trusted; errors x sqrt(redchi) when redchi > 1)"
+        details["scale_covar"] = "no: sigma trusted, errors x sqrt(redchi) when redchi > 1"
+        details["ci_method"] = ("profile of the linear lmfit model = xi +- z*stderr "
+                                "(delta chi2 = (S z)^2)")
     else:
-        details["scale_covar"] = "yes (errors scaled from the residual scatter)"
-    q68 = _t_or_z(m.weighted, nu, P68)
-    q95 = _t_or_z(m.weighted, nu, P95)
-    scale = float(np.sqrt(a.max()))
-    exact = (not m.weighted) and chi2 <= (EXACT_RTOL * 1e-3 * scale) ** 2 * m.n
-    if exact:
-        method = "wald (zero residual: profile undefined)"
-        ci = {p: (xi - q * se, xi + q * se) for p, q in ((68, q68), (95, q95))}
-    elif m.n > PROFILE_MAX_N:
-        method = f"wald (n > {PROFILE_MAX_N}: chi2 quadratic in xi to O(stderr/xi))"
-        ci = {p: (xi - q * se, xi + q * se) for p, q in ((68, q68), (95, q95))}
-    else:
-        def chi2_at(k: float) -> float:
-            r = (k * a + b) / np.sqrt((k * P + Q) * k + R)
-            return float(np.dot(r, r))
-
-        ci = {}
-        method = "profile chi2(xi) (one parameter: the profile likelihood is chi2 itself)"
-        for p, q in ((68, q68), (95, q95)):
-            target = chi2 + (S * q) ** 2 if m.weighted else chi2 * (1.0 + q * q / nu)
-            lo = _profile_root(chi2_at, xi, -q * se, target)
-            hi = _profile_root(chi2_at, xi, q * se, target)
-            if lo is None or hi is None:
-                method = "wald (profile root not bracketed)"
-                ci = {p2: (xi - q2 * se, xi + q2 * se) for p2, q2 in ((68, q68), (95, q95))}
-                break
-            ci[p] = (lo, hi)
-    if ci[95][0] < 0 or ci[68][0] < 0:
-        details["clipped_at_zero"] = True
-        ci = {p: (max(lo, 0.0), hi) for p, (lo, hi) in ci.items()}
-    details["ci_method"] = method
-    return XiEstimate(value=xi, stderr=se, ci68=(float(ci[68][0]), float(ci[68][1])),
-                      ci95=(float(ci[95][0]), float(ci[95][1])), estimator="wls",
-                      n_modes=m.n, details=details, fit_report=lmfit.fit_report(res),
+        details["scale_covar"] = "yes: errors scaled from the residual scatter"
+        details["ci_method"] = ("profile of the linear lmfit model = xi +- t_nu*stderr "
+                                "(lmfit's F-test)")
+    ci68 = _interval(xi, se, _q(d.weighted, nu, P68))
+    ci95 = _interval(xi, se, _q(d.weighted, nu, P95))
+    ci68, ci95 = _clip_at_zero(ci68, ci95, details)
+    return XiEstimate(value=xi, stderr=se, ci68=ci68, ci95=ci95, estimator="wls",
+                      n_modes=d.n, details=details, fit_report=lmfit.fit_report(res),
                       result=res)
-
-
-def _profile_root(chi2_at: Callable[[float], float], x0: float, step: float,
-                  target: float) -> float | None:
-    """x on the side of ``step`` where chi2_at(x) = target (chi2_at(x0) < target)."""
-    if step == 0 or not math.isfinite(step):
-        return None
-    x1 = x0 + step
-    for _ in range(60):
-        if chi2_at(x1) >= target:
-            return float(optimize.brentq(lambda k: chi2_at(k) - target, min(x0, x1),
-                                         max(x0, x1), xtol=1e-15 * max(abs(x0), 1e-300),
-                                         rtol=1e-12))
-        step *= 2.0
-        x1 = x0 + step
-    return None
 
 
 # --------------------------------------------------------------------------- ξ: robust
@@ -840,19 +902,19 @@ def _weighted_median(v: np.ndarray, w: np.ndarray) -> float:
     return float(v[o][i])
 
 
-def fit_xi_robust(omega: np.ndarray, sigma_re=None, sigma_im=None, *,
-                  cut: float = ROBUST_CUT) -> XiEstimate:
-    """ξ robust to gross outliers: skipped weighted mean of ξ_n (X84 rule).
+def fit_xi_robust(omega, sigma_re=None, sigma_im=None, *, cut: float = ROBUST_CUT) -> XiEstimate:
+    """ξ robust to gross outliers: skipped weighted mean of ξ_n (Hampel's X84 rule).
 
     Start from the weighted median of ξ_n (weights 1/σ(ξ_n)), reject modes
     farther than ``cut`` robust standard deviations (1.4826·MAD of the
-    normalised residuals), and take the effective-variance weighted mean of the
-    rest; two passes. Keeps its value with up to ~50 % gross outliers (by
-    weight); equals the WLS estimate on clean data.
+    normalised residuals (ξ_n − ξ)/σ(ξ_n), σ propagated at the current ξ), and
+    take the effective-variance weighted mean of the rest; a second pass
+    repeats this about that mean. Keeps its value with up to ~50 %
+    gross outliers (by weight); equals the WLS estimate on clean data.
 
     Parameters
     ----------
-    omega : array_like of complex
+    omega : array_like of complex, or CircleData
         Underdamped modes in rad/s, e^{-iωt}, 4th quadrant.
     sigma_re, sigma_im : array_like of float or float, optional
         1σ of Re ω and Im ω in rad/s; None/NaN = not given.
@@ -864,80 +926,80 @@ def fit_xi_robust(omega: np.ndarray, sigma_re=None, sigma_im=None, *,
     XiEstimate
         ``estimator="robust"``; value, stderr, intervals in s; ``details`` has
         n_rejected, the robust scale, the cut, and the number of rejections
-        Gaussian noise alone would give; ``inliers`` the kept modes.
+        Gaussian noise alone would give; ``inliers`` flags the kept modes.
 
     Raises
     ------
     ValueError
-        Fewer than 2 modes, ``cut`` ≤ 0, or bad ω / σ.
+        Fewer than 2 modes (before or after rejection), ``cut`` ≤ 0, bad ω / σ.
     """
     if not (cut > 0 and math.isfinite(cut)):
         raise ValueError(f"cut must be a finite number > 0, got {cut!r}")
-    m = _prepare(omega, sigma_re, sigma_im, need=MIN_MODES["xi"], what="fit_xi_robust")
-    xi_n = m.xi_n
-    sig0 = np.sqrt(m.var_e(0.0) + (m.P * xi_n + m.Q) * xi_n) / m.a    # σ(ξ_n) at own ξ_n
+    d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["xi"], what="fit_xi_robust")
+    xi_n, a = d.xi_n, d.a
+    # start: weighted median (weights 1/σ(ξ_n) at each ξ_n) and MAD scale, on an evenly
+    # strided subset of at most ~2·10⁴ modes when there are many (a start only)
+    sub = _stride(d.n)
+    xs, as_ = xi_n[sub], a[sub]
+    P, Q, R = d.P[sub], _at(d.Q, sub), _at(d.R, sub)
+
+    def mad_scale(k: float) -> float:
+        return 1.4826 * float(np.median(np.abs(xs - k) * as_ / np.sqrt((k * P + Q) * k + R)))
+
     with np.errstate(divide="ignore"):
-        w0 = np.where(sig0 > 0, 1.0 / sig0, 0.0)
-    if not (w0 > 0).any():
-        w0 = np.ones_like(w0)
-    centre = _weighted_median(xi_n, w0)
+        w0 = as_ / np.sqrt((xs * P + Q) * xs + R)
+    w0[~np.isfinite(w0)] = 0.0
+    centre = _weighted_median(xs, w0 if (w0 > 0).any() else np.ones_like(w0))
+    scale = mad_scale(centre)
     tol = 1e-12 * max(abs(centre), np.finfo(float).tiny)
-    scale = 0.0
-    inl = np.ones(m.n, dtype=bool)
     for _ in range(2):
-        sig = np.sqrt(m.var_e(centre)) / m.a
-        u = np.abs(xi_n - centre) / sig
-        scale = 1.4826 * float(np.median(u))
-        inl = np.abs(xi_n - centre) <= cut * scale * sig + tol
-        if inl.sum() < 2:
+        inv_sig = a / np.sqrt(d.var_e(centre))      # 1/σ(ξ_n) at the current ξ
+        dev = np.abs(xi_n - centre)
+        inl = (dev * inv_sig <= cut * scale) | (dev <= tol)
+        if np.count_nonzero(inl) < 2:
             raise ValueError("fit_xi_robust: fewer than 2 modes left after outlier rejection")
-        w = 1.0 / (sig[inl] * sig[inl])
-        centre = float(np.dot(w, xi_n[inl]) / w.sum())
-    sig = np.sqrt(m.var_e(centre)) / m.a
-    w = 1.0 / (sig[inl] * sig[inl])
-    sw = float(w.sum())
-    xi = float(np.dot(w, xi_n[inl]) / sw)
-    n_in = int(inl.sum())
+        wi = np.where(inl, inv_sig * inv_sig, 0.0)
+        sw = float(wi.sum())
+        xi = float(np.dot(wi, xi_n)) / sw
+        centre = xi
+        if _ == 0:                                  # robust scale about the new centre
+            scale = mad_scale(centre)
+    n_in = int(np.count_nonzero(inl))
     nu = n_in - 1
-    chi2 = float(np.dot(w, (xi_n[inl] - xi) ** 2))
-    # variance of a standard normal truncated at ±cut
+    chi2 = float(np.dot(wi, (xi_n - xi) ** 2))
+    # variance of a standard normal truncated at ±cut: the inliers' scatter is that much smaller
     kappa = 1.0 - 2.0 * cut * stats.norm.pdf(cut) / (2.0 * stats.norm.cdf(cut) - 1.0)
     redchi = chi2 / (nu * kappa)
-    S = _birge(redchi) if m.weighted else math.sqrt(redchi)
+    S = _birge(redchi) if d.weighted else math.sqrt(redchi)
     se = S / math.sqrt(sw)
-    q68 = _t_or_z(m.weighted, nu, P68)
-    q95 = _t_or_z(m.weighted, nu, P95)
-    p_out = 2.0 * float(stats.norm.sf(cut))
-    details = {**m.sigma_info(), "n_rejected": m.n - n_in,
-               "rejected_fraction": (m.n - n_in) / m.n,
-               "expected_rejections_gaussian": m.n * p_out,
+    details = {**d.sigma_info(), "n_rejected": d.n - n_in,
+               "rejected_fraction": (d.n - n_in) / d.n,
+               "expected_rejections_gaussian": d.n * 2.0 * float(stats.norm.sf(cut)),
                "robust_scale": scale, "cut": cut, "chisqr_inliers": chi2,
                "redchi_inliers": redchi,
-               "method": "skipped weighted mean (X84): weighted median start, "
-                         "|u| > cut * 1.4826 MAD rejected, effective-variance weighted mean",
-               "ci_method": "wald (t quantiles)" if not m.weighted else "wald (normal)"}
-    if m.weighted:
+               "method": "skipped weighted mean (X84): weighted-median start, modes beyond "
+                         "cut x 1.4826 MAD rejected, effective-variance weighted mean of the rest",
+               "ci_method": "xi +- z*stderr" if d.weighted else "xi +- t_nu*stderr"}
+    if d.weighted:
         details["birge_factor"] = S
-    ci68 = (xi - q68 * se, xi + q68 * se)
-    ci95 = (xi - q95 * se, xi + q95 * se)
-    if ci95[0] < 0:
-        details["clipped_at_zero"] = True
-        ci68, ci95 = (max(ci68[0], 0.0), ci68[1]), (max(ci95[0], 0.0), ci95[1])
+    ci68 = _interval(xi, se, _q(d.weighted, nu, P68))
+    ci95 = _interval(xi, se, _q(d.weighted, nu, P95))
+    ci68, ci95 = _clip_at_zero(ci68, ci95, details)
     return XiEstimate(value=xi, stderr=float(se), ci68=ci68, ci95=ci95, estimator="robust",
-                      n_modes=m.n, details=details, inliers=inl)
+                      n_modes=d.n, details=details, inliers=inl)
 
 
 # --------------------------------------------------------------------------- ξ: bootstrap
 
 
-def fit_xi_bootstrap(omega: np.ndarray, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
+def fit_xi_bootstrap(omega, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
                      seed: int | np.random.Generator | None = 0, progress: bool = False,
                      statistic: str = "wls") -> XiEstimate:
     """ξ with a seeded bootstrap over modes (resampling with replacement).
 
     Parameters
     ----------
-    omega : array_like of complex
+    omega : array_like of complex, or CircleData
         Underdamped modes in rad/s, e^{-iωt}, 4th quadrant.
     sigma_re, sigma_im : array_like of float or float, optional
         1σ of Re ω and Im ω in rad/s (weights of the ``wls`` statistic); None/NaN
@@ -945,12 +1007,13 @@ def fit_xi_bootstrap(omega: np.ndarray, sigma_re=None, sigma_im=None, *, n_boot:
     n_boot : int
         Number of bootstrap replicates (≥ 10).
     seed : int, numpy Generator or None
-        Seed of the ``numpy.random.default_rng`` (same seed, same result).
+        Seed of ``numpy.random.default_rng`` (same seed, same result).
     progress : bool
         Show a tqdm progress bar.
     statistic : {"wls", "median"}
-        ``wls``: effective-variance weighted mean Σ w ξ_n / Σ w (weights frozen at
-        the full-sample estimate); ``median``: median of ξ_n.
+        ``wls``: the effective-variance weighted mean Σ W ξ_n / Σ W, W = |ω|⁴/σ_e²
+        frozen at the full-sample estimate (the closed form of :func:`fit_xi_wls`);
+        ``median``: the median of ξ_n.
 
     Returns
     -------
@@ -965,61 +1028,58 @@ def fit_xi_bootstrap(omega: np.ndarray, sigma_re=None, sigma_im=None, *, n_boot:
     """
     if statistic not in ("wls", "median"):
         raise ValueError(f"statistic must be 'wls' or 'median', got {statistic!r}")
-    if isinstance(n_boot, bool) or int(n_boot) != n_boot or n_boot < 10:
+    if isinstance(n_boot, bool) or not isinstance(n_boot, (int, np.integer)) or n_boot < 10:
         raise ValueError(f"n_boot must be an integer >= 10, got {n_boot!r}")
     n_boot = int(n_boot)
-    m = _prepare(omega, sigma_re, sigma_im, need=MIN_MODES["xi"], what="fit_xi_bootstrap")
+    d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["xi"], what="fit_xi_bootstrap")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    n = m.n
-    xi_n = m.xi_n
+    n = d.n
+    xi_n = d.xi_n
     if statistic == "wls":
-        k = _wls_start(m, iters=20)
-        w = m.a * m.a / m.var_e(k)
-        wx = w * xi_n
-        value = float(wx.sum() / w.sum())
+        _, w = _orear(d)
+        W = w * d.a * d.a
+        WX = W * xi_n
+        value = float(WX.sum() / W.sum())
     else:
         order = np.argsort(xi_n, kind="stable")
         xs = xi_n[order]
         value = float(np.median(xi_n))
     reps = np.empty(n_boot)
-    from tqdm.auto import tqdm
-
     bar = tqdm(total=n_boot, desc="bootstrap xi", unit="rep", disable=not progress)
     try:
-        if n * n_boot <= _BOOT_BLOCK or n <= 2048:
+        if n * n_boot <= _BOOT_BLOCK or n <= 4096:
             block = max(1, min(n_boot, _BOOT_BLOCK // n))
             for start in range(0, n_boot, block):
                 stop = min(n_boot, start + block)
                 idx = rng.integers(0, n, size=(stop - start, n))
                 if statistic == "wls":
-                    reps[start:stop] = wx[idx].sum(axis=1) / w[idx].sum(axis=1)
+                    reps[start:stop] = WX[idx].sum(axis=1) / W[idx].sum(axis=1)
                 else:
                     reps[start:stop] = np.median(xi_n[idx], axis=1)
                 bar.update(stop - start)
         else:
-            lo_rank, hi_rank = (n + 1) // 2, n // 2 + 1   # 1-based ranks of the median
+            ranks = np.array([(n + 1) // 2, n // 2 + 1])   # 1-based ranks of the median
+            itype = np.int32 if n < 2**31 else np.int64
             for i in range(n_boot):
-                idx = rng.integers(0, n, size=n, dtype=np.int64 if n > 2**31 - 1 else np.int32)
+                c = np.bincount(rng.integers(0, n, size=n, dtype=itype), minlength=n)
                 if statistic == "wls":
-                    c = np.bincount(idx, minlength=n).astype(float)
-                    reps[i] = float(np.dot(c, wx) / np.dot(c, w))
+                    reps[i] = float(np.dot(c, WX) / np.dot(c, W))
                 else:
-                    c = np.cumsum(np.bincount(idx, minlength=n)[order])
-                    j = np.searchsorted(c, [lo_rank, hi_rank], side="left")
+                    j = np.searchsorted(np.cumsum(c[order]), ranks, side="left")
                     reps[i] = 0.5 * (xs[j[0]] + xs[j[1]])
                 bar.update(1)
     finally:
         bar.close()
     p = [100.0 * (0.5 - P68 / 2), 100.0 * (0.5 + P68 / 2), 2.5, 97.5]
-    lo68, hi68, lo95, hi95 = np.percentile(reps, p)
+    lo68, hi68, lo95, hi95 = (float(v) for v in np.percentile(reps, p))
     se = float(np.std(reps, ddof=1))
-    details = {**m.sigma_info(), "n_boot": n_boot,
-               "seed": seed if isinstance(seed, (int, np.integer)) else None,
+    details = {**d.sigma_info(), "n_boot": n_boot,
+               "seed": int(seed) if isinstance(seed, (int, np.integer)) else None,
                "statistic": statistic, "replicate_mean": float(reps.mean()),
-               "bias": float(reps.mean()) - value, "ci_method": "percentile"}
-    return XiEstimate(value=value, stderr=se, ci68=(float(lo68), float(hi68)),
-                      ci95=(float(lo95), float(hi95)), estimator="bootstrap", n_modes=n,
-                      details=details, replicates=reps)
+               "bias": float(reps.mean()) - value,
+               "ci_method": "bootstrap percentile (15.87/84.13, 2.5/97.5)"}
+    return XiEstimate(value=value, stderr=se, ci68=(lo68, hi68), ci95=(lo95, hi95),
+                      estimator="bootstrap", n_modes=n, details=details, replicates=reps)
 
 
 #: Estimator name -> function(omega, sigma_re, sigma_im, ...) -> XiEstimate.
@@ -1038,20 +1098,21 @@ def recommend(estimates: Mapping[str, XiEstimate], *, p_min: float = 1e-3,
 
     1. ``robust`` when it rejected more modes than Gaussian noise explains
        (n_rejected > expected + 3√expected + 1) *and* its value differs from
-       the WLS value by more than ``nsigma`` robust standard errors — outliers
+       the WLS value by more than ``nsigma`` robust standard errors: outliers
        that matter;
     2. ``wls`` when σ were given and the WLS χ² is acceptable (p ≥ ``p_min``);
     3. σ given but χ² unacceptable without such outliers (σ too small, or scatter
-       from B ≠ K): ``bootstrap`` (coverage from the actual scatter) if present;
+       from B ≠ K): ``bootstrap`` if present (its spread is the actual scatter),
+       else ``wls`` (whose errors are then Birge-scaled);
     4. no σ: ``wls`` (its errors are already scaled from the scatter).
 
     A name missing from ``estimates`` is skipped (falling back in the order
-    wls, robust, bootstrap).
+    wls, robust, bootstrap, then any).
 
     Parameters
     ----------
     estimates : mapping of str to XiEstimate
-        Estimates by name (as returned by :data:`ESTIMATORS`).
+        Estimates by name (as returned by the functions of :data:`ESTIMATORS`).
     p_min : float
         Smallest acceptable χ² p-value of the WLS fit.
     nsigma : float
@@ -1066,20 +1127,16 @@ def recommend(estimates: Mapping[str, XiEstimate], *, p_min: float = 1e-3,
         raise ValueError("recommend needs at least one estimate")
     wls, rob = estimates.get("wls"), estimates.get("robust")
     if rob is not None:
-        d = rob.details
-        exp = float(d.get("expected_rejections_gaussian", 0.0))
-        many = d.get("n_rejected", 0) > exp + 3.0 * math.sqrt(exp) + 1.0
+        det = rob.details
+        exp = float(det.get("expected_rejections_gaussian", 0.0))
+        many = det.get("n_rejected", 0) > exp + 3.0 * math.sqrt(exp) + 1.0
         moved = wls is None or abs(wls.value - rob.value) > nsigma * rob.stderr
         if many and moved:
             return "robust"
     if wls is not None:
-        if not wls.details.get("weighted", False):
+        if not wls.details.get("weighted", False) or wls.details.get("p_value", 1.0) >= p_min:
             return "wls"
-        if wls.details.get("p_value", 1.0) >= p_min:
-            return "wls"
-        if "bootstrap" in estimates:
-            return "bootstrap"
-        return "wls"
+        return "bootstrap" if "bootstrap" in estimates else "wls"
     for name in ("robust", "bootstrap"):
         if name in estimates:
             return name
@@ -1089,15 +1146,16 @@ def recommend(estimates: Mapping[str, XiEstimate], *, p_min: float = 1e-3,
 # --------------------------------------------------------------------------- diagnostics
 
 
-def fit_rayleigh(omega: np.ndarray, sigma_re=None, sigma_im=None) -> RayleighFit:
+def fit_rayleigh(omega, sigma_re=None, sigma_im=None) -> RayleighFit:
     """Fit −2 Im ω = α + β|ω|² (Rayleigh damping C = αM + βK) with lmfit.
 
     Residual (α + β|ω_n|² + 2 Im ω_n)/σ_e,n(β), σ_e the effective standard
-    deviation at the current β (as for :func:`fit_xi_wls`); α = 0, β = ξ is Eq. 11.
+    deviation, the weights iterated to self-consistency in β and frozen in the
+    (then linear) lmfit fit; α = 0, β = ξ is Eq. 11.
 
     Parameters
     ----------
-    omega : array_like of complex
+    omega : array_like of complex, or CircleData
         Underdamped modes in rad/s, e^{-iωt}, 4th quadrant.
     sigma_re, sigma_im : array_like of float or float, optional
         1σ of Re ω and Im ω in rad/s; None/NaN = not given (scatter-scaled errors).
@@ -1105,79 +1163,188 @@ def fit_rayleigh(omega: np.ndarray, sigma_re=None, sigma_im=None) -> RayleighFit
     Returns
     -------
     RayleighFit
-        α (1/s) and β (s) with 1σ, |α|/σ_α.
+        α (1/s) and β (s) with 1σ, and |α|/σ_α.
 
     Raises
     ------
     ValueError
-        Fewer than 3 modes, or bad ω / σ.
+        Fewer than 3 modes, all |ω| equal, or bad ω / σ.
     """
-    m = _prepare(omega, sigma_re, sigma_im, need=MIN_MODES["rayleigh"], what="fit_rayleigh")
-    a, b, P, Q, R = m.a, m.b, m.P, m.Q, m.R
-    # closed-form start: weighted linear LS of −b on (1, a), weights at β from the circle fit
-    beta = _wls_start(m)
-    for _ in range(3):
-        w = 1.0 / m.var_e(beta)
-        sw, sa, saa = w.sum(), np.dot(w, a), np.dot(w, a * a)
-        sb, sab = -np.dot(w, b), -np.dot(w, a * b)
+    d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["rayleigh"], what="fit_rayleigh")
+    a, b = d.a, d.b
+    beta, w = _orear(d)
+    aa, ab = a * a, a * b
+    converged = False
+    for _ in range(50):
+        sw, sa, saa = float(w.sum()), float(np.dot(w, a)), float(np.dot(w, aa))
+        sb, sab = -float(np.dot(w, b)), -float(np.dot(w, ab))
         det = sw * saa - sa * sa
-        alpha0 = float((saa * sb - sa * sab) / det)
-        beta_new = float((sw * sab - sa * sb) / det)
-        done = abs(beta_new - beta) <= 1e-14 * abs(beta_new)
-        beta = beta_new
-        if done:
+        if not det > 1e-14 * sw * saa:
+            raise ValueError("fit_rayleigh: all modes have the same |ω|; α and β are not "
+                             "separable")
+        alpha0 = (saa * sb - sa * sab) / det
+        beta_new = (sw * sab - sa * sb) / det
+        step, beta = abs(beta_new - beta), beta_new
+        w = 1.0 / d.var_e(beta)
+        if step <= 1e-12 * abs(beta):
+            converged = True
             break
-    cache: dict = {}
-
-    def resid(al: float, be: float) -> np.ndarray:
-        s2 = (be * P + Q) * be + R
-        s = np.sqrt(s2)
-        r = (al + be * a + b) / s
-        cache.update(k=(al, be), s2=s2, s=s, r=r)
-        return r
+    del aa, ab
+    jac_m = np.empty((2, d.n))
+    sq, A = jac_m[0], jac_m[1]
+    np.sqrt(w, out=sq)
+    np.multiply(a, sq, out=A)
+    B = b * sq
+    buf, tmp = np.empty(d.n), np.empty(d.n)
 
     def fcn(p):
-        return resid(p["alpha"].value, p["beta"].value)
-
-    def jac(p):
-        al, be = p["alpha"].value, p["beta"].value
-        if cache.get("k") != (al, be):
-            resid(al, be)
-        s2, s, r = cache["s2"], cache["s"], cache["r"]
-        return np.vstack([1.0 / s, (a - r * s * (be * P + 0.5 * Q) / s2) / s])
+        np.multiply(A, p["beta"].value, out=buf)
+        np.add(buf, B, out=buf)
+        np.multiply(sq, p["alpha"].value, out=tmp)
+        np.add(buf, tmp, out=buf)
+        return buf
 
     params = lmfit.Parameters()
     params.add("alpha", value=alpha0)
     params.add("beta", value=beta)
-    _, res = _minimize(fcn, jac, params, scale_covar=not m.weighted)
-    S = _birge(float(res.redchi)) if m.weighted else 1.0
-    err = _cov_err(res, ["alpha", "beta"], S)
+    res = _minimize(fcn, lambda p: jac_m, params, scale_covar=not d.weighted)
+    S = _birge(float(res.redchi)) if d.weighted else 1.0
+    err = _errors(res, ["alpha", "beta"], S)
     al, be = float(res.params["alpha"].value), float(res.params["beta"].value)
     floor = EXACT_RTOL * float(np.abs(b).max())
-    sig = _significance(al, err["alpha"], floor)
-    details = {**m.sigma_info(), **_fit_stats(res)}
-    corr = res.params["alpha"].correl
-    details["correl_alpha_beta"] = float(corr["beta"]) if corr and "beta" in corr else None
-    if m.weighted:
+    details = {**d.sigma_info(), **_fit_stats(res), "weights_converged": converged}
+    corr = res.params["alpha"].correl or {}
+    details["correl_alpha_beta"] = float(corr["beta"]) if "beta" in corr else None
+    if d.weighted:
         details["birge_factor"] = S
         details["p_value"] = float(stats.chi2.sf(res.chisqr, res.nfree))
     return RayleighFit(alpha=al, alpha_err=err["alpha"], beta=be, beta_err=err["beta"],
-                       significance=sig, n_modes=m.n, weighted=m.weighted, details=details,
-                       fit_report=lmfit.fit_report(res), result=res)
+                       significance=_significance(al, err["alpha"], floor), n_modes=d.n,
+                       weighted=d.weighted, details=details, fit_report=lmfit.fit_report(res),
+                       result=res)
 
 
-def fit_free_circle(omega: np.ndarray, sigma_re=None, sigma_im=None) -> FreeCircleFit:
+def _kasa(x: np.ndarray, y: np.ndarray, wk: np.ndarray | None) -> tuple[float, float, float]:
+    """Algebraic circle fit (a, b, r) minimising Σ wk [(x−a)² + (y−b)² − r²]² (centred data)."""
+    n = x.size
+    if wk is None:
+        x0, y0 = float(x.mean()), float(y.mean())
+    else:
+        sw = float(wk.sum())
+        x0, y0 = float(np.dot(wk, x)) / sw, float(np.dot(wk, y)) / sw
+    X = np.empty((4, n))                   # rows u, v, 1, z = u² + v²
+    u, v, one, z = X
+    np.subtract(x, x0, out=u)
+    np.subtract(y, y0, out=v)
+    one.fill(1.0)
+    np.multiply(u, u, out=z)
+    z += v * v
+    G = (X @ X.T) if wk is None else ((X * wk) @ X.T)
+    M, h = G[:3, :3], G[:3, 3]
+    if not G[0, 0] + G[1, 1] > 0:
+        raise ValueError("fit_free_circle: all modes coincide")
+    e = 1.0 / np.sqrt(np.diag(M))
+    Me = M * e[:, None] * e[None, :]
+    if not np.linalg.cond(Me) < 1e13:
+        raise ValueError("fit_free_circle: the modes are (nearly) collinear; no circle fits")
+    sol = e * np.linalg.solve(Me, e * h)
+    ac, bc = 0.5 * sol[0], 0.5 * sol[1]
+    r2 = sol[2] + ac * ac + bc * bc
+    return x0 + ac, y0 + bc, math.sqrt(max(r2, 0.0))
+
+
+def _at(v, sub: slice):
+    """``v[sub]`` for an array, ``v`` for a scalar."""
+    return v[sub] if np.ndim(v) else v
+
+
+def _stride(n: int, max_n: int = 20000) -> slice:
+    """An evenly strided subset of at most ~``max_n`` of n modes (for starting values)."""
+    return slice(None) if n <= 2 * max_n else slice(None, None, n // max_n)
+
+
+def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
+                    sy: np.ndarray | None, iso: bool):
+    """lmfit residual and Jacobian of the geometric circle fit, parameters a, b, g.
+
+    Residual (r − |ω − c|)/σ_d with r = |c| − g and σ_d² = ((x−a)²σx² + (y−b)²σy²)/D²
+    (σ_d = σ when σx = σy; 1 when ``sx`` is None).
+    """
+    n = x.size
+    inv_s = None if sx is None or not iso else 1.0 / sx
+    sx2 = None if sx is None else sx * sx
+    sy2 = None if sy is None else sy * sy
+    du, dv, D, r, q = (np.empty(n) for _ in range(5))
+    jac_m = np.empty((3, n))
+    if iso:
+        jac_m[2] = -1.0 if inv_s is None else -inv_s
+    cache: dict = {}
+
+    def resid(ca: float, cb: float, g: float) -> np.ndarray:
+        np.subtract(x, ca, out=du)
+        np.subtract(y, cb, out=dv)
+        np.multiply(du, du, out=D)                  # D = |ω − c| (np.hypot is 4x slower)
+        np.multiply(dv, dv, out=r)
+        np.add(D, r, out=D)
+        np.sqrt(D, out=D)
+        np.subtract(math.hypot(ca, cb) - g, D, out=r)   # r − D: sign chosen for the Jacobian
+        sd = None
+        if not iso:
+            sd = np.sqrt(du * du * sx2 + dv * dv * sy2) / D
+            np.divide(r, sd, out=r)
+        elif inv_s is not None:
+            np.multiply(r, inv_s, out=r)
+        cache.update(k=(ca, cb, g), sd=sd)
+        return r
+
+    def fcn(p):
+        return resid(p["a"].value, p["b"].value, p["g"].value)
+
+    def jac(p):
+        k = (p["a"].value, p["b"].value, p["g"].value)
+        if cache.get("k") != k:
+            resid(*k)
+        c = math.hypot(k[0], k[1])
+        ja, jb, jg = jac_m
+        sd = cache["sd"]
+        # ∂(r − D)/∂a = a/|c| + (x − a)/D, and likewise for b; ∂/∂g = −1
+        np.divide(1.0, D, out=q)
+        if sd is not None:
+            np.divide(q, sd, out=q)
+        elif inv_s is not None:
+            np.multiply(q, inv_s, out=q)
+        for out, dd, kk in ((ja, du, k[0] / c), (jb, dv, k[1] / c)):
+            np.multiply(dd, q, out=out)
+            if iso and inv_s is None:
+                np.add(out, kk, out=out)
+            elif iso:
+                out += kk * inv_s
+            else:
+                out += kk / sd
+        if iso:
+            return jac_m
+        # σ_d depends on the centre too: ∂ρ/∂a −= ρ (x−a)(σ_d² − σx²)/(D² σ_d²)
+        t = r / (D * D * sd * sd)
+        ja -= t * du * (sd * sd - sx2)
+        jb -= t * dv * (sd * sd - sy2)
+        np.divide(-1.0, sd, out=jg)
+        return jac_m
+
+    return fcn, jac
+
+
+def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
     """Fit a circle with free centre and radius (lmfit); under Eq. 11 c = −i/ξ, r = 1/ξ.
 
-    Parameters are the centre a + ib and the origin's offset g = |c| − r (so the
-    test "origin on the circle" is a parameter with its own error); r = |c| − g
-    is derived. Residual: geometric distance |ω_n − c| − r divided by its σ
-    propagated from σ(Re ω), σ(Im ω) (1 rad/s each when none given, then errors
-    are scaled from the scatter). Start: algebraic (Kåsa) fit on centred data.
+    The parameters are the centre a + ib and the origin's offset g = |c| − r (so
+    "origin on the circle" is a parameter with its own error); r = |c| − g is
+    derived. Residual: geometric distance |ω_n − c| − r over its σ propagated
+    from σ(Re ω), σ(Im ω) (1 rad/s each when none given; errors then scaled
+    from the scatter). Start: algebraic (Kåsa) fit on centred, scaled data.
 
     Parameters
     ----------
-    omega : array_like of complex
+    omega : array_like of complex, or CircleData
         Underdamped modes in rad/s, e^{-iωt}, 4th quadrant.
     sigma_re, sigma_im : array_like of float or float, optional
         1σ of Re ω and Im ω in rad/s; None/NaN = not given.
@@ -1192,83 +1359,38 @@ def fit_free_circle(omega: np.ndarray, sigma_re=None, sigma_im=None) -> FreeCirc
     ValueError
         Fewer than 4 modes, collinear modes, or bad ω / σ.
     """
-    m = _prepare(omega, sigma_re, sigma_im, need=MIN_MODES["free_circle"],
-                 what="fit_free_circle")
-    x, y, sx, sy = m.x, m.y, m.sx, m.sy
-    # Kåsa: (x-a)^2 + (y-b)^2 = r^2, linear in (a, b, c) on centred, scaled coordinates
-    wk = 1.0 / (sx * sx + sy * sy)
-    x0 = float(np.dot(wk, x) / wk.sum())
-    y0 = float(np.dot(wk, y) / wk.sum())
-    u, v = x - x0, y - y0
-    L = float(np.sqrt(np.dot(wk, u * u + v * v) / wk.sum()))
-    if not L > 0:
-        raise ValueError("fit_free_circle: all modes coincide")
-    u, v = u / L, v / L
-    z = u * u + v * v
-    A = np.array([[np.dot(wk, u * u), np.dot(wk, u * v), np.dot(wk, u)],
-                  [0.0, np.dot(wk, v * v), np.dot(wk, v)],
-                  [0.0, 0.0, wk.sum()]])
-    A[1, 0], A[2, 0], A[2, 1] = A[0, 1], A[0, 2], A[1, 2]
-    rhs = np.array([np.dot(wk, u * z), np.dot(wk, v * z), np.dot(wk, z)])
-    try:
-        sol = np.linalg.solve(A, rhs)
-    except np.linalg.LinAlgError as exc:
-        raise ValueError("fit_free_circle: the modes are collinear; no circle fits") from exc
-    ac, bc = 0.5 * sol[0], 0.5 * sol[1]
-    r2 = sol[2] + ac * ac + bc * bc
-    a0, b0 = x0 + L * ac, y0 + L * bc
-    r0 = L * math.sqrt(max(r2, 0.0))
-    g0 = math.hypot(a0, b0) - r0
-    sx2, sy2 = sx * sx, sy * sy
-    iso = bool(np.all(sx == sy))
-    cache: dict = {}
-
-    def resid(ca: float, cb: float, g: float) -> np.ndarray:
-        du, dv = x - ca, y - cb
-        D = np.hypot(du, dv)
-        rr = math.hypot(ca, cb) - g
-        if iso:
-            sd = sx
-        else:
-            sd = np.sqrt(du * du * sx2 + dv * dv * sy2) / D
-        r = (D - rr) / sd
-        cache.update(k=(ca, cb, g), du=du, dv=dv, D=D, sd=sd, r=r)
-        return r
-
-    def fcn(p):
-        return resid(p["a"].value, p["b"].value, p["g"].value)
-
-    def jac(p):
-        k = (p["a"].value, p["b"].value, p["g"].value)
-        if cache.get("k") != k:
-            resid(*k)
-        du, dv, D, sd, r = (cache[n] for n in ("du", "dv", "D", "sd", "r"))
-        c = math.hypot(k[0], k[1])
-        ja = (-du / D - k[0] / c) / sd
-        jb = (-dv / D - k[1] / c) / sd
-        if not iso:
-            N = (sd * D) ** 2
-            D4 = D ** 4
-            ja = ja - r * (du * (N - sx2 * D * D) / (D4 * sd * sd))
-            jb = jb - r * (dv * (N - sy2 * D * D) / (D4 * sd * sd))
-        return np.vstack([ja, jb, 1.0 / sd])
-
+    d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["free_circle"],
+              what="fit_free_circle")
+    if d.weighted:
+        sx, sy = d.sx, d.sy
+        iso = bool(np.array_equal(sx, sy))
+    else:
+        sx = sy = None
+        iso = True
+    sub = _stride(d.n)
+    x, y = d.x[sub], d.y[sub]
+    xs, ys = (None, None) if sx is None else (sx[sub], sy[sub])
+    a0, b0, r0 = _kasa(x, y, None if xs is None else 1.0 / (xs * xs + ys * ys))
     params = lmfit.Parameters()
     params.add("a", value=a0)
     params.add("b", value=b0)
-    params.add("g", value=g0)
+    params.add("g", value=math.hypot(a0, b0) - r0)
     params.add("r", expr="sqrt(a**2 + b**2) - g")
-    _, res = _minimize(fcn, jac, params, scale_covar=not m.weighted)
-    S = _birge(float(res.redchi)) if m.weighted else 1.0
-    err = _cov_err(res, ["a", "b", "g", "r"], S)
-    ca, cb, g = (float(res.params[n].value) for n in ("a", "b", "g"))
+    if sub != slice(None):                 # refine the start on an evenly strided subset
+        fcn, jac = _circle_problem(x, y, xs, ys, iso)
+        params = _minimize(fcn, jac, params, scale_covar=not d.weighted).params
+    fcn, jac = _circle_problem(d.x, d.y, sx, sy, iso)
+    res = _minimize(fcn, jac, params, scale_covar=not d.weighted)
+    S = _birge(float(res.redchi)) if d.weighted else 1.0
+    err = _errors(res, ["a", "b", "g", "r"], S)
+    ca, cb, g = (float(res.params[nm].value) for nm in ("a", "b", "g"))
     rr = float(res.params["r"].value)
     floor = EXACT_RTOL * abs(rr)
-    details = {**m.sigma_info(), **_fit_stats(res)}
-    details["xi_from_radius"] = 1.0 / rr if rr > 0 else float("nan")
+    details = {**d.sigma_info(), **_fit_stats(res),
+               "xi_from_radius": 1.0 / rr if rr > 0 else float("nan")}
     corr = res.params["a"].correl or {}
     details["correl_a_b"] = float(corr["b"]) if "b" in corr else None
-    if m.weighted:
+    if d.weighted:
         details["birge_factor"] = S
         details["p_value"] = float(stats.chi2.sf(res.chisqr, res.nfree))
     return FreeCircleFit(
@@ -1276,25 +1398,24 @@ def fit_free_circle(omega: np.ndarray, sigma_re=None, sigma_im=None) -> FreeCirc
         radius=rr, radius_err=err["r"], origin_offset=g, origin_offset_err=err["g"],
         centre_offaxis_sigma=_significance(ca, err["a"], floor),
         origin_offset_sigma=_significance(g, err["g"], floor),
-        n_modes=m.n, weighted=m.weighted, details=details,
+        n_modes=d.n, weighted=d.weighted, details=details,
         fit_report=lmfit.fit_report(res), result=res)
 
 
-def xi_trend(omega: np.ndarray, sigma_re=None, sigma_im=None, *,
-             xi: float | None = None) -> TrendFit:
+def xi_trend(omega, sigma_re=None, sigma_im=None, *, xi: float | None = None) -> TrendFit:
     """Weighted linear fit of ξ_n = −2 Im ω_n/|ω_n|² against |ω_n| (lmfit).
 
     Under proportional damping ξ_n is the same for every mode (slope 0).
 
     Parameters
     ----------
-    omega : array_like of complex
+    omega : array_like of complex, or CircleData
         Underdamped modes in rad/s, e^{-iωt}, 4th quadrant.
     sigma_re, sigma_im : array_like of float or float, optional
         1σ of Re ω and Im ω in rad/s; None/NaN = not given (scatter-scaled errors).
     xi : float, optional
         ξ in s at which the per-mode σ(ξ_n) are propagated (default: the
-        closed-form weighted estimate).
+        self-consistent weighted estimate of :func:`fit_xi_wls`).
 
     Returns
     -------
@@ -1306,43 +1427,60 @@ def xi_trend(omega: np.ndarray, sigma_re=None, sigma_im=None, *,
     ValueError
         Fewer than 3 modes, all |ω| equal, or bad ω / σ.
     """
-    m = _prepare(omega, sigma_re, sigma_im, need=MIN_MODES["trend"], what="xi_trend")
-    k = _wls_start(m) if xi is None else float(xi)
-    xi_n = m.xi_n
-    absw = np.sqrt(m.a)
-    w = m.a * m.a / m.var_e(k)              # 1/σ(ξ_n)² at the common ξ
-    sw = float(w.sum())
-    ref = float(np.dot(w, absw) / sw)
+    d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["trend"], what="xi_trend")
+    if xi is None:
+        k, w = _orear(d)
+    else:
+        k = float(xi)
+        if not math.isfinite(k):
+            raise ValueError(f"xi must be finite, got {xi!r}")
+        w = 1.0 / d.var_e(k)
+    xi_n = d.xi_n
+    absw = np.sqrt(d.a)
+    W = w * d.a * d.a                       # 1/σ(ξ_n)² at the common ξ
+    sW = float(W.sum())
+    ref = float(np.dot(W, absw)) / sW
     t = absw - ref
-    stt = float(np.dot(w, t * t))
-    if not stt > 0:
+    Wt = W * t
+    stt = float(np.dot(Wt, t))
+    span = float(absw.max() - absw.min())
+    if not (stt > 0 and span > 0):
         raise ValueError("xi_trend: all modes have the same |ω|; no slope can be fitted")
-    c0 = float(np.dot(w, xi_n) / sw)
-    c1 = float(np.dot(w, t * xi_n) / stt)
-    sq = np.sqrt(w)
-    jac_m = np.vstack([-sq, -sq * t])
+    c0 = float(np.dot(W, xi_n)) / sW
+    c1 = float(np.dot(Wt, xi_n)) / stt
+    jac_m = np.empty((2, d.n))
+    msq, mst = jac_m[0], jac_m[1]
+    np.sqrt(W, out=msq)
+    Y = msq * xi_n
+    np.multiply(msq, t, out=mst)
+    msq *= -1.0
+    mst *= -1.0
+    buf, tmp = np.empty(d.n), np.empty(d.n)
 
     def fcn(p):
-        return sq * (xi_n - p["intercept"].value - p["slope"].value * t)
+        np.multiply(msq, p["intercept"].value, out=buf)
+        np.add(buf, Y, out=buf)
+        np.multiply(mst, p["slope"].value, out=tmp)
+        np.add(buf, tmp, out=buf)
+        return buf
 
     params = lmfit.Parameters()
     params.add("intercept", value=c0)
     params.add("slope", value=c1)
-    _, res = _minimize(fcn, lambda p: jac_m, params, scale_covar=not m.weighted)
-    S = _birge(float(res.redchi)) if m.weighted else 1.0
-    err = _cov_err(res, ["intercept", "slope"], S)
+    res = _minimize(fcn, lambda p: jac_m, params, scale_covar=not d.weighted)
+    S = _birge(float(res.redchi)) if d.weighted else 1.0
+    err = _errors(res, ["intercept", "slope"], S)
     c0, c1 = float(res.params["intercept"].value), float(res.params["slope"].value)
-    span = float(absw.max() - absw.min())
     rel = c1 * span / c0 if c0 != 0 else float("nan")
     floor = EXACT_RTOL * abs(c0) / span
-    details = {**m.sigma_info(), **_fit_stats(res), "xi_weights_at": k}
-    if m.weighted:
+    details = {**d.sigma_info(), **_fit_stats(res), "xi_weights_at": k}
+    if d.weighted:
         details["birge_factor"] = S
         details["p_value"] = float(stats.chi2.sf(res.chisqr, res.nfree))
     return TrendFit(slope=c1, slope_err=err["slope"], intercept=c0,
                     intercept_err=err["intercept"], omega_ref=ref, relative_change=rel,
-                    significance=_significance(c1, err["slope"], floor), n_modes=m.n,
-                    weighted=m.weighted, details=details, fit_report=lmfit.fit_report(res),
+                    significance=_significance(c1, err["slope"], floor), n_modes=d.n,
+                    weighted=d.weighted, details=details, fit_report=lmfit.fit_report(res),
                     result=res)
 
 
