@@ -109,9 +109,11 @@ def get_parser() -> argparse.ArgumentParser:
                    help="analyse only this dataset (repeatable; default: all)")
     g = p.add_argument_group("damping parameter xi")
     g.add_argument("--estimator", choices=ESTIMATORS, default="auto",
-                   help="circle fit: wls (weighted least squares), robust (median-based, "
-                        "survives outliers), bootstrap, auto (the library's pick) "
-                        "[default: %(default)s]")
+                   help="which fit of the circle is used downstream (all are reported): "
+                        "wls (weighted least squares, lmfit), robust (rejects outlying "
+                        "modes), bootstrap (seeded, percentile intervals), auto (robust "
+                        "when outliers matter, else wls, or bootstrap when the wls chi2 is "
+                        "bad) [default: %(default)s]")
     g.add_argument("--xi", metavar="VALUE",
                    help="fix xi instead of fitting it, in --xi-unit (or with a suffix, "
                         "e.g. 3.2e-5s, 0.2ms)")
