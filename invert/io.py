@@ -885,11 +885,14 @@ def _match_mirrors(omega: np.ndarray, codes: np.ndarray | None, rtol: float) -> 
         prop = np.flatnonzero(best >= 0)
         if not prop.size:
             break
-        pc, dd = best[prop], best_d[prop]
-        order = np.lexsort((free[prop], dd, pc))
-        pc_s = pc[order]
-        first = np.r_[True, pc_s[1:] != pc_s[:-1]]
-        win = prop[order[first]]
+        pc = best[prop]
+        if pc.size < 2 or bool(np.all(pc[1:] > pc[:-1])):
+            win = prop  # each target proposed to once (the usual case: sorted, exact)
+        else:
+            order = np.lexsort((free[prop], best_d[prop], pc))
+            pc_s = pc[order]
+            first = np.r_[True, pc_s[1:] != pc_s[:-1]]
+            win = prop[order[first]]
         partner[q_idx[free[win]]] = p_sorted[best[win]]
         taken[best[win]] = True
         again = np.zeros(free.size, dtype=bool)
