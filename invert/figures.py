@@ -38,6 +38,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import PathPatch  # noqa: E402
 from matplotlib.path import Path as MplPath  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from invert.report import DisplayUnits  # noqa: E402
 
@@ -188,8 +189,9 @@ def complex_plane_figure(
         ax.plot(re[zero], im[zero], "x", ms=5, color="0.4", zorder=3)
         handles.append(Line2D([], [], marker="x", ls="none", color="0.4",
                               label="near-zero modes (not counted)"))
+    eq11 = ("|f + i/(2πξ)| = 1/(2πξ)" if units.cyclic else "|ω + i/ξ| = 1/ξ")
     handles.append(Line2D([], [], ls="-", color="0.25", lw=1.2,
-                          label="Eq. 11: |ω + i/ξ| = 1/ξ (fit; band: 68 % of ξ)"))
+                          label=f"Eq. 11: {eq11} (fit; band: 68 % of ξ)"))
     # Eq. 10 circles for a few underdamped modes of the most damped dataset
     if n_const_circles > 0 and np.any(under):
         xis = [(_xi_of(by_name.get(n, {}))[0], n) for n in names]
@@ -230,6 +232,17 @@ def complex_plane_figure(
 
 
 # --------------------------------------------------------------------------- 2. DOS
+
+
+def _plain_tick(v: float, _pos: int) -> str:
+    return f"{v:g}"
+
+
+def _minor_tick(v: float, _pos: int) -> str:
+    if v <= 0:
+        return ""
+    lead = round(v / 10 ** np.floor(np.log10(v)), 6)
+    return f"{v:g}" if lead in (2.0, 5.0) else ""
 
 
 def _density_label(norm: str, units: DisplayUnits) -> str:
@@ -305,15 +318,20 @@ def dos_figure(
             drawn = True
         ax.set_title(titles[p], loc="left")
         ax.set_ylabel(_density_label(norm, units))
-        if drawn:
-            ax.legend(loc="upper right", title="dataset")
-        else:
+        if not drawn:
             ax.text(0.5, 0.5, f"no {p} modes", transform=ax.transAxes, ha="center",
                     va="center", color="0.4")
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.25)
         if log_bins:
             ax.set_xscale("log")
+            ax.xaxis.set_major_formatter(FuncFormatter(_plain_tick))
+            ax.xaxis.set_minor_formatter(FuncFormatter(_minor_tick))
+    handles = [Line2D([], [], color=_color(i), lw=max(1.0, 2.6 - 1.6 * i / max(len(names) - 1, 1)),
+                      label=name) for i, name in enumerate(names)]
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
+                   title="dataset", fontsize=8.5)
     axes[-1].set_xlabel(f"undamped frequency {units.freq_symbol}0  ({units.freq_unit})")
     title = "Undamped density of states deduced from the damped modes (error bars: Poisson 1σ)"
     if collapse and collapse.get("ks") is not None:
