@@ -1011,6 +1011,8 @@ def fit_xi_bootstrap(omega, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
     progress : bool
         Show a tqdm progress bar.
     statistic : {"wls", "median"}
+        The statistic recomputed on every resample (modes are first put in a
+        canonical order, so permuting the input changes nothing).
         ``wls``: the effective-variance weighted mean Σ W ξ_n / Σ W, W = |ω|⁴/σ_e²
         frozen at the full-sample estimate (the closed form of :func:`fit_xi_wls`);
         ``median``: the median of ξ_n.
@@ -1035,14 +1037,15 @@ def fit_xi_bootstrap(omega, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     n = d.n
     xi_n = d.xi_n
+    _, w = _orear(d)
+    W = w * d.a * d.a
+    # canonical order (by ξ_n, then weight): the replicates do not depend on the input order
+    order = np.lexsort((W, xi_n))
+    xi_n, W = xi_n[order], W[order]
     if statistic == "wls":
-        _, w = _orear(d)
-        W = w * d.a * d.a
         WX = W * xi_n
         value = float(WX.sum() / W.sum())
     else:
-        order = np.argsort(xi_n, kind="stable")
-        xs = xi_n[order]
         value = float(np.median(xi_n))
     reps = np.empty(n_boot)
     bar = tqdm(total=n_boot, desc="bootstrap xi", unit="rep", disable=not progress)
@@ -1064,9 +1067,9 @@ def fit_xi_bootstrap(omega, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
                 c = np.bincount(rng.integers(0, n, size=n, dtype=itype), minlength=n)
                 if statistic == "wls":
                     reps[i] = float(np.dot(c, WX) / np.dot(c, W))
-                else:
-                    j = np.searchsorted(np.cumsum(c[order]), ranks, side="left")
-                    reps[i] = 0.5 * (xs[j[0]] + xs[j[1]])
+                else:                                   # xi_n is sorted
+                    j = np.searchsorted(np.cumsum(c), ranks, side="left")
+                    reps[i] = 0.5 * (xi_n[j[0]] + xi_n[j[1]])
                 bar.update(1)
     finally:
         bar.close()
