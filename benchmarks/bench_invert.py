@@ -118,6 +118,43 @@ def peak_memory(path: Path) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def breakdown(path: Path, repeat: int) -> pd.DataFrame:
+    """Best-of-``repeat`` time of every step of read_modes + analyze, on its own."""
+    from invert import circle
+    from invert.analysis import analyze
+    from invert.deviation import deviation
+    from invert.dos import dos_histogram
+    from invert.io import read_modes
+    from invert.modes import classify
+    from invert.undamped import omega0_underdamped
+
+    t_csv, _ = best_of(lambda: pd.read_csv(path, comment="#"), repeat)
+    steps = []
+    t, modes = best_of(lambda: read_modes(path), repeat)
+    steps.append(("io.read_modes", t))
+    t, cl = best_of(lambda: classify(modes), repeat)
+    steps.append(("modes.classify", t))
+    ud = cl.cls == "underdamped"
+    w4, sre, sim = modes.omega4[ud], modes.sigma_re[ud], modes.sigma_im[ud]
+    for name in ("fit_xi_wls", "fit_xi_robust", "fit_rayleigh", "fit_free_circle", "xi_trend"):
+        fn = getattr(circle, name)
+        t, out = best_of(lambda: fn(w4, sre, sim), repeat)  # noqa: B023
+        steps.append((f"circle.{name}", t))
+    xi = circle.fit_xi_wls(w4, sre, sim)
+    t, w0 = best_of(lambda: omega0_underdamped(w4, sre, sim), repeat)
+    steps.append(("undamped.omega0_underdamped", t))
+    t, _ = best_of(lambda: deviation(w4, xi.value, sigma_re=sre, sigma_im=sim,
+                                     xi_err=xi.stderr), repeat)
+    steps.append(("deviation.deviation", t))
+    t, _ = best_of(lambda: dos_histogram({"0": {"underdamped": w0[0]}}), repeat)
+    steps.append(("dos.dos_histogram", t))
+    t, _ = best_of(lambda: analyze(modes, n_boot=0), repeat)
+    steps.append(("analysis.analyze (all of it)", t))
+    df = pd.DataFrame(steps, columns=["step", "s"])
+    df["/ read_csv"] = df["s"] / t_csv
+    return df
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -129,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workdir", type=Path, default=None,
                    help="folder for the CSV files (default: a temporary folder, removed)")
     p.add_argument("--no-memory", action="store_true", help="skip the memory subprocesses")
+    p.add_argument("--breakdown", action="store_true",
+                   help="time each step of the analysis on its own at the largest size")
     p.add_argument("--profile", action="store_true",
                    help="cProfile read_modes + analyze at the largest size (top 25 by cumtime)")
     p.add_argument("--memory-child", help=argparse.SUPPRESS)
@@ -172,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
                 "traced B/mode": mem["trace_mb"] * 2**20 / n, "peak RSS MB": mem["rss_mb"],
             })
             print(f"done {n}", file=sys.stderr, flush=True)
+        if args.breakdown:
+            print(breakdown(workdir / f"modes_{sizes[-1]}.csv", args.repeat).to_string(index=False))
         if args.profile:
             path = workdir / f"modes_{sizes[-1]}.csv"
             prof = cProfile.Profile()

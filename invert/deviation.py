@@ -297,8 +297,8 @@ def deviation(
     # the formulas of critical_angle, delta_b, delta_b_bounds and delta_b_err, sharing
     # their intermediate arrays (this runs on up to millions of modes)
     x = np.abs(omega.real)  # folded to the 4th quadrant
-    y = omega.imag
-    r = np.hypot(x, y)
+    y = np.ascontiguousarray(omega.imag)
+    r = np.sqrt(x * x + y * y)
     u = (0.5 * xi) * r
     no_int = u > 1.0
     uc = np.minimum(u, 1.0)
@@ -312,17 +312,18 @@ def deviation(
     with np.errstate(invalid="ignore", divide="ignore"):
         rus = r * u / s
         f_r = -r - dtheta * ((2.0 / xi) * s - rus)
-        gy = g * y / r
-        gx = g * x / r
-        f_x = (f_r * x + gy) / r
-        f_y = (f_r * y - gx) / r
+        inv_r = 1.0 / r
+        g_r = g * inv_r
         given_re, given_im = np.isfinite(sre), np.isfinite(sim)
-        meas = np.hypot(f_x * np.where(given_re, sre, 0.0), f_y * np.where(given_im, sim, 0.0))
-        meas[~given_re & ~given_im] = np.nan
+        ex = (f_r * x + g_r * y) * inv_r * (sre if given_re.all() else np.where(given_re, sre, 0))
+        ey = (f_r * y - g_r * x) * inv_r * (sim if given_im.all() else np.where(given_im, sim, 0))
+        meas = np.sqrt(ex * ex + ey * ey)
+        unknown = ~given_re & ~given_im
+        if unknown.any():
+            meas[unknown] = np.nan
         if xi_err > 0:
-            f_xi = -r * r / xi + dtheta * (g + r * rus) / xi
-            xpart = np.abs(f_xi) * xi_err
-            err = np.hypot(np.where(np.isnan(meas), 0.0, meas), xpart)
+            xpart = np.abs(-r * r / xi + dtheta * (g + r * rus) / xi) * xi_err
+            err = np.sqrt(np.where(unknown, 0.0, meas) ** 2 + xpart * xpart)
         else:
             xpart = np.zeros(n)
             err = meas.copy()

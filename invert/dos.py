@@ -194,7 +194,8 @@ def _normalise_input(data) -> dict[str, dict[str, np.ndarray]]:
                                  f"'overdamped' (the total is computed), got {bad}")
             parts = {k: _as_omega0(val[k], f"dataset {name!r}, part {k!r}")
                      for k in ("underdamped", "overdamped") if k in val}
-            parts["total"] = (np.concatenate(list(parts.values())) if parts else np.empty(0))
+            if not parts:
+                parts = {"total": np.empty(0)}
         else:
             parts = {"total": _as_omega0(val, f"dataset {name!r}")}
         out[name] = parts
@@ -244,26 +245,29 @@ def dos_histogram(
     if smear is not None and (not np.isfinite(smear) or smear <= 0):
         raise ValueError(f"smear must be a finite width > 0 (rad/s), got {smear!r}")
     sets = _normalise_input(data)
-    edges = dos_edges([p["total"] for p in sets.values()], bins, log_bins=log_bins, range=range)
+    pooled = [a for p in sets.values() for a in p.values()]
+    edges = dos_edges(pooled, bins, log_bins=log_bins, range=range)
     frames = []
     outside: dict[str, int] = {}
     if edges.size >= 2:
         width = np.diff(edges)
         lo_e, hi_e = edges[0], edges[-1]
         for name, parts in sets.items():
-            tot = parts["total"]
-            outside[name] = int(np.count_nonzero((tot < lo_e) | (tot > hi_e)))
-            n_total = tot.size - outside[name]
-            for part in PARTS:
-                if part not in parts:
-                    continue
-                x = parts[part]
+            outside[name] = sum(int(np.count_nonzero((a < lo_e) | (a > hi_e)))
+                                for a in parts.values())
+            n_total = sum(a.size for a in parts.values()) - outside[name]
+            sums = {}
+            for part, x in parts.items():
                 x = x[(x >= lo_e) & (x <= hi_e)]
                 if smear is None:
                     count = np.histogram(x, edges)[0].astype(np.int64)
-                    var = count.astype(float)
+                    sums[part] = (count, count.astype(float))
                 else:
-                    count, var = _smeared_weights(x, edges, float(smear))
+                    sums[part] = _smeared_weights(x, edges, float(smear))
+            if "total" not in sums:
+                # Σw and Σw² add up over the parts: no second pass over all modes
+                sums["total"] = (sum(c for c, _ in sums.values()), sum(v for _, v in sums.values()))
+            for part, (count, var) in sums.items():
                 scale = np.ones_like(width) if norm == "count" else 1.0 / width
                 if norm == "area":
                     scale = scale / n_total if n_total > 0 else np.full_like(width, np.nan)
@@ -273,7 +277,7 @@ def dos_histogram(
                     "density_err": np.sqrt(var) * scale, "cumulative": np.cumsum(count),
                 }))
     else:
-        outside = {name: int(p["total"].size) for name, p in sets.items()}
+        outside = {name: sum(a.size for a in p.values()) for name, p in sets.items()}
     df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
         {c: pd.Series(dtype=object if c in ("dataset", "part") else float) for c in COLUMNS})
     df.attrs.update({"edges": edges, "norm": norm, "smear": smear, "outside": outside})

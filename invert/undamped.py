@@ -26,7 +26,8 @@ __all__ = ["abs_omega_err", "omega0_underdamped", "omega0_overdamped", "overdamp
 
 
 def _nan0(a: np.ndarray) -> np.ndarray:
-    return np.where(np.isfinite(a), a, 0.0)
+    ok = np.isfinite(a)
+    return a if ok.all() else np.where(ok, a, 0.0)
 
 
 def abs_omega_err(
@@ -54,7 +55,9 @@ def abs_omega_err(
     sim = np.broadcast_to(np.asarray(np.nan if sigma_im is None else sigma_im, float), omega.shape)
     absw = np.abs(omega)
     with np.errstate(invalid="ignore", divide="ignore"):
-        err = np.hypot(omega.real * _nan0(sre), omega.imag * _nan0(sim)) / absw
+        ex = omega.real * _nan0(sre)
+        ey = omega.imag * _nan0(sim)
+        err = np.sqrt(ex * ex + ey * ey) / absw
     unknown = ~np.isfinite(sre) & ~np.isfinite(sim)
     return np.where(unknown | (absw == 0), np.nan, err)
 
