@@ -105,8 +105,13 @@ def test_error_propagation_matches_monte_carlo():
     wd = w + rng.standard_normal((n, 3)) * sre + 1j * rng.standard_normal((n, 3)) * sim
     meas = np.array([delta_b(wd[:, k], xi).std() for k in range(3)])
     xs = xi + rng.standard_normal(n) * xi_err
-    xpart = np.array([np.std([delta_b(w[k:k + 1], x)[0] for x in xs[:20000]])
-                      for k in range(3)])
+
+    def eq17(w, x):  # Eq. 17 solved for ΔB̃, vectorised over ξ samples
+        u = x * np.abs(w) / 2
+        return -(np.angle(w) + np.arcsin(u)) * 2 * np.abs(w) * np.sqrt(1 - u**2) / x
+
+    np.testing.assert_allclose(eq17(w, xi), delta_b(w, xi), rtol=1e-12)
+    xpart = np.array([eq17(w[k], xs).std() for k in range(3)])
     np.testing.assert_allclose(dev.dB_err_meas, meas, rtol=0.03)
     np.testing.assert_allclose(dev.dB_err_xi, xpart, rtol=0.05)
     np.testing.assert_allclose(dev.dB_err, np.hypot(dev.dB_err_meas, dev.dB_err_xi), rtol=1e-12)
