@@ -140,8 +140,9 @@ def omega_bound(
     i, j, _, _, delta = _pairs(x, r, ly)
     e_star = young / (2.0 * (1.0 - poisson**2))
     k = 2.0 * e_star * np.sqrt(r[i] * r[j] / (r[i] + r[j]) * delta)
-    ksum = np.bincount(i, weights=k, minlength=x.shape[0]) \
-        + np.bincount(j, weights=k, minlength=x.shape[0])
+    ksum = np.zeros(x.shape[0])
+    np.add.at(ksum, i, k)
+    np.add.at(ksum, j, k)
     e_wall = young / (1.0 - poisson**2)
     for wd in _walls(x, r, lx):
         ksum += 2.0 * e_wall * np.sqrt(r * wd)

@@ -274,6 +274,9 @@ class Protocol:
         bound at the start of each level).
     tmax : float
         LAMMPS ``min_modify tmax`` (largest FIRE step / base step).
+    fire_walls : {"lepton", "variable"}
+        How the conservative walls are written for ``minimize`` (see
+        :func:`fire_script`).
     """
 
     softening: float
@@ -286,6 +289,7 @@ class Protocol:
     levels: tuple[tuple[float, float], ...]
     dt_fire_factor: float = 0.2
     tmax: float = 9.5
+    fire_walls: str = "lepton"
 
 
 @dataclass
@@ -357,24 +361,40 @@ neigh_modify delay 0 every 1 check yes
 fix grav all addforce 0.0 0.0 {fz!r}
 """
 
-_FORCE_FIELD = """pair_style granular
-pair_coeff * * hertz/material {E!r} {damp!r} {nu!r} {damping} tangential linear_nohistory 0 0
-fix walls all wall/lepton xlo EDGE {wall} {R!r} xhi EDGE {wall} {R!r} zlo EDGE {wall} {R!r} \
-units box
-fix_modify walls energy yes
-"""
-
 _DUMP = "write_dump all custom {dump} id {cols} modify sort id format float %.17g\n"
 
 
-def _force_field(system: System, e_scale: float, restitution: float | None) -> str:
+def _force_field(system: System, e_scale: float, walls: str = "lepton") -> str:
+    """Conservative minimisation force field: Hertz pairs and the three Hertz walls.
+
+    ``walls="lepton"``: ``fix wall/lepton`` (exact; LAMMPS re-parses the
+    expression every step, a fixed cost of about 0.3 ms per wall per step).
+    ``walls="variable"``: ``fix addforce`` with atom-style variables holding the
+    same law and its energy (exact; cost grows with N: cheaper at N of a few
+    hundred, ~10x dearer at N = 10 000, measured).
+    """
+    if walls not in ("lepton", "variable"):
+        raise ValueError(f"walls must be 'lepton' or 'variable', got {walls!r}")
     e = system.young * e_scale
-    k = 8.0 / 15.0 * e / (1.0 - system.poisson**2) * math.sqrt(system.radius)
-    return _FORCE_FIELD.format(
-        E=float(e), damp=float(restitution if restitution is not None else 0.0),
-        nu=float(system.poisson),
-        damping="damping coeff_restitution" if restitution is not None else "",
-        R=float(system.radius), wall=f"{_num(k)}*({_num(system.radius)}-r)^2.5")
+    rad, lx, nu = _num(system.radius), _num(system.lx), _num(system.poisson)
+    out = ("pair_style granular\n"
+           f"pair_coeff * * hertz/material {_num(e)} 0.0 {nu} tangential linear_nohistory 0 0\n")
+    if walls == "lepton":
+        k = 8.0 / 15.0 * e / (1.0 - system.poisson**2) * math.sqrt(system.radius)
+        law = f"{_num(k)}*({rad}-r)^2.5 {rad}"
+        return out + (f"fix walls all wall/lepton xlo EDGE {law} xhi EDGE {law} zlo EDGE {law}"
+                      " units box\nfix_modify walls energy yes\n")
+    c = _num(4.0 / 3.0 * e / (1.0 - system.poisson**2) * math.sqrt(system.radius))
+
+    def pos(expr: str) -> str:  # max(expr, 0) in LAMMPS's variable syntax
+        return f"(0.5*(({expr})+abs({expr})))"
+
+    lo, hi, fl = pos(f"{rad}-x"), pos(f"x-({lx}-{rad})"), pos(f"{rad}-z")
+    return out + (f"variable wfx atom {c}*({lo}^1.5-{hi}^1.5)\n"
+                  f"variable wfz atom {c}*{fl}^1.5\n"
+                  f"variable wen atom 0.4*{c}*({lo}^2.5+{hi}^2.5+{fl}^2.5)\n"
+                  "fix walls all addforce v_wfx 0.0 v_wfz energy v_wen\n"
+                  "fix_modify walls energy yes\n")
 
 
 def _num(value: float) -> str:
@@ -476,7 +496,7 @@ def fire_script(system: System, protocol: Protocol, data: Path, dump: Path, e_sc
         The input script.
     """
     return (_HEADER.format(data=data, skin=float(0.1 * system.radius), fz=-float(system.weight))
-            + _force_field(system, e_scale, None)
+            + _force_field(system, e_scale, protocol.fire_walls)
             + f"timer timeout {_timeout(timeout)} every 10\n"
             + f"timestep {_num(dt)}\n"
             + "min_style fire\n"
@@ -519,8 +539,7 @@ def _run(script: str, name: str, wd: Path, nprocs: int, n: int) -> tuple[StageRu
         reason = "landed"
     else:
         reason = "step limit"
-    if re.search(r"wall time limit|timeout", reason + text[-4000:], re.I) \
-            and "Wall time limit reached" in text:
+    if "Wall time limit reached" in text:  # LAMMPS's warning when ``timer timeout`` hits
         reason = "time budget"
     return (StageRun(name, float(sum(loops)), int(sum(steps)), wall, reason,
                      max(mem, default=float("nan"))),
@@ -585,8 +604,10 @@ def run_settle(system: System, protocol: Protocol, *, nprocs: int = 2,
             omega = omega_bound(pos, radii, masses, young=system.young * e_scale,
                                 poisson=system.poisson, lx=system.lx, ly=system.ly)
             name = f"fire{k}"
+            # never above 10 deposition steps (guards a bed with no contacts yet)
+            dt = min(protocol.dt_fire_factor / omega, 10.0 * protocol.dt_deposition)
             run, pos = _run(fire_script(system, protocol, data, wd / f"{name}.dump", e_scale,
-                                        tol, protocol.dt_fire_factor / omega, left, maxiter),
+                                        tol, dt, left, maxiter),
                             name, wd, nprocs, system.n)
             stages.append(run)
             timed_out = run.stop_reason == "time budget"
@@ -596,7 +617,7 @@ def run_settle(system: System, protocol: Protocol, *, nprocs: int = 2,
             shutil.rmtree(wd, ignore_errors=True)
 
 
-def lammps_forces(system: System, e_scale: float = 1.0) -> np.ndarray:
+def lammps_forces(system: System, e_scale: float = 1.0, walls: str = "lepton") -> np.ndarray:
     """Forces (N, 3) in N of LAMMPS's minimisation force field at ``system.positions``.
 
     The header and force field of :func:`fire_script` evaluated once (``run 0``,
@@ -609,6 +630,8 @@ def lammps_forces(system: System, e_scale: float = 1.0) -> np.ndarray:
         Positions (m), material and container.
     e_scale : float
         Factor on the moduli.
+    walls : {"lepton", "variable"}
+        Wall implementation (see :func:`fire_script`).
 
     Returns
     -------
@@ -620,7 +643,7 @@ def lammps_forces(system: System, e_scale: float = 1.0) -> np.ndarray:
         write_data(wd / "check.data", system)
         script = (_HEADER.format(data=wd / "check.data", skin=float(0.1 * system.radius),
                                  fz=-float(system.weight))
-                  + _force_field(system, e_scale, None) + "run 0\n"
+                  + _force_field(system, e_scale, walls) + "run 0\n"
                   + _DUMP.format(dump=wd / "check.dump", cols="fx fy fz"))
         _launch(script, "check", wd, 1)
         return read_dump(wd / "check.dump", system.n)

@@ -1,0 +1,470 @@
+"""Benchmark: settling a gravity packing, granular-dos against LAMMPS (issue 4, speed/memory).
+
+Same system in both codes: N equal frictionless Hertz spheres (the paper's
+Eq. 19, F = (4/3) E* √R* δ^{3/2}), rigid frictionless walls at x = 0 and L_x, a
+rigid floor, periodic y, open top, gravity; glass beads of R = 1 mm by default,
+in a box whose sides grow as N^{1/3} (0.02 m x 0.02 m at N = 314), so the bed
+keeps its shape as N grows. Both start from the same placement (the random
+sequential insertion of ``simulate.placement`` with the seed) and run the same
+kind of protocol: damped MD deposition with moduli softened by the same factor,
+the same restitution, drag, time step and landing criterion; then granular-dos
+does FIRE 2.0 + Newton with modulus continuation (``simulate.settle``) and
+LAMMPS does FIRE 2.0 (its ``min_style fire``) at the same continuation levels.
+
+Measured, per N, in one run:
+
+* ``t(1e-6)`` — wall time for each code to reach max_i |F_net,i| ≤ 1e-6 m g
+  (deposition + minimisation; the placement is shared and not timed). For
+  LAMMPS the sum of its "Loop time" over the stages (start-up, set-up and I/O
+  excluded: the figure most favourable to LAMMPS; its process wall time is
+  in the JSON). ``ratio`` = t_ours / t_lammps (target ≤ 1).
+* ``t(1e-10)`` — granular-dos's full settle to 1e-10 m g; that time is the
+  budget LAMMPS gets (``timer timeout``) with no tolerance, and ``LAMMPS res.
+  @budget`` is the residual it reaches.
+* every residual is judged by the same independent force loop
+  (``benchmarks/lammps/hertz_forces.py``) on float64 positions; granular-dos's
+  1e-10 packing is also given with its own double-double residual (float64
+  positions alone resolve forces only to ~1e-8 m g: one ulp of a coordinate
+  times a contact stiffness).
+* ``peak MB`` — peak resident memory (``ru_maxrss``) of the granular-dos
+  settle in a fresh subprocess (interpreter and imports included), target
+  < 2 GB at N = 10 000; LAMMPS's own per-rank allocation is in the JSON.
+* the growth exponent b of t ∝ N^b (least squares on log t vs log N).
+
+Before timing, a force-law check puts a few overlapping spheres (a pair across
+the periodic boundary, the floor, both side walls) into LAMMPS and into both
+Python force loops and requires agreement to 1e-9 of the largest force.
+
+Usage::
+
+    python benchmarks/bench_packing.py                       # N = 314, 1000, 10000
+    python benchmarks/bench_packing.py --sizes 314 1000 --seed 1 --json out.json
+
+Needs the benchmark extra: ``pip install -r benchmarks/requirements-lammps.txt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "lammps"))
+
+import hertz_forces  # noqa: E402
+import lammps_run  # noqa: E402
+
+N_REF, WIDTH_REF = 314, 0.02
+
+
+# ----------------------------------------------------------------------------------------------
+# the problem
+# ----------------------------------------------------------------------------------------------
+
+def make_params(n: int, *, seed: int, radius: float, material: str, tol: float,
+                width_ref: float = WIDTH_REF):
+    """PackingParams for N spheres in a box of sides width_ref (N/314)^{1/3} (m).
+
+    Parameters
+    ----------
+    n : int
+        Number of spheres.
+    seed : int
+        Seed of the placement.
+    radius : float
+        Sphere radius in m.
+    material : str
+        Preset name (``glass``, ``steel``).
+    tol : float
+        Force tolerance in units of m g.
+    width_ref : float
+        Box side in m at N = 314.
+
+    Returns
+    -------
+    simulate.packing_params.PackingParams
+        The parameters (monodisperse).
+    """
+    from simulate.container import Container
+    from simulate.material import get_material
+    from simulate.packing_params import PackingParams
+
+    side = width_ref * (n / N_REF) ** (1.0 / 3.0)
+    return PackingParams(n_spheres=n, radius=radius, container=Container(side, side),
+                         material=get_material(material), seed=seed, tol=tol)
+
+
+def placement(params) -> tuple[np.ndarray, np.ndarray]:
+    """Radii (m) and the initial placement (m) ``simulate.settle`` would draw from the seed."""
+    from simulate.placement import insert_spheres, sphere_radii
+
+    rng = np.random.default_rng(params.seed)
+    radii = sphere_radii(params.n_spheres, params.radius, params.polydispersity,
+                         params.size_distribution, rng)
+    pos = insert_spheres(radii, params.container, rng, params.insertion_fraction)
+    return radii, pos
+
+
+def lammps_system(params, positions: np.ndarray) -> lammps_run.System:
+    """The same problem as a :class:`lammps_run.System` (SI)."""
+    m = params.material
+    return lammps_run.System(positions=positions, radius=params.radius, density=m.density,
+                             young=m.youngs_modulus, poisson=m.poisson,
+                             lx=params.container.width, ly=params.container.length,
+                             gravity=params.gravity)
+
+
+def lammps_protocol(params, positions: np.ndarray, dt_deposition: float | None, tol: float,
+                    walls: str) -> lammps_run.Protocol:
+    """The deposition and FIRE levels of ``simulate.settle`` for LAMMPS.
+
+    Deposition: moduli × ``deposition_softening``, restitution, drag
+    0.1 √(g/R), time step Hertz collision time / 20 at the free-fall speed (or
+    ``dt_deposition``, the step granular-dos ended its deposition with, if
+    smaller), landed once t > free-fall time and KE < 0.05 Σ m g R; FIRE
+    levels: the softened moduli to 1e-3 m g, then moduli × 10 per level to
+    1e-4 m g, and the true moduli to ``tol``.
+    """
+    from simulate.hertz import contact_duration
+
+    es, g, r = params.deposition_softening, params.gravity, params.radius
+    mat = params.material
+    mass = mat.density * 4.0 / 3.0 * math.pi * r**3
+    height = float(positions[:, 2].max())
+    v_fall = math.sqrt(2.0 * g * max(height, r))
+    e_pair, e_wall = mat.plane_strain_modulus / 2.0, mat.plane_strain_modulus
+    tc = min(contact_duration(mass / 2, es * e_pair, r / 2, v_fall),
+             contact_duration(mass, es * e_wall, r, v_fall))
+    dt = tc / 20.0 if dt_deposition is None else min(tc / 20.0, dt_deposition)
+    t_fall = math.sqrt(2.0 * height / g)
+    levels = [(es, params.fire_tol)]
+    e = es
+    while e < 1.0:
+        e = min(e * 10.0, 1.0)
+        levels.append((e, tol if e == 1.0 else max(tol, 1e-4)))
+    return lammps_run.Protocol(
+        softening=es, restitution=params.restitution, drag_rate=0.1 * math.sqrt(g / r),
+        dt_deposition=dt, free_fall_time=t_fall, ke_stop=0.05,
+        max_deposition_time=params.max_deposition_time or (10.0 * t_fall + 0.05),
+        levels=tuple(levels), fire_walls=walls)
+
+
+def judge(params, positions: np.ndarray) -> float:
+    """Independent residual max_i |F_net,i| / (m g) of float64 ``positions`` (m)."""
+    mat = params.material
+    n = positions.shape[0]
+    r = np.full(n, params.radius)
+    m = mat.density * 4.0 / 3.0 * np.pi * r**3
+    return hertz_forces.residual(positions, r, m, young=mat.youngs_modulus,
+                                 poisson=mat.poisson, lx=params.container.width,
+                                 ly=params.container.length, gravity=params.gravity)
+
+
+# ----------------------------------------------------------------------------------------------
+# granular-dos in a fresh subprocess (clean peak memory, no state shared between runs)
+# ----------------------------------------------------------------------------------------------
+
+def _worker(inp: Path, out: Path) -> None:
+    from simulate.packing_params import PackingParams
+    from simulate.settle import NotConvergedError, settle
+
+    data = np.load(inp)
+    params = PackingParams.from_dict(json.loads(str(data["params"])))
+    t0 = time.perf_counter()
+    try:
+        pk = settle(params, initial_positions=data["positions"], radii=data["radii"],
+                    progress=False)
+        error = ""
+    except NotConvergedError as exc:
+        pk, error = exc.packing, str(exc)
+    seconds = time.perf_counter() - t0
+    rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    dep = next((s for s in pk.stages if s["name"] == "deposition"), {})
+    info = {"seconds": seconds, "stage_seconds": pk.timing["stages_seconds"],
+            "stage_steps": {s["name"]: s["steps"] for s in pk.stages},
+            "residual": pk.residual, "residual_float64": pk.residual_float64,
+            "converged": pk.converged, "message": pk.message, "error": error,
+            "peak_mb": rss_kb / 1024.0, "deposition_dt": dep.get("dt_s"),
+            "newton_factorisations": next((s.get("factorisations") for s in pk.stages
+                                           if s["name"] == "Newton"), None)}
+    np.savez(out.with_suffix(".npz"), positions=pk.positions)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(info))
+    os.replace(tmp, out)
+
+
+def run_ours(params, radii: np.ndarray, positions: np.ndarray, tol: float,
+             workdir: Path) -> tuple[dict, np.ndarray]:
+    """Time ``simulate.settle`` to ``tol`` in a subprocess; its record and final positions."""
+    p = replace(params, tol=tol)
+    tag = f"ours_{params.n_spheres}_{tol:g}"
+    inp, out = workdir / f"{tag}_in.npz", workdir / f"{tag}.json"
+    np.savez(inp, positions=positions, radii=radii, params=json.dumps(p.to_dict()))
+    proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--_worker",
+                           str(inp), str(out)], capture_output=True, text=True, check=False)
+    if proc.returncode != 0 or not out.exists():
+        raise RuntimeError(f"granular-dos settle failed at N={params.n_spheres}:\n"
+                           f"{proc.stderr[-3000:]}")
+    return json.loads(out.read_text()), np.load(out.with_suffix(".npz"))["positions"]
+
+
+# ----------------------------------------------------------------------------------------------
+# checks and the run
+# ----------------------------------------------------------------------------------------------
+
+def force_law_check(material: str = "glass", radius: float = 1e-3) -> dict:
+    """LAMMPS vs the independent loop vs ``simulate.forces`` on a few overlapping spheres.
+
+    Returns
+    -------
+    dict
+        Largest force difference between each pair of codes relative to the
+        largest force (dimensionless), and that force in N.
+    """
+    from simulate.forces import Grains, NeighbourList, fast_contacts
+    from simulate.material import get_material
+
+    mat = get_material(material)
+    r, lx, ly, g = radius, 10 * radius, 10 * radius, 9.80665
+    pos = np.array([
+        [3 * r, 5 * r, r - 1e-3 * r],                       # on the floor
+        [5 * r - 2e-3 * r, 5 * r, r - 5e-4 * r],            # floor + pair with sphere 0
+        [lx - r + 1e-3 * r, 0.2 * r, 4 * r],                # wall x = L_x
+        [lx - r + 5e-4 * r, 0.2 * r - 2 * r + 3e-3 * r + ly, 4 * r],  # pair across y = 0
+        [r - 2e-3 * r, 7 * r, 6 * r],                       # wall x = 0
+    ])
+    system = lammps_run.System(pos, r, mat.density, mat.youngs_modulus, mat.poisson, lx, ly, g)
+    n = pos.shape[0]
+    radii, masses = np.full(n, r), np.full(n, system.mass)
+    ours = hertz_forces.net_forces(pos, radii, masses, young=mat.youngs_modulus,
+                                   poisson=mat.poisson, lx=lx, ly=ly, gravity=g)
+    grains = Grains(radii=radii, masses=masses, e_pair=mat.plane_strain_modulus / 2,
+                    e_wall=mat.plane_strain_modulus, width=lx, length=ly, gravity=g)
+    nl = NeighbourList(grains, 0.1 * r)
+    nl.build(pos)
+    sim = fast_contacts(pos, grains, nl).net
+    scale = float(np.abs(ours).max())
+    out = {"max_force_N": scale,
+           "simulate_vs_independent": float(np.abs(sim - ours).max()) / scale}
+    for walls in ("lepton", "variable"):
+        lmp = lammps_run.lammps_forces(system, walls=walls)
+        out[f"lammps_{walls}_vs_independent"] = float(np.abs(lmp - ours).max()) / scale
+    return out
+
+
+def machine_info() -> dict:
+    """CPU model, core count, load average, library versions."""
+    model = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import scipy
+
+    try:
+        from threadpoolctl import threadpool_info
+        blas = [{k: d.get(k) for k in ("internal_api", "num_threads", "architecture")}
+                for d in threadpool_info()]
+    except ImportError:
+        blas = []
+    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "blas": blas,
+            "lammps": lammps_run.lammps_version(), "loadavg_start": os.getloadavg()}
+
+
+def bench_one(n: int, args: argparse.Namespace, workdir: Path, log) -> dict:
+    """All measurements at one N."""
+    params = make_params(n, seed=args.seed, radius=args.radius, material=args.material,
+                         tol=args.tol)
+    radii, pos0 = placement(params)
+    rec: dict = {"n": n, "box_m": [params.container.width, params.container.length],
+                 "loadavg": [os.getloadavg()[0]]}
+
+    log(f"N={n}: granular-dos to {args.tol:g} m g ...")
+    ours, ours_pos = run_ours(params, radii, pos0, args.tol, workdir)
+    ours["judged_residual"] = judge(params, ours_pos)
+    rec["ours_tol"] = ours
+    log(f"  {ours['seconds']:.1f} s, residual {ours['judged_residual']:.2e} "
+        f"(stages {_fmt_stages(ours['stage_seconds'])})")
+
+    log(f"N={n}: granular-dos to {args.full_tol:g} m g ...")
+    full, full_pos = run_ours(params, radii, pos0, args.full_tol, workdir)
+    full["judged_residual"] = judge(params, full_pos)
+    rec["ours_full"] = full
+    log(f"  {full['seconds']:.1f} s, residual {full['residual']:.2e} (double-double), "
+        f"{full['judged_residual']:.2e} (float64 positions), peak {full['peak_mb']:.0f} MB")
+    rec["loadavg"].append(os.getloadavg()[0])
+
+    system = lammps_system(params, pos0)
+    proto = lammps_protocol(params, pos0, ours.get("deposition_dt"), args.tol, args.lammps_walls)
+    rec["lammps_protocol"] = asdict(proto)
+    cap = args.lammps_cap
+    log(f"N={n}: LAMMPS to {args.tol:g} m g ({args.nprocs} ranks, cap {cap:g} s) ...")
+    res = lammps_run.run_settle(system, proto, nprocs=args.nprocs, timeout=cap)
+    lt = {"seconds": res.compute_time, "wall_seconds": res.wall_time,
+          "reached": not res.timed_out and res.stages[-1].stop_reason != "time budget",
+          "stages": [asdict(s) for s in res.stages],
+          "judged_residual": judge(params, res.positions)}
+    lt["reached"] = lt["reached"] and lt["judged_residual"] <= 1.5 * args.tol
+    rec["lammps_tol"] = lt
+    log(f"  {lt['seconds']:.1f} s loop ({lt['wall_seconds']:.1f} s wall), residual "
+        f"{lt['judged_residual']:.2e}{'' if lt['reached'] else ' (NOT reached)'} "
+        f"(stages {_fmt_stages({s.name: s.loop_time for s in res.stages})})")
+    rec["loadavg"].append(os.getloadavg()[0])
+
+    if not args.no_budget:
+        budget = full["seconds"]
+        log(f"N={n}: LAMMPS for a budget of {budget:.1f} s, no tolerance ...")
+        levels = tuple(proto.levels[:-1]) + ((1.0, 0.0),)
+        res_b = lammps_run.run_settle(system, replace(proto, levels=levels),
+                                      nprocs=args.nprocs, timeout=budget)
+        rec["lammps_budget"] = {
+            "budget_seconds": budget, "wall_seconds": res_b.wall_time,
+            "seconds": res_b.compute_time, "stages": [asdict(s) for s in res_b.stages],
+            "last_stage": res_b.stages[-1].name,
+            "judged_residual": judge(params, res_b.positions)}
+        log(f"  residual {rec['lammps_budget']['judged_residual']:.2e} at the end of "
+            f"{res_b.stages[-1].name}")
+        rec["loadavg"].append(os.getloadavg()[0])
+    return rec
+
+
+def _fmt_stages(d: dict) -> str:
+    return ", ".join(f"{k} {v:.1f}" for k, v in d.items())
+
+
+def growth_exponent(ns: list[int], ts: list[float]) -> float:
+    """Least-squares slope b of log t = a + b log N (NaN with fewer than two sizes)."""
+    ok = [(n, t) for n, t in zip(ns, ts, strict=True) if t > 0 and math.isfinite(t)]
+    if len(ok) < 2:
+        return math.nan
+    x, y = np.log([n for n, _ in ok]), np.log([t for _, t in ok])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def table(records: list[dict], args: argparse.Namespace) -> str:
+    """The summary table (plain text)."""
+    head = (f"{'N':>6} | {'ours t(' + format(args.tol, 'g') + ')':>14} | "
+            f"{'LAMMPS t(' + format(args.tol, 'g') + ')':>16} | {'ratio':>6} | "
+            f"{'ours t(' + format(args.full_tol, 'g') + ')':>15} | {'ours res.':>9} | "
+            f"{'LAMMPS res. @budget':>19} | {'peak MB':>7}")
+    rows = [head, "-" * len(head)]
+    for r in records:
+        o, f, lt = r["ours_tol"], r["ours_full"], r["lammps_tol"]
+        lt_s = f"{lt['seconds']:.1f}" + ("" if lt["reached"] else "*")
+        ratio = o["seconds"] / lt["seconds"] if lt["reached"] else float("nan")
+        bud = r.get("lammps_budget", {}).get("judged_residual", float("nan"))
+        rows.append(f"{r['n']:>6} | {o['seconds']:>13.1f}s | {lt_s:>15}s | {ratio:>6.2f} | "
+                    f"{f['seconds']:>14.1f}s | {f['residual']:>9.1e} | {bud:>19.1e} | "
+                    f"{f['peak_mb']:>7.0f}")
+    ns = [r["n"] for r in records]
+    b_ours = growth_exponent(ns, [r["ours_tol"]["seconds"] for r in records])
+    reached = [r for r in records if r["lammps_tol"]["reached"]]
+    b_lmp = growth_exponent([r["n"] for r in reached],
+                            [r["lammps_tol"]["seconds"] for r in reached])
+    b_full = growth_exponent(ns, [r["ours_full"]["seconds"] for r in records])
+    rows.append("")
+    rows.append(f"growth exponent t ~ N^b: ours to {args.tol:g}: b = {b_ours:.2f}; ours to "
+                f"{args.full_tol:g}: b = {b_full:.2f}; LAMMPS to {args.tol:g}: b = {b_lmp:.2f}")
+    rows.append("* = LAMMPS did not reach the tolerance within the cap (time shown is the cap"
+                " used); ratio then undefined.")
+    rows.append("Residuals: max_i |F_net,i| / (m g) by the independent force loop; 'ours res.'"
+                " is granular-dos's double-double residual of its 1e-10 packing.")
+    return "\n".join(rows)
+
+
+def get_parser() -> argparse.ArgumentParser:
+    """Command-line options."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--sizes", type=int, nargs="+", default=[314, 1000, 10000],
+                   help="numbers of spheres (default: 314 1000 10000)")
+    p.add_argument("--seed", type=int, default=1, help="placement seed (default 1)")
+    p.add_argument("--radius", type=float, default=1e-3, help="sphere radius in m (1e-3)")
+    p.add_argument("--material", default="glass", help="material preset (glass)")
+    p.add_argument("--tol", type=float, default=1e-6,
+                   help="common residual both codes must reach, in m g (1e-6)")
+    p.add_argument("--full-tol", type=float, default=1e-10,
+                   help="granular-dos's full tolerance; its time is LAMMPS's budget (1e-10)")
+    p.add_argument("--nprocs", type=int, default=2, help="LAMMPS MPI ranks (2)")
+    p.add_argument("--lammps-walls", choices=("lepton", "variable"), default="lepton",
+                   help="conservative walls for LAMMPS's minimize (lepton)")
+    p.add_argument("--lammps-cap", type=float, default=1800.0,
+                   help="wall-clock cap in s on LAMMPS's run to --tol (1800)")
+    p.add_argument("--no-budget", action="store_true",
+                   help="skip LAMMPS's fixed-budget run")
+    p.add_argument("--json", type=Path, help="also write all measurements to this JSON file")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--_worker", nargs=2, type=Path, help=argparse.SUPPRESS)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print the table; 0 on success."""
+    args = get_parser().parse_args(argv)
+    if args._worker:
+        _worker(*args._worker)
+        return 0
+    if any(n <= 0 for n in args.sizes) or args.tol <= 0 or args.full_tol <= 0:
+        raise SystemExit("bench_packing: --sizes, --tol and --full-tol must be > 0")
+    if args.nprocs < 1 or args.lammps_cap <= 0:
+        raise SystemExit("bench_packing: --nprocs and --lammps-cap must be > 0")
+
+    def log(msg: str) -> None:
+        if not args.quiet:
+            print(msg, file=sys.stderr, flush=True)
+
+    info = machine_info()
+    log(f"machine: {info['cpu']}, {info['cores']} cores, load {info['loadavg_start']}; "
+        f"LAMMPS {info['lammps']}")
+    check = force_law_check(args.material, args.radius)
+    log("force law check (max |ΔF| / max |F|): "
+        + ", ".join(f"{k} {v:.1e}" for k, v in check.items() if k != "max_force_N"))
+    if max(v for k, v in check.items() if k != "max_force_N") > 1e-9:
+        raise SystemExit(f"bench_packing: the codes disagree on the force law: {check}")
+    records = []
+    with tempfile.TemporaryDirectory(prefix="bench-packing-") as tmp:
+        for n in args.sizes:
+            records.append(bench_one(n, args, Path(tmp), log))
+            if args.json:
+                _write_json(args.json, info, check, records, args)
+    print(f"Machine: {info['cpu']}, {info['cores']} cores; numpy {info['numpy']}, scipy "
+          f"{info['scipy']}; LAMMPS {info['lammps']} ({args.nprocs} MPI ranks, walls "
+          f"{args.lammps_walls}); load average {info['loadavg_start'][0]:.1f} at start")
+    print(f"Glass spheres R = {args.radius:g} m, box side 0.02 m x (N/314)^(1/3), seed "
+          f"{args.seed}; force-law check max rel. difference "
+          f"{max(v for k, v in check.items() if k != 'max_force_N'):.1e}")
+    print(table(records, args))
+    if args.json:
+        _write_json(args.json, info, check, records, args)
+    return 0
+
+
+def _write_json(path: Path, info: dict, check: dict, records: list, args) -> None:
+    doc = {"schema": "granular-dos/bench-packing/1", "machine": info, "force_law_check": check,
+           "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
+                       if k != "_worker"},
+           "records": records}
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(doc, fh, indent=1, default=float)
+    os.replace(tmp, path)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
