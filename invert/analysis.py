@@ -145,8 +145,9 @@ class DatasetAnalysis:
     dos : pandas.DataFrame
         This dataset's rows of :attr:`Analysis.dos`.
     summary : dict
-        ``n_counted`` (undamped modes counted per part) and ``deviation``
-        (number of ΔB̃_nn, flags, median/mean/min/max in (rad/s)²).
+        ``n_counted`` (undamped modes counted per part), ``deviation``
+        (number of ΔB̃_nn, flags, median/mean/min/max in (rad/s)²) and
+        ``diagnostics_skipped`` (diagnostic → why it could not run).
     """
 
     name: str
@@ -196,6 +197,7 @@ class DatasetAnalysis:
                                    "meaning": "2/xi: overdamped above, Eq. 24"},
             "omega0_range": ([float(w0.min()), float(w0.max())] if w0.size else None),
             "deviation": self.summary.get("deviation"),
+            "diagnostics_skipped": self.summary.get("diagnostics_skipped") or {},
         }
         return jsonable(out)
 
@@ -262,13 +264,16 @@ def _fit_xi(name: str, sub: ModeSet, w4: np.ndarray, sre: np.ndarray, sim: np.nd
 
 
 def _diagnostics(w4, sre, sim):
-    out = []
-    for fn in (circle.fit_rayleigh, circle.fit_free_circle, circle.xi_trend):
+    """Rayleigh, free circle, trend; None (and the reason) where a fit cannot run."""
+    out, skipped = [], {}
+    for key, fn in (("rayleigh", circle.fit_rayleigh), ("free_circle", circle.fit_free_circle),
+                    ("trend", circle.xi_trend)):
         try:
             out.append(fn(w4, sre, sim))
-        except ValueError:
+        except ValueError as exc:  # e.g. fewer modes than the fit needs
             out.append(None)
-    return out
+            skipped[key] = str(exc)
+    return (*out, skipped)
 
 
 def _flag_strings(mask: np.ndarray) -> np.ndarray:
@@ -388,7 +393,7 @@ def analyze(
         else:
             est = fixed_xi(xi, xi_err, w4.size)
             ests = {"fixed": est}
-        rayleigh, free, trend = _diagnostics(w4, u_sre, u_sim)
+        rayleigh, free, trend, skipped = _diagnostics(w4, u_sre, u_sim)
         verdict = circle.proportional_verdict(rayleigh, free, trend)
 
         xv = float(est.value)
@@ -451,7 +456,8 @@ def analyze(
             dos_in={UNDERDAMPED: w0[ud], OVERDAMPED: w0[od][np.isfinite(w0[od])]},
             summary={"n_counted": {UNDERDAMPED: int(ud.sum()), OVERDAMPED: n_minus,
                                    "total": int(ud.sum()) + n_minus},
-                     "deviation": {**dev_summary, "unit": "(rad/s)^2"}},
+                     "deviation": {**dev_summary, "unit": "(rad/s)^2"},
+                     "diagnostics_skipped": skipped},
         )
 
     def text(a: np.ndarray) -> pd.Series:
