@@ -337,3 +337,24 @@ def test_same_modes_in_every_convention_and_unit_give_the_same_analysis(nonprop_
     res = analyze(read_modes(path), n_boot=0)
     same(res, ref, "file kHz")
     assert str(path) in res.datasets[next(iter(res.datasets))].modes.source
+
+
+def test_free_network_zero_mode_is_reported_never_counted():
+    rng = np.random.default_rng(21)
+    n = 40
+    m = random_masses(rng, n)
+    K = spring_network(rng, n, p=0.6, ground=0.0)  # free: one rigid (zero) mode
+    truth = undamped_truth(K, m)
+    assert truth.omega0[0] < 1e-6 * truth.omega0[-1] < truth.omega0[1]
+    xi = 0.4 * 2.0 / truth.omega0.max()
+    meas = measured_modes(damped_roots(K, m, xi * K), n_zero=1, zero_atol=1e-6)
+    res = analyze(ModeSet.from_omega(meas.omega), n_boot=0)
+    t = res.table
+    np.testing.assert_array_equal(t["class"].to_numpy(), meas.kind)
+    zero = t["class"] == "zero"
+    assert zero.sum() == 1 and t.loc[zero, "omega0"].isna().all()
+    assert t.loc[zero, "flags"].str.contains("zero").all()
+    np.testing.assert_allclose(np.sort(t.omega0.dropna()), truth.omega0[1:], rtol=1e-8)
+    assert res.dos[res.dos.part == "total"]["count"].sum() == n - 1
+    assert res.dos.attrs["edges"][0] >= truth.omega0[1] * (1 - 1e-12)
+    assert res.datasets["0"].xi.value == pytest.approx(xi, rel=1e-8)
