@@ -115,8 +115,8 @@ def get_parser() -> argparse.ArgumentParser:
                         "when outliers matter, else wls, or bootstrap when the wls chi2 is "
                         "bad) [default: %(default)s]")
     g.add_argument("--xi", metavar="VALUE",
-                   help="fix xi instead of fitting it, in --xi-unit (or with a suffix, "
-                        "e.g. 3.2e-5s, 0.2ms)")
+                   help="fix xi for every dataset instead of fitting it, in --xi-unit (or "
+                        "with a suffix, e.g. 3.2e-5s, 0.2ms, 0.2 2pi-ms)")
     g.add_argument("--xi-err", metavar="VALUE", default="0",
                    help="1-sigma of the fixed xi, same unit [default: 0]")
     g.add_argument("--xi-unit", choices=sorted(XI_UNITS, key=lambda k: (k.startswith("2pi"),
@@ -373,7 +373,20 @@ def _is_nonempty_dir(p: Path) -> bool:
 
 
 def check_out(out: Path, force: bool) -> None:
-    """Refuse an output path that is a file, or a non-empty folder without ``force``."""
+    """Refuse an output path that is a file, or a non-empty folder without ``force``.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder (``--out``).
+    force : bool
+        ``--force`` was given.
+
+    Raises
+    ------
+    UsageError
+        With the message for stderr (exit status 2).
+    """
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out: {out} exists and is not a folder")
     if _is_nonempty_dir(out) and not force:
@@ -445,7 +458,14 @@ def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool) -> li
 
 
 def software_versions() -> dict[str, str]:
-    """Name and versions of the software that made a report."""
+    """Name and versions of the software that made a report (``report.json`` "software").
+
+    Returns
+    -------
+    dict of str to str
+        ``name``, ``version`` (granular-dos), ``python``, ``numpy``, ``scipy``,
+        ``pandas``, ``lmfit``, ``matplotlib``.
+    """
     import lmfit
     import matplotlib
     import pandas
@@ -496,7 +516,24 @@ def _warn_line(w: warnings.WarningMessage) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``granular-dos invert`` on parsed arguments (exceptions propagate)."""
+    """Run ``granular-dos invert`` on parsed arguments.
+
+    Reads the inputs, runs :func:`invert.analysis.analyze` (SI units
+    throughout), builds every requested file in a temporary folder beside
+    ``--out`` and moves it into place, then prints the summary.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From :func:`get_parser`.
+
+    Returns
+    -------
+    int
+        0. Failures propagate as exceptions (:class:`UsageError`,
+        :class:`invert.io.InputError`, others); :func:`main` maps them to exit
+        statuses.
+    """
     from invert.analysis import analyze
     from invert.report import (
         DOS_COLUMNS,

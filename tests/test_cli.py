@@ -121,6 +121,7 @@ def test_bad_flag_values_exit_2_naming_the_flag(capsys, tmp_path, argv, needle):
 @pytest.mark.parametrize("text, unit, seconds", [
     ("3.2e-5", "s", 3.2e-5), ("0.2", "2pi-ms", 0.2e-3 / (2 * math.pi)),
     ("0.2ms", "s", 0.2e-3), ("12us", "s", 12e-6), ("1", "2pi-s", 1 / (2 * math.pi)),
+    ("0.2 2pi-ms", "s", 0.2e-3 / (2 * math.pi)),
 ])
 def test_parse_xi_units(text, unit, seconds):
     assert cli.parse_xi(text, unit) == pytest.approx(seconds, rel=1e-15)
@@ -323,6 +324,9 @@ def test_failure_midway_leaves_no_dir_and_keeps_the_old_one(capsys, tmp_path, tr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
     rc, stdout, err = _run(capsys, truth_case[0], "--out", tmp_path / "v", *FAST, "--verbose")
     assert rc == 1 and "Traceback" in err and "disk on fire" in err
+    rc, stdout, err = _run(capsys, truth_case[0], "--out", tmp_path / "new" / "deep" / "o",
+                           *FAST)
+    assert rc == 1  # parent folders made for the output are removed again
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
 
