@@ -71,28 +71,39 @@ component's value of the same mode); the count is recorded in ``details``.
   numerical profile is needed; on a zero-residual problem (exact data, no σ)
   the interval collapses to ξ ± t·stderr ≈ ξ. ``details["ci_method"]`` says so.
 * ``robust`` — a skipped weighted mean (Hampel's X84 rule): start from the
-  weighted median of ξ_n (weights 1/σ(ξ_n)), normalised residuals
-  u_n = (ξ_n − ξ)/σ(ξ_n) at that ξ, robust scale s = 1.4826·median|u_n|; modes
-  with |u_n| > ``cut``·s (default 3.5) are rejected and ξ is the weighted mean of
-  the rest (two passes). It has the 50 % breakdown of the median, but gross
-  outliers get zero influence (no O(contamination·σ) bias, unlike a Huber or
-  median estimate), and on clean Gaussian data it is the WLS estimate. Errors:
-  as for ``wls``, from the inliers' χ² (corrected for the truncation at ±cut·s).
-* ``bootstrap`` — seeded resampling of modes with replacement; the statistic is
-  the closed-form effective-variance weighted mean (``statistic="wls"``, weights
-  frozen at the full-sample estimate) or the median of ξ_n; percentile intervals
-  (Φ(±1) = 15.87/84.13 % and 2.5/97.5 %), stderr = std of the replicates. Small
-  n: replicates vectorised in blocks; large n: one ``np.bincount`` of the
-  resample indices per replicate (memory O(n)).
+  weighted median of ξ_n (weights 1/σ(ξ_n)) and the robust scale
+  s = 1.4826·median|u_n| of the normalised residuals u_n = (ξ_n − ξ)/σ(ξ_n)
+  (both from an evenly strided subset of ≤ ~2·10⁴ modes when there are more:
+  they are only a start); modes with |u_n| > ``cut``·s (default 3.5) are
+  rejected and ξ is the effective-variance weighted mean of the rest (two
+  passes). It has the 50 % breakdown of the median, but gross outliers get zero
+  influence (no O(contamination·σ) bias, unlike a Huber or median estimate), and
+  on clean Gaussian data it is the WLS estimate. Errors as for ``wls``, from the
+  inliers' χ² (corrected for the truncation at ±cut·s), Birge-scaled for given σ.
+* ``bootstrap`` — seeded resampling of modes with replacement (modes first put
+  in a canonical order, so permuting the input changes nothing); the statistic
+  is the closed-form effective-variance weighted mean (``statistic="wls"``,
+  weights frozen at the full-sample estimate) or the median of ξ_n; percentile
+  intervals (Φ(±1) = 15.87/84.13 % and 2.5/97.5 %), stderr = std of the
+  replicates. Small n: replicates vectorised in blocks; large n: one
+  ``np.bincount`` of the resample indices per replicate (memory O(n)).
 
-Diagnostics: :func:`fit_rayleigh` (lmfit, α and β, effective-variance weights
-at the current β), :func:`fit_free_circle` (lmfit, centre a + ib and the
-origin's offset g = |c| − r as parameters, radius r = |c| − g derived; residual
-the geometric distance over its propagated σ), :func:`xi_trend` (lmfit,
-weighted linear fit of ξ_n against |ω|), summarised by
-:func:`proportional_verdict`. With exact (noise-free) data the errors are ~0;
-a deviation below a relative floor (``EXACT_RTOL`` of the data's scale) is then
-treated as zero rather than divided by a rounding-level error.
+:func:`recommend` picks one of them (rule in its docstring).
+
+Diagnostics: :func:`fit_rayleigh` (lmfit, α and β; effective-variance weights
+iterated to self-consistency in β and frozen, so the fit is linear),
+:func:`fit_free_circle` (lmfit; parameters the centre a + ib and the origin's
+offset g = |c| − r, radius r = |c| − g derived; residual the geometric distance
+over its propagated σ; start from an algebraic Kåsa fit polished by
+Gauss-Newton on a strided subset), :func:`xi_trend` (lmfit, weighted linear fit
+of ξ_n against |ω|), summarised by :func:`proportional_verdict`. With exact
+(noise-free) data the errors are ~0; a deviation below a relative floor
+(``EXACT_RTOL`` of the data's scale) is then treated as zero rather than
+divided by a rounding-level error.
+
+Every fit takes ``(omega, sigma_re, sigma_im)`` or a :class:`CircleData` built
+once with :meth:`CircleData.from_arrays` (validation and the terms shared by
+all fits are then computed once; the self-consistent ξ is cached on it).
 
 References: Johnson, Hu & Makse, PRE 91, 062208 (2015) (Eqs. 6, 8-11);
 J. Orear, Am. J. Phys. 50, 912 (1982) (effective variance); R. T. Birge, Phys.
@@ -714,6 +725,16 @@ def _q(weighted: bool, nu: int, p: float) -> float:
     return float(stats.norm.ppf(q)) if weighted else float(stats.t.ppf(q, max(nu, 1)))
 
 
+def _at(v, sub: slice):
+    """``v[sub]`` for an array, ``v`` for a scalar."""
+    return v[sub] if np.ndim(v) else v
+
+
+def _stride(n: int, max_n: int = 20000) -> slice:
+    """An evenly strided subset of at most ~``max_n`` of n modes (for starting values)."""
+    return slice(None) if n <= 2 * max_n else slice(None, None, n // max_n)
+
+
 def _birge(redchi: float) -> float:
     return math.sqrt(max(1.0, redchi)) if math.isfinite(redchi) else 1.0
 
@@ -1256,16 +1277,6 @@ def _kasa(x: np.ndarray, y: np.ndarray, wk: np.ndarray | None) -> tuple[float, f
     return x0 + ac, y0 + bc, math.sqrt(max(r2, 0.0))
 
 
-def _at(v, sub: slice):
-    """``v[sub]`` for an array, ``v`` for a scalar."""
-    return v[sub] if np.ndim(v) else v
-
-
-def _stride(n: int, max_n: int = 20000) -> slice:
-    """An evenly strided subset of at most ~``max_n`` of n modes (for starting values)."""
-    return slice(None) if n <= 2 * max_n else slice(None, None, n // max_n)
-
-
 def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
                     sy: np.ndarray | None, iso: bool):
     """lmfit residual and Jacobian of the geometric circle fit, parameters a, b, g.
@@ -1304,7 +1315,9 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
         return resid(p["a"].value, p["b"].value, p["g"].value)
 
     def jac(p):
-        k = (p["a"].value, p["b"].value, p["g"].value)
+        return jac_t((p["a"].value, p["b"].value, p["g"].value))
+
+    def jac_t(k: tuple[float, float, float]) -> np.ndarray:
         if cache.get("k") != k:
             resid(*k)
         c = math.hypot(k[0], k[1])
@@ -1333,7 +1346,33 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
         np.divide(-1.0, sd, out=jg)
         return jac_m
 
-    return fcn, jac
+    return fcn, jac, resid, jac_t
+
+
+def _gauss_newton(resid, jac_t, theta: tuple, maxiter: int = 6) -> tuple:
+    """Damped Gauss-Newton polish of θ = (a, b, g) (cheap: 3x3 normal equations via BLAS)."""
+    r = resid(*theta)
+    chi2 = float(np.dot(r, r))
+    for _ in range(maxiter):
+        J = jac_t(theta)
+        H = J @ J.T
+        try:
+            step = np.linalg.solve(H, -(J @ r))
+        except np.linalg.LinAlgError:
+            break
+        if float(step @ H @ step) <= 1e-10 * chi2:     # predicted gain negligible: done
+            break
+        for _half in range(4):
+            trial = tuple(float(t + s) for t, s in zip(theta, step, strict=True))
+            r = resid(*trial)
+            c2 = float(np.dot(r, r))
+            if c2 <= chi2:
+                theta, chi2 = trial, c2
+                break
+            step = 0.5 * step
+        else:
+            break
+    return theta
 
 
 def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
@@ -1374,15 +1413,15 @@ def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
     x, y = d.x[sub], d.y[sub]
     xs, ys = (None, None) if sx is None else (sx[sub], sy[sub])
     a0, b0, r0 = _kasa(x, y, None if xs is None else 1.0 / (xs * xs + ys * ys))
+    theta = (a0, b0, math.hypot(a0, b0) - r0)
+    if sub != slice(None):                 # polish the start on an evenly strided subset
+        theta = _gauss_newton(*_circle_problem(x, y, xs, ys, iso)[2:], theta)
+    fcn, jac = _circle_problem(d.x, d.y, sx, sy, iso)[:2]
     params = lmfit.Parameters()
-    params.add("a", value=a0)
-    params.add("b", value=b0)
-    params.add("g", value=math.hypot(a0, b0) - r0)
+    params.add("a", value=theta[0])
+    params.add("b", value=theta[1])
+    params.add("g", value=theta[2])
     params.add("r", expr="sqrt(a**2 + b**2) - g")
-    if sub != slice(None):                 # refine the start on an evenly strided subset
-        fcn, jac = _circle_problem(x, y, xs, ys, iso)
-        params = _minimize(fcn, jac, params, scale_covar=not d.weighted).params
-    fcn, jac = _circle_problem(d.x, d.y, sx, sy, iso)
     res = _minimize(fcn, jac, params, scale_covar=not d.weighted)
     S = _birge(float(res.redchi)) if d.weighted else 1.0
     err = _errors(res, ["a", "b", "g", "r"], S)
@@ -1517,7 +1556,9 @@ def proportional_verdict(rayleigh: RayleighFit | None, free_circle: FreeCircleFi
     items: list[tuple[str, float, str]] = []
 
     def dev(s: float) -> str:
-        return "with zero uncertainty (exact data)" if s == math.inf else f"by {s:.1f}σ"
+        if s == math.inf:
+            return "with zero uncertainty (exact data)"
+        return f"by {s:.1f}σ" if s < 1e3 else f"by {s:.2g}σ (rounding-level errors: exact data?)"
 
     if rayleigh is not None:
         s = rayleigh.significance
