@@ -230,6 +230,16 @@ def test_report_numbers_equal_the_librarys(capsys, tmp_path):
         want = [2 * math.pi * 1e3 * x for x in (d["xi"]["value"], *d["xi"]["ci68"])]
         np.testing.assert_allclose(shown, want, rtol=2e-4)
     assert "2πξ (ms)" in stdout and "DOS collapse" in stdout
+    # against the sample's truth (sample_data/spring_network_truth.csv): every undamped mode
+    # counted exactly once per level; at the lightest damping Eq. 18 is exact to O(ξ²ΔB̃²)
+    truth = np.sort(pd.read_csv(SAMPLE.with_name("spring_network_truth.csv"),
+                                comment="#")["omega0"].to_numpy())
+    for name, g in modes.groupby("dataset", sort=False):
+        assert g["omega0"].notna().sum() == truth.size, name
+        tot = dos[(dos["dataset"] == name) & (dos["part"] == "total")]
+        assert tot["count"].sum() == truth.size
+    light = np.sort(modes.loc[modes["dataset"] == "2pi_xi_0.002ms", "omega0"].to_numpy())
+    np.testing.assert_allclose(light, truth, rtol=1e-4)
 
 
 # --------------------------------------------------------------------------- bad input
