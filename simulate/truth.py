@@ -27,8 +27,12 @@ more than ``HUNGARIAN_MAX`` roots a greedy assignment in decreasing overlap).
 
 from __future__ import annotations
 
+import json
+import os
+import tempfile
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -230,3 +234,149 @@ def match_roots(undamped: UndampedSpectrum, damped: DampedSpectrum, *,
         if not (pair and c1 == UNDERDAMPED and c2 == UNDERDAMPED) and not both_od:
             bad += 1
     return RootMatch(mode=mode, overlap=overlap, n_inconsistent=bad, method=method)
+
+
+# ----- files ---------------------------------------------------------------------------
+
+TRUTH_SCHEMA = "granular-dos/spectrum-truth/1"
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write text to ``path`` atomically (temp file in the same folder, then os.replace).
+
+    Parameters
+    ----------
+    path : path-like
+    text : str
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def roots_table(spec: DampedSpectrum, match: RootMatch | None,
+                listed: np.ndarray) -> pd.DataFrame:
+    """All 6N roots of one ξ with class, branch, matched mode and row in the measured CSV.
+
+    Parameters
+    ----------
+    spec : DampedSpectrum
+    match : RootMatch or None
+    listed : ndarray of int
+        Root indices written to the measured CSV, in file order.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``root``, ``re``, ``im`` (rad/s), ``class``, ``branch`` (``+``/``-`` for
+        overdamped roots by Eq. 24, else empty), ``mode`` (−1: none),
+        ``overlap``, ``row`` (1-based data row in the measured CSV, 0: not listed).
+    """
+    row = np.zeros(spec.omega.size, dtype=int)
+    row[listed] = np.arange(1, listed.size + 1)
+    od = spec.cls == OVERDAMPED
+    branch = np.full(spec.omega.size, "", dtype=object)
+    if spec.xi > 0:
+        branch[od] = np.where(np.abs(spec.omega[od]) * spec.xi < 2.0, "+", "-")
+    return pd.DataFrame({
+        "root": np.arange(spec.omega.size), "re": spec.omega.real, "im": spec.omega.imag,
+        "class": spec.cls, "branch": branch,
+        "mode": match.mode if match is not None else np.full(spec.omega.size, -1),
+        "overlap": match.overlap if match is not None else np.full(spec.omega.size, np.nan),
+        "row": row,
+    })
+
+
+def write_spectrum_files(out: str | os.PathLike, *, spectra: list[DampedSpectrum],
+                         matches: list[RootMatch | None], truth: ModeTruth,
+                         undamped: UndampedSpectrum, meta: dict, all_roots: bool = False,
+                         unit: str = "rad/s", quantity: str = "omega") -> dict:
+    """Write the measured-frequencies CSVs, the roots tables, truth.csv and truth.json.
+
+    Parameters
+    ----------
+    out : path-like
+        Existing output folder.
+    spectra : list of DampedSpectrum
+        One per ξ.
+    matches : list of RootMatch or None
+        Root ↔ mode matching per ξ (None: not computed).
+    truth : ModeTruth
+        Per-mode truth.
+    undamped : UndampedSpectrum
+        For the zero-mode account.
+    meta : dict
+        Extra entries for truth.json (packing, matrices, software, ...).
+    all_roots : bool
+        Write all 6N roots to the measured CSVs (default: what an experiment
+        lists, :meth:`DampedSpectrum.measured`).
+    unit, quantity : str
+        Unit of the measured CSVs (``rad/s``/``omega`` or e.g. ``kHz``/``f``).
+
+    Returns
+    -------
+    dict
+        The content of truth.json.
+    """
+    from invert.io import write_modes_csv
+
+    out = Path(out)
+    entries = []
+    for k, (spec, match) in enumerate(zip(spectra, matches, strict=True)):
+        name = f"xi{k}"
+        listed = spec.measured(all_roots=all_roots)
+        fname, rname = f"frequencies_{name}.csv", f"roots_{name}.csv"
+        write_modes_csv(out / fname, spec.omega[listed], unit=unit, quantity=quantity,
+                        dataset=name, mode_id=np.array([f"r{r}" for r in listed], dtype=object),
+                        header={"xi_s": repr(spec.xi),
+                                "two_pi_xi_ms": repr(2 * np.pi * spec.xi * 1e3),
+                                "source": "granular-dos simulate spectrum"})
+        write_text_atomic(out / rname,
+                          roots_table(spec, match, listed).to_csv(index=False,
+                                                                  lineterminator="\n"))
+        counts = spec.counts()
+        entry = {"index": k, "dataset": name, "xi": spec.xi, "unit": "s",
+                 "two_pi_xi_ms": 2 * np.pi * spec.xi * 1e3, "file": fname, "roots_file": rname,
+                 "counts": counts, "n_listed": int(listed.size),
+                 "n_zero_left_out": 0 if all_roots else counts[ZERO],
+                 "n_deflated_exact_zeros": spec.n_deflated}
+        if match is not None:
+            ok = match.mode >= 0
+            entry["matching"] = {"method": match.method, "n_inconsistent": match.n_inconsistent,
+                                 "median_overlap": float(np.median(match.overlap[ok]))
+                                 if ok.any() else None,
+                                 "criterion": "squared overlap |e_n0^T e_r|^2 of unit "
+                                              "mass-weighted displacement vectors"}
+        entries.append(entry)
+    write_text_atomic(out / "truth.csv", truth.table.to_csv(index=False, lineterminator="\n"))
+    doc = {"schema": TRUTH_SCHEMA, "conventions": {"time": "exp(-iwt)", "omega": "rad/s",
+                                                   "xi": "s", "dB_nn": "(rad/s)^2"},
+           "truth_csv": "truth.csv", "n_modes": int(len(truth.table)),
+           "zero_modes": undamped.zero_modes.to_dict(),
+           "xi_nc_methods": {str(k): int(v) for k, v in
+                             truth.table["xi_nc_method"].value_counts().items()},
+           "all_roots": bool(all_roots), "xi": entries, **meta}
+    write_text_atomic(out / "truth.json", json.dumps(doc, indent=1, default=_json_default) + "\n")
+    return doc
+
+
+def _json_default(obj):
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj)}")

@@ -1,0 +1,273 @@
+"""``granular-dos simulate spectrum PACKING_DIR --xi ... --out DIR``.
+
+From a settled packing: K (Eq. 21, or the full Hessian), B (Eq. 22, or B = K),
+the undamped spectrum of K̃, all 6N damped roots (Eq. 23) at every ξ, and the
+truth (ω0, ΔB̃_nn of Eq. 15, ξ_nc) beside the measured-frequencies CSVs in
+invert's format. Writes into DIR:
+
+``K.npz``, ``B.npz``; per ξ ``frequencies_xiK.csv`` (what an experiment lists)
+and ``roots_xiK.csv`` (all 6N roots with class, matched mode, CSV row);
+``truth.csv``, ``truth.json``; ``fig_complex_plane.png`` (Fig. 1 with the
+circles of Eq. 11 and mode trajectories) and ``fig_dos.png``.
+
+Exit status 0 on success, 2 on bad input (one-line message on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+KNOWN_UNITS = ("rad/s", "Hz", "kHz", "MHz")
+
+
+def get_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``granular-dos simulate spectrum``."""
+    p = argparse.ArgumentParser(
+        prog="granular-dos simulate spectrum",
+        description="K, B, undamped and damped spectra of a settled packing, with the truth "
+                    "and the measured-frequencies CSVs (Johnson, Hu & Makse 2015, Sec. III).")
+    p.add_argument("packing", metavar="PACKING_DIR",
+                   help="folder with packing.npz and packing.json")
+    p.add_argument("--xi", type=float, nargs="+", required=True,
+                   help="damping parameters (in s, or 2*pi*xi in ms with --xi-form 2pi-ms)")
+    p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
+                   help="how --xi is given (default: xi in s)")
+    p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
+                   help="B of Eq. 22 (default) or B = K exactly")
+    p.add_argument("--mean-over", choices=("all", "pairs"), default="all",
+                   help="contacts in <k^N> of Eq. 22: all incl. walls (default) or pairs")
+    p.add_argument("--full-hessian", action="store_true",
+                   help="add the pre-stress term -(F/r)(I - nn) to K")
+    p.add_argument("--all-roots", action="store_true",
+                   help="write all 6N roots to the measured CSVs (default: 4th-quadrant "
+                        "member of each pair and every overdamped root, zero roots left out)")
+    p.add_argument("--unit", choices=KNOWN_UNITS, default="rad/s",
+                   help="unit of the measured CSVs: rad/s (omega) or Hz/kHz/MHz (f)")
+    p.add_argument("--no-match", action="store_true",
+                   help="skip the damped eigenvectors and the root-mode matching (faster)")
+    p.add_argument("--xi-nc-modes", default="",
+                   help="modes whose actual xi_nc is found by continuation: 'all' or "
+                        "comma-separated indices (default: none, first-order values)")
+    p.add_argument("--trajectories", type=int, default=3,
+                   help="number of mode trajectories in the complex-plane figure (default 3)")
+    p.add_argument("--no-figures", action="store_true", help="write no figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--out", required=True, help="output folder")
+    return p
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _parse_modes(spec: str, nonzero: np.ndarray) -> np.ndarray:
+    spec = spec.strip()
+    if not spec:
+        return np.zeros(0, dtype=int)
+    if spec == "all":
+        return nonzero.copy()
+    try:
+        modes = np.array([int(s) for s in spec.split(",") if s.strip()], dtype=int)
+    except ValueError:
+        raise ValueError(f"--xi-nc-modes: {spec!r} is not 'all' or a list of integers") from None
+    bad = [int(m) for m in modes if m not in set(nonzero.tolist())]
+    if bad:
+        raise ValueError(f"--xi-nc-modes: modes {bad[:5]} are near-zero or out of range")
+    return modes
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Do the work of the command (raises ValueError on bad input).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments of :func:`get_parser`.
+
+    Returns
+    -------
+    dict
+        The content of truth.json.
+    """
+    from tqdm.auto import tqdm
+
+    import simulate
+    from simulate.matrices import (
+        damping_matrix,
+        mass_normalise,
+        mean_stiffness,
+        save_matrix,
+        stiffness_matrix,
+    )
+    from simulate.packing import Packing, software_versions
+    from simulate.spectrum import (
+        AXIS_RTOL,
+        NULL_RTOL,
+        ZERO_OMEGA_RTOL,
+        ZERO_RTOL,
+        DampedSolver,
+        prestress_effect,
+        undamped,
+        xi_to_seconds,
+    )
+    from simulate.truth import match_roots, mode_truth, write_spectrum_files
+
+    progress = not args.no_progress
+    xis = xi_to_seconds(args.xi, args.xi_form)
+    if args.trajectories < 0:
+        raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
+    folder = Path(args.packing)
+    pk = Packing.load(folder)
+    pk.require_converged()
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    n, masses, contacts = pk.n, pk.masses, pk.contacts
+    K = stiffness_matrix(contacts, n, full_hessian=args.full_hessian)
+    B = damping_matrix(contacts, n, law=args.damping, mean_over=args.mean_over,
+                       full_hessian=args.full_hessian)
+    save_matrix(out / "K.npz", K)
+    save_matrix(out / "B.npz", B)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        und = undamped(K, masses, B=B, vectors=True)
+    Bt = mass_normalise(B, masses)
+    xi_nc_modes = _parse_modes(args.xi_nc_modes, und.nonzero)
+    truth = mode_truth(und, Bt, continuation=xi_nc_modes, K=K, B=B, masses=masses,
+                       progress=progress)
+    solver = DampedSolver.from_matrices(K, B, masses)
+    spectra, matches = [], []
+    for xi in tqdm(xis, desc="damped spectra", unit="xi", disable=not progress):
+        spec = solver.solve(float(xi), vectors=not args.no_match)
+        matches.append(None if args.no_match else match_roots(und, spec))
+        spectra.append(spec if args.no_match else _drop_vectors(spec))
+    effect = prestress_effect(contacts, masses).summary()
+    trajs, note = ([], None) if args.no_figures else _trajectories(
+        K, B, masses, und, args.trajectories, progress)
+    _merge_trajectories(truth, trajs)
+    unit, quantity = (args.unit, "omega") if args.unit == "rad/s" else (args.unit, "f")
+    meta = {
+        "packing": {"path": str(folder.resolve()), "n_spheres": n,
+                    "sha256": {f: _sha256(folder / f) for f in ("packing.npz", "packing.json")},
+                    "rattlers_packing_rule": [int(r) for r in np.flatnonzero(pk.rattlers)]},
+        "matrices": {"K": "K.npz", "B": "B.npz", "order": "x0, y0, z0, x1, ...",
+                     "unit": "N/m", "stiffness": "Eq. 21 k n n"
+                     + (" + pre-stress -(F/r)(I - n n) (pairs; none at walls)"
+                        if args.full_hessian else ""),
+                     "full_hessian": bool(args.full_hessian), "damping_law": args.damping,
+                     "mean_over": args.mean_over,
+                     "kbar": mean_stiffness(contacts, mean_over=args.mean_over)
+                     if args.damping == "eq22" else None},
+        "prestress_effect_on_omega0": {**effect, "meaning": "relative change of ranked omega0 "
+                                       "when -(F/r)(I - n n) is added to K of Eq. 21"},
+        "thresholds": {"zero_rtol_omega0_sq": ZERO_RTOL, "zero_omega_rtol": ZERO_OMEGA_RTOL,
+                       "omega_ref": und.omega_ref, "axis_rtol": AXIS_RTOL,
+                       "null_rtol": NULL_RTOL,
+                       "rules": "zero: omega0^2 <= zero_rtol_omega0_sq * ||Kt||_inf, "
+                                "|omega| <= zero_omega_rtol * omega_ref (omega_ref = "
+                                "||Kt||_inf^1/2); overdamped: |Re w| <= axis_rtol |w|"},
+        "warnings": [str(w.message) for w in caught],
+        "deflated_problem_size": solver.size,
+        "trajectories": [{"mode": tr.mode, "omega0": tr.omega0, "xi_nc": tr.xi_nc,
+                          "lambda_n": tr.lambda_n, "g_n": tr.g_n} for tr in trajs],
+        "xi_form_given": args.xi_form, "xi_given": [float(x) for x in args.xi],
+        "measured_csv_unit": unit,
+        "software": {**software_versions(), "simulate": simulate.__version__},
+        "arguments": {k: v for k, v in vars(args).items()},
+    }
+    doc = write_spectrum_files(out, spectra=spectra, matches=matches, truth=truth,
+                               undamped=und, meta=meta, all_roots=args.all_roots,
+                               unit=unit, quantity=quantity)
+    if not args.no_figures:
+        _figures(out, spectra, und, trajs, note)
+    doc["elapsed_s"] = time.perf_counter() - t0
+    return doc
+
+
+def _drop_vectors(spec):
+    from dataclasses import replace
+
+    return replace(spec, vectors=None)
+
+
+def _trajectories(K, B, masses, und, n_traj: int, progress: bool) -> tuple[list, str | None]:
+    """Trajectories of ``n_traj`` modes spread over the spectrum (Fig. 1's dashed lines)."""
+    if not n_traj:
+        return [], None
+    try:
+        from simulate.trajectories import trajectories
+    except ImportError:
+        return [], "trajectories: simulate.trajectories not available"
+    nz = und.nonzero
+    pick = nz[np.unique(np.linspace(0, nz.size - 1, n_traj + 2).round().astype(int))[1:-1]]
+    return trajectories(K, B, masses, modes=[int(m) for m in pick], progress=progress), None
+
+
+def _merge_trajectories(truth, trajs) -> None:
+    """Put the continuation ξ_nc and λ_n of the followed modes into the truth table."""
+    tab = truth.table
+    for tr in trajs:
+        if tr.mode is None or not tr.critical:
+            continue
+        row = np.flatnonzero(tab["mode"].to_numpy() == tr.mode)
+        if row.size:
+            tab.loc[row[0], ["xi_nc", "lambda_nc"]] = [tr.xi_nc, tr.lambda_n]
+            tab.loc[row[0], "xi_nc_method"] = "continuation"
+
+
+def _figures(out: Path, spectra, und, trajs, note) -> None:
+    from simulate.figures_spectrum import complex_plane_figure, dos_figure, save_figure
+
+    paths = [tr.path() for tr in trajs]
+    shown = [s.omega[s.measured()] for s in spectra]
+    save_figure(complex_plane_figure(shown, [s.xi for s in spectra], trajectories=paths,
+                                     note=note), out / "fig_complex_plane.png")
+    save_figure(dos_figure(und.omega0[und.nonzero]), out / "fig_dos.png")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``granular-dos simulate spectrum``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments after ``spectrum`` (``sys.argv[1:]`` style); None: the process's.
+
+    Returns
+    -------
+    int
+        0 success, 2 bad input.
+    """
+    parser = get_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        doc = run(args)
+    except (ValueError, OSError) as exc:
+        msg = " ".join(str(exc).split())
+        sys.stderr.write(f"granular-dos simulate spectrum: error: {msg}\n")
+        return 2
+    if not args.no_progress:
+        c = [e["counts"] for e in doc["xi"]]
+        sys.stdout.write(f"wrote {args.out}: {doc['n_modes']} modes, "
+                         f"{len(c)} xi values, truth.json\n")
+    sys.stdout.write(json.dumps({"out": str(args.out), "n_modes": doc["n_modes"],
+                                 "zero_modes": doc["zero_modes"]["count"]}) + "\n")
+    return 0
