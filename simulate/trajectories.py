@@ -136,6 +136,26 @@ class Trajectory:
         """True if the mode reached critical damping below ``xi_max``."""
         return bool(np.isfinite(self.xi_nc))
 
+    def path(self, mirror: bool = False) -> np.ndarray:
+        """The trajectory as one polyline in the complex plane, for plots.
+
+        Parameters
+        ----------
+        mirror : bool
+            If True, the underdamped part is the 3rd-quadrant mirror −ω*.
+
+        Returns
+        -------
+        ndarray of complex
+            In rad/s: ω⁺ from ω_n0 to −iλ_n, then down the axis along ω⁺'s
+            overdamped branch and back up (retracing it) along ω⁻'s. See
+            :meth:`segments` for the pieces without retracing.
+        """
+        segs = self.segments(mirror=mirror)
+        if len(segs) == 1:
+            return segs[0]
+        return np.concatenate([segs[0], segs[1][1:], segs[1][::-1][1:], segs[2][1:]])
+
     def segments(self, mirror: bool = False) -> list[np.ndarray]:
         """The trajectory as polylines in the complex plane, for plots.
 
@@ -394,7 +414,8 @@ def _newton(P: _Pencil, coef, dcoef, x: np.ndarray, z: complex, c: np.ndarray, *
             lu = spla.splu(J)
         except RuntimeError:  # exactly singular: we sit on a defective point
             return _Newton(x, z, it, False, None)
-        d = lu.solve(rhs)
+        with np.errstate(over="ignore", invalid="ignore"):
+            d = lu.solve(rhs)
         if not np.all(np.isfinite(d)):
             return _Newton(x, z, it, False, None)
         x = x + d[:n]
@@ -584,6 +605,34 @@ def _branch_point(S: _Pencil, st: _State, tol: float):
     return lam, x_nc, xi_nc, curv, walk
 
 
+def _degenerate_start(S: _Pencil, e0: np.ndarray, notes: list[str]) -> np.ndarray:
+    """The starting vector at ξ = 0, made right for a degenerate ω_n0 (scaled, ω_n0 = 1).
+
+    For a multiple undamped frequency first-order perturbation theory (Eq. 6)
+    needs the eigenvectors of B restricted to the degenerate subspace; the one
+    nearest to ``e0`` (in the M inner product) is returned.
+    """
+    n = e0.size
+    Mm = sp.diags(S.m, format="csc")
+    if n <= 12:
+        lam, V = scipy.linalg.eigh(S.K.toarray(), Mm.toarray())
+    else:
+        lam, V = spla.eigsh(S.K.tocsc(), k=min(6, n - 2), M=Mm, sigma=1.0 - 3.1e-7, which="LM")
+    close = np.abs(lam - 1.0) <= 1e-8
+    if np.count_nonzero(close) <= 1:
+        return e0
+    V = V[:, close]
+    V = V / np.sqrt(np.einsum("ij,i,ij->j", V, S.m, V))
+    V, _ = np.linalg.qr(V * np.sqrt(S.m)[:, None])  # M-orthonormal basis via M^{1/2}
+    V = V / np.sqrt(S.m)[:, None]
+    bc = V.T @ (S.B @ V)
+    _, Y = np.linalg.eigh(0.5 * (bc + bc.T))
+    pick = int(np.argmax(np.abs(Y.T @ (V.T @ (S.m * e0)))))
+    notes.append(f"degenerate undamped frequency (multiplicity {V.shape[1]}): started along "
+                 "the eigenvector of B in the degenerate subspace nearest e0")
+    return V @ Y[:, pick]
+
+
 def follow_mode(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masses: np.ndarray,
                 omega0: float, e0: np.ndarray, *, xi_max: float | None = None,
                 beyond: float = 1.5, step: float = 0.02, switch: float = 0.02,
@@ -652,6 +701,7 @@ def follow_mode(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masses
                          f"{resid:.2e})")
     xi_end = np.inf if xi_max is None else xi_max * omega0
     notes: list[str] = []
+    e0 = _degenerate_start(S, e0, notes)
     st = _start_state(S, e0, step)
     nan = float("nan")
     empty = _empty_branch()
@@ -761,6 +811,7 @@ def follow_mode(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masses
 
 def trajectories(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masses: np.ndarray,
                  modes: Sequence[int] | None = None, *, near: Sequence[float] | None = None,
+                 omega0: np.ndarray | None = None, vectors: np.ndarray | None = None,
                  xi_max: float | None = None, progress: bool = False,
                  **kwargs) -> list[Trajectory]:
     """Trajectories of several undamped modes (see :func:`follow_mode`).
@@ -776,6 +827,10 @@ def trajectories(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masse
     near : sequence of float, optional
         Instead of ``modes``: undamped frequencies in rad/s; the nearest mode
         to each is followed.
+    omega0, vectors : ndarray, optional
+        The full undamped spectrum (ascending, rad/s) and its eigenvectors
+        (n, n) in physical coordinates, if already computed; ``modes`` then
+        index them (any n, no eigensolver call).
     xi_max : float, optional
         Common last ξ in s; default ``beyond`` · ξ_nc of each mode.
     progress : bool
@@ -790,8 +845,19 @@ def trajectories(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masse
     """
     from tqdm.auto import tqdm
 
-    omega0, vecs = undamped_modes(K, masses, index=modes, near=near)
-    zero = omega0 <= 1e-6 * max(float(omega0.max()), 1e-300)
+    if omega0 is not None or vectors is not None:
+        if omega0 is None or vectors is None or modes is None or near is not None:
+            raise ValueError("trajectories: omega0 and vectors go together, with modes=")
+        idx = np.asarray(modes, int)
+        w_all = np.asarray(omega0, float)
+        if np.any((idx < 0) | (idx >= w_all.size)):
+            raise ValueError(f"trajectories: mode index out of range 0..{w_all.size - 1}")
+        omega0, vecs = w_all[idx], np.asarray(vectors)[:, idx]
+    else:
+        omega0, vecs = undamped_modes(K, masses, index=modes, near=near)
+    m_dof = dofs_masses(masses, K.shape[0])
+    omega_ref = np.sqrt(float(np.max(sp.csr_matrix(K).diagonal() / m_dof)))
+    zero = omega0 <= 1e-5 * omega_ref  # the zero-mode rule of simulate.spectrum
     if np.any(zero):
         raise ValueError("trajectories: a chosen mode is a zero mode (rattler or free slide)")
     out = []

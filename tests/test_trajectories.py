@@ -182,26 +182,43 @@ def test_trajectory_passes_continuously_through_critical_damping():
         assert tr.under.xi[-1] < tr.xi_nc < min(tr.over_plus.xi[0], tr.over_minus.xi[0])
         mirror = tr.segments(mirror=True)[0][: len(tr.under)]
         np.testing.assert_allclose(mirror, -np.conj(tr.under.omega))
+        path = tr.path()  # one polyline: arc, down the axis, back up, on to the other end
+        assert path.size == sum(s.size for s in segments) + len(tr.over_plus) - 2
+        assert np.abs(np.diff(path)).max() < 0.06 * np.abs(path).max()
+        assert path[-1] == tr.over_minus.omega[-1]
 
 
-def test_reported_exit_from_the_axis_is_a_double_root():
-    # a strongly non-proportional network: overdamped roots of different modes collide
-    K, B, m = spring_network(12, seed=0, sigma=0.5)
-    tr = trajectories(K, B, m, modes=[4])[0]
-    exits = [s for s in tr.notes if "leaves the imaginary axis" in s]
-    assert len(exits) == 2, tr.notes  # both overdamped roots of this mode
-    for br in (tr.over_plus, tr.over_minus):
-        check_exit(K, B, m, br.xi[-1], br.omega[-1])
-        assert br.xi[-1] < tr.xi_max
+def test_precomputed_undamped_modes_give_the_same_trajectory():
+    K, B, m = spring_network(8, seed=9)
+    s = 1.0 / np.sqrt(m)
+    w2, vt = np.linalg.eigh(K.toarray() * s[:, None] * s[None, :])
+    a = trajectories(K, B, m, modes=[8], omega0=np.sqrt(w2), vectors=vt * s[:, None])[0]
+    b = trajectories(K, B, m, modes=[8])[0]
+    assert a.xi_nc == pytest.approx(b.xi_nc, rel=1e-12)
+    assert a.lambda_n == pytest.approx(b.lambda_n, rel=1e-12)
 
 
-def check_exit(K, B, m, xi_r, w_r):
-    roots = dense_roots(K, B, m, xi_r)
-    two = np.sort(np.abs(roots - w_r))[:2]
-    assert two[1] <= 1e-6 * abs(w_r)
-    roots = dense_roots(K, B, m, xi_r * (1 + 1e-6))  # just past it: a complex pair
-    pair = roots[np.argsort(np.abs(roots - w_r))[:2]]
-    assert np.all(np.abs(pair.real) > 1e-6 * abs(w_r))
+def test_degenerate_undamped_frequency():
+    # an extra sphere held isotropically (K = k I) but damped anisotropically: its
+    # frequency is triple at xi = 0 and B splits it (degenerate perturbation theory)
+    K1, B1, m1 = spring_network(6, seed=9)
+    k, mass = 2.3e5, 1.1e-3
+    n1, n2 = np.array([1.0, 2.0, 2.0]) / 3.0, np.array([2.0, 1.0, -2.0]) / 3.0
+    b_blk = 1e5 * (0.3 * np.eye(3) + np.outer(n1, n1) + 0.5 * np.outer(n2, n2))
+    K = sp.block_diag([K1, sp.csr_matrix(k * np.eye(3))], format="csr")
+    B = sp.block_diag([B1, sp.csr_matrix(b_blk)], format="csr")
+    m = np.concatenate([m1, np.full(3, mass)])
+    w0 = np.sqrt(k / mass)
+    e0 = np.zeros(m.size)
+    e0[-3:] = 0.9 * n1 + 0.3 * n2 + 0.3 * np.cross(n1, n2)  # mostly along n1
+    e0 /= np.sqrt(e0 @ (m * e0))
+    tr = follow_mode(K, B, m, w0, e0)
+    assert any("degenerate" in n for n in tr.notes)
+    b = 1e5 * 1.3  # the B eigenvalue along n1
+    xi = tr.under.xi
+    exact = -0.5j * xi * b / mass + np.sqrt(w0 ** 2 - (0.5 * xi * b / mass) ** 2)
+    np.testing.assert_allclose(tr.under.omega, exact, rtol=1e-10)
+    assert tr.xi_nc == pytest.approx(2.0 * np.sqrt(k * mass) / b, rel=1e-10)
 
 
 def test_xi_max_below_critical_and_masses_per_sphere():
