@@ -1,0 +1,218 @@
+"""``granular-dos simulate effective-mass PACKING_DIR --xi ... --freq START:STOP:N --out DIR``.
+
+The effective mass M̃(ω) of the grains of a settled packing in a cup driven
+vertically (see :mod:`simulate.effective_mass`; the matrices are K of Eq. 21
+and B of Eq. 22 or B = K, Eq. 8), on a linear frequency grid, at one or more ξ.
+Writes into DIR:
+
+``effective_mass.csv`` (``xi_s, frequency_hz, omega_rad_s, re_kg, im_kg, abs_kg,
+re_norm, im_norm``, convention e^{-iωt}), ``effective_mass.json`` (inputs,
+grain mass, rattler mass, timing) and ``fig_effective_mass.png``.
+
+``--freq START:STOP:N`` is a linear grid of N frequencies from START to STOP in
+the unit of ``--freq-unit`` (Hz or kHz, default kHz), e.g. ``--freq 0:5:2000``.
+
+Exit status 0 on success, 2 on bad input (one-line message on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+PROG = "granular-dos simulate effective-mass"
+
+
+def get_parser() -> argparse.ArgumentParser:
+    """The command's argument parser.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Parser of ``granular-dos simulate effective-mass``.
+    """
+    p = argparse.ArgumentParser(
+        prog=PROG, description="Effective mass M~(omega) of the grains in a vertically "
+        "driven cup: M~ = M_grains + w^2 1^T M (K - i w xi B - w^2 M)^-1 M 1, "
+        "convention exp(-iwt) (Im M~ >= 0).")
+    p.add_argument("packing", metavar="PACKING_DIR",
+                   help="folder with packing.npz and packing.json (a converged packing)")
+    p.add_argument("--xi", type=float, nargs="+", required=True,
+                   help="damping parameter(s), in s or as 2 pi xi in ms (--xi-form)")
+    p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
+                   help="how --xi is given: xi in s (default) or 2 pi xi in ms")
+    p.add_argument("--freq", required=True, metavar="START:STOP:N",
+                   help="linear frequency grid: N points from START to STOP (in --freq-unit)")
+    p.add_argument("--freq-unit", choices=("Hz", "kHz"), default="kHz",
+                   help="unit of START and STOP (default kHz)")
+    p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
+                   help="B of Eq. 22 (default) or B = K (Eq. 8)")
+    p.add_argument("--mean-over", choices=("all", "pairs"), default="all",
+                   help="contacts entering <k^N> of Eq. 22 (default all, walls included)")
+    p.add_argument("--full-hessian", action="store_true",
+                   help="add the pre-stress term -(F/r)(I - n n) to K")
+    p.add_argument("--figure-kg", action="store_true",
+                   help="plot M~ in kg instead of normalised by the grain mass")
+    p.add_argument("--no-figure", action="store_true", help="write no figure")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--out", required=True, help="output folder")
+    return p
+
+
+def parse_freq(spec: str, unit: str) -> np.ndarray:
+    """Parse ``START:STOP:N`` into angular frequencies.
+
+    Parameters
+    ----------
+    spec : str
+        ``START:STOP:N`` with START, STOP in ``unit`` and N an integer ≥ 2.
+    unit : {"Hz", "kHz"}
+        Unit of START and STOP.
+
+    Returns
+    -------
+    ndarray of float, shape (N,)
+        ω in rad/s.
+    """
+    from simulate.effective_mass import frequency_grid
+
+    parts = spec.split(":")
+    if len(parts) != 3:
+        raise ValueError(f"--freq {spec!r}: expected START:STOP:N, e.g. 0:5:2000")
+    try:
+        start, stop = float(parts[0]), float(parts[1])
+        num = int(parts[2])
+    except ValueError:
+        raise ValueError(f"--freq {spec!r}: START and STOP must be numbers and N an "
+                         "integer") from None
+    try:
+        return frequency_grid(start, stop, num, unit=unit)
+    except ValueError as exc:
+        raise ValueError(f"--freq {spec!r}: {exc}") from None
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=2)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Do the work of the command (raises ValueError or OSError on bad input).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments of :func:`get_parser`.
+
+    Returns
+    -------
+    dict
+        The content of effective_mass.json.
+    """
+    import simulate
+    from simulate.effective_mass import SCHEMA, effective_mass, write_csv
+    from simulate.matrices import damping_matrix, stiffness_matrix
+    from simulate.packing import Packing, software_versions
+    from simulate.spectrum import xi_to_seconds
+
+    xis = xi_to_seconds(args.xi, args.xi_form)
+    omega = parse_freq(args.freq, args.freq_unit)
+    folder = Path(args.packing)
+    pk = Packing.load(folder)
+    pk.require_converged()
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a folder")
+    t0 = time.perf_counter()
+    K = stiffness_matrix(pk.contacts, pk.n, full_hessian=args.full_hessian)
+    B = damping_matrix(pk.contacts, pk.n, law=args.damping, mean_over=args.mean_over,
+                       full_hessian=args.full_hessian)
+    t_matrices = time.perf_counter() - t0
+    results = []
+    for xi in xis:
+        results.append(effective_mass(K, B, pk.masses, omega, float(xi),
+                                      progress=not args.no_progress))
+    t_solve = time.perf_counter() - t0 - t_matrices
+    isolated = np.flatnonzero(np.asarray(abs(K).sum(axis=1)).ravel().reshape(-1, 3).sum(1)
+                              == 0)
+    out.mkdir(parents=True, exist_ok=True)
+    csv = write_csv(results, out / "effective_mass.csv",
+                    extra_header={"packing": str(folder.resolve()),
+                                  "damping_law": args.damping})
+    figure = None
+    if not args.no_figure:
+        from simulate.figures_effmass import effective_mass_figure, save_figure
+
+        figure = save_figure(effective_mass_figure(results, unit=args.freq_unit,
+                                                   normalise=not args.figure_kg),
+                             out / "fig_effective_mass.png").name
+    doc = {
+        "schema": SCHEMA,
+        "formula": "M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1",
+        "convention": "exp(-iwt); Im M~ >= 0 for passive damping",
+        "packing": {"path": str(folder.resolve()), "n_spheres": pk.n},
+        "grain_mass_kg": results[0].grain_mass,
+        "isolated_spheres": {"count": int(isolated.size),
+                             "mass_kg": float(pk.masses[isolated].sum()),
+                             "meaning": "spheres without contacts do not follow the cup: "
+                                        "M~(0+) = M_grains - their mass (M~(0) = M_grains "
+                                        "by definition)"},
+        "matrices": {"stiffness": "Eq. 21" + (" + pre-stress" if args.full_hessian else ""),
+                     "damping_law": args.damping, "mean_over": args.mean_over},
+        "xi_s": [float(x) for x in xis], "xi_given": [float(x) for x in args.xi],
+        "xi_form_given": args.xi_form,
+        "frequency": {"spec": args.freq, "unit": args.freq_unit, "n": int(omega.size),
+                      "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
+        "files": {"csv": csv.name, "figure": figure},
+        "timing_s": {"matrices": t_matrices, "solves": t_solve,
+                     "per_frequency": t_solve / max(1, omega.size * len(xis))},
+        "software": {**software_versions(), "simulate": simulate.__version__},
+        "arguments": dict(vars(args)),
+    }
+    _write_json(out / "effective_mass.json", doc)
+    return doc
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``granular-dos simulate effective-mass``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments after ``effective-mass``; None: the process's.
+
+    Returns
+    -------
+    int
+        0 success, 2 bad input.
+    """
+    parser = get_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        doc = run(args)
+    except (ValueError, OSError) as exc:
+        msg = " ".join(str(exc).split())
+        sys.stderr.write(f"{PROG}: error: {msg}\n")
+        return 2
+    sys.stdout.write(json.dumps({"out": str(args.out), "n_frequencies": doc["frequency"]["n"],
+                                 "xi_s": doc["xi_s"],
+                                 "grain_mass_kg": doc["grain_mass_kg"]}) + "\n")
+    return 0

@@ -1,0 +1,99 @@
+"""Tests of ``granular-dos simulate effective-mass`` (simulate.cli_effective_mass), in-process."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from simulate.cli import main as simulate_main
+from simulate.cli_effective_mass import main
+from simulate.container import Container
+from simulate.matrices import damping_matrix, stiffness_matrix
+from simulate.packing import Packing
+from simulate.packing_params import PackingParams
+from simulate.settle import settle
+
+
+@pytest.fixture(scope="module")
+def packing_dir(tmp_path_factory):
+    pk = settle(PackingParams(n_spheres=10, radius=1e-3, container=Container(0.005, 0.005),
+                              seed=2), progress=False)
+    assert pk.converged
+    return pk.save(tmp_path_factory.mktemp("pk") / "packing")
+
+
+def test_files_and_values_against_a_dense_solve(packing_dir, tmp_path):
+    out = tmp_path / "out"
+    code = main([str(packing_dir), "--xi", "0.05", "0.4", "--xi-form", "2pi-ms",
+                 "--freq", "0:20:41", "--freq-unit", "kHz", "--out", str(out),
+                 "--no-progress"])
+    assert code == 0
+    assert {p.name for p in out.iterdir()} == {"effective_mass.csv", "effective_mass.json",
+                                              "fig_effective_mass.png"}
+    doc = json.loads((out / "effective_mass.json").read_text())
+    pk = Packing.load(packing_dir)
+    grain = pk.masses.sum()
+    assert doc["grain_mass_kg"] == pytest.approx(grain, rel=1e-14)
+    xis = np.array([0.05, 0.4]) * 1e-3 / (2 * np.pi)
+    np.testing.assert_allclose(doc["xi_s"], xis, rtol=1e-15)
+    df = pd.read_csv(out / "effective_mass.csv", comment="#")
+    assert len(df) == 82
+    K = stiffness_matrix(pk.contacts, pk.n).toarray()
+    B = damping_matrix(pk.contacts, pk.n).toarray()
+    m = np.repeat(pk.masses, 3)
+    one = np.zeros(m.size)
+    one[2::3] = 1.0
+    for xi in xis:
+        sel = df[np.isclose(df.xi_s, xi, rtol=1e-12)]
+        w = 2 * np.pi * sel.frequency_hz.to_numpy()
+        assert w[-1] == pytest.approx(2 * np.pi * 20e3)
+        got = sel.re_kg.to_numpy() + 1j * sel.im_kg.to_numpy()
+        assert got[0] == pytest.approx(grain, rel=1e-14)
+        for wk, gk in list(zip(w, got, strict=True))[1::8]:
+            x = np.linalg.solve(K - 1j * wk * xi * B - wk * wk * np.diag(m), m * one)
+            assert gk == pytest.approx(grain + wk * wk * (m * one) @ x, rel=1e-9)
+        assert np.all(sel.im_kg.to_numpy()[1:] > 0)
+
+
+def test_dispatcher_and_proportional(packing_dir, tmp_path, capsys):
+    out = tmp_path / "p"
+    code = simulate_main(["effective-mass", str(packing_dir), "--xi", "1e-5", "--damping",
+                          "proportional", "--freq", "100:5000:5", "--freq-unit", "Hz",
+                          "--out", str(out), "--no-progress", "--no-figure"])
+    assert code == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["n_frequencies"] == 5
+    df = pd.read_csv(out / "effective_mass.csv", comment="#")
+    np.testing.assert_allclose(df.frequency_hz, [100, 1325, 2550, 3775, 5000])
+    assert not (out / "fig_effective_mass.png").exists()
+
+
+@pytest.mark.parametrize("freq, text", [("0:5", "START:STOP:N"), ("a:5:10", "numbers"),
+                                        ("5:1:10", "start < stop"), ("0:5:1", ">= 2"),
+                                        ("0:5:2.5", "integer")])
+def test_bad_frequency_grid_exit_2(packing_dir, tmp_path, capsys, freq, text):
+    assert main([str(packing_dir), "--xi", "1e-5", "--freq", freq, "--out",
+                 str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert text in err and err.count("\n") == 1 and "--freq" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_input_exit_2(packing_dir, tmp_path, capsys):
+    args = ["--freq", "0:5:10", "--no-progress"]
+    assert main([str(tmp_path / "nowhere"), "--xi", "1e-5", "--out", str(tmp_path / "o"),
+                 *args]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    assert main([str(packing_dir), "--xi", "-1", "--out", str(tmp_path / "o"), *args]) == 2
+    assert "xi[0]" in capsys.readouterr().err
+    bad = dataclasses.replace(Packing.load(packing_dir), converged=False)
+    bad.save(tmp_path / "unconverged")
+    assert main([str(tmp_path / "unconverged"), "--xi", "1e-5", "--out",
+                 str(tmp_path / "o2"), *args]) == 2
+    assert "not converged" in capsys.readouterr().err
+    assert not (tmp_path / "o2").exists()
+    assert main(["--help"]) == 0
