@@ -183,6 +183,7 @@ def _worker(inp: Path, out: Path) -> None:
     data = np.load(inp)
     params = PackingParams.from_dict(json.loads(str(data["params"])))
     t0 = time.perf_counter()
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
     try:
         pk = settle(params, initial_positions=data["positions"], radii=data["radii"],
                     progress=False)
@@ -190,9 +191,11 @@ def _worker(inp: Path, out: Path) -> None:
     except NotConvergedError as exc:
         pk, error = exc.packing, str(exc)
     seconds = time.perf_counter() - t0
-    rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    ru1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+    rss_kb = ru1.ru_maxrss
     dep = next((s for s in pk.stages if s["name"] == "deposition"), {})
-    info = {"seconds": seconds, "stage_seconds": pk.timing["stages_seconds"],
+    info = {"seconds": seconds, "cpu_seconds": cpu, "stage_seconds": pk.timing["stages_seconds"],
             "stage_steps": {s["name"]: s["steps"] for s in pk.stages},
             "residual": pk.residual, "residual_float64": pk.residual_float64,
             "converged": pk.converged, "message": pk.message, "error": error,
@@ -317,6 +320,7 @@ def bench_one(n: int, args: argparse.Namespace, workdir: Path, log) -> dict:
     log(f"N={n}: LAMMPS to {args.tol:g} m g ({args.nprocs} ranks, cap {cap:g} s) ...")
     res = lammps_run.run_settle(system, proto, nprocs=args.nprocs, timeout=cap)
     lt = {"seconds": res.compute_time, "wall_seconds": res.wall_time,
+          "cpu_seconds": res.cpu_time,
           "reached": not res.timed_out and res.stages[-1].stop_reason != "time budget",
           "stages": [asdict(s) for s in res.stages],
           "judged_residual": judge(params, res.positions)}
@@ -372,6 +376,17 @@ def table(records: list[dict], args: argparse.Namespace) -> str:
         rows.append(f"{r['n']:>6} | {o['seconds']:>13.1f}s | {lt_s:>15}s | {ratio:>6.2f} | "
                     f"{f['seconds']:>14.1f}s | {f['residual']:>9.1e} | {bud:>19.1e} | "
                     f"{f['peak_mb']:>7.0f}")
+    rows.append("")
+    rows.append("Where the time goes (s, wall; runs to the common tolerance) and CPU seconds"
+                " summed over cores:")
+    for r in records:
+        o, lt = r["ours_tol"], r["lammps_tol"]
+        cpu_ratio = o["cpu_seconds"] / lt["cpu_seconds"] if lt.get("cpu_seconds") else math.nan
+        rows.append(f"  N={r['n']}: granular-dos {_fmt_stages(o['stage_seconds'])}; "
+                    f"CPU {o['cpu_seconds']:.1f} | LAMMPS "
+                    + ", ".join(f"{s['name']} {s['loop_time']:.1f} ({s['steps']} steps)"
+                                for s in lt["stages"])
+                    + f"; CPU {lt.get('cpu_seconds', math.nan):.1f} | CPU ratio {cpu_ratio:.2f}")
     ns = [r["n"] for r in records]
     b_ours = growth_exponent(ns, [r["ours_tol"]["seconds"] for r in records])
     reached = [r for r in records if r["lammps_tol"]["reached"]]
@@ -400,7 +415,9 @@ def get_parser() -> argparse.ArgumentParser:
                    help="common residual both codes must reach, in m g (1e-6)")
     p.add_argument("--full-tol", type=float, default=1e-10,
                    help="granular-dos's full tolerance; its time is LAMMPS's budget (1e-10)")
-    p.add_argument("--nprocs", type=int, default=2, help="LAMMPS MPI ranks (2)")
+    p.add_argument("--nprocs", type=int, default=1,
+                   help="LAMMPS MPI ranks (1: on the 2 shared cores two ranks were 8x slower"
+                        " per step, measured; granular-dos is mostly single-threaded too)")
     p.add_argument("--lammps-walls", choices=("lepton", "variable"), default="lepton",
                    help="conservative walls for LAMMPS's minimize (lepton)")
     p.add_argument("--lammps-cap", type=float, default=1800.0,

@@ -310,6 +310,9 @@ class StageRun:
         Why it stopped (LAMMPS's stopping criterion, ``halted``, ``time budget``).
     memory_mb : float
         LAMMPS's largest per-rank memory allocation in MB.
+    cpu_time : float
+        CPU seconds of the loop over all ranks (loop time × LAMMPS's "% CPU use"
+        × ranks): on a shared machine less disturbed by other load than the loop time.
     """
 
     name: str
@@ -318,6 +321,7 @@ class StageRun:
     wall_time: float
     stop_reason: str
     memory_mb: float
+    cpu_time: float = math.nan
 
 
 @dataclass
@@ -347,6 +351,11 @@ class SettleResult:
     def wall_time(self) -> float:
         """Sum of the stages' process wall-clock times in s."""
         return float(sum(s.wall_time for s in self.stages))
+
+    @property
+    def cpu_time(self) -> float:
+        """Sum of the stages' loop CPU seconds over all ranks."""
+        return float(sum(s.cpu_time for s in self.stages))
 
 
 _HEADER = """units si
@@ -532,6 +541,8 @@ def _run(script: str, name: str, wd: Path, nprocs: int, n: int) -> tuple[StageRu
     steps = [int(s) for s in re.findall(r" for (\d+) steps with", text)]
     mem = [float(v) for v in
            re.findall(r"memory allocation \(min/avg/max\) = \S+ \| \S+ \| (\S+)", text)]
+    use = re.findall(r"^([0-9.]+)% CPU use with (\d+) MPI tasks", text, re.M)
+    cpu = sum(t * float(p) / 100.0 * int(k) for t, (p, k) in zip(loops, use, strict=False))
     stop = re.search(r"Stopping criterion = (.+)", text)
     if stop:
         reason = stop.group(1).strip()
@@ -542,7 +553,7 @@ def _run(script: str, name: str, wd: Path, nprocs: int, n: int) -> tuple[StageRu
     if "Wall time limit reached" in text:  # LAMMPS's warning when ``timer timeout`` hits
         reason = "time budget"
     return (StageRun(name, float(sum(loops)), int(sum(steps)), wall, reason,
-                     max(mem, default=float("nan"))),
+                     max(mem, default=float("nan")), float(cpu)),
             read_dump(wd / f"{name}.dump", n))
 
 
