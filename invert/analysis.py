@@ -489,7 +489,7 @@ def analyze(
         )
     settings = {
         "estimator": estimator, "xi": xi, "xi_err": xi_err if xi is not None else None,
-        "bins": bins if isinstance(bins, (str, int, float)) else list(np.asarray(bins, float)),
+        "bins": (bins if isinstance(bins, str) else np.asarray(bins).tolist()),
         "log_bins": bool(log_bins), "norm": norm, "smear": smear, "n_boot": int(n_boot),
         "seed": int(seed), "doubt_threshold": float(doubt_threshold),
         "classify": {k: float(v) for k, v in classify_kw.items()},
