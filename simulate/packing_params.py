@@ -49,16 +49,18 @@ class PackingParams:
     insertion_fraction : float
         Packing fraction of the insertion column.
     deposition_softening : float
-        Factor (≤ 1) on the contact moduli during deposition only (softer grains
-        allow a longer time step; FIRE and Newton use the true moduli).
+        Factor (≤ 1) on the contact moduli for the deposition and the first FIRE
+        run (softer grains allow a longer time step); FIRE then raises the moduli
+        ×10 at a time to the true ones. 0 (default): automatic, so that impacts at
+        the free-fall speed overlap by at most 5 % of a radius.
     restitution : float
         Normal coefficient of restitution of deposition collisions (contact dashpot).
     max_deposition_time : float
         Limit on the simulated deposition time in s (0: automatic, several free-fall times).
     max_fire_steps : int
-        Limit on FIRE steps.
+        Limit on FIRE steps (all FIRE runs together).
     max_newton_steps : int
-        Limit on Newton iterations.
+        Limit on Newton iterations (all Newton runs together).
     """
 
     n_spheres: int
@@ -70,13 +72,13 @@ class PackingParams:
     gravity: float = STANDARD_GRAVITY
     seed: int = 1
     tol: float = 1e-10
-    fire_tol: float = 1e-3
+    fire_tol: float = 1e-2
     insertion_fraction: float = 0.3
-    deposition_softening: float = 1e-3
+    deposition_softening: float = 0.0
     restitution: float = 0.2
     max_deposition_time: float = 0.0
-    max_fire_steps: int = 200_000
-    max_newton_steps: int = 200
+    max_fire_steps: int = 1_000_000
+    max_newton_steps: int = 300
 
     def __post_init__(self) -> None:
         if isinstance(self.n_spheres, bool) or not isinstance(self.n_spheres, (int, np.integer)):
@@ -98,8 +100,8 @@ class PackingParams:
         if not 0.0 < self.insertion_fraction <= 0.35:
             raise ValueError("insertion_fraction must be in (0, 0.35], got"
                              f" {self.insertion_fraction!r}")
-        if not 0.0 < self.deposition_softening <= 1.0:
-            raise ValueError("deposition_softening must be in (0, 1], got"
+        if not 0.0 <= self.deposition_softening <= 1.0:
+            raise ValueError("deposition_softening must be in [0, 1] (0: automatic), got"
                              f" {self.deposition_softening!r}")
         if not 0.0 < self.restitution <= 1.0:
             raise ValueError(f"restitution must be in (0, 1], got {self.restitution!r}")

@@ -8,17 +8,19 @@ Stages
 ------
 1. Placement: random sequential insertion (:mod:`simulate.placement`), or given positions.
 2. Deposition: velocity-Verlet MD under gravity with a normal contact dashpot
-   (restitution e) and a weak global drag. The contact moduli are softened by
-   ``deposition_softening`` so the time step (set by the Hertz collision
-   time at the free-fall speed) is longer; the run stops as soon as no sphere
-   is falling any more (every |F_net,i| < 0.1 m_i g, conservative forces only).
+   (restitution e) and a weak global drag. The contact moduli are softened by a
+   factor s (``deposition_softening``; automatic: impacts at the free-fall speed
+   overlap by ≤ 5 % of a radius) so the time step, 1/20 of the Hertz collision
+   time, is longer. Stops once the bed has landed (free-fall time passed, kinetic
+   energy < 5 % of Σ m g R).
 3. FIRE 2.0 (Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020)), with the
    parameters of their Table 1 (N_delay = 20, f_inc = 1.1, f_dec = 0.5,
    α_start = 0.25, f_α = 0.99, Δt_max = 10 Δt, Δt_min = 0.02 Δt, N_P<0,max = 2000,
-   initial delay, the half-step-back correction, semi-implicit Euler), still
-   with the softened moduli, down to ``fire_tol``.
-4. Newton: the true moduli are restored in steps of ×10 (continuation), and at
-   each level Newton steps solve (H + μ k̄ I) Δ = F with the sparse Hessian
+   initial delay, the half-step-back correction, semi-implicit Euler), first at
+   the softened moduli and then with the moduli raised geometrically (≤ ×10 a
+   level) to the true ones, each level down to ``fire_tol``. Frictionless spheres
+   rearrange (roll off saddles) as contacts stiffen; FIRE does that robustly.
+4. Newton with the true moduli: (H + μ k̄ I) Δ = F with the sparse Hessian
    (contact stiffness k n̂n̂ and the pre-stress −(F/r)(I − n̂n̂), :mod:`simulate.forces`)
    and a sparse LU. Floppy directions: the Levenberg-Marquardt shift μ (adapted to
    the step's success) keeps the matrix regular for rattlers and the free slide
@@ -28,6 +30,8 @@ Stages
    Armijo on the energy while the energy change is resolvable in float64, then
    on the force norm. Positions are carried as reference + displacement with
    overlaps from error-free arithmetic (:func:`simulate.forces.precise_contacts`).
+   If Newton stalls (a sphere at a saddle, a flickering contact), FIRE runs to a
+   10× tighter tolerance and Newton starts again (up to ``NEWTON_ATTEMPTS``).
 
 If a limit is reached first, :class:`NotConvergedError` is raised (it carries the
 unconverged :class:`~simulate.packing.Packing`, marked ``converged=False``).
@@ -64,8 +68,9 @@ FIRE2 = {"n_delay": 20, "f_inc": 1.1, "f_dec": 0.5, "alpha_start": 0.25, "f_alph
          "dt_max_factor": 10.0, "dt_min_factor": 0.02, "n_negative_max": 2000,
          "initial_delay": True}
 
-#: deposition hands over to FIRE when every |F_net,i| < DEPOSITION_TOL · m_i g
-DEPOSITION_TOL = 0.1
+#: Newton iterations per attempt, and attempts (FIRE to a 10x tighter tolerance between)
+NEWTON_CHUNK = 40
+NEWTON_ATTEMPTS = 4
 
 Callback = Callable[[str, int, float], None]
 
@@ -171,8 +176,8 @@ def _omega_bound(state: ContactState, grains: Grains) -> float:
 
 # --- deposition ----------------------------------------------------------------------------
 
-def deposit(pos: np.ndarray, grains: Grains, params: PackingParams, monitor: _Monitor,
-            log: StageLog) -> np.ndarray:
+def deposit(pos: np.ndarray, grains: Grains, params: PackingParams, es: float,
+            monitor: _Monitor, log: StageLog) -> np.ndarray:
     """Damped MD under gravity with softened contacts until the bed has landed.
 
     Velocity Verlet; forces: softened Hertz contacts with a normal dashpot
@@ -190,7 +195,9 @@ def deposit(pos: np.ndarray, grains: Grains, params: PackingParams, monitor: _Mo
     grains : Grains
         The spheres.
     params : PackingParams
-        Restitution, softening and the time limit.
+        Restitution and the time limit.
+    es : float
+        Factor on the contact moduli.
     monitor : _Monitor
         Progress and history.
     log : StageLog
@@ -201,7 +208,6 @@ def deposit(pos: np.ndarray, grains: Grains, params: PackingParams, monitor: _Mo
     ndarray, shape (N, 3)
         Centres in m at the end of the deposition.
     """
-    es = params.deposition_softening
     g = grains.gravity
     rmin, mmin = float(grains.radii.min()), float(grains.masses.min())
     height = float(pos[:, 2].max())
@@ -381,9 +387,17 @@ def _solve(mat: sp.csr_matrix, rhs: np.ndarray) -> np.ndarray:
     return out
 
 
-def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_start: float,
-           monitor: _Monitor, log: StageLog, ramp: float = 10.0) -> NewtonResult:
-    """Newton polishing to max_i |F_net,i| ≤ tol m_i g, raising the moduli from e_start to 1.
+def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor: _Monitor,
+           log: StageLog, step0: int = 0) -> NewtonResult:
+    """Newton polishing to max_i |F_net,i| ≤ tol m_i g with the true moduli.
+
+    Each iteration solves (H + μ k̄ I) Δ = F (H the sparse Hessian with the pre-stress
+    term, k̄ its mean diagonal, F the net forces with their mean y part removed),
+    removes the mean y displacement and searches along Δ: Armijo on the energy
+    while its change is resolvable, else a decrease of the force norm. A step that
+    is not a descent direction is recomputed with K of Eq. 21 (positive
+    semi-definite); a failed search raises μ ×100, a full step lowers it ×1000.
+    Every accepted step is folded exactly into the reference positions.
 
     Parameters
     ----------
@@ -394,13 +408,11 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_start:
     tol : float
         Force tolerance in units of m_i g.
     max_steps : int
-        Limit on Newton iterations (all levels together).
-    e_start : float
-        Modulus factor of the start configuration (the FIRE stage's).
+        Limit on Newton iterations in this call.
     monitor, log
-        Progress and record.
-    ramp : float, optional
-        Ratio between successive modulus levels.
+        Progress and record (``log`` accumulates over calls).
+    step0 : int, optional
+        Iterations already done (numbering of the history).
 
     Returns
     -------
@@ -408,112 +420,118 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_start:
         Positions as ``ref + disp``, final contacts, residual and status.
     """
     n = grains.n
-    levels = []
-    e = e_start
-    while e < 1.0:
-        e = min(e * ramp, 1.0)
-        levels.append(e)
-    if not levels:
-        levels = [1.0]
     ref = np.array(pos, dtype=float)
     disp = np.zeros_like(ref)
     nl = NeighbourList(grains, skin=0.1 * float(grains.radii.min()))
     nl.build(ref)
     wts = grains.weights
     lam = 1e-6
-    step = 0
+    step = step0
     factorisations = 0
-    state = precise_contacts(ref, disp, grains, nl, levels[0])
+    state = precise_contacts(ref, disp, grains, nl)
     res = float(residual(state.net, grains).max())
-    log.residual_start = res
+    if math.isnan(log.residual_start):
+        log.residual_start = res
     monitor.open("Newton", res, tol)
-    monitor.record("Newton", 0, res)
+    monitor.record("Newton", step, res, force=True)
     message = "converged"
-    converged = False
-    for level, es in enumerate(levels):
-        final = level == len(levels) - 1
-        level_tol = tol if final else max(tol, 1e-4)
-        state = precise_contacts(ref, disp, grains, nl, es)
-        res = float(residual(state.net, grains).max())
-        while res > level_tol:
-            if step >= max_steps:
-                message = f"Newton step limit ({max_steps}) reached"
-                break
-            step += 1
-            rhs = state.net.copy()
-            rhs[:, 1] -= rhs[:, 1].mean()
-            rhs = rhs.ravel()
-            f_norm = float(np.linalg.norm(state.net / wts[:, None]))
-            e_el = state.elastic_energy(grains, es)
-            accepted = False
-            for prestress in (True, False):
-                h = hessian(state, n, prestress=prestress)
-                diag = h.diagonal()
-                kbar = float(diag[diag > 0].mean()) if np.any(diag > 0) else 1.0
-                tries = 0
-                while not accepted and tries < 12:
-                    tries += 1
-                    shift = sp.identity(3 * n, format="csr") * (lam * kbar)
-                    try:
-                        delta = _solve(h + shift, rhs)
-                        factorisations += 1
-                    except (RuntimeError, np.linalg.LinAlgError):
-                        lam *= 100.0
-                        continue
-                    delta = delta.reshape(n, 3)
-                    delta[:, 1] -= delta[:, 1].mean()
-                    slope = float(np.vdot(rhs, delta.ravel()))  # = −∇E·Δ
-                    if slope <= 0:
-                        if prestress:
-                            break  # not a descent direction: fall back to K of Eq. 21
-                        lam *= 100.0
-                        continue
-                    big = float(np.sqrt(np.einsum("ij,ij->i", delta, delta)).max())
-                    alpha = min(1.0, 0.05 * float(grains.radii.min()) / max(big, 1e-300))
-                    for _ in range(40):
-                        trial = disp + alpha * delta
-                        nl.update(ref + trial)
-                        st_t = precise_contacts(ref, trial, grains, nl, es)
-                        d_grav = grains.gravity * float(np.dot(grains.masses, alpha * delta[:, 2]))
-                        d_e = st_t.elastic_energy(grains, es) - e_el + d_grav
-                        if alpha * slope > 1e-11 * max(e_el, 1e-300):
-                            ok = d_e <= -1e-4 * alpha * slope
-                        else:
-                            ok = float(np.linalg.norm(st_t.net / wts[:, None])) < f_norm
-                        if ok:
-                            break
-                        alpha *= 0.5
-                    if ok:
-                        accepted = True
-                        # fold the step into the reference (exactly): keeps disp tiny, so
-                        # disp_j − disp_i is computed without rounding error
-                        ref, disp = _two_sum(ref, trial)
-                        state = st_t
-                        lam = max(lam * 1e-3, 1e-14) if alpha == 1.0 else lam * 10.0
+    while res > tol:
+        if step - step0 >= max_steps:
+            message = f"Newton step limit ({max_steps}) reached"
+            break
+        step += 1
+        rhs = state.net.copy()
+        rhs[:, 1] -= rhs[:, 1].mean()
+        rhs = rhs.ravel()
+        f_norm = float(np.linalg.norm(state.net / wts[:, None]))
+        e_el = state.elastic_energy(grains)
+        accepted = False
+        for prestress in (True, False):
+            h = hessian(state, n, prestress=prestress)
+            diag = h.diagonal()
+            kbar = float(diag[diag > 0].mean()) if np.any(diag > 0) else 1.0
+            tries = 0
+            while not accepted and tries < 12:
+                tries += 1
+                shift = sp.identity(3 * n, format="csr") * (lam * kbar)
+                try:
+                    delta = _solve(h + shift, rhs)
+                    factorisations += 1
+                except (RuntimeError, np.linalg.LinAlgError):
+                    lam *= 100.0
+                    continue
+                delta = delta.reshape(n, 3)
+                delta[:, 1] -= delta[:, 1].mean()
+                slope = float(np.vdot(rhs, delta.ravel()))  # = −∇E·Δ
+                if slope <= 0:
+                    if prestress:
+                        break  # not a descent direction: fall back to K of Eq. 21
+                    lam *= 100.0
+                    continue
+                big = float(np.sqrt(np.einsum("ij,ij->i", delta, delta)).max())
+                alpha = min(1.0, 0.05 * float(grains.radii.min()) / max(big, 1e-300))
+                ok = False
+                for _ in range(40):
+                    trial = disp + alpha * delta
+                    nl.update(ref + trial)
+                    st_t = precise_contacts(ref, trial, grains, nl)
+                    d_grav = grains.gravity * float(np.dot(grains.masses, alpha * delta[:, 2]))
+                    d_e = st_t.elastic_energy(grains) - e_el + d_grav
+                    if alpha * slope > 1e-11 * max(e_el, 1e-300):
+                        ok = d_e <= -1e-4 * alpha * slope
                     else:
-                        lam *= 100.0
-                if accepted:
-                    break
-            if not accepted:
-                message = "Newton line search failed (no descent step found)"
+                        ok = float(np.linalg.norm(st_t.net / wts[:, None])) < f_norm
+                    if ok:
+                        break
+                    alpha *= 0.5
+                if ok:
+                    accepted = True
+                    # fold the step into the reference (exactly): keeps disp tiny, so
+                    # disp_j − disp_i is computed without rounding error
+                    ref, disp = _two_sum(ref, trial)
+                    state = st_t
+                    lam = max(lam * 1e-3, 1e-14) if alpha == 1.0 else lam * 10.0
+                else:
+                    lam *= 100.0
+            if accepted:
                 break
-            res = float(residual(state.net, grains).max())
-            monitor.record("Newton", step, res, force=True)
-        else:
-            continue
-        break
-    else:
-        converged = res <= tol
-        if not converged:
-            message = f"residual {res:.3g} above tol {tol:.3g}"
-    if disp.size and np.abs(disp).max() > 0.5 * nl.skin:
-        nl.build(ref + disp)
-        state = precise_contacts(ref, disp, grains, nl, 1.0)
+        if not accepted:
+            message = "Newton line search failed (no descent step found)"
+            break
+        res = float(residual(state.net, grains).max())
+        monitor.record("Newton", step, res, force=True)
+    converged = res <= tol
     log.steps = step
     log.residual_end = res
-    log.extra = {"levels": levels, "factorisations": factorisations,
-                 "neighbour_builds": nl.builds, "message": message}
+    log.extra["factorisations"] = log.extra.get("factorisations", 0) + factorisations
+    log.extra["neighbour_builds"] = log.extra.get("neighbour_builds", 0) + nl.builds
+    log.extra["message"] = message
     return NewtonResult(ref, disp, state, res, converged, message)
+
+
+def auto_softening(grains: Grains, height: float) -> float:
+    """Modulus factor for deposition: impacts at the free-fall speed overlap by ≤ 5 % of R.
+
+    A Hertz impact at speed v overlaps by δ = (15 m* v² / (16 E* √R*))^{2/5}, so
+    δ ∝ E*^{-2/5}; the factor s makes δ(s E*) = 0.05 R_min, within [1e-6, 1e-2].
+
+    Parameters
+    ----------
+    grains : Grains
+        The spheres.
+    height : float
+        Height of the fall in m.
+
+    Returns
+    -------
+    float
+        The factor s.
+    """
+    rmin, mmin = float(grains.radii.min()), float(grains.masses.min())
+    v = math.sqrt(2.0 * grains.gravity * max(height, rmin))
+    ms, rs = mmin / 2.0, rmin / 2.0
+    delta = (15.0 * ms * v * v / (16.0 * grains.e_pair * math.sqrt(rs))) ** 0.4
+    return float(min(max((delta / (0.05 * rmin)) ** 2.5, 1e-6), 1e-2))
 
 
 # --- the whole protocol --------------------------------------------------------------------
@@ -599,25 +617,67 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
 
         log = StageLog("deposition")
         t0 = time.perf_counter()
-        x = deposit(positions, grains, params, monitor, log)
+        es = params.deposition_softening or auto_softening(grains, float(positions[:, 2].max()))
+        x = deposit(positions, grains, params, es, monitor, log)
         timing["deposition"] = log.seconds = time.perf_counter() - t0
         logs.append(log)
 
+        # FIRE at the softened moduli, then ×10 at a time up to the true ones
         log = StageLog("FIRE")
         t0 = time.perf_counter()
+        n_up = max(math.ceil(math.log10(1.0 / es) - 1e-9), 0)
+        levels = [es ** (1.0 - k / n_up) if n_up else 1.0 for k in range(n_up + 1)]
+        levels[-1] = 1.0
+        fire_steps = 0
+        per_level = []
+        for e in levels:
+            x[:, 1] = np.mod(x[:, 1], params.container.length)
+            sub = StageLog("FIRE")
+            level_tol = params.fire_tol
+            x, res = fire(x, grains, level_tol, params.max_fire_steps - fire_steps, e,
+                          monitor, sub)
+            fire_steps += sub.steps
+            per_level.append({"e_scale": e, "steps": sub.steps, "residual": res,
+                              "stopped_by": sub.extra["stopped_by"]})
+            if res > level_tol:
+                break
+            if math.isnan(log.residual_start):
+                log.residual_start = sub.residual_start
         x[:, 1] = np.mod(x[:, 1], params.container.length)
-        x, _ = fire(x, grains, params.fire_tol, params.max_fire_steps,
-                    params.deposition_softening, monitor, log)
-        x[:, 1] = np.mod(x[:, 1], params.container.length)
+        log.steps, log.residual_end = fire_steps, res
+        log.extra = {"levels": per_level, "softening": es}
         timing["FIRE"] = log.seconds = time.perf_counter() - t0
         logs.append(log)
 
-        log = StageLog("Newton")
-        t0 = time.perf_counter()
-        nr = newton(x, grains, params.tol, params.max_newton_steps,
-                    params.deposition_softening, monitor, log)
-        timing["Newton"] = log.seconds = time.perf_counter() - t0
-        logs.append(log)
+        # Newton; if it stalls (a sphere rolling off a saddle, contacts flickering),
+        # FIRE tightens the start and Newton tries again
+        nlog = StageLog("Newton")
+        t_newton = 0.0
+        fire_tol = params.fire_tol
+        newton_steps = 0
+        for attempt in range(NEWTON_ATTEMPTS):
+            t0 = time.perf_counter()
+            budget = min(NEWTON_CHUNK, params.max_newton_steps - newton_steps)
+            nr = newton(x, grains, params.tol, budget, monitor, nlog, step0=newton_steps)
+            newton_steps = nlog.steps
+            t_newton += time.perf_counter() - t0
+            if nr.converged or newton_steps >= params.max_newton_steps:
+                break
+            if attempt == NEWTON_ATTEMPTS - 1:
+                break
+            fire_tol /= 10.0
+            t0 = time.perf_counter()
+            sub = StageLog("FIRE")
+            x, res = fire(_two_sum(nr.ref, nr.disp)[0], grains, fire_tol,
+                          params.max_fire_steps - fire_steps, 1.0, monitor, sub)
+            fire_steps += sub.steps
+            log.steps = fire_steps
+            per_level.append({"e_scale": 1.0, "steps": sub.steps, "residual": res,
+                              "stopped_by": sub.extra["stopped_by"], "after_newton": True})
+            timing["FIRE"] += time.perf_counter() - t0
+        nlog.extra["attempts"] = attempt + 1
+        timing["Newton"] = nlog.seconds = t_newton
+        logs.append(nlog)
     finally:
         monitor.close()
     hi, lo = _two_sum(nr.ref, nr.disp)

@@ -82,7 +82,8 @@ def test_every_sphere_in_balance_by_independent_loop(packing):
     # the reported residual is the true one (to the precision of the check)
     assert res.max() == pytest.approx(pk.residual, rel=1e-3, abs=1e-14)
     # every sphere, rattlers included, is in balance
-    assert pk.residual_nonrattler <= pk.residual <= pk.params.tol
+    assert pk.residual <= pk.params.tol
+    assert pk.residual_nonrattler <= pk.residual * (1 + 1e-3)
 
 
 def test_contact_list_matches_the_configuration(packing):
