@@ -120,3 +120,36 @@ def test_bad_input_exit_2(packing_dir, tmp_path, capsys):
                  str(tmp_path / "o2"), "--no-progress"]) == 2
     assert "not converged" in capsys.readouterr().err
     assert not (tmp_path / "o2").exists()
+
+
+def test_continuation_xi_nc_is_a_coalescence(run_out, packing_dir):
+    # the followed mode's xi_nc: just below it the pair is complex, just above two roots
+    # sit on the negative imaginary axis (one more overdamped mode)
+    from simulate.spectrum import DampedSolver
+
+    doc = json.loads((run_out / "truth.json").read_text())
+    pk = Packing.load(packing_dir)
+    K, B = stiffness_matrix(pk.contacts, pk.n), damping_matrix(pk.contacts, pk.n)
+    solver = DampedSolver.from_matrices(K, B, pk.masses)
+    (tr,) = doc["trajectories"]
+    lo = solver.solve(tr["xi_nc"] * (1 - 1e-4)).counts()["overdamped"]
+    hi = solver.solve(tr["xi_nc"] * (1 + 1e-4))
+    assert hi.counts()["overdamped"] == lo + 2
+    od = hi.omega[hi.cls == "overdamped"]
+    assert np.min(np.abs(np.abs(od) - tr["lambda_n"])) <= 0.05 * tr["lambda_n"]
+
+
+def test_full_hessian_and_xi_nc_modes(packing_dir, tmp_path):
+    out = tmp_path / "fh"
+    assert main([str(packing_dir), "--xi", "1e-5", "--full-hessian", "--xi-nc-modes", "5,9",
+                 "--out", str(out), "--no-progress", "--no-figures"]) == 0
+    pk = Packing.load(packing_dir)
+    K = load_matrix(out / "K.npz")
+    assert abs(K - stiffness_matrix(pk.contacts, pk.n, full_hessian=True)).max() == 0
+    doc = json.loads((out / "truth.json").read_text())
+    assert doc["matrices"]["full_hessian"] is True
+    assert 0 < doc["prestress_effect_on_omega0"]["max_abs"] < 0.5
+    tab = pd.read_csv(out / "truth.csv").set_index("mode")
+    assert list(tab.index[tab["xi_nc_method"] == "continuation"]) == [5, 9]
+    assert main([str(packing_dir), "--xi", "1e-5", "--xi-nc-modes", "0,x", "--out",
+                 str(tmp_path / "bad"), "--no-progress"]) == 2
