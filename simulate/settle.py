@@ -43,6 +43,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -61,6 +62,9 @@ from simulate.forces import (
 )
 from simulate.hertz import contact_duration
 from simulate.packing_params import PackingParams
+
+if TYPE_CHECKING:
+    from simulate.packing import Packing
 from simulate.placement import insert_spheres, sphere_radii
 
 #: FIRE 2.0 parameters, Guénolé et al. (2020) Table 1
@@ -153,7 +157,20 @@ class _Monitor:
 
 
 def make_grains(params: PackingParams, radii: np.ndarray) -> Grains:
-    """The :class:`~simulate.forces.Grains` of ``params`` with these radii (m)."""
+    """The static sphere data of a run.
+
+    Parameters
+    ----------
+    params : PackingParams
+        Material (density in kg/m³, moduli in Pa), container (m) and gravity (m/s²).
+    radii : ndarray, shape (N,)
+        Radii in m.
+
+    Returns
+    -------
+    Grains
+        Masses ρ (4/3)πR³ in kg, E*_pair = E/(2(1 − ν²)) and E*_wall = E/(1 − ν²) in Pa.
+    """
     mat = params.material
     masses = mat.density * 4.0 / 3.0 * np.pi * radii ** 3
     return Grains(radii=radii, masses=masses, e_pair=mat.plane_strain_modulus / 2.0,
@@ -162,7 +179,20 @@ def make_grains(params: PackingParams, radii: np.ndarray) -> Grains:
 
 
 def residual(net: np.ndarray, grains: Grains) -> np.ndarray:
-    """|F_net,i| / (m_i g) for every sphere (dimensionless)."""
+    """Force residual of every sphere in units of its weight.
+
+    Parameters
+    ----------
+    net : ndarray, shape (N, 3)
+        Net forces in N.
+    grains : Grains
+        The spheres (weights m_i g in N).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        |F_net,i| / (m_i g), dimensionless.
+    """
     return np.sqrt(np.einsum("ij,ij->i", net, net)) / grains.weights
 
 
@@ -557,7 +587,7 @@ def _check_initial(params: PackingParams, positions: np.ndarray | None,
 
 def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None,
            radii: np.ndarray | None = None, progress: bool = True,
-           callback: Callback | None = None, raise_on_failure: bool = True):
+           callback: Callback | None = None, raise_on_failure: bool = True) -> Packing:
     """Run the whole protocol (placement, deposition, FIRE 2.0, Newton) and return the packing.
 
     Parameters

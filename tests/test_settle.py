@@ -237,3 +237,64 @@ def test_bad_initial_arrays():
         settle(p, initial_positions=np.full((3, 3), -1.0), progress=False)
     with pytest.raises(ValueError, match="radii"):
         settle(p, radii=np.array([1e-3, -1e-3, 1e-3]), progress=False)
+
+
+def _jammed_random(n=25, seed=0, squeeze=0.97):
+    """Random overlapping spheres in a small box (not in equilibrium)."""
+    from simulate.settle import make_grains
+
+    rng = np.random.default_rng(seed)
+    p = small_params(n_spheres=n, polydispersity=0.1, seed=seed)
+    radii = 1e-3 * (1 + 0.17 * (rng.random(n) - 0.5))
+    pos = np.column_stack([rng.uniform(0.8e-3, 5.2e-3, n), rng.uniform(0, 6.5e-3, n),
+                           rng.uniform(0.9e-3, 4e-3, n)]) * [1, 1, squeeze]
+    return p, make_grains(p, radii), pos
+
+
+def test_force_kernels_agree_with_the_independent_loop():
+    from simulate.forces import DynamicsKernel, NeighbourList, fast_contacts, precise_contacts
+
+    p, grains, pos = _jammed_random()
+    nl = NeighbourList(grains, skin=1e-4)
+    nl.build(pos)
+    ref = independent_net_forces(pos, np.zeros_like(pos), grains.radii, grains.width,
+                                 grains.length, grains.gravity, GLASS)
+    scale = np.abs(ref).max()
+    fast = fast_contacts(pos, grains, nl).net
+    kern, _ = DynamicsKernel(grains, skin=1e-4).forces(pos)
+    prec = precise_contacts(pos, np.zeros_like(pos), grains, nl).net
+    for got in (fast, kern, prec):
+        assert np.abs(got - ref).max() <= 1e-9 * scale
+    assert np.abs(prec - ref).max() <= 1e-12 * scale  # error-free overlaps
+    # the split reference + displacement gives the same forces as the sum
+    disp = np.random.default_rng(5).normal(scale=1e-7, size=pos.shape)
+    moved = independent_net_forces(pos, disp, grains.radii, grains.width, grains.length,
+                                   grains.gravity, GLASS)
+    nl.build(pos + disp)
+    assert np.abs(precise_contacts(pos, disp, grains, nl).net - moved).max() <= 1e-12 * scale
+
+
+def test_hessian_is_the_derivative_of_the_forces():
+    from simulate.forces import NeighbourList, hessian, precise_contacts
+
+    p, grains, pos = _jammed_random(n=12, seed=2)
+    nl = NeighbourList(grains, skin=1e-4)
+    nl.build(pos)
+    zero = np.zeros_like(pos)
+    st = precise_contacts(pos, zero, grains, nl)
+    h = hessian(st, grains.n).toarray()
+    k = hessian(st, grains.n, prestress=False).toarray()
+    assert np.allclose(h, h.T, rtol=0, atol=1e-12 * np.abs(h).max())
+    # K of Eq. 21 is positive semi-definite; the pre-stress term only lowers eigenvalues
+    assert np.linalg.eigvalsh(k).min() > -1e-9 * np.abs(k).max()
+    eps = 1e-13  # m: far below every overlap, far above the precise path's resolution
+    fd = np.zeros_like(h)
+    for col in range(3 * grains.n):
+        d = zero.copy()
+        d.flat[col] = eps
+        fp = precise_contacts(pos, d, grains, nl).net.ravel()
+        d.flat[col] = -eps
+        fm = precise_contacts(pos, d, grains, nl).net.ravel()
+        fd[:, col] = -(fp - fm) / (2 * eps)
+    np.testing.assert_allclose(h, fd, rtol=0, atol=1e-6 * np.abs(h).max())
+    assert not np.allclose(k, fd, rtol=0, atol=1e-9 * np.abs(h).max())  # pre-stress matters
