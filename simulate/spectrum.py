@@ -188,6 +188,10 @@ class ZeroModes:
         that the threshold missed).
     threshold : float
         The ω0² threshold in (rad/s)².
+    other_spheres : list of dict
+        With eigenvectors: the spheres carrying the "other" zero modes,
+        ``{"sphere": i, "weight": w, "sphere_neighbours": c}``, w the share of the
+        other modes' squared amplitude on sphere i (listed if w ≥ 5 %).
     """
 
     count: int
@@ -196,6 +200,7 @@ class ZeroModes:
     translations: list
     other: int
     threshold: float
+    other_spheres: list = field(default_factory=list)
 
     def explain(self) -> str:
         """One-line human-readable account of the zero modes."""
@@ -204,14 +209,16 @@ class ZeroModes:
                 f"{self.isolated_dofs} isolated DOFs ({self.rattlers.size} rattlers x 3 + "
                 f"{self.isolated_dofs - 3 * self.rattlers.size} single DOFs), "
                 f"{len(self.translations)} free translations ({tr or 'none'}), "
-                f"{self.other} other")
+                f"{self.other} other"
+                + (" (on spheres " + ", ".join(str(o["sphere"]) for o in self.other_spheres)
+                   + ": under-coordinated)" if self.other_spheres else ""))
 
     def to_dict(self) -> dict:
         """JSON-ready summary."""
         return {"count": self.count, "isolated_dofs": self.isolated_dofs,
                 "rattlers": [int(r) for r in self.rattlers], "translations": self.translations,
-                "other": self.other, "threshold_omega0_sq": self.threshold,
-                "explanation": self.explain()}
+                "other": self.other, "other_spheres": self.other_spheres,
+                "threshold_omega0_sq": self.threshold, "explanation": self.explain()}
 
 
 @dataclass(frozen=True)
@@ -290,11 +297,33 @@ def undamped(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
     iso = isolated_dofs(Kt) if Bt is None else isolated_dofs(Kt, Bt)
     n = Kt.shape[0] // 3
     rattlers = np.flatnonzero(iso.reshape(n, 3).all(axis=1))
-    trans = [{"axis": "xyz"[ax], "n_spheres": int(sph.size)}
-             for _, ax, sph in null_translations(Kt, Bt, masses)]
+    found = null_translations(Kt, Bt, masses)
+    trans = [{"axis": "xyz"[ax], "n_spheres": int(sph.size)} for _, ax, sph in found]
+    other = int(zero.sum()) - int(iso.sum()) - len(trans)
+    other_spheres = []
+    if v is not None and other > 0:
+        # the zero subspace minus the isolated DOFs and the translations
+        z = v[:, zero].copy()
+        z[iso] = 0.0
+        for s_vec, _, _ in found:
+            z -= np.outer(s_vec, s_vec @ z)
+        weight = (z ** 2).reshape(n, 3, -1).sum(axis=(1, 2))
+        weight /= max(weight.sum(), np.finfo(float).tiny)
+        ncont = np.zeros(n, dtype=int)
+        coo = sp.coo_array(K)
+        off = (coo.row // 3 != coo.col // 3) & (coo.data != 0)
+        pairs = set(zip((coo.row[off] // 3).tolist(), (coo.col[off] // 3).tolist(),
+                        strict=True))
+        for a, _ in pairs:
+            ncont[a] += 1
+        for i in np.argsort(weight)[::-1]:
+            if weight[i] < 0.05:
+                break
+            other_spheres.append({"sphere": int(i), "weight": float(weight[i]),
+                                  "sphere_neighbours": int(ncont[i])})
     zm = ZeroModes(count=int(zero.sum()), isolated_dofs=int(iso.sum()), rattlers=rattlers,
-                   translations=trans, other=int(zero.sum()) - int(iso.sum()) - len(trans),
-                   threshold=float(threshold))
+                   translations=trans, other=other, threshold=float(threshold),
+                   other_spheres=other_spheres)
     return UndampedSpectrum(omega0=np.sqrt(np.maximum(w, 0.0)), omega0_sq=w, vectors=v,
                             zero=zero, omega_ref=float(np.sqrt(norm)), zero_modes=zm)
 
