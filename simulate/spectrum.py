@@ -133,7 +133,7 @@ def null_translations(Kt: sp.sparray, Bt: sp.sparray | None, masses: np.ndarray,
     -------
     list of (vector, axis, spheres)
         Unit mass-weighted vectors s̃ = M^{1/2} t/‖M^{1/2} t‖ (t a unit translation
-        along ``axis`` of the cluster ``spheres``), one per null translation;
+        along ``axis`` of the spheres ``spheres`` that it moves), one per null translation;
         clusters are the connected components of the sphere–sphere contacts
         among spheres that have any contact; isolated DOFs are left out of t
         (they are deflated separately). Mutually orthogonal.
@@ -162,7 +162,7 @@ def null_translations(Kt: sp.sparray, Bt: sp.sparray | None, masses: np.ndarray,
             s = sqrt_m3 * t.ravel()
             s /= np.linalg.norm(s)
             if all(np.linalg.norm(m @ s) <= rtol * nm for m, nm in zip(mats, norms, strict=True)):
-                out.append((s, axis, spheres))
+                out.append((s, axis, np.flatnonzero(t[:, axis])))
     return out
 
 

@@ -69,7 +69,7 @@ def test_two_sphere_stack_damped_against_quartic():
                  distance=np.array([1e-3, 2e-3]))
     K, B = stiffness_matrix(c, 2), damping_matrix(c, 2)
     kb = (k1 + k2) / 2
-    # det of [[k1+k2 - iw xi 2kb - w^2 m0, -k2 + iw xi kb], [-k2 + iw xi kb, k2 - iw xi kb - w^2 m1]]
+    # det [[k1+k2 - iw xi 2kb - w^2 m0, -k2 + iw xi kb], [-k2 + iw xi kb, k2 - iw xi kb - w^2 m1]]
     a = [k1 + k2, -1j * xi * 2 * kb, -m0]
     d = [k2, -1j * xi * kb, -m1]
     b = [-k2, 1j * xi * kb]
@@ -198,3 +198,25 @@ def test_prestress_lowers_every_ranked_omega0(net):
     assert np.all(w2_full <= w2_paper + 1e-12 * w2_paper.max())
     summ = eff.summary()
     assert 0 < summ["median_abs"] <= summ["max_abs"]
+
+
+def test_floppy_sphere_is_named():
+    # a row wall|0|1|2|wall on the floor, and sphere 3 on the floor touching sphere 2 at 45°
+    # in the x-y plane: sphere 3 can move along (1, -1, 0) (a floppy mode, "other")
+    k = 1e5
+    d = np.sqrt(0.5)
+    rows = [(0, -2, (-1, 0, 0)), (0, 1, (1, 0, 0)), (1, 2, (1, 0, 0)), (2, -3, (1, 0, 0)),
+            (2, 3, (d, d, 0))] + [(i, FLOOR, (0, 0, -1)) for i in range(4)]
+    i, j, nrm = (np.array(x) for x in zip(*rows, strict=True))
+    c = Contacts(i=i, j=j, normal=nrm.astype(float), overlap=np.full(9, 1e-6),
+                 force=np.ones(9), stiffness=np.full(9, k), distance=np.full(9, 2e-3))
+    K = stiffness_matrix(c, 4)
+    u = undamped(K, np.full(4, 1e-3), B=damping_matrix(c, 4), vectors=True)
+    zm = u.zero_modes
+    # y of spheres 0 and 1 have zero rows; spheres 2 and 3 slide together along y; sphere 3
+    # alone moves along (1, -1, 0): 2 + 1 + 1 zero modes
+    assert zm.isolated_dofs == 2
+    assert zm.translations == [{"axis": "y", "n_spheres": 2}]
+    assert zm.count == 4 and zm.other == 1
+    assert zm.other_spheres[0]["sphere"] == 3
+    assert {o["sphere"] for o in zm.other_spheres} <= {2, 3}
