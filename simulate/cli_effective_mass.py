@@ -3,7 +3,8 @@
 The effective mass M̃(ω) of the grains of a settled packing in a cup driven
 vertically (see :mod:`simulate.effective_mass`; the matrices are K of Eq. 21
 and B of Eq. 22 or B = K, Eq. 8), on a linear frequency grid, at one or more ξ.
-Writes into DIR:
+``--method lanczos`` computes all frequencies at once without factorisation (see
+:func:`simulate.effective_mass.effective_mass_lanczos`), for large packings. Writes into DIR:
 
 ``effective_mass.csv`` (``xi_s, frequency_hz, omega_rad_s, re_kg, im_kg, abs_kg,
 re_norm, im_norm``, convention e^{-iωt}), ``effective_mass.json`` (inputs,
@@ -59,6 +60,12 @@ def get_parser() -> argparse.ArgumentParser:
                    help="contacts entering <k^N> of Eq. 22 (default all, walls included)")
     p.add_argument("--full-hessian", action="store_true",
                    help="add the pre-stress term -(F/r)(I - n n) to K")
+    p.add_argument("--method", choices=("direct", "lanczos"), default="direct",
+                   help="direct: one sparse LU per frequency (exact, default); lanczos: a "
+                        "recursion for all frequencies at once (no factorisation, for large "
+                        "packings; needs xi > 0; typically 1e-8 of max |M~|)")
+    p.add_argument("--lanczos-tol", type=float, default=1e-10,
+                   help="relative change between Lanczos checkpoints that stops it")
     p.add_argument("--figure-kg", action="store_true",
                    help="plot M~ in kg instead of normalised by the grain mass")
     p.add_argument("--no-figure", action="store_true", help="write no figure")
@@ -125,13 +132,22 @@ def run(args: argparse.Namespace) -> dict:
         The content of effective_mass.json.
     """
     import simulate
-    from simulate.effective_mass import SCHEMA, effective_mass, write_csv
+    from simulate.effective_mass import (
+        SCHEMA,
+        effective_mass,
+        effective_mass_lanczos,
+        write_csv,
+    )
     from simulate.matrices import damping_matrix, stiffness_matrix
     from simulate.packing import Packing, software_versions
     from simulate.spectrum import xi_to_seconds
 
     xis = xi_to_seconds(args.xi, args.xi_form)
     omega = parse_freq(args.freq, args.freq_unit)
+    if args.method == "lanczos" and np.any(xis <= 0):
+        raise ValueError("--method lanczos needs every --xi > 0")
+    if not (np.isfinite(args.lanczos_tol) and args.lanczos_tol >= 0):
+        raise ValueError(f"--lanczos-tol must be >= 0, got {args.lanczos_tol}")
     folder = Path(args.packing)
     pk = Packing.load(folder)
     pk.require_converged()
@@ -145,8 +161,13 @@ def run(args: argparse.Namespace) -> dict:
     t_matrices = time.perf_counter() - t0
     results = []
     for xi in xis:
-        results.append(effective_mass(K, B, pk.masses, omega, float(xi),
-                                      progress=not args.no_progress))
+        if args.method == "lanczos":
+            results.append(effective_mass_lanczos(K, B, pk.masses, omega, float(xi),
+                                                  tol=args.lanczos_tol,
+                                                  progress=not args.no_progress))
+        else:
+            results.append(effective_mass(K, B, pk.masses, omega, float(xi),
+                                          progress=not args.no_progress))
     t_solve = time.perf_counter() - t0 - t_matrices
     isolated = np.flatnonzero(np.asarray(abs(K).sum(axis=1)).ravel().reshape(-1, 3).sum(1)
                               == 0)
@@ -178,6 +199,7 @@ def run(args: argparse.Namespace) -> dict:
         "xi_form_given": args.xi_form,
         "frequency": {"spec": args.freq, "unit": args.freq_unit, "n": int(omega.size),
                       "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
+        "method": [r.info for r in results],
         "files": {"csv": csv.name, "figure": figure},
         "timing_s": {"matrices": t_matrices, "solves": t_solve,
                      "per_frequency": t_solve / max(1, omega.size * len(xis))},

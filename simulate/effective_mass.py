@@ -33,7 +33,7 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +47,7 @@ __all__ = [
     "SCHEMA",
     "VERTICAL",
     "effective_mass",
+    "effective_mass_lanczos",
     "frequency_grid",
     "vertical_unit",
     "write_csv",
@@ -73,12 +74,16 @@ class EffectiveMass:
         Total grain mass M_grains = 1ᵀM1 in kg.
     xi : float
         Damping parameter ξ in s.
+    info : dict
+        How it was computed (``method``; for Lanczos the number of steps and the
+        last change between checkpoints).
     """
 
     omega: np.ndarray
     mass: np.ndarray
     grain_mass: float
     xi: float
+    info: dict = field(default_factory=dict)
 
     @property
     def frequency(self) -> np.ndarray:
@@ -192,17 +197,7 @@ def effective_mass(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray,
     """
     from tqdm.auto import tqdm
 
-    n = K.shape[0]
-    if K.shape != (n, n) or B.shape != (n, n):
-        raise ValueError(f"K {K.shape} and B {B.shape} must be square and of equal size")
-    m = dofs_masses(masses, n)
-    if not (np.isfinite(xi) and xi >= 0):
-        raise ValueError(f"xi must be finite and >= 0 s, got {xi!r}")
-    w = np.atleast_1d(np.asarray(omega))
-    if w.ndim != 1 or not np.all(np.isfinite(w)):
-        raise ValueError("omega must be a 1-D array of finite frequencies in rad/s")
-    if np.isrealobj(w) and np.any(w < 0):
-        raise ValueError("omega must be >= 0 rad/s")
+    n, m, w = _check_inputs(K, B, masses, omega, xi)
     one = vertical_unit(n)
     rhs = m * one
     grain = float(one @ rhs)
@@ -222,7 +217,156 @@ def effective_mass(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray,
         x = lu.solve(rhs.astype(complex))
         out[k] = grain + wk * wk * (rhs @ x)
     return EffectiveMass(w.real.copy() if np.all(w.imag == 0) else w.copy(), out, grain,
-                         float(xi))
+                         float(xi), {"method": "direct", "permc_spec": permc_spec})
+
+
+def _check_inputs(K, B, masses, omega, xi):
+    n = K.shape[0]
+    if K.shape != (n, n) or B.shape != (n, n):
+        raise ValueError(f"K {K.shape} and B {B.shape} must be square and of equal size")
+    m = dofs_masses(masses, n)
+    if not (np.isfinite(xi) and xi >= 0):
+        raise ValueError(f"xi must be finite and >= 0 s, got {xi!r}")
+    w = np.atleast_1d(np.asarray(omega))
+    if w.ndim != 1 or not np.all(np.isfinite(w)):
+        raise ValueError("omega must be a 1-D array of finite frequencies in rad/s")
+    if np.isrealobj(w) and np.any(w < 0):
+        raise ValueError("omega must be >= 0 rad/s")
+    return n, m, w
+
+
+def _continued_fraction(alpha: np.ndarray, bb: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """[(T + λ)⁻¹]₁₁ for the tridiagonal T with diagonal α and products T_{j,j+1}T_{j+1,j} = bb."""
+    f = np.zeros_like(lam)
+    for j in range(alpha.size - 1, 0, -1):
+        f = bb[j - 1] / (alpha[j] + lam - f)
+    return 1.0 / (alpha[0] + lam - f)
+
+
+def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray,
+                           masses: np.ndarray, omega: Sequence[complex] | np.ndarray,
+                           xi: float, *, tol: float = 1e-10, check_every: int = 200,
+                           max_steps: int | None = None,
+                           progress: bool = False) -> EffectiveMass:
+    """M̃(ω) at every ω at once, by a Lanczos recursion (no factorisation, O(n) memory).
+
+    The quadratic problem is linearised as L(λ) = 𝒦 + λ𝒟 with λ = −iω,
+    𝒦 = diag(K, −M) and 𝒟 = [[ξB, M], [M, 0]] (both symmetric), so that
+    M̃(ω) = −[0; M1]ᵀ L(λ)⁻¹ [0; M1] = −⟨r, (C + λ)⁻¹ r⟩ with C = 𝒟⁻¹𝒦,
+    r = [1; −ξM⁻¹B1] and the indefinite bilinear form ⟨u, v⟩ = uᵀ𝒟v, in which C
+    is self-adjoint. The pseudo-Lanczos process (real arithmetic, one K and one B
+    product per step) gives a tridiagonal T with ⟨r, (C + λ)⁻¹ r⟩ ≈
+    ⟨r, r⟩ [(T + λ)⁻¹]₁₁, a continued fraction evaluated for every ω; it
+    matches 2k moments of the exact rational function (a Padé approximant at
+    ω = ∞). ⟨r, r⟩ = −ξ 1ᵀB1, so ξ > 0 is needed; then M̃ → iξ1ᵀB1/ω at high ω.
+
+    Parameters
+    ----------
+    K, B : sparse or dense matrix, shape (3N, 3N)
+        Stiffness and damping matrices in N/m.
+    masses : array of float, shape (3N,) or (N,)
+        Masses in kg.
+    omega : array of float, shape (k,)
+        Angular frequencies in rad/s.
+    xi : float
+        Damping parameter ξ in s (> 0).
+    tol : float
+        Stop when M̃ changes by less than ``tol`` · max |M̃| over the grid
+        between two checkpoints.
+    check_every : int
+        Steps between checkpoints (the checkpoint interval grows by 1.5×).
+    max_steps : int, optional
+        Bound on the number of steps (default 20 · 3N + 1000).
+    progress : bool
+        Show a tqdm progress bar over the steps.
+
+    Returns
+    -------
+    EffectiveMass
+        M̃ in kg; ``info`` holds ``steps``, ``change``, whether it ``converged``
+        and whether the indefinite process broke down (``breakdown``; then the
+        result is that of the steps done).
+
+    Raises
+    ------
+    ValueError
+        On bad input or ξ ≤ 0, or if B does not act on the vertical translation
+        (1ᵀB1 = 0).
+    """
+    from tqdm.auto import tqdm
+
+    n, m, w = _check_inputs(K, B, masses, omega, xi)
+    if xi <= 0:
+        raise ValueError("effective_mass_lanczos needs xi > 0 s (use effective_mass for xi = 0)")
+    Ks, Bs = sp.csr_matrix(K, dtype=float), sp.csr_matrix(B, dtype=float)
+    one = vertical_unit(n)
+    grain = float(one @ (m * one))
+    b1 = Bs @ one
+    rr = -xi * float(one @ b1)
+    if not rr < 0:
+        raise ValueError("effective_mass_lanczos: 1^T B 1 = 0, B does not damp the vertical "
+                         "translation of the grains against the cup")
+    max_steps = 20 * n + 1000 if max_steps is None else int(max_steps)
+    lam = -1j * w.astype(complex)
+
+    def ip(a, b, x, y):  # <[a; b], [x; y]> = a^T (xi B x + M y) + b^T M x
+        return float(a @ (xi * (Bs @ x) + m * y) + b @ (m * x))
+
+    scale = np.sqrt(-rr)
+    vx, vy = one / scale, -xi * b1 / m / scale
+    d = -1.0
+    px = py = None
+    gam = 0.0
+    alphas: list[float] = []
+    bbs: list[float] = []
+    previous = None
+    change = np.inf
+    next_check = check_every
+    converged = False
+    bar = tqdm(total=max_steps, disable=not progress, desc=f"Lanczos M~ at xi={xi:.3g} s",
+               unit="step")
+    # breakdown threshold: |<w, w>| tiny against the size of C v
+    breakdown = False
+    for step in range(1, max_steps + 1):
+        wx, wy = -vy, (Ks @ vx + xi * (Bs @ vy)) / m          # C [x; y]
+        size = np.sqrt(wx @ wx + wy @ wy)
+        a = ip(vx, vy, wx, wy) / d
+        alphas.append(a)
+        wx, wy = wx - a * vx, wy - a * vy
+        if px is not None:
+            wx, wy = wx - gam * px, wy - gam * py
+        nu = ip(wx, wy, wx, wy)
+        bar.update(1)
+        if np.sqrt(wx @ wx + wy @ wy) <= 1e-12 * size:
+            converged = True  # invariant subspace: the continued fraction is exact
+            change = 0.0
+            break
+        if nu == 0.0:
+            breakdown = True  # serious breakdown of the indefinite process
+            break
+        beta = np.sqrt(abs(nu))
+        dn = 1.0 if nu > 0 else -1.0
+        gam = beta * dn / d
+        bbs.append(beta * beta * dn / d)
+        px, py = vx, vy
+        vx, vy, d = wx / beta, wy / beta, dn
+        if step >= next_check:
+            current = -rr * _continued_fraction(np.array(alphas), np.array(bbs), lam)
+            if previous is not None:
+                change = float(np.max(np.abs(current - previous))
+                               / max(np.max(np.abs(current)), 1e-300))
+                if change <= tol:
+                    converged = True
+                    break
+            previous = current
+            next_check = step + int(max(check_every, 0.5 * step))
+    bar.close()
+    res = -rr * _continued_fraction(np.array(alphas), np.array(bbs[:len(alphas) - 1]), lam)
+    res = np.where(w == 0, grain, res)
+    return EffectiveMass(w.real.copy() if np.all(w.imag == 0) else w.copy(), res, grain,
+                         float(xi), {"method": "lanczos", "steps": len(alphas),
+                                     "change": change, "converged": converged, "tol": tol,
+                                     "breakdown": breakdown})
 
 
 def write_csv(results: EffectiveMass | Sequence[EffectiveMass], path: str | os.PathLike,

@@ -70,6 +70,16 @@ def test_dispatcher_and_proportional(packing_dir, tmp_path, capsys):
     df = pd.read_csv(out / "effective_mass.csv", comment="#")
     np.testing.assert_allclose(df.frequency_hz, [100, 1325, 2550, 3775, 5000])
     assert not (out / "fig_effective_mass.png").exists()
+    lz = tmp_path / "lz"
+    assert main([str(packing_dir), "--xi", "1e-5", "--damping", "proportional", "--freq",
+                 "100:5000:5", "--freq-unit", "Hz", "--out", str(lz), "--no-progress",
+                 "--no-figure", "--method", "lanczos"]) == 0
+    dl = pd.read_csv(lz / "effective_mass.csv", comment="#")
+    scale = np.abs(df.re_kg + 1j * df.im_kg).max()
+    np.testing.assert_allclose(dl.re_kg + 1j * dl.im_kg, df.re_kg + 1j * df.im_kg,
+                               rtol=0, atol=1e-6 * scale)
+    info = json.loads((lz / "effective_mass.json").read_text())["method"][0]
+    assert info["method"] == "lanczos" and info["converged"]
 
 
 @pytest.mark.parametrize("freq, text", [("0:5", "START:STOP:N"), ("a:5:10", "numbers"),
@@ -95,5 +105,8 @@ def test_bad_input_exit_2(packing_dir, tmp_path, capsys):
     assert main([str(tmp_path / "unconverged"), "--xi", "1e-5", "--out",
                  str(tmp_path / "o2"), *args]) == 2
     assert "not converged" in capsys.readouterr().err
+    assert main([str(packing_dir), "--xi", "0", "--method", "lanczos", "--out",
+                 str(tmp_path / "o3"), *args]) == 2
+    assert "xi > 0" in capsys.readouterr().err
     assert not (tmp_path / "o2").exists()
     assert main(["--help"]) == 0

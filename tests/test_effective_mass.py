@@ -16,6 +16,7 @@ import scipy.sparse as sp
 from simulate.effective_mass import (
     EffectiveMass,
     effective_mass,
+    effective_mass_lanczos,
     frequency_grid,
     vertical_unit,
     write_csv,
@@ -207,3 +208,39 @@ def test_bad_input_is_refused():
         effective_mass(sp.csr_matrix(np.diag([1e5, 1e5, 1e5])), sp.csr_matrix((3, 3)),
                        np.array([1e-3]), [w0], 0.0)
     assert isinstance(effective_mass(K, B, m, [0.0], 0.0), EffectiveMass)
+
+
+@pytest.mark.parametrize("proportional, sigma", [(False, 0.5), (True, 0.3)])
+def test_lanczos_recursion_agrees_with_the_direct_solves(proportional, sigma):
+    K, B, m = spring_network(12, seed=8, sigma=sigma, proportional=proportional)
+    w_top = np.sqrt(scipy.linalg.eigh(K.toarray(), np.diag(m), eigvals_only=True)[-1])
+    w = np.linspace(0.0, 1.3 * w_top, 400)
+    for xi in (0.05 / w_top, 0.5 / w_top):
+        direct = effective_mass(K, B, m, w, xi)
+        lz = effective_mass_lanczos(K, B, m, w, xi)
+        assert lz.info["converged"] and not lz.info["breakdown"]
+        assert lz.mass[0] == direct.grain_mass
+        err = np.abs(lz.mass - direct.mass).max() / np.abs(direct.mass).max()
+        assert err < 1e-6
+
+
+def test_lanczos_exact_on_one_sphere_and_high_frequency_limit():
+    k, b, mass, xi = 2e5, 1.5e5, 3e-3, 2e-5
+    K = sp.csr_matrix(np.diag([0.0, 0.0, k]))
+    B = sp.csr_matrix(np.diag([0.0, 0.0, b]))
+    w = np.linspace(0.0, 3.0, 101) * np.sqrt(k / mass)
+    res = effective_mass_lanczos(K, B, np.array([mass]), w, xi)
+    z = k - 1j * w * xi * b
+    np.testing.assert_allclose(res.mass, mass * z / (z - w * w * mass), rtol=1e-12)
+    assert res.info["steps"] == 2  # the Krylov space of [0; M1] is 2-dimensional
+    # far above every resonance the grains stand still: M~ -> i xi 1^T B 1 / omega
+    K, B, m = spring_network(8, seed=9)
+    w_top = np.sqrt(scipy.linalg.eigh(K.toarray(), np.diag(m), eigvals_only=True)[-1])
+    one = vertical_unit(m.size)
+    w_hi = np.array([1e4, 1e5]) * w_top
+    xi = 1e-5
+    hi = effective_mass_lanczos(K, B, m, w_hi, xi).mass
+    limit = 1j * xi * (one @ (B @ one)) / w_hi
+    np.testing.assert_allclose(hi, limit, rtol=1e-3)
+    with pytest.raises(ValueError, match="xi > 0"):
+        effective_mass_lanczos(K, B, m, w_hi, 0.0)
