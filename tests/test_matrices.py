@@ -170,7 +170,7 @@ def test_bad_input_messages(network):
         stiffness_matrix(bad, n)
     with pytest.raises(ValueError, match="sphere index"):
         stiffness_matrix(contacts, n - 10)
-    with pytest.raises(ValueError, match=r"expected \(%d,\)" % len(contacts)):
+    with pytest.raises(ValueError, match=rf"expected \({len(contacts)},\)"):
         damping_matrix(contacts, n, law=np.ones(3))
     with pytest.raises(ValueError, match="masses\\[1\\]"):
         mass_diagonal([1.0, -1.0])
