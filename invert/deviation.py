@@ -296,38 +296,69 @@ def deviation(
     sim = np.broadcast_to(np.asarray(np.nan if sigma_im is None else sigma_im, float), (n,))
     # the formulas of critical_angle, delta_b, delta_b_bounds and delta_b_err, sharing
     # their intermediate arrays (this runs on up to millions of modes)
+    # In place where possible: this runs on up to millions of modes.
     x = np.abs(omega.real)  # folded to the 4th quadrant
-    y = np.ascontiguousarray(omega.imag)
-    r = np.sqrt(x * x + y * y)
-    u = (0.5 * xi) * r
+    y = omega.imag.copy()
+    r = x * x
+    r += y * y
+    np.sqrt(r, out=r)  # = ω0 (Eq. 18)
+    u = r * (0.5 * xi)
     no_int = u > 1.0
-    uc = np.minimum(u, 1.0)
-    s = np.sqrt(1.0 - uc * uc)
-    asn = np.arcsin(uc)
-    g = (2.0 / xi) * r * s
-    dtheta = np.arctan2(y, x) + asn
-    dB = -dtheta * g
-    lo = -asn * g
-    hi = (0.5 * np.pi - asn) * g
+    scratch = np.minimum(u, 1.0)
+    s = scratch * scratch
+    np.subtract(1.0, s, out=s)
+    np.sqrt(s, out=s)  # sqrt(1 − u²)
+    asn = np.arcsin(scratch)  # −θ_c
+    g = r * (2.0 / xi)
+    g *= s  # ΔB̃ = −Δθ · g
+    dtheta = np.arctan2(y, x)
+    dtheta += asn
+    dB = dtheta * g
+    np.negative(dB, out=dB)
+    lo = asn * g
+    np.negative(lo, out=lo)
+    hi = np.subtract(0.5 * np.pi, asn)
+    hi *= g
     with np.errstate(invalid="ignore", divide="ignore"):
-        rus = r * u / s
-        f_r = -r - dtheta * ((2.0 / xi) * s - rus)
+        rus = np.multiply(r, u, out=scratch)
+        rus /= s  # r u / sqrt(1 − u²)
+        f_r = s * (2.0 / xi)
+        f_r -= rus
+        f_r *= dtheta
+        f_r += r
+        np.negative(f_r, out=f_r)  # ∂f/∂r
         inv_r = 1.0 / r
         g_r = g * inv_r
         given_re, given_im = np.isfinite(sre), np.isfinite(sim)
-        ex = (f_r * x + g_r * y) * inv_r * (sre if given_re.all() else np.where(given_re, sre, 0))
-        ey = (f_r * y - g_r * x) * inv_r * (sim if given_im.all() else np.where(given_im, sim, 0))
-        meas = np.sqrt(ex * ex + ey * ey)
+        ex = f_r * x
+        ex += g_r * y
+        ex *= inv_r
+        ex *= sre if given_re.all() else np.where(given_re, sre, 0.0)
+        ey = f_r * y
+        ey -= g_r * x
+        ey *= inv_r
+        ey *= sim if given_im.all() else np.where(given_im, sim, 0.0)
+        meas = np.multiply(ex, ex, out=ex)
+        meas += ey * ey
+        np.sqrt(meas, out=meas)
         unknown = ~given_re & ~given_im
         if unknown.any():
             meas[unknown] = np.nan
         if xi_err > 0:
-            xpart = np.abs(-r * r / xi + dtheta * (g + r * rus) / xi) * xi_err
-            err = np.sqrt(np.where(unknown, 0.0, meas) ** 2 + xpart * xpart)
+            xpart = np.multiply(r, rus, out=ey)
+            xpart += g
+            xpart *= dtheta
+            xpart -= r * r
+            np.abs(xpart, out=xpart)
+            xpart *= xi_err / xi  # |∂f/∂ξ| σ_ξ
+            err = np.where(unknown, 0.0, meas) if unknown.any() else meas.copy()
+            err *= err
+            err += xpart * xpart
+            np.sqrt(err, out=err)
         else:
             xpart = np.zeros(n)
             err = meas.copy()
-    tc = -asn
+    tc = np.negative(asn, out=asn)
     if no_int.any():
         for arr in (tc, dtheta, dB, lo, hi, meas, xpart, err):
             arr[no_int] = np.nan
