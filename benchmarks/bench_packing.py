@@ -6,10 +6,11 @@ rigid floor, periodic y, open top, gravity; glass beads of R = 1 mm by default,
 in a box whose sides grow as N^{1/3} (0.02 m x 0.02 m at N = 314), so the bed
 keeps its shape as N grows. Both start from the same placement (the random
 sequential insertion of ``simulate.placement`` with the seed) and run the same
-kind of protocol: damped MD deposition with moduli softened by the same factor,
-the same restitution, drag, time step and landing criterion; then granular-dos
-does FIRE 2.0 + Newton with modulus continuation (``simulate.settle``) and
-LAMMPS does FIRE 2.0 (its ``min_style fire``) at the same continuation levels.
+kind of protocol, read from granular-dos's own stage log: damped MD
+deposition with moduli softened by the same factor, the same restitution,
+drag, time step and landing criterion; FIRE 2.0 at the same modulus levels to
+the same loose tolerance; then granular-dos polishes with Newton while LAMMPS
+carries on with its FIRE (``min_style fire``, also FIRE 2.0) at the true moduli.
 
 Measured, per N, in one run:
 
@@ -126,39 +127,44 @@ def lammps_system(params, positions: np.ndarray) -> lammps_run.System:
                              gravity=params.gravity)
 
 
-def lammps_protocol(params, positions: np.ndarray, dt_deposition: float | None, tol: float,
-                    walls: str) -> lammps_run.Protocol:
-    """The deposition and FIRE levels of ``simulate.settle`` for LAMMPS.
+def lammps_protocol(params, ours: dict, tol: float, walls: str) -> lammps_run.Protocol:
+    """LAMMPS's protocol, stage for stage the one granular-dos just ran (from its stage log).
 
-    Deposition: moduli × ``deposition_softening``, restitution, drag
-    0.1 √(g/R), time step Hertz collision time / 20 at the free-fall speed (or
-    ``dt_deposition``, the step granular-dos ended its deposition with, if
-    smaller), landed once t > free-fall time and KE < 0.05 Σ m g R; FIRE
-    levels: the softened moduli to 1e-3 m g, then moduli × 10 per level to
-    1e-4 m g, and the true moduli to ``tol``.
+    Deposition: the same softened moduli, restitution, drag rate, time step
+    (the one granular-dos ended its deposition with), free-fall time, landing
+    criterion (t > free-fall time and KE < 0.05 Σ m g R) and time limit. Then
+    FIRE at each modulus level granular-dos's FIRE stage visited, to
+    ``params.fire_tol``, except that at the true moduli LAMMPS's FIRE carries on
+    to ``tol`` (LAMMPS has no Newton stage).
+
+    Parameters
+    ----------
+    params : PackingParams
+        The problem.
+    ours : dict
+        The record of :func:`run_ours` (``deposition`` and ``fire_levels``).
+    tol : float
+        Final tolerance in m g (0: until the time budget ends).
+    walls : {"lepton", "variable"}
+        LAMMPS wall implementation for ``minimize``.
+
+    Returns
+    -------
+    lammps_run.Protocol
+        The protocol.
     """
-    from simulate.hertz import contact_duration
-
-    es, g, r = params.deposition_softening, params.gravity, params.radius
-    mat = params.material
-    mass = mat.density * 4.0 / 3.0 * math.pi * r**3
-    height = float(positions[:, 2].max())
-    v_fall = math.sqrt(2.0 * g * max(height, r))
-    e_pair, e_wall = mat.plane_strain_modulus / 2.0, mat.plane_strain_modulus
-    tc = min(contact_duration(mass / 2, es * e_pair, r / 2, v_fall),
-             contact_duration(mass, es * e_wall, r, v_fall))
-    dt = tc / 20.0 if dt_deposition is None else min(tc / 20.0, dt_deposition)
-    t_fall = math.sqrt(2.0 * height / g)
-    levels = [(es, params.fire_tol)]
-    e = es
-    while e < 1.0:
-        e = min(e * 10.0, 1.0)
-        levels.append((e, tol if e == 1.0 else max(tol, 1e-4)))
+    dep = ours["deposition"]
+    e_levels = [lv["e_scale"] for lv in ours["fire_levels"] if not lv.get("after_newton")]
+    if not e_levels or e_levels[-1] != 1.0:
+        e_levels.append(1.0)
+    levels = tuple((e, params.fire_tol) for e in e_levels[:-1]) + ((1.0, tol),)
+    t_fall = dep["free_fall_time_s"]
     return lammps_run.Protocol(
-        softening=es, restitution=params.restitution, drag_rate=0.1 * math.sqrt(g / r),
-        dt_deposition=dt, free_fall_time=t_fall, ke_stop=0.05,
+        softening=dep["softening"], restitution=params.restitution,
+        drag_rate=dep["drag_per_s"], dt_deposition=dep["dt_s"], free_fall_time=t_fall,
+        ke_stop=0.05,
         max_deposition_time=params.max_deposition_time or (10.0 * t_fall + 0.05),
-        levels=tuple(levels), fire_walls=walls)
+        levels=levels, fire_walls=walls)
 
 
 def judge(params, positions: np.ndarray) -> float:
@@ -195,11 +201,14 @@ def _worker(inp: Path, out: Path) -> None:
     cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
     rss_kb = ru1.ru_maxrss
     dep = next((s for s in pk.stages if s["name"] == "deposition"), {})
+    fire = next((s for s in pk.stages if s["name"] == "FIRE"), {})
     info = {"seconds": seconds, "cpu_seconds": cpu, "stage_seconds": pk.timing["stages_seconds"],
             "stage_steps": {s["name"]: s["steps"] for s in pk.stages},
             "residual": pk.residual, "residual_float64": pk.residual_float64,
             "converged": pk.converged, "message": pk.message, "error": error,
-            "peak_mb": rss_kb / 1024.0, "deposition_dt": dep.get("dt_s"),
+            "peak_mb": rss_kb / 1024.0,
+            "deposition": {k: v for k, v in dep.items() if isinstance(v, (int, float, str))},
+            "fire_levels": fire.get("levels", []),
             "newton_factorisations": next((s.get("factorisations") for s in pk.stages
                                            if s["name"] == "Newton"), None)}
     np.savez(out.with_suffix(".npz"), positions=pk.positions)
@@ -314,7 +323,7 @@ def bench_one(n: int, args: argparse.Namespace, workdir: Path, log) -> dict:
     rec["loadavg"].append(os.getloadavg()[0])
 
     system = lammps_system(params, pos0)
-    proto = lammps_protocol(params, pos0, ours.get("deposition_dt"), args.tol, args.lammps_walls)
+    proto = lammps_protocol(params, ours, args.tol, args.lammps_walls)
     rec["lammps_protocol"] = asdict(proto)
     cap = args.lammps_cap
     log(f"N={n}: LAMMPS to {args.tol:g} m g ({args.nprocs} ranks, cap {cap:g} s) ...")
