@@ -1,0 +1,542 @@
+"""The paper's figures redrawn from a validation run, plus a comparison with the truth.
+
+Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015), Figs. 1-6, drawn from the
+INVERTED data (the per-mode table of :func:`invert.analysis.analyze` on the
+CSVs read back), with the truth of the simulator beside it where it helps:
+
+* Fig. 1 — complex frequencies f = ω/2π (kHz) at every ξ, both members of each
+  underdamped pair (ω and −ω*), overdamped roots on the −Im axis, the circles
+  of Eq. 11 |f + i/(2πξ)| = 1/(2πξ) with the recovered ξ, and trajectories
+  ω_n(ξ) of a few modes (dashed, from :mod:`simulate.trajectories`);
+* Fig. 2 — DOS of ω0 = |ω| from the underdamped modes (Eq. 18);
+* Fig. 3 — DOS of ω0 from the overdamped ``−`` roots (Eq. 25);
+* Fig. 4 — total DOS, all levels overlaid (they should coincide), truth in grey;
+* Fig. 5 — Δθ_n of one mode at 2πξ ≈ 0.4 ms: the circle |ω| = |ω_n| (Eq. 10,
+  dashed), the circle of Eq. 11 (solid), their intersection (Eq. 26) and the
+  angle to the measured root (Eqs. 16-17);
+* Fig. 6 — ΔB̃_nn (Eq. 17) against ω0 with the bounds of the method (dashed),
+  (a) the three least damped levels, (b) the others;
+* truth figure — deduced against true ΔB̃_nn (Eq. 15), recovered against true
+  ω0, recovered ξ against the simulated one.
+
+Units on the axes as the paper: f in kHz, 2πξ in ms, ΔB̃_nn/(2π)² in kHz²
+(the data come in SI: rad/s, s, (rad/s)²). Every function takes plain tables
+and returns a :class:`matplotlib.figure.Figure` (Agg, no screen).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from invert.deviation import critical_angle, delta_b_bounds  # noqa: E402
+from invert.figures import save_figure  # noqa: E402
+
+KHZ = 2.0 * np.pi * 1e3          # rad/s per kHz of cyclic frequency
+DB_KHZ2 = KHZ ** 2               # (rad/s)² per kHz² of ΔB̃/(2π)²
+FIGURE_FILES = ("fig1_complex_plane.png", "fig2_dos_underdamped.png",
+                "fig3_dos_overdamped.png", "fig4_dos_total.png", "fig5_delta_theta.png",
+                "fig6_deviation.png", "fig_truth.png")
+_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
+           "#17becf")
+
+
+def _color(i: int) -> str:
+    return _COLORS[i % len(_COLORS)]
+
+
+def _levels(datasets: Sequence[Mapping[str, Any]]) -> list[tuple[str, float, float]]:
+    """(name, true ξ, recovered ξ) in s, in the order given."""
+    return [(str(d["name"]), float(d["xi"]["true"]), float(d["xi"]["recovered"]))
+            for d in datasets]
+
+
+def _label(two_pi_xi_ms: float) -> str:
+    return f"2πξ = {two_pi_xi_ms:.4g} ms"
+
+
+def _circle(cx: float, cy: float, r: float, t0: float = 0.0, t1: float = 2 * np.pi,
+            n: int = 721) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(t0, t1, n)
+    return cx + r * np.cos(t), cy + r * np.sin(t)
+
+
+# --------------------------------------------------------------------------- Fig. 1
+
+
+def complex_plane_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], *,
+                         trajectories: Sequence[Any] = ()) -> Figure:
+    """Fig. 1: complex frequencies, circles of Eq. 11 (recovered ξ), trajectories.
+
+    Two panels: (a) the whole underdamped range, (b) a zoom on the small circles
+    of the three most damped levels.
+
+    Parameters
+    ----------
+    table : DataFrame
+        The inversion's per-mode table (``dataset``, ``re``, ``im`` in rad/s,
+        ``class``).
+    datasets : sequence of dict
+        ``validation.json`` dataset entries (``name``, ``xi.true``,
+        ``xi.recovered`` in s).
+    trajectories : sequence of simulate.trajectories.Trajectory
+        Drawn dashed, both quadrants.
+
+    Returns
+    -------
+    Figure
+    """
+    levels = _levels(datasets)
+    lab = table["dataset"].astype(str).to_numpy()
+    cls = table["class"].astype(str).to_numpy()
+    f = (table["re"].to_numpy(float) + 1j * table["im"].to_numpy(float)) / KHZ
+    under = cls == "underdamped"
+    fmax = float(np.max(np.abs(f[under].real), initial=1.0)) * 1.05
+    frames = [(-fmax, fmax, -fmax, 0.04 * fmax)]
+    if len(levels) >= 3:
+        d3 = 2.0 / (KHZ * sorted(x for _, _, x in levels)[-3])   # a diameter, kHz
+        if 1.15 * d3 < 0.3 * fmax:
+            h = 1.15 * d3
+            frames.append((-0.6 * h, 0.6 * h, -h, 0.04 * h))
+    two = len(frames) == 2
+    fig = Figure(figsize=(12.0 if two else 7.6, 5.6 if two else 5.0), layout="constrained")
+    axes = fig.subplots(1, len(frames), squeeze=False,
+                        width_ratios=[2.0, 1.2] if two else None)[0]
+    n_below = 0
+    for k, (name, xi_t, xi_r) in enumerate(levels):
+        c = _color(k)
+        sel = lab == name
+        w = f[sel & under]
+        o = f[sel & (cls == "overdamped")]
+        n_below += int(np.sum(o.imag < -fmax))
+        r = 1.0 / (KHZ * xi_r)                 # 1/(2πξ) in kHz
+        cx, cy = _circle(0.0, -r, r)
+        for a in axes:
+            a.plot(w.real, w.imag, ".", ms=2.4, color=c, mec="none")
+            a.plot(-w.real, w.imag, ".", ms=2.4, color=c, mec="none")
+            a.plot(o.real, o.imag, "_", ms=6, color=c)
+            a.plot(cx, cy, "-", lw=0.9, color=c)
+        axes[0].plot([], [], "o-", ms=3, lw=0.9, color=c,
+                     label=f"{_label(2e3 * np.pi * xi_t)} (circle: {2e3 * np.pi * xi_r:.4g} ms)")
+    for tr in trajectories:
+        for mirror in (False, True):
+            for seg in tr.segments(mirror=mirror):
+                p = np.asarray(seg) / KHZ
+                for a in axes:
+                    a.plot(p.real, p.imag, "--", lw=0.8, color="k")
+    if trajectories:
+        axes[0].plot([], [], "--", lw=0.8, color="k",
+                     label=f"trajectories ω_n(ξ) of {len(trajectories)} modes")
+    axes[0].plot([], [], "_", ms=6, color="0.3", label="overdamped roots (−Im axis)")
+    for p, (a, (x0, x1, y0, y1)) in enumerate(zip(axes, frames, strict=True)):
+        a.axhline(0, color="0.6", lw=0.6, zorder=0)
+        a.axvline(0, color="0.6", lw=0.6, zorder=0)
+        a.set_xlim(x0, x1)
+        a.set_ylim(y0, y1)
+        a.set_aspect("equal")
+        a.set_xlabel("Re f  (kHz)")
+        a.set_ylabel("Im f  (kHz)")
+        if len(axes) > 1:
+            a.set_title("(a) all underdamped modes" if p == 0 else
+                        "(b) zoom on the most damped levels")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=3,
+               fontsize=7.5, frameon=False)
+    title = "Fig. 1: complex frequencies read back from the CSVs; solid: circles of Eq. 11"
+    if n_below:
+        title += f" ({n_below} overdamped roots lie below the frame of (a))"
+    fig.suptitle(title)
+    return fig
+
+
+# --------------------------------------------------------------------------- Figs. 2-4
+
+
+def dos_edges(table: pd.DataFrame, n_bins: int = 40) -> np.ndarray:
+    """Common bin edges in kHz: 0 to the largest underdamped ω0 of the least damped level.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table (``dataset``, ``class``, ``omega0`` in rad/s), datasets in
+        increasing ξ order.
+    n_bins : int
+        Number of bins.
+
+    Returns
+    -------
+    ndarray
+        Edges in kHz.
+    """
+    first = table["dataset"].astype(str).iloc[0]
+    sel = (table["dataset"].astype(str) == first) & (table["class"] == "underdamped")
+    w = table.loc[sel, "omega0"].to_numpy(float)
+    w = w[np.isfinite(w)]
+    if w.size == 0:
+        w = table["omega0"].to_numpy(float)
+        w = w[np.isfinite(w)]
+    top = 1.02 * float(w.max()) / KHZ if w.size else 1.0
+    return np.linspace(0.0, top, n_bins + 1)
+
+
+def dos_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], part: str, *,
+               truth_omega0: np.ndarray | None = None, edges: np.ndarray | None = None
+               ) -> Figure:
+    """Figs. 2-4: the undamped DOS (modes per kHz) deduced at each ξ.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table (``dataset``, ``class``, ``omega0`` in rad/s; rows with
+        an ω0 are the counted modes).
+    datasets : sequence of dict
+        ``validation.json`` dataset entries.
+    part : {"underdamped", "overdamped", "total"}
+        Fig. 2 (Eq. 18), Fig. 3 (Eq. 25) or Fig. 4 (their sum).
+    truth_omega0 : ndarray, optional
+        True ω0 in rad/s, drawn as a grey filled histogram.
+    edges : ndarray, optional
+        Bin edges in kHz (default :func:`dos_edges`).
+
+    Returns
+    -------
+    Figure
+    """
+    if part not in ("underdamped", "overdamped", "total"):
+        raise ValueError(f"part must be underdamped, overdamped or total, got {part!r}")
+    edges = dos_edges(table) if edges is None else np.asarray(edges, float)
+    width = np.diff(edges)
+    fig = Figure(figsize=(6.8, 4.4), layout="constrained")
+    ax = fig.add_subplot()
+    if truth_omega0 is not None:
+        h, _ = np.histogram(np.asarray(truth_omega0) / KHZ, edges)
+        ax.stairs(h / width, edges, fill=True, color="0.85", label="truth (eigenvalues of K̃)")
+    lab = table["dataset"].astype(str).to_numpy()
+    cls = table["class"].astype(str).to_numpy()
+    w0 = table["omega0"].to_numpy(float) / KHZ
+    ok = np.isfinite(w0)
+    outside, shown = 0, 0
+    for k, (name, xi_t, xi_r) in enumerate(_levels(datasets)):
+        sel = ok & (lab == name)
+        if part != "total":
+            sel &= cls == part
+        if not sel.any():
+            continue
+        v = w0[sel]
+        outside += int(np.sum((v < edges[0]) | (v > edges[-1])))
+        h, _ = np.histogram(v, edges)
+        ax.stairs(h / width, edges, lw=1.3, color=_color(k),
+                  label=f"{_label(2e3 * np.pi * xi_t)} ({v.size} modes)")
+        if part == "underdamped":
+            fc = 1.0 / (np.pi * xi_r) / 1e3    # 2/ξ as cyclic kHz
+            if fc < edges[-1]:
+                ax.axvline(fc, color=_color(k), lw=0.7, ls=":")
+        shown += 1
+    what = {"underdamped": "Fig. 2: from the underdamped modes, ω0 = |ω| (Eq. 18)",
+            "overdamped": "Fig. 3: from the overdamped − roots, Eq. 25",
+            "total": "Fig. 4: total, underdamped + overdamped"}[part]
+    title = f"Undamped DOS {what}"
+    if outside:
+        title += f"\n({outside} values outside the frame)"
+    if not shown:
+        ax.text(0.5, 0.5, "no overdamped modes at these ξ", transform=ax.transAxes,
+                ha="center")
+    ax.set_title(title)
+    ax.set_xlabel("f0 = ω0/2π  (kHz)")
+    ax.set_ylabel("modes per kHz")
+    ax.set_xlim(edges[0], edges[-1])
+    if part == "underdamped":
+        ax.plot([], [], ":", color="0.3", lw=0.7, label="2/ξ (overdamped above)")
+    ax.legend(fontsize=7.5, framealpha=0.9)
+    return fig
+
+
+# --------------------------------------------------------------------------- Fig. 5
+
+
+def pick_fig5_mode(table: pd.DataFrame, dataset: str) -> int | None:
+    """Index (into ``table``) of the mode Fig. 5 isolates, or None.
+
+    Among the dataset's underdamped modes with a finite Δθ and ξ|ω|/2 ≤ 0.8
+    (a clear intersection of the two circles), the one whose |Δθ| is nearest
+    the 75th percentile: a typical, visible deviation.
+    """
+    sel = ((table["dataset"].astype(str) == dataset) & (table["class"] == "underdamped")
+           & np.isfinite(table["delta_theta"].to_numpy(float)))
+    idx = np.flatnonzero(sel.to_numpy())
+    if idx.size == 0:
+        return None
+    dt = np.abs(table["delta_theta"].to_numpy(float)[idx])
+    q = np.quantile(dt, 0.75)
+    return int(idx[np.argmin(np.abs(dt - q))])
+
+
+def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any]) -> Figure:
+    """Fig. 5: Δθ_n of one mode, between the measured root and the circles' intersection.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table (``dataset``, ``re``, ``im`` in rad/s, ``class``,
+        ``delta_theta`` in rad).
+    dataset : dict
+        The ``validation.json`` entry of the level shown (its recovered ξ is used).
+
+    Returns
+    -------
+    Figure
+    """
+    name = str(dataset["name"])
+    xi = float(dataset["xi"]["recovered"])
+    fig = Figure(figsize=(6.2, 5.6), layout="constrained")
+    ax = fig.add_subplot()
+    sel = (table["dataset"].astype(str) == name).to_numpy()
+    cls = table["class"].astype(str).to_numpy()
+    f = (table["re"].to_numpy(float) + 1j * table["im"].to_numpy(float)) / KHZ
+    R = 1.0 / (KHZ * xi)                       # radius of Eq. 11 in kHz
+    ax.plot(f[sel & (cls == "underdamped")].real, f[sel & (cls == "underdamped")].imag, ".",
+            ms=3, color="0.6", label="underdamped modes of this level")
+    cx, cy = _circle(0.0, -R, R, -np.pi / 2, np.pi / 2)
+    ax.plot(cx, cy, "-", color="C0", lw=1.3, label=f"Eq. 11, radius 1/(2πξ) = {R:.3g} kHz")
+    k = pick_fig5_mode(table, name)
+    if k is not None:
+        z = f[k]
+        r = abs(z)
+        th_c = float(critical_angle(np.array([r * KHZ]), xi)[0])
+        dx, dy = _circle(0.0, 0.0, r, -np.pi / 2, 0.0)
+        ax.plot(dx, dy, "--", color="k", lw=1.0, label=f"Eq. 10: |f| = |f_n| = {r:.3g} kHz")
+        zc = r * np.exp(1j * th_c)
+        ax.plot([0, z.real], [0, z.imag], "-", color="C3", lw=0.8)
+        ax.plot([0, zc.real], [0, zc.imag], "-", color="C0", lw=0.8)
+        ax.plot(z.real, z.imag, "o", ms=8, color="C3", label="the measured mode ω_n")
+        ax.plot(zc.real, zc.imag, "o", ms=8, mfc="white", color="C0",
+                label="intersection (B = K would put it here)")
+        th = float(np.angle(z))
+        a = np.linspace(th_c, th, 60)
+        ax.plot(0.45 * r * np.cos(a), 0.45 * r * np.sin(a), "-", color="C3", lw=1.5)
+        dtheta = float(table["delta_theta"].iloc[k])
+        mid = 0.5 * (th + th_c)
+        ax.annotate(f"Δθ_n = {np.degrees(dtheta):.2f}°", (0.45 * r * np.cos(mid),
+                    0.45 * r * np.sin(mid)), xytext=(12, -4), textcoords="offset points",
+                    color="C3", fontsize=9)
+        lim = 1.1 * max(r, 2 * R * 0.55)
+    else:
+        lim = 2.2 * R
+    ax.set_xlim(-0.05 * lim, lim)
+    ax.set_ylim(-min(2.05 * R, 1.05 * lim) if k is not None else -2.1 * R, 0.05 * lim)
+    ax.set_aspect("equal")
+    ax.axhline(0, color="0.6", lw=0.6)
+    ax.axvline(0, color="0.6", lw=0.6)
+    ax.set_xlabel("Re f  (kHz)")
+    ax.set_ylabel("Im f  (kHz)")
+    ax.set_title(f"Fig. 5: Δθ_n of one mode, {_label(2e3 * np.pi * float(dataset['xi']['true']))}"
+                 f"\n(circle of Eq. 11 from the recovered 2πξ = {2e3 * np.pi * xi:.4g} ms)")
+    ax.legend(fontsize=7.5, loc="lower right", framealpha=0.9)
+    return fig
+
+
+# --------------------------------------------------------------------------- Fig. 6
+
+
+def deviation_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> Figure:
+    """Fig. 6: deduced ΔB̃_nn (Eq. 17) against ω0, bounds dashed; (a) 3 lowest ξ, (b) others.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table (``dataset``, ``omega0`` in rad/s, ``dB_nn`` in (rad/s)²).
+    datasets : sequence of dict
+        ``validation.json`` dataset entries, in increasing ξ.
+
+    Returns
+    -------
+    Figure
+        ΔB̃_nn/(2π)² in kHz² against f0 in kHz.
+    """
+    levels = _levels(datasets)
+    order = np.argsort([x for _, x, _ in levels], kind="stable")
+    groups = [order[:3], order[3:]] if len(order) > 3 else [order]
+    fig = Figure(figsize=(6.8, 3.3 * len(groups) + 0.6), layout="constrained")
+    axes = fig.subplots(len(groups), 1, squeeze=False)[:, 0]
+    lab = table["dataset"].astype(str).to_numpy()
+    w0 = table["omega0"].to_numpy(float)
+    db = table["dB_nn"].to_numpy(float)
+    fmax = float(np.nanmax(w0[np.isfinite(db)], initial=KHZ)) / KHZ * 1.03
+    for p, (ax, grp) in enumerate(zip(axes, groups, strict=True)):
+        ys = []
+        for k in grp:
+            name, xi_t, xi_r = levels[k]
+            sel = (lab == name) & np.isfinite(db)
+            ax.plot(w0[sel] / KHZ, db[sel] / DB_KHZ2, ".", ms=3, color=_color(k),
+                    label=f"{_label(2e3 * np.pi * xi_t)} ({int(sel.sum())} modes)")
+            ys.append(db[sel] / DB_KHZ2)
+            top = min(fmax, 1.0 / (np.pi * xi_r) / 1e3)
+            grid = np.linspace(1e-3 * top, top, 300)
+            lo, hi = delta_b_bounds(grid * KHZ, xi_r)
+            ax.plot(grid, lo / DB_KHZ2, "--", lw=0.9, color=_color(k))
+            ax.plot(grid, hi / DB_KHZ2, "--", lw=0.9, color=_color(k))
+        y = np.concatenate(ys) if ys else np.zeros(1)
+        if y.size:
+            a, b = np.quantile(y, [0.005, 0.995]) if y.size > 20 else (y.min(), y.max())
+            pad = 0.15 * max(b - a, 1e-12 * max(abs(a), abs(b), 1.0))
+            ax.set_ylim(min(a, 0) - pad, max(b, 0) + pad)
+        ax.set_xlim(0, fmax)
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.set_ylabel("ΔB̃_nn/(2π)²  (kHz²)")
+        ax.set_title(f"({'ab'[p]}) " + ("the three least damped levels" if p == 0 else
+                                         "the more damped levels (underdamped modes only)"))
+        ax.legend(fontsize=7.5, framealpha=0.9)
+    axes[-1].set_xlabel("f0 ≈ |f_n|  (kHz)")
+    fig.suptitle("Fig. 6: ΔB̃_nn deduced with Eq. 17; dashed: bounds of the method")
+    return fig
+
+
+# --------------------------------------------------------------------------- truth
+
+
+def _db_panel(ax: Any, rows: pd.DataFrame, levels: list, column: str, xlabel: str,
+              title: str) -> None:
+    lab = rows["dataset"].astype(str).to_numpy()
+    vals = []
+    for k, (name, xi_t, _) in enumerate(levels):
+        sel = (lab == name) & np.isfinite(rows["dB_nn"].to_numpy(float))
+        w2 = rows["omega0_true"].to_numpy(float)[sel] ** 2
+        t = rows[column].to_numpy(float)[sel] / w2
+        d = rows["dB_nn"].to_numpy(float)[sel] / w2
+        ax.plot(t, d, ".", ms=3, color=_color(k), label=_label(2e3 * np.pi * xi_t))
+        vals.append(np.r_[t, d])
+    v = np.concatenate(vals) if vals else np.zeros(1)
+    v = v[np.isfinite(v)]
+    if v.size:
+        a, b = np.quantile(v, [0.01, 0.99])
+        pad = 0.1 * max(b - a, 1e-12)
+        lim = (min(a, 0) - pad, max(b, 0) + pad)
+        ax.plot(lim, lim, "-", color="0.4", lw=0.8, label="deduced = truth")
+        ax.set_xlim(lim)
+        ax.set_ylim(lim)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("deduced ΔB̃_nn / ω0²  (Eq. 17)")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+
+
+def truth_figure(rows: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> Figure:
+    """Deduced against true ΔB̃_nn, ω0 errors, recovered against simulated ξ.
+
+    Parameters
+    ----------
+    rows : DataFrame
+        ``comparison.csv`` (``dataset``, ``class``, ``counted``, ``omega0_true``,
+        ``omega0_rel_err``, ``dB_nn``, ``dB_nn_true``, ``dB_nn_true_at_xi_rec``).
+    datasets : sequence of dict
+        ``validation.json`` dataset entries.
+
+    Returns
+    -------
+    Figure
+        (a) deduced ΔB̃_nn/ω0² against the truth, (b) against the truth referred
+        to the recovered ξ, (c) |ω0 errors| against f0, (d) ξ/ξ_true.
+    """
+    fig = Figure(figsize=(10.5, 8.6), layout="constrained")
+    (ax1, ax2), (ax3, ax4) = fig.subplots(2, 2)
+    levels = _levels(datasets)
+    _db_panel(ax1, rows, levels, "dB_nn_true", "true ΔB̃_nn / ω0²  (Eq. 15)",
+              "(a) ΔB̃_nn against the truth")
+    _db_panel(ax2, rows, levels, "dB_nn_true_at_xi_rec",
+              "true ((ξ/ξ_rec) B̃_nn − ω0²) / ω0²",
+              "(b) against the truth referred to the recovered ξ")
+    lab = rows["dataset"].astype(str).to_numpy()
+    cls = rows["class"].astype(str).to_numpy()
+    floor = 1e-17
+    for k, (name, xi_t, _) in enumerate(levels):
+        for part, mk in (("underdamped", "."), ("overdamped", "x")):
+            sel = (lab == name) & (cls == part) & rows["counted"].to_numpy(bool)
+            e = np.abs(rows["omega0_rel_err"].to_numpy(float)[sel])
+            ax3.plot(rows["omega0_true"].to_numpy(float)[sel] / KHZ, np.maximum(e, floor), mk,
+                     ms=3 if mk == "." else 3.5, color=_color(k))
+        ax3.plot([], [], "s", color=_color(k), label=_label(2e3 * np.pi * xi_t))
+    ax3.plot([], [], ".", color="0.3", label="underdamped (Eq. 18)")
+    ax3.plot([], [], "x", color="0.3", label="overdamped (Eq. 25)")
+    ax3.set_yscale("log")
+    ax3.set_xlabel("true f0  (kHz)")
+    ax3.set_ylabel("|ω0 − ω0_true| / ω0_true  (matched modes)")
+    ax3.set_title(f"(c) undamped frequencies (floor {floor:g})")
+    ax3.legend(fontsize=7, ncol=2)
+
+    tp = np.array([2e3 * np.pi * x for _, x, _ in levels])
+    xt = np.array([d["xi"]["true"] for d in datasets])
+    rec = np.array([d["xi"]["recovered"] for d in datasets]) / xt
+    eff = np.array([np.nan if d["xi"]["first_order_effective"] is None
+                    else d["xi"]["first_order_effective"] for d in datasets]) / xt
+    lo = np.array([d["xi"]["ci95"][0] for d in datasets]) / xt
+    hi = np.array([d["xi"]["ci95"][1] for d in datasets]) / xt
+    ax4.errorbar(tp, rec, yerr=[np.maximum(rec - lo, 0), np.maximum(hi - rec, 0)], fmt="o",
+                 color="C0", capsize=3, label="recovered ξ (95 % interval)")
+    ax4.plot(tp, eff, "s", mfc="none", color="C3",
+             label="first order: same fit on ω_n0 − iξB̃_nn/2 (Eq. 6)")
+    ax4.axhline(1.0, color="0.4", lw=0.8)
+    ax4.set_xscale("log")
+    ax4.set_xlabel("simulated 2πξ  (ms)")
+    ax4.set_ylabel("ξ / simulated ξ")
+    ax4.set_title("(d) damping parameter")
+    ax4.legend(fontsize=7)
+    fig.suptitle("Inversion against the truth of the simulator")
+    return fig
+
+
+# --------------------------------------------------------------------------- all
+
+
+def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.DataFrame,
+                            truth: pd.DataFrame, result: Mapping[str, Any], *,
+                            trajectories: Sequence[Any] = ()) -> list[str]:
+    """Draw and save every figure of a validation run into ``folder`` (PNG).
+
+    Parameters
+    ----------
+    folder : path-like
+        Existing output folder.
+    analysis : invert.analysis.Analysis
+        The inversion (its per-mode ``table``).
+    rows : DataFrame
+        ``comparison.csv``.
+    truth : DataFrame
+        ``truth.csv`` (``omega0`` in rad/s).
+    result : dict
+        ``validation.json`` content so far (``datasets``).
+    trajectories : sequence of Trajectory
+        For Fig. 1.
+
+    Returns
+    -------
+    list of str
+        File names written, :data:`FIGURE_FILES` order.
+    """
+    folder = Path(folder)
+    ds = list(result["datasets"])
+    table = analysis.table
+    edges = dos_edges(table)
+    w_true = truth["omega0"].to_numpy(float)
+    target = min(ds, key=lambda d: abs(np.log(d["two_pi_xi_ms"] / 0.4)))
+    figs = {
+        "fig1_complex_plane.png": complex_plane_figure(table, ds, trajectories=trajectories),
+        "fig2_dos_underdamped.png": dos_figure(table, ds, "underdamped", edges=edges,
+                                               truth_omega0=w_true),
+        "fig3_dos_overdamped.png": dos_figure(table, ds, "overdamped", edges=edges),
+        "fig4_dos_total.png": dos_figure(table, ds, "total", edges=edges,
+                                         truth_omega0=w_true),
+        "fig5_delta_theta.png": delta_theta_figure(table, target),
+        "fig6_deviation.png": deviation_figure(table, ds),
+        "fig_truth.png": truth_figure(rows, ds),
+    }
+    for fname, fig in figs.items():
+        save_figure(fig, folder / fname)
+    return list(figs)

@@ -1,0 +1,907 @@
+"""``granular-dos validate``: simulate → measured-frequencies CSV → invert → compare with the truth.
+
+A validation run of the whole method of Johnson, Hu & Makse, Phys. Rev. E 91,
+062208 (2015), on synthetic data whose answer is known:
+
+1. a packing of frictionless Hertz spheres under gravity (Sec. III, Eqs. 19-20)
+   is settled (:func:`simulate.settle.settle`) or loaded;
+2. the spectrum stage (:mod:`simulate.cli_spectrum`, the same code as
+   ``granular-dos simulate spectrum``) builds K (Eq. 21) and B (Eq. 22, or
+   B = K), solves Eq. 23 at every ξ and WRITES the measured-frequencies CSVs a
+   user would bring, with the truth beside them (``truth.csv``: ω0 and
+   ΔB̃_nn of Eq. 15 per undamped mode; ``roots_xiK.csv``: which undamped mode
+   each listed root belongs to);
+3. those CSV files are READ back with :func:`invert.io.read_modes` and inverted
+   with :func:`invert.analysis.analyze` (ξ from the circle of Eq. 11, ω0 from
+   Eqs. 18 and 25, ΔB̃_nn from Eq. 17, the DOS of Figs. 2-4);
+4. the result is compared with the truth, per damping level:
+
+   * ξ: the recovered ξ against the simulated one. With Eq. 22 damping the
+     circle's ξ is an effective one: to first order (Eq. 6) each mode lies on
+     the circle of ξ_n = ξ B̃_nn/ω_n0², so the run also reports
+     ξ · median(B̃_nn/ω_n0²) over the underdamped modes, the value a robust
+     fit should find. With B = K (Eq. 8) ξ must be recovered to rounding;
+   * ω0 per mode, matched through the root ↔ mode map of the spectrum stage
+     (eigenvector overlap) and, independent of that map, by sorting within
+     each class; median and largest relative errors for underdamped (Eq. 18,
+     error O(ΔB²)) and overdamped (Eq. 25, error O(ΔB)) modes apart;
+   * ΔB̃_nn deduced (Eq. 17) against the true ẽ_n0ᵀ ΔB̃ ẽ_n0 (Eq. 15):
+     correlation and errors relative to ω_n0²;
+   * the DOS: KS distance of each level's counted ω0 to the true ω0, and the
+     largest pairwise KS distance between levels (the collapse of Fig. 4);
+   * counts: zero modes are left out of the CSVs; each undamped mode must be
+     counted once (one ``−`` root per overdamped pair).
+
+5. ``validation.json`` (numbers, SI), ``validation.md`` (tables for people,
+   kHz and 2πξ in ms) and the paper's Figs. 1-6 redrawn from the inverted data
+   plus a truth-comparison figure (:mod:`simulate.figures_validate`).
+
+Output folder (built in a temporary folder beside ``--out``, then renamed)::
+
+    validation.json  validation.md  comparison.csv
+    fig1_complex_plane.png ... fig6_deviation.png  fig_truth.png
+    packing/    packing.npz, packing.json (when settled here)
+    spectrum/   K.npz, B.npz, frequencies_xiK.csv, roots_xiK.csv, truth.csv, truth.json
+    inversion/  modes.csv, dos.csv (the inversion's per-mode table and DOS)
+
+Exit status 0 on success, 2 on bad input (one line on stderr), 1 when the
+packing does not converge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import shutil
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from invert.deviation import DOUBT_THRESHOLD
+
+PROG = "granular-dos validate"
+SCHEMA = "granular-dos/validation/1"
+#: The paper's damping levels 2πξ in ms: 0.0008, 0.008, 0.08 (Fig. 6a) and 0.4 (Fig. 5)
+#: are quoted; "a factor of 2000" overall fixes the largest at 1.6; 0.8 is our choice.
+PAPER_TWO_PI_XI_MS = (0.0008, 0.008, 0.08, 0.4, 0.8, 1.6)
+#: A root ↔ mode match with a squared eigenvector overlap below this is called unreliable.
+RELIABLE_OVERLAP = 0.5
+CSV_UNITS = ("kHz", "Hz", "MHz", "rad/s")
+KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def error_stats(rel: np.ndarray) -> dict[str, Any]:
+    """Summary of relative errors.
+
+    Parameters
+    ----------
+    rel : array_like of float
+        Signed relative errors (dimensionless); NaN entries are ignored.
+
+    Returns
+    -------
+    dict
+        ``n``, ``median_abs``, ``max_abs``, ``rms``, ``median`` (signed); None
+        values when there is no finite entry.
+    """
+    r = np.asarray(rel, dtype=float).ravel()
+    r = r[np.isfinite(r)]
+    if r.size == 0:
+        return {"n": 0, "median_abs": None, "max_abs": None, "rms": None, "median": None}
+    a = np.abs(r)
+    return {"n": int(r.size), "median_abs": float(np.median(a)), "max_abs": float(a.max()),
+            "rms": float(np.sqrt(np.mean(r * r))), "median": float(np.median(r))}
+
+
+def sorted_relative_errors(recovered: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """Relative errors after sorting both sets (rank matching, no mode map needed).
+
+    Parameters
+    ----------
+    recovered, true : array_like of float
+        ω0 in rad/s, the same number of each.
+
+    Returns
+    -------
+    ndarray of float
+        (sort(recovered) − sort(true)) / sort(true).
+
+    Raises
+    ------
+    ValueError
+        If the sizes differ.
+    """
+    a = np.sort(np.asarray(recovered, dtype=float).ravel())
+    b = np.sort(np.asarray(true, dtype=float).ravel())
+    if a.size != b.size:
+        raise ValueError(f"sorted comparison needs equal sizes, got {a.size} and {b.size}")
+    return (a - b) / b
+
+
+def deviation_stats(db: np.ndarray, db_true: np.ndarray, omega0_true: np.ndarray
+                    ) -> dict[str, Any]:
+    """Deduced ΔB̃_nn (Eq. 17) against the true ΔB̃_nn (Eq. 15).
+
+    Parameters
+    ----------
+    db, db_true : array_like of float
+        Deduced and true ΔB̃_nn in (rad/s)² (pairs with a NaN are ignored).
+    omega0_true : array_like of float
+        True ω_n0 in rad/s (the scale: errors are given relative to ω_n0²).
+
+    Returns
+    -------
+    dict
+        ``n``; ``pearson`` and ``spearman`` correlation (None when either side
+        is constant); ``slope`` of the least-squares line db = slope · db_true
+        through the origin; ``median_abs_err_rel`` and ``max_abs_err_rel`` of
+        |db − db_true|/ω0²; ``median_abs_true_rel`` of |db_true|/ω0² and
+        ``median_abs_rel`` of |db|/ω0² (the sizes compared).
+    """
+    from scipy import stats
+
+    d = np.asarray(db, dtype=float).ravel()
+    t = np.asarray(db_true, dtype=float).ravel()
+    w2 = np.asarray(omega0_true, dtype=float).ravel() ** 2
+    ok = np.isfinite(d) & np.isfinite(t) & np.isfinite(w2) & (w2 > 0)
+    d, t, w2 = d[ok], t[ok], w2[ok]
+    out: dict[str, Any] = {"n": int(d.size), "pearson": None, "spearman": None, "slope": None,
+                           "median_abs_err_rel": None, "max_abs_err_rel": None,
+                           "median_abs_true_rel": None, "median_abs_rel": None}
+    if d.size == 0:
+        return out
+    err = np.abs(d - t) / w2
+    out.update(median_abs_err_rel=float(np.median(err)), max_abs_err_rel=float(err.max()),
+               median_abs_true_rel=float(np.median(np.abs(t) / w2)),
+               median_abs_rel=float(np.median(np.abs(d) / w2)))
+    tt = float(t @ t)
+    if tt > 0:
+        out["slope"] = float(d @ t / tt)
+    # correlation only where both sides vary beyond rounding (B = K gives ΔB̃ ~ 1e-16 ω0²)
+    scale = float(np.median(w2))
+    if d.size >= 3 and np.std(t) > 1e-12 * scale and np.std(d) > 1e-12 * scale:
+        out["pearson"] = float(np.corrcoef(d, t)[0, 1])
+        out["spearman"] = float(stats.spearmanr(d, t).statistic)
+    return out
+
+
+def first_order_xi(omega0: np.ndarray, b_nn: np.ndarray, xi: float, estimator: str
+                   ) -> tuple[float | None, float | None]:
+    """The circle's ξ that first-order theory predicts (Eq. 6) for the given modes.
+
+    To first order in ξ each mode sits at ω_n ≈ ω_n0 − iξB̃_nn/2 (Eq. 6), on the
+    circle of ξ_n = ξ B̃_nn/ω_n0². The same estimator the inversion used is run
+    on those predicted roots, so that its weighting and outlier rejection are
+    the same as for the measured ones.
+
+    Parameters
+    ----------
+    omega0 : array_like of float
+        True ω_n0 in rad/s of the modes that entered the circle fit.
+    b_nn : array_like of float
+        Their true B̃_nn in (rad/s)².
+    xi : float
+        The simulated ξ in s.
+    estimator : str
+        ``wls``, ``robust``, ``bootstrap`` (run as ``wls``) or ``fixed`` (no fit).
+
+    Returns
+    -------
+    same_estimator, median : float or None
+        ξ in s from the estimator on the first-order roots, and ξ · median(B̃_nn/ω_n0²);
+        None with too few usable modes.
+    """
+    from invert import circle
+
+    w = np.asarray(omega0, dtype=float)
+    b = np.asarray(b_nn, dtype=float)
+    ok = np.isfinite(w) & np.isfinite(b) & (w > 0) & (b > 0)
+    w, b = w[ok], b[ok]
+    if w.size < circle.MIN_MODES["xi"]:
+        return None, None
+    median = float(xi * np.median(b / w ** 2))
+    roots = w - 0.5j * xi * b
+    fit = circle.fit_xi_robust if estimator == "robust" else circle.fit_xi_wls
+    if estimator == "fixed":
+        return None, median
+    try:
+        return float(fit(roots).value), median
+    except ValueError:
+        return None, median
+
+
+# --------------------------------------------------------------------------- per dataset
+
+
+@dataclass(frozen=True)
+class DatasetComparison:
+    """One damping level: the inversion against the truth.
+
+    Attributes
+    ----------
+    name : str
+        Dataset label (``xi0``, ``xi1``, ...).
+    xi_true : float
+        Simulated ξ in s.
+    rows : pandas.DataFrame
+        One row per listed mode (the CSV's data rows): ``dataset``,
+        ``two_pi_xi_ms``, ``row``, ``class``, ``branch``, ``counted``,
+        ``mode``, ``overlap``, ``omega0_true``, ``omega0``, ``omega0_rel_err``,
+        ``B_nn_true``, ``dB_nn_true``, ``dB_nn``, ``dB_nn_err_rel``
+        ((ΔB̃ − ΔB̃_true)/ω0_true²), ``delta_theta`` (rad). SI units.
+    summary : dict
+        The dataset's entry of ``validation.json``.
+    """
+
+    name: str
+    xi_true: float
+    rows: pd.DataFrame
+    summary: dict
+
+
+def row_truth(roots: pd.DataFrame, truth: pd.DataFrame) -> pd.DataFrame:
+    """The truth of every listed CSV row, through the spectrum stage's root ↔ mode map.
+
+    Parameters
+    ----------
+    roots : DataFrame
+        ``roots_xiK.csv``: ``row`` (1-based CSV data row, 0 = not listed),
+        ``mode`` (undamped mode index, −1 = none), ``overlap``.
+    truth : DataFrame
+        ``truth.csv``: ``mode``, ``omega0`` (rad/s), ``B_nn``, ``dB_nn`` ((rad/s)²).
+
+    Returns
+    -------
+    DataFrame
+        Indexed by ``row``: ``mode``, ``overlap``, ``omega0_true``, ``B_nn_true``,
+        ``dB_nn_true`` (NaN where the root has no mode).
+    """
+    listed = roots.loc[roots["row"] > 0, ["row", "mode", "overlap"]].set_index("row")
+    tr = truth.set_index("mode")[["omega0", "B_nn", "dB_nn"]]
+    tr.columns = ["omega0_true", "B_nn_true", "dB_nn_true"]
+    return listed.join(tr, on="mode")
+
+
+def compare_dataset(ds: Any, xi_true: float, roots: pd.DataFrame, truth: pd.DataFrame
+                    ) -> DatasetComparison:
+    """Compare one inverted dataset with the truth.
+
+    Parameters
+    ----------
+    ds : invert.analysis.DatasetAnalysis
+        The inversion of one CSV (one damping level).
+    xi_true : float
+        The simulated ξ in s.
+    roots : DataFrame
+        That level's ``roots_xiK.csv`` (root ↔ mode map, CSV rows).
+    truth : DataFrame
+        ``truth.csv`` (one row per nonzero undamped mode).
+
+    Returns
+    -------
+    DatasetComparison
+    """
+    t = ds.table
+    rt = row_truth(roots, truth)
+    missing = np.setdiff1d(t["row"].to_numpy(), rt.index.to_numpy())
+    if missing.size:
+        raise ValueError(f"dataset {ds.name!r}: CSV rows {missing[:5].tolist()} are not in "
+                         "the spectrum stage's roots table")
+    m = rt.loc[t["row"].to_numpy()].reset_index()
+    cls = t["class"].astype(str).to_numpy()
+    w0 = t["omega0"].to_numpy(dtype=float)
+    counted = np.isfinite(w0)
+    w0_true = m["omega0_true"].to_numpy(dtype=float)
+    db = t["dB_nn"].to_numpy(dtype=float)
+    db_true = m["dB_nn_true"].to_numpy(dtype=float)
+    est = ds.xi
+    xi_rec = float(est.value)
+    b_true = m["B_nn_true"].to_numpy(dtype=float)
+    # only the product ξB is observable: the truth the method can reach is ΔB̃ referred to
+    # the recovered ξ, (ξ/ξ_rec) B̃_nn − ω0²  (equal to dB_nn_true when ξ_rec = ξ)
+    db_ref = (xi_true / xi_rec) * b_true - w0_true ** 2 if xi_rec > 0 else np.nan * b_true
+    rows = pd.DataFrame({
+        "dataset": ds.name, "two_pi_xi_ms": 2e3 * np.pi * xi_true,
+        "row": t["row"].to_numpy(), "class": cls, "branch": t["branch"].astype(str).to_numpy(),
+        "counted": counted, "mode": m["mode"].to_numpy(dtype=int),
+        "overlap": m["overlap"].to_numpy(dtype=float), "omega0_true": w0_true,
+        "omega0": w0, "omega0_rel_err": (w0 - w0_true) / w0_true,
+        "B_nn_true": b_true, "dB_nn_true": db_true, "dB_nn_true_at_xi_rec": db_ref,
+        "dB_nn": db, "dB_nn_err_rel": (db - db_true) / w0_true ** 2,
+        "delta_theta": t["delta_theta"].to_numpy(dtype=float),
+    })
+    n_true = int(len(truth))
+    ud = counted & (cls == "underdamped")
+    od = counted & (cls == "overdamped")
+    modes_counted = rows.loc[counted, "mode"].to_numpy()
+    modes_valid = modes_counted[modes_counted >= 0]
+    distinct = np.unique(modes_valid)
+
+    omega0: dict[str, Any] = {}
+    for part, sel in (("underdamped", ud), ("overdamped", od)):
+        entry = {"matched": error_stats(rows["omega0_rel_err"].to_numpy()[sel])}
+        ok = sel & np.isfinite(w0_true)
+        entry["sorted_within_class"] = (
+            error_stats(sorted_relative_errors(w0[ok], w0_true[ok])) if ok.any()
+            else error_stats(np.array([])))
+        ov = rows["overlap"].to_numpy()[sel]
+        entry["median_overlap"] = float(np.median(ov)) if ov.size else None
+        entry["fraction_reliable_match"] = (float(np.mean(ov >= RELIABLE_OVERLAP))
+                                            if ov.size else None)
+        omega0[part] = entry
+    if int(counted.sum()) == n_true:
+        omega0["total_sorted"] = error_stats(
+            sorted_relative_errors(w0[counted], truth["omega0"].to_numpy()))
+    else:
+        omega0["total_sorted"] = {**error_stats(np.array([])),
+                                  "why_none": f"{int(counted.sum())} counted vs {n_true} true"}
+
+    # first order (Eq. 6) means something only while ξω0/2 is small for every mode in the fit,
+    # and the truth of those modes is known only where the root ↔ mode map is reliable
+    ov_ud = rows["overlap"].to_numpy()[ud]
+    fo_valid = bool(ud.any() and np.nanmax(0.5 * xi_true * w0_true[ud]) <= DOUBT_THRESHOLD
+                    and np.median(ov_ud) >= RELIABLE_OVERLAP)
+    xi_fo, xi_fo_median = (first_order_xi(w0_true[ud], b_true[ud], xi_true, est.estimator)
+                           if fo_valid else (None, None))
+    xi_entry = {
+        "true": xi_true, "recovered": xi_rec, "stderr": float(est.stderr),
+        "ci68": [float(v) for v in est.ci68], "ci95": [float(v) for v in est.ci95],
+        "estimator": est.estimator, "rel_err": xi_rec / xi_true - 1.0,
+        "first_order_effective": xi_fo, "first_order_median": xi_fo_median,
+        "rel_err_vs_first_order": (xi_rec / xi_fo - 1.0) if xi_fo else None,
+        "estimators": {k: {"value": float(v.value), "rel_err": float(v.value) / xi_true - 1.0}
+                       for k, v in ds.xi_estimators.items()},
+        "unit": "s",
+    }
+    branch = rows["branch"].to_numpy()
+    counts = {
+        "listed": int(len(t)),
+        "underdamped": int(np.sum(cls == "underdamped")),
+        "overdamped": int(np.sum(cls == "overdamped")),
+        "overdamped_plus": int(np.sum((cls == "overdamped") & (branch == "+"))),
+        "overdamped_minus": int(np.sum((cls == "overdamped") & (branch == "-"))),
+        "zero": int(np.sum(cls == "zero")),
+        "counted": int(counted.sum()),
+        "true_modes": n_true,
+        "counted_minus_true": int(counted.sum()) - n_true,
+        "distinct_modes_counted": int(distinct.size),
+        "modes_counted_twice": int(modes_valid.size - distinct.size),
+        "counted_without_mode": int(np.sum(modes_counted < 0)),
+    }
+    dev = deviation_stats(db[ud], db_true[ud], w0_true[ud])
+    dev["at_recovered_xi"] = deviation_stats(db[ud], db_ref[ud], w0_true[ud])
+    flags = t["flags"].astype(str)
+    dev["n_no_intersection"] = int(flags.str.contains("no_intersection").sum())
+    dev["n_first_order_doubt"] = int(flags.str.contains("first_order_doubt").sum())
+    from invert.dos import ks_distance
+
+    w_total = ds.omega0()
+    if w_total.size:
+        d, p = ks_distance(w_total, truth["omega0"].to_numpy())
+        ks = {"ks_total_vs_truth": d, "pvalue": p}
+    else:
+        ks = {"ks_total_vs_truth": None, "pvalue": None}
+    summary = {
+        "name": ds.name, "two_pi_xi_ms": 2e3 * np.pi * xi_true, "xi": xi_entry,
+        "counts": counts, "omega0": omega0, "dB_nn": dev, "dos": ks,
+        "proportional_damping_verdict": {"consistent": ds.proportional.consistent,
+                                         "reason": ds.proportional.reason},
+    }
+    return DatasetComparison(name=ds.name, xi_true=xi_true, rows=rows, summary=summary)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def get_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``granular-dos validate``."""
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Validation run: settle (or load) a Hertz packing, simulate its damped "
+                    "spectrum at each xi, write the measured-frequencies CSVs, read them back, "
+                    "invert them and compare with the truth (Johnson, Hu & Makse 2015).")
+    p.add_argument("packing", metavar="PACKING_DIR", nargs="?", default=None,
+                   help="folder with packing.npz and packing.json (default: settle one "
+                        "from --spheres, --seed, ...)")
+    g = p.add_argument_group("packing (when no PACKING_DIR is given)")
+    g.add_argument("--spheres", type=int, default=314, help="number of spheres (default 314)")
+    g.add_argument("--radius", type=float, default=1e-3, help="mean radius in m (default 1e-3)")
+    g.add_argument("--width", type=float, default=None,
+                   help="distance between the walls in m (default 20 radii)")
+    g.add_argument("--length", type=float, default=None,
+                   help="periodic length along y in m (default 20 radii)")
+    g.add_argument("--material", default="glass", help="grain material preset (default glass)")
+    g.add_argument("--polydispersity", type=float, default=0.0,
+                   help="relative standard deviation of the radii (default 0)")
+    g.add_argument("--tol", type=float, default=1e-10,
+                   help="force tolerance in units of m_i g (default 1e-10)")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the packing and of the bootstrap (default 1)")
+    p.add_argument("--xi", type=float, nargs="+", default=list(PAPER_TWO_PI_XI_MS),
+                   help="damping levels (default: the paper's 2*pi*xi = 0.0008 0.008 0.08 0.4 "
+                        "0.8 1.6 ms)")
+    p.add_argument("--xi-form", choices=("2pi-ms", "s"), default="2pi-ms",
+                   help="how --xi is given: 2*pi*xi in ms (default, as the paper) or xi in s")
+    p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
+                   help="B of Eq. 22 (default) or B = K exactly")
+    p.add_argument("--unit", choices=CSV_UNITS, default="kHz",
+                   help="unit of the written CSVs (default kHz, cyclic f as the paper)")
+    p.add_argument("--estimator", choices=("auto", "wls", "robust", "bootstrap"),
+                   default="auto", help="estimate of xi used downstream (default auto)")
+    p.add_argument("--n-boot", type=int, default=200,
+                   help="bootstrap replicates of the xi fit (default 200; 0: none)")
+    p.add_argument("--trajectories", type=int, default=3,
+                   help="mode trajectories drawn in Fig. 1 (default 3; 0: none)")
+    p.add_argument("--no-figures", action="store_true", help="write no figures")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bars or summary")
+    return p
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Raise ValueError naming the first bad parameter (before any work)."""
+    if args.packing is not None:
+        folder = Path(args.packing)
+        for name in ("packing.npz", "packing.json"):
+            if not (folder / name).is_file():
+                raise ValueError(f"PACKING_DIR {folder}: no {name} (not a packing folder)")
+    if args.spheres < 2:
+        raise ValueError(f"--spheres must be >= 2, got {args.spheres}")
+    bad = [x for x in args.xi if not (math.isfinite(x) and x > 0)]
+    if bad:
+        raise ValueError(f"--xi values must be finite and > 0, got {bad[0]!r}")
+    if len(set(args.xi)) != len(args.xi):
+        raise ValueError("--xi values must be distinct")
+    if args.n_boot < 0:
+        raise ValueError(f"--n-boot must be >= 0, got {args.n_boot}")
+    if args.estimator == "bootstrap" and args.n_boot == 0:
+        raise ValueError("--estimator bootstrap needs --n-boot > 0")
+    if args.trajectories < 0:
+        raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a folder")
+    if out.exists() and not args.force:
+        raise ValueError(f"--out {out}: exists (use --force to replace it)")
+
+
+def _settle_packing(args: argparse.Namespace, folder: Path) -> None:
+    from simulate.container import Container
+    from simulate.material import get_material
+    from simulate.packing_params import PackingParams
+    from simulate.settle import settle
+
+    side = 20.0 * args.radius if args.radius > 0 else 1.0
+    container = Container(args.width if args.width is not None else side,
+                          args.length if args.length is not None else side)
+    params = PackingParams(n_spheres=args.spheres, radius=args.radius, container=container,
+                           material=get_material(args.material),
+                           polydispersity=args.polydispersity, seed=args.seed, tol=args.tol)
+    packing = settle(params, progress=not args.quiet)
+    folder.mkdir()
+    packing.write_files(folder)
+
+
+def _spectrum(args: argparse.Namespace, packing_dir: Path, out: Path) -> dict:
+    from simulate import cli_spectrum
+
+    argv = [str(packing_dir), "--xi", *[repr(float(x)) for x in args.xi],
+            "--xi-form", args.xi_form, "--damping", args.damping, "--unit", args.unit,
+            "--no-figures", "--out", str(out)]
+    if args.quiet:
+        argv.append("--no-progress")
+    return cli_spectrum.run(cli_spectrum.get_parser().parse_args(argv))
+
+
+def _read_inversion(spec_dir: Path, doc: dict):
+    """Read every measured-frequencies CSV back with invert.io.read_modes; one ModeSet."""
+    from dataclasses import replace
+
+    from invert.io import read_modes
+
+    parts, inputs = [], []
+    for e in doc["xi"]:
+        path = spec_dir / e["file"]
+        ms = read_modes(path)
+        parts.append(ms)
+        inputs.append({"file": f"spectrum/{e['file']}", "sha256": _sha256(path),
+                       "unit": ms.unit, "quantity": ms.quantity, "convention": ms.convention,
+                       "n_rows": len(ms), "datasets": ms.names})
+    offsets = np.cumsum([0] + [len(m) for m in parts[:-1]])
+    partner = np.concatenate([np.where(m.partner >= 0, m.partner + o, -1)
+                              for m, o in zip(parts, offsets, strict=True)])
+    modes = replace(
+        parts[0],
+        omega=np.concatenate([m.omega for m in parts]),
+        sigma_re=np.concatenate([m.sigma_re for m in parts]),
+        sigma_im=np.concatenate([m.sigma_im for m in parts]),
+        dataset=np.concatenate([m.dataset.astype(object) for m in parts]),
+        row=np.concatenate([m.row for m in parts]),
+        mode_id=np.concatenate([m.mode_id.astype(object) for m in parts]),
+        partner=partner.astype(int), source="; ".join(m.source for m in parts),
+        meta={"sources": [m.source for m in parts]})
+    return modes, inputs
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Do the validation run into ``args.out`` (built in a temporary folder, then renamed).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From :func:`get_parser`.
+
+    Returns
+    -------
+    dict
+        The content of ``validation.json``.
+
+    Raises
+    ------
+    ValueError
+        Bad parameters or input files (also :class:`invert.io.InputError`).
+    simulate.settle.NotConvergedError
+        The packing did not settle.
+    """
+    from tqdm.auto import tqdm
+
+    check_args(args)
+    t_start = time.perf_counter()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    stages = ["packing", "spectrum", "inversion", "comparison"]
+    if not args.no_figures:
+        stages.append("figures")
+    timing: dict[str, float] = {}
+    bar = tqdm(total=len(stages), desc="validate", unit="stage", disable=args.quiet)
+    try:
+        def stage(name: str) -> float:
+            bar.set_postfix_str(name)
+            return time.perf_counter()
+
+        t0 = stage("packing")
+        if args.packing is None:
+            _settle_packing(args, tmp / "packing")
+            packing_dir, packing_src = tmp / "packing", "settled"
+        else:
+            packing_dir, packing_src = Path(args.packing), "loaded"
+        packing_info = {"source": packing_src,
+                        "path": "packing" if packing_src == "settled" else str(packing_dir),
+                        "sha256": {f: _sha256(packing_dir / f)
+                                   for f in ("packing.npz", "packing.json")}}
+        timing["packing"] = time.perf_counter() - t0
+        bar.update()
+
+        t0 = stage("spectrum")
+        spec_dir = tmp / "spectrum"
+        spec_dir.mkdir()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            doc = _spectrum(args, packing_dir, spec_dir)
+        timing["spectrum"] = time.perf_counter() - t0
+        bar.update()
+
+        t0 = stage("inversion")
+        from invert.analysis import analyze
+        from invert.report import DOS_COLUMNS, MODES_COLUMNS, table_csv, write_text
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            modes, inputs = _read_inversion(spec_dir, doc)
+            analysis = analyze(modes, estimator=args.estimator, n_boot=args.n_boot,
+                               seed=args.seed, progress=not args.quiet)
+        messages = list(dict.fromkeys(
+            " ".join(str(w.message).replace(str(tmp), str(out)).split()) for w in caught
+            if issubclass(w.category, UserWarning)))
+        inv_dir = tmp / "inversion"
+        inv_dir.mkdir()
+        write_text(inv_dir / "modes.csv", table_csv(analysis.table, MODES_COLUMNS))
+        write_text(inv_dir / "dos.csv", table_csv(analysis.dos, DOS_COLUMNS))
+        timing["inversion"] = time.perf_counter() - t0
+        bar.update()
+
+        t0 = stage("comparison")
+        truth = pd.read_csv(spec_dir / "truth.csv")
+        comps = []
+        for e in doc["xi"]:
+            roots = pd.read_csv(spec_dir / e["roots_file"])
+            comp = compare_dataset(analysis.datasets[e["dataset"]], float(e["xi"]), roots,
+                                   truth)
+            comp.summary["csv"] = f"spectrum/{e['file']}"
+            match = e.get("matching") or {}
+            comp.summary["matching"] = {"method": match.get("method"),
+                                        "median_overlap": match.get("median_overlap"),
+                                        "n_inconsistent": match.get("n_inconsistent")}
+            comp.summary["truth_root_counts"] = e["counts"]
+            comps.append(comp)
+        rows = pd.concat([c.rows for c in comps], ignore_index=True)
+        write_text(tmp / "comparison.csv", table_csv(rows, list(rows.columns)))
+        timing["comparison"] = time.perf_counter() - t0
+        bar.update()
+
+        result = {
+            "schema": SCHEMA,
+            "software": doc.get("software"),
+            "setup": {
+                "packing": {**packing_info, "n_spheres": int(doc["packing"]["n_spheres"])},
+                "damping": args.damping, "xi_given": [float(x) for x in args.xi],
+                "xi_form": args.xi_form, "csv_unit": args.unit, "estimator": args.estimator,
+                "n_boot": args.n_boot, "seed": args.seed,
+                "inputs": inputs,
+            },
+            "truth": {
+                "n_modes": int(len(truth)), "zero_modes": doc["zero_modes"],
+                "omega0_range": [float(truth["omega0"].min()), float(truth["omega0"].max())],
+                "dB_nn_over_omega0_sq_median_abs":
+                    float(np.median(np.abs(truth["dB_nn"] / truth["omega0"] ** 2))),
+            },
+            "datasets": [c.summary for c in comps],
+            "collapse": analysis.collapse,
+            "inversion_warnings": messages,
+            "units": {"xi": "s", "omega0": "rad/s", "dB_nn": "(rad/s)^2",
+                      "errors": "relative (dimensionless); dB_nn errors relative to omega0^2"},
+            "files": {},
+        }
+
+        if not args.no_figures:
+            t0 = stage("figures")
+            from simulate.figures_validate import make_validation_figures
+
+            traj = _trajectories(args, spec_dir, packing_dir, truth, doc, result)
+            written = make_validation_figures(tmp, analysis, rows, truth, result,
+                                              trajectories=traj)
+            result["files"]["figures"] = written
+            timing["figures"] = time.perf_counter() - t0
+            bar.update()
+        result["files"].update({"comparison": "comparison.csv", "inversion": ["inversion/modes.csv",
+                                "inversion/dos.csv"], "spectrum": "spectrum/",
+                                "markdown": "validation.md"})
+        timing["total"] = time.perf_counter() - t_start
+        result["timing_s"] = timing
+        from invert.analysis import jsonable
+
+        result = jsonable(result)
+        write_text(tmp / "validation.json",
+                   json.dumps(result, indent=1, allow_nan=False) + "\n")
+        write_text(tmp / "validation.md", render_markdown(result))
+        bar.close()
+        from simulate.packing import replace_dir
+
+        replace_dir(tmp, out)
+    except BaseException:
+        bar.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return result
+
+
+def _trajectories(args: argparse.Namespace, spec_dir: Path, packing_dir: Path,
+                  truth: pd.DataFrame, doc: dict, result: dict) -> list:
+    """Paths ω_n(ξ) (rad/s) of ``args.trajectories`` modes for Fig. 1, or [] with a note."""
+    if args.trajectories == 0:
+        return []
+    try:
+        from simulate.matrices import load_matrix
+        from simulate.packing import Packing
+        from simulate.trajectories import trajectories
+    except ImportError as exc:  # pragma: no cover - depends on the other helpers' files
+        result["trajectories"] = {"note": f"simulate.trajectories not usable: {exc}"}
+        return []
+    K = load_matrix(spec_dir / "K.npz")
+    B = load_matrix(spec_dir / "B.npz")
+    masses = Packing.load(packing_dir).masses
+    w = truth.sort_values("omega0")
+    # modes spread over the lower half of the spectrum: they reach critical damping
+    # inside the xi range and stay in the frame of Fig. 1
+    pick = [int(w["mode"].iloc[int(q * (len(w) - 1))]) for q in
+            np.linspace(0.1, 0.5, args.trajectories)]
+    xi_max = 1.25 * max(float(e["xi"]) for e in doc["xi"])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            trs = trajectories(K, B, masses, modes=pick, xi_max=xi_max,
+                               progress=not args.quiet)
+    except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+        result["trajectories"] = {"note": f"trajectories failed: {exc}"}
+        return []
+    result["trajectories"] = {"modes": pick, "xi_max": xi_max,
+                              "xi_nc": [float(t.xi_nc) for t in trs],
+                              "omega0": [float(t.omega0) for t in trs]}
+    return trs
+
+
+# --------------------------------------------------------------------------- markdown
+
+
+def _f(x: Any, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    if isinstance(x, (int, np.integer)) and not isinstance(x, bool):
+        return str(int(x))
+    x = float(x)
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e4:
+        return f"{x:.{digits}g}"
+    return f"{x:.{max(digits - 1, 1)}e}"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def render_markdown(result: dict) -> str:
+    """``validation.md``: the run's numbers as tables for people (kHz, 2πξ in ms).
+
+    Parameters
+    ----------
+    result : dict
+        The content of ``validation.json`` (SI).
+
+    Returns
+    -------
+    str
+        Markdown text.
+    """
+    s = result["setup"]
+    tr = result["truth"]
+    lo, hi = (v / KHZ for v in tr["omega0_range"])
+    ds = result["datasets"]
+    damping = ("Eq. 22 (every contact damped with the mean stiffness)"
+               if s["damping"] == "eq22" else "proportional, B = K (Eq. 8)")
+    out = [
+        "# Validation run: simulate → CSV → invert → compare with the truth",
+        "",
+        f"Packing: {s['packing']['n_spheres']} spheres ({s['packing']['source']}, seed "
+        f"{s['seed']}); damping {damping}; {tr['n_modes']} nonzero undamped modes, f0 = "
+        f"{lo:.3g}–{hi:.3g} kHz; {tr['zero_modes']['count']} near-zero modes left out; "
+        f"median |ΔB̃_nn|/ω0² = {tr['dB_nn_over_omega0_sq_median_abs']:.3g}. "
+        f"CSVs written in {s['csv_unit']} and read back with `invert.io.read_modes`; "
+        f"ξ estimator `{s['estimator']}` ({s['n_boot']} bootstrap replicates).",
+        "",
+        "## ξ and counts",
+        "",
+        "ξ_eff is what first-order theory (Eq. 6) predicts the circle fit finds: the same "
+        "estimator run on the roots ω_n0 − iξB̃_nn/2 of the true modes (each on the circle of "
+        "ξB̃_nn/ω_n0²); given only where ξω0/2 ≤ 0.5 for every underdamped mode and the "
+        "root ↔ mode map is reliable (median overlap ≥ 0.5). Counted = underdamped + `−` "
+        "overdamped roots (Eqs. 18, 25); it should equal the number of true modes; *mode "
+        "twice*: counted rows that the root ↔ mode map gives the same mode.",
+        "",
+    ]
+    rows = []
+    for d in ds:
+        x, c = d["xi"], d["counts"]
+        f = 2e3 * np.pi
+        rows.append([
+            _f(d["two_pi_xi_ms"], 4), _f(x["recovered"] * f, 4), _f(x["rel_err"], 2),
+            _f(None if x["first_order_effective"] is None else x["first_order_effective"] * f,
+               4),
+            _f(x["rel_err_vs_first_order"], 2), x["estimator"],
+            f"{c['underdamped']} / {c['overdamped_plus']} / {c['overdamped_minus']}",
+            f"{c['counted']} / {c['true_modes']}", str(c["modes_counted_twice"]),
+        ])
+    out.append(_table(["2πξ (ms)", "recovered (ms)", "rel. err", "ξ_eff (ms)",
+                       "rel. err vs ξ_eff", "estimator", "under / over+ / over−",
+                       "counted / true", "mode twice"], rows))
+    out += ["", "## Undamped frequencies ω0", "",
+            "Relative errors |ω0 − ω0_true|/ω0_true: *matched* through the spectrum stage's "
+            "root ↔ mode map (eigenvector overlap; the median overlap says how reliable it is), "
+            "*sorted* by rank within the class (no map needed).", ""]
+    rows = []
+    for d in ds:
+        u, o = d["omega0"]["underdamped"], d["omega0"]["overdamped"]
+        rows.append([
+            _f(d["two_pi_xi_ms"], 4), str(u["matched"]["n"]),
+            _f(u["matched"]["median_abs"], 2), _f(u["matched"]["max_abs"], 2),
+            _f(u["sorted_within_class"]["median_abs"], 2),
+            _f(u["sorted_within_class"]["max_abs"], 2), str(o["matched"]["n"]),
+            _f(o["matched"]["median_abs"], 2), _f(o["matched"]["max_abs"], 2),
+            _f(o["sorted_within_class"]["median_abs"], 2),
+            _f(d["omega0"]["total_sorted"]["median_abs"], 2),
+            _f(d["omega0"]["total_sorted"]["max_abs"], 2),
+            _f(d["matching"]["median_overlap"], 2),
+        ])
+    out.append(_table(["2πξ (ms)", "n under", "under median", "under max", "under sorted med.",
+                       "under sorted max", "n over", "over median", "over max",
+                       "over sorted med.", "total sorted med.", "total sorted max",
+                       "median overlap"], rows))
+    out += ["", "## Deviation ΔB̃_nn (Eq. 17) and DOS", "",
+            "ΔB̃_nn deduced from Δθ_n against the true ẽᵀΔB̃ẽ (Eq. 15), for the underdamped "
+            "modes with an intersection of the circles of Eqs. 10 and 11; errors relative to "
+            "ω0². Only the product ξB is observable, so the method can at best find ΔB̃ "
+            "referred to its own ξ: *at ξ_rec* compares with (ξ/ξ_rec)·B̃_nn − ω0², which is the "
+            "plain truth when ξ_rec = ξ. KS: distance between the counted ω0 and the true ω0 "
+            "(0 = identical distributions).", ""]
+    rows = []
+    for d in ds:
+        b = d["dB_nn"]
+        r = b["at_recovered_xi"]
+        rows.append([
+            _f(d["two_pi_xi_ms"], 4), str(b["n"]), _f(b["pearson"], 3), _f(b["slope"], 3),
+            _f(b["median_abs_true_rel"], 2), _f(b["median_abs_err_rel"], 2),
+            _f(b["max_abs_err_rel"], 2), _f(r["pearson"], 4), _f(r["median_abs_err_rel"], 2),
+            _f(r["max_abs_err_rel"], 2), str(b["n_no_intersection"]),
+            _f(d["dos"]["ks_total_vs_truth"], 3),
+        ])
+    out.append(_table(["2πξ (ms)", "n", "Pearson r", "slope", "median abs true/ω0²",
+                       "median abs err/ω0²", "max abs err/ω0²", "r at ξ_rec",
+                       "median err at ξ_rec", "max err at ξ_rec", "no intersection",
+                       "KS vs truth"], rows))
+    col = result.get("collapse")
+    if col:
+        names = {d["name"]: _f(d["two_pi_xi_ms"], 4) for d in ds}
+        pair = " and ".join(f"2πξ = {names.get(p, p)} ms" for p in col["pair"])
+        out += ["", f"Collapse of the total DOS (Fig. 4): largest pairwise KS distance "
+                    f"{col['ks']:.3g} ({pair})."]
+    if result.get("inversion_warnings"):
+        out += ["", "Warnings of the inversion:", ""]
+        out += [f"- {w}" for w in result["inversion_warnings"]]
+    figs = result.get("files", {}).get("figures") or []
+    if figs:
+        out += ["", "## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figs]
+    return "\n".join(out) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``granular-dos validate``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments after ``validate``; None: ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        0 success, 2 bad input (one-line message), 1 packing not converged.
+    """
+    parser = get_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    from simulate.settle import NotConvergedError
+
+    try:
+        result = run(args)
+    except NotConvergedError as exc:
+        sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
+        return 1
+    except (ValueError, OSError) as exc:
+        msg = " ".join(str(exc).split())
+        sys.stderr.write(f"{PROG}: error: {msg}\n")
+        return 2
+    if not args.quiet:
+        sys.stdout.write(render_markdown(result).split("## Undamped")[0])
+        sys.stdout.write(f"wrote {args.out}/validation.json, validation.md\n")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
