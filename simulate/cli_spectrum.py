@@ -260,7 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         doc = run(args)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, KeyError) as exc:          # KeyError: malformed packing.json
         msg = " ".join(str(exc).split())
         sys.stderr.write(f"granular-dos simulate spectrum: error: {msg}\n")
         return 2
