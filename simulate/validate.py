@@ -718,16 +718,15 @@ def _trajectories(args: argparse.Namespace, spec_dir: Path, packing_dir: Path,
     # inside the xi range and stay in the frame of Fig. 1
     pick = [int(w["mode"].iloc[int(q * (len(w) - 1))]) for q in
             np.linspace(0.1, 0.5, args.trajectories)]
-    xi_max = 1.25 * max(float(e["xi"]) for e in doc["xi"])
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            trs = trajectories(K, B, masses, modes=pick, xi_max=xi_max,
-                               progress=not args.quiet)
+            # each followed through its own critical damping to 1.5 ξ_nc (Fig. 1's dashes)
+            trs = trajectories(K, B, masses, modes=pick, progress=not args.quiet)
     except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
         result["trajectories"] = {"note": f"trajectories failed: {exc}"}
         return []
-    result["trajectories"] = {"modes": pick, "xi_max": xi_max,
+    result["trajectories"] = {"modes": pick, "xi_max": [float(t.xi_max) for t in trs],
                               "xi_nc": [float(t.xi_nc) for t in trs],
                               "omega0": [float(t.omega0) for t in trs]}
     return trs
