@@ -43,11 +43,19 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from invert import circle
-from invert.deviation import DOUBT_THRESHOLD, deviation
+from invert.deviation import DOUBT_THRESHOLD, _deviation_xyr
 from invert.dos import collapse, dos_histogram
 from invert.io import InputError
-from invert.modes import OVERDAMPED, UNDERDAMPED, ZERO, Classification, ModeSet, classify
-from invert.undamped import abs_omega_err, omega0_overdamped, omega0_underdamped
+from invert.modes import (
+    CLASSES,
+    OVERDAMPED,
+    UNDERDAMPED,
+    ZERO,
+    Classification,
+    ModeSet,
+    classify,
+)
+from invert.undamped import _abs_err_xy, omega0_overdamped
 
 __all__ = [
     "ESTIMATOR_CHOICES",
@@ -190,7 +198,8 @@ class DatasetAnalysis:
             "recommended_estimator": self.xi.estimator,
             "rayleigh": None if self.rayleigh is None else self.rayleigh.to_dict(),
             "proportional_damping": {"consistent": self.proportional.consistent,
-                                     "reason": self.proportional.reason},
+                                     "reason": self.proportional.reason,
+                                     "tested": self.proportional.tested},
             "free_circle": None if self.free_circle is None else self.free_circle.to_dict(),
             "trend": None if self.trend is None else self.trend.to_dict(),
             "critical_frequency": {"value": 2.0 / xi if xi > 0 else None, "unit": "rad/s",
@@ -245,17 +254,18 @@ def _input_error(modes: ModeSet, reason: str) -> InputError:
     return InputError(reason, file=modes.source)
 
 
-def _fit_xi(name: str, sub: ModeSet, w4: np.ndarray, sre: np.ndarray, sim: np.ndarray, *,
-            estimator: str, n_boot: int, seed: int, progress: bool):
-    if w4.size < MIN_FIT_MODES:
-        raise _input_error(sub, f"dataset {name!r} has {w4.size} usable underdamped mode(s); "
+def _fit_xi(name: str, sub: ModeSet, data: circle.CircleData | None, *, estimator: str,
+            n_boot: int, seed: int, progress: bool):
+    n_ud = 0 if data is None else data.n
+    if n_ud < MIN_FIT_MODES:
+        raise _input_error(sub, f"dataset {name!r} has {n_ud} usable underdamped mode(s); "
                                 f"the fit of xi needs at least {MIN_FIT_MODES} (or give xi)")
     ests: dict[str, Any] = {}
     try:
-        ests["wls"] = circle.fit_xi_wls(w4, sre, sim)
-        ests["robust"] = circle.fit_xi_robust(w4, sre, sim)
+        ests["wls"] = circle.fit_xi_wls(data)
+        ests["robust"] = circle.fit_xi_robust(data)
         if n_boot > 0:
-            ests["bootstrap"] = circle.fit_xi_bootstrap(w4, sre, sim, n_boot=n_boot, seed=seed,
+            ests["bootstrap"] = circle.fit_xi_bootstrap(data, n_boot=n_boot, seed=seed,
                                                         progress=progress)
     except ValueError as exc:
         raise _input_error(sub, f"dataset {name!r}: {exc}") from exc
@@ -263,17 +273,26 @@ def _fit_xi(name: str, sub: ModeSet, w4: np.ndarray, sre: np.ndarray, sim: np.nd
     return ests[pick], ests
 
 
-def _diagnostics(w4, sre, sim):
-    """Rayleigh, free circle, trend; None (and the reason) where a fit cannot run."""
+def _diagnostics(data: circle.CircleData | None, bad_data: str | None = None):
+    """Rayleigh, free circle, trend on one CircleData; None (and why) where a fit cannot run."""
     out, skipped = [], {}
     for key, fn in (("rayleigh", circle.fit_rayleigh), ("free_circle", circle.fit_free_circle),
                     ("trend", circle.xi_trend)):
+        if data is None:
+            out.append(None)
+            skipped[key] = bad_data or (f"no underdamped modes (it needs at least "
+                                        f"{circle.MIN_MODES[key]})")
+            continue
         try:
-            out.append(fn(w4, sre, sim))
+            out.append(fn(data))
         except ValueError as exc:  # e.g. fewer modes than the fit needs
             out.append(None)
             skipped[key] = str(exc)
     return (*out, skipped)
+
+
+_CLASS_OBJ = np.asarray(CLASSES, dtype=object)
+_BRANCH_OBJ = np.asarray(["", "+", "-"], dtype=object)
 
 
 def _flag_strings(mask: np.ndarray) -> np.ndarray:
@@ -351,111 +370,130 @@ def analyze(
         raise _input_error(modes, "no modes to analyse")
 
     n = len(modes)
-    codes, uniq = pd.factorize(np.asarray(modes.dataset, dtype=object))  # first-appearance order
-    names = [str(u) for u in uniq]
-    labels = np.asarray(names, dtype=object)[codes]
-    col_cls = np.empty(n, dtype=object)
-    col_branch = np.full(n, "", dtype=object)
+    codes, names = modes.dataset_codes()               # first-appearance order
+    single = len(names) == 1
+    col_code = np.empty(n, dtype=np.int8)               # class code (CLASSES index)
+    col_branch = np.zeros(n, dtype=np.int8)             # 0 "", 1 "+", 2 "-"
     col_w0 = np.full(n, np.nan)
     col_w0e = np.full(n, np.nan)
     col_dev = {k: np.full(n, np.nan) for k in ("dt", "db", "dbe", "lo", "hi")}
-    col_mask = np.zeros(n, dtype=np.int64)
-    bit = {f: np.int64(1 << i) for i, f in enumerate(FLAGS)}
+    col_mask = np.zeros(n, dtype=np.int16)
+    bit = {f: np.int16(1 << i) for i, f in enumerate(FLAGS)}
 
     results: dict[str, dict[str, Any]] = {}
-    for k, name in enumerate(tqdm(names, desc="datasets", disable=not progress or len(names) < 2)):
-        if len(names) == 1:
+    for k, name in enumerate(tqdm(names, desc="datasets", disable=not progress or single)):
+        if single:
             idx, sub = None, modes
         else:
             idx = np.flatnonzero(codes == k)
             sub = modes.take(idx)
+            sub._cache["codes"] = (np.zeros(idx.size, dtype=np.intp), [name])
         cl = classify(sub, **classify_kw)
-        cls = cl.cls
+        code = cl.code
         partner = sub.partner >= 0
+        any_partner = bool(partner.any())
         om = sub.omega
         sre, sim = sub.sigma_re, sub.sigma_im
-        ud = (cls == UNDERDAMPED) & ~partner
-        od = (cls == OVERDAMPED) & ~partner
-        zero = (cls == ZERO) & ~partner
-        neg = om.real < 0
-        mask = np.zeros(om.size, dtype=np.int64)
-        mask[partner] |= bit["partner"]
-        mask[~np.isfinite(sre) & ~np.isfinite(sim)] |= bit["no_sigma"]
-        mask[cls == ZERO] |= bit["zero"]
-        mask[ud & neg] |= bit["folded"]
-        w4 = om[ud]
-        w4 = np.where(w4.real < 0, -np.conj(w4), w4)
-        u_sre, u_sim = sre[ud], sim[ud]
+        ud, od, zero = code == 0, code == 1, code == 2
+        if any_partner:
+            ud &= ~partner
+            od &= ~partner
+            zero &= ~partner
+        mask = np.zeros(om.size, dtype=np.int16)
+        if any_partner:
+            mask[partner] |= bit["partner"]
+        no_sig = ~np.isfinite(sre)
+        no_sig &= ~np.isfinite(sim)
+        mask[no_sig] |= bit["no_sigma"]
+        mask[code == 2] |= bit["zero"]
+        ud_pos = np.flatnonzero(ud)
+        w_ud = om[ud_pos]                               # either quadrant: the fits fold
+        u_sre, u_sim = sre[ud_pos], sim[ud_pos]
+        mask[ud_pos[w_ud.real < 0]] |= bit["folded"]
+        data, bad_data = None, None
+        if w_ud.size:
+            try:
+                data = circle.CircleData.from_arrays(w_ud, u_sre, u_sim)
+            except ValueError as exc:
+                if xi is None:
+                    raise _input_error(sub, f"dataset {name!r}: {exc}") from exc
+                bad_data = str(exc)             # a given ξ: no fit needs the modes
+        if data is not None:
+            geo = (data.x, data.y, data.absw)   # |Re ω|, Im ω, |ω| of the underdamped modes
+        else:
+            geo = (np.abs(w_ud.real), np.ascontiguousarray(w_ud.imag), np.abs(w_ud))
 
         if xi is None:
-            est, ests = _fit_xi(name, sub, w4, u_sre, u_sim, estimator=estimator,
-                                n_boot=int(n_boot), seed=seed, progress=progress)
+            est, ests = _fit_xi(name, sub, data, estimator=estimator, n_boot=int(n_boot),
+                                seed=seed, progress=progress)
         else:
-            est = fixed_xi(xi, xi_err, w4.size)
+            est = fixed_xi(xi, xi_err, ud_pos.size)
             ests = {"fixed": est}
-        rayleigh, free, trend, skipped = _diagnostics(w4, u_sre, u_sim)
-        verdict = circle.proportional_verdict(rayleigh, free, trend)
+        rayleigh, free, trend, skipped = _diagnostics(data, bad_data)
+        verdict = circle.proportional_verdict(rayleigh, free, trend, skipped=skipped)
 
         xv = float(est.value)
         xe = float(est.stderr) if np.isfinite(est.stderr) else 0.0
         have_xi = bool(np.isfinite(xv) and xv > 0)
         w0 = np.full(om.size, np.nan)
         w0e = np.full(om.size, np.nan)
-        w0[ud], w0e[ud] = omega0_underdamped(w4, u_sre, u_sim)
-        branch = np.full(om.size, "", dtype=object)
+        if ud_pos.size:
+            w0[ud_pos] = geo[2]                         # ω0 = |ω| (Eq. 18)
+            w0e[ud_pos] = _abs_err_xy(*geo, u_sre, u_sim)
+        branch = np.zeros(om.size, dtype=np.int8)
         n_minus = 0
         if od.any():
             if have_xi:
                 od_pos = np.flatnonzero(od)
-                a = np.abs(om[od_pos])
+                w_od = om[od_pos]
+                a = np.abs(w_od)
                 plus = a * xv < 2.0
-                n_minus = int(np.count_nonzero(~plus))
-                branch[od_pos] = np.where(plus, "+", "-").astype(object)
+                n_minus = int(od_pos.size - np.count_nonzero(plus))
+                branch[od_pos] = 2 - plus
                 w0[od_pos], w0e[od_pos] = omega0_overdamped(
-                    a, abs_omega_err(om[od_pos], sre[od_pos], sim[od_pos]), xv, xe)
+                    a, _abs_err_xy(w_od.real, w_od.imag, a, sre[od_pos], sim[od_pos]), xv, xe)
                 mask[od_pos[plus]] |= bit["plus_branch"]
             else:
                 mask[od] |= bit["no_xi"]
         dev_summary = {"n": 0, "n_no_intersection": 0, "n_first_order_doubt": 0}
-        dev_cols = None
-        if ud.any() and have_xi:
-            dev = deviation(w4, xv, sigma_re=u_sre, sigma_im=u_sim, xi_err=xe,
-                            doubt_threshold=doubt_threshold)
-            ud_pos = np.flatnonzero(ud)
-            dev_cols = (ud_pos, dev)
+        dev = None
+        if ud_pos.size and have_xi:
+            dev = _deviation_xyr(*geo, xv, u_sre, u_sim, xe, doubt_threshold)
             mask[ud_pos[dev.no_intersection]] |= bit["no_intersection"]
             mask[ud_pos[dev.first_order_doubt]] |= bit["first_order_doubt"]
-            ok = np.isfinite(dev.dB)
-            dev_summary = {"n": int(ok.sum()),
-                           "n_no_intersection": int(dev.no_intersection.sum()),
-                           "n_first_order_doubt": int(dev.first_order_doubt.sum())}
-            if ok.any():
-                db = dev.dB[ok]
+            n_no = int(np.count_nonzero(dev.no_intersection))
+            dev_summary = {"n": ud_pos.size - n_no, "n_no_intersection": n_no,
+                           "n_first_order_doubt": int(np.count_nonzero(dev.first_order_doubt))}
+            if dev_summary["n"]:
+                db = dev.dB[~dev.no_intersection] if n_no else dev.dB
                 dev_summary.update({
                     "median": float(np.median(db)), "mean": float(db.mean()),
                     "min": float(db.min()), "max": float(db.max())})
-        elif ud.any():
-            mask[ud] |= bit["no_xi"]
+        elif ud_pos.size:
+            mask[ud_pos] |= bit["no_xi"]
 
-        sel = slice(None) if idx is None else idx
-        col_cls[sel] = cls
-        col_branch[sel] = branch
-        col_w0[sel] = w0
-        col_w0e[sel] = w0e
-        col_mask[sel] = mask
-        if dev_cols is not None:
-            pos = dev_cols[0] if idx is None else idx[dev_cols[0]]
-            d = dev_cols[1]
-            for key, val in (("dt", d.delta_theta), ("db", d.dB), ("dbe", d.dB_err),
-                             ("lo", d.dB_lo), ("hi", d.dB_hi)):
+        if single:
+            col_code, col_branch, col_w0, col_w0e, col_mask = code, branch, w0, w0e, mask
+        else:
+            col_code[idx] = code
+            col_branch[idx] = branch
+            col_w0[idx] = w0
+            col_w0e[idx] = w0e
+            col_mask[idx] = mask
+        if dev is not None:
+            pos = ud_pos if idx is None else idx[ud_pos]
+            for key, val in (("dt", dev.delta_theta), ("db", dev.dB), ("dbe", dev.dB_err),
+                             ("lo", dev.dB_lo), ("hi", dev.dB_hi)):
                 col_dev[key][pos] = val
-        counts = {UNDERDAMPED: int(ud.sum()), OVERDAMPED: int(od.sum()), ZERO: int(zero.sum())}
+        n_ud = int(ud_pos.size)
+        counts = {UNDERDAMPED: n_ud, OVERDAMPED: int(np.count_nonzero(od)),
+                  ZERO: int(np.count_nonzero(zero))}
         results[name] = dict(
-            idx=idx, sub=sub, cl=cl, counts=counts, n_partners=int(partner.sum()), est=est,
-            ests=ests, rayleigh=rayleigh, free=free, trend=trend, verdict=verdict,
-            dos_in={UNDERDAMPED: w0[ud], OVERDAMPED: w0[od][np.isfinite(w0[od])]},
-            summary={"n_counted": {UNDERDAMPED: int(ud.sum()), OVERDAMPED: n_minus,
-                                   "total": int(ud.sum()) + n_minus},
+            idx=idx, sub=sub, cl=cl, counts=counts, n_partners=int(np.count_nonzero(partner)),
+            est=est, ests=ests, rayleigh=rayleigh, free=free, trend=trend, verdict=verdict,
+            dos_in={UNDERDAMPED: w0[ud_pos], OVERDAMPED: w0[od][np.isfinite(w0[od])]},
+            summary={"n_counted": {UNDERDAMPED: n_ud, OVERDAMPED: n_minus,
+                                   "total": n_ud + n_minus},
                      "deviation": {**dev_summary, "unit": "(rad/s)^2"},
                      "diagnostics_skipped": skipped},
         )
@@ -464,10 +502,13 @@ def analyze(
         # object dtype as built: skips pandas' per-element conversion to its str dtype
         return pd.Series(a, dtype=object, copy=False)
 
+    # labels from integer codes only here, at the table's edge (an object take is cheap)
     table = pd.DataFrame({
-        "dataset": text(labels), "row": np.asarray(modes.row, dtype=np.int64),
-        "re": modes.omega.real, "im": modes.omega.imag, "class": text(col_cls),
-        "branch": text(col_branch), "omega0": col_w0, "omega0_err": col_w0e,
+        "dataset": text(np.asarray(names, dtype=object)[codes]),
+        "row": np.asarray(modes.row, dtype=np.int64),
+        "re": modes.omega.real, "im": modes.omega.imag,
+        "class": text(_CLASS_OBJ[col_code]), "branch": text(_BRANCH_OBJ[col_branch]),
+        "omega0": col_w0, "omega0_err": col_w0e,
         "delta_theta": col_dev["dt"], "dB_nn": col_dev["db"], "dB_nn_err": col_dev["dbe"],
         "dB_nn_lo": col_dev["lo"], "dB_nn_hi": col_dev["hi"],
         "flags": text(_flag_strings(col_mask)),

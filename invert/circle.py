@@ -121,7 +121,7 @@ from dataclasses import dataclass, field
 
 import lmfit
 import numpy as np
-from scipy import special, stats
+from scipy import linalg, special, stats
 from tqdm.auto import tqdm
 
 __all__ = [
@@ -158,6 +158,10 @@ MIN_MODES = {"xi": 2, "rayleigh": 3, "trend": 3, "free_circle": 4}
 EXACT_RTOL = 1e-9
 #: Default rejection threshold of the robust estimator, in robust standard deviations.
 ROBUST_CUT = 3.5
+#: How the linear fits (wls, Rayleigh, trend) hand their data to lmfit (in ``details``).
+_REDUCED_NOTE = ("sufficient statistics: lmfit fits the R factor of the weighted design "
+                 "matrix (same parameters and covariance as the full fit); chisqr, ndata, "
+                 "nfree, redchi, aic, bic are those of all modes")
 #: Above n·n_boot of this size the bootstrap loops over replicates with np.bincount.
 _BOOT_BLOCK = 2_000_000
 
@@ -424,22 +428,27 @@ class Verdict:
         The threshold used.
     tests : dict
         Test name -> deviation in σ (inf for a deviation with zero uncertainty).
+    tested : bool
+        False when no diagnostic could run: ``consistent`` is then True by default
+        (nothing speaks against proportional damping), not a finding, and ``reason``
+        says why nothing was tested.
     """
 
     consistent: bool
     reason: str
     nsigma: float = 3.0
     tests: dict = field(default_factory=dict)
+    tested: bool = True
 
     def to_dict(self) -> dict:
-        """JSON-ready dict ``{"consistent", "reason", "nsigma", "tests"}``.
+        """JSON-ready dict ``{"consistent", "reason", "tested", "nsigma", "tests"}``.
 
         Returns
         -------
         dict
         """
         return _json({"consistent": self.consistent, "reason": self.reason,
-                      "nsigma": self.nsigma, "tests": self.tests})
+                      "tested": self.tested, "nsigma": self.nsigma, "tests": self.tests})
 
 
 # --------------------------------------------------------------------------- inputs
@@ -554,9 +563,20 @@ class CircleData:
             self._cache["xi_n"] = -self.b / self.a
         return self._cache["xi_n"]
 
+    @property
+    def absw(self) -> np.ndarray:
+        """|ω| in rad/s (= ω0 of Eq. 18)."""
+        if "absw" not in self._cache:
+            self._cache["absw"] = np.sqrt(self.a)
+        return self._cache["absw"]
+
     def var_e(self, k: float) -> np.ndarray:
         """σ_e,n² of the circle residual e_n = ξ|ω_n|² + 2 Im ω_n at ξ = ``k`` (s)."""
-        return (k * self.P + self.Q) * k + self.R
+        v = np.multiply(self.P, k)
+        v += self.Q
+        v *= k
+        v += self.R
+        return v
 
     def sigma_info(self) -> dict:
         """How the uncertainties were treated (for ``details``)."""
@@ -739,29 +759,54 @@ def _birge(redchi: float) -> float:
     return math.sqrt(max(1.0, redchi)) if math.isfinite(redchi) else 1.0
 
 
+def _dot(u: np.ndarray, v: np.ndarray) -> float:
+    """Σ u v of two float vectors, single-threaded (``np.einsum``).
+
+    ``np.dot`` goes to a threaded BLAS, whose threads spin for the CPU on a shared
+    machine: for a dot product of 10⁶ numbers einsum is several times cheaper.
+    """
+    return float(np.einsum("i,i->", u, v))
+
+
+def _orear_iterate(a, b, var_e, k: float, tol: float, maxiter: int):
+    """Fixed-point iteration ξ ← −Σ w a b / Σ w a², w = 1/var_e(ξ); (ξ, w, converged)."""
+    w = wa = None
+    sums = (float("nan"), float("nan"))
+    for _ in range(maxiter):
+        w = var_e(k)
+        np.divide(1.0, w, out=w)
+        wa = np.multiply(w, a, out=wa)
+        sums = (_dot(wa, a), _dot(wa, b))             # Σ w a², Σ w a b
+        k_new = -sums[1] / sums[0]
+        step, k = abs(k_new - k), k_new
+        if step <= tol * abs(k) or k == 0.0:
+            return k, w, True, sums
+    return k, w, False, sums
+
+
 def _orear(d: CircleData, tol: float = 1e-13, maxiter: int = 50) -> tuple[float, np.ndarray]:
     """Self-consistent effective-variance weighted estimate of ξ and its weights 1/σ_e².
 
     Iterates ξ ← −Σ w a b / Σ w a², w = 1/σ_e²(ξ) from the unweighted closed form
-    (Orear 1982); cached on ``d``.
+    (Orear 1982); cached on ``d``. On many modes the iteration first runs on an
+    evenly strided subset, whose fixed point is a close start for the full one
+    (the fixed point, hence the result, does not depend on the start).
     """
     if "orear" in d._cache:
         return d._cache["orear"]
     a, b = d.a, d.b
-    k = float(-np.dot(a, b) / np.dot(a, a))
-    converged = False
-    for _ in range(maxiter):
-        w = 1.0 / d.var_e(k)
-        wa = w * a
-        k_new = float(-np.dot(wa, b) / np.dot(wa, a))
-        step, k = abs(k_new - k), k_new
-        if step <= tol * abs(k) or k == 0.0:
-            converged = True
-            break
-    if not converged:
-        w = 1.0 / d.var_e(k)
+    sub = _stride(d.n)
+    if sub != slice(None):
+        a_s, b_s = a[sub], b[sub]
+        P, Q, R = d.P[sub], _at(d.Q, sub), _at(d.R, sub)
+        k0 = -_dot(a_s, b_s) / _dot(a_s, a_s)
+        k = _orear_iterate(a_s, b_s, lambda k: (k * P + Q) * k + R, k0, 1e-9, maxiter)[0]
+    else:
+        k = -_dot(a, b) / _dot(a, a)
+    k, w, converged, sums = _orear_iterate(a, b, d.var_e, k, tol, maxiter)
     d._cache["orear"] = (k, w)
     d._cache["orear_converged"] = converged
+    d._cache["orear_sums"] = sums        # Σ w a², Σ w a b with the returned weights
     return k, w
 
 
@@ -780,6 +825,67 @@ def _fit_stats(result) -> dict:
 def _minimize(fcn, jac, params: lmfit.Parameters, scale_covar: bool):
     mini = lmfit.Minimizer(fcn, params, scale_covar=scale_covar, nan_policy="propagate")
     return mini.minimize(method="leastsq", Dfun=jac, col_deriv=1)
+
+
+def _normal_solution(G: np.ndarray, g: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """θ̂ = −G⁻¹ g of a linear least-squares problem and the Cholesky factor L of G = L Lᵀ."""
+    try:
+        L = np.linalg.cholesky(G)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"{what}: the design matrix is singular") from None
+    theta = -linalg.cho_solve((L, True), g)
+    return theta, L
+
+
+def _fit_reduced(params: lmfit.Parameters, names: list[str], L: np.ndarray, g: np.ndarray,
+                 theta: np.ndarray, chi2_min: float, n: int, scale_covar: bool):
+    """lmfit fit of a linear model on its sufficient statistics, with full-data statistics.
+
+    The full problem has residuals r(θ) = y + J θ (n rows, p parameters ``names``);
+    with G = JᵀJ = L Lᵀ, g = Jᵀy and θ̂ = −G⁻¹g its χ²(θ) = |r(θ)|² equals, for every θ,
+    that of the p + 1 residuals ρ(θ) = (Lᵀθ + L⁻¹g, √χ²(θ̂)) — the rows of the R factor
+    of the thin QR decomposition of [J | y]. lmfit (Levenberg-Marquardt, exact
+    Jacobian) minimises ρ: the same parameters and the same covariance (JᵀJ)⁻¹ as a
+    fit of the n rows, at a cost independent of n. ``chi2_min`` = χ²(θ̂) is summed
+    over the data by the caller (not from G, which would cancel). The result's
+    ``ndata``, ``nfree``, ``redchi``, ``aic`` and ``bic`` are then set to the values
+    of the n rows, and with ``scale_covar`` the covariance is scaled by that reduced
+    χ², as lmfit does; ``result.residual`` holds the p + 1 reduced residuals.
+    """
+    p = len(names)
+    h = linalg.solve_triangular(L, g, lower=True)
+    LT = np.ascontiguousarray(L.T)
+    c = math.sqrt(max(chi2_min, 0.0))
+    jac_m = np.zeros((p, p + 1))
+    jac_m[:, :p] = L                       # ∂ρ_i/∂θ_j = L[j, i]  (col_deriv layout)
+
+    def fcn(pp):
+        th = np.array([pp[nm].value for nm in names])
+        return np.append(LT @ th + h, c)
+
+    # start a small fraction of a standard error off θ̂: exactly at θ̂ the gradient
+    # vanishes and MINPACK stops before its first step ("variable did not affect
+    # the fit"); the first Gauss-Newton step of a linear problem lands on θ̂
+    err = np.sqrt(np.diag(linalg.cho_solve((L, True), np.eye(p))))
+    for j, nm in enumerate(names):
+        par = params[nm]
+        v = float(theta[j] + 1e-3 * err[j])
+        par.value = min(max(v, par.min), par.max)
+    mini = lmfit.Minimizer(fcn, params, scale_covar=False, nan_policy="propagate")
+    res = mini.minimize(method="leastsq", Dfun=lambda pp: jac_m, col_deriv=1)
+    chisqr = float(np.dot(res.residual, res.residual))
+    res.ndata = int(n)
+    res.nfree = int(n - res.nvarys)
+    res.redchi = chisqr / max(1, res.nfree)
+    res.chisqr = max(chisqr, 1e-250 * n)
+    neg2 = n * math.log(res.chisqr / n)
+    res.aic = neg2 + 2 * res.nvarys
+    res.bic = neg2 + math.log(n) * res.nvarys
+    res.reduced_to_sufficient_statistics = True
+    if scale_covar and res.errorbars and res.covar is not None:
+        mini.scale_covar = True
+        mini._calculate_uncertainties_correlations()   # lmfit's own scaling, full redchi
+    return res
 
 
 def _significance(value: float, err: float, floor: float) -> float:
@@ -844,32 +950,31 @@ def fit_xi_wls(omega, sigma_re=None, sigma_im=None) -> XiEstimate:
     """
     d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["xi"], what="fit_xi_wls")
     k, w = _orear(d)
-    jac_m = np.empty((1, d.n))
-    A = jac_m[0]
-    np.sqrt(w, out=A)
-    B = d.b * A
-    A *= d.a
-    buf = np.empty(d.n)
-
-    def fcn(p):
-        np.multiply(A, p["xi"].value, out=buf)
-        np.add(buf, B, out=buf)
-        return buf
-
+    saa, sab = d._cache["orear_sums"]
+    if not saa > 0:
+        raise ValueError("fit_xi_wls: all weights are zero")
+    e = np.multiply(d.a, k)                 # residual ξ a + b at the closed form ξ̂ = k
+    e += d.b
+    e *= e
+    chi2_min = _dot(w, e)
+    del e
+    L = np.array([[math.sqrt(saa)]])
     params = lmfit.Parameters()
     params.add("xi", value=max(k, 0.0), min=0.0)
-    res = _minimize(fcn, lambda p: jac_m, params, scale_covar=not d.weighted)
+    res = _fit_reduced(params, ["xi"], L, np.array([sab]), np.array([k]), chi2_min, d.n,
+                       scale_covar=not d.weighted)
     xi = float(res.params["xi"].value)
     nu = d.n - 1
     chi2, redchi = float(res.chisqr), float(res.redchi)
     details = {**d.sigma_info(), **_fit_stats(res),
                "residual": "(xi |w|^2 + 2 Im w) / sigma_e, weights iterated to "
                            "self-consistency (effective variance)",
+               "fit_on": _REDUCED_NOTE,
                "weights_converged": bool(d._cache.get("orear_converged", True))}
     se = res.params["xi"].stderr
     if se is None or not np.isfinite(se):
         # e.g. at the bound ξ = 0, where lmfit's bound transformation has zero slope
-        se = 1.0 / math.sqrt(float(np.dot(A, A)))
+        se = 1.0 / math.sqrt(saa)
         if not d.weighted:
             se *= math.sqrt(redchi)
         details["stderr_method"] = "analytic (lmfit gave no stderr)"
@@ -1170,6 +1275,35 @@ def recommend(estimates: Mapping[str, XiEstimate], *, p_min: float = 1e-3,
 # --------------------------------------------------------------------------- diagnostics
 
 
+def _rayleigh_iterate(a, b, var_e, beta: float, w: np.ndarray, tol: float,
+                      maxiter: int = 50):
+    """Weights 1/σ_e²(β) iterated to self-consistency with the WLS β of α + β a + b = 0.
+
+    Returns (α̂, β̂, w, sums, converged): α̂, β̂ the closed-form solution with the
+    weights w, which are those at the previous β (within ``tol`` of β̂), and the
+    sums (Σw, Σwa, Σwa², Σwb, Σwab) of that solution.
+    """
+    wa = None
+    converged = False
+    for it in range(maxiter):
+        wa = np.multiply(w, a, out=wa)
+        sw, sa, saa = float(w.sum()), _dot(w, a), _dot(wa, a)
+        sb, sab = _dot(w, b), _dot(wa, b)
+        det = sw * saa - sa * sa
+        if not det > 1e-14 * sw * saa:
+            raise ValueError("fit_rayleigh: all modes have the same |ω|; α and β are not "
+                             "separable")
+        alpha = (sa * sab - saa * sb) / det
+        beta_new = (sa * sb - sw * sab) / det
+        step, beta = abs(beta_new - beta), beta_new
+        converged = step <= tol * abs(beta)
+        if converged or it == maxiter - 1:       # w, sums and (α, β) stay consistent
+            break
+        w = var_e(beta)
+        np.divide(1.0, w, out=w)
+    return alpha, beta, w, (sw, sa, saa, sb, sab), converged
+
+
 def fit_rayleigh(omega, sigma_re=None, sigma_im=None) -> RayleighFit:
     """Fit −2 Im ω = α + β|ω|² (Rayleigh damping C = αM + βK) with lmfit.
 
@@ -1197,46 +1331,35 @@ def fit_rayleigh(omega, sigma_re=None, sigma_im=None) -> RayleighFit:
     d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["rayleigh"], what="fit_rayleigh")
     a, b = d.a, d.b
     beta, w = _orear(d)
-    aa, ab = a * a, a * b
-    converged = False
-    for _ in range(50):
-        sw, sa, saa = float(w.sum()), float(np.dot(w, a)), float(np.dot(w, aa))
-        sb, sab = -float(np.dot(w, b)), -float(np.dot(w, ab))
-        det = sw * saa - sa * sa
-        if not det > 1e-14 * sw * saa:
-            raise ValueError("fit_rayleigh: all modes have the same |ω|; α and β are not "
-                             "separable")
-        alpha0 = (saa * sb - sa * sab) / det
-        beta_new = (sw * sab - sa * sb) / det
-        step, beta = abs(beta_new - beta), beta_new
-        w = 1.0 / d.var_e(beta)
-        if step <= 1e-12 * abs(beta):
-            converged = True
-            break
-    del aa, ab
-    jac_m = np.empty((2, d.n))
-    sq, A = jac_m[0], jac_m[1]
-    np.sqrt(w, out=sq)
-    np.multiply(a, sq, out=A)
-    B = b * sq
-    buf, tmp = np.empty(d.n), np.empty(d.n)
-
-    def fcn(p):
-        np.multiply(A, p["beta"].value, out=buf)
-        np.add(buf, B, out=buf)
-        np.multiply(sq, p["alpha"].value, out=tmp)
-        np.add(buf, tmp, out=buf)
-        return buf
-
+    sub = _stride(d.n)
+    if sub != slice(None):                 # close start from an evenly strided subset
+        a_s, b_s = a[sub], b[sub]
+        P, Q, R = d.P[sub], _at(d.Q, sub), _at(d.R, sub)
+        beta = _rayleigh_iterate(a_s, b_s, lambda k: (k * P + Q) * k + R, beta,
+                                 1.0 / ((beta * P + Q) * beta + R), 1e-9)[1]
+        w = d.var_e(beta)
+        np.divide(1.0, w, out=w)
+    alpha0, beta, w, sums, converged = _rayleigh_iterate(a, b, d.var_e, beta, w, 1e-12)
+    sw, sa, saa, sb, sab = sums
+    theta, L = _normal_solution(np.array([[sw, sa], [sa, saa]]), np.array([sb, sab]),
+                                "fit_rayleigh")
+    r = np.multiply(a, theta[1])           # residual α + β a + b at the closed form
+    r += b
+    r += theta[0]
+    r *= r
+    chi2_min = _dot(w, r)
+    del r
     params = lmfit.Parameters()
     params.add("alpha", value=alpha0)
     params.add("beta", value=beta)
-    res = _minimize(fcn, lambda p: jac_m, params, scale_covar=not d.weighted)
+    res = _fit_reduced(params, ["alpha", "beta"], L, np.array([sb, sab]), theta, chi2_min, d.n,
+                       scale_covar=not d.weighted)
     S = _birge(float(res.redchi)) if d.weighted else 1.0
     err = _errors(res, ["alpha", "beta"], S)
     al, be = float(res.params["alpha"].value), float(res.params["beta"].value)
     floor = EXACT_RTOL * float(np.abs(b).max())
-    details = {**d.sigma_info(), **_fit_stats(res), "weights_converged": converged}
+    details = {**d.sigma_info(), **_fit_stats(res), "weights_converged": converged,
+               "fit_on": _REDUCED_NOTE}
     corr = res.params["alpha"].correl or {}
     details["correl_alpha_beta"] = float(corr["beta"]) if "beta" in corr else None
     if d.weighted:
@@ -1349,23 +1472,30 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
     return fcn, jac, resid, jac_t
 
 
-def _gauss_newton(resid, jac_t, theta: tuple, maxiter: int = 6) -> tuple:
-    """Damped Gauss-Newton polish of θ = (a, b, g) (cheap: 3x3 normal equations via BLAS)."""
+def _gauss_newton(resid, jac_t, theta: tuple, maxiter: int = 6, gain: float = 1e-10) -> tuple:
+    """Damped Gauss-Newton polish of θ = (a, b, g): 3x3 normal equations, single-threaded sums.
+
+    Stops when the predicted decrease of χ² is below ``gain`` · χ².
+    """
     r = resid(*theta)
-    chi2 = float(np.dot(r, r))
+    chi2 = _dot(r, r)
     for _ in range(maxiter):
         J = jac_t(theta)
-        H = J @ J.T
+        H = np.empty((3, 3))
+        for i in range(3):
+            for k in range(i, 3):
+                H[i, k] = H[k, i] = _dot(J[i], J[k])
+        grad = np.array([_dot(J[i], r) for i in range(3)])
         try:
-            step = np.linalg.solve(H, -(J @ r))
+            step = np.linalg.solve(H, -grad)
         except np.linalg.LinAlgError:
             break
-        if float(step @ H @ step) <= 1e-10 * chi2:     # predicted gain negligible: done
+        if float(step @ H @ step) <= gain * chi2:      # predicted gain negligible: done
             break
         for _half in range(4):
             trial = tuple(float(t + s) for t, s in zip(theta, step, strict=True))
             r = resid(*trial)
-            c2 = float(np.dot(r, r))
+            c2 = _dot(r, r)
             if c2 <= chi2:
                 theta, chi2 = trial, c2
                 break
@@ -1416,7 +1546,11 @@ def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
     theta = (a0, b0, math.hypot(a0, b0) - r0)
     if sub != slice(None):                 # polish the start on an evenly strided subset
         theta = _gauss_newton(*_circle_problem(x, y, xs, ys, iso)[2:], theta)
-    fcn, jac = _circle_problem(d.x, d.y, sx, sy, iso)[:2]
+    fcn, jac, resid, jac_t = _circle_problem(d.x, d.y, sx, sy, iso)
+    if sub != slice(None):
+        # ... and on all modes, so that lmfit starts at its optimum: one
+        # Levenberg-Marquardt iteration (one Jacobian, one QR) then confirms it
+        theta = _gauss_newton(resid, jac_t, theta, maxiter=3, gain=1e-12)
     params = lmfit.Parameters()
     params.add("a", value=theta[0])
     params.add("b", value=theta[1])
@@ -1478,44 +1612,40 @@ def xi_trend(omega, sigma_re=None, sigma_im=None, *, xi: float | None = None) ->
             raise ValueError(f"xi must be finite, got {xi!r}")
         w = 1.0 / d.var_e(k)
     xi_n = d.xi_n
-    absw = np.sqrt(d.a)
-    W = w * d.a * d.a                       # 1/σ(ξ_n)² at the common ξ
+    absw = d.absw
+    W = np.multiply(w, d.a)                 # 1/σ(ξ_n)² = w |ω|⁴ at the common ξ
+    W *= d.a
     sW = float(W.sum())
-    ref = float(np.dot(W, absw)) / sW
-    t = absw - ref
-    Wt = W * t
-    stt = float(np.dot(Wt, t))
+    ref = _dot(W, absw) / sW
+    t = np.subtract(absw, ref)
+    Wt = np.multiply(W, t)
+    stt = _dot(Wt, t)
     span = float(absw.max() - absw.min())
     if not (stt > 0 and span > 0):
         raise ValueError("xi_trend: all modes have the same |ω|; no slope can be fitted")
-    c0 = float(np.dot(W, xi_n)) / sW
-    c1 = float(np.dot(Wt, xi_n)) / stt
-    jac_m = np.empty((2, d.n))
-    msq, mst = jac_m[0], jac_m[1]
-    np.sqrt(W, out=msq)
-    Y = msq * xi_n
-    np.multiply(msq, t, out=mst)
-    msq *= -1.0
-    mst *= -1.0
-    buf, tmp = np.empty(d.n), np.empty(d.n)
-
-    def fcn(p):
-        np.multiply(msq, p["intercept"].value, out=buf)
-        np.add(buf, Y, out=buf)
-        np.multiply(mst, p["slope"].value, out=tmp)
-        np.add(buf, tmp, out=buf)
-        return buf
-
+    # residuals √W (ξ_n − c0 − c1 t): J = −√W [1, t], y = √W ξ_n, JᵀJ = [[ΣW, 0], [0, ΣWt²]]
+    g = np.array([-_dot(W, xi_n), -_dot(Wt, xi_n)])
+    swt = float(Wt.sum())                   # 0 up to rounding (t is centred)
+    theta, L = _normal_solution(np.array([[sW, swt], [swt, stt]]), g, "xi_trend")
+    c0, c1 = float(theta[0]), float(theta[1])
+    r = np.multiply(t, -c1, out=t)          # ξ_n − c0 − c1 t at the closed form
+    r -= c0
+    r += xi_n
+    r *= r
+    chi2_min = _dot(W, r)
+    del W, Wt, t, r
     params = lmfit.Parameters()
     params.add("intercept", value=c0)
     params.add("slope", value=c1)
-    res = _minimize(fcn, lambda p: jac_m, params, scale_covar=not d.weighted)
+    res = _fit_reduced(params, ["intercept", "slope"], L, g, theta, chi2_min, d.n,
+                       scale_covar=not d.weighted)
     S = _birge(float(res.redchi)) if d.weighted else 1.0
     err = _errors(res, ["intercept", "slope"], S)
     c0, c1 = float(res.params["intercept"].value), float(res.params["slope"].value)
     rel = c1 * span / c0 if c0 != 0 else float("nan")
     floor = EXACT_RTOL * abs(c0) / span
-    details = {**d.sigma_info(), **_fit_stats(res), "xi_weights_at": k}
+    details = {**d.sigma_info(), **_fit_stats(res), "xi_weights_at": k,
+               "fit_on": _REDUCED_NOTE}
     if d.weighted:
         details["birge_factor"] = S
         details["p_value"] = float(stats.chi2.sf(res.chisqr, res.nfree))
@@ -1527,7 +1657,8 @@ def xi_trend(omega, sigma_re=None, sigma_im=None, *, xi: float | None = None) ->
 
 
 def proportional_verdict(rayleigh: RayleighFit | None, free_circle: FreeCircleFit | None,
-                         trend: TrendFit | None, *, nsigma: float = 3.0) -> Verdict:
+                         trend: TrendFit | None, *, nsigma: float = 3.0,
+                         skipped: Mapping[str, str] | None = None) -> Verdict:
     """Summarise the diagnostics as "consistent with proportional damping" yes/no.
 
     A test fails when its deviation exceeds ``nsigma`` standard errors: the
@@ -1545,11 +1676,15 @@ def proportional_verdict(rayleigh: RayleighFit | None, free_circle: FreeCircleFi
         :func:`xi_trend`; None skips a test.
     nsigma : float
         Threshold in standard errors (default 3).
+    skipped : mapping of str to str, optional
+        Diagnostic name -> why it could not run (e.g. too few modes), quoted in
+        the reason when no test could run.
 
     Returns
     -------
     Verdict
-        ``consistent`` and a ``reason`` quoting the numbers.
+        ``consistent`` and a ``reason`` quoting the numbers; ``tested`` False
+        (and ``consistent`` True by default) when no diagnostic was given.
     """
     if not (nsigma > 0 and math.isfinite(nsigma)):
         raise ValueError(f"nsigma must be a finite number > 0, got {nsigma!r}")
@@ -1581,11 +1716,18 @@ def proportional_verdict(rayleigh: RayleighFit | None, free_circle: FreeCircleFi
                       f"ξ_n changes with |ω| (slope {trend.slope:.4g} ± {trend.slope_err:.2g} "
                       f"s², {100 * trend.relative_change:.3g} % across the modes) {dev(s)}"))
     if not items:
-        return Verdict(True, "no diagnostic given: nothing tested", nsigma, {})
+        why = ", ".join(f"{k}: {v}" for k, v in (skipped or {}).items())
+        reason = ("NOT TESTED: proportional damping could not be tested, because no "
+                  "diagnostic (Rayleigh fit, free circle, trend of ξ_n) could run"
+                  + (f" ({why})" if why else " (none was given)")
+                  + ". 'consistent' is only the default, not a finding")
+        return Verdict(True, reason, nsigma, {}, tested=False)
     tests = {k: s for k, s, _ in items}
     fails = [txt for _, s, txt in items if not s <= nsigma]   # NaN fails too
     scaled = any(f is not None and not f.weighted for f in (rayleigh, free_circle, trend))
     note = " (errors scaled from the residual scatter: no σ given)" if scaled else ""
+    if skipped:
+        note += f" (not run: {', '.join(f'{k}: {v}' for k, v in skipped.items())})"
     if fails:
         reason = "; ".join(fails) + f" (threshold {nsigma:g}σ){note}"
         return Verdict(False, reason, nsigma, tests)

@@ -294,14 +294,23 @@ def deviation(
     n = omega.size
     sre = np.broadcast_to(np.asarray(np.nan if sigma_re is None else sigma_re, float), (n,))
     sim = np.broadcast_to(np.asarray(np.nan if sigma_im is None else sigma_im, float), (n,))
-    # the formulas of critical_angle, delta_b, delta_b_bounds and delta_b_err, sharing
-    # their intermediate arrays (this runs on up to millions of modes)
-    # In place where possible: this runs on up to millions of modes.
     x = np.abs(omega.real)  # folded to the 4th quadrant
     y = omega.imag.copy()
     r = x * x
     r += y * y
     np.sqrt(r, out=r)  # = ω0 (Eq. 18)
+    return _deviation_xyr(x, y, r, xi, sre, sim, xi_err, doubt_threshold)
+
+
+def _deviation_xyr(x: np.ndarray, y: np.ndarray, r: np.ndarray, xi: float, sre: np.ndarray,
+                   sim: np.ndarray, xi_err: float, doubt_threshold: float) -> Deviation:
+    """:func:`deviation` from |Re ω|, Im ω, |ω| (rad/s; read only) and σ arrays of n entries.
+
+    The formulas of critical_angle, delta_b, delta_b_bounds and delta_b_err, sharing
+    their intermediate arrays, in place where possible (this runs on up to millions
+    of modes). ``Deviation.omega0`` is ``r`` itself.
+    """
+    n = x.size
     u = r * (0.5 * xi)
     no_int = u > 1.0
     scratch = np.minimum(u, 1.0)

@@ -783,9 +783,10 @@ def _check_sign(omega: np.ndarray, s_im: np.ndarray, z: np.ndarray, s_zre: np.nd
 # Labels
 # ---------------------------------------------------------------------------------------
 
-def _labels(series: pd.Series, column: object, ctx: _Context) -> tuple[np.ndarray, np.ndarray]:
-    """Dataset labels (text, surrounding spaces removed) as an object array, and their
-    integer codes (0, 1, ... in order of first appearance)."""
+def _labels(series: pd.Series, column: object,
+            ctx: _Context) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Dataset labels (text, surrounding spaces removed) as an object array, their
+    integer codes (0, 1, ... in order of first appearance) and the distinct labels."""
     codes, uniques = pd.factorize(series, use_na_sentinel=True)
     if (codes < 0).any():
         i = _first(codes < 0)
@@ -798,7 +799,7 @@ def _labels(series: pd.Series, column: object, ctx: _Context) -> tuple[np.ndarra
     merged, names = pd.factorize(clean)  # labels equal once stripped are one dataset
     if names.size < clean.size:
         codes, clean = merged[codes], np.asarray(names, dtype=object)
-    return clean[codes], codes
+    return clean[codes], codes, [str(v) for v in clean]
 
 
 def _mode_ids(series: pd.Series) -> np.ndarray:
@@ -923,10 +924,10 @@ def _build(df: pd.DataFrame, ctx: _Context, *, unit: _Setting, quantity: _Settin
             raise ctx.setting_err(
                 f"the input has a dataset column {str(roles['dataset'])!r}; "
                 f"{label.describe('dataset')} would override it", ("dataset", label))
-        dataset, codes = _labels(df[roles["dataset"]], roles["dataset"], ctx)
+        dataset, codes, names = _labels(df[roles["dataset"]], roles["dataset"], ctx)
     else:
         text = label.value if label.value is not None else default_label
-        dataset, codes = _filled(n, text), None
+        dataset, codes, names = _filled(n, text), None, [str(text)]
     mode_id = _mode_ids(df[roles["mode_id"]]) if "mode_id" in roles else _filled(n, None)
     with np.errstate(over="ignore"):  # bounds near the largest double may overflow to ∞
         partner = _match_mirrors(omega, codes, mirror_rtol)
@@ -938,9 +939,13 @@ def _build(df: pd.DataFrame, ctx: _Context, *, unit: _Setting, quantity: _Settin
             stacklevel=3)
     meta = dict(meta)
     meta.setdefault("form", form)
-    return ModeSet(omega=omega, sigma_re=s_re, sigma_im=s_im, dataset=dataset,
-                   row=np.arange(1, n + 1), mode_id=mode_id, partner=partner,
-                   source=ctx.source, unit=u, quantity=q, convention=conv, meta=meta)
+    modes = ModeSet(omega=omega, sigma_re=s_re, sigma_im=s_im, dataset=dataset,
+                    row=np.arange(1, n + 1), mode_id=mode_id, partner=partner,
+                    source=ctx.source, unit=u, quantity=q, convention=conv, meta=meta)
+    # the dataset codes are known here: save ModeSet.dataset_codes() a factorisation
+    modes._cache["codes"] = (np.zeros(n, dtype=np.intp) if codes is None
+                             else np.asarray(codes, dtype=np.intp), names)
+    return modes
 
 
 def _check_rtol(mirror_rtol: float, source: str) -> float:

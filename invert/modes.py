@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import pandas as pd
 
 UNDERDAMPED = "underdamped"
 OVERDAMPED = "overdamped"
@@ -79,6 +80,9 @@ class ModeSet:
     quantity: str = "omega"
     convention: str = "exp(-iwt)"
     meta: dict = field(default_factory=dict)
+    # integer dataset codes, computed once (see dataset_codes); not an init argument,
+    # so dataclasses.replace() starts with an empty cache
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
     def from_omega(
@@ -118,17 +122,44 @@ class ModeSet:
         kwargs.setdefault("row", np.arange(1, n + 1))
         kwargs.setdefault("mode_id", np.full(n, None, dtype=object))
         kwargs.setdefault("partner", np.full(n, -1, dtype=int))
-        return cls(omega=omega, sigma_re=_sig(sigma_re), sigma_im=_sig(sigma_im),
-                   dataset=labels, **kwargs)
+        out = cls(omega=omega, sigma_re=_sig(sigma_re), sigma_im=_sig(sigma_im),
+                  dataset=labels, **kwargs)
+        if dataset is None and n:
+            out._cache["codes"] = (np.zeros(n, dtype=np.intp), ["0"])
+        return out
 
     def __len__(self) -> int:
         return int(self.omega.size)
 
+    def dataset_codes(self) -> tuple[np.ndarray, list[str]]:
+        """Integer dataset code of each mode and the labels, in order of first appearance.
+
+        Computed once per mode set (``pandas.factorize``) and cached: the arrays of a
+        ``ModeSet`` are not to be modified in place.
+
+        Returns
+        -------
+        codes : ndarray of int, shape (n,)
+            ``names[codes[i]]`` is the label of mode ``i``.
+        names : list of str
+            Distinct labels in order of first appearance.
+        """
+        if "codes" not in self._cache:
+            labels = self.dataset
+            if labels.dtype != object:
+                labels = labels.astype(str).astype(object)
+            codes, uniq = pd.factorize(labels)
+            names = [str(u) for u in uniq]
+            if len(set(names)) < len(names):      # e.g. 1 and "1": one label once as text
+                codes, uniq = pd.factorize(np.asarray(names, dtype=object)[codes])
+                names = [str(u) for u in uniq]
+            self._cache["codes"] = (np.asarray(codes, dtype=np.intp), names)
+        return self._cache["codes"]
+
     @property
     def names(self) -> list[str]:
         """Dataset labels in order of first appearance."""
-        _, first = np.unique(self.dataset.astype(str), return_index=True)
-        return [str(self.dataset[i]) for i in sorted(first)]
+        return list(self.dataset_codes()[1])
 
     def take(self, index: np.ndarray) -> ModeSet:
         """A mode set of the entries ``index`` (bool mask or integer indices).
@@ -149,8 +180,11 @@ class ModeSet:
         )
 
     def select(self, name: str) -> ModeSet:
-        """The modes of dataset ``name``."""
-        return self.take(self.dataset.astype(str) == str(name))
+        """The modes of dataset ``name`` (none if there is no such label)."""
+        codes, names = self.dataset_codes()
+        if str(name) not in names:
+            return self.take(np.zeros(len(self), dtype=bool))
+        return self.take(codes == names.index(str(name)))
 
     def split(self) -> dict[str, ModeSet]:
         """One mode set per dataset label, in order of first appearance."""
@@ -172,6 +206,9 @@ class Classification:
         ``underdamped``, ``overdamped`` or ``zero`` per mode.
     axis_rtol, axis_nsigma, zero_rtol, zero_atol : float
         The tolerances used (``zero_atol`` in rad/s).
+    code : ndarray of int8 or None
+        The class as an index into :data:`CLASSES` (0 underdamped, 1 overdamped,
+        2 zero), what computations should compare; derived from ``cls`` when None.
     """
 
     cls: np.ndarray
@@ -179,14 +216,30 @@ class Classification:
     axis_nsigma: float
     zero_rtol: float
     zero_atol: float
+    code: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.code is None:
+            cls = np.asarray(self.cls, dtype=object)
+            code = np.full(cls.shape, -1, dtype=np.int8)
+            for k, name in enumerate(CLASSES):
+                code[cls == name] = k
+            object.__setattr__(self, "code", code)
 
     def mask(self, name: str) -> np.ndarray:
         """Boolean mask of the modes of class ``name``."""
-        return self.cls == name
+        if name not in CLASSES:
+            return np.zeros(self.code.shape, dtype=bool)
+        return self.code == CLASSES.index(name)
 
     def counts(self) -> dict[str, int]:
         """Number of modes per class."""
-        return {c: int(np.count_nonzero(self.cls == c)) for c in CLASSES}
+        n = np.bincount(self.code[self.code >= 0], minlength=len(CLASSES))
+        return {c: int(n[k]) for k, c in enumerate(CLASSES)}
+
+
+#: the class names as objects, for turning codes into labels by indexing
+_CLASS_OBJ = np.asarray(CLASSES, dtype=object)
 
 
 def classify(
@@ -220,18 +273,27 @@ def classify(
                       ("zero_rtol", zero_rtol), ("zero_atol", zero_atol)):
         if not np.isfinite(val) or val < 0:
             raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+    n = len(modes)
     absw = np.abs(modes.omega)
-    scale = np.zeros(len(modes))
-    labels = modes.dataset.astype(str)
-    for name in np.unique(labels):
-        sel = labels == name
-        scale[sel] = absw[sel].max(initial=0.0)
-    zero = (absw <= zero_atol) | (absw <= zero_rtol * scale)
-    sig = np.where(np.isfinite(modes.sigma_re), modes.sigma_re, 0.0)
-    on_axis = np.abs(modes.omega.real) <= np.maximum(axis_rtol * absw, axis_nsigma * sig)
-    cls = np.where(zero, ZERO, np.where(on_axis, OVERDAMPED, UNDERDAMPED)).astype(object)
-    return Classification(cls=cls, axis_rtol=axis_rtol, axis_nsigma=axis_nsigma,
-                          zero_rtol=zero_rtol, zero_atol=zero_atol)
+    codes, names = modes.dataset_codes()
+    if len(names) <= 1:
+        scale = absw.max(initial=0.0)
+    else:
+        top = np.zeros(len(names))
+        np.maximum.at(top, codes, absw)
+        scale = top[codes]
+    zero = absw <= np.maximum(zero_atol, zero_rtol * scale)
+    # on the axis: |Re ω| ≤ max(axis_rtol |ω|, axis_nsigma σ_re) (a NaN σ counts as 0)
+    bound = absw * axis_rtol
+    sre = modes.sigma_re
+    if n and axis_nsigma > 0 and not np.isnan(sre).all():
+        if np.isinf(sre).any():                   # an infinite σ says nothing: as NaN
+            sre = np.where(np.isinf(sre), np.nan, sre)
+        np.fmax(bound, sre * axis_nsigma, out=bound)
+    code = np.less_equal(np.abs(modes.omega.real), bound).view(np.int8)
+    code[zero] = 2
+    return Classification(cls=_CLASS_OBJ[code], axis_rtol=axis_rtol, axis_nsigma=axis_nsigma,
+                          zero_rtol=zero_rtol, zero_atol=zero_atol, code=code)
 
 
 def overdamped_branch(absw: np.ndarray, xi: float) -> np.ndarray:

@@ -51,15 +51,30 @@ def abs_omega_err(
         σ(|ω|) in rad/s.
     """
     omega = np.asarray(omega, dtype=complex)
-    sre = np.broadcast_to(np.asarray(np.nan if sigma_re is None else sigma_re, float), omega.shape)
-    sim = np.broadcast_to(np.asarray(np.nan if sigma_im is None else sigma_im, float), omega.shape)
-    absw = np.abs(omega)
+    return _abs_err_xy(omega.real, omega.imag, np.abs(omega), sigma_re, sigma_im)
+
+
+def _abs_err_xy(x: np.ndarray, y: np.ndarray, absw: np.ndarray,
+                sigma_re: np.ndarray | float | None,
+                sigma_im: np.ndarray | float | None) -> np.ndarray:
+    """:func:`abs_omega_err` from Re ω, Im ω and |ω| (rad/s) already at hand."""
+    sre = np.broadcast_to(np.asarray(np.nan if sigma_re is None else sigma_re, float), x.shape)
+    sim = np.broadcast_to(np.asarray(np.nan if sigma_im is None else sigma_im, float), x.shape)
+    given_re, given_im = np.isfinite(sre), np.isfinite(sim)
+    all_re, all_im = bool(given_re.all()), bool(given_im.all())
     with np.errstate(invalid="ignore", divide="ignore"):
-        ex = omega.real * _nan0(sre)
-        ey = omega.imag * _nan0(sim)
-        err = np.sqrt(ex * ex + ey * ey) / absw
-    unknown = ~np.isfinite(sre) & ~np.isfinite(sim)
-    return np.where(unknown | (absw == 0), np.nan, err)
+        ex = np.multiply(x, sre if all_re else np.where(given_re, sre, 0.0))
+        ex *= ex
+        ey = np.multiply(y, sim if all_im else np.where(given_im, sim, 0.0))
+        ey *= ey
+        ex += ey
+        np.sqrt(ex, out=ex)
+        ex /= absw
+    if not (all_re or all_im):
+        ex[~given_re & ~given_im] = np.nan
+    if x.size and not absw.min() > 0:
+        ex[absw == 0] = np.nan
+    return ex
 
 
 def omega0_underdamped(
