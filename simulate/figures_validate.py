@@ -161,7 +161,11 @@ def complex_plane_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, An
 
 
 def dos_edges(table: pd.DataFrame, n_bins: int = 40) -> np.ndarray:
-    """Common bin edges in kHz: 0 to the largest underdamped ω0 of the least damped level.
+    """Common bin edges in kHz: widths from the least damped level's underdamped ω0.
+
+    ``n_bins`` bins from 0 to the largest underdamped ω0 of the least damped
+    level (the first), extended with bins of the same width to cover every
+    counted ω0 up to twice that range (Eq. 25 overshoots at large ξ).
 
     Parameters
     ----------
@@ -184,7 +188,12 @@ def dos_edges(table: pd.DataFrame, n_bins: int = 40) -> np.ndarray:
         w = table["omega0"].to_numpy(float)
         w = w[np.isfinite(w)]
     top = 1.02 * float(w.max()) / KHZ if w.size else 1.0
-    return np.linspace(0.0, top, n_bins + 1)
+    width = top / n_bins
+    allw = table["omega0"].to_numpy(float)
+    allw = allw[np.isfinite(allw)] / KHZ
+    reach = min(float(allw.max(initial=0.0)) * 1.02, 2.0 * top)
+    n = max(n_bins, int(np.ceil(reach / width)))
+    return np.arange(n + 1) * width
 
 
 def dos_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], part: str, *,
@@ -388,7 +397,9 @@ def deviation_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]])
             a, b = np.quantile(y, [0.005, 0.995]) if y.size > 20 else (y.min(), y.max())
             pad = 0.15 * max(b - a, 1e-12 * max(abs(a), abs(b), 1.0))
             ax.set_ylim(min(a, 0) - pad, max(b, 0) + pad)
-        ax.set_xlim(0, fmax)
+        # the more damped levels only reach 2/ξ: their own, smaller scale (as the paper)
+        reach = max(min(fmax, 1.0 / (np.pi * levels[k][2]) / 1e3) for k in grp)
+        ax.set_xlim(0, 1.05 * reach if p else fmax)
         ax.axhline(0, color="0.6", lw=0.6)
         ax.set_ylabel("ΔB̃_nn/(2π)²  (kHz²)")
         ax.set_title(f"({'ab'[p]}) " + ("the three least damped levels" if p == 0 else

@@ -349,12 +349,12 @@ def compare_dataset(ds: Any, xi_true: float, roots: pd.DataFrame, truth: pd.Data
         omega0["total_sorted"] = {**error_stats(np.array([])),
                                   "why_none": f"{int(counted.sum())} counted vs {n_true} true"}
 
-    # first order (Eq. 6) means something only while ξω0/2 is small for every mode in the fit,
-    # and the truth of those modes is known only where the root ↔ mode map is reliable
-    ov_ud = rows["overlap"].to_numpy()[ud]
-    fo_valid = bool(ud.any() and np.nanmax(0.5 * xi_true * w0_true[ud]) <= DOUBT_THRESHOLD
-                    and np.median(ov_ud) >= RELIABLE_OVERLAP)
-    xi_fo, xi_fo_median = (first_order_xi(w0_true[ud], b_true[ud], xi_true, est.estimator)
+    # first order (Eq. 6) means something only while every mode is underdamped and ξω0/2 is
+    # small for all of them; then the fit sees every true mode (no root ↔ mode map needed)
+    w_all, b_all = truth["omega0"].to_numpy(float), truth["B_nn"].to_numpy(float)
+    fo_valid = bool(not np.any(cls == "overdamped")
+                    and np.max(0.5 * xi_true * w_all) <= DOUBT_THRESHOLD)
+    xi_fo, xi_fo_median = (first_order_xi(w_all, b_all, xi_true, est.estimator)
                            if fo_valid else (None, None))
     xi_entry = {
         "true": xi_true, "recovered": xi_rec, "stderr": float(est.stderr),
@@ -423,7 +423,10 @@ def get_parser() -> argparse.ArgumentParser:
                    help="distance between the walls in m (default 20 radii)")
     g.add_argument("--length", type=float, default=None,
                    help="periodic length along y in m (default 20 radii)")
-    g.add_argument("--material", default="glass", help="grain material preset (default glass)")
+    from simulate.material import PRESETS
+
+    g.add_argument("--material", default="glass", choices=sorted(PRESETS),
+                   help="grain material preset (default glass)")
     g.add_argument("--polydispersity", type=float, default=0.0,
                    help="relative standard deviation of the radii (default 0)")
     g.add_argument("--tol", type=float, default=1e-10,
@@ -787,8 +790,8 @@ def render_markdown(result: dict) -> str:
         "",
         "ξ_eff is what first-order theory (Eq. 6) predicts the circle fit finds: the same "
         "estimator run on the roots ω_n0 − iξB̃_nn/2 of the true modes (each on the circle of "
-        "ξB̃_nn/ω_n0²); given only where ξω0/2 ≤ 0.5 for every underdamped mode and the "
-        "root ↔ mode map is reliable (median overlap ≥ 0.5). Counted = underdamped + `−` "
+        "ξB̃_nn/ω_n0²); given only where no mode is overdamped and ξω0/2 ≤ 0.5 for all. "
+        "Counted = underdamped + `−` "
         "overdamped roots (Eqs. 18, 25); it should equal the number of true modes; *mode "
         "twice*: counted rows that the root ↔ mode map gives the same mode.",
         "",
