@@ -167,6 +167,33 @@ def lammps_protocol(params, ours: dict, tol: float, walls: str) -> lammps_run.Pr
         levels=levels, fire_walls=walls)
 
 
+def predicted_ours_record(params, radii: np.ndarray, positions: np.ndarray) -> dict:
+    """The deposition and FIRE-level entries granular-dos's stage log will hold, in advance.
+
+    Mirrors ``simulate.settle``: softening from ``auto_softening`` (or the
+    parameter), time step 1/20 of the Hertz collision time at the free-fall
+    speed, drag 0.1 √(g/R), moduli levels s^{1−k/n} up to 1. Used when both
+    codes run at the same time (``--concurrent``); checked against the log after.
+    """
+    from simulate.hertz import contact_duration
+    from simulate.settle import auto_softening, make_grains
+
+    grains = make_grains(params, radii)
+    height = float(positions[:, 2].max())
+    es = params.deposition_softening or auto_softening(grains, height)
+    rmin, mmin, g = float(radii.min()), float(grains.masses.min()), params.gravity
+    v_fall = math.sqrt(2.0 * g * max(height, rmin))
+    tc = min(contact_duration(mmin / 2, es * grains.e_pair, rmin / 2, v_fall),
+             contact_duration(mmin, es * grains.e_wall, rmin, v_fall))
+    n_up = max(math.ceil(math.log10(1.0 / es) - 1e-9), 0)
+    levels = [es ** (1.0 - k / n_up) if n_up else 1.0 for k in range(n_up + 1)]
+    levels[-1] = 1.0
+    return {"deposition": {"softening": es, "dt_s": tc / 20.0,
+                           "drag_per_s": 0.1 * math.sqrt(g / float(radii.mean())),
+                           "free_fall_time_s": math.sqrt(2.0 * height / g)},
+            "fire_levels": [{"e_scale": e} for e in levels]}
+
+
 def judge(params, positions: np.ndarray) -> float:
     """Independent residual max_i |F_net,i| / (m g) of float64 ``positions`` (m)."""
     mat = params.material
@@ -211,10 +238,44 @@ def _worker(inp: Path, out: Path) -> None:
             "fire_levels": fire.get("levels", []),
             "newton_factorisations": next((s.get("factorisations") for s in pk.stages
                                            if s["name"] == "Newton"), None)}
+    info["time_to"] = time_to_residuals(pk.history, pk.timing.get("history_seconds", []))
     np.savez(out.with_suffix(".npz"), positions=pk.positions)
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(info))
     os.replace(tmp, out)
+
+
+def time_to_residuals(history: list, seconds: list,
+                      tols: tuple[float, ...] = (1e-4, 1e-6, 1e-8, 1e-10)) -> dict:
+    """Seconds into the settle at which the true-moduli residual first fell to each tol.
+
+    From the residual history of ``simulate.settle`` (entries (stage, step,
+    residual) with their times): only entries from the first Newton entry on
+    count, since earlier residuals are at softened moduli.
+
+    Parameters
+    ----------
+    history : list of [stage, step, residual]
+        Residual history (residual in m g).
+    seconds : list of float
+        Time of each entry in s since the start of the settle.
+    tols : tuple of float
+        Tolerances in m g.
+
+    Returns
+    -------
+    dict
+        ``{"1e-06": seconds or None, ...}``.
+    """
+    start = next((k for k, h in enumerate(history) if h[0] == "Newton"), None)
+    out: dict = {}
+    for tol in tols:
+        hit = None
+        if start is not None and len(seconds) == len(history):
+            hit = next((seconds[k] for k in range(start, len(history))
+                        if history[k][2] <= tol), None)
+        out[f"{tol:g}"] = hit
+    return out
 
 
 def run_ours(params, radii: np.ndarray, positions: np.ndarray, tol: float,
@@ -307,17 +368,24 @@ def bench_one(n: int, args: argparse.Namespace, workdir: Path, log) -> dict:
     rec: dict = {"n": n, "box_m": [params.container.width, params.container.length],
                  "loadavg": [os.getloadavg()[0]]}
 
-    log(f"N={n}: granular-dos to {args.tol:g} m g ...")
-    ours, ours_pos = run_ours(params, radii, pos0, args.tol, workdir)
-    ours["judged_residual"] = judge(params, ours_pos)
-    rec["ours_tol"] = ours
-    log(f"  {ours['seconds']:.1f} s, residual {ours['judged_residual']:.2e} "
-        f"(stages {_fmt_stages(ours['stage_seconds'])})")
+    if args.concurrent:
+        return _bench_concurrent(n, params, radii, pos0, rec, args, workdir, log)
+    if not args.single_ours_run:
+        log(f"N={n}: granular-dos to {args.tol:g} m g ...")
+        ours, ours_pos = run_ours(params, radii, pos0, args.tol, workdir)
+        ours["judged_residual"] = judge(params, ours_pos)
+        log(f"  {ours['seconds']:.1f} s, residual {ours['judged_residual']:.2e} "
+            f"(stages {_fmt_stages(ours['stage_seconds'])})")
 
     log(f"N={n}: granular-dos to {args.full_tol:g} m g ...")
     full, full_pos = run_ours(params, radii, pos0, args.full_tol, workdir)
     full["judged_residual"] = judge(params, full_pos)
     rec["ours_full"] = full
+    if args.single_ours_run:  # the time to --tol from the full run's residual history
+        t_hit = full["time_to"].get(f"{args.tol:g}")
+        ours = dict(full, seconds=t_hit if t_hit is not None else math.nan,
+                    cpu_seconds=math.nan, from_history=True)
+    rec["ours_tol"] = ours
     log(f"  {full['seconds']:.1f} s, residual {full['residual']:.2e} (double-double), "
         f"{full['judged_residual']:.2e} (float64 positions), peak {full['peak_mb']:.0f} MB")
     rec["loadavg"].append(os.getloadavg()[0])
@@ -354,6 +422,66 @@ def bench_one(n: int, args: argparse.Namespace, workdir: Path, log) -> dict:
         log(f"  residual {rec['lammps_budget']['judged_residual']:.2e} at the end of "
             f"{res_b.stages[-1].name}")
         rec["loadavg"].append(os.getloadavg()[0])
+    return rec
+
+
+def _bench_concurrent(n: int, params, radii: np.ndarray, pos0: np.ndarray, rec: dict,
+                      args: argparse.Namespace, workdir: Path, log) -> dict:
+    """Both codes at once (for large N on a time limit): one granular-dos settle to
+    --full-tol (its time to --tol from its residual history) and one LAMMPS run to
+    --tol capped at --lammps-cap (its residual at granular-dos's full time read
+    from its FIRE thermo trace, LAMMPS's own max force). CPU seconds are the
+    fairer figure here: the two share the cores."""
+    pred = predicted_ours_record(params, radii, pos0)
+    proto = lammps_protocol(params, pred, args.tol, args.lammps_walls)
+    rec["lammps_protocol"] = asdict(proto)
+    p = replace(params, tol=args.full_tol)
+    tag = f"ours_{n}_{args.full_tol:g}"
+    inp, out = workdir / f"{tag}_in.npz", workdir / f"{tag}.json"
+    np.savez(inp, positions=pos0, radii=radii, params=json.dumps(p.to_dict()))
+    log(f"N={n}: granular-dos to {args.full_tol:g} m g and LAMMPS to {args.tol:g} m g "
+        f"(cap {args.lammps_cap:g} s) at the same time ...")
+    worker = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--_worker",
+                               str(inp), str(out)], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        system = lammps_system(params, pos0)
+        res = lammps_run.run_settle(system, proto, nprocs=args.nprocs, timeout=args.lammps_cap)
+    finally:
+        _, err = worker.communicate()
+    if worker.returncode != 0 or not out.exists():
+        raise RuntimeError(f"granular-dos settle failed at N={n}:\n{err[-3000:]}")
+    full = json.loads(out.read_text())
+    full["judged_residual"] = judge(params, np.load(out.with_suffix(".npz"))["positions"])
+    rec["ours_full"] = full
+    t_hit = full["time_to"].get(f"{args.tol:g}")
+    t_hit = math.nan if t_hit is None else t_hit
+    rec["ours_tol"] = dict(full, seconds=t_hit, from_history=True,
+                           cpu_seconds=full["cpu_seconds"] * t_hit / full["seconds"])  # prorated
+    logged = lammps_protocol(params, full, args.tol, args.lammps_walls)
+    rec["protocol_prediction_ok"] = bool(
+        np.allclose([logged.softening, logged.dt_deposition, logged.drag_rate],
+                    [proto.softening, proto.dt_deposition, proto.drag_rate], rtol=1e-9)
+        and len(logged.levels) == len(proto.levels))
+    lt = {"seconds": res.compute_time, "wall_seconds": res.wall_time,
+          "cpu_seconds": res.cpu_time, "stages": [asdict(s) for s in res.stages],
+          "judged_residual": judge(params, res.positions)}
+    lt["reached"] = not res.timed_out and lt["judged_residual"] <= 1.5 * args.tol
+    rec["lammps_tol"] = lt
+    budget = full["seconds"]
+    at = res.fmax_at(budget) / system.weight
+    source = "LAMMPS thermo fmax at the budget (concurrent run)"
+    if lt["seconds"] <= budget:  # LAMMPS ended first: converged, or capped below the budget
+        at = lt["judged_residual"]
+        source = ("end of the LAMMPS run (" + ("reached --tol" if lt["reached"] else
+                                                "capped before the budget") + ")")
+    rec["lammps_budget"] = {"budget_seconds": budget, "judged_residual": at, "source": source}
+    rec["loadavg"].append(os.getloadavg()[0])
+    log(f"  granular-dos {full['seconds']:.1f} s to {args.full_tol:g} (to {args.tol:g}: "
+        f"{rec['ours_tol']['seconds']:.1f} s), peak {full['peak_mb']:.0f} MB; LAMMPS "
+        f"{lt['seconds']:.1f} s, residual {lt['judged_residual']:.2e}"
+        f"{'' if lt['reached'] else ' (NOT reached)'}, at {budget:.0f} s: {at:.2e}; "
+        f"protocol prediction ok: {rec['protocol_prediction_ok']}")
     return rec
 
 
@@ -431,6 +559,12 @@ def get_parser() -> argparse.ArgumentParser:
                    help="conservative walls for LAMMPS's minimize (lepton)")
     p.add_argument("--lammps-cap", type=float, default=1800.0,
                    help="wall-clock cap in s on LAMMPS's run to --tol (1800)")
+    p.add_argument("--single-ours-run", action="store_true",
+                   help="one granular-dos settle per N (to --full-tol); its time to --tol is"
+                        " read from its residual history (saves a run at large N)")
+    p.add_argument("--concurrent", action="store_true",
+                   help="run the two codes at the same time, one run each (large N on a time"
+                        " limit; compare CPU seconds)")
     p.add_argument("--no-budget", action="store_true",
                    help="skip LAMMPS's fixed-budget run")
     p.add_argument("--json", type=Path, help="also write all measurements to this JSON file")

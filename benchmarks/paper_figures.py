@@ -5,7 +5,8 @@ E 91, 062208 (2015), Sec. III: 314 frictionless Hertz glass spheres settled
 under gravity, Eq. 22 damping, six levels 2πξ = 0.0008, 0.008, 0.08, 0.4, 0.8,
 1.6 ms (the paper quotes the first four and "a factor of 2000" overall; 0.8 is
 our choice for the fifth). It prints the stage timings and copies the figures
-(PNG) and ``validation.md`` into ``docs/validation/`` so the README can show them.
+(PNG, as 64-colour palette images) and ``validation.md`` into ``docs/validation/``
+so the README can show them.
 
 Usage::
 
@@ -23,6 +24,15 @@ import shutil
 import sys
 import tempfile
 from pathlib import Path
+
+
+def compact_png(src: Path, dst: Path, colors: int = 64) -> None:
+    """Copy a PNG as an adaptive 64-colour palette image (~3-4x smaller, for the README)."""
+    from PIL import Image  # a dependency of matplotlib
+
+    with Image.open(src) as im:
+        im.convert("RGB").quantize(colors=colors, method=Image.Quantize.MEDIANCUT).save(
+            dst, optimize=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     doc = json.loads((run / "validation.json").read_text())
     docs = Path(args.docs)
     docs.mkdir(parents=True, exist_ok=True)
-    for name in doc["files"]["figures"] + ["validation.md", "validation.json"]:
+    for name in doc["files"]["figures"]:
+        compact_png(run / name, docs / name)
+    for name in ("validation.md", "validation.json"):
         shutil.copyfile(run / name, docs / name)
     print(f"{'stage':<12}{'seconds':>10}")
     for stage, t in doc["timing_s"].items():

@@ -40,7 +40,7 @@ import sys
 import sysconfig
 import tempfile
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -313,6 +313,9 @@ class StageRun:
     cpu_time : float
         CPU seconds of the loop over all ranks (loop time × LAMMPS's "% CPU use"
         × ranks): on a shared machine less disturbed by other load than the loop time.
+    trace : list of (float, float)
+        FIRE stages: (seconds into the loop, LAMMPS's max per-atom force in N)
+        every 1000 iterations (thermo ``cpu`` and ``fmax``).
     """
 
     name: str
@@ -322,6 +325,7 @@ class StageRun:
     stop_reason: str
     memory_mb: float
     cpu_time: float = math.nan
+    trace: list = field(default_factory=list)
 
 
 @dataclass
@@ -351,6 +355,22 @@ class SettleResult:
     def wall_time(self) -> float:
         """Sum of the stages' process wall-clock times in s."""
         return float(sum(s.wall_time for s in self.stages))
+
+    def fmax_at(self, seconds: float) -> float:
+        """LAMMPS's own max per-atom force (N) ``seconds`` of loop time into the run.
+
+        From the FIRE stages' thermo traces, stages laid end to end by their loop
+        times; NaN before the first FIRE output or past the end of the run.
+        """
+        t0 = 0.0
+        last = math.nan
+        for st in self.stages:
+            for t, f in st.trace:
+                if t0 + t > seconds:
+                    return last
+                last = f
+            t0 += st.loop_time
+        return last if seconds <= t0 else math.nan
 
     @property
     def cpu_time(self) -> float:
@@ -512,7 +532,7 @@ def fire_script(system: System, protocol: Protocol, data: Path, dump: Path, e_sc
             + f"min_modify norm max dmax {_num(0.1 * system.radius)} tmax {_num(protocol.tmax)}"
               " integrator eulerimplicit halfstepback yes delaystep 20 dtgrow 1.1"
               " dtshrink 0.5 alpha0 0.25 alphashrink 0.99 tmin 0.02\n"
-            + "thermo_style custom step pe fnorm fmax\nthermo 10000\n"
+            + "thermo_style custom step cpu fnorm fmax\nthermo 1000\n"
             + f"minimize 0.0 {_num(tol * system.weight)} {maxiter} {maxiter}\n"
             + _DUMP.format(dump=dump, cols="x y z"))
 
@@ -541,6 +561,15 @@ def _run(script: str, name: str, wd: Path, nprocs: int, n: int) -> tuple[StageRu
     steps = [int(s) for s in re.findall(r" for (\d+) steps with", text)]
     mem = [float(v) for v in
            re.findall(r"memory allocation \(min/avg/max\) = \S+ \| \S+ \| (\S+)", text)]
+    trace = []
+    if "minimize" in text:
+        heads = list(re.finditer(r"^\s*Step\s+CPU\s+Fnorm\s+Fmax\s*$", text, re.M))
+        body = text[heads[-1].end():] if heads else ""
+        for line in body.splitlines()[1:]:
+            parts = line.split()
+            if len(parts) != 4 or not parts[0].isdigit():
+                break
+            trace.append((float(parts[1]), float(parts[3])))
     use = re.findall(r"^([0-9.]+)% CPU use with (\d+) MPI tasks", text, re.M)
     cpu = sum(t * float(p) / 100.0 * int(k) for t, (p, k) in zip(loops, use, strict=False))
     stop = re.search(r"Stopping criterion = (.+)", text)
@@ -553,7 +582,7 @@ def _run(script: str, name: str, wd: Path, nprocs: int, n: int) -> tuple[StageRu
     if "Wall time limit reached" in text:  # LAMMPS's warning when ``timer timeout`` hits
         reason = "time budget"
     return (StageRun(name, float(sum(loops)), int(sum(steps)), wall, reason,
-                     max(mem, default=float("nan")), float(cpu)),
+                     max(mem, default=float("nan")), float(cpu), trace),
             read_dump(wd / f"{name}.dump", n))
 
 
