@@ -372,12 +372,13 @@ def analyze(
     n = len(modes)
     codes, names = modes.dataset_codes()               # first-appearance order
     single = len(names) == 1
-    col_code = np.empty(n, dtype=np.int8)               # class code (CLASSES index)
-    col_branch = np.zeros(n, dtype=np.int8)             # 0 "", 1 "+", 2 "-"
-    col_w0 = np.full(n, np.nan)
-    col_w0e = np.full(n, np.nan)
+    if not single:                                      # one dataset: its own arrays
+        col_code = np.empty(n, dtype=np.int8)           # class code (CLASSES index)
+        col_branch = np.zeros(n, dtype=np.int8)         # 0 "", 1 "+", 2 "-"
+        col_w0 = np.full(n, np.nan)
+        col_w0e = np.full(n, np.nan)
+        col_mask = np.zeros(n, dtype=np.int16)
     col_dev = {k: np.full(n, np.nan) for k in ("dt", "db", "dbe", "lo", "hi")}
-    col_mask = np.zeros(n, dtype=np.int16)
     bit = {f: np.int16(1 << i) for i, f in enumerate(FLAGS)}
 
     results: dict[str, dict[str, Any]] = {}
@@ -485,6 +486,7 @@ def analyze(
             for key, val in (("dt", dev.delta_theta), ("db", dev.dB), ("dbe", dev.dB_err),
                              ("lo", dev.dB_lo), ("hi", dev.dB_hi)):
                 col_dev[key][pos] = val
+            del dev, val                                # free its arrays before the next step
         n_ud = int(ud_pos.size)
         counts = {UNDERDAMPED: n_ud, OVERDAMPED: int(np.count_nonzero(od)),
                   ZERO: int(np.count_nonzero(zero))}

@@ -873,7 +873,7 @@ def _fit_reduced(params: lmfit.Parameters, names: list[str], L: np.ndarray, g: n
         par.value = min(max(v, par.min), par.max)
     mini = lmfit.Minimizer(fcn, params, scale_covar=False, nan_policy="propagate")
     res = mini.minimize(method="leastsq", Dfun=lambda pp: jac_m, col_deriv=1)
-    chisqr = float(np.dot(res.residual, res.residual))
+    chisqr = float(np.sum(res.residual * res.residual))
     res.ndata = int(n)
     res.nfree = int(n - res.nvarys)
     res.redchi = chisqr / max(1, res.nfree)
@@ -1086,13 +1086,13 @@ def fit_xi_robust(omega, sigma_re=None, sigma_im=None, *, cut: float = ROBUST_CU
             raise ValueError("fit_xi_robust: fewer than 2 modes left after outlier rejection")
         wi = np.where(inl, inv_sig * inv_sig, 0.0)
         sw = float(wi.sum())
-        xi = float(np.dot(wi, xi_n)) / sw
+        xi = _dot(wi, xi_n) / sw
         centre = xi
         if _ == 0:                                  # robust scale about the new centre
             scale = mad_scale(centre)
     n_in = int(np.count_nonzero(inl))
     nu = n_in - 1
-    chi2 = float(np.dot(wi, (xi_n - xi) ** 2))
+    chi2 = _dot(wi, (xi_n - xi) ** 2)
     # variance of a standard normal truncated at ±cut: the inliers' scatter is that much smaller
     kappa = 1.0 - 2.0 * cut * stats.norm.pdf(cut) / (2.0 * stats.norm.cdf(cut) - 1.0)
     redchi = chi2 / (nu * kappa)
@@ -1378,7 +1378,7 @@ def _kasa(x: np.ndarray, y: np.ndarray, wk: np.ndarray | None) -> tuple[float, f
         x0, y0 = float(x.mean()), float(y.mean())
     else:
         sw = float(wk.sum())
-        x0, y0 = float(np.dot(wk, x)) / sw, float(np.dot(wk, y)) / sw
+        x0, y0 = _dot(wk, x) / sw, _dot(wk, y) / sw
     X = np.empty((4, n))                   # rows u, v, 1, z = u² + v²
     u, v, one, z = X
     np.subtract(x, x0, out=u)
@@ -1386,7 +1386,7 @@ def _kasa(x: np.ndarray, y: np.ndarray, wk: np.ndarray | None) -> tuple[float, f
     one.fill(1.0)
     np.multiply(u, u, out=z)
     z += v * v
-    G = (X @ X.T) if wk is None else ((X * wk) @ X.T)
+    G = np.einsum("ij,kj->ik", X, X) if wk is None else np.einsum("ij,kj,j->ik", X, X, wk)
     M, h = G[:3, :3], G[:3, 3]
     if not G[0, 0] + G[1, 1] > 0:
         raise ValueError("fit_free_circle: all modes coincide")
@@ -1409,8 +1409,8 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
     """
     n = x.size
     inv_s = None if sx is None or not iso else 1.0 / sx
-    sx2 = None if sx is None else sx * sx
-    sy2 = None if sy is None else sy * sy
+    sx2 = None if sx is None or iso else sx * sx
+    sy2 = None if sy is None or iso else sy * sy
     du, dv, D, r, q = (np.empty(n) for _ in range(5))
     jac_m = np.empty((3, n))
     if iso:
@@ -1418,6 +1418,8 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
     cache: dict = {}
 
     def resid(ca: float, cb: float, g: float) -> np.ndarray:
+        if cache.get("k") == (ca, cb, g):           # lmfit and scipy ask twice at a point
+            return r
         np.subtract(x, ca, out=du)
         np.subtract(y, cb, out=dv)
         np.multiply(du, du, out=D)                  # D = |ω − c| (np.hypot is 4x slower)
@@ -1431,7 +1433,7 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
             np.divide(r, sd, out=r)
         elif inv_s is not None:
             np.multiply(r, inv_s, out=r)
-        cache.update(k=(ca, cb, g), sd=sd)
+        cache.update(k=(ca, cb, g), sd=sd, jk=None)
         return r
 
     def fcn(p):
@@ -1443,6 +1445,9 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
     def jac_t(k: tuple[float, float, float]) -> np.ndarray:
         if cache.get("k") != k:
             resid(*k)
+        elif cache.get("jk") == k:                  # scipy checks Dfun at the start point
+            return jac_m
+        cache["jk"] = k
         c = math.hypot(k[0], k[1])
         ja, jb, jg = jac_m
         sd = cache["sd"]

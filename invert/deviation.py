@@ -307,74 +307,93 @@ def _deviation_xyr(x: np.ndarray, y: np.ndarray, r: np.ndarray, xi: float, sre: 
     """:func:`deviation` from |Re ω|, Im ω, |ω| (rad/s; read only) and σ arrays of n entries.
 
     The formulas of critical_angle, delta_b, delta_b_bounds and delta_b_err, sharing
-    their intermediate arrays, in place where possible (this runs on up to millions
-    of modes). ``Deviation.omega0`` is ``r`` itself.
+    eleven work arrays, in place (this runs on up to millions of modes: fewer fresh
+    arrays mean fewer page faults and less memory). ``Deviation.omega0`` is ``r`` itself.
     """
     n = x.size
-    u = r * (0.5 * xi)
-    no_int = u > 1.0
-    scratch = np.minimum(u, 1.0)
-    s = scratch * scratch
-    np.subtract(1.0, s, out=s)
-    np.sqrt(s, out=s)  # sqrt(1 − u²)
-    asn = np.arcsin(scratch)  # −θ_c
-    g = r * (2.0 / xi)
-    g *= s  # ΔB̃ = −Δθ · g
-    dtheta = np.arctan2(y, x)
-    dtheta += asn
-    dB = dtheta * g
-    np.negative(dB, out=dB)
-    lo = asn * g
-    np.negative(lo, out=lo)
-    hi = np.subtract(0.5 * np.pi, asn)
-    hi *= g
+    c = 2.0 / xi
     with np.errstate(invalid="ignore", divide="ignore"):
-        rus = np.multiply(r, u, out=scratch)
-        rus /= s  # r u / sqrt(1 − u²)
-        f_r = s * (2.0 / xi)
+        b1 = np.multiply(r, 0.5 * xi)                   # u = ξω0/2
+        no_int = b1 > 1.0
+        doubt = b1 > doubt_threshold
+        any_no = bool(no_int.any())
+        if any_no:
+            doubt &= ~no_int
+            np.minimum(b1, 1.0, out=b1)
+        b2 = np.multiply(b1, b1)
+        np.subtract(1.0, b2, out=b2)
+        np.sqrt(b2, out=b2)                             # s = sqrt(1 − u²)
+        asn = np.arcsin(b1)                             # −θ_c
+        g = np.multiply(r, c)
+        g *= b2                                         # ΔB̃ = −Δθ · g
+        dtheta = np.arctan2(y, x)
+        dtheta += asn                                   # Δθ = arg ω − θ_c
+        dB = np.multiply(dtheta, g)
+        np.negative(dB, out=dB)
+        lo = np.multiply(asn, g)
+        np.negative(lo, out=lo)
+        hi = np.subtract(0.5 * np.pi, asn)
+        hi *= g
+        # ∂f/∂r = −r − Δθ (2s/ξ − r u/s), f = ΔB̃ (see delta_b_err)
+        rus = np.multiply(r, b1, out=b1)
+        rus /= b2                                       # r u / s
+        f_r = np.multiply(b2, c, out=b2)
         f_r -= rus
         f_r *= dtheta
         f_r += r
-        np.negative(f_r, out=f_r)  # ∂f/∂r
-        inv_r = 1.0 / r
-        g_r = g * inv_r
+        np.negative(f_r, out=f_r)
+        g_r = np.divide(g, r)
+        # ∂f/∂x = (f_r x + g y / r) / r,  ∂f/∂y = (f_r y − g x / r) / r
+        ex = np.multiply(f_r, x)
+        t = np.multiply(g_r, y)
+        ex += t
+        np.multiply(g_r, x, out=t)
+        ey = np.multiply(f_r, y, out=g_r)
+        ey -= t
         given_re, given_im = np.isfinite(sre), np.isfinite(sim)
-        ex = f_r * x
-        ex += g_r * y
-        ex *= inv_r
-        ex *= sre if given_re.all() else np.where(given_re, sre, 0.0)
-        ey = f_r * y
-        ey -= g_r * x
-        ey *= inv_r
-        ey *= sim if given_im.all() else np.where(given_im, sim, 0.0)
+        all_re, all_im = bool(given_re.all()), bool(given_im.all())
+        ex /= r
+        ex *= sre if all_re else np.where(given_re, sre, 0.0)
+        ey /= r
+        ey *= sim if all_im else np.where(given_im, sim, 0.0)
         meas = np.multiply(ex, ex, out=ex)
-        meas += ey * ey
+        ey *= ey
+        meas += ey
         np.sqrt(meas, out=meas)
-        unknown = ~given_re & ~given_im
-        if unknown.any():
-            meas[unknown] = np.nan
+        unknown = None
+        if not (all_re or all_im):
+            unknown = ~given_re & ~given_im
+            if unknown.any():
+                meas[unknown] = np.nan
+            else:
+                unknown = None
         if xi_err > 0:
-            xpart = np.multiply(r, rus, out=ey)
+            xpart = np.multiply(r, rus, out=ey)         # |∂f/∂ξ| σ_ξ
+            r2 = np.multiply(r, r, out=rus)
             xpart += g
             xpart *= dtheta
-            xpart -= r * r
+            xpart -= r2
             np.abs(xpart, out=xpart)
-            xpart *= xi_err / xi  # |∂f/∂ξ| σ_ξ
-            err = np.where(unknown, 0.0, meas) if unknown.any() else meas.copy()
-            err *= err
-            err += xpart * xpart
+            xpart *= xi_err / xi
+            err = r2
+            if unknown is None:
+                np.multiply(meas, meas, out=err)
+            else:
+                np.multiply(meas, meas, out=err)
+                err[unknown] = 0.0
+            np.multiply(xpart, xpart, out=t)
+            err += t
             np.sqrt(err, out=err)
         else:
             xpart = np.zeros(n)
             err = meas.copy()
+    del t, g, f_r
     tc = np.negative(asn, out=asn)
-    if no_int.any():
+    if any_no:
         for arr in (tc, dtheta, dB, lo, hi, meas, xpart, err):
             arr[no_int] = np.nan
-    omega0 = r
     return Deviation(
-        omega0=omega0, theta_c=tc, delta_theta=dtheta, dB=dB, dB_err=err, dB_err_meas=meas,
-        dB_err_xi=xpart, dB_lo=lo, dB_hi=hi, no_intersection=no_int,
-        first_order_doubt=(0.5 * xi * omega0 > doubt_threshold) & ~no_int,
+        omega0=r, theta_c=tc, delta_theta=dtheta, dB=dB, dB_err=err, dB_err_meas=meas,
+        dB_err_xi=xpart, dB_lo=lo, dB_hi=hi, no_intersection=no_int, first_order_doubt=doubt,
         doubt_threshold=float(doubt_threshold),
     )
