@@ -284,13 +284,39 @@ def dos_histogram(
     return df
 
 
-def ks_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+def _snap(a: np.ndarray, b: np.ndarray, rtol: float) -> tuple[np.ndarray, np.ndarray]:
+    """``a`` and ``b`` with values that agree within ``rtol`` (relative) made equal.
+
+    The pooled values are sorted; each run of neighbours closer than ``rtol`` times
+    their size takes the run's smallest value. (Rounding to a fixed grid would split
+    two values 1e-12 apart that straddle a grid line.)
+    """
+    pooled = np.concatenate([a, b])
+    order = np.argsort(pooled, kind="stable")
+    v = pooled[order]
+    gap = np.diff(v)
+    start = np.empty(v.size, dtype=bool)
+    start[0] = True
+    start[1:] = gap > rtol * np.maximum(np.abs(v[1:]), np.abs(v[:-1]))
+    rep = v[start][np.cumsum(start) - 1]
+    out = np.empty_like(pooled)
+    out[order] = rep
+    return out[:a.size], out[a.size:]
+
+
+def ks_distance(a: np.ndarray, b: np.ndarray, *, rtol: float = 1e-9) -> tuple[float, float]:
     """Two-sample Kolmogorov-Smirnov distance between two sets of ω0.
+
+    Values of the two sets that agree within the relative tolerance ``rtol`` are
+    compared as equal, so the same modes computed twice (differing by rounding,
+    e.g. 1e-12 relative) give a distance of 0, not 1/n.
 
     Parameters
     ----------
     a, b : array_like of float
         ω0 in rad/s (at least one value each).
+    rtol : float
+        Relative tolerance (dimensionless, ≥ 0; 0 compares values exactly).
 
     Returns
     -------
@@ -303,6 +329,10 @@ def ks_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     b = np.asarray(b, dtype=float).ravel()
     if a.size == 0 or b.size == 0:
         raise ValueError("ks_distance needs at least one value in each sample")
+    if not (np.isfinite(rtol) and rtol >= 0):
+        raise ValueError(f"rtol must be a finite number >= 0, got {rtol!r}")
+    if rtol > 0:
+        a, b = _snap(a, b, float(rtol))
     with warnings.catch_warnings():
         # the exact p-value can fail for large or tied samples: scipy then uses the asymptotic one
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -310,27 +340,31 @@ def ks_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(res.statistic), float(res.pvalue)
 
 
-def collapse(omega0: Mapping[str, np.ndarray]) -> dict | None:
+def collapse(omega0: Mapping[str, np.ndarray], *, rtol: float = 1e-9) -> dict | None:
     """Largest pairwise KS distance between datasets' ω0 (the collapse of Fig. 4).
 
     Parameters
     ----------
     omega0 : mapping of str to array_like
         Counted ω0 (rad/s) of each dataset.
+    rtol : float
+        ω0 agreeing within this relative tolerance count as equal (see
+        :func:`ks_distance`).
 
     Returns
     -------
     dict or None
         ``{"ks": D, "pvalue": p, "pair": [name_a, name_b], "pairs": [{"pair",
-        "ks", "pvalue"}, ...]}`` for the pair with the largest D; None when
-        fewer than two datasets have modes.
+        "ks", "pvalue"}, ...], "rtol": rtol}`` for the pair with the largest D;
+        None when fewer than two datasets have modes.
     """
     names = [n for n, v in omega0.items() if np.asarray(v).size > 0]
     if len(names) < 2:
         return None
     pairs = []
     for a, b in itertools.combinations(names, 2):
-        d, p = ks_distance(omega0[a], omega0[b])
+        d, p = ks_distance(omega0[a], omega0[b], rtol=rtol)
         pairs.append({"pair": [str(a), str(b)], "ks": d, "pvalue": p})
     worst = max(pairs, key=lambda q: q["ks"])
-    return {"ks": worst["ks"], "pvalue": worst["pvalue"], "pair": worst["pair"], "pairs": pairs}
+    return {"ks": worst["ks"], "pvalue": worst["pvalue"], "pair": worst["pair"], "pairs": pairs,
+            "rtol": float(rtol)}

@@ -146,6 +146,7 @@ def test_several_datasets_common_bins_collapse_and_json(net):
     assert len(set(edges)) == 1  # common bins
     # B = K: every dataset has the same ω0 up to rounding, so KS ≤ 1/n
     assert res.collapse["ks"] <= 1.0 / truth.omega0.size + 1e-12
+    assert res.collapse["ks"] == 0.0  # ω0 compared at a relative tolerance of 1e-9
     assert len(res.collapse["pairs"]) == 6
     # one row per input row, in input order
     np.testing.assert_array_equal(res.table["re"], modes.omega.real)

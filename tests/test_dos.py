@@ -157,3 +157,24 @@ def test_ks_distance_against_direct_computation():
     assert len(res["pairs"]) == 3
     assert collapse({"a": a}) is None
     assert collapse({"a": a, "b": np.array([])}) is None
+
+
+def test_ks_distance_ignores_rounding_level_differences():
+    rng = np.random.default_rng(4)
+    a = np.sort(rng.uniform(1.0, 100.0, 400))
+    # the same modes computed twice: every value moved up by 1e-12 (relative)
+    b = a * (1.0 + 1e-12)
+    assert ks_distance(a, b, rtol=0.0)[0] == pytest.approx(1.0 / a.size)  # exact comparison
+    assert ks_distance(a, b)[0] == 0.0
+    assert collapse({"x": a, "y": b[::-1].copy()})["ks"] == 0.0
+    # a value on each side of a decimal rounding boundary, 2e-12 apart, still counts as equal
+    assert ks_distance(np.array([0.99999999999999]), np.array([1.00000000000001]))[0] == 0.0
+    # real differences (1e-6, far above the tolerance) are measured as before
+    c = a * (1.0 + 1e-6)
+    grid = np.concatenate([a, c])
+    fa = np.searchsorted(a, grid, side="right") / a.size
+    fc = np.searchsorted(np.sort(c), grid, side="right") / c.size
+    assert ks_distance(a, c)[0] == pytest.approx(np.abs(fa - fc).max(), abs=1e-12)
+    assert ks_distance(a, c)[0] > 0
+    with pytest.raises(ValueError, match="rtol"):
+        ks_distance(a, c, rtol=-1.0)
