@@ -359,3 +359,16 @@ def test_free_network_zero_mode_is_reported_never_counted():
     assert res.dos[res.dos.part == "total"]["count"].sum() == n - 1
     assert res.dos.attrs["edges"][0] >= truth.omega0[1] * (1 - 1e-12)
     assert res.datasets["0"].xi.value == pytest.approx(xi, rel=1e-8)
+
+
+def test_too_few_modes_for_any_diagnostic_say_not_tested():
+    rng = np.random.default_rng(8)
+    under, w_u, over, _ = proportional_modes(rng, 2, 1, 0.01)  # ξ needs 2, Rayleigh 3
+    res = analyze(ModeSet.from_omega(np.concatenate([under, over])), n_boot=0)
+    ds = res.datasets["0"]
+    assert ds.xi.value == pytest.approx(0.01, rel=1e-10)
+    assert ds.rayleigh is None and ds.free_circle is None and ds.trend is None
+    pd_ = ds.to_dict()["proportional_damping"]
+    assert pd_["tested"] is False and pd_["consistent"] is True
+    assert "could not be tested" in pd_["reason"] and "at least 3" in pd_["reason"]
+    np.testing.assert_allclose(np.sort(ds.omega0("underdamped")), np.sort(w_u), rtol=1e-10)

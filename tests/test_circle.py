@@ -476,3 +476,97 @@ def test_results_are_json_ready():
     for obj in (r, fc, tr, circle.proportional_verdict(r, fc, tr)):
         json.dumps(obj.to_dict(), allow_nan=False)
     assert {"alpha", "alpha_err", "beta", "beta_err"} <= set(r.to_dict())
+
+
+# --------------------------------------------------------------------- sufficient statistics
+
+
+def _full_lmfit(resid, jac, names, starts, scale_covar):
+    """Reference: lmfit on every data row of the linear model (its exact Jacobian ``jac``,
+    p x n), nothing reduced; checked against numpy's least squares (QR/SVD)."""
+    import lmfit
+
+    p = lmfit.Parameters()
+    for nm, v in zip(names, starts, strict=True):
+        p.add(nm, value=v)
+    res = lmfit.minimize(lambda q: resid(*[q[nm].value for nm in names]), p, method="leastsq",
+                         scale_covar=scale_covar, Dfun=lambda q: jac, col_deriv=1)
+    r0 = resid(*np.zeros(len(names)))
+    sol = np.linalg.lstsq(jac.T, -r0, rcond=None)[0]
+    np.testing.assert_allclose([res.params[nm].value for nm in names], sol, rtol=1e-10)
+    return res
+
+
+def _var_e(omega, sx, sy, k):
+    """Effective variance of ξ|ω|² + 2 Im ω at ξ = k (module docstring), written out here."""
+    x, y = np.abs(omega.real), omega.imag
+    return 4.0 * ((k * x * sx) ** 2 + ((1.0 + k * y) * sy) ** 2)
+
+
+def _assert_same_fit(res, ref, names):
+    for nm in names:
+        assert res.params[nm].value == pytest.approx(ref.params[nm].value, rel=1e-10), nm
+        assert res.params[nm].stderr == pytest.approx(ref.params[nm].stderr, rel=1e-10), nm
+    for key in ("chisqr", "redchi"):
+        assert getattr(res, key) == pytest.approx(getattr(ref, key), rel=1e-10), key
+    for key in ("aic", "bic"):  # n log(χ²/n) + ...: a relative 1e-10 in χ² is n·1e-10 here
+        assert getattr(res, key) == pytest.approx(getattr(ref, key), abs=1e-10 * ref.ndata), key
+    assert (res.ndata, res.nfree) == (ref.ndata, ref.nfree)
+    if len(names) == 2:
+        a, b = names
+        assert res.params[a].correl[b] == pytest.approx(ref.params[a].correl[b], rel=1e-10)
+
+
+@pytest.mark.parametrize("with_sigma", [True, False])
+def test_linear_fits_on_sufficient_statistics_equal_full_fits(with_sigma):
+    """WLS ξ, Rayleigh and trend are fitted by lmfit on the R factor of the weighted design
+    matrix: parameters, errors and χ² statistics equal a plain lmfit fit of every mode."""
+    rng = np.random.default_rng(21)
+    n, xi = 3000, 1e-3
+    w0 = rng.uniform(0.05, 0.95, n) * 2 / xi
+    om, s = noisy(rng, w0, xi)
+    om = om.real + 1j * np.minimum(om.imag, 0.0)
+    sx = sy = s if with_sigma else np.ones(n)
+    sre = sim = s if with_sigma else None
+    a, b = np.abs(om) ** 2, 2 * om.imag
+    d = circle.CircleData.from_arrays(om, sre, sim)
+
+    est = circle.fit_xi_wls(d)
+    k = est.value
+    sw = 1 / np.sqrt(_var_e(om, sx, sy, k))   # weights frozen at the self-consistent ξ
+    ref = _full_lmfit(lambda q: (q * a + b) * sw, np.array([a * sw]), ["xi"], [0.9 * k],
+                      not with_sigma)
+    _assert_same_fit(est.result, ref, ["xi"])
+    assert est.result.ndata == n and "sufficient statistics" in est.details["fit_on"]
+
+    ray = circle.fit_rayleigh(d)
+    sw = 1 / np.sqrt(_var_e(om, sx, sy, ray.beta))
+    ref = _full_lmfit(lambda al, be: (al + be * a + b) * sw, np.array([sw, a * sw]),
+                      ["alpha", "beta"], [0.0, 0.9 * ray.beta], not with_sigma)
+    _assert_same_fit(ray.result, ref, ["alpha", "beta"])
+
+    tr = circle.xi_trend(d)
+    kk = tr.details["xi_weights_at"]
+    sw = a / np.sqrt(_var_e(om, sx, sy, kk))  # 1/σ(ξ_n)
+    xn, t = -b / a, np.abs(om) - tr.omega_ref
+    ref = _full_lmfit(lambda c0, c1: (xn - c0 - c1 * t) * sw, np.array([-sw, -t * sw]),
+                      ["intercept", "slope"], [0.9 * kk, 0.0], not with_sigma)
+    _assert_same_fit(tr.result, ref, ["intercept", "slope"])
+    # the fit report is lmfit's, with the full data's statistics
+    assert f"# data points      = {n}" in est.fit_report
+
+
+def test_verdict_says_plainly_when_nothing_could_be_tested():
+    v = circle.proportional_verdict(None, None, None,
+                                    skipped={"rayleigh": "fit_rayleigh needs at least 3 "
+                                                         "underdamped modes, got 2"})
+    assert v.tested is False and v.consistent is True
+    assert "could not be tested" in v.reason and "needs at least 3" in v.reason
+    d = v.to_dict()
+    assert d["tested"] is False and isinstance(d["consistent"], bool)
+    rng = np.random.default_rng(0)
+    om, s = noisy(rng, rng.uniform(10, 900, 50), 1e-3)
+    om = om.real + 1j * np.minimum(om.imag, 0.0)
+    v = circle.proportional_verdict(circle.fit_rayleigh(om, s, s), None, None,
+                                    skipped={"free_circle": "not run"})
+    assert v.tested is True and "not run" in v.reason

@@ -67,3 +67,27 @@ def test_split_keeps_order_of_first_appearance():
 def test_bad_tolerance_is_rejected(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         classify(ModeSet.from_omega([1 - 1j]), **kw)
+
+
+def test_integer_codes_match_labels():
+    from dataclasses import replace
+
+    from invert.modes import CLASSES, Classification
+
+    w = np.array([1e-9 - 0j, 1.0 - 0.1j, -1e-8 - 2.0j, 5.0 - 1.0j])
+    modes = ModeSet.from_omega(w, dataset=["b", "a", "b", "a"])
+    codes, names = modes.dataset_codes()
+    assert names == ["b", "a"] and codes.tolist() == [0, 1, 0, 1]
+    assert modes.select("a").omega.tolist() == [w[1], w[3]]
+    assert len(modes.select("missing")) == 0
+    # a replaced mode set recomputes its codes (no stale cache)
+    relabelled = replace(modes, dataset=np.array(["x", "x", "y", "x"], dtype=object))
+    assert relabelled.names == ["x", "y"]
+    c = classify(modes)
+    np.testing.assert_array_equal(np.asarray(CLASSES, dtype=object)[c.code], c.cls)
+    assert list(c.cls) == [ZERO, UNDERDAMPED, OVERDAMPED, UNDERDAMPED]
+    # a Classification built from labels alone derives the same codes
+    c2 = Classification(cls=c.cls, axis_rtol=0, axis_nsigma=0, zero_rtol=0, zero_atol=0)
+    np.testing.assert_array_equal(c2.code, c.code)
+    assert c2.counts() == {UNDERDAMPED: 2, OVERDAMPED: 1, ZERO: 1}
+    assert c2.mask(OVERDAMPED).tolist() == [False, False, True, False]
