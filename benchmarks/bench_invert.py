@@ -11,14 +11,20 @@ one run and on the same file:
 * ``read_modes`` — :func:`invert.io.read_modes` (parse, convert, validate, mirrors);
 * ``analyze``    — :func:`invert.analysis.analyze` without bootstrap (classify,
   WLS + robust ξ, Rayleigh, free circle, trend, branches, ω0, ΔB̃, DOS, table);
-* ``total``      — read_modes + analyze, and ``ratio`` = total / read_csv (target ≤ 3);
+* ``total``      — read_modes + analyze, and ``ratio`` = total / read_csv (target ≤ 3),
+  in CPU time and in wall time;
 * ``bootstrap``  — :func:`invert.circle.fit_xi_bootstrap` on its own (``--n-boot``);
 * memory        — in a fresh subprocess per size: tracemalloc's peak of the
   Python/numpy allocations of read_modes + analyze (and per mode, to show
   linear growth), and the process's peak resident set size (``ru_maxrss``,
   interpreter and imports included).
 
-Times are the best of ``--repeat`` runs. Usage::
+Times are the best of ``--repeat`` runs, as CPU time (``time.process_time``: all
+threads of the process, so other processes on a shared machine disturb it less)
+and as wall time; the ratios use the read_csv time of the same kind. The machine
+(CPU model, cores, load average) is printed with the table. On a loaded machine
+fresh memory can cost more than the arithmetic (page faults of the first touch):
+``--repeat`` ≥ 3 lets the heap warm up, as it does in any longer session. Usage::
 
     python benchmarks/bench_invert.py                     # 1e5, 3e5, 1e6 modes
     python benchmarks/bench_invert.py --sizes 1e6 --profile
@@ -81,13 +87,32 @@ def write_file(path: Path, n: int, seed: int) -> Path:
     return write_modes_csv(path, omega, sigma_re=sre, sigma_im=sim)
 
 
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    best, out = np.inf, None
+def best_of(fn, repeat: int) -> tuple[float, float, object]:
+    """Best CPU time (process_time: all threads of this process) and best wall time of
+    ``repeat`` calls of ``fn``, and its last result."""
+    cpu, wall, out = np.inf, np.inf, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        out = None                        # the previous result is not kept alive meanwhile
+        w0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        cpu = min(cpu, time.process_time() - c0)
+        wall = min(wall, time.perf_counter() - w0)
+    return cpu, wall, out
+
+
+def machine() -> str:
+    """CPU model (lscpu / /proc/cpuinfo), cores and the load average, for the record."""
+    model = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return (f"{model}, {os.cpu_count()} cpu(s), load average {load[0]:.2f} {load[1]:.2f} "
+            f"{load[2]:.2f}")
 
 
 def memory_child(path: str) -> None:
@@ -119,7 +144,7 @@ def peak_memory(path: Path) -> dict:
 
 
 def breakdown(path: Path, repeat: int) -> pd.DataFrame:
-    """Best-of-``repeat`` time of every step of read_modes + analyze, on its own."""
+    """Best-of-``repeat`` CPU and wall time of every step of read_modes + analyze, on its own."""
     from invert import circle
     from invert.analysis import analyze
     from invert.deviation import deviation
@@ -128,30 +153,36 @@ def breakdown(path: Path, repeat: int) -> pd.DataFrame:
     from invert.modes import classify
     from invert.undamped import omega0_underdamped
 
-    t_csv, _ = best_of(lambda: pd.read_csv(path, comment="#"), repeat)
+    t_csv = best_of(lambda: pd.read_csv(path, comment="#"), repeat)[:2]
     steps = []
-    t, modes = best_of(lambda: read_modes(path), repeat)
-    steps.append(("io.read_modes", t))
-    t, cl = best_of(lambda: classify(modes), repeat)
-    steps.append(("modes.classify", t))
-    ud = cl.cls == "underdamped"
-    w4, sre, sim = modes.omega4[ud], modes.sigma_re[ud], modes.sigma_im[ud]
+    c, w, modes = best_of(lambda: read_modes(path), repeat)
+    steps.append(("io.read_modes", c, w))
+    c, w, cl = best_of(lambda: classify(modes), repeat)
+    steps.append(("modes.classify", c, w))
+    ud = cl.code == 0
+    om, sre, sim = modes.omega[ud], modes.sigma_re[ud], modes.sigma_im[ud]
+    c, w, d = best_of(lambda: circle.CircleData.from_arrays(om, sre, sim), repeat)
+    steps.append(("circle.CircleData.from_arrays", c, w))
+    c, w, _ = best_of(lambda: circle._orear(circle.CircleData.from_arrays(om, sre, sim)), repeat)
+    steps.append(("circle: self-consistent weights (incl. from_arrays)", c, w))
+    circle._orear(d)
     for name in ("fit_xi_wls", "fit_xi_robust", "fit_rayleigh", "fit_free_circle", "xi_trend"):
         fn = getattr(circle, name)
-        t, out = best_of(lambda: fn(w4, sre, sim), repeat)  # noqa: B023
-        steps.append((f"circle.{name}", t))
-    xi = circle.fit_xi_wls(w4, sre, sim)
-    t, w0 = best_of(lambda: omega0_underdamped(w4, sre, sim), repeat)
-    steps.append(("undamped.omega0_underdamped", t))
-    t, _ = best_of(lambda: deviation(w4, xi.value, sigma_re=sre, sigma_im=sim,
-                                     xi_err=xi.stderr), repeat)
-    steps.append(("deviation.deviation", t))
-    t, _ = best_of(lambda: dos_histogram({"0": {"underdamped": w0[0]}}), repeat)
-    steps.append(("dos.dos_histogram", t))
-    t, _ = best_of(lambda: analyze(modes, n_boot=0), repeat)
-    steps.append(("analysis.analyze (all of it)", t))
-    df = pd.DataFrame(steps, columns=["step", "s"])
-    df["/ read_csv"] = df["s"] / t_csv
+        c, w, _ = best_of(lambda: fn(d), repeat)  # noqa: B023
+        steps.append((f"circle.{name} (shared CircleData)", c, w))
+    xi = circle.fit_xi_wls(d)
+    c, w, w0 = best_of(lambda: omega0_underdamped(om, sre, sim), repeat)
+    steps.append(("undamped.omega0_underdamped", c, w))
+    c, w, _ = best_of(lambda: deviation(om, xi.value, sigma_re=sre, sigma_im=sim,
+                                        xi_err=xi.stderr), repeat)
+    steps.append(("deviation.deviation", c, w))
+    c, w, _ = best_of(lambda: dos_histogram({"0": {"underdamped": w0[0]}}), repeat)
+    steps.append(("dos.dos_histogram", c, w))
+    c, w, _ = best_of(lambda: analyze(modes, n_boot=0), repeat)
+    steps.append(("analysis.analyze (all of it)", c, w))
+    df = pd.DataFrame(steps, columns=["step", "CPU s", "wall s"])
+    df["CPU / read_csv"] = df["CPU s"] / t_csv[0]
+    df["wall / read_csv"] = df["wall s"] / t_csv[1]
     return df
 
 
@@ -192,27 +223,37 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for n in sizes:
             path = write_file(workdir / f"modes_{n}.csv", n, args.seed)
-            t_csv, _ = best_of(lambda: pd.read_csv(path, comment="#"), args.repeat)  # noqa: B023
-            t_read, modes = best_of(lambda: read_modes(path), args.repeat)  # noqa: B023
-            t_an, res = best_of(lambda: analyze(modes, n_boot=0), args.repeat)  # noqa: B023
+            c_csv, w_csv, _ = best_of(lambda: pd.read_csv(path, comment="#"),  # noqa: B023
+                                      args.repeat)
+            c_read, w_read, modes = best_of(lambda: read_modes(path), args.repeat)  # noqa: B023
+            c_an, w_an, res = best_of(lambda: analyze(modes, n_boot=0),  # noqa: B023
+                                      args.repeat)
             ds = next(iter(res.datasets.values()))
-            ud = ds.table["class"].to_numpy() == "underdamped"
-            w4 = modes.omega4[ud]
-            sre, sim = modes.sigma_re[ud], modes.sigma_im[ud]
-            t0 = time.perf_counter()
-            circle.fit_xi_bootstrap(w4, sre, sim, n_boot=args.n_boot, seed=args.seed)
-            t_boot = time.perf_counter() - t0
+            ud = ds.classification.code == 0
+            d = circle.CircleData.from_arrays(modes.omega[ud], modes.sigma_re[ud],
+                                              modes.sigma_im[ud])
+            c0, t0 = time.process_time(), time.perf_counter()
+            circle.fit_xi_bootstrap(d, n_boot=args.n_boot, seed=args.seed)
+            c_boot, w_boot = time.process_time() - c0, time.perf_counter() - t0
+            del res, ds, d
             mem = ({"trace_mb": np.nan, "rss_mb": np.nan} if args.no_memory
                    else peak_memory(path))
             rows.append({
-                "modes": n, "read_csv s": t_csv, "read_modes s": t_read, "analyze s": t_an,
-                "total s": t_read + t_an, "ratio": (t_read + t_an) / t_csv,
-                f"bootstrap({args.n_boot}) s": t_boot, "traced peak MB": mem["trace_mb"],
-                "traced B/mode": mem["trace_mb"] * 2**20 / n, "peak RSS MB": mem["rss_mb"],
+                "modes": n, "read_csv CPU s": c_csv, "total CPU s": c_read + c_an,
+                "ratio CPU": (c_read + c_an) / c_csv, "read_csv wall s": w_csv,
+                "read_modes wall s": w_read, "analyze wall s": w_an,
+                "total wall s": w_read + w_an, "ratio wall": (w_read + w_an) / w_csv,
+                f"bootstrap({args.n_boot}) CPU s": c_boot,
+                f"bootstrap({args.n_boot}) wall s": w_boot,
+                "traced peak MB": mem["trace_mb"], "traced B/mode": mem["trace_mb"] * 2**20 / n,
+                "peak RSS MB": mem["rss_mb"],
             })
             print(f"done {n}", file=sys.stderr, flush=True)
         if args.breakdown:
-            print(breakdown(workdir / f"modes_{sizes[-1]}.csv", args.repeat).to_string(index=False))
+            with pd.option_context("display.width", 200, "display.float_format",
+                                   lambda v: f"{v:.3g}"):
+                print(breakdown(workdir / f"modes_{sizes[-1]}.csv", args.repeat)
+                      .to_string(index=False))
         if args.profile:
             path = workdir / f"modes_{sizes[-1]}.csv"
             prof = cProfile.Profile()
@@ -228,8 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     table = pd.DataFrame(rows)
     with pd.option_context("display.width", 200, "display.max_columns", 20,
                            "display.float_format", lambda v: f"{v:.3g}"):
-        print(f"python {sys.version.split()[0]}, numpy {np.__version__}, pandas {pd.__version__},"
-              f" {os.cpu_count()} cpu(s)")
+        print(f"python {sys.version.split()[0]}, numpy {np.__version__}, pandas {pd.__version__}"
+              f"; {machine()}")
         print(table.to_string(index=False))
     return 0
 

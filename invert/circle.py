@@ -86,7 +86,8 @@ component's value of the same mode); the count is recorded in ``details``.
   weights frozen at the full-sample estimate) or the median of ξ_n; percentile
   intervals (Φ(±1) = 15.87/84.13 % and 2.5/97.5 %), stderr = std of the
   replicates. Small n: replicates vectorised in blocks; large n: one
-  ``np.bincount`` of the resample indices per replicate (memory O(n)).
+  replicate at a time (memory O(n)); the weighted sums of a replicate come from one
+  gather of the complex Σ W ξ_n + i Σ W (no counts, no BLAS).
 
 :func:`recommend` picks one of them (rule in its docstring).
 
@@ -162,7 +163,7 @@ ROBUST_CUT = 3.5
 _REDUCED_NOTE = ("sufficient statistics: lmfit fits the R factor of the weighted design "
                  "matrix (same parameters and covariance as the full fit); chisqr, ndata, "
                  "nfree, redchi, aic, bic are those of all modes")
-#: Above n·n_boot of this size the bootstrap loops over replicates with np.bincount.
+#: Above n·n_boot of this size the bootstrap draws one replicate at a time (memory O(n)).
 _BOOT_BLOCK = 2_000_000
 
 
@@ -1171,6 +1172,8 @@ def fit_xi_bootstrap(omega, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
     if statistic == "wls":
         WX = W * xi_n
         value = float(WX.sum() / W.sum())
+        # both sums of a replicate from one gather: Σ Z[idx] = Σ W ξ_n + i Σ W
+        Z = WX + 1j * W
     else:
         value = float(np.median(xi_n))
     reps = np.empty(n_boot)
@@ -1182,7 +1185,8 @@ def fit_xi_bootstrap(omega, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
                 stop = min(n_boot, start + block)
                 idx = rng.integers(0, n, size=(stop - start, n))
                 if statistic == "wls":
-                    reps[start:stop] = WX[idx].sum(axis=1) / W[idx].sum(axis=1)
+                    zs = Z[idx].sum(axis=1)
+                    reps[start:stop] = zs.real / zs.imag
                 else:
                     reps[start:stop] = np.median(xi_n[idx], axis=1)
                 bar.update(stop - start)
@@ -1190,10 +1194,12 @@ def fit_xi_bootstrap(omega, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
             ranks = np.array([(n + 1) // 2, n // 2 + 1])   # 1-based ranks of the median
             itype = np.int32 if n < 2**31 else np.int64
             for i in range(n_boot):
-                c = np.bincount(rng.integers(0, n, size=n, dtype=itype), minlength=n)
-                if statistic == "wls":
-                    reps[i] = float(np.dot(c, WX) / np.dot(c, W))
+                idx = rng.integers(0, n, size=n, dtype=itype)
+                if statistic == "wls":                  # a gather: no counts, no BLAS
+                    z = complex(Z[idx].sum())
+                    reps[i] = z.real / z.imag
                 else:                                   # xi_n is sorted
+                    c = np.bincount(idx, minlength=n)
                     j = np.searchsorted(np.cumsum(c), ranks, side="left")
                     reps[i] = 0.5 * (xi_n[j[0]] + xi_n[j[1]])
                 bar.update(1)
