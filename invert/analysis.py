@@ -432,6 +432,7 @@ def analyze(
             ests = {"fixed": est}
         rayleigh, free, trend, skipped = _diagnostics(data, bad_data)
         verdict = circle.proportional_verdict(rayleigh, free, trend, skipped=skipped)
+        data = None      # the fits are done: free its work arrays (geo keeps x, y, |ω|)
 
         xv = float(est.value)
         xe = float(est.stderr) if np.isfinite(est.stderr) else 0.0
@@ -467,9 +468,8 @@ def analyze(
                            "n_first_order_doubt": int(np.count_nonzero(dev.first_order_doubt))}
             if dev_summary["n"]:
                 db = dev.dB[~dev.no_intersection] if n_no else dev.dB
-                dev_summary.update({
-                    "median": float(np.median(db)), "mean": float(db.mean()),
-                    "min": float(db.min()), "max": float(db.max())})
+                dev_summary.update({"mean": float(db.mean()), "min": float(db.min()),
+                                    "max": float(db.max())})
         elif ud_pos.size:
             mask[ud_pos] |= bit["no_xi"]
 
@@ -486,6 +486,9 @@ def analyze(
             for key, val in (("dt", dev.delta_theta), ("db", dev.dB), ("dbe", dev.dB_err),
                              ("lo", dev.dB_lo), ("hi", dev.dB_hi)):
                 col_dev[key][pos] = val
+            if dev_summary["n"]:                         # db is dev's own: sort it in place
+                dev_summary["median"] = float(np.median(db, overwrite_input=True))
+                del db
             del dev, val                                # free its arrays before the next step
         n_ud = int(ud_pos.size)
         counts = {UNDERDAMPED: n_ud, OVERDAMPED: int(np.count_nonzero(od)),
@@ -493,7 +496,7 @@ def analyze(
         results[name] = dict(
             idx=idx, sub=sub, cl=cl, counts=counts, n_partners=int(np.count_nonzero(partner)),
             est=est, ests=ests, rayleigh=rayleigh, free=free, trend=trend, verdict=verdict,
-            dos_in={UNDERDAMPED: w0[ud_pos], OVERDAMPED: w0[od][np.isfinite(w0[od])]},
+            dos_in={UNDERDAMPED: geo[2], OVERDAMPED: w0[od][np.isfinite(w0[od])]},
             summary={"n_counted": {UNDERDAMPED: n_ud, OVERDAMPED: n_minus,
                                    "total": n_ud + n_minus},
                      "deviation": {**dev_summary, "unit": "(rad/s)^2"},

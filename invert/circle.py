@@ -1080,12 +1080,19 @@ def fit_xi_robust(omega, sigma_re=None, sigma_im=None, *, cut: float = ROBUST_CU
     scale = mad_scale(centre)
     tol = 1e-12 * max(abs(centre), np.finfo(float).tiny)
     for _ in range(2):
-        inv_sig = a / np.sqrt(d.var_e(centre))      # 1/σ(ξ_n) at the current ξ
-        dev = np.abs(xi_n - centre)
-        inl = (dev * inv_sig <= cut * scale) | (dev <= tol)
+        wi = d.var_e(centre)                        # σ_e² at the current ξ, then ...
+        np.divide(a * a, wi, out=wi)                # ... 1/σ(ξ_n)² = |ω|⁴/σ_e²
+        dev = np.subtract(xi_n, centre)
+        np.abs(dev, out=dev)
+        # |ξ_n − ξ|/σ(ξ_n) ≤ cut·s, squared (no square root); or equal to rounding
+        d2 = np.multiply(dev, dev)
+        d2 *= wi
+        inl = d2 <= (cut * scale) ** 2
+        inl |= dev <= tol
+        del d2, dev
         if np.count_nonzero(inl) < 2:
             raise ValueError("fit_xi_robust: fewer than 2 modes left after outlier rejection")
-        wi = np.where(inl, inv_sig * inv_sig, 0.0)
+        wi[~inl] = 0.0
         sw = float(wi.sum())
         xi = _dot(wi, xi_n) / sw
         centre = xi
@@ -1417,7 +1424,8 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
     inv_s = None if sx is None or not iso else 1.0 / sx
     sx2 = None if sx is None or iso else sx * sx
     sy2 = None if sy is None or iso else sy * sy
-    du, dv, D, r, q = (np.empty(n) for _ in range(5))
+    du, dv, D, r = (np.empty(n) for _ in range(4))
+    q = None if iso else np.empty(n)
     jac_m = np.empty((3, n))
     if iso:
         jac_m[2] = -1.0 if inv_s is None else -inv_s
@@ -1458,21 +1466,18 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
         ja, jb, jg = jac_m
         sd = cache["sd"]
         # ∂(r − D)/∂a = a/|c| + (x − a)/D, and likewise for b; ∂/∂g = −1
-        np.divide(1.0, D, out=q)
-        if sd is not None:
-            np.divide(q, sd, out=q)
-        elif inv_s is not None:
-            np.multiply(q, inv_s, out=q)
+        if iso:                                     # (du/D + a/|c|)/σ: in place, 3 passes
+            for out, dd, kk in ((ja, du, k[0] / c), (jb, dv, k[1] / c)):
+                np.divide(dd, D, out=out)
+                out += kk
+                if inv_s is not None:
+                    out *= inv_s
+            return jac_m
+        np.divide(1.0, D, out=q)                    # anisotropic σ: σ_d per mode
+        np.divide(q, sd, out=q)
         for out, dd, kk in ((ja, du, k[0] / c), (jb, dv, k[1] / c)):
             np.multiply(dd, q, out=out)
-            if iso and inv_s is None:
-                np.add(out, kk, out=out)
-            elif iso:
-                out += kk * inv_s
-            else:
-                out += kk / sd
-        if iso:
-            return jac_m
+            out += kk / sd
         # σ_d depends on the centre too: ∂ρ/∂a −= ρ (x−a)(σ_d² − σx²)/(D² σ_d²)
         t = r / (D * D * sd * sd)
         ja -= t * du * (sd * sd - sx2)

@@ -252,15 +252,23 @@ def dos_histogram(
     if edges.size >= 2:
         width = np.diff(edges)
         lo_e, hi_e = edges[0], edges[-1]
+        # equally spaced edges: numpy's arithmetic binning (same bins as these edges,
+        # whose linspace it recomputes) instead of a sort and search of every value
+        uniform = bool(np.array_equal(edges, np.linspace(lo_e, hi_e, edges.size)))
         for name, parts in sets.items():
-            outside[name] = sum(int(np.count_nonzero((a < lo_e) | (a > hi_e)))
-                                for a in parts.values())
+            inside = {}
+            for part, a in parts.items():
+                if a.size == 0 or (a.min() >= lo_e and a.max() <= hi_e):
+                    inside[part] = a
+                else:
+                    inside[part] = a[(a >= lo_e) & (a <= hi_e)]
+            outside[name] = sum(a.size - inside[p].size for p, a in parts.items())
             n_total = sum(a.size for a in parts.values()) - outside[name]
             sums = {}
-            for part, x in parts.items():
-                x = x[(x >= lo_e) & (x <= hi_e)]
+            for part, x in inside.items():
                 if smear is None:
-                    count = np.histogram(x, edges)[0].astype(np.int64)
+                    count = (np.histogram(x, edges.size - 1, range=(lo_e, hi_e)) if uniform
+                             else np.histogram(x, edges))[0].astype(np.int64)
                     sums[part] = (count, count.astype(float))
                 else:
                     sums[part] = _smeared_weights(x, edges, float(smear))

@@ -178,3 +178,17 @@ def test_ks_distance_ignores_rounding_level_differences():
     assert ks_distance(a, c)[0] > 0
     with pytest.raises(ValueError, match="rtol"):
         ks_distance(a, c, rtol=-1.0)
+
+
+def test_equal_bins_count_values_on_the_edges_like_the_edges_say():
+    rng = np.random.default_rng(12)
+    edges = np.linspace(1.0, 7.0, 13)
+    x = np.concatenate([rng.uniform(1.0, 7.0, 5000), edges, edges[1:-1] * (1 + 1e-16)])
+    df = dos_histogram({"a": {"underdamped": x}}, bins=12)
+    np.testing.assert_array_equal(df.attrs["edges"], edges)
+    # lo <= x < hi per bin, the last bin also x == hi (direct count)
+    k = np.searchsorted(edges, x, side="right") - 1
+    k[x == edges[-1]] = edges.size - 2
+    expected = np.bincount(k, minlength=edges.size - 1)
+    got = df[df.part == "underdamped"]["count"].to_numpy()
+    np.testing.assert_array_equal(got, expected)
