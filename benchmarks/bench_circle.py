@@ -67,7 +67,9 @@ def main(argv: list[str] | None = None) -> None:
 
     d = circle.CircleData.from_arrays(om, s, s)
     steps = [("CircleData.from_arrays (sigma)", lambda: circle.CircleData.from_arrays(om, s, s)),
-             ("fit_xi_wls", lambda: circle.fit_xi_wls(d)),
+             # the self-consistent weights are computed once per CircleData (cached on it,
+             # shared by the other fits): time them here, with the WLS fit
+             ("fit_xi_wls (incl. the weights)", lambda: (d._cache.clear(), circle.fit_xi_wls(d))),
              ("fit_xi_robust", lambda: circle.fit_xi_robust(d)),
              ("fit_rayleigh", lambda: circle.fit_rayleigh(d)),
              ("fit_free_circle", lambda: circle.fit_free_circle(d)),
