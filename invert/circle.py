@@ -58,12 +58,13 @@ component's value of the same mode); the count is recorded in ``details``.
   with a = |ω|², b = 2 Im ω, w at the previous ξ, from the unweighted closed
   form), and lmfit then fits r_n = (ξ a_n + b_n)·√w_n with the weights frozen
   at the converged ξ — a model linear in ξ, started at its solution, with an
-  exact Jacobian (cheap on 10⁶ modes). σ given: lmfit's covariance is not
-  scaled (``scale_covar=False``) and the stated σ are trusted unless reduced
-  χ² > 1, in which case every error is multiplied by the Birge ratio
-  S = √(χ²/ν) (as the Particle Data Group does): σ that underestimate the
-  scatter do not give over-confident intervals, and correct σ keep ≈ nominal
-  coverage (slightly above, by the chance of χ²/ν > 1). No σ: lmfit's
+  exact Jacobian, on its sufficient statistics (see "Linear fits" below). σ
+  given: lmfit's covariance is not scaled (``scale_covar=False``) and the
+  stated σ are trusted unless reduced χ² > 1, in which case every error is
+  multiplied by the Birge ratio S = √(χ²/ν) (as the Particle Data Group
+  does): σ that underestimate the scatter do not give over-confident
+  intervals, and correct σ keep ≈ nominal coverage (slightly above, by the
+  chance of χ²/ν > 1). No σ: lmfit's
   ``scale_covar=True``. Intervals: the model being linear in ξ, its profile
   likelihood is exactly quadratic, so the profile interval is ξ ± q·stderr with
   q = z (given σ; Δχ² = (S z)²) or q = t_ν (scatter-scaled σ; this is lmfit's
@@ -93,11 +94,28 @@ component's value of the same mode); the count is recorded in ``details``.
 
 Diagnostics: :func:`fit_rayleigh` (lmfit, α and β; effective-variance weights
 iterated to self-consistency in β and frozen, so the fit is linear),
-:func:`fit_free_circle` (lmfit; parameters the centre a + ib and the origin's
-offset g = |c| − r, radius r = |c| − g derived; residual the geometric distance
-over its propagated σ; start from an algebraic Kåsa fit polished by
-Gauss-Newton on a strided subset), :func:`xi_trend` (lmfit, weighted linear fit
-of ξ_n against |ω|), summarised by :func:`proportional_verdict`. With exact
+:func:`fit_free_circle` (lmfit on every mode; parameters the centre a + ib and
+the origin's offset g = |c| − r, radius r = |c| − g derived; residual the
+geometric distance over its propagated σ, analytic Jacobian; start from an
+algebraic Kåsa fit polished by Gauss-Newton on a strided subset and then on all
+modes, so that lmfit's Levenberg-Marquardt needs about one iteration),
+:func:`xi_trend` (lmfit, weighted linear fit of ξ_n against |ω|), summarised by
+:func:`proportional_verdict`.
+
+Linear fits (wls, Rayleigh, trend) on sufficient statistics. With residuals
+r(θ) = y + Jθ (n modes, p ≤ 2 parameters) and G = JᵀJ = LLᵀ, g = Jᵀy, θ̂ = −G⁻¹g,
+χ²(θ) equals for every θ the χ² of the p + 1 numbers (Lᵀθ + L⁻¹g, √χ²(θ̂)) — the
+R factor of the thin QR decomposition of [J | y]. lmfit fits those (exact
+Jacobian L): the same parameters, covariance (JᵀJ)⁻¹ and correlations as a fit of
+all n rows, at a cost independent of n once the sums are formed (χ²(θ̂) itself is
+summed over the modes, not taken from G, which would cancel). The result's
+``ndata``, ``nfree``, ``redchi``, ``aic`` and ``bic`` are then set to the values of
+the n modes (lmfit's formulas), with ``scale_covar`` the covariance is scaled by
+that reduced χ², and ``result.residual`` holds the p + 1 reduced residuals; the
+fit report is lmfit's. A test checks all of it against a plain lmfit fit of
+every mode (1e-10). Sums over 10⁶ modes use ``np.einsum`` (single-threaded):
+``np.dot`` goes to a threaded BLAS whose spinning threads cost more CPU than the
+sum itself on a shared machine. With exact
 (noise-free) data the errors are ~0; a deviation below a relative floor
 (``EXACT_RTOL`` of the data's scale) is then treated as zero rather than
 divided by a rounding-level error.
