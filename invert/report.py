@@ -399,6 +399,8 @@ def _counts(ds: Mapping[str, Any]) -> tuple[int, int, int]:
 def _verdict(ds: Mapping[str, Any]) -> tuple[str, str]:
     p = ds.get("proportional_damping") or {}
     consistent = p.get("consistent")
+    if p.get("tested") is False:
+        return "not tested", str(p.get("reason", ""))
     word = {True: "consistent", False: "NOT consistent", None: "undecided"}.get(consistent,
                                                                                "undecided")
     return word, str(p.get("reason", ""))

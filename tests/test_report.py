@@ -197,3 +197,19 @@ def test_markdown_tables_are_rectangular_and_reference_figures():
     assert "Re f (kHz)" in md and "2πξ [68 %] (ms)" in md
     assert math.isclose(float(re.search(r"\| 1 \| underdamped \|  \| ([\d.]+)", md).group(1)),
                         1e3 / (2 * np.pi * 1e3), rel_tol=1e-6)
+
+
+def test_untested_verdict_reads_not_tested_not_consistent():
+    """Two modes allow a ξ but no diagnostic: the summary must not claim consistency."""
+    from invert.analysis import analyze
+    from invert.modes import ModeSet
+
+    xi = 0.02
+    omega0 = np.array([3.0, 7.0])
+    omega = omega0 * np.sqrt(1 - (xi * omega0 / 2) ** 2) - 0.5j * xi * omega0**2  # Eq. 9
+    ds = analyze(ModeSet.from_omega(omega), n_boot=0).to_dict()["datasets"][0]
+    assert ds["proportional_damping"]["tested"] is False
+    text = format_summary({"datasets": [ds], "inputs": []},
+                          DisplayUnits.from_input("rad/s", "omega"), out="o", written=[])
+    assert "not tested" in text and "— NOT TESTED" in text
+    assert "consistent —" not in text
