@@ -101,7 +101,9 @@ entry's index in ``ModeSet.partner`` and is counted once; one
 real system are exact mirrors (they come from one real response), so a
 relative tolerance is used, not σ. Matching is one-to-one (degenerate modes
 pair off in turn) and O(n log n) (sorting and binary search). A 3rd-quadrant
-entry without a twin is kept; ``ModeSet.omega4`` folds it.
+entry without a twin is kept; ``ModeSet.omega4`` folds it. Roots on the
+imaginary axis (|Re ω| ≤ ``modes.AXIS_RTOL``·|ω|, overdamped) are never paired:
+two nearly coincident overdamped roots are two modes.
 
 Speed: one ``pandas.read_csv`` call with vectorised checks; the offending row
 is located by a slower scan only once something is known to be wrong.
@@ -122,7 +124,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from invert.modes import ModeSet
+from invert.modes import AXIS_RTOL, ModeSet
 
 __all__ = [
     "InputError",
@@ -818,6 +820,8 @@ def _mode_ids(series: pd.Series) -> np.ndarray:
 def _match_mirrors(omega: np.ndarray, codes: np.ndarray | None, rtol: float) -> np.ndarray:
     """partner[q] = p where Re ω_q < 0 and −ω_q* matches ω_p (Re ω_p > 0), same code.
 
+    Entries on the imaginary axis (|Re ω| ≤ ``modes.AXIS_RTOL``·|ω|) are never paired.
+
     Sort and binary search, O(n log n): the targets (Re ω > 0) are sorted by
     (code, Re ω); each query −ω_q* takes the window of targets whose Re lies within
     its tolerance, and the window's candidates are compared in the complex plane.
@@ -828,10 +832,13 @@ def _match_mirrors(omega: np.ndarray, codes: np.ndarray | None, rtol: float) -> 
     n = omega.size
     partner = np.full(n, -1, dtype=np.intp)
     re_w = omega.real
-    qmask = re_w < 0
+    # Roots on the imaginary axis (overdamped, within the classification's tolerance) are
+    # their own mirrors: two nearly coincident overdamped roots are two modes, not a pair.
+    off_axis = np.abs(re_w) > AXIS_RTOL * np.abs(omega)
+    qmask = (re_w < 0) & off_axis
     if not qmask.any():
         return partner
-    pmask = re_w > 0
+    pmask = (re_w > 0) & off_axis
     if not pmask.any():
         return partner
     q_idx, p_idx = np.flatnonzero(qmask), np.flatnonzero(pmask)

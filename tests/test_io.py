@@ -481,6 +481,17 @@ def test_no_warning_without_mirrors(tmp_path):
     assert np.all(m.partner == -1)
 
 
+def test_nearly_coincident_overdamped_roots_are_not_mirrors():
+    """Two overdamped roots a hair apart, with round-off real parts of either sign, are
+    two modes on the imaginary axis (Eq. 24), not a 3rd/4th-quadrant pair."""
+    w = np.array([-1e-13 - 2.0j, 1e-13 - 2.0j * (1 + 1e-12), 3.0 - 0.1j, -3.0 - 0.1j])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        m = modes_from_array(w)
+    np.testing.assert_array_equal(m.partner, [-1, -1, -1, 2])  # only the true pair
+    assert sum(issubclass(c.category, MirroredModeWarning) for c in caught) == 1
+
+
 # ---------------------------------------------------------------------------------------
 # Frames and arrays
 # ---------------------------------------------------------------------------------------

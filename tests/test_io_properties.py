@@ -17,6 +17,7 @@ from invert.io import (
     read_modes,
     write_modes_csv,
 )
+from invert.modes import AXIS_RTOL
 
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -64,8 +65,10 @@ def test_permuting_rows_gives_the_same_set(data, seed):
                                strict=True))
     assert key(m1) == key(m2)
     assert _pairs(m1) == _pairs(m2)
-    # every listed mirror is recognised: the base modes are distinct
-    assert int((m1.partner >= 0).sum()) == int((w.real < 0).sum())
+    # every listed mirror off the imaginary axis is recognised (the base modes are
+    # distinct); roots on the axis (overdamped) are their own mirrors and never paired
+    off_axis = np.abs(w.real) > AXIS_RTOL * np.abs(w)
+    assert int((m1.partner >= 0).sum()) == int(((w.real < 0) & off_axis).sum())
     # the rows follow the input's order
     np.testing.assert_array_equal(m2.omega, w[perm])
     np.testing.assert_array_equal(m2.row, np.arange(1, w.size + 1))
