@@ -309,9 +309,8 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
     max_steps = 20 * n + 1000 if max_steps is None else int(max_steps)
     lam = -1j * w.astype(complex)
 
-    def ip(a, b, x, y):  # <[a; b], [x; y]> = a^T (xi B x + M y) + b^T M x
-        return float(a @ (xi * (Bs @ x) + m * y) + b @ (m * x))
-
+    # <[a; b], [x; y]> = a^T (xi B x + M y) + b^T M x; three sparse products per step
+    # (carrying B x along by the recurrence instead loses the process to rounding)
     scale = np.sqrt(-rr)
     vx, vy = one / scale, -xi * b1 / m / scale
     d = -1.0
@@ -325,17 +324,17 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
     converged = False
     bar = tqdm(total=max_steps, disable=not progress, desc=f"Lanczos M~ at xi={xi:.3g} s",
                unit="step")
-    # breakdown threshold: |<w, w>| tiny against the size of C v
     breakdown = False
     for step in range(1, max_steps + 1):
-        wx, wy = -vy, (Ks @ vx + xi * (Bs @ vy)) / m          # C [x; y]
+        bvy = Bs @ vy
+        wx, wy, bwx = -vy, (Ks @ vx + xi * bvy) / m, -bvy          # C [x; y]
         size = np.sqrt(wx @ wx + wy @ wy)
-        a = ip(vx, vy, wx, wy) / d
+        a = float(vx @ (xi * bwx + m * wy) + vy @ (m * wx)) / d
         alphas.append(a)
         wx, wy = wx - a * vx, wy - a * vy
         if px is not None:
             wx, wy = wx - gam * px, wy - gam * py
-        nu = ip(wx, wy, wx, wy)
+        nu = float(wx @ (xi * (Bs @ wx) + m * wy) + wy @ (m * wx))
         bar.update(1)
         if np.sqrt(wx @ wx + wy @ wy) <= 1e-12 * size:
             converged = True  # invariant subspace: the continued fraction is exact
