@@ -3,8 +3,10 @@
 Baseline: ``effective_mass`` — one complex sparse LU (SuperLU, COLAMD) of
 K − iωξB − ω²M per frequency. Fast route: ``effective_mass_lanczos`` — a
 Lanczos recursion on the symmetric linearisation, all frequencies at once, no
-factorisation. Each case runs in a fresh subprocess, so the peak resident
-memory (ru_maxrss) is that case's own.
+factorisation. Each case runs in a fresh subprocess. "solve MB" is the growth
+of the resident memory during the solve (Linux VmHWM after a reset, minus VmRSS
+before); "process peak MB" (ru_maxrss) includes building the network, which
+dominates it at N = 10 000 (random_network's own memory, not the solver's).
 
 The systems are random Hertz-like sphere networks (``simulate.matrices.
 random_network``: jittered fcc lattice between walls, on the floor, periodic
@@ -36,6 +38,27 @@ import time
 import numpy as np
 
 
+def _status_kb(key: str) -> float:
+    """A field of /proc/self/status in kB (Linux), NaN elsewhere."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(key + ":"):
+                    return float(line.split()[1])
+    except OSError:
+        pass
+    return float("nan")
+
+
+def _reset_peak() -> None:
+    """Reset the peak-RSS watermark VmHWM to the current RSS (Linux clear_refs 5)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        pass
+
+
 def _case(method: str, n_spheres: int, n_freq: int, direct_freqs: int) -> dict:
     """Run one case in this process and return its numbers."""
     from simulate.effective_mass import effective_mass, effective_mass_lanczos
@@ -51,6 +74,8 @@ def _case(method: str, n_spheres: int, n_freq: int, direct_freqs: int) -> dict:
     check = np.linspace(0, n_freq - 1, direct_freqs + 2).round().astype(int)[1:-1]
     out = {"method": method, "n_spheres": n_spheres, "dof": 3 * n_spheres,
            "n_freq": n_freq, "contacts": len(contacts), "f_max_hz": w_top / (2 * np.pi)}
+    _reset_peak()
+    rss0 = _status_kb("VmRSS")
     t0 = time.perf_counter()
     if method == "direct":
         res = effective_mass(K, B, masses, omega[check], xi)
@@ -65,6 +90,7 @@ def _case(method: str, n_spheres: int, n_freq: int, direct_freqs: int) -> dict:
                    values=[[float(v.real), float(v.imag)] for v in res.mass[check]],
                    scale=float(np.abs(res.mass).max()))
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out["solve_mb"] = (_status_kb("VmHWM") - rss0) / 1024.0
     return out
 
 
@@ -108,12 +134,13 @@ def main(argv: list[str] | None = None) -> int:
           f"python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}")
     print(f"M~(omega) at {args.freqs} frequencies, 2 pi xi = 0.02 ms, random Hertz-like "
           f"networks (simulate.matrices.random_network), B of Eq. 22\n")
-    print(f"| N | DOF | direct s/freq | direct, {args.freqs} freq (s) | direct peak MB | "
-          "Lanczos (s) | Lanczos steps | Lanczos peak MB | speed-up | Lanczos error |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print(f"| N | DOF | direct s/freq | direct, {args.freqs} freq (s) | direct solve MB | "
+          "Lanczos (s) | Lanczos steps | Lanczos solve MB | process peak MB | speed-up | "
+          "Lanczos error |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n, lz, dr in rows:
         if dr:
-            per, total, mem = dr["seconds_per_freq"], dr["seconds"], f"{dr['peak_rss_mb']:.0f}"
+            per, total, mem = dr["seconds_per_freq"], dr["seconds"], f"{dr['solve_mb']:.0f}"
             a = np.array(lz["values"]) @ [1, 1j]
             b = np.array(dr["values"]) @ [1, 1j]
             err = f"{np.abs(a - b).max() / lz['scale']:.1e}"
@@ -125,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
             per = total = float("nan")
             mem, err, tag = "—", "—", ""
         print(f"| {n} | {3 * n} | {per:.3g}{tag} | {total:.3g}{tag} | {mem} | "
-              f"{lz['seconds']:.3g} | {lz['steps']} | {lz['peak_rss_mb']:.0f} | "
+              f"{lz['seconds']:.3g} | {lz['steps']} | {lz['solve_mb']:.0f} | "
+              f"{max(lz['peak_rss_mb'], dr['peak_rss_mb'] if dr else 0):.0f} | "
               f"{total / lz['seconds']:.3g}{tag} | {err} |")
     if expo is not None:
         print(f"\ngrowth exponents (time ~ N^p): direct per frequency p = {expo:.2f}, "
