@@ -25,6 +25,13 @@ Zero modes of K (rattlers, floppy spheres) do not follow the cup: for ω ≠ 0
 they contribute nothing, so lim_{ω→0+} M̃ = M_grains − (their vertical modal
 mass); at ω = 0 exactly M̃ is M_grains by definition (the static weight).
 
+Two routes: :func:`effective_mass` solves with one complex sparse LU per
+frequency (exact, the reference); :func:`effective_mass_lanczos` runs a Lanczos
+recursion on the symmetric linearisation of Eq. 4 (the pencil behind Eq. 23)
+and gets every frequency at once from one continued fraction, with no
+factorisation and O(N) memory (for large packings; agreement with the direct
+route is measured in the tests and in benchmarks/bench_effective_mass.py).
+
 Units: K and B in N/m, masses in kg, ω in rad/s, ξ in s, M̃ in kg.
 """
 

@@ -31,6 +31,13 @@ Fig. 1):
   are followed from λ_n: ω⁺ = −iμ with μ decreasing (|ω⁺| < λ_n) and ω⁻ = −iμ
   with μ increasing, as in Eq. 24's ordering |ω⁺| < 2/ξ < |ω⁻|.
 
+An overdamped root may later collide on the axis with a root of another mode
+(ξ(μ) has a maximum there) and the pair leaves the axis into the complex plane
+again; that point is located (Brent on dξ/dμ = 0), kept as the branch's last
+sample, reported in ``notes``, and the branch is followed no further. A
+degenerate ω_n0 is started along the eigenvector of B in the degenerate
+subspace nearest the given vector (degenerate first-order perturbation theory).
+
 Under proportional damping (B = K, Eq. 8) this gives Eq. 9 exactly:
 ξ_nc = 2/ω_n0, λ_n = ω_n0 and g_n = ω_n0^{3/2}.
 
