@@ -237,13 +237,14 @@ def net_force(grains: Grains, pi: np.ndarray, pj: np.ndarray, pn: np.ndarray, pf
         Net force in N.
     """
     n = grains.n
-    idx = np.concatenate([pi, pj, wi])
+    first = np.concatenate([pi, wi])
+    f = np.concatenate([pf[:, None] * pn, wf[:, None] * wn])
     out = np.empty((n, 3))
-    fp = pf[:, None] * pn
-    fw = wf[:, None] * wn
+    # the summation order of Packing.net_forces (simulate.packing), so that the residual
+    # reported by the settle and the one recomputed from the contact list agree to the bit
     for c in range(3):
-        w = np.concatenate([-fp[:, c], fp[:, c], -fw[:, c]])
-        out[:, c] = np.bincount(idx, weights=w, minlength=n)
+        out[:, c] = (np.bincount(first, weights=-f[:, c], minlength=n)
+                     + np.bincount(pj, weights=f[:len(pj), c], minlength=n))
     out[:, 2] -= grains.weights
     return out
 
@@ -431,6 +432,12 @@ class DynamicsKernel:
     force. Optionally adds a normal dashpot 2ζ√(m* k) (approach speed) to every
     contact, sphere-wall contacts included (deposition).
 
+    Per-step work is kept to the minimum between two rebuilds of the Verlet list
+    (no sphere moves more than skin/2 in between): the periodic image of every
+    list pair is fixed at the rebuild (when L_y ≥ 4 R_max + 3 skin, so no touching
+    pair can change image), and wall forces are evaluated only for the spheres
+    that were within R + skin of a wall at the rebuild.
+
     Parameters
     ----------
     grains : Grains
@@ -450,10 +457,10 @@ class DynamicsKernel:
         self.e_scale = float(e_scale)
         self.zeta = float(zeta)
         r = grains.radii
-        self._cw = (4.0 / 3.0) * e_scale * grains.e_wall * np.sqrt(r)
-        self._mw = grains.masses
+        self._cw_all = (4.0 / 3.0) * e_scale * grains.e_wall * np.sqrt(r)
+        self._fixed_image = grains.length >= 4.0 * float(r.max()) + 3.0 * self.nl.skin
 
-    def _rebuild(self) -> None:
+    def _rebuild(self, x: np.ndarray) -> None:
         g, nl = self.grains, self.nl
         p = nl.i.size
         cols = np.concatenate([np.arange(p), np.arange(p)])
@@ -467,6 +474,19 @@ class DynamicsKernel:
         self._cp = (4.0 / 3.0) * self.e_scale * g.e_pair * np.sqrt(rs)
         mi, mj = g.masses[nl.i], g.masses[nl.j]
         self._ms = mi * mj / (mi + mj)
+        # periodic image of each pair, fixed until the next rebuild
+        self._shift = g.length * np.rint((x[nl.j, 1] - x[nl.i, 1]) / g.length)
+        # wall candidates: a sphere farther than R + skin/2 cannot reach a wall before the
+        # next rebuild; R + skin leaves a margin
+        reach = r + self.nl.skin
+        self._walls = []
+        for axis, lo_side in ((2, True), (0, True), (0, False)):
+            gap = x[:, axis] if lo_side else g.width - x[:, axis]
+            idx = np.flatnonzero(gap < reach)
+            sign = 1.0 if lo_side else -1.0
+            self._walls.append((idx, axis, sign, lo_side, r[idx], self._cw_all[idx],
+                                2.0 * self.zeta * np.sqrt(g.masses[idx] * 1.5
+                                                          * self._cw_all[idx])))
 
     def forces(self, x: np.ndarray, v: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """Net force (N, 3) in N at positions x (m), with the dashpot if ``v`` (m/s) is given.
@@ -481,33 +501,44 @@ class DynamicsKernel:
         g = self.grains
         rebuilt = self.nl.update(x)
         if rebuilt:
-            self._rebuild()
+            self._rebuild(x)
         d = self.at @ x
-        d[:, 1] -= g.length * np.rint(d[:, 1] / g.length)
+        if self._fixed_image:
+            d[:, 1] -= self._shift
+        else:
+            d[:, 1] -= g.length * np.rint(d[:, 1] / g.length)
         r = np.sqrt(np.einsum("ij,ij->i", d, d))
-        dl = np.maximum(self._s - r, 0.0)
+        dl = self._s - r
+        np.maximum(dl, 0.0, out=dl)
         sq = np.sqrt(dl)
-        f = self._cp * dl * sq
-        if v is not None and self.zeta > 0:
-            k = 1.5 * self._cp * sq
-            dv = self.at @ v
-            w = -np.einsum("ij,ij->i", dv, d) / r
-            f = np.maximum(f + 2.0 * self.zeta * np.sqrt(self._ms * k) * w, 0.0)
-        net = self.a @ ((f / r)[:, None] * d)
-        rad = g.radii
-        dz = np.maximum(rad - x[:, 2], 0.0)
-        dx0 = np.maximum(rad - x[:, 0], 0.0)
-        dx1 = np.maximum(rad - (g.width - x[:, 0]), 0.0)
-        fz = self._cw * dz * np.sqrt(dz)
-        f0 = self._cw * dx0 * np.sqrt(dx0)
-        f1 = self._cw * dx1 * np.sqrt(dx1)
-        if v is not None and self.zeta > 0:
-            c = 2.0 * self.zeta * np.sqrt(self._mw * 1.5 * self._cw)
-            fz = np.where(dz > 0, np.maximum(fz - c * dz ** 0.25 * v[:, 2], 0.0), 0.0)
-            f0 = np.where(dx0 > 0, np.maximum(f0 - c * dx0 ** 0.25 * v[:, 0], 0.0), 0.0)
-            f1 = np.where(dx1 > 0, np.maximum(f1 + c * dx1 ** 0.25 * v[:, 0], 0.0), 0.0)
-        net[:, 2] += fz - g.weights
-        net[:, 0] += f0 - f1
+        damped = v is not None and self.zeta > 0
+        if damped:
+            # dashpot 2ζ√(m* k), k = 1.5 c √δ, on the approach speed −(Δv·d)/r
+            w = np.einsum("ij,ij->i", self.at @ v, d)
+            w /= r
+            f = self._cp * dl * sq
+            f -= (2.0 * self.zeta) * np.sqrt(self._ms * 1.5 * self._cp * sq) * w
+            np.maximum(f, 0.0, out=f)
+            f /= r
+        else:
+            f = self._cp * sq
+            f *= dl
+            f /= r
+        d *= f[:, None]
+        net = self.a @ d
+        net[:, 2] -= g.weights
+        for idx, axis, sign, lo_side, rad, cw, cd in self._walls:
+            if idx.size == 0:
+                continue
+            xa = x[idx, axis]
+            dw = rad - xa if lo_side else rad - (g.width - xa)
+            np.maximum(dw, 0.0, out=dw)
+            sw = np.sqrt(dw)
+            fw = cw * dw * sw
+            if damped:
+                fw -= sign * cd * np.sqrt(sw) * v[idx, axis]
+                fw = np.where(dw > 0, np.maximum(fw, 0.0), 0.0)
+            net[idx, axis] += sign * fw
         return net, rebuilt
 
     def stiffness_bound(self, x: np.ndarray) -> float:

@@ -196,12 +196,17 @@ def residual(net: np.ndarray, grains: Grains) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->i", net, net)) / grains.weights
 
 
-def _omega_bound(state: ContactState, grains: Grains) -> float:
-    """Gershgorin bound on the largest angular frequency of M⁻¹K, in rad/s."""
-    ksum = np.bincount(np.concatenate([state.pi, state.pj, state.wi]),
-                       weights=np.concatenate([state.pk, state.pk, state.wk]),
-                       minlength=grains.n)
-    return math.sqrt(max(2.0 * float(np.max(ksum / grains.masses)), 1e-300))
+def _per_sphere(values: np.ndarray) -> np.ndarray | float:
+    """A per-sphere factor as a broadcastable (N, 1) column, or one float if all are equal."""
+    return float(values[0]) if np.all(values == values[0]) else values[:, None]
+
+
+def _max_residual(net: np.ndarray, inv_w2: np.ndarray | float) -> float:
+    """max_i |F_net,i| / (m_i g) from the net forces (N) and 1/(m_i g)² (per sphere or one)."""
+    sq = np.einsum("ij,ij->i", net, net)
+    if isinstance(inv_w2, float):
+        return math.sqrt(float(sq.max()) * inv_w2)
+    return math.sqrt(float((sq * inv_w2[:, 0]).max()))
 
 
 # --- deposition ----------------------------------------------------------------------------
@@ -254,9 +259,11 @@ def deposit(pos: np.ndarray, grains: Grains, params: PackingParams, es: float,
     x = np.array(pos, dtype=float)
     v = np.zeros_like(x)
     m = grains.masses[:, None]
+    inv_m = _per_sphere(1.0 / grains.masses)
     energy_unit = float(np.sum(grains.weights * grains.radii))
     f, _ = kernel.forces(x, v)
-    a = f / m - drag * v
+    a = f * inv_m - drag * v
+    tmp = np.empty_like(x)
     dt = min(dt_collision, 0.3 / kernel.stiffness_bound(x))
     t = 0.0
     step = 0
@@ -267,11 +274,16 @@ def deposit(pos: np.ndarray, grains: Grains, params: PackingParams, es: float,
     check = 25
     stop = "time limit"
     while t < t_max:
-        v += 0.5 * dt * a
-        x += dt * v
+        a *= 0.5 * dt
+        v += a
+        np.multiply(v, dt, out=tmp)
+        x += tmp
         f, rebuilt = kernel.forces(x, v)
-        a = f / m - drag * v
-        v += 0.5 * dt * a
+        np.multiply(f, inv_m, out=a)
+        np.multiply(v, drag, out=tmp)
+        a -= tmp
+        np.multiply(a, 0.5 * dt, out=tmp)
+        v += tmp
         t += dt
         step += 1
         if rebuilt:
@@ -331,8 +343,8 @@ def fire(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_scale: f
     rmin = float(grains.radii.min())
     kernel = DynamicsKernel(grains, skin=0.1 * rmin, e_scale=e_scale)
     x = np.array(pos, dtype=float)
-    m = grains.masses[:, None]
-    wts = grains.weights
+    inv_m = _per_sphere(1.0 / grains.masses)
+    inv_w2 = _per_sphere(1.0 / grains.weights ** 2)
     f, _ = kernel.forces(x)
     omega = kernel.stiffness_bound(x)
     dt_md = 0.2 / omega
@@ -341,49 +353,57 @@ def fire(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_scale: f
     dt_min = p["dt_min_factor"] * dt_md
     alpha = p["alpha_start"]
     v = np.zeros_like(x)
+    acc = np.empty_like(x)
     n_pos = n_neg = 0
-    res = float((np.sqrt(np.einsum("ij,ij->i", f, f)) / wts).max())
+    res = _max_residual(f, inv_w2)
     log.residual_start = res
     monitor.open("FIRE", res, tol)
     monitor.record("FIRE", 0, res)
     step = 0
     stop = "tolerance"
+    n_delay, f_inc, f_dec, f_alpha = p["n_delay"], p["f_inc"], p["f_dec"], p["f_alpha"]
+    alpha_start, n_neg_max = p["alpha_start"], p["n_negative_max"]
     while res > tol:
         if step >= max_steps:
             stop = "step limit"
             break
         step += 1
-        power = float(np.vdot(f, v))
-        if power > 0:
+        if np.vdot(f, v) > 0:
             n_pos += 1
             n_neg = 0
-            if n_pos > p["n_delay"]:
-                dt = min(dt * p["f_inc"], dt_max)
-                alpha *= p["f_alpha"]
+            if n_pos > n_delay:
+                dt = min(dt * f_inc, dt_max)
+                alpha *= f_alpha
         else:
             n_pos = 0
             n_neg += 1
-            if n_neg > p["n_negative_max"]:
+            if n_neg > n_neg_max:
                 stop = "no progress (P <= 0 for N_P<0,max steps)"
                 break
-            if not (p["initial_delay"] and step < p["n_delay"]):
-                if dt * p["f_dec"] >= dt_min:
-                    dt *= p["f_dec"]
-                alpha = p["alpha_start"]
-            x -= 0.5 * dt * v  # half step back
+            if not (p["initial_delay"] and step < n_delay):
+                if dt * f_dec >= dt_min:
+                    dt *= f_dec
+                alpha = alpha_start
+            v *= 0.5 * dt
+            x -= v  # half step back
             v[:] = 0.0
-        v += dt * f / m
-        vn, fn = math.sqrt(float(np.vdot(v, v))), math.sqrt(float(np.vdot(f, f)))
+        np.multiply(f, inv_m, out=acc)
+        acc *= dt
+        v += acc
+        vn, fn = math.sqrt(np.vdot(v, v)), math.sqrt(np.vdot(f, f))
         if fn > 0:
             v *= 1.0 - alpha
-            v += (alpha * vn / fn) * f
-        x += dt * v
+            acc[:] = f
+            acc *= alpha * vn / fn
+            v += acc
+        np.multiply(v, dt, out=acc)
+        x += acc
         f, rebuilt = kernel.forces(x)
         if rebuilt:
             omega = kernel.stiffness_bound(x)
             dt_max = min(p["dt_max_factor"] * dt_md, 1.9 / omega)
             dt = min(dt, dt_max)
-        res = float((np.sqrt(np.einsum("ij,ij->i", f, f)) / wts).max())
+        res = _max_residual(f, inv_w2)
         if step % 50 == 0:
             monitor.record("FIRE", step, res)
     monitor.record("FIRE", step, res, force=True)

@@ -1,0 +1,215 @@
+"""Benchmark: stage times of ``simulate.settle`` against a previous version, in one run (issue 4).
+
+Settles N equal glass spheres (R = 1 mm) in the geometry of
+``benchmarks/bench_packing.py`` (a box of sides 0.02 m (N/314)^{1/3}, periodic
+along y, so the bed keeps its shape as N grows) to max_i |F_net,i| ≤ tol m_i g
+(default 1e-10), with the code of this work tree ("after") and, if
+``--before DIR`` is given, with the ``simulate`` package of another source tree
+("before", e.g. ``git worktree add /tmp/settle-before <commit>``). Each settle
+runs in a fresh subprocess (``PYTHONPATH`` = the tree), the two versions
+interleaved per (N, seed) so both see the same machine load.
+
+Printed per run: wall seconds of each stage (placement, deposition, FIRE,
+Newton), total wall and CPU seconds (CPU time is the steadier figure on a
+shared machine), steps per stage, the time at which the true-moduli residual
+first reached 1e-6 m g, the final residual, peak resident memory; then the
+ratio before/after (the speed-up) per N, and the growth exponent b of
+t ∝ N^b (least squares on log t against log N, over the seeds' mean times).
+
+Usage::
+
+    python benchmarks/bench_settle.py --sizes 314 1000 --seeds 1 2 --before /tmp/settle-before
+    python benchmarks/bench_settle.py --sizes 314 1000 3000 10000 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+AFTER = HERE.parent
+N_REF, WIDTH_REF = 314, 0.02
+STAGES = ("placement", "deposition", "FIRE", "Newton")
+
+
+def make_params(n: int, seed: int, tol: float, radius: float = 1e-3):
+    """PackingParams of N glass spheres in a box of sides 0.02 m (N/314)^{1/3} (bench_packing's).
+
+    Parameters
+    ----------
+    n : int
+        Number of spheres.
+    seed : int
+        Seed of radii and placement.
+    tol : float
+        Force tolerance in units of m g.
+    radius : float, optional
+        Sphere radius in m.
+
+    Returns
+    -------
+    simulate.packing_params.PackingParams
+        The parameters.
+    """
+    from simulate.container import Container
+    from simulate.material import get_material
+    from simulate.packing_params import PackingParams
+
+    side = WIDTH_REF * (n / N_REF) ** (1.0 / 3.0)
+    return PackingParams(n_spheres=n, radius=radius, container=Container(side, side),
+                         material=get_material("glass"), seed=seed, tol=tol)
+
+
+def time_to(history: list, seconds: list, tol: float) -> float:
+    """Seconds at which the residual first fell to ``tol`` m g at the true moduli.
+
+    Counts entries from the first Newton entry on (earlier residuals are at
+    softened moduli), as ``bench_packing.time_to_residuals`` does.
+    """
+    start = next((k for k, h in enumerate(history) if h[0] == "Newton"), None)
+    if start is None or len(seconds) != len(history):
+        return math.nan
+    return next((seconds[k] for k in range(start, len(history)) if history[k][2] <= tol),
+                math.nan)
+
+
+def _worker(n: int, seed: int, tol: float, out: Path) -> None:
+    """One settle in this process; writes its record as JSON to ``out``."""
+    import simulate.settle as settle_mod
+
+    params = make_params(n, seed, tol)
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        pk = settle_mod.settle(params, progress=False)
+        error = ""
+    except settle_mod.NotConvergedError as exc:
+        pk, error = exc.packing, str(exc)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    rec = {"n": n, "seed": seed, "wall": wall, "cpu": cpu, "stage_seconds": pk.timing["seconds"],
+           "steps": {s["name"]: s["steps"] for s in pk.stages},
+           "fire_levels": next((s.get("levels", []) for s in pk.stages if s["name"] == "FIRE"),
+                               []),
+           "residual": pk.residual, "converged": pk.converged, "error": error,
+           "t_1e-6": time_to(pk.history, pk.timing.get("history_seconds", []), 1e-6),
+           "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+           "source": settle_mod.__file__}
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(rec))
+    os.replace(tmp, out)
+
+
+def run_one(tree: Path, n: int, seed: int, tol: float, timeout: float, workdir: Path) -> dict:
+    """Settle in a fresh subprocess importing ``simulate`` from ``tree``; its record."""
+    out = workdir / f"{tree.name}_{n}_{seed}.json"
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    try:
+        proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--_worker",
+                               str(n), str(seed), repr(tol), str(out)], env=env,
+                              capture_output=True, text=True, timeout=timeout, check=False)
+    except subprocess.TimeoutExpired:
+        return {"n": n, "seed": seed, "error": f"timeout after {timeout:g} s", "wall": math.nan,
+                "cpu": math.nan}
+    if proc.returncode != 0 or not out.exists():
+        return {"n": n, "seed": seed, "error": proc.stderr[-2000:], "wall": math.nan,
+                "cpu": math.nan}
+    return json.loads(out.read_text())
+
+
+def exponent(ns: list[int], ts: list[float]) -> float:
+    """Least-squares b of t ∝ N^b (NaN with fewer than two finite points)."""
+    pts = [(math.log(n), math.log(t)) for n, t in zip(ns, ts, strict=True)
+           if t > 0 and math.isfinite(t)]
+    if len(pts) < 2:
+        return math.nan
+    x, y = np.array(pts).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def _row(label: str, r: dict) -> str:
+    if r.get("error") and not r.get("stage_seconds"):
+        return f"{r['n']:>6} {r['seed']:>4} {label:<7} failed: {r['error'].splitlines()[-1]}"
+    s = r["stage_seconds"]
+    steps = r["steps"]
+    return (f"{r['n']:>6} {r['seed']:>4} {label:<7}"
+            + "".join(f"{s.get(k, math.nan):>9.1f}" for k in STAGES)
+            + f"{r['wall']:>9.1f}{r['cpu']:>9.1f}{r['t_1e-6']:>9.1f}"
+            + f"{steps.get('deposition', 0):>8}{steps.get('FIRE', 0):>8}"
+            + f"{steps.get('Newton', 0):>5}{r['residual']:>10.1e}{r['peak_mb']:>8.0f}"
+            + ("" if r["converged"] else "  NOT CONVERGED"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; print the table (and write JSON with ``--json``)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[314, 1000, 3000])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1])
+    ap.add_argument("--tol", type=float, default=1e-10, help="force tolerance in m g")
+    ap.add_argument("--before", type=Path, default=None,
+                    help="source tree of the version to compare with (its simulate/ package)")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per settle")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--_worker", nargs=4, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args._worker:
+        n, seed, tol, out = args._worker
+        _worker(int(n), int(seed), float(tol), Path(out))
+        return 0
+    trees = [("after", AFTER)]
+    if args.before is not None:
+        if not (args.before / "simulate" / "settle.py").exists():
+            ap.error(f"--before {args.before}: no simulate/settle.py there")
+        trees.insert(0, ("before", args.before.resolve()))
+    print(f"# settle to {args.tol:g} m g; load average {os.getloadavg()[0]:.1f} on"
+          f" {os.cpu_count()} cores; times in s")
+    print(f"{'N':>6} {'seed':>4} {'version':<7}" + "".join(f"{k:>9}" for k in STAGES)
+          + f"{'wall':>9}{'cpu':>9}{'t(1e-6)':>9}{'dep st':>8}{'FIRE st':>8}{'Nwt':>5}"
+          + f"{'residual':>10}{'peak MB':>8}", flush=True)
+    records: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="bench-settle-") as tmp:
+        for n in args.sizes:
+            for seed in args.seeds:
+                for label, tree in trees:
+                    r = run_one(tree, n, seed, args.tol, args.timeout, Path(tmp))
+                    r["version"] = label
+                    records.append(r)
+                    print(_row(label, r), flush=True)
+    print("\n# mean over seeds; speed-up = before/after")
+    summary: dict = {}
+    for label, _ in trees:
+        rows = [r for r in records if r["version"] == label]
+        summary[label] = {n: {k: float(np.nanmean([r[k] for r in rows if r["n"] == n]))
+                              for k in ("wall", "cpu")} for n in args.sizes}
+    for n in args.sizes:
+        line = f"N={n:>6}: " + ", ".join(
+            f"{lab} wall {summary[lab][n]['wall']:.1f} s cpu {summary[lab][n]['cpu']:.1f} s"
+            for lab, _ in trees)
+        if "before" in summary:
+            b, a = summary["before"][n], summary["after"][n]
+            line += f"; speed-up wall {b['wall'] / a['wall']:.2f}x cpu {b['cpu'] / a['cpu']:.2f}x"
+        print(line)
+    for lab, _ in trees:
+        print(f"growth exponent ({lab}): wall t ∝ N^"
+              f"{exponent(args.sizes, [summary[lab][n]['wall'] for n in args.sizes]):.2f},"
+              f" cpu t ∝ N^"
+              f"{exponent(args.sizes, [summary[lab][n]['cpu'] for n in args.sizes]):.2f}")
+    if args.json is not None:
+        tmpf = args.json.with_suffix(".tmp")
+        tmpf.write_text(json.dumps({"records": records, "summary": summary,
+                                    "loadavg": os.getloadavg()}, indent=1))
+        os.replace(tmpf, args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
