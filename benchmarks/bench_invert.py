@@ -191,7 +191,8 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", default="1e5,3e5,1e6",
                    help="comma-separated numbers of modes (default 1e5,3e5,1e6)")
-    p.add_argument("--n-boot", type=int, default=1000, help="bootstrap replicates (default 1000)")
+    p.add_argument("--n-boot", type=int, default=1000,
+                   help="bootstrap replicates (default 1000; 0: no bootstrap)")
     p.add_argument("--repeat", type=int, default=3, help="best of this many runs (default 3)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workdir", type=Path, default=None,
@@ -232,9 +233,11 @@ def main(argv: list[str] | None = None) -> int:
             ud = ds.classification.code == 0
             d = circle.CircleData.from_arrays(modes.omega[ud], modes.sigma_re[ud],
                                               modes.sigma_im[ud])
-            c0, t0 = time.process_time(), time.perf_counter()
-            circle.fit_xi_bootstrap(d, n_boot=args.n_boot, seed=args.seed)
-            c_boot, w_boot = time.process_time() - c0, time.perf_counter() - t0
+            c_boot = w_boot = np.nan  # --n-boot 0: no bootstrap
+            if args.n_boot > 0:
+                c0, t0 = time.process_time(), time.perf_counter()
+                circle.fit_xi_bootstrap(d, n_boot=args.n_boot, seed=args.seed)
+                c_boot, w_boot = time.process_time() - c0, time.perf_counter() - t0
             del res, ds, d
             mem = ({"trace_mb": np.nan, "rss_mb": np.nan} if args.no_memory
                    else peak_memory(path))
