@@ -181,6 +181,10 @@ ROBUST_CUT = 3.5
 _REDUCED_NOTE = ("sufficient statistics: lmfit fits the R factor of the weighted design "
                  "matrix (same parameters and covariance as the full fit); chisqr, ndata, "
                  "nfree, redchi, aic, bic are those of all modes")
+_REDUCED_NOTE_CIRCLE = ("linearised at the Gauss-Newton optimum of all modes: lmfit fits the "
+                        "R factor of the weighted Jacobian there (same parameters and "
+                        "covariance as the full fit); chisqr, ndata, nfree, redchi, aic, bic "
+                        "are those of all modes")
 #: Above n·n_boot of this size the bootstrap draws one replicate at a time (memory O(n)).
 _BOOT_BLOCK = 2_000_000
 
@@ -857,7 +861,8 @@ def _normal_solution(G: np.ndarray, g: np.ndarray, what: str) -> tuple[np.ndarra
 
 
 def _fit_reduced(params: lmfit.Parameters, names: list[str], L: np.ndarray, g: np.ndarray,
-                 theta: np.ndarray, chi2_min: float, n: int, scale_covar: bool):
+                 theta: np.ndarray, chi2_min: float, n: int, scale_covar: bool,
+                 origin: np.ndarray | None = None):
     """lmfit fit of a linear model on its sufficient statistics, with full-data statistics.
 
     The full problem has residuals r(θ) = y + J θ (n rows, p parameters ``names``);
@@ -870,8 +875,13 @@ def _fit_reduced(params: lmfit.Parameters, names: list[str], L: np.ndarray, g: n
     ``ndata``, ``nfree``, ``redchi``, ``aic`` and ``bic`` are then set to the values
     of the n rows, and with ``scale_covar`` the covariance is scaled by that reduced
     χ², as lmfit does; ``result.residual`` holds the p + 1 reduced residuals.
+
+    With ``origin`` θ₀ the model is r(θ) = y + J (θ − θ₀) and ``g`` = Jᵀy (a
+    nonlinear problem linearised at θ₀: no cancellation of Jθ₀ against y) and
+    ``theta`` is the minimiser's offset θ̂ − θ₀.
     """
     p = len(names)
+    th0 = np.zeros(p) if origin is None else np.asarray(origin, dtype=float)
     h = linalg.solve_triangular(L, g, lower=True)
     LT = np.ascontiguousarray(L.T)
     c = math.sqrt(max(chi2_min, 0.0))
@@ -879,7 +889,7 @@ def _fit_reduced(params: lmfit.Parameters, names: list[str], L: np.ndarray, g: n
     jac_m[:, :p] = L                       # ∂ρ_i/∂θ_j = L[j, i]  (col_deriv layout)
 
     def fcn(pp):
-        th = np.array([pp[nm].value for nm in names])
+        th = np.array([pp[nm].value for nm in names]) - th0
         return np.append(LT @ th + h, c)
 
     # start a small fraction of a standard error off θ̂: exactly at θ̂ the gradient
@@ -888,7 +898,8 @@ def _fit_reduced(params: lmfit.Parameters, names: list[str], L: np.ndarray, g: n
     err = np.sqrt(np.diag(linalg.cho_solve((L, True), np.eye(p))))
     for j, nm in enumerate(names):
         par = params[nm]
-        v = float(theta[j] + 1e-3 * err[j])
+        v = float(theta[j] + 1e-3 * err[j] if origin is None
+                  else th0[j] + (float(theta[j]) + 1e-3 * err[j]))
         par.value = min(max(v, par.min), par.max)
     mini = lmfit.Minimizer(fcn, params, scale_covar=False, nan_policy="propagate")
     res = mini.minimize(method="leastsq", Dfun=lambda pp: jac_m, col_deriv=1)
@@ -1506,13 +1517,18 @@ def _circle_problem(x: np.ndarray, y: np.ndarray, sx: np.ndarray | None,
     return fcn, jac, resid, jac_t
 
 
-def _gauss_newton(resid, jac_t, theta: tuple, maxiter: int = 6, gain: float = 1e-10) -> tuple:
+def _gauss_newton(resid, jac_t, theta: tuple, maxiter: int = 6, gain: float = 1e-10,
+                  full_output: bool = False):
     """Damped Gauss-Newton polish of θ = (a, b, g): 3x3 normal equations, single-threaded sums.
 
-    Stops when the predicted decrease of χ² is below ``gain`` · χ².
+    Stops when the predicted decrease of χ² is below ``gain`` · χ². Returns θ; with
+    ``full_output`` also the linearisation at the returned θ once converged —
+    ``(H, grad, chi2, step)`` with H = JᵀJ, grad = Jᵀr, χ² = |r|² and the last
+    Gauss-Newton step −H⁻¹grad — or None when the polish stopped unconverged.
     """
     r = resid(*theta)
     chi2 = _dot(r, r)
+    lin = None
     for _ in range(maxiter):
         J = jac_t(theta)
         H = np.empty((3, 3))
@@ -1525,6 +1541,7 @@ def _gauss_newton(resid, jac_t, theta: tuple, maxiter: int = 6, gain: float = 1e
         except np.linalg.LinAlgError:
             break
         if float(step @ H @ step) <= gain * chi2:      # predicted gain negligible: done
+            lin = (H, grad, chi2, step)
             break
         for _half in range(4):
             trial = tuple(float(t + s) for t, s in zip(theta, step, strict=True))
@@ -1536,7 +1553,7 @@ def _gauss_newton(resid, jac_t, theta: tuple, maxiter: int = 6, gain: float = 1e
             step = 0.5 * step
         else:
             break
-    return theta
+    return (theta, lin) if full_output else theta
 
 
 def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
@@ -1581,16 +1598,33 @@ def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
     if sub != slice(None):                 # polish the start on an evenly strided subset
         theta = _gauss_newton(*_circle_problem(x, y, xs, ys, iso)[2:], theta)
     fcn, jac, resid, jac_t = _circle_problem(d.x, d.y, sx, sy, iso)
+    lin = None
     if sub != slice(None):
-        # ... and on all modes, so that lmfit starts at its optimum: one
-        # Levenberg-Marquardt iteration (one Jacobian, one QR) then confirms it
-        theta = _gauss_newton(resid, jac_t, theta, maxiter=3, gain=1e-12)
+        # ... and on all modes, to its optimum: the problem linearised there is exact
+        # for the last step's statistics (its χ² changes by < 1e-12 relative)
+        theta, lin = _gauss_newton(resid, jac_t, theta, maxiter=3, gain=1e-12,
+                                   full_output=True)
     params = lmfit.Parameters()
     params.add("a", value=theta[0])
     params.add("b", value=theta[1])
     params.add("g", value=theta[2])
     params.add("r", expr="sqrt(a**2 + b**2) - g")
-    res = _minimize(fcn, jac, params, scale_covar=not d.weighted)
+    fit_on = None
+    if lin is not None:
+        try:
+            L = np.linalg.cholesky(lin[0])
+        except np.linalg.LinAlgError:
+            lin = None
+    if lin is not None:
+        # lmfit fits the R factor of the Jacobian at the Gauss-Newton optimum θ₀:
+        # χ²(θ) = |r₀ + J(θ − θ₀)|², parameters and covariance those of all modes
+        H, grad, chi2, step = lin
+        chi2_min = chi2 - float(step @ H @ step)
+        res = _fit_reduced(params, ["a", "b", "g"], L, grad, step, chi2_min, d.n,
+                           scale_covar=not d.weighted, origin=np.asarray(theta))
+        fit_on = _REDUCED_NOTE_CIRCLE
+    else:
+        res = _minimize(fcn, jac, params, scale_covar=not d.weighted)
     S = _birge(float(res.redchi)) if d.weighted else 1.0
     err = _errors(res, ["a", "b", "g", "r"], S)
     ca, cb, g = (float(res.params[nm].value) for nm in ("a", "b", "g"))
@@ -1598,6 +1632,8 @@ def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
     floor = EXACT_RTOL * abs(rr)
     details = {**d.sigma_info(), **_fit_stats(res),
                "xi_from_radius": 1.0 / rr if rr > 0 else float("nan")}
+    if fit_on is not None:
+        details["fit_on"] = fit_on
     corr = res.params["a"].correl or {}
     details["correl_a_b"] = float(corr["b"]) if "b" in corr else None
     if d.weighted:

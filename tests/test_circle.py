@@ -199,6 +199,44 @@ def test_free_circle_detects_shifted_centre(aniso):
             assert chi2_circle_free(om, sx, sy, *p) > best
 
 
+@pytest.mark.parametrize("aniso", [False, True])
+def test_free_circle_on_many_modes_equals_a_full_lmfit_fit(aniso):
+    """Above 40000 modes lmfit fits the R factor of the Jacobian at the Gauss-Newton optimum:
+    parameters, errors and χ² equal those of a plain lmfit fit of every mode (numerical
+    Jacobian, tight tolerances) of the χ² written out here."""
+    import lmfit
+
+    rng = np.random.default_rng(22)
+    n, a0, b0, r0 = 45000, 3.0, -400.0, 401.0
+    om = a0 + 1j * b0 + r0 * np.exp(1j * rng.uniform(-0.4, 1.2, n))
+    sx = rng.uniform(0.05, 0.2, n)
+    sy = sx * (2.5 if aniso else 1.0)
+    om = om + sx * rng.standard_normal(n) + 1j * sy * rng.standard_normal(n)
+    fc = circle.fit_free_circle(om, sx, sy)
+    assert "linearised" in fc.details["fit_on"] and fc.result.ndata == n
+    x, y = om.real, om.imag
+
+    def resid(p):
+        a, b, g = p["a"].value, p["b"].value, p["g"].value
+        du, dv = x - a, y - b
+        D = np.sqrt(du**2 + dv**2)
+        return (np.hypot(a, b) - g - D) * D / np.sqrt((du * sx) ** 2 + (dv * sy) ** 2)
+
+    p = lmfit.Parameters()
+    for k, v in (("a", 2.0), ("b", -390.0), ("g", 0.0)):
+        p.add(k, value=v)
+    ref = lmfit.minimize(resid, p, scale_covar=False, xtol=1e-13, ftol=1e-13)
+    assert fc.result.chisqr == pytest.approx(ref.chisqr, rel=1e-10)
+    assert fc.result.chisqr == pytest.approx(
+        chi2_circle_free(om, sx, sy, fc.centre_re, fc.centre_im, fc.origin_offset), rel=1e-10)
+    S = max(1.0, math.sqrt(ref.redchi))           # the Birge factor
+    for k, v, e in (("a", fc.centre_re, fc.centre_re_err), ("b", fc.centre_im, fc.centre_im_err),
+                    ("g", fc.origin_offset, fc.origin_offset_err)):
+        assert abs(v - ref.params[k].value) < 1e-4 * ref.params[k].stderr, k
+        assert e == pytest.approx(ref.params[k].stderr * S, rel=1e-4), k
+    assert f"# data points      = {n}" in fc.fit_report
+
+
 def test_free_circle_jacobian_matches_finite_differences():
     rng = np.random.default_rng(9)
     om = eq9(rng.uniform(5, 50, 30), 0.03)
