@@ -40,6 +40,14 @@ Usage::
 
     python benchmarks/bench_packing.py                       # N = 314, 1000, 10000
     python benchmarks/bench_packing.py --sizes 314 1000 --seed 1 --json out.json
+    python benchmarks/bench_packing.py --sizes 10000 --concurrent --lammps-cap 2700
+
+``--concurrent`` runs the two codes side by side, one run each (granular-dos to
+1e-10, its time to 1e-6 read from its residual history; LAMMPS to 1e-6 with a
+cap, its residual at granular-dos's full time read from its thermo trace):
+for large N on a time limit; the CPU seconds are then the fairer comparison.
+LAMMPS runs on 1 MPI rank by default (``--nprocs``): on the 2 shared cores two
+ranks were ~8x slower per step (ranks descheduled and waiting on each other).
 
 Needs the benchmark extra: ``pip install -r benchmarks/requirements-lammps.txt``.
 """
