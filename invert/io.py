@@ -496,8 +496,9 @@ def _cplx(re_part: np.ndarray, im_part: np.ndarray) -> np.ndarray:
 
 
 def _filled(n: int, value: object) -> np.ndarray:
-    """Object array of n references to ``value`` (faster than np.full for objects)."""
-    return np.broadcast_to(np.array(value, dtype=object), (n,)).copy()
+    """Read-only object array of n references to ``value`` (a broadcast view: no n-element
+    copy; the arrays of a ModeSet are not modified in place)."""
+    return np.broadcast_to(np.array(value, dtype=object), (n,))
 
 
 def _first(mask: np.ndarray) -> int:
@@ -529,6 +530,8 @@ def _real_column(series: pd.Series, column: object, ctx: _Context, *,
             raise ctx.err(f"{complex(vals[i])!r} is complex; a real number belongs here",
                           row=i + 1, column=column)
         arr = vals.real.astype(float)
+    elif dt == np.float64:
+        arr = series.to_numpy()             # no NA placeholder to fill: no copy
     elif pd.api.types.is_numeric_dtype(dt):
         arr = series.to_numpy(dtype=float, na_value=np.nan)
     else:
@@ -643,6 +646,8 @@ def _sigma(df: pd.DataFrame, roles: dict, role: str, ctx: _Context, n: int) -> n
         return np.full(n, np.nan)
     col = roles[role]
     s = _real_column(df[col], col, ctx, na_ok=True)
+    if s.base is not None:
+        s = s.copy()        # kept by the ModeSet: not a view that holds the whole frame
     neg = s < 0
     if neg.any():
         i = _first(neg)
@@ -834,8 +839,11 @@ def _match_mirrors(omega: np.ndarray, codes: np.ndarray | None, rtol: float) -> 
     re_w = omega.real
     # Roots on the imaginary axis (overdamped, within the classification's tolerance) are
     # their own mirrors: two nearly coincident overdamped roots are two modes, not a pair.
+    qmask = re_w < 0
+    if not qmask.any():          # no 3rd-quadrant entries (the usual case): nothing to pair
+        return partner
     off_axis = np.abs(re_w) > AXIS_RTOL * np.abs(omega)
-    qmask = (re_w < 0) & off_axis
+    qmask &= off_axis
     if not qmask.any():
         return partner
     pmask = (re_w > 0) & off_axis
