@@ -100,8 +100,12 @@ def dos_edges(
     else:
         parts = [np.asarray(v, dtype=float).ravel() for v in values]
         pooled = np.concatenate(parts) if parts else np.empty(0)
-    pooled = _as_omega0(pooled, "dos_edges")
+    return _edges(_as_omega0(pooled, "dos_edges"), bins, log_bins, range)
 
+
+def _edges(pooled: np.ndarray, bins: BinsSpec, log_bins: bool,
+           range: tuple[float, float] | None) -> np.ndarray:  # noqa: A002
+    """:func:`dos_edges` of validated pooled ω0 (rad/s)."""
     if not isinstance(bins, str) and np.ndim(bins) == 1:
         edges = np.asarray(bins, dtype=float)
         if edges.size < 2 or not np.all(np.isfinite(edges)) or np.any(np.diff(edges) <= 0):
@@ -245,8 +249,10 @@ def dos_histogram(
     if smear is not None and (not np.isfinite(smear) or smear <= 0):
         raise ValueError(f"smear must be a finite width > 0 (rad/s), got {smear!r}")
     sets = _normalise_input(data)
-    pooled = [a for p in sets.values() for a in p.values()]
-    edges = dos_edges(pooled, bins, log_bins=log_bins, range=range)
+    pooled = [a for p in sets.values() for a in p.values()]    # validated above
+    pooled = (pooled[0] if len(pooled) == 1 else
+              np.concatenate(pooled) if pooled else np.empty(0))
+    edges = _edges(pooled, bins, log_bins, range)
     frames = []
     outside: dict[str, int] = {}
     if edges.size >= 2:
