@@ -1108,28 +1108,36 @@ def fit_xi_robust(omega, sigma_re=None, sigma_im=None, *, cut: float = ROBUST_CU
     centre = _weighted_median(xs, w0 if (w0 > 0).any() else np.ones_like(w0))
     scale = mad_scale(centre)
     tol = 1e-12 * max(abs(centre), np.finfo(float).tiny)
+    a2 = np.multiply(a, a)                          # |ω|⁴, both passes
+    wi = None
     for _ in range(2):
-        wi = d.var_e(centre)                        # σ_e² at the current ξ, then ...
-        np.divide(a * a, wi, out=wi)                # ... 1/σ(ξ_n)² = |ω|⁴/σ_e²
-        dev = np.subtract(xi_n, centre)
-        np.abs(dev, out=dev)
-        # |ξ_n − ξ|/σ(ξ_n) ≤ cut·s, squared (no square root); or equal to rounding
-        d2 = np.multiply(dev, dev)
+        wi = np.multiply(d.P, centre, out=wi)       # σ_e² at the current ξ, then ...
+        wi += d.Q
+        wi *= centre
+        wi += d.R
+        np.divide(a2, wi, out=wi)                   # ... 1/σ(ξ_n)² = |ω|⁴/σ_e²
+        d2 = np.subtract(xi_n, centre)
+        d2 *= d2
+        inl = d2 <= tol * tol                       # equal to ξ within rounding, or ...
+        # ... |ξ_n − ξ|/σ(ξ_n) ≤ cut·s, squared (no square root)
         d2 *= wi
-        inl = d2 <= (cut * scale) ** 2
-        inl |= dev <= tol
-        del d2, dev
+        inl |= d2 <= (cut * scale) ** 2
+        del d2
         if np.count_nonzero(inl) < 2:
             raise ValueError("fit_xi_robust: fewer than 2 modes left after outlier rejection")
-        wi[~inl] = 0.0
+        np.copyto(wi, 0.0, where=~inl)
         sw = float(wi.sum())
         xi = _dot(wi, xi_n) / sw
         centre = xi
         if _ == 0:                                  # robust scale about the new centre
             scale = mad_scale(centre)
+    del a2
     n_in = int(np.count_nonzero(inl))
     nu = n_in - 1
-    chi2 = _dot(wi, (xi_n - xi) ** 2)
+    e2 = np.subtract(xi_n, xi)
+    e2 *= e2
+    chi2 = _dot(wi, e2)
+    del e2
     # variance of a standard normal truncated at ±cut: the inliers' scatter is that much smaller
     kappa = 1.0 - 2.0 * cut * stats.norm.pdf(cut) / (2.0 * stats.norm.cdf(cut) - 1.0)
     redchi = chi2 / (nu * kappa)
