@@ -507,12 +507,19 @@ def analyze(
         # object dtype as built: skips pandas' per-element conversion to its str dtype
         return pd.Series(a, dtype=object, copy=False)
 
-    # labels from integer codes only here, at the table's edge (an object take is cheap)
+    # labels from integer codes only here, at the table's edge; one dataset: its label as
+    # a read-only broadcast view and the classification's own labels (no object take of
+    # n references; pandas copies on write)
+    if single:
+        col_ds = np.broadcast_to(np.array(names[0], dtype=object), (n,))
+        col_cls = results[names[0]]["cl"].cls
+    else:
+        col_ds, col_cls = np.asarray(names, dtype=object)[codes], _CLASS_OBJ[col_code]
     table = pd.DataFrame({
-        "dataset": text(np.asarray(names, dtype=object)[codes]),
+        "dataset": text(col_ds),
         "row": np.asarray(modes.row, dtype=np.int64),
         "re": modes.omega.real, "im": modes.omega.imag,
-        "class": text(_CLASS_OBJ[col_code]), "branch": text(_BRANCH_OBJ[col_branch]),
+        "class": text(col_cls), "branch": text(_BRANCH_OBJ[col_branch]),
         "omega0": col_w0, "omega0_err": col_w0e,
         "delta_theta": col_dev["dt"], "dB_nn": col_dev["db"], "dB_nn_err": col_dev["dbe"],
         "dB_nn_lo": col_dev["lo"], "dB_nn_hi": col_dev["hi"],
