@@ -1380,15 +1380,10 @@ def fit_rayleigh(omega, sigma_re=None, sigma_im=None) -> RayleighFit:
     """
     d = _data(omega, sigma_re, sigma_im, need=MIN_MODES["rayleigh"], what="fit_rayleigh")
     a, b = d.a, d.b
+    # start at the self-consistent ξ (α = 0) with its weights, already computed for
+    # the WLS fit: the first closed-form (α, β) needs no new weights, and the weights
+    # depend weakly on β, so one or two more passes converge (not modified in place)
     beta, w = _orear(d)
-    sub = _stride(d.n)
-    if sub != slice(None):                 # close start from an evenly strided subset
-        a_s, b_s = a[sub], b[sub]
-        P, Q, R = d.P[sub], _at(d.Q, sub), _at(d.R, sub)
-        beta = _rayleigh_iterate(a_s, b_s, lambda k: (k * P + Q) * k + R, beta,
-                                 1.0 / ((beta * P + Q) * beta + R), 1e-9)[1]
-        w = d.var_e(beta)
-        np.divide(1.0, w, out=w)
     alpha0, beta, w, sums, converged = _rayleigh_iterate(a, b, d.var_e, beta, w, 1e-12)
     sw, sa, saa, sb, sab = sums
     theta, L = _normal_solution(np.array([[sw, sa], [sa, saa]]), np.array([sb, sab]),
