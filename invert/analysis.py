@@ -528,7 +528,9 @@ def analyze(
 
     dos_in = {name: r["dos_in"] for name, r in results.items()}
     dos = dos_histogram(dos_in, bins=bins, log_bins=log_bins, norm=norm, smear=smear)
-    coll = collapse({k: np.concatenate(list(v.values())) for k, v in dos_in.items()})
+    # one dataset has no collapse to measure: no pooled copy of its ω0
+    coll = None if single else collapse(
+        {k: np.concatenate(list(v.values())) for k, v in dos_in.items()})
 
     datasets = {}
     for name, r in results.items():
