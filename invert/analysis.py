@@ -55,7 +55,7 @@ from invert.modes import (
     ModeSet,
     classify,
 )
-from invert.undamped import _abs_err_xy, omega0_overdamped
+from invert.undamped import _abs_err_xy, _all_finite, omega0_overdamped
 
 __all__ = [
     "ESTIMATOR_CHOICES",
@@ -403,9 +403,10 @@ def analyze(
         mask = np.zeros(om.size, dtype=np.int16)
         if any_partner:
             mask[partner] |= bit["partner"]
-        no_sig = ~np.isfinite(sre)
-        no_sig &= ~np.isfinite(sim)
-        mask[no_sig] |= bit["no_sigma"]
+        if not (_all_finite(sre) or _all_finite(sim)):  # else every mode has a σ
+            no_sig = ~np.isfinite(sre)
+            no_sig &= ~np.isfinite(sim)
+            mask[no_sig] |= bit["no_sigma"]
         mask[code == 2] |= bit["zero"]
         ud_pos = np.flatnonzero(ud)
         w_ud = om[ud_pos]                               # either quadrant: the fits fold

@@ -54,6 +54,11 @@ __all__ = [
 DOUBT_THRESHOLD = 0.5
 
 
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether every entry is finite, from min and max (no n-element mask)."""
+    return a.size == 0 or bool(np.isfinite(a.min()) and np.isfinite(a.max()))
+
+
 def _check_xi(xi: float, xi_err: float = 0.0) -> None:
     if not np.isfinite(xi) or xi <= 0:
         raise ValueError(f"xi must be a finite number > 0 (s), got {xi!r}")
@@ -350,8 +355,9 @@ def _deviation_xyr(x: np.ndarray, y: np.ndarray, r: np.ndarray, xi: float, sre: 
         np.multiply(g_r, x, out=t)
         ey = np.multiply(f_r, y, out=g_r)
         ey -= t
-        given_re, given_im = np.isfinite(sre), np.isfinite(sim)
-        all_re, all_im = bool(given_re.all()), bool(given_im.all())
+        all_re, all_im = _all_finite(sre), _all_finite(sim)
+        given_re = None if all_re else np.isfinite(sre)
+        given_im = None if all_im else np.isfinite(sim)
         ex /= r
         ex *= sre if all_re else np.where(given_re, sre, 0.0)
         ey /= r

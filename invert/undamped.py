@@ -54,14 +54,20 @@ def abs_omega_err(
     return _abs_err_xy(omega.real, omega.imag, np.abs(omega), sigma_re, sigma_im)
 
 
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether every entry is finite, from min and max (no n-element mask)."""
+    return a.size == 0 or bool(np.isfinite(a.min()) and np.isfinite(a.max()))
+
+
 def _abs_err_xy(x: np.ndarray, y: np.ndarray, absw: np.ndarray,
                 sigma_re: np.ndarray | float | None,
                 sigma_im: np.ndarray | float | None) -> np.ndarray:
     """:func:`abs_omega_err` from Re ω, Im ω and |ω| (rad/s) already at hand."""
     sre = np.broadcast_to(np.asarray(np.nan if sigma_re is None else sigma_re, float), x.shape)
     sim = np.broadcast_to(np.asarray(np.nan if sigma_im is None else sigma_im, float), x.shape)
-    given_re, given_im = np.isfinite(sre), np.isfinite(sim)
-    all_re, all_im = bool(given_re.all()), bool(given_im.all())
+    all_re, all_im = _all_finite(sre), _all_finite(sim)
+    given_re = None if all_re else np.isfinite(sre)
+    given_im = None if all_im else np.isfinite(sim)
     with np.errstate(invalid="ignore", divide="ignore"):
         ex = np.multiply(x, sre if all_re else np.where(given_re, sre, 0.0))
         ex *= ex
