@@ -372,3 +372,29 @@ def test_too_few_modes_for_any_diagnostic_say_not_tested():
     assert pd_["tested"] is False and pd_["consistent"] is True
     assert "could not be tested" in pd_["reason"] and "at least 3" in pd_["reason"]
     np.testing.assert_allclose(np.sort(ds.omega0("underdamped")), np.sort(w_u), rtol=1e-10)
+
+
+@pytest.mark.parametrize("missing", ["none", "some_both", "re_only", "all"])
+def test_no_sigma_flag_marks_exactly_the_modes_without_any_sigma(missing):
+    """``no_sigma`` flags a row iff neither σ(Re ω) nor σ(Im ω) is given for it."""
+    rng = np.random.default_rng(31)
+    n, xi = 300, 1e-3
+    w0 = rng.uniform(0.05, 0.9, n) * 2 / xi
+    om = -0.5j * xi * w0**2 + w0 * np.sqrt(1 - (0.5 * xi * w0) ** 2)
+    s = 1e-4 * np.abs(om)
+    om = om + s * (rng.standard_normal(n) + 1j * rng.standard_normal(n))
+    om = om.real + 1j * np.minimum(om.imag, 0.0)
+    sre, sim = s.copy(), s.copy()
+    pick = rng.random(n) < 0.2
+    if missing == "some_both":
+        sre[pick] = np.nan
+        sim[pick] = np.nan
+    elif missing == "re_only":       # σ(Im ω) still given: not "no sigma"
+        sre[pick] = np.nan
+    elif missing == "all":
+        sre[:] = np.nan
+        sim[:] = np.nan
+    want = np.isnan(sre) & np.isnan(sim)
+    flags = analyze(ModeSet.from_omega(om, sre, sim), n_boot=0).table["flags"]
+    got = np.array(["no_sigma" in f.split(";") for f in flags])
+    np.testing.assert_array_equal(got, want)
