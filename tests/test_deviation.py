@@ -119,6 +119,31 @@ def test_error_propagation_matches_monte_carlo():
     assert np.all(np.isnan(deviation(w, xi).dB_err))
 
 
+def test_measurement_error_with_some_sigma_missing_per_mode():
+    """σ given per mode for Re, Im, both or neither: the error propagates the given ones
+    (central differences of Eq. 17 here), NaN where neither is given."""
+    rng = np.random.default_rng(12)
+    n, xi = 40, 2e-3
+    w = eq9(rng.uniform(50.0, 900.0, n), xi)
+    sre, sim = rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
+    sre[0::4] = np.nan                       # Re missing
+    sim[1::4] = np.nan                       # Im missing
+    sre[2::4] = sim[2::4] = np.nan           # neither
+    got = deviation(w, xi, sigma_re=sre, sigma_im=sim).dB_err_meas
+
+    def f(z):
+        u = xi * np.abs(z) / 2
+        return -(np.angle(z) + np.arcsin(u)) * 2 * np.abs(z) * np.sqrt(1 - u**2) / xi
+
+    h = 1e-6 * np.abs(w)
+    fx = (f(w + h) - f(w - h)) / (2 * h)
+    fy = (f(w + 1j * h) - f(w - 1j * h)) / (2 * h)
+    want = np.hypot(fx * np.nan_to_num(sre), fy * np.nan_to_num(sim))
+    want[2::4] = np.nan
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    assert np.isnan(got[2::4]).all() and np.isfinite(np.delete(got, np.s_[2::4])).all()
+
+
 def test_network_deviation_is_second_order_accurate():
     """B = K + εD: Eq. 17 inverted with the true ξ recovers ẽᵀΔB̃ẽ/ẽᵀẽ, error ∝ ε²."""
     rng = np.random.default_rng(5)
