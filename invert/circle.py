@@ -94,11 +94,13 @@ component's value of the same mode); the count is recorded in ``details``.
 
 Diagnostics: :func:`fit_rayleigh` (lmfit, α and β; effective-variance weights
 iterated to self-consistency in β and frozen, so the fit is linear),
-:func:`fit_free_circle` (lmfit on every mode; parameters the centre a + ib and
-the origin's offset g = |c| − r, radius r = |c| − g derived; residual the
-geometric distance over its propagated σ, analytic Jacobian; start from an
-algebraic Kåsa fit polished by Gauss-Newton on a strided subset and then on all
-modes, so that lmfit's Levenberg-Marquardt needs about one iteration),
+:func:`fit_free_circle` (lmfit; parameters the centre a + ib and the origin's
+offset g = |c| − r, radius r = |c| − g derived; residual the geometric distance
+over its propagated σ, analytic Jacobian; start from an algebraic Kåsa fit; on
+more than 4·10⁴ modes it is polished by Gauss-Newton on a strided subset and then
+on all modes to its optimum θ₀, and lmfit fits the R factor of the Jacobian at θ₀
+— χ²(θ) = |r₀ + J(θ − θ₀)|², exact for the final step's statistics — with the χ²
+statistics of all modes; on fewer modes lmfit iterates on every mode),
 :func:`xi_trend` (lmfit, weighted linear fit of ξ_n against |ω|), summarised by
 :func:`proportional_verdict`.
 
@@ -1566,7 +1568,9 @@ def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
     "origin on the circle" is a parameter with its own error); r = |c| − g is
     derived. Residual: geometric distance |ω_n − c| − r over its σ propagated
     from σ(Re ω), σ(Im ω) (1 rad/s each when none given; errors then scaled
-    from the scatter). Start: algebraic (Kåsa) fit on centred, scaled data.
+    from the scatter). Start: algebraic (Kåsa) fit on centred, scaled data. On
+    many modes lmfit fits the problem linearised at the Gauss-Newton optimum of
+    all modes (module docstring; ``details["fit_on"]`` says so).
 
     Parameters
     ----------
