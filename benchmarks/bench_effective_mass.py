@@ -74,7 +74,8 @@ def _case(method: str, n_spheres: int, n_freq: int, direct_freqs: int) -> dict:
     check = np.linspace(0, n_freq - 1, direct_freqs + 2).round().astype(int)[1:-1]
     out = {"method": method, "n_spheres": n_spheres, "dof": 3 * n_spheres,
            "n_freq": n_freq, "contacts": len(contacts), "f_max_hz": w_top / (2 * np.pi)}
-    _reset_peak()
+    setup_peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    _reset_peak()  # resets ru_maxrss too
     rss0 = _status_kb("VmRSS")
     t0 = time.perf_counter()
     if method == "direct":
@@ -89,7 +90,8 @@ def _case(method: str, n_spheres: int, n_freq: int, direct_freqs: int) -> dict:
         out.update(seconds=dt, steps=res.info["steps"], converged=res.info["converged"],
                    values=[[float(v.real), float(v.imag)] for v in res.mass[check]],
                    scale=float(np.abs(res.mass).max()))
-    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out["peak_rss_mb"] = max(setup_peak_mb,
+                             resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     out["solve_mb"] = (_status_kb("VmHWM") - rss0) / 1024.0
     return out
 

@@ -242,6 +242,11 @@ def _check_inputs(K, B, masses, omega, xi):
     return n, m, w
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """aᵀb without BLAS (a threaded ddot is slow on a loaded machine)."""
+    return float(np.einsum("i,i->", a, b))
+
+
 def _continued_fraction(alpha: np.ndarray, bb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """[(T + λ)⁻¹]₁₁ for the tridiagonal T with diagonal α and products T_{j,j+1}T_{j+1,j} = bb."""
     f = np.zeros_like(lam)
@@ -335,15 +340,15 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
     for step in range(1, max_steps + 1):
         bvy = Bs @ vy
         wx, wy, bwx = -vy, (Ks @ vx + xi * bvy) / m, -bvy          # C [x; y]
-        size = np.sqrt(wx @ wx + wy @ wy)
-        a = float(vx @ (xi * bwx + m * wy) + vy @ (m * wx)) / d
+        size = np.sqrt(_dot(wx, wx) + _dot(wy, wy))
+        a = (_dot(vx, xi * bwx + m * wy) + _dot(vy, m * wx)) / d
         alphas.append(a)
         wx, wy = wx - a * vx, wy - a * vy
         if px is not None:
             wx, wy = wx - gam * px, wy - gam * py
-        nu = float(wx @ (xi * (Bs @ wx) + m * wy) + wy @ (m * wx))
+        nu = _dot(wx, xi * (Bs @ wx) + m * wy) + _dot(wy, m * wx)
         bar.update(1)
-        if np.sqrt(wx @ wx + wy @ wy) <= 1e-12 * size:
+        if np.sqrt(_dot(wx, wx) + _dot(wy, wy)) <= 1e-12 * size:
             converged = True  # invariant subspace: the continued fraction is exact
             change = 0.0
             break
@@ -352,6 +357,11 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
             break
         beta = np.sqrt(abs(nu))
         dn = 1.0 if nu > 0 else -1.0
+        # flush the far tails of the spreading Krylov vectors to zero before they
+        # become subnormal (which slows every floating-point operation ~100-fold)
+        tiny = 1e-200 * max(np.abs(wx).max(), np.abs(wy).max())
+        wx[np.abs(wx) < tiny] = 0.0
+        wy[np.abs(wy) < tiny] = 0.0
         gam = beta * dn / d
         bbs.append(beta * beta * dn / d)
         px, py = vx, vy
