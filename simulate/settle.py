@@ -201,6 +201,11 @@ def _per_sphere(values: np.ndarray) -> np.ndarray | float:
     return float(values[0]) if np.all(values == values[0]) else values[:, None]
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Σ a·b over all elements, without BLAS (threaded BLAS dots stall on a shared machine)."""
+    return float(np.einsum("i,i->", a.ravel(), b.ravel()))
+
+
 def _max_residual(net: np.ndarray, inv_w2: np.ndarray | float) -> float:
     """max_i |F_net,i| / (m_i g) from the net forces (N) and 1/(m_i g)² (per sphere or one)."""
     sq = np.einsum("ij,ij->i", net, net)
@@ -368,7 +373,7 @@ def fire(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_scale: f
             stop = "step limit"
             break
         step += 1
-        if np.vdot(f, v) > 0:
+        if _dot(f, v) > 0:
             n_pos += 1
             n_neg = 0
             if n_pos > n_delay:
@@ -390,7 +395,7 @@ def fire(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_scale: f
         np.multiply(f, inv_m, out=acc)
         acc *= dt
         v += acc
-        vn, fn = math.sqrt(np.vdot(v, v)), math.sqrt(np.vdot(f, f))
+        vn, fn = math.sqrt(_dot(v, v)), math.sqrt(_dot(f, f))
         if fn > 0:
             v *= 1.0 - alpha
             acc[:] = f
@@ -493,7 +498,8 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
         rhs = state.net.copy()
         rhs[:, 1] -= rhs[:, 1].mean()
         rhs = rhs.ravel()
-        f_norm = float(np.linalg.norm(state.net / wts[:, None]))
+        scaled = state.net / wts[:, None]
+        f_norm = math.sqrt(_dot(scaled, scaled))
         e_el = state.elastic_energy(grains)
         accepted = False
         for prestress in (True, False):
@@ -512,7 +518,7 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
                     continue
                 delta = delta.reshape(n, 3)
                 delta[:, 1] -= delta[:, 1].mean()
-                slope = float(np.vdot(rhs, delta.ravel()))  # = −∇E·Δ
+                slope = _dot(rhs, delta)  # = −∇E·Δ
                 if slope <= 0:
                     if prestress:
                         break  # not a descent direction: fall back to K of Eq. 21
@@ -525,12 +531,13 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
                     trial = disp + alpha * delta
                     nl.update(ref + trial)
                     st_t = precise_contacts(ref, trial, grains, nl)
-                    d_grav = grains.gravity * float(np.dot(grains.masses, alpha * delta[:, 2]))
+                    d_grav = grains.gravity * _dot(grains.masses, alpha * delta[:, 2])
                     d_e = st_t.elastic_energy(grains) - e_el + d_grav
                     if alpha * slope > 1e-11 * max(e_el, 1e-300):
                         ok = d_e <= -1e-4 * alpha * slope
                     else:
-                        ok = float(np.linalg.norm(st_t.net / wts[:, None])) < f_norm
+                        scaled = st_t.net / wts[:, None]
+                        ok = math.sqrt(_dot(scaled, scaled)) < f_norm
                     if ok:
                         break
                     alpha *= 0.5
