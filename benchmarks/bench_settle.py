@@ -11,7 +11,10 @@ interleaved per (N, seed) so both see the same machine load.
 
 Printed per run: wall seconds of each stage (placement, deposition, FIRE,
 Newton), total wall and CPU seconds (CPU time is the steadier figure on a
-shared machine), steps per stage, the time at which the true-moduli residual
+shared machine), steps per stage, wall milliseconds per deposition and per
+FIRE step (the step counts are chaotic: a rounding-level change of the force
+sums sends the bed down another path, so the cost per step is the figure a
+kernel change is judged by), the time at which the true-moduli residual
 first reached 1e-6 m g, the final residual, peak resident memory; then the
 ratio before/after (the speed-up) per N, and the growth exponent b of
 t ∝ N^b (least squares on log t against log N, over the seeds' mean times).
@@ -142,11 +145,19 @@ def _row(label: str, r: dict) -> str:
     s = r["stage_seconds"]
     steps = r["steps"]
     return (f"{r['n']:>6} {r['seed']:>4} {label:<7}"
-            + "".join(f"{s.get(k, math.nan):>9.1f}" for k in STAGES)
-            + f"{r['wall']:>9.1f}{r['cpu']:>9.1f}{r['t_1e-6']:>9.1f}"
+            + "".join(f"{s.get(k, math.nan):>11.1f}" for k in STAGES)
+            + f"{r['wall']:>8.1f}{r['cpu']:>8.1f}{r['t_1e-6']:>8.1f}"
             + f"{steps.get('deposition', 0):>8}{steps.get('FIRE', 0):>8}"
-            + f"{steps.get('Newton', 0):>5}{r['residual']:>10.1e}{r['peak_mb']:>8.0f}"
+            + f"{steps.get('Newton', 0):>5}"
+            + f"{_per_step(s, steps, 'deposition'):>7.2f}{_per_step(s, steps, 'FIRE'):>7.2f}"
+            + f"{r['residual']:>9.1e}{r['peak_mb']:>8.0f}"
             + ("" if r["converged"] else "  NOT CONVERGED"))
+
+
+def _per_step(seconds: dict, steps: dict, stage: str) -> float:
+    """Wall milliseconds per step of a stage (NaN without steps)."""
+    k = steps.get(stage, 0)
+    return 1e3 * seconds.get(stage, math.nan) / k if k else math.nan
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -172,9 +183,9 @@ def main(argv: list[str] | None = None) -> int:
         trees.insert(0, ("before", args.before.resolve()))
     print(f"# settle to {args.tol:g} m g; load average {os.getloadavg()[0]:.1f} on"
           f" {os.cpu_count()} cores; times in s")
-    print(f"{'N':>6} {'seed':>4} {'version':<7}" + "".join(f"{k:>9}" for k in STAGES)
-          + f"{'wall':>9}{'cpu':>9}{'t(1e-6)':>9}{'dep st':>8}{'FIRE st':>8}{'Nwt':>5}"
-          + f"{'residual':>10}{'peak MB':>8}", flush=True)
+    print(f"{'N':>6} {'seed':>4} {'version':<7}" + "".join(f"{k:>11}" for k in STAGES)
+          + f"{'wall':>8}{'cpu':>8}{'t(1e-6)':>8}{'dep st':>8}{'FIRE st':>8}{'Nwt':>5}"
+          + f"{'ms/dep':>7}{'ms/FIRE':>7}{'residual':>9}{'peak MB':>8}", flush=True)
     records: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-settle-") as tmp:
         for n in args.sizes:

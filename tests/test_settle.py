@@ -298,3 +298,42 @@ def test_hessian_is_the_derivative_of_the_forces():
         fd[:, col] = -(fp - fm) / (2 * eps)
     np.testing.assert_allclose(h, fd, rtol=0, atol=1e-6 * np.abs(h).max())
     assert not np.allclose(k, fd, rtol=0, atol=1e-9 * np.abs(h).max())  # pre-stress matters
+
+
+def test_dynamics_kernel_between_rebuilds_across_the_periodic_boundary():
+    """Forces after sub-skin moves (no list rebuild) against the independent loop.
+
+    Pair images are fixed at the rebuild and wall forces are evaluated only for
+    spheres that were near a wall: moves that carry spheres across y = 0 / y = L_y
+    and into the walls must still give the exact forces.
+    """
+    from simulate.forces import DynamicsKernel
+
+    p, grains, pos = _jammed_random(n=25, seed=4)
+    skin = 2e-4
+    length = grains.length
+    pos[:6, 1] = np.array([0.2, -0.3, 0.4, -0.1, 0.3, -0.4]) * 0.5 * skin  # at y = 0
+    pos[6:9, 1] = length - np.array([0.2, 0.35, 0.1]) * 0.5 * skin  # at y = L_y
+    pos[9, 0] = grains.radii[9] + 0.3 * skin  # just clear of the wall x = 0
+    pos[10, 0] = grains.width - grains.radii[10] - 0.3 * skin  # and of x = L_x
+    pos[11, 2] = grains.radii[11] + 0.3 * skin  # and of the floor
+    kernel = DynamicsKernel(grains, skin=skin)
+    kernel.forces(pos)
+    builds = kernel.nl.builds
+    rng = np.random.default_rng(9)
+    step = rng.normal(size=pos.shape)
+    step *= 0.15 * skin / np.abs(step).max()  # |step| <= 0.45 skin < skin/2: no rebuild
+    step[:6, 1] = -np.sign(pos[:6, 1]) * 0.4 * skin  # cross y = 0 (both ways)
+    step[6:9, 1] = 0.4 * skin  # cross y = L_y
+    step[9, 0], step[10, 0], step[11, 2] = -0.4 * skin, 0.4 * skin, -0.4 * skin  # touch
+    for frac in (0.5, 1.0):
+        moved = pos + frac * step
+        got, rebuilt = kernel.forces(moved)
+        assert not rebuilt and kernel.nl.builds == builds
+        ref = independent_net_forces(moved, np.zeros_like(moved), grains.radii, grains.width,
+                                     length, grains.gravity, GLASS)
+        assert np.abs(got - ref).max() <= 1e-9 * np.abs(ref).max()
+    # the moves did bring the spheres onto the walls and across the periodic boundary
+    assert moved[9, 0] < grains.radii[9] and moved[10, 0] > grains.width - grains.radii[10]
+    assert moved[11, 2] < grains.radii[11]
+    assert np.any(moved[:9, 1] < 0) and np.any(moved[:9, 1] > length)
