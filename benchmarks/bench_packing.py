@@ -455,6 +455,13 @@ def _bench_concurrent(n: int, params, radii: np.ndarray, pos0: np.ndarray, rec: 
     try:
         system = lammps_system(params, pos0)
         res = lammps_run.run_settle(system, proto, nprocs=args.nprocs, timeout=args.lammps_cap)
+        early = {"n": n, "lammps_tol_partial": {
+            "seconds": res.compute_time, "cpu_seconds": res.cpu_time, "timed_out": res.timed_out,
+            "stages": [asdict(s) for s in res.stages],
+            "judged_residual": judge(params, res.positions)}}
+        log(f"  LAMMPS done first: {json.dumps(early['lammps_tol_partial'], default=float)[:2000]}")
+        if args.json:  # kept even if the granular-dos run is cut off
+            Path(args.json).with_suffix(".lammps.json").write_text(json.dumps(early, default=float))
     finally:
         _, err = worker.communicate()
     if worker.returncode != 0 or not out.exists():
