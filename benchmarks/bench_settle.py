@@ -154,6 +154,12 @@ def _row(label: str, r: dict) -> str:
             + ("" if r["converged"] else "  NOT CONVERGED"))
 
 
+def _mean(values: list[float]) -> float:
+    """Mean of the finite values (NaN if none: every run failed or timed out)."""
+    ok = [v for v in values if math.isfinite(v)]
+    return sum(ok) / len(ok) if ok else math.nan
+
+
 def _per_step(seconds: dict, steps: dict, stage: str) -> float:
     """Wall milliseconds per step of a stage (NaN without steps)."""
     k = steps.get(stage, 0)
@@ -199,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     summary: dict = {}
     for label, _ in trees:
         rows = [r for r in records if r["version"] == label]
-        summary[label] = {n: {k: float(np.nanmean([r[k] for r in rows if r["n"] == n]))
+        summary[label] = {n: {k: _mean([r[k] for r in rows if r["n"] == n])
                               for k in ("wall", "cpu")} for n in args.sizes}
     for n in args.sizes:
         line = f"N={n:>6}: " + ", ".join(
