@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from invert.report import write_text
 from simulate.contacts import Contacts
 from simulate.packing_params import PackingParams
 
@@ -488,20 +489,6 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
                 info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
                 info.external_attr = 0o644 << 16
                 zf.writestr(info, buf.getvalue())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_text(path: Path, text: str) -> None:
-    """Write a text file atomically (temporary file in the same folder, then os.replace)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +40,7 @@ from scipy.optimize import linear_sum_assignment
 from tqdm.auto import tqdm
 
 from invert.modes import OVERDAMPED, UNDERDAMPED, ZERO
+from invert.report import write_text
 from simulate.spectrum import DampedSpectrum, UndampedSpectrum
 
 #: Largest number of roots matched by the Hungarian algorithm (else greedy).
@@ -241,31 +241,6 @@ def match_roots(undamped: UndampedSpectrum, damped: DampedSpectrum, *,
 TRUTH_SCHEMA = "granular-dos/spectrum-truth/1"
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
-    """Write text to ``path`` atomically (temp file in the same folder, then os.replace).
-
-    Parameters
-    ----------
-    path : path-like
-    text : str
-
-    Returns
-    -------
-    Path
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def roots_table(spec: DampedSpectrum, match: RootMatch | None,
                 listed: np.ndarray) -> pd.DataFrame:
     """All 6N roots of one ξ with class, branch, matched mode and row in the measured CSV.
@@ -343,7 +318,7 @@ def write_spectrum_files(out: str | os.PathLike, *, spectra: list[DampedSpectrum
                         header={"xi_s": repr(spec.xi),
                                 "two_pi_xi_ms": repr(2 * np.pi * spec.xi * 1e3),
                                 "source": "granular-dos simulate spectrum"})
-        write_text_atomic(out / rname,
+        write_text(out / rname,
                           roots_table(spec, match, listed).to_csv(index=False,
                                                                   lineterminator="\n"))
         counts = spec.counts()
@@ -360,7 +335,7 @@ def write_spectrum_files(out: str | os.PathLike, *, spectra: list[DampedSpectrum
                                  "criterion": "squared overlap |e_n0^T e_r|^2 of unit "
                                               "mass-weighted displacement vectors"}
         entries.append(entry)
-    write_text_atomic(out / "truth.csv", truth.table.to_csv(index=False, lineterminator="\n"))
+    write_text(out / "truth.csv", truth.table.to_csv(index=False, lineterminator="\n"))
     doc = {"schema": TRUTH_SCHEMA, "conventions": {"time": "exp(-iwt)", "omega": "rad/s",
                                                    "xi": "s", "dB_nn": "(rad/s)^2"},
            "truth_csv": "truth.csv", "n_modes": int(len(truth.table)),
@@ -368,7 +343,7 @@ def write_spectrum_files(out: str | os.PathLike, *, spectra: list[DampedSpectrum
            "xi_nc_methods": {str(k): int(v) for k, v in
                              truth.table["xi_nc_method"].value_counts().items()},
            "all_roots": bool(all_roots), "xi": entries, **meta}
-    write_text_atomic(out / "truth.json", json.dumps(doc, indent=1, default=_json_default) + "\n")
+    write_text(out / "truth.json", json.dumps(doc, indent=1, default=_json_default) + "\n")
     return doc
 
 
