@@ -17,7 +17,12 @@ CSVs read back), with the truth of the simulator beside it where it helps:
 * Fig. 6 — ΔB̃_nn (Eq. 17) against ω0 with the bounds of the method (dashed),
   (a) the three least damped levels, (b) the others;
 * truth figure — deduced against true ΔB̃_nn (Eq. 15), recovered against true
-  ω0, recovered ξ against the simulated one.
+  ω0, recovered ξ against the simulated one;
+* degradation figure — the comparison metrics against 2πξ (log axis): ξ̂/ξ
+  with the p16–p84 band of the true per-mode ξ_n/ξ (Eq. 6), KS and L1
+  distances of the DOS to the truth, ΔB̃_nn (Eq. 17) correlation and RMS error
+  against the truth re-expressed at ξ̂, fractions inside the Fig. 6 bounds,
+  median |Δω0|/ω0 of Eqs. 18 and 25 — the paper's discussion of Fig. 6.
 
 Units on the axes as the paper: f in kHz, 2πξ in ms, ΔB̃_nn/(2π)² in kHz²
 (the data come in SI: rad/s, s, (rad/s)²). Every function takes plain tables
@@ -45,7 +50,7 @@ KHZ = 2.0 * np.pi * 1e3          # rad/s per kHz of cyclic frequency
 DB_KHZ2 = KHZ ** 2               # (rad/s)² per kHz² of ΔB̃/(2π)²
 FIGURE_FILES = ("fig1_complex_plane.png", "fig2_dos_underdamped.png",
                 "fig3_dos_overdamped.png", "fig4_dos_total.png", "fig5_delta_theta.png",
-                "fig6_deviation.png", "fig_truth.png")
+                "fig6_deviation.png", "fig_truth.png", "fig_degradation.png")
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
            "#17becf")
 
@@ -503,6 +508,115 @@ def truth_figure(rows: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> F
     return fig
 
 
+# --------------------------------------------------------------------------- degradation
+
+
+def _series(datasets: Sequence[Mapping[str, Any]], *keys: str) -> np.ndarray:
+    """One number per dataset from nested keys (NaN where missing or None)."""
+    out = []
+    for d in datasets:
+        v: Any = d
+        for k in keys:
+            v = v.get(k) if isinstance(v, Mapping) else None
+        out.append(np.nan if v is None else float(v))
+    return np.array(out, dtype=float)
+
+
+def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
+    """The comparison metrics of every level against 2πξ (log axis).
+
+    Parameters
+    ----------
+    datasets : sequence of dict
+        ``validation.json`` dataset entries (``xi`` with ``per_mode_true``,
+        ``per_mode_true_underdamped``; ``dos``; ``dB_nn.at_recovered_xi``;
+        ``omega0``), any order.
+
+    Returns
+    -------
+    Figure
+        (a) ξ̂/ξ (95 % interval), ξ_eff/ξ and the p16–p84 bands of ξ_n/ξ (all
+        modes, underdamped modes); (b) KS and L1 distances, total and per class;
+        (c) Pearson r of ΔB̃ at ξ̂ and the fractions inside the Fig. 6 bounds;
+        (d) RMS and median |ΔB̃ error|/ω0² at ξ̂ and median |Δω0|/ω0 per class
+        (log).
+    """
+    ds = sorted(datasets, key=lambda d: float(d["two_pi_xi_ms"]))
+    tp = np.array([float(d["two_pi_xi_ms"]) for d in ds])
+    xt = np.array([float(d["xi"]["true"]) for d in ds])
+    fig = Figure(figsize=(11.0, 8.4), layout="constrained")
+    (ax1, ax2), (ax3, ax4) = fig.subplots(2, 2, sharex=True)
+
+    rec = _series(ds, "xi", "recovered") / xt
+    lo = np.array([d["xi"]["ci95"][0] for d in ds]) / xt
+    hi = np.array([d["xi"]["ci95"][1] for d in ds]) / xt
+    for key, color, lab in (("per_mode_true", "0.85", "true ξ_n/ξ, all modes"),
+                            ("per_mode_true_underdamped", "C2",
+                             "true ξ_n/ξ, underdamped modes")):
+        b0 = _series(ds, "xi", key, "p16") / xt
+        b1 = _series(ds, "xi", key, "p84") / xt
+        med = _series(ds, "xi", key, "median") / xt
+        if key == "per_mode_true":
+            ax1.fill_between(tp, b0, b1, color=color, label=f"p16–p84 of {lab}")
+        else:
+            ax1.plot(tp, b0, "-", color=color, lw=1.0, label=f"p16–p84 of {lab}")
+            ax1.plot(tp, b1, "-", color=color, lw=1.0)
+            ax1.plot(tp, med, ":", color=color, lw=1.0, label="their median")
+    ax1.errorbar(tp, rec, yerr=[np.maximum(rec - lo, 0), np.maximum(hi - rec, 0)], fmt="o",
+                 color="C0", capsize=3, label="ξ̂/ξ (95 % interval)")
+    ax1.plot(tp, _series(ds, "xi", "first_order_effective") / xt, "s", mfc="none",
+             color="C3", label="ξ_eff/ξ (first order, Eq. 6)")
+    ax1.axhline(1.0, color="0.4", lw=0.8)
+    ax1.set_ylabel("ξ / simulated ξ")
+    ax1.set_title("(a) damping parameter against the per-mode truth")
+    ax1.legend(fontsize=7)
+
+    for key, color in (("total_vs_truth", "k"), ("underdamped", "C0"),
+                       ("overdamped", "C3")):
+        name = "total" if key == "total_vs_truth" else key
+        ax2.plot(tp, _series(ds, "dos", f"ks_{key}"), "o-", color=color, ms=4,
+                 label=f"KS {name}")
+        ax2.plot(tp, _series(ds, "dos", f"l1_{key}"), "s--", color=color, ms=4, mfc="none",
+                 label=f"L1 {name}")
+    ax2.set_ylim(bottom=0)
+    ax2.set_ylabel("distance to the true ω0 set")
+    ax2.set_title("(b) DOS: KS (0..1) and L1 (0..2)")
+    ax2.legend(fontsize=7, ncol=2)
+
+    at = ("dB_nn", "at_recovered_xi")
+    ax3.plot(tp, _series(ds, *at, "pearson"), "o-", color="C0", label="Pearson r at ξ̂")
+    ax3.plot(tp, _series(ds, *at, "fraction_inside_bounds"), "s-", color="C1",
+             label="deduced inside the bounds")
+    ax3.plot(tp, _series(ds, *at, "fraction_true_inside_bounds"), "^--", color="C2",
+             label="re-expressed truth inside (same modes)")
+    ax3.plot(tp, _series(ds, *at, "fraction_all_true_inside_bounds"), "v:", color="C4",
+             label="re-expressed truth inside (all modes)")
+    ax3.axhline(1.0, color="0.6", lw=0.6)
+    ax3.set_ylabel("r, fraction")
+    ax3.set_title("(c) ΔB̃_nn against the truth at ξ̂; Fig. 6 bounds")
+    ax3.legend(fontsize=7)
+
+    floor = 1e-17
+    for vals, style, lab in (
+            (_series(ds, *at, "rms_err_rel"), "o-C0", "ΔB̃: RMS |error|/ω0² at ξ̂"),
+            (_series(ds, *at, "median_abs_err_rel"), "o--C0", "ΔB̃: median |error|/ω0² at ξ̂"),
+            (_series(ds, "omega0", "underdamped", "matched", "median_abs"), "s-C2",
+             "ω0: median |Δω0|/ω0, underdamped"),
+            (_series(ds, "omega0", "overdamped", "matched", "median_abs"), "^-C3",
+             "ω0: median |Δω0|/ω0, overdamped")):
+        ax4.plot(tp, np.maximum(vals, floor), style[:-2], color=style[-2:], ms=4, label=lab)
+    ax4.set_yscale("log")
+    ax4.set_ylabel("relative error")
+    ax4.set_title(f"(d) errors (floor {floor:g})")
+    ax4.legend(fontsize=7)
+    for a in (ax1, ax2, ax3, ax4):
+        a.set_xscale("log")
+    for a in (ax3, ax4):
+        a.set_xlabel("simulated 2πξ  (ms)")
+    fig.suptitle("How the inversion degrades as ξ grows (every number against the truth)")
+    return fig
+
+
 # --------------------------------------------------------------------------- all
 
 
@@ -547,6 +661,7 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
         "fig5_delta_theta.png": delta_theta_figure(table, target),
         "fig6_deviation.png": deviation_figure(table, ds),
         "fig_truth.png": truth_figure(rows, ds),
+        "fig_degradation.png": degradation_figure(ds),
     }
     for fname, fig in figs.items():
         save_figure(fig, folder / fname)

@@ -54,6 +54,7 @@ import argparse
 import hashlib
 import json
 import math
+import os
 import shutil
 import sys
 import tempfile
@@ -68,6 +69,7 @@ import numpy as np
 import pandas as pd
 
 from invert.deviation import DOUBT_THRESHOLD
+from simulate.report_validate import render_html, render_markdown
 
 PROG = "granular-dos validate"
 SCHEMA = "granular-dos/validation/1"
@@ -147,8 +149,8 @@ def deviation_stats(db: np.ndarray, db_true: np.ndarray, omega0_true: np.ndarray
     dict
         ``n``; ``pearson`` and ``spearman`` correlation (None when either side
         is constant); ``slope`` of the least-squares line db = slope · db_true
-        through the origin; ``median_abs_err_rel`` and ``max_abs_err_rel`` of
-        |db − db_true|/ω0²; ``median_abs_true_rel`` of |db_true|/ω0² and
+        through the origin; ``median_abs_err_rel``, ``max_abs_err_rel`` and
+        ``rms_err_rel`` of |db − db_true|/ω0²; ``median_abs_true_rel`` of |db_true|/ω0² and
         ``median_abs_rel`` of |db|/ω0² (the sizes compared).
     """
     from scipy import stats
@@ -160,11 +162,13 @@ def deviation_stats(db: np.ndarray, db_true: np.ndarray, omega0_true: np.ndarray
     d, t, w2 = d[ok], t[ok], w2[ok]
     out: dict[str, Any] = {"n": int(d.size), "pearson": None, "spearman": None, "slope": None,
                            "median_abs_err_rel": None, "max_abs_err_rel": None,
+                           "rms_err_rel": None,
                            "median_abs_true_rel": None, "median_abs_rel": None}
     if d.size == 0:
         return out
     err = np.abs(d - t) / w2
     out.update(median_abs_err_rel=float(np.median(err)), max_abs_err_rel=float(err.max()),
+               rms_err_rel=float(np.sqrt(np.mean(err * err))),
                median_abs_true_rel=float(np.median(np.abs(t) / w2)),
                median_abs_rel=float(np.median(np.abs(d) / w2)))
     tt = float(t @ t)
@@ -221,6 +225,267 @@ def first_order_xi(omega0: np.ndarray, b_nn: np.ndarray, xi: float, estimator: s
         return float(fit(roots).value), median
     except ValueError:
         return None, median
+
+
+PER_MODE_XI_DEFINITION = (
+    "xi_n = xi * B_nn / omega_n0^2 over the true nonzero undamped modes (B_nn = e_n0^T B~ e_n0 "
+    "of truth.csv): to first order (Eq. 6) mode n lies on the circle of Eq. 11 with xi_n; the "
+    "simulated xi only scales B. A circle estimate can honestly be compared with the spread "
+    "of xi_n (p16-p84), not with the simulated xi alone.")
+#: Number of DOS bins for the L1 distance: ceil(sqrt(n_true)) clipped to this range.
+L1_BINS = (5, 40)
+
+
+def per_mode_xi_stats(xi: float, omega0: np.ndarray, b_nn: np.ndarray) -> dict[str, Any]:
+    """Distribution of the true per-mode ξ_n = ξ B̃_nn / ω_n0² (Eq. 6).
+
+    Parameters
+    ----------
+    xi : float
+        The simulated ξ in s (the factor that scales B).
+    omega0 : array_like of float
+        True ω_n0 in rad/s.
+    b_nn : array_like of float
+        True B̃_nn = ẽ_n0ᵀ B̃ ẽ_n0 in (rad/s)², same length.
+
+    Returns
+    -------
+    dict
+        ``definition`` (text), ``n``, and in s: ``mean``, ``median``, ``p05``,
+        ``p16``, ``p84``, ``p95`` (linear-interpolated percentiles); None values
+        when no mode is given. Entries with a non-finite value or ω_n0 ≤ 0 are
+        left out.
+    """
+    w = np.asarray(omega0, dtype=float).ravel()
+    b = np.asarray(b_nn, dtype=float).ravel()
+    if w.shape != b.shape:
+        raise ValueError(f"omega0 and b_nn differ in length: {w.size} and {b.size}")
+    ok = np.isfinite(w) & np.isfinite(b) & (w > 0)
+    x = float(xi) * b[ok] / w[ok] ** 2
+    out: dict[str, Any] = {"definition": PER_MODE_XI_DEFINITION, "n": int(x.size)}
+    keys = ("mean", "median", "p05", "p16", "p84", "p95")
+    if x.size == 0:
+        return {**out, **dict.fromkeys(keys)}
+    q = np.percentile(x, [50, 5, 16, 84, 95])
+    return {**out, "mean": float(x.mean()), "median": float(q[0]), "p05": float(q[1]),
+            "p16": float(q[2]), "p84": float(q[3]), "p95": float(q[4])}
+
+
+def l1_distance(a: np.ndarray, b: np.ndarray, edges: np.ndarray) -> float:
+    """L1 distance between the normalised histograms of two sets on common bins.
+
+    L1 = Σ_k |h_a,k − h_b,k| Δω_k with h = count/(n Δω) the normalised density,
+    i.e. Σ_k |c_a,k/n_a − c_b,k/n_b|: 0 for the same distribution on these bins,
+    2 for sets that share no bin.
+
+    Parameters
+    ----------
+    a, b : array_like of float
+        The two sets (e.g. ω0 in rad/s), at least one value each.
+    edges : array_like of float
+        Strictly increasing bin edges, same unit; they must cover every value
+        (the last bin is closed).
+
+    Returns
+    -------
+    float
+        Dimensionless, in [0, 2].
+
+    Raises
+    ------
+    ValueError
+        An empty set, non-finite values, bad edges, or a value outside the edges.
+    """
+    e = np.asarray(edges, dtype=float).ravel()
+    if e.size < 2 or not np.all(np.isfinite(e)) or np.any(np.diff(e) <= 0):
+        raise ValueError("edges must be at least two finite, strictly increasing values")
+    hs = []
+    for name, v in (("a", a), ("b", b)):
+        x = np.asarray(v, dtype=float).ravel()
+        if x.size == 0:
+            raise ValueError(f"l1_distance: set {name} is empty")
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"l1_distance: set {name} has non-finite values")
+        if x.min() < e[0] or x.max() > e[-1]:
+            raise ValueError(f"l1_distance: set {name} has values outside the edges "
+                             f"[{e[0]!r}, {e[-1]!r}]")
+        hs.append(np.histogram(x, e)[0] / x.size)
+    return float(np.abs(hs[0] - hs[1]).sum())
+
+
+def l1_edges(omega0_true: np.ndarray, *others: np.ndarray, n_bins: int | None = None
+             ) -> np.ndarray:
+    """Common DOS bins for the L1 distance: equal widths set by the truth.
+
+    ``n_bins`` bins of equal width Δω from 0 to 1.02 max(ω0_true); extended with
+    bins of the same width to cover the other sets up to twice that range, and
+    one last, wider bin beyond (Eq. 25 can overshoot far at large ξ). Where a
+    value falls beyond does not change the L1 distance's meaning: it is a sum
+    over bins of differences in probability.
+
+    Parameters
+    ----------
+    omega0_true : array_like of float
+        True ω0 in rad/s (positive, at least one).
+    *others : array_like of float
+        Other sets (rad/s) that must fall inside the edges; non-finite values
+        are ignored.
+    n_bins : int, optional
+        Bins over the true range; default ceil(sqrt(n_true)) clipped to
+        :data:`L1_BINS`.
+
+    Returns
+    -------
+    ndarray of float
+        Edges in rad/s.
+    """
+    t = np.asarray(omega0_true, dtype=float).ravel()
+    t = t[np.isfinite(t)]
+    if t.size == 0 or t.max() <= 0:
+        raise ValueError("l1_edges needs at least one positive true omega0")
+    if n_bins is None:
+        n_bins = int(np.clip(math.ceil(math.sqrt(t.size)), *L1_BINS))
+    if n_bins < 1:
+        raise ValueError(f"n_bins must be >= 1, got {n_bins}")
+    top = 1.02 * float(t.max())
+    width = top / n_bins
+    rest = [np.asarray(o, dtype=float).ravel() for o in others]
+    rest = [o[np.isfinite(o)] for o in rest]
+    reach = max([top] + [float(o.max()) for o in rest if o.size])
+    lowest = min([0.0] + [float(o.min()) for o in rest if o.size])
+    if lowest < 0:
+        raise ValueError("l1_edges: the other sets must hold omega0 >= 0")
+    n = n_bins + max(0, math.ceil((min(reach, 2.0 * top) - top) / width - 1e-9))
+    edges = np.arange(n + 1) * width
+    if reach > edges[-1]:
+        edges = np.append(edges, reach * (1 + 1e-12))
+    return edges
+
+
+def true_classes(roots: pd.DataFrame) -> pd.Series:
+    """The class of every undamped mode at one ξ, from the spectrum stage's roots table.
+
+    Each nonzero undamped mode owns two damped roots (a ± underdamped pair or
+    two overdamped roots on the −Im axis), assigned by eigenvector overlap.
+
+    Parameters
+    ----------
+    roots : DataFrame
+        ``roots_xiK.csv``: ``class`` of every one of the 6N roots
+        (``underdamped``, ``overdamped``, ``zero``) and ``mode`` (−1: none).
+
+    Returns
+    -------
+    Series of str
+        Indexed by mode: ``underdamped`` or ``overdamped`` when every root
+        assigned to the mode has that class, ``mixed`` otherwise.
+    """
+    r = roots.loc[roots["mode"].to_numpy() >= 0, ["mode", "class"]]
+    if r.empty:
+        return pd.Series([], dtype=object, name="class")
+    g = r.groupby("mode")["class"].agg(lambda c: c.iloc[0] if c.nunique() == 1 else "mixed")
+    g.name = "class"
+    return g.astype(object)
+
+
+def bounds_fraction(db: np.ndarray, omega0: np.ndarray, xi: float) -> float | None:
+    """Fraction of ΔB̃_nn values inside the bounds of Fig. 6 at ξ.
+
+    Parameters
+    ----------
+    db : array_like of float
+        ΔB̃_nn in (rad/s)²; non-finite entries are left out.
+    omega0 : array_like of float
+        The ω0 (rad/s) at which each value's bounds are taken.
+    xi : float
+        ξ in s of the bounds (:func:`invert.deviation.delta_b_bounds`).
+
+    Returns
+    -------
+    float or None
+        lo ≤ ΔB̃ ≤ hi counted as inside; a mode with ξω0 > 2 (no bound: it
+        cannot be underdamped) counts as outside. None when no value is given.
+    """
+    from invert.deviation import delta_b_bounds
+
+    d = np.asarray(db, dtype=float).ravel()
+    w = np.asarray(omega0, dtype=float).ravel()
+    ok = np.isfinite(d) & np.isfinite(w)
+    if not ok.any():
+        return None
+    lo, hi = delta_b_bounds(w[ok], float(xi))
+    inside = (d[ok] >= lo) & (d[ok] <= hi)          # False where the bounds are NaN
+    return float(np.mean(inside))
+
+
+def dos_comparison(recovered: dict[str, np.ndarray], true: dict[str, np.ndarray],
+                   edges: np.ndarray) -> dict[str, Any]:
+    """KS and L1 distances of recovered against true ω0, in total and per class.
+
+    Parameters
+    ----------
+    recovered, true : dict
+        ``total``, ``underdamped``, ``overdamped`` → ω0 in rad/s.
+    edges : ndarray
+        Common bins (rad/s) covering every value (:func:`l1_edges`).
+
+    Returns
+    -------
+    dict
+        ``ks_total_vs_truth``, ``pvalue``, ``l1_total_vs_truth``,
+        ``ks_underdamped``, ``l1_underdamped``, ``ks_overdamped``,
+        ``l1_overdamped`` (None when either side of a part is empty),
+        ``n`` ({part: {"recovered", "true"}}), ``bins`` (edges, rad/s).
+    """
+    from invert.dos import ks_distance
+
+    out: dict[str, Any] = {}
+    counts = {}
+    for part in ("total", "underdamped", "overdamped"):
+        a = np.asarray(recovered.get(part, []), dtype=float)
+        b = np.asarray(true.get(part, []), dtype=float)
+        counts[part] = {"recovered": int(a.size), "true": int(b.size)}
+        ks = l1 = p = None
+        if a.size and b.size:
+            ks, p = ks_distance(a, b)
+            l1 = l1_distance(a, b, edges)
+        key = "total_vs_truth" if part == "total" else part
+        out[f"ks_{key}"], out[f"l1_{key}"] = ks, l1
+        if part == "total":
+            out["pvalue"] = p
+    out["n"] = counts
+    out["bins"] = [float(x) for x in edges]
+    return out
+
+
+def _overlaps(a: Sequence[float], lo: float | None, hi: float | None) -> bool | None:
+    if lo is None or hi is None:
+        return None
+    return bool(a[0] <= hi and lo <= a[1])
+
+
+def xi_claims(xi_entry: dict[str, Any]) -> dict[str, bool | None]:
+    """The two statements the report makes about the recovered ξ, checked.
+
+    Parameters
+    ----------
+    xi_entry : dict
+        A dataset's ``xi`` entry (``ci95``, ``first_order_effective``,
+        ``per_mode_true_underdamped`` in s).
+
+    Returns
+    -------
+    dict
+        ``ci95_overlaps_band``: the 95 % interval of ξ̂ overlaps the p16–p84
+        band of the true ξ_n of the modes underdamped at that ξ (None without
+        such modes); ``ci95_contains_first_order``: it contains the
+        first-order effective ξ (None where first order is not claimed).
+    """
+    ci = xi_entry["ci95"]
+    band = xi_entry.get("per_mode_true_underdamped") or {}
+    fo = xi_entry.get("first_order_effective")
+    return {"ci95_overlaps_band": _overlaps(ci, band.get("p16"), band.get("p84")),
+            "ci95_contains_first_order": None if fo is None else bool(ci[0] <= fo <= ci[1])}
 
 
 # --------------------------------------------------------------------------- per dataset
@@ -366,6 +631,19 @@ def compare_dataset(ds: Any, xi_true: float, roots: pd.DataFrame, truth: pd.Data
                        for k, v in ds.xi_estimators.items()},
         "unit": "s",
     }
+    # the truth a circle estimate can be held to: the spread of the per-mode xi_n (Eq. 6)
+    tcls = true_classes(roots)
+    tmode = truth["mode"].to_numpy()
+    tclass = tcls.reindex(tmode).fillna("unmatched").to_numpy(dtype=object)
+    t_ud = tclass == "underdamped"
+    t_od = tclass == "overdamped"
+    pm = per_mode_xi_stats(xi_true, w_all, b_all)
+    pm_ud = per_mode_xi_stats(xi_true, w_all[t_ud], b_all[t_ud])
+    xi_entry["per_mode_true"] = pm
+    xi_entry["per_mode_true_underdamped"] = pm_ud
+    xi_entry["rel_err_vs_per_mode_median"] = (xi_rec / pm["median"] - 1.0
+                                             if pm["median"] else None)
+    xi_entry.update(xi_claims(xi_entry))
     branch = rows["branch"].to_numpy()
     counts = {
         "listed": int(len(t)),
@@ -382,21 +660,33 @@ def compare_dataset(ds: Any, xi_true: float, roots: pd.DataFrame, truth: pd.Data
         "counted_without_mode": int(np.sum(modes_counted < 0)),
     }
     dev = deviation_stats(db[ud], db_true[ud], w0_true[ud])
-    dev["at_recovered_xi"] = deviation_stats(db[ud], db_ref[ud], w0_true[ud])
+    at = deviation_stats(db[ud], db_ref[ud], w0_true[ud])
+    # Fig. 6 bounds at the recovered xi: deduced values at their own omega0 = |omega_n|,
+    # the re-expressed truth of the same modes at the true omega0
+    have = ud & np.isfinite(db) & np.isfinite(db_ref)
+    good_xi = xi_rec > 0 and math.isfinite(xi_rec)
+    at["n_bounds"] = int(have.sum())
+    at["fraction_inside_bounds"] = bounds_fraction(db[have], w0[have], xi_rec) if good_xi \
+        else None
+    at["fraction_true_inside_bounds"] = (bounds_fraction(db_ref[have], w0_true[have], xi_rec)
+                                         if good_xi else None)
+    ref_all = (xi_true / xi_rec) * b_all - w_all ** 2 if good_xi else None
+    at["fraction_all_true_inside_bounds"] = (bounds_fraction(ref_all, w_all, xi_rec)
+                                             if good_xi else None)
+    dev["at_recovered_xi"] = at
     flags = t["flags"].astype(str)
     dev["n_no_intersection"] = int(flags.str.contains("no_intersection").sum())
     dev["n_first_order_doubt"] = int(flags.str.contains("first_order_doubt").sum())
-    from invert.dos import ks_distance
-
-    w_total = ds.omega0()
-    if w_total.size:
-        d, p = ks_distance(w_total, truth["omega0"].to_numpy())
-        ks = {"ks_total_vs_truth": d, "pvalue": p}
-    else:
-        ks = {"ks_total_vs_truth": None, "pvalue": None}
+    rec = {"total": w0[counted], "underdamped": w0[ud], "overdamped": w0[od]}
+    tru = {"total": w_all, "underdamped": w_all[t_ud], "overdamped": w_all[t_od]}
+    dos = dos_comparison(rec, tru, l1_edges(w_all, w0[counted]))
+    dos["true_classes"] = {c: int(np.sum(tclass == c))
+                           for c in ("underdamped", "overdamped", "mixed", "unmatched")}
+    dos["l1_meaning"] = ("sum over common bins of |h_rec - h_true| * d_omega of the normalised "
+                         "densities: 0 = the same histogram, 2 = no bin in common")
     summary = {
         "name": ds.name, "two_pi_xi_ms": 2e3 * np.pi * xi_true, "xi": xi_entry,
-        "counts": counts, "omega0": omega0, "dB_nn": dev, "dos": ks,
+        "counts": counts, "omega0": omega0, "dB_nn": dev, "dos": dos,
         "proportional_damping_verdict": {"consistent": ds.proportional.consistent,
                                          "reason": ds.proportional.reason},
     }
@@ -452,7 +742,43 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bars or summary")
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's case (314 spheres, its six damping levels, kHz material), "
+                        "its claims beside ours and the animation; flags given explicitly win")
+    try:
+        from simulate.ensemble import add_ensemble_arguments
+    except ImportError:  # pragma: no cover - the ensemble module is optional at import time
+        pass
+    else:
+        add_ensemble_arguments(p)
     return p
+
+
+def explicit_dests(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[str]:
+    """The destinations the user set on the command line (so that presets do not override them).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The parser ``argv`` was parsed with (it is not modified).
+    argv : sequence of str
+        The arguments.
+
+    Returns
+    -------
+    set of str
+        ``dest`` names of every argument that appears in ``argv`` (with any value,
+        the default included).
+    """
+    import copy
+
+    probe = copy.deepcopy(parser)
+    for action in probe._actions:
+        action.default = argparse.SUPPRESS
+        action.required = False
+    probe._defaults.clear()
+    ns, _ = probe.parse_known_args(list(argv))
+    return set(vars(ns))
 
 
 def _sha256(path: Path) -> str:
@@ -576,6 +902,9 @@ def run(args: argparse.Namespace) -> dict:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     stages = ["packing", "spectrum", "inversion", "comparison"]
+    paper = bool(getattr(args, "paper", False))
+    if paper:
+        stages.append("paper")
     if not args.no_figures:
         stages.append("figures")
     timing: dict[str, float] = {}
@@ -604,6 +933,7 @@ def run(args: argparse.Namespace) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             doc = _spectrum(args, packing_dir, spec_dir)
+        doc = _relocate_truth_json(spec_dir, doc, tmp, out, settled=packing_src == "settled")
         timing["spectrum"] = time.perf_counter() - t0
         bar.update()
 
@@ -669,6 +999,16 @@ def run(args: argparse.Namespace) -> dict:
             "files": {},
         }
 
+        if paper:
+            t0 = stage("paper")
+            try:
+                from simulate.paper import paper_extras
+            except ImportError as exc:
+                raise ValueError(f"--paper: simulate.paper is not available ({exc})") from exc
+            result["paper"] = paper_extras(tmp, args, spec_dir, packing_dir, result,
+                                           progress=not args.quiet)
+            timing["paper"] = time.perf_counter() - t0
+            bar.update()
         if not args.no_figures:
             t0 = stage("figures")
             from simulate.figures_validate import make_validation_figures
@@ -681,7 +1021,7 @@ def run(args: argparse.Namespace) -> dict:
             bar.update()
         result["files"].update({"comparison": "comparison.csv", "inversion": ["inversion/modes.csv",
                                 "inversion/dos.csv"], "spectrum": "spectrum/",
-                                "markdown": "validation.md"})
+                                "markdown": "validation.md", "html": "validation.html"})
         timing["total"] = time.perf_counter() - t_start
         result["timing_s"] = timing
         from invert.analysis import jsonable
@@ -690,6 +1030,7 @@ def run(args: argparse.Namespace) -> dict:
         write_text(tmp / "validation.json",
                    json.dumps(result, indent=1, allow_nan=False) + "\n")
         write_text(tmp / "validation.md", render_markdown(result))
+        write_text(tmp / "validation.html", render_html(result, tmp))
         bar.close()
         from simulate.packing import replace_dir
 
@@ -699,6 +1040,44 @@ def run(args: argparse.Namespace) -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return result
+
+
+def _relocate(obj: Any, old: str, new: str) -> Any:
+    """``obj`` with every string that starts with the path ``old`` re-rooted at ``new``."""
+    if isinstance(obj, dict):
+        return {k: _relocate(v, old, new) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_relocate(v, old, new) for v in obj]
+    if isinstance(obj, str) and (obj == old or obj.startswith(old + os.sep)):
+        return new + obj[len(old):]
+    return obj
+
+
+def _relocate_truth_json(spec_dir: Path, doc: dict, tmp: Path, out: Path, *,
+                         settled: bool) -> dict:
+    """Rewrite ``spectrum/truth.json`` so that it names no path of the temporary folder.
+
+    The spectrum stage records the packing folder and its own arguments with
+    absolute paths; while the run builds its output in ``tmp`` those point into
+    a folder that is renamed at the end. A packing settled by the run is
+    recorded relative to truth.json (``../packing``), every other path inside
+    ``tmp`` as the same path inside the final ``out``.
+    """
+    final = str(out.resolve())
+    olds = list(dict.fromkeys([str(tmp.resolve()), str(tmp)]))
+    on_disk = json.loads((spec_dir / "truth.json").read_text())
+    fixed = []
+    for d in (on_disk, doc):
+        for old in olds:
+            d = _relocate(d, old, final)
+        if settled and isinstance(d.get("packing"), dict):
+            d["packing"] = {**d["packing"], "path": "../packing",
+                            "path_relative_to": "the folder of truth.json"}
+        fixed.append(d)
+    from invert.report import write_text
+
+    write_text(spec_dir / "truth.json", json.dumps(fixed[0], indent=1) + "\n")
+    return fixed[1]
 
 
 def _trajectories(args: argparse.Namespace, spec_dir: Path, packing_dir: Path,
@@ -735,141 +1114,6 @@ def _trajectories(args: argparse.Namespace, spec_dir: Path, packing_dir: Path,
     return trs
 
 
-# --------------------------------------------------------------------------- markdown
-
-
-def _f(x: Any, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "–"
-    if isinstance(x, (int, np.integer)) and not isinstance(x, bool):
-        return str(int(x))
-    x = float(x)
-    if x == 0:
-        return "0"
-    if 1e-3 <= abs(x) < 1e4:
-        return f"{x:.{digits}g}"
-    return f"{x:.{max(digits - 1, 1)}e}"
-
-
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def render_markdown(result: dict) -> str:
-    """``validation.md``: the run's numbers as tables for people (kHz, 2πξ in ms).
-
-    Parameters
-    ----------
-    result : dict
-        The content of ``validation.json`` (SI).
-
-    Returns
-    -------
-    str
-        Markdown text.
-    """
-    s = result["setup"]
-    tr = result["truth"]
-    lo, hi = (v / KHZ for v in tr["omega0_range"])
-    ds = result["datasets"]
-    damping = ("Eq. 22 (every contact damped with the mean stiffness)"
-               if s["damping"] == "eq22" else "proportional, B = K (Eq. 8)")
-    out = [
-        "# Validation run: simulate → CSV → invert → compare with the truth",
-        "",
-        f"Packing: {s['packing']['n_spheres']} spheres ({s['packing']['source']}, seed "
-        f"{s['seed']}); damping {damping}; {tr['n_modes']} nonzero undamped modes, f0 = "
-        f"{lo:.3g}–{hi:.3g} kHz; {tr['zero_modes']['count']} near-zero modes left out; "
-        f"median |ΔB̃_nn|/ω0² = {tr['dB_nn_over_omega0_sq_median_abs']:.3g}. "
-        f"CSVs written in {s['csv_unit']} and read back with `invert.io.read_modes`; "
-        f"ξ estimator `{s['estimator']}` ({s['n_boot']} bootstrap replicates).",
-        "",
-        "## ξ and counts",
-        "",
-        "ξ_eff is what first-order theory (Eq. 6) predicts the circle fit finds: the same "
-        "estimator run on the roots ω_n0 − iξB̃_nn/2 of the true modes (each on the circle of "
-        "ξB̃_nn/ω_n0²); given only where no mode is overdamped and ξω0/2 ≤ 0.5 for all. "
-        "Counted = underdamped + `−` "
-        "overdamped roots (Eqs. 18, 25); it should equal the number of true modes; *mode "
-        "twice*: counted rows that the root ↔ mode map gives the same mode.",
-        "",
-    ]
-    rows = []
-    for d in ds:
-        x, c = d["xi"], d["counts"]
-        f = 2e3 * np.pi
-        rows.append([
-            _f(d["two_pi_xi_ms"], 4), _f(x["recovered"] * f, 4), _f(x["rel_err"], 2),
-            _f(None if x["first_order_effective"] is None else x["first_order_effective"] * f,
-               4),
-            _f(x["rel_err_vs_first_order"], 2), x["estimator"],
-            f"{c['underdamped']} / {c['overdamped_plus']} / {c['overdamped_minus']}",
-            f"{c['counted']} / {c['true_modes']}", str(c["modes_counted_twice"]),
-        ])
-    out.append(_table(["2πξ (ms)", "recovered (ms)", "rel. err", "ξ_eff (ms)",
-                       "rel. err vs ξ_eff", "estimator", "under / over+ / over−",
-                       "counted / true", "mode twice"], rows))
-    out += ["", "## Undamped frequencies ω0", "",
-            "Relative errors |ω0 − ω0_true|/ω0_true: *matched* through the spectrum stage's "
-            "root ↔ mode map (eigenvector overlap; the median overlap says how reliable it is), "
-            "*sorted* by rank within the class (no map needed).", ""]
-    rows = []
-    for d in ds:
-        u, o = d["omega0"]["underdamped"], d["omega0"]["overdamped"]
-        rows.append([
-            _f(d["two_pi_xi_ms"], 4), str(u["matched"]["n"]),
-            _f(u["matched"]["median_abs"], 2), _f(u["matched"]["max_abs"], 2),
-            _f(u["sorted_within_class"]["median_abs"], 2),
-            _f(u["sorted_within_class"]["max_abs"], 2), str(o["matched"]["n"]),
-            _f(o["matched"]["median_abs"], 2), _f(o["matched"]["max_abs"], 2),
-            _f(o["sorted_within_class"]["median_abs"], 2),
-            _f(d["omega0"]["total_sorted"]["median_abs"], 2),
-            _f(d["omega0"]["total_sorted"]["max_abs"], 2),
-            _f(d["matching"]["median_overlap"], 2),
-        ])
-    out.append(_table(["2πξ (ms)", "n under", "under median", "under max", "under sorted med.",
-                       "under sorted max", "n over", "over median", "over max",
-                       "over sorted med.", "total sorted med.", "total sorted max",
-                       "median overlap"], rows))
-    out += ["", "## Deviation ΔB̃_nn (Eq. 17) and DOS", "",
-            "ΔB̃_nn deduced from Δθ_n against the true ẽᵀΔB̃ẽ (Eq. 15), for the underdamped "
-            "modes with an intersection of the circles of Eqs. 10 and 11; errors relative to "
-            "ω0². Only the product ξB is observable, so the method can at best find ΔB̃ "
-            "referred to its own ξ: *at ξ_rec* compares with (ξ/ξ_rec)·B̃_nn − ω0², which is the "
-            "plain truth when ξ_rec = ξ. KS: distance between the counted ω0 and the true ω0 "
-            "(0 = identical distributions).", ""]
-    rows = []
-    for d in ds:
-        b = d["dB_nn"]
-        r = b["at_recovered_xi"]
-        rows.append([
-            _f(d["two_pi_xi_ms"], 4), str(b["n"]), _f(b["pearson"], 3), _f(b["slope"], 3),
-            _f(b["median_abs_true_rel"], 2), _f(b["median_abs_err_rel"], 2),
-            _f(b["max_abs_err_rel"], 2), _f(r["pearson"], 4), _f(r["median_abs_err_rel"], 2),
-            _f(r["max_abs_err_rel"], 2), str(b["n_no_intersection"]),
-            _f(d["dos"]["ks_total_vs_truth"], 3),
-        ])
-    out.append(_table(["2πξ (ms)", "n", "Pearson r", "slope", "median abs true/ω0²",
-                       "median abs err/ω0²", "max abs err/ω0²", "r at ξ_rec",
-                       "median err at ξ_rec", "max err at ξ_rec", "no intersection",
-                       "KS vs truth"], rows))
-    col = result.get("collapse")
-    if col:
-        names = {d["name"]: _f(d["two_pi_xi_ms"], 4) for d in ds}
-        pair = " and ".join(f"2πξ = {names.get(p, p)} ms" for p in col["pair"])
-        out += ["", f"Collapse of the total DOS (Fig. 4): largest pairwise KS distance "
-                    f"{col['ks']:.3g} ({pair})."]
-    if result.get("inversion_warnings"):
-        out += ["", "Warnings of the inversion:", ""]
-        out += [f"- {w}" for w in result["inversion_warnings"]]
-    figs = result.get("files", {}).get("figures") or []
-    if figs:
-        out += ["", "## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figs]
-    return "\n".join(out) + "\n"
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``granular-dos validate``.
 
@@ -884,6 +1128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         0 success, 2 bad input (one-line message), 1 packing not converged.
     """
     parser = get_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
@@ -891,6 +1136,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     from simulate.settle import NotConvergedError
 
     try:
+        if args.paper:
+            try:
+                from simulate.paper import apply_paper_preset
+            except ImportError as exc:
+                raise ValueError(f"--paper needs simulate.paper, which is not available "
+                                 f"({exc})") from exc
+            apply_paper_preset(args, explicit_dests(parser, argv))
+        if getattr(args, "packings", 1) > 1 or getattr(args, "scheduler", None):
+            from simulate.ensemble import run_ensemble
+
+            run_ensemble(args)
+            if not args.quiet:
+                sys.stdout.write(f"wrote {args.out}\n")
+            return 0
         result = run(args)
     except NotConvergedError as exc:
         sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
@@ -901,7 +1160,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if not args.quiet:
         sys.stdout.write(render_markdown(result).split("## Undamped")[0])
-        sys.stdout.write(f"wrote {args.out}/validation.json, validation.md\n")
+        sys.stdout.write(f"wrote {args.out}/validation.json, validation.md, "
+                         "validation.html\n")
     return 0
 
 
