@@ -458,10 +458,16 @@ def dos_comparison(recovered: dict[str, np.ndarray], true: dict[str, np.ndarray]
     return out
 
 
+#: Relative slack of the interval checks of :func:`xi_claims`: rounding and the ξ fits'
+#: convergence (ξ̂ is recovered to ~1e-10 under B = K, where the band has zero width).
+CLAIM_RTOL = 1e-8
+
+
 def _overlaps(a: Sequence[float], lo: float | None, hi: float | None) -> bool | None:
     if lo is None or hi is None:
         return None
-    return bool(a[0] <= hi and lo <= a[1])
+    slack = CLAIM_RTOL * max(abs(a[0]), abs(a[1]), abs(lo), abs(hi))
+    return bool(a[0] <= hi + slack and lo <= a[1] + slack)
 
 
 def xi_claims(xi_entry: dict[str, Any]) -> dict[str, bool | None]:
@@ -479,13 +485,14 @@ def xi_claims(xi_entry: dict[str, Any]) -> dict[str, bool | None]:
         ``ci95_overlaps_band``: the 95 % interval of ξ̂ overlaps the p16–p84
         band of the true ξ_n of the modes underdamped at that ξ (None without
         such modes); ``ci95_contains_first_order``: it contains the
-        first-order effective ξ (None where first order is not claimed).
+        first-order effective ξ (None where first order is not claimed). Both
+        with a relative slack of :data:`CLAIM_RTOL`.
     """
     ci = xi_entry["ci95"]
     band = xi_entry.get("per_mode_true_underdamped") or {}
     fo = xi_entry.get("first_order_effective")
     return {"ci95_overlaps_band": _overlaps(ci, band.get("p16"), band.get("p84")),
-            "ci95_contains_first_order": None if fo is None else bool(ci[0] <= fo <= ci[1])}
+            "ci95_contains_first_order": _overlaps(ci, fo, fo)}
 
 
 # --------------------------------------------------------------------------- per dataset

@@ -238,7 +238,7 @@ def test_eq22_outputs(eq22_run):
         data = (eq22_run / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, name
     md = (eq22_run / "validation.md").read_text()
-    assert "| 2πξ (ms) | recovered (ms)" in md and "fig6_deviation.png" in md
+    assert "| 2πξ (ms) | ξ̂ (ms) |" in md and "fig6_deviation.png" in md
     rows = pd.read_csv(eq22_run / "comparison.csv")
     assert len(rows) == sum(d["counts"]["listed"] for d in doc["datasets"])
     assert doc["trajectories"]["modes"] and math.isfinite(doc["trajectories"]["xi_nc"][0])
@@ -274,6 +274,387 @@ def test_first_order_xi_proportional_is_exact():
     same, med = validate.first_order_xi(w0, w0 ** 2, xi, "robust")
     assert same == pytest.approx(xi, rel=1e-6) and med == pytest.approx(xi, rel=1e-12)
     assert validate.first_order_xi(w0[:1], w0[:1] ** 2, xi, "wls") == (None, None)
+
+
+# --------------------------------------------------------------------------- new comparisons
+
+
+def direct_bounds(omega0: np.ndarray, xi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fig. 6 bounds written out here: u = ξω0/2, g = 2ω0√(1−u²)/ξ, lo = −asin(u)g,
+    hi = (π/2 − asin u)g; NaN where u > 1."""
+    u = 0.5 * xi * omega0
+    with np.errstate(invalid="ignore"):
+        g = 2 * omega0 * np.sqrt(1 - u ** 2) / xi
+        a = np.arcsin(u)
+    return -a * g, (np.pi / 2 - a) * g
+
+
+def test_l1_distance_limits_and_a_hand_case():
+    edges = np.array([0.0, 2.0, 4.0, 6.0])
+    a = np.array([0.5, 1.0, 3.0, 5.5])
+    assert validate.l1_distance(a, a[::-1].copy(), edges) == 0.0
+    assert validate.l1_distance([0.5, 1.5], [4.5, 5.0, 6.0], edges) == pytest.approx(2.0)
+    # bin probabilities (2/3, 1/3, 0) against (1/3, 2/3, 0): L1 = 1/3 + 1/3
+    assert validate.l1_distance([1, 1, 3], [1, 3, 3], edges) == pytest.approx(2 / 3)
+    with pytest.raises(ValueError, match="outside the edges"):
+        validate.l1_distance([7.0], [1.0], edges)
+    with pytest.raises(ValueError, match="empty"):
+        validate.l1_distance([], [1.0], edges)
+    with pytest.raises(ValueError, match="increasing"):
+        validate.l1_distance([1.0], [1.0], [0.0, 0.0])
+
+
+def test_l1_edges_cover_everything_with_the_truths_width():
+    true = np.linspace(1.0, 100.0, 100)              # 10 bins of width 10.2
+    e = validate.l1_edges(true)
+    assert e.size == 11 and e[0] == 0 and e[-1] == pytest.approx(102.0)
+    np.testing.assert_allclose(np.diff(e), 10.2)
+    e = validate.l1_edges(true, [150.0, 900.0])     # two more widths up to 2x, one overflow bin
+    np.testing.assert_allclose(np.diff(e)[:-1], 10.2)
+    assert e[-2] == pytest.approx(204.0) and e[-1] >= 900.0
+    assert validate.l1_distance(true, [900.0], e) == pytest.approx(2.0)
+    assert validate.l1_edges(true[:4]).size == 6     # at least 5 bins
+    with pytest.raises(ValueError, match="positive"):
+        validate.l1_edges([])
+
+
+def test_per_mode_xi_stats_percentiles_and_proportional_case():
+    xi = 2e-7
+    w0 = np.linspace(1e3, 5e4, 101)
+    s = validate.per_mode_xi_stats(xi, w0, w0 ** 2)
+    for k in ("mean", "median", "p05", "p16", "p84", "p95"):
+        assert s[k] == pytest.approx(xi, rel=1e-12)
+    # B_nn / ω0² = 1, 2, ..., 101: linear-interpolated percentiles q -> 1 + q
+    s = validate.per_mode_xi_stats(xi, w0, np.arange(1, 102) * w0 ** 2)
+    assert s["n"] == 101 and s["median"] == pytest.approx(51 * xi)
+    assert s["p16"] == pytest.approx(17 * xi) and s["p84"] == pytest.approx(85 * xi)
+    assert s["p05"] == pytest.approx(6 * xi) and s["mean"] == pytest.approx(51 * xi)
+    assert "B_nn" in s["definition"]
+    assert validate.per_mode_xi_stats(xi, [], [])["p16"] is None
+
+
+def test_true_classes_from_a_roots_table():
+    roots = pd.DataFrame({
+        "class": ["zero", "underdamped", "underdamped", "overdamped", "overdamped",
+                  "underdamped", "overdamped", "zero"],
+        "mode": [-1, 3, 3, 4, 4, 5, 5, 7]})
+    roots.loc[7, "mode"] = -1
+    c = validate.true_classes(roots)
+    assert c.to_dict() == {3: "underdamped", 4: "overdamped", 5: "mixed"}
+
+
+def test_bounds_fraction_against_the_formula():
+    rng = np.random.default_rng(5)
+    xi = 1e-5
+    w0 = rng.uniform(1e3, 2.5e5, 400)                # some beyond 2/ξ = 2e5: no bounds
+    db = rng.normal(0, 0.6, 400) * w0 ** 2
+    lo, hi = direct_bounds(w0, xi)
+    expected = np.mean(np.nan_to_num((db >= lo) & (db <= hi)))
+    assert 0.05 < expected < 0.95
+    assert validate.bounds_fraction(db, w0, xi) == pytest.approx(expected, abs=1e-12)
+    assert validate.bounds_fraction([np.nan], [1.0], xi) is None
+
+
+def test_proportional_per_mode_xi_and_dos_distances_vanish(proportional_run, packing_dir):
+    """B = K: every ξ_n equals ξ, the DOS is recovered exactly, ΔB̃ = 0 at ξ̂ = ξ."""
+    truth = Truth(packing_dir, "proportional")
+    n = truth.omega0.size
+    doc = json.loads((proportional_run / "validation.json").read_text())
+    for d, tp in zip(doc["datasets"], TWO_PI_XI_PROP, strict=True):
+        xi = xi_s(tp)
+        for key in ("per_mode_true", "per_mode_true_underdamped"):
+            pm = d["xi"][key]
+            for q in ("p05", "p16", "median", "p84", "p95"):
+                assert pm[q] == pytest.approx(xi, rel=1e-12), (key, q)
+        assert d["xi"]["per_mode_true"]["n"] == n
+        assert d["xi"]["rel_err_vs_per_mode_median"] == pytest.approx(0, abs=1e-8)
+        assert d["xi"]["ci95_overlaps_band"] is True
+        dos = d["dos"]
+        assert dos["l1_total_vs_truth"] <= 2.0 / n + 1e-12
+        assert dos["ks_total_vs_truth"] <= 1.0 / n + 1e-12
+        # with B = K a mode is overdamped exactly when ω0 > 2/ξ (Eq. 9)
+        n_over = int(np.sum(truth.omega0 > 2 / xi))
+        assert dos["n"]["overdamped"] == {"recovered": n_over, "true": n_over}
+        for part in ("underdamped", "overdamped"):
+            if dos["n"][part]["true"]:
+                assert dos[f"ks_{part}"] <= 1.0 / dos["n"][part]["true"] + 1e-12
+                assert dos[f"l1_{part}"] <= 2.0 / dos["n"][part]["true"] + 1e-12
+            else:
+                assert dos[f"ks_{part}"] is None and dos[f"l1_{part}"] is None
+        at = d["dB_nn"]["at_recovered_xi"]
+        assert at["rms_err_rel"] < 1e-8
+        assert at["fraction_inside_bounds"] == 1.0 and at["fraction_true_inside_bounds"] == 1.0
+        # ΔB̃ = 0 is inside the bounds exactly for the modes that can be underdamped
+        assert at["fraction_all_true_inside_bounds"] == pytest.approx(
+            np.mean(truth.omega0 * xi <= 2), abs=1e-12)
+    assert doc["datasets"][-1]["dos"]["n"]["overdamped"]["true"] > 0
+
+
+def _true_sets(spec: Path, roots_file: str, truth_csv: pd.DataFrame) -> dict:
+    """True ω0 per class from the spectrum stage's roots table (both roots of a mode agree)."""
+    r = pd.read_csv(spec / roots_file)
+    r = r[r["mode"] >= 0]
+    cls = {m: set(g["class"]) for m, g in r.groupby("mode")}
+    w = truth_csv.set_index("mode")["omega0"]
+    return {c: np.sort([w[m] for m, s in cls.items() if s == {c}])
+            for c in ("underdamped", "overdamped")}
+
+
+def test_eq22_dos_distances_per_class(eq22_run):
+    from scipy import stats
+
+    doc = json.loads((eq22_run / "validation.json").read_text())
+    spec = eq22_run / "spectrum"
+    truth_csv = pd.read_csv(spec / "truth.csv")
+    table = read_modes_table(eq22_run)
+    meta = json.loads((spec / "truth.json").read_text())
+    for d, e in zip(doc["datasets"], meta["xi"], strict=True):
+        sub = table[(table["dataset"] == d["name"]) & table["omega0"].notna()]
+        true = _true_sets(spec, e["roots_file"], truth_csv)
+        true["total"] = truth_csv["omega0"].to_numpy()
+        rec = {"total": sub["omega0"].to_numpy(),
+               "underdamped": sub.loc[sub["class"] == "underdamped", "omega0"].to_numpy(),
+               "overdamped": sub.loc[sub["class"] == "overdamped", "omega0"].to_numpy()}
+        edges = np.array(d["dos"]["bins"])
+        assert edges[0] == 0 and rec["total"].max() <= edges[-1]
+        for part, key in (("total", "total_vs_truth"), ("underdamped", "underdamped"),
+                          ("overdamped", "overdamped")):
+            a, b = rec[part], true[part]
+            if part != "total":
+                assert d["dos"]["n"][part] == {"recovered": a.size, "true": b.size}
+            if not (a.size and b.size):
+                assert d["dos"][f"ks_{key}"] is None
+                continue
+            ks = stats.ks_2samp(a, b).statistic
+            ha = np.histogram(a, edges)[0] / a.size
+            hb = np.histogram(b, edges)[0] / b.size
+            assert d["dos"][f"ks_{key}"] == pytest.approx(ks, abs=1e-12), (d["name"], part)
+            assert d["dos"][f"l1_{key}"] == pytest.approx(np.abs(ha - hb).sum(), abs=1e-12)
+    d0, d2 = doc["datasets"][0]["dos"], doc["datasets"][-1]["dos"]
+    assert d0["l1_total_vs_truth"] < 0.05 and d0["ks_overdamped"] is None
+    # the most damped level really has overdamped modes on both sides
+    assert d2["n"]["overdamped"]["true"] > 0 and d2["n"]["overdamped"]["recovered"] > 0
+    assert d2["l1_total_vs_truth"] > d0["l1_total_vs_truth"]
+
+
+def test_eq22_deviation_at_recovered_xi_against_truth_csv(eq22_run, packing_dir):
+    doc = json.loads((eq22_run / "validation.json").read_text())
+    truth_csv = pd.read_csv(eq22_run / "spectrum" / "truth.csv").set_index("mode")
+    rows = pd.read_csv(eq22_run / "comparison.csv")
+    indep = Truth(packing_dir, "eq22")
+    for d, tp in zip(doc["datasets"], TWO_PI_XI_EQ22, strict=True):
+        xi, xr = xi_s(tp), d["xi"]["recovered"]
+        r = rows[(rows["dataset"] == d["name"]) & (rows["class"] == "underdamped")
+                 & rows["dB_nn"].notna()]
+        t = truth_csv.loc[r["mode"].to_numpy()]
+        w0 = t["omega0"].to_numpy()
+        ref = (xi / xr) * t["B_nn"].to_numpy() - w0 ** 2
+        lo, hi = direct_bounds(w0, xr)
+        at = d["dB_nn"]["at_recovered_xi"]
+        assert at["n_bounds"] == len(r)
+        assert at["fraction_true_inside_bounds"] == pytest.approx(
+            np.mean((ref >= lo) & (ref <= hi)), abs=1e-12)
+        err = (r["dB_nn"].to_numpy() - ref) / w0 ** 2
+        assert at["rms_err_rel"] == pytest.approx(np.sqrt(np.mean(err ** 2)), rel=1e-9)
+        # the deduced values at their own |ω_n| are inside by construction of Eq. 17
+        lo_d, hi_d = direct_bounds(r["omega0"].to_numpy(), xr)
+        db = r["dB_nn"].to_numpy()
+        assert at["fraction_inside_bounds"] == pytest.approx(
+            np.mean((db >= lo_d) & (db <= hi_d)), abs=1e-12)
+        # over every mode, from the truth built in this file (eigh of K̃, B̃ of Eq. 22)
+        ref_all = (xi / xr) * indep.B_nn - indep.omega0 ** 2
+        lo_a, hi_a = direct_bounds(indep.omega0, xr)
+        assert at["fraction_all_true_inside_bounds"] == pytest.approx(
+            np.mean(np.nan_to_num((ref_all >= lo_a) & (ref_all <= hi_a))), abs=1.5 / ref_all.size)
+
+
+def test_eq22_recovered_xi_to_the_accuracy_the_report_claims(eq22_run, packing_dir):
+    """The issue's CI check: a small run (36 spheres) at the two least damped levels.
+
+    The report claims (i) the 95 % interval of ξ̂ overlaps the p16–p84 band of the true
+    ξ_n = ξB̃_nn/ω_n0² of the underdamped modes and (ii) where first order holds it
+    contains ξ_eff. Both are checked here against the truth built in this file.
+    """
+    from invert import circle
+
+    truth = Truth(packing_dir, "eq22")
+    doc = json.loads((eq22_run / "validation.json").read_text())
+    spec = eq22_run / "spectrum"
+    meta = json.loads((spec / "truth.json").read_text())
+    truth_csv = pd.read_csv(spec / "truth.csv")
+    for d, tp, e in zip(doc["datasets"][:2], TWO_PI_XI_EQ22[:2], meta["xi"][:2], strict=True):
+        xi = xi_s(tp)
+        xn = xi * truth.B_nn / truth.omega0 ** 2
+        pm = d["xi"]["per_mode_true"]
+        assert pm["n"] == xn.size
+        assert pm["median"] == pytest.approx(np.median(xn), rel=1e-6)
+        assert pm["p16"] == pytest.approx(np.percentile(xn, 16), rel=1e-6)
+        assert pm["p84"] == pytest.approx(np.percentile(xn, 84), rel=1e-6)
+        # the band over the modes the map gives as underdamped (both roots)
+        under = _true_sets(spec, e["roots_file"], truth_csv)["underdamped"]
+        keep = np.isin(np.round(truth.omega0, 6), np.round(under, 6))
+        assert keep.sum() == under.size
+        p16, p84 = np.percentile(xn[keep], [16, 84])
+        pu = d["xi"]["per_mode_true_underdamped"]
+        assert (pu["p16"], pu["p84"]) == (pytest.approx(p16, rel=1e-6),
+                                          pytest.approx(p84, rel=1e-6))
+        lo, hi = d["xi"]["ci95"]
+        assert lo <= d["xi"]["recovered"] <= hi
+        assert lo <= p84 and p16 <= hi                       # claim (i)
+        assert d["xi"]["ci95_overlaps_band"] is True
+        # and the interval is informative: narrower than the band itself
+        assert hi - lo < p84 - p16
+    d = doc["datasets"][0]
+    fit = circle.fit_xi_robust if d["xi"]["estimator"] == "robust" else circle.fit_xi_wls
+    xi_eff = fit(truth.omega0 - 0.5j * xi_s(TWO_PI_XI_EQ22[0]) * truth.B_nn).value
+    assert d["xi"]["ci95"][0] <= xi_eff <= d["xi"]["ci95"][1]    # claim (ii)
+    assert d["xi"]["ci95_contains_first_order"] is True
+    md = (eq22_run / "validation.md").read_text()
+    assert "What “true ξ” means" in md and "p16–p84" in md and "95 % ∩ band" in md
+
+
+def test_eq22_html_is_self_contained_with_every_figure(eq22_run):
+    import base64
+    import re
+
+    from simulate.figures_validate import FIGURE_FILES
+
+    doc = json.loads((eq22_run / "validation.json").read_text())
+    page = (eq22_run / "validation.html").read_text(encoding="utf-8")
+    assert doc["files"]["html"] == "validation.html"
+    assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
+    uris = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,([^"]+)"', page)
+    assert [a for a, _ in uris] == [Path(f).stem for f in FIGURE_FILES]
+    for alt, b64 in uris:
+        assert base64.b64decode(b64) == (eq22_run / f"{alt}.png").read_bytes()
+    # nothing loaded from elsewhere
+    assert not re.search(r'(src|href)="(?!data:)', page)
+    md = (eq22_run / "validation.md").read_text()
+    # the same tables: every markdown table row's cells appear in the html
+    for line in md.splitlines():
+        if line.startswith("| ") and not line.startswith("|---"):
+            cells = [c.strip() for c in line.strip("|").split(" | ")]
+            row = "".join(f"<td>{c}</td>" for c in cells)
+            head = "".join(f"<th>{c}</th>" for c in cells)
+            assert row.replace("&", "&amp;") in page or head.replace("&", "&amp;") in page, line
+    d = doc["datasets"][0]
+    shown = f"{d['xi']['recovered'] * 2e3 * np.pi:.4g}"
+    assert f"<td>{shown}</td>" in page
+    assert "2 = no bin in common" in page and "What “true ξ” means" in page
+    assert "fig_degradation.png" in doc["files"]["figures"]
+
+
+def test_settled_run_records_no_temporary_path(tmp_path):
+    out = tmp_path / "v"
+    rc = validate.main(["--spheres", "12", "--width", "0.005", "--length", "0.005",
+                        "--seed", "2", "--xi", "0.0008", "--n-boot", "0", "--no-figures",
+                        "--quiet", "--out", str(out)])
+    assert rc == 0
+    text = (out / "spectrum" / "truth.json").read_text()
+    meta = json.loads(text)
+    assert meta["packing"]["path"] == "../packing"
+    assert (out / "spectrum" / meta["packing"]["path"] / "packing.npz").is_file()
+    assert meta["arguments"]["out"] == str((out / "spectrum").resolve())
+    # no trace of the folder the run was built in (".v.<random>")
+    assert "/.v." not in text and f"{tmp_path}/." not in text
+    doc = json.loads((out / "validation.json").read_text())
+    assert doc["setup"]["packing"]["path"] == "packing"
+
+
+# --------------------------------------------------------------------------- wiring
+
+
+def test_explicit_dests():
+    p = validate.get_parser()
+    got = validate.explicit_dests(p, ["pk", "--xi", "1", "--n-boot=0", "--out", "o", "--paper"])
+    assert got == {"packing", "xi", "n_boot", "out", "paper"}
+    assert validate.explicit_dests(p, ["--out", "o", "--seed", "1"]) == {"out", "seed"}
+    assert p.parse_args(["--out", "o"]).spheres == 314      # the parser is left as it was
+
+
+def test_paper_flag_is_wired(proportional_run, packing_dir, tmp_path, monkeypatch):
+    import sys
+    import types
+
+    calls = {}
+    fake = types.ModuleType("simulate.paper")
+
+    def apply_paper_preset(args, explicit):
+        calls["explicit"] = set(explicit)
+        if "n_boot" not in explicit:
+            args.n_boot = 7
+
+    def paper_extras(tmp, args, spec_dir, packing_dir_, result, progress=True):
+        calls["extras"] = (Path(tmp).name.startswith(".p."), Path(spec_dir).name,
+                           "datasets" in result, progress)
+        (Path(tmp) / "animation.gif").write_bytes(b"GIF89a")
+        return {"claims": [{"claim": "near-zero modes", "paper": "22", "ours": "2",
+                            "agrees": False, "note": "smaller packing"},
+                           {"claim": "frequencies", "paper": "1884", "ours": "x",
+                            "agrees": None, "note": ""}],
+                "choices": ["glass, 1 mm spheres"], "files": ["animation.gif"]}
+
+    fake.apply_paper_preset = apply_paper_preset
+    fake.paper_extras = paper_extras
+    monkeypatch.setitem(sys.modules, "simulate.paper", fake)
+    out = tmp_path / "p"
+    rc = validate.main([str(packing_dir), "--paper", "--xi", "0.0008", "--n-boot", "0",
+                        "--damping", "proportional", "--no-figures", "--quiet",
+                        "--out", str(out)])
+    assert rc == 0
+    assert calls["explicit"] == {"packing", "paper", "xi", "n_boot", "damping", "no_figures",
+                                 "quiet", "out"}
+    assert calls["extras"] == (True, "spectrum", True, False)
+    doc = json.loads((out / "validation.json").read_text())
+    assert doc["paper"]["claims"][0]["ours"] == "2" and (out / "animation.gif").is_file()
+    for name in ("validation.md", "validation.html"):
+        text = (out / name).read_text()
+        assert "The paper's claims beside ours" in text or \
+            "The paper&#x27;s claims beside ours" in text, name
+        assert "glass, 1 mm spheres" in text and "near-zero modes" in text
+    assert "| near-zero modes | 22 | 2 | no | smaller packing |" in (
+        out / "validation.md").read_text()
+
+
+def test_paper_flag_without_the_module_fails_clearly(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "simulate.paper", None)   # import raises ImportError
+    rc = validate.main(["--paper", "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--paper" in err and "simulate.paper" in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_ensemble_flags_route_to_run_ensemble(tmp_path, capsys, monkeypatch):
+    import sys
+    import types
+
+    seen = []
+    fake = types.ModuleType("simulate.ensemble")
+
+    def add_ensemble_arguments(p):
+        p.add_argument("--packings", type=int, default=1)
+        p.add_argument("--workers", type=int, default=1)
+        p.add_argument("--scheduler", default=None)
+
+    def run_ensemble(args):
+        seen.append((args.packings, args.scheduler))
+        if args.packings > 5:
+            raise ValueError("--packings too many\nfor this test")
+        return {}
+
+    fake.add_ensemble_arguments = add_ensemble_arguments
+    fake.run_ensemble = run_ensemble
+    monkeypatch.setitem(sys.modules, "simulate.ensemble", fake)
+    o = str(tmp_path / "o")
+    assert validate.main(["--packings", "3", "--out", o, "--quiet"]) == 0
+    assert validate.main(["--scheduler", "tcp://x:1", "--out", o, "--quiet"]) == 0
+    assert seen == [(3, None), (1, "tcp://x:1")]
+    capsys.readouterr()
+    assert validate.main(["--packings", "9", "--out", o, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err == "granular-dos validate: error: --packings too many for this test\n"
 
 
 # --------------------------------------------------------------------------- bad input
