@@ -50,6 +50,8 @@ FIGURE_CAPTIONS = {
                       "the method at the recovered ξ.",
     "fig_truth": "Against the truth: deduced ΔB̃_nn against the true one and against the truth "
                  "re-expressed at ξ̂, per-mode ω0 errors, ξ̂/ξ.",
+    "animation": "The complex frequencies as ξ grows from zero (the paper's supplemental "
+                 "movie), with the circle of Eq. 11 in every frame.",
     "fig_degradation": "How the inversion degrades as ξ grows (log axis): ξ̂/ξ with the "
                        "p16–p84 band of the true ξ_n/ξ, KS and L1 distances of the DOS, ΔB̃ "
                        "correlation, RMS error and fractions inside the Fig. 6 bounds, median "
@@ -337,7 +339,8 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
         out += [("p", "Warnings of the inversion:"),
                 ("list", list(result["inversion_warnings"]))]
     figs = list(_get(result, "files", "figures") or [])
-    figs += [f for f in (_get(result, "paper", "files") or []) if str(f).endswith(".png")]
+    figs += [f for f in (_get(result, "paper", "files") or [])
+             if str(f).lower().endswith((".png", ".gif"))]
     if figs:
         out += [("h2", "Figures"), ("figures", figs)]
     return out
@@ -382,6 +385,8 @@ def render_markdown(result: Mapping[str, Any]) -> str:
 
 
 _CSS_EXTRA = "table{display:block;overflow-x:auto}"
+#: Larger image files (e.g. a long animation) are named in the page, not embedded.
+MAX_EMBED_BYTES = 8_000_000
 
 
 def render_html(result: Mapping[str, Any], folder: str | Path | None = None) -> str:
@@ -392,9 +397,10 @@ def render_html(result: Mapping[str, Any], folder: str | Path | None = None) -> 
     result : dict
         The content of ``validation.json`` (SI).
     folder : path-like, optional
-        Folder holding the figure files named in ``result["files"]["figures"]``;
-        each is embedded as a base64 PNG data URI. Without it, or for a missing
-        file, the figure is named but not shown.
+        Folder holding the figure files named in ``result["files"]["figures"]``
+        (and the PNG/GIF files of ``result["paper"]["files"]``); each is
+        embedded as a base64 data URI (up to :data:`MAX_EMBED_BYTES`). Without
+        it, or for a missing file, the figure is named but not shown.
 
     Returns
     -------
@@ -431,9 +437,13 @@ def render_html(result: Mapping[str, Any], folder: str | Path | None = None) -> 
                 stem = Path(f).stem
                 cap = esc(FIGURE_CAPTIONS.get(stem, stem))
                 path = None if folder is None else Path(folder) / f
-                if path is not None and path.is_file():
+                mime = "image/gif" if str(f).lower().endswith(".gif") else "image/png"
+                if path is not None and path.is_file() and \
+                        path.stat().st_size <= MAX_EMBED_BYTES:
                     b64 = base64.b64encode(path.read_bytes()).decode("ascii")
-                    img = f'<img alt="{esc(stem)}" src="data:image/png;base64,{b64}">'
+                    img = f'<img alt="{esc(stem)}" src="data:{mime};base64,{b64}">'
+                elif path is not None and path.is_file():
+                    img = f"<p>({esc(str(f))}: too large to embed, beside this page)</p>"
                 else:
                     img = f"<p>({esc(str(f))} not found)</p>"
                 parts.append(f'<figure id="{esc(stem)}">{img}<figcaption>{cap}'

@@ -18,29 +18,43 @@ A validation run of the whole method of Johnson, Hu & Makse, Phys. Rev. E 91,
 
    * ξ: the recovered ξ against the simulated one. With Eq. 22 damping the
      circle's ξ is an effective one: to first order (Eq. 6) each mode lies on
-     the circle of ξ_n = ξ B̃_nn/ω_n0², so the run also reports
-     ξ · median(B̃_nn/ω_n0²) over the underdamped modes, the value a robust
-     fit should find. With B = K (Eq. 8) ξ must be recovered to rounding;
+     the circle of ξ_n = ξ B̃_nn/ω_n0², so the run also reports the
+     distribution of these true ξ_n (all modes, and the modes underdamped at
+     that ξ: median, p05/p16/p84/p95), the same estimator run on the
+     first-order roots (ξ_eff), and checks that the 95 % interval of ξ̂
+     overlaps the p16–p84 band and contains ξ_eff. With B = K (Eq. 8) ξ must
+     be recovered to rounding;
    * ω0 per mode, matched through the root ↔ mode map of the spectrum stage
      (eigenvector overlap) and, independent of that map, by sorting within
      each class; median and largest relative errors for underdamped (Eq. 18,
      error O(ΔB²)) and overdamped (Eq. 25, error O(ΔB)) modes apart;
    * ΔB̃_nn deduced (Eq. 17) against the true ẽ_n0ᵀ ΔB̃ ẽ_n0 (Eq. 15):
      correlation and errors relative to ω_n0²;
-   * the DOS: KS distance of each level's counted ω0 to the true ω0, and the
-     largest pairwise KS distance between levels (the collapse of Fig. 4);
+   * the DOS: KS and L1 distances (L1 of the normalised histograms on common
+     bins: 0 same, 2 disjoint) of each level's counted ω0 to the true ω0, in
+     total and per class (true class: both damped roots of the mode, through
+     the root ↔ mode map), and the largest pairwise KS distance between levels
+     (the collapse of Fig. 4);
+   * ΔB̃_nn against the truth re-expressed at ξ̂: RMS error, and the fractions
+     of deduced and of true values inside the bounds of Fig. 6 at ξ̂;
    * counts: zero modes are left out of the CSVs; each undamped mode must be
      counted once (one ``−`` root per overdamped pair).
 
-5. ``validation.json`` (numbers, SI), ``validation.md`` (tables for people,
-   kHz and 2πξ in ms) and the paper's Figs. 1-6 redrawn from the inverted data
-   plus a truth-comparison figure (:mod:`simulate.figures_validate`).
+5. ``validation.json`` (numbers, SI), ``validation.md`` and the self-contained
+   ``validation.html`` (the same tables for people, kHz and 2πξ in ms;
+   :mod:`simulate.report_validate`) and the paper's Figs. 1-6 redrawn from the
+   inverted data plus two truth-comparison figures
+   (:mod:`simulate.figures_validate`); with ``--paper`` the paper's claims
+   beside ours and the animation (:mod:`simulate.paper`). ``--packings K``
+   or ``--scheduler`` run an ensemble instead (:mod:`simulate.ensemble`).
 
 Output folder (built in a temporary folder beside ``--out``, then renamed)::
 
-    validation.json  validation.md  comparison.csv
-    fig1_complex_plane.png ... fig6_deviation.png  fig_truth.png
-    packing/    packing.npz, packing.json (when settled here)
+    validation.json  validation.md  validation.html  comparison.csv
+    fig1_complex_plane.png ... fig6_deviation.png  fig_truth.png  fig_degradation.png
+    animation.gif (--paper)
+    packing/    packing.npz, packing.json (when settled here; truth.json names it
+                relative, ../packing)
     spectrum/   K.npz, B.npz, frequencies_xiK.csv, roots_xiK.csv, truth.csv, truth.json
     inversion/  modes.csv, dos.csv (the inversion's per-mode table and DOS)
 
@@ -989,6 +1003,7 @@ def run(args: argparse.Namespace) -> dict:
                 "packing": {**packing_info, "n_spheres": int(doc["packing"]["n_spheres"])},
                 "damping": args.damping, "xi_given": [float(x) for x in args.xi],
                 "xi_form": args.xi_form, "csv_unit": args.unit, "estimator": args.estimator,
+                "paper": paper,
                 "n_boot": args.n_boot, "seed": args.seed,
                 "inputs": inputs,
             },

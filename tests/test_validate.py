@@ -614,6 +614,11 @@ def test_paper_flag_is_wired(proportional_run, packing_dir, tmp_path, monkeypatc
         assert "glass, 1 mm spheres" in text and "near-zero modes" in text
     assert "| near-zero modes | 22 | 2 | no | smaller packing |" in (
         out / "validation.md").read_text()
+    import base64
+
+    gif = base64.b64encode(b"GIF89a").decode()
+    assert f'src="data:image/gif;base64,{gif}"' in (out / "validation.html").read_text()
+    assert doc["setup"]["paper"] is True
 
 
 def test_paper_flag_without_the_module_fails_clearly(tmp_path, capsys, monkeypatch):
