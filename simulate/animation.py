@@ -132,16 +132,21 @@ def frame_extent(omegas: Sequence[np.ndarray]) -> tuple[float, float, float, flo
     Returns
     -------
     re_min, re_max, im_min, im_max : float
-        In kHz: ±1.08 f_max horizontally (f_max the largest |Re f|), from
-        −1.08 f_max to a small margin above 0 vertically (the 4th and 3rd
-        quadrants, as the paper's Fig. 1). Overdamped roots deeper on the
-        imaginary axis fall outside the frame (their number is shown).
+        In kHz: ±1.08 f_max horizontally (f_max the largest |Re f|), from a
+        small margin above 0 downwards vertically (the 4th and 3rd quadrants, as
+        the paper's Fig. 1), with one kHz the same length on both axes of the
+        frame (:data:`AXES_RECT`, :data:`FIGSIZE`), so that the circles of
+        Eq. 11 are drawn round. Overdamped roots deeper on the imaginary axis
+        fall outside the frame (their number is shown).
     """
     f = np.concatenate([np.asarray(w, dtype=complex).ravel() for w in omegas]) / KHZ
     fmax = float(np.max(np.abs(f.real), initial=0.0))
     if not fmax > 0:
         fmax = float(np.max(np.abs(f), initial=0.0)) or 1.0
-    return -1.08 * fmax, 1.08 * fmax, -1.08 * fmax, 0.06 * fmax
+    width = 2.16 * fmax
+    height = width * (AXES_RECT[3] * FIGSIZE[1]) / (AXES_RECT[2] * FIGSIZE[0])
+    top = 0.04 * height
+    return -1.08 * fmax, 1.08 * fmax, top - height, top
 
 
 def _marker_size(n_roots: int) -> float:
@@ -197,7 +202,9 @@ def render_animation(spectra: Sequence, path: str | os.PathLike, *, fps: float =
     ax.axvline(0.0, color="0.75", lw=0.6, zorder=0)
     circle, = ax.plot([], [], color=CIRCLE_COLOR, lw=0.9, zorder=2)
     current = ax.scatter([], [], s=size, c=CURRENT_COLOR, lw=0, zorder=3)
-    title = ax.set_title("")
+    title = ax.set_title("", fontsize=10)
+    ax.text(0.01, 0.015, "red: roots at this ξ;  blue: at the smaller ξ;  line: circle of "
+            "Eq. 11", transform=ax.transAxes, fontsize=7, color="0.3")
     theta = np.linspace(0.0, 2.0 * np.pi, 721)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
     writer = PillowWriter(fps=fps)
@@ -221,8 +228,8 @@ def render_animation(spectra: Sequence, path: str | os.PathLike, *, fps: float =
                 cls = np.asarray(spec.cls)
                 n_od = int(np.sum(cls == "overdamped"))
                 below = int(np.sum(f.imag < y0))
-                title.set_text(f"frame {k + 1}/{len(spectra)}: 2πξ = {2e3 * np.pi * xi:.4g} ms; "
-                               f"{n_od} overdamped roots ({below} below the frame)")
+                title.set_text(f"2πξ = {2e3 * np.pi * xi:.4g} ms  (frame {k + 1}/{len(spectra)})"
+                               f"\n{w.size} roots, {n_od} overdamped ({below} below the frame)")
                 writer.grab_frame()
                 prev = f
         os.replace(tmp, path)
