@@ -39,6 +39,7 @@ import math
 import shutil
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -354,6 +355,12 @@ def run_ensemble(args: argparse.Namespace) -> dict:
         member's bad input (its index in the message).
     simulate.settle.NotConvergedError
         No member's packing settled (nothing written).
+
+    Warns
+    -----
+    UserWarning
+        Some members did not settle (their seeds and messages; they are in
+        ``ensemble.json`` under ``failed``).
     """
     from simulate import validate
     from simulate.executor import make_executor
@@ -381,6 +388,11 @@ def run_ensemble(args: argparse.Namespace) -> dict:
         raise NotConvergedError(
             f"none of the {k_members} packings settled: "
             + "; ".join(f"member {f['k']} (seed {f['seed']}): {f['message']}" for f in failed))
+    if failed:
+        warnings.warn(f"{len(failed)} of {k_members} packings did not settle and are left out "
+                      "of the ensemble statistics: " + "; ".join(
+                          f"member {f['k']} (seed {f['seed']}): {f['message']}" for f in failed),
+                      UserWarning, stacklevel=2)
     from invert.analysis import jsonable
 
     stats = ensemble_statistics([o["validation"] for o in ok])

@@ -15,6 +15,10 @@ this module only runs independent tasks (the members of a validation ensemble,
   optional extra ``dist``); dask's nanny sets the same thread limits in its
   workers by default (``distributed.nanny.pre-spawn-environ``).
 
+Fresh processes import the main module of a plain script again: a script that
+calls an executor with ``workers > 1`` must do so under
+``if __name__ == "__main__":`` (the ``granular-dos`` command does).
+
 Every backend's :meth:`~Executor.map` returns the results in input order, shows a
 tqdm bar over completed tasks, and re-raises the first task exception it sees
 (same type) with the failing item's index in its message. Functions and items

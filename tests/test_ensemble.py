@@ -216,7 +216,7 @@ def test_dask_equals_local_processes_exactly(runs):
     """Members on dask workers and in local processes (one BLAS thread each): same bits."""
     a = comparable(load(runs["processes"] / "ensemble.json"))
     b = comparable(load(runs["dask"] / "ensemble.json"))
-    assert a.keys() == b.keys()
+    assert sorted(a.keys() ^ b.keys()) == []
     diff = {k: (a[k], b[k]) for k in a if a[k] != b[k]}
     assert diff == {}
     for va, vb in zip(members(runs["processes"]), members(runs["dask"]), strict=True):
@@ -227,7 +227,7 @@ def test_dask_equals_serial_run(runs):
     """In this process BLAS may use several threads: floats agree to rounding, the rest exactly."""
     a = comparable(load(runs["serial"] / "ensemble.json"))
     b = comparable(load(runs["dask"] / "ensemble.json"))
-    assert a.keys() == b.keys()
+    assert sorted(a.keys() ^ b.keys()) == []
     n_float = 0
     for key, va in a.items():
         vb = b[key]
@@ -292,7 +292,8 @@ def test_member_that_does_not_settle_is_reported_and_excluded(runs, tmp_path, mo
 
     monkeypatch.setattr(validate, "run", fake_run)
     out = tmp_path / "partial"
-    assert run_main([*ARGV, "--out", out]) == 0
+    with pytest.warns(UserWarning, match=f"1 of 2 packings did not settle.*seed {seeds[1]}"):
+        assert run_main([*ARGV, "--out", out]) == 0
     doc = load(out / "ensemble.json")
     assert doc["failed"] == [{"k": 1, "seed": seeds[1], "error": "NotConvergedError",
                               "message": "force residual 3e-3 m g above tol after 2000 steps"}]
