@@ -360,7 +360,8 @@ def run_ensemble(args: argparse.Namespace) -> dict:
     -----
     UserWarning
         Some members did not settle (their seeds and messages; they are in
-        ``ensemble.json`` under ``failed``).
+        ``ensemble.json`` under ``failed``), or members ran with other software
+        versions (numpy, scipy, granular-dos) than the first (dask workers).
     """
     from simulate import validate
     from simulate.executor import make_executor
@@ -404,12 +405,19 @@ def run_ensemble(args: argparse.Namespace) -> dict:
             v = o["validation"]
             entry.update(file=f"{member_folder(o['k'])}/validation.json",
                          n_spheres=_get(v, "setup", "packing", "n_spheres"),
+                         software=v.get("software"),
                          truth=v.get("truth"), datasets=v.get("datasets"),
                          collapse=v.get("collapse"))
         else:
             entry.update(error=o["error"], message=o["message"])
         members.append(entry)
     first = ok[0]["validation"]
+    software = [o["validation"].get("software") for o in ok]
+    mixed = [o["k"] for o, sw in zip(ok, software, strict=True) if sw != software[0]]
+    if mixed:
+        warnings.warn(f"members {mixed} ran with other software versions than member "
+                      f"{ok[0]['k']} ({software[0]}): see members[].software in ensemble.json",
+                      UserWarning, stacklevel=2)
     setup = dict(first.get("setup") or {})
     setup.pop("packing", None)
     setup.pop("inputs", None)
@@ -418,6 +426,7 @@ def run_ensemble(args: argparse.Namespace) -> dict:
     result = jsonable({
         "schema": SCHEMA,
         "software": first.get("software"),
+        "software_mixed_members": mixed,
         "setup": {**setup, "packings": k_members, "seed_rule": SEED_RULE,
                   "member_seeds": seeds, "executor": backend},
         "members": members,

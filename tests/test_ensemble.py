@@ -73,6 +73,8 @@ def test_outputs(runs):
     assert doc["schema"] == "granular-dos/ensemble/1"
     assert doc["setup"]["packings"] == K and doc["failed"] == []
     assert doc["setup"]["executor"]["kind"] == "serial"
+    assert doc["software_mixed_members"] == []
+    assert doc["members"][0]["software"]["numpy"] == np.__version__
     assert load(runs["dask"] / "ensemble.json")["setup"]["executor"]["kind"] == "dask"
     md = (folder / "ensemble.md").read_text()
     assert md.count("| metric | mean ± sem |") == len(TWO_PI_XI)
@@ -333,3 +335,21 @@ def test_member_bad_input_names_the_member(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "packings item 1: spectrum/frequencies_xi0.csv, row 3" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_members_with_other_software_are_flagged(runs, tmp_path, monkeypatch):
+    seeds = ensemble.member_seeds(SEED, K)
+    stored = {s: v for s, v in zip(seeds, members(runs["serial"]), strict=True)}
+
+    def other_numpy(args):
+        v = json.loads(json.dumps(stored[args.seed]))
+        if args.seed == seeds[1]:
+            v["software"]["numpy"] = "1.26.4"
+        return v
+
+    monkeypatch.setattr(validate, "run", other_numpy)
+    with pytest.warns(UserWarning, match=r"members \[1\] ran with other software versions"):
+        assert run_main([*ARGV, "--out", tmp_path / "mixed"]) == 0
+    doc = load(tmp_path / "mixed" / "ensemble.json")
+    assert doc["software_mixed_members"] == [1]
+    assert doc["members"][1]["software"]["numpy"] == "1.26.4"
