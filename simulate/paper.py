@@ -28,7 +28,7 @@ f0 reaches 40 kHz and modes are overdamped from 2πξ ≈ 0.04 ms (half of them 
 R = 4 mm f0 = 0.013-12.1 kHz (median 5.5 kHz, so the paper's "ω0 less than
 5 kHz" is the lower half of the spectrum), the first overdamped root appears
 between 2πξ = 0.12 and 0.14 ms (a margin of ≈1.6 over 0.08 ms; seeds 2-4:
-0.12-0.14 ms too) and 57 % of the modes are overdamped at 0.4 ms, 78 % at 0.8
+0.12-0.14 ms too) and 57 % of the modes are overdamped at 0.4 ms, 77 % at 0.8
 and 89 % at 1.6 ms ("some").
 """
 
@@ -255,6 +255,44 @@ def count_distance(recovered: np.ndarray, true: np.ndarray, lo: float, hi: float
     x = np.concatenate([r, t])
     gap = np.abs(np.searchsorted(r, x, side="right") - np.searchsorted(t, x, side="right"))
     return float(gap.max() / t.size)
+
+
+def agreement_edge(recovered: np.ndarray, true: np.ndarray, cut: float, *, below: bool
+                   ) -> float | None:
+    """How far from the bottom (or the top) a partial DOS stays within its 5 % KS scale.
+
+    Parameters
+    ----------
+    recovered, true : array_like of float
+        ω0 in rad/s.
+    cut : float
+        2/ξ in rad/s: the partial DOS is examined below it (``below``) or above it.
+    below : bool
+        True: intervals [0, x) with x ≤ cut; False: intervals [x, ∞) with x ≥ cut.
+
+    Returns
+    -------
+    float or None
+        In rad/s, the largest x (``below``) or smallest x (above) among the true
+        ω0 for which :func:`count_distance` on that interval is at most
+        :func:`ks_critical` (n, n) < 1, n the true modes in it (at least 4, below
+        which any two sets pass); None if there is none.
+    """
+    t = np.sort(np.asarray(true, dtype=float).ravel())
+    t = t[np.isfinite(t)]
+    if below:
+        cands = t[t <= cut][::-1]                       # from the cut downwards
+        intervals = ((0.0, np.nextafter(x, np.inf)) for x in cands)
+    else:
+        cands = t[t >= cut]                             # from the cut upwards
+        intervals = ((x, np.inf) for x in cands)
+    for x, (lo, hi) in zip(cands, intervals, strict=True):
+        n = int(np.sum((t >= lo) & (t < hi)))
+        crit = ks_critical(n, n)
+        d = count_distance(recovered, t, lo, hi)
+        if d is not None and crit < 1.0 and d <= crit:   # crit >= 1: too few modes to judge
+            return float(x)
+    return None
 
 
 def _levels(truth_doc: Mapping[str, Any]) -> list[dict]:
@@ -513,21 +551,35 @@ def paper_claims(truth: pd.DataFrame, doc: Mapping[str, Any], roots: Mapping[str
             n_t = int(np.sum((w_true >= lo) & (w_true < hi)))
             n_r = int(np.sum(np.isfinite(rec) & (rec >= lo) & (rec < hi)))
             crit = ks_critical(max(n_t, 1), max(n_t, 1))
-            vals.append((e, dist, crit, n_r, n_t))
+            edge = agreement_edge(rec, w_true, cut, below=part == "underdamped")
+            vals.append((e, dist, crit, n_r, n_t, edge))
             data[e["dataset"]] = {"distance": dist, "critical_5pc": crit, "n_recovered": n_r,
-                                  "n_true": n_t, "two_over_xi_khz": cut / KHZ}
+                                  "n_true": n_t, "two_over_xi_khz": cut / KHZ,
+                                  "agrees_" + ("below" if side == "below" else "above")
+                                  + "_khz": None if edge is None else edge / KHZ}
+
+        def edge_txt(edge: float | None, cut: float, side: str = side) -> str:
+            if edge is None:
+                return "; nowhere within it"
+            rel = "<" if side == "below" else ">"
+            return f"; within it for f0 {rel} {edge / KHZ:.3g} kHz ({edge / cut:.2g} x 2/xi)"
+
         measured = [v for v in vals if v[1] is not None]
         claims.append(_claim(
             claim, paper,
-            "; ".join(f"2*pi*xi = {_ms(e)} ms (2/xi = {2.0 / float(e['xi']) / KHZ:.3g} kHz x "
-                      f"2*pi): D = " + ("-" if d is None else f"{d:.3g}") + f" (5 % scale "
+            "; ".join(f"2*pi*xi = {_ms(e)} ms (2/xi: f0 = {2.0 / float(e['xi']) / KHZ:.3g} "
+                      "kHz): D = " + ("-" if d is None else f"{d:.3g}") + f" (5 % scale "
                       f"{c:.3g}), {n_r} recovered vs {n_t} true modes {side}"
-                      for e, d, c, n_r, n_t in vals),
-            all(d <= c for _, d, c, _, _ in measured) if measured else None,
+                      + edge_txt(edge, 2.0 / float(e["xi"]))
+                      for e, d, c, n_r, n_t, edge in vals),
+            all(v[1] <= v[2] for v in measured) if measured else None,
             f"D: largest gap between the counting functions of the recovered {part} omega0 "
             f"(Eq. {'18' if part == 'underdamped' else '25'}) and the true omega0 {side} "
             "2/xi (true xi), per true mode there (a KS distance that also sees missing "
-            "modes); compared with the truth rather than with the least damped level",
+            "modes), against the 5 % two-sample KS scale 1.358 sqrt(2/n); compared with the "
+            "truth rather than with the least damped level. 'Within it for f0 ...': the "
+            "largest interval from the " + ("bottom" if side == "below" else "top")
+            + " of the spectrum on which D is within its 5 % scale",
             data))
 
     # 7. span of the damping levels and the frequency range (information)

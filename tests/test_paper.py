@@ -293,3 +293,20 @@ def test_paper_extras_on_a_small_packing(tmp_path):
     assert c["data"]["overdamped_modes"] == {n: od[n] for n in ("xi0", "xi1", "xi2")}
     c = next(v for k, v in claims.items() if k.startswith("some modes"))
     assert c["data"]["overdamped_modes"] == {"xi3": od["xi3"]}
+
+
+def test_agreement_edge_against_brute_force():
+    true = np.arange(1.0, 101.0)
+    rec_low = true[true <= 60]                   # everything above 60 lost
+    got = paper.agreement_edge(rec_low, true, 100.5, below=True)
+    ok = [x for x in true if brute_count_distance(list(rec_low), list(true), 0.0, x + 0.5)
+          <= 1.3581 * math.sqrt(2 / x) < 1]
+    assert got == max(ok)
+    assert 60 < got < 100
+    rec_high = true[true >= 40] * 1.0            # everything below 40 lost
+    got = paper.agreement_edge(rec_high, true, 0.5, below=False)
+    ok = [x for x in true if brute_count_distance(list(rec_high), list(true), x, np.inf)
+          <= 1.3581 * math.sqrt(2 / (101 - x)) < 1]
+    assert got == min(ok)
+    assert 1 < got < 40
+    assert paper.agreement_edge([], true, 100.5, below=True) is None
