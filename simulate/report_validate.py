@@ -88,7 +88,10 @@ DOS_TEXT = (
     "Per class, the TRUE set is the modes whose two damped roots are both under- (both "
     "over-)damped at that ξ, through the spectrum stage's root ↔ mode map (eigenvector "
     "overlap; *mixed*: a mode whose roots the map gives different classes, in neither part); "
-    "the RECOVERED set is the inversion's ω0 of that class (Eq. 18, or Eq. 25 on the − roots).")
+    "the RECOVERED set is the inversion's ω0 of that class (Eq. 18, or Eq. 25 on the − roots). "
+    "The map is reliable where its median overlap (table above) is near 1; at large ξ the "
+    "damped eigenvectors leave the undamped ones and the per-class truth is approximate, the "
+    "total is not.")
 
 DB_TEXT = (
     "ΔB̃_nn deduced from Δθ_n (Eq. 17) for the underdamped modes with an intersection of the "

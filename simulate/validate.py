@@ -1057,9 +1057,15 @@ def run(args: argparse.Namespace) -> dict:
         from simulate.packing import replace_dir
 
         replace_dir(tmp, out)
-    except BaseException:
+    except BaseException as exc:
         bar.close()
         shutil.rmtree(tmp, ignore_errors=True)
+        # the files a message names were in the temporary folder, which is gone: name them
+        # as they would have been in --out
+        text = str(exc)
+        if isinstance(exc, ValueError) and str(tmp) in text:
+            raise ValueError(text.replace(str(tmp), str(out))
+                             + " (nothing was written)") from exc
         raise
     return result
 

@@ -561,6 +561,18 @@ def test_settled_run_records_no_temporary_path(tmp_path):
     assert doc["setup"]["packing"]["path"] == "packing"
 
 
+def test_error_names_files_as_in_out_not_the_temporary_folder(packing_dir, tmp_path, capsys):
+    """At 2πξ = 5 ms hardly any mode of the small packing is underdamped: the ξ fit fails."""
+    out = tmp_path / "o"
+    rc = validate.main([str(packing_dir), "--xi", "0.0008", "5", "--n-boot", "0",
+                        "--no-figures", "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert f"{out}/spectrum/frequencies_xi1.csv" in err and "nothing was written" in err
+    assert f"{tmp_path}/." not in err
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == []
+
+
 # --------------------------------------------------------------------------- wiring
 
 
