@@ -536,7 +536,7 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     -------
     Figure
         (a) ξ̂/ξ (95 % interval), ξ_eff/ξ and the p16–p84 bands of ξ_n/ξ (all
-        modes, underdamped modes); (b) KS and L1 distances, total and per class;
+        modes, underdamped modes; log); (b) KS and L1 distances, total and per class;
         (c) Pearson r of ΔB̃ at ξ̂ and the fractions inside the Fig. 6 bounds;
         (d) RMS and median |ΔB̃ error|/ω0² at ξ̂ and median |Δω0|/ω0 per class
         (log).
@@ -567,6 +567,7 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     ax1.plot(tp, _series(ds, "xi", "first_order_effective") / xt, "s", mfc="none",
              color="C3", label="ξ_eff/ξ (first order, Eq. 6)")
     ax1.axhline(1.0, color="0.4", lw=0.8)
+    ax1.set_yscale("log")        # the few modes left underdamped at large ξ have ξ_n ≫ ξ
     ax1.set_ylabel("ξ / simulated ξ")
     ax1.set_title("(a) damping parameter against the per-mode truth")
     ax1.legend(fontsize=7)

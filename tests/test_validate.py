@@ -721,3 +721,9 @@ def test_full_paper_setup(tmp_path):
     assert abs(d0["xi"]["rel_err_vs_first_order"]) < 1e-2
     assert d0["dB_nn"]["at_recovered_xi"]["pearson"] > 0.99
     assert doc["datasets"][-1]["counts"]["overdamped_minus"] > 0
+    # the report's accuracy statement holds at the two least damped levels (measured on
+    # seed 1, 2πξ in µs: 95 % interval 0.8128-0.8284, band 0.8065-1.172, ξ_eff 0.819)
+    assert d0["xi"]["ci95_contains_first_order"] is True
+    assert all(d["xi"]["ci95_overlaps_band"] for d in doc["datasets"][:2])
+    assert d0["dos"]["l1_total_vs_truth"] < 0.02
+    assert (out / "validation.html").stat().st_size > 100_000
