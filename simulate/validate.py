@@ -478,7 +478,7 @@ CLAIM_RTOL = 1e-8
 
 
 def _overlaps(a: Sequence[float], lo: float | None, hi: float | None) -> bool | None:
-    if lo is None or hi is None:
+    if lo is None or hi is None or not np.all(np.isfinite([a[0], a[1], lo, hi])):
         return None
     slack = CLAIM_RTOL * max(abs(a[0]), abs(a[1]), abs(lo), abs(hi))
     return bool(a[0] <= hi + slack and lo <= a[1] + slack)

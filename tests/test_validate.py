@@ -343,6 +343,19 @@ def test_true_classes_from_a_roots_table():
     assert c.to_dict() == {3: "underdamped", 4: "overdamped", 5: "mixed"}
 
 
+def test_xi_claims_hand_cases():
+    band = {"p16": 1.5, "p84": 2.0}
+    c = validate.xi_claims({"ci95": [0.5, 1.0], "per_mode_true_underdamped": band,
+                            "first_order_effective": 0.7})
+    assert c == {"ci95_overlaps_band": False, "ci95_contains_first_order": True}
+    c = validate.xi_claims({"ci95": [1.9, 2.5], "per_mode_true_underdamped": band,
+                            "first_order_effective": 2.6})
+    assert c == {"ci95_overlaps_band": True, "ci95_contains_first_order": False}
+    c = validate.xi_claims({"ci95": [np.nan, 1.0], "per_mode_true_underdamped": {},
+                            "first_order_effective": None})
+    assert c == {"ci95_overlaps_band": None, "ci95_contains_first_order": None}
+
+
 def test_bounds_fraction_against_the_formula():
     rng = np.random.default_rng(5)
     xi = 1e-5
