@@ -162,7 +162,7 @@ def _get(d: Mapping[str, Any] | None, *keys: str) -> Any:
 # --------------------------------------------------------------------------- tables
 
 
-def xi_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+def _xi_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """ξ̂ against the simulated ξ, ξ_eff and the true per-mode ξ_n (2πξ in ms)."""
     header = ["2πξ (ms)", "ξ̂ (ms)", "95 % interval (ms)", "ξ̂/ξ − 1", "ξ_eff (ms)",
               "ξ̂/ξ_eff − 1", "true ξ_n median, all (ms)", "ξ̂/median − 1",
@@ -185,7 +185,7 @@ def xi_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[lis
     return header, rows
 
 
-def counts_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+def _counts_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """Listed, counted and true modes per level."""
     header = ["2πξ (ms)", "under / over+ / over−", "counted / true", "mode twice",
               "true classes under / over / mixed"]
@@ -201,7 +201,7 @@ def counts_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list
     return header, rows
 
 
-def omega0_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+def _omega0_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """Relative errors of ω0, matched and sorted, per class."""
     header = ["2πξ (ms)", "n under", "under median", "under max", "under sorted med.",
               "n over", "over median", "over max", "over sorted med.", "total sorted med.",
@@ -221,7 +221,7 @@ def omega0_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list
     return header, rows
 
 
-def dos_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+def _dos_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """KS and L1 distances of the DOS to the truth, total and per class."""
     header = ["2πξ (ms)", "KS total", "L1 total", "KS under", "L1 under",
               "n under rec. / true", "KS over", "L1 over", "n over rec. / true",
@@ -243,7 +243,7 @@ def dos_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[li
     return header, rows
 
 
-def deviation_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+def _deviation_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """ΔB̃_nn against the truth and against the truth re-expressed at ξ̂, with bounds."""
     header = ["2πξ (ms)", "n", "r", "median abs true/ω0²", "median err/ω0²", "r at ξ̂",
               "slope at ξ̂", "median err at ξ̂", "RMS err at ξ̂", "deduced inside",
@@ -262,7 +262,7 @@ def deviation_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], l
     return header, rows
 
 
-def claims_table(claims: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+def _claims_table(claims: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """The paper's claims beside ours (``result["paper"]["claims"]``)."""
     header = ["claim", "paper", "ours", "agrees", "note"]
     rows = [[str(c.get("claim", "")), str(c.get("paper", "")), str(c.get("ours", "")),
@@ -306,18 +306,18 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
         ("h1", "Validation run: simulate → CSV → invert → compare with the truth"),
         ("p", _intro(result)),
         ("h2", "Damping parameter ξ"),
-        ("p", TRUE_XI_TEXT), ("table", *xi_table(ds)), ("p", ACCURACY_TEXT),
+        ("p", TRUE_XI_TEXT), ("table", *_xi_table(ds)), ("p", ACCURACY_TEXT),
         ("h2", "Counts"),
         ("p", "Counted = underdamped + `−` overdamped roots (Eqs. 18, 25); it should equal the "
               "number of true modes; *mode twice*: counted rows that the root ↔ mode map gives "
               "the same mode."),
-        ("table", *counts_table(ds)),
+        ("table", *_counts_table(ds)),
         ("h2", "Undamped frequencies ω0"),
         ("p", "Relative errors |ω0 − ω0_true|/ω0_true: *matched* through the spectrum stage's "
               "root ↔ mode map (eigenvector overlap; the median overlap says how reliable it "
               "is), *sorted* by rank within the class (no map needed)."),
-        ("table", *omega0_table(ds)),
-        ("h2", "Density of states"), ("p", DOS_TEXT), ("table", *dos_table(ds)),
+        ("table", *_omega0_table(ds)),
+        ("h2", "Density of states"), ("p", DOS_TEXT), ("table", *_dos_table(ds)),
     ]
     col = result.get("collapse")
     if col:
@@ -326,12 +326,12 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
         out.append(("p", f"Collapse of the total DOS (Fig. 4): largest pairwise KS distance "
                          f"{col['ks']:.3g} ({pair})."))
     out += [("h2", "Deviation ΔB̃_nn (Eq. 17)"), ("p", DB_TEXT),
-            ("table", *deviation_table(ds))]
+            ("table", *_deviation_table(ds))]
     paper = result.get("paper")
     if paper:
         out.append(("h2", "The paper's claims beside ours"))
         if paper.get("claims"):
-            out.append(("table", *claims_table(paper["claims"])))
+            out.append(("table", *_claims_table(paper["claims"])))
         if paper.get("choices"):
             out += [("p", "Choices made for the paper's case:"),
                     ("list", [str(c) for c in paper["choices"]])]
