@@ -96,8 +96,9 @@ METRICS: dict[str, tuple[str, Callable[[Mapping[str, Any]], Any]]] = {
                              _path("dB_nn", "at_recovered_xi", "pearson")),
     "dB_rms_err_at_xi_hat": ("RMS of (ΔB̃ − ΔB̃_ref)/ω0² at ξ̂",
                              _path("dB_nn", "at_recovered_xi", "rms_err_rel")),
-    "dB_fraction_inside_bounds": ("fraction of deduced ΔB̃_nn inside the Fig. 6 bounds",
-                                  _path("dB_nn", "at_recovered_xi", "fraction_inside_bounds")),
+    "dB_fraction_true_inside_bounds": (
+        "fraction of the true ΔB̃_nn (re-expressed at ξ̂) inside the Fig. 6 bounds",
+        _path("dB_nn", "at_recovered_xi", "fraction_true_inside_bounds")),
     "n_underdamped": ("underdamped roots listed", _path("counts", "underdamped")),
     "n_overdamped": ("overdamped modes (− roots)", _path("counts", "overdamped_minus")),
     "n_true_modes": ("nonzero undamped modes of the packing", _path("counts", "true_modes")),
