@@ -13,8 +13,10 @@ damping levels. This module holds
   (:func:`paper_claims`): 1884 complex frequencies (6N); 22 near-zero ones
   with |f0| < 3·10⁻⁷ kHz; all modes underdamped at the three smallest ξ and
   some overdamped (Eqs. 7, 24) at the others; the six total DOS of Fig. 4 on
-  top of each other; the partial DOS of Fig. 2 (underdamped, Eq. 18) below
-  2/ξ and of Fig. 3 (overdamped, Eq. 25) above it agreeing with the rest;
+  top of each other — with the circle's estimate of ξ, and with the simulated
+  ξ as the paper could use it; the partial DOS of Fig. 2 (underdamped,
+  Eq. 18) below 2/ξ and of Fig. 3 (overdamped, Eq. 25) above it agreeing
+  with the rest;
 * the supplemental movie (Ref. [18]): :mod:`simulate.animation` over a ξ grid
   from 0 through every level (:func:`paper_extras`).
 
@@ -362,12 +364,48 @@ def read_spectrum_folder(spec_dir: str | Path
     return truth, doc, roots
 
 
+def known_xi_omega0(spec_dir: str | Path, doc: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """Counted ω0 of every level inverted with its simulated ξ (the paper knew its ξ).
+
+    Each measured-frequencies CSV is read with :func:`invert.io.read_modes` and
+    inverted by :func:`invert.analysis.analyze` with ``xi`` fixed to the
+    simulated value: branches (|ω⁺| < 2/ξ < |ω⁻|) and Eq. 25 then use the true
+    ξ instead of the circle's estimate, as in the paper's Figs. 3-4.
+
+    Parameters
+    ----------
+    spec_dir : path-like
+        The spectrum folder.
+    doc : dict
+        Its truth.json (``xi`` entries with ``dataset``, ``xi`` in s, ``file``).
+
+    Returns
+    -------
+    dict of str to ndarray
+        Per dataset, the counted ω0 in rad/s (Eqs. 18 and 25).
+    """
+    import warnings
+
+    from invert.analysis import analyze
+    from invert.io import read_modes
+
+    out = {}
+    for e in _levels(doc):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ms = read_modes(Path(spec_dir) / e["file"])
+            an = analyze(ms, xi=float(e["xi"]), n_boot=0)
+        out[e["dataset"]] = np.concatenate([d.omega0() for d in an.datasets.values()])
+    return out
+
+
 # --------------------------------------------------------------------------- the claims
 
 
 def paper_claims(truth: pd.DataFrame, doc: Mapping[str, Any], roots: Mapping[str, pd.DataFrame],
                  result: Mapping[str, Any], modes: pd.DataFrame | None = None,
-                 onset: Mapping[str, Any] | None = None) -> list[dict]:
+                 onset: Mapping[str, Any] | None = None,
+                 known_xi: Mapping[str, np.ndarray] | None = None) -> list[dict]:
     """The paper's claims (Secs. III-IV) beside what this run measures.
 
     Parameters
@@ -388,6 +426,9 @@ def paper_claims(truth: pd.DataFrame, doc: Mapping[str, Any], roots: Mapping[str
     onset : dict, optional
         ``{"two_pi_xi_ms": [lo, hi]}``: the ξ bracket of the first overdamped
         root (from the animation frames), or ``{"two_pi_xi_ms": None}`` if none.
+    known_xi : mapping of str to ndarray, optional
+        Per dataset, the counted ω0 (rad/s) of an inversion with the simulated ξ
+        (:func:`known_xi_omega0`): the Fig. 4 claim as the paper could make it.
 
     Returns
     -------
@@ -525,6 +566,33 @@ def paper_claims(truth: pd.DataFrame, doc: Mapping[str, Any], roots: Mapping[str
                              "'these six curves are essentially all the same'",
                              "not measured (no collapse in the result)", None,
                              "result['collapse'] missing"))
+
+    if known_xi:
+        names = [e["dataset"] for e in levels if np.asarray(known_xi.get(e["dataset"],
+                                                                          [])).size]
+        from invert.dos import collapse, ks_distance
+
+        kx = {n: np.asarray(known_xi[n], dtype=float) for n in names}
+        col_k = collapse(kx)
+        vs = {n: ks_distance(kx[n], w_true)[0] for n in names} if w_true.size else {}
+        name_ms = {e["dataset"]: _ms(e) for e in levels}
+        if col_k:
+            a, b = col_k["pair"]
+            crit = ks_critical(kx[a].size, kx[b].size)
+            claims.append(_claim(
+                "the total DOS of all levels on top of each other (Fig. 4), inverted with the "
+                "simulated xi", "'these six curves are essentially all the same' (the paper "
+                "knew its xi)",
+                f"largest pairwise KS distance {col_k['ks']:.3g} (2*pi*xi = {name_ms[a]} and "
+                f"{name_ms[b]} ms; 5 % critical value {crit:.3g}); KS vs the true omega0 per "
+                "level: " + ", ".join(f"{vs[n]:.3g}" for n in names) + "; counted modes: "
+                + ", ".join(str(kx[n].size) for n in names) + f" of {n_modes}",
+                col_k["ks"] <= crit,
+                "the same CSVs inverted with xi fixed to the simulated value (branches and "
+                "Eq. 25 with the true xi) instead of the circle's estimate: how much of the "
+                "spread of Fig. 4 comes from the estimate of xi",
+                {"ks_max_pairwise": col_k["ks"], "pair": [a, b], "ks_critical_5pc": crit,
+                 "ks_vs_truth": vs, "counted": {n: int(kx[n].size) for n in names}}))
 
     # 6. partial DOS below / above 2/xi (Figs. 2, 3)
     heavy = [e for e in levels if od_modes(e) > 0]
@@ -683,7 +751,8 @@ def paper_extras(folder: str | Path, args: argparse.Namespace, spec_dir: str | P
     onset = onset_bracket(xi, od)
     modes_path = folder / "inversion" / "modes.csv"
     modes = pd.read_csv(modes_path) if modes_path.is_file() else None
-    claims = paper_claims(truth, doc, roots, result, modes=modes, onset=onset)
+    claims = paper_claims(truth, doc, roots, result, modes=modes, onset=onset,
+                          known_xi=known_xi_omega0(spec_dir, doc))
     choices = list(getattr(args, "paper_choices", None) or [])
     return {"claims": claims, "choices": choices, "files": ["animation.gif"],
             "animation": {"frames": int(xi.size),

@@ -169,6 +169,19 @@ def test_claims_counts_and_collapse():
     assert c["agrees"] is True                                   # 0.05 < 0.064
     c = by_claim(claims, "factor of 2000")
     assert c["agrees"] is True
+    assert not [c for c in claims if "simulated xi" in c["claim"]]   # not given: no row
+    w0 = truth["omega0"].to_numpy()
+    same = {f"xi{k}": w0 for k in range(6)}
+    c = by_claim(paper.paper_claims(truth, doc, roots, result, known_xi=same), "simulated xi")
+    assert c["data"]["ks_max_pairwise"] == 0 and c["agrees"] is True
+    # one level 20 % high above 10 kHz (half its modes): far apart from the others
+    shifted = dict(same, xi5=np.where(w0 > 10 * KHZ, 1.2 * w0, w0))
+    c = by_claim(paper.paper_claims(truth, doc, roots, result, known_xi=shifted),
+                 "simulated xi")
+    assert c["agrees"] is False and "xi5" in c["data"]["pair"]
+    want = np.max(np.abs(np.searchsorted(np.sort(shifted["xi5"]), w0, side="right")
+                         - np.arange(1, w0.size + 1))) / w0.size
+    assert c["data"]["ks_vs_truth"]["xi5"] == pytest.approx(want)
     c = by_claim(claims, "kHz range")
     assert c["agrees"] is None and c["data"]["f0_khz_max"] == pytest.approx(20.0)
 
@@ -293,6 +306,12 @@ def test_paper_extras_on_a_small_packing(tmp_path):
     assert c["data"]["overdamped_modes"] == {n: od[n] for n in ("xi0", "xi1", "xi2")}
     c = next(v for k, v in claims.items() if k.startswith("some modes"))
     assert c["data"]["overdamped_modes"] == {"xi3": od["xi3"]}
+    # with the simulated xi, the lightest level (all underdamped, |w| = w0 to O(xi^2)) is
+    # the truth within one mode's step of the distribution function
+    c = next(v for k, v in claims.items() if "simulated xi" in k)
+    n_nonzero = int(np.sum(np.sqrt(np.abs(w2)) > 1e-5 * omega_ref))
+    assert c["data"]["counted"]["xi0"] == n_nonzero
+    assert c["data"]["ks_vs_truth"]["xi0"] <= 1.0 / n_nonzero + 1e-12
 
 
 def test_agreement_edge_against_brute_force():
