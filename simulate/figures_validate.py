@@ -39,6 +39,7 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.ticker as mticker  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
@@ -522,6 +523,14 @@ def _series(datasets: Sequence[Mapping[str, Any]], *keys: str) -> np.ndarray:
     return np.array(out, dtype=float)
 
 
+def _log_minor_label(value: float, _pos: int) -> str:
+    """Label a log-axis minor tick when its mantissa is 2, 3, 5 or 7 (``%g``)."""
+    if value <= 0:
+        return ""
+    mantissa = round(value / 10.0 ** np.floor(np.log10(value)))
+    return f"{value:g}" if mantissa in (2, 3, 5, 7) else ""
+
+
 def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     """The comparison metrics of every level against 2πξ (log axis).
 
@@ -536,7 +545,8 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     -------
     Figure
         (a) ξ̂/ξ (95 % interval), ξ_eff/ξ and the p16–p84 bands of ξ_n/ξ (all
-        modes, underdamped modes; log); (b) KS and L1 distances, total and per class;
+        modes, underdamped modes; log when they span more than a factor 4);
+        (b) KS and L1 distances, total and per class;
         (c) Pearson r of ΔB̃ at ξ̂ and the fractions inside the Fig. 6 bounds;
         (d) RMS and median |ΔB̃ error|/ω0² at ξ̂ and median |Δω0|/ω0 per class
         (log).
@@ -567,7 +577,12 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     ax1.plot(tp, _series(ds, "xi", "first_order_effective") / xt, "s", mfc="none",
              color="C3", label="ξ_eff/ξ (first order, Eq. 6)")
     ax1.axhline(1.0, color="0.4", lw=0.8)
-    ax1.set_yscale("log")        # the few modes left underdamped at large ξ have ξ_n ≫ ξ
+    lo_y, hi_y = ax1.get_ylim()
+    if lo_y > 0 and hi_y / lo_y > 4.0:
+        # the few modes left underdamped at large ξ can have ξ_n ≫ ξ
+        ax1.set_yscale("log")
+        ax1.yaxis.set_minor_formatter(mticker.FuncFormatter(_log_minor_label))
+        ax1.yaxis.set_major_formatter(mticker.FuncFormatter(lambda v, _: f"{v:g}"))
     ax1.set_ylabel("ξ / simulated ξ")
     ax1.set_title("(a) damping parameter against the per-mode truth")
     ax1.legend(fontsize=7)
