@@ -179,9 +179,10 @@ def ensemble_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     -------
     dict
         ``n_members``; ``definitions`` (metric -> what it is; all dimensionless);
-        ``levels``: one entry per damping level, in the members' order, with
+        ``levels``: one entry per simulated damping level, in increasing ξ, with
         ``name``, ``two_pi_xi_ms`` (ms), ``xi_true`` (s) and ``metrics``
-        (metric -> :func:`describe` of its values over the members, in member order).
+        (metric -> :func:`describe` of its values over the members, in member order;
+        None for a member that had to leave the level out of its inversion).
 
     Raises
     ------
@@ -190,15 +191,27 @@ def ensemble_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """
     if not results:
         raise ValueError("no member to compute ensemble statistics from")
-    ref = [(d["name"], float(d["xi"]["true"])) for d in results[0]["datasets"]]
+
+    def simulated(r: Mapping[str, Any]) -> list[tuple[str, float]]:
+        # every level a member simulated: the inverted ones and those it had to leave out
+        levels = [(d["name"], float(d["xi"]["true"])) for d in r["datasets"]]
+        levels += [(d["dataset"], float(d["two_pi_xi_ms"]) * 1e-3 / (2 * math.pi))
+                   for d in r.get("skipped_levels") or []]
+        return sorted(levels, key=lambda t: t[0])
+
+    ref = simulated(results[0])
     for i, r in enumerate(results[1:], start=1):
-        got = [(d["name"], float(d["xi"]["true"])) for d in r["datasets"]]
-        if got != ref:
+        got = simulated(r)
+        if [n for n, _ in got] != [n for n, _ in ref] or not np.allclose(
+                [x for _, x in got], [x for _, x in ref], rtol=1e-12, atol=0.0):
             raise ValueError(f"member {i} has damping levels {got}, member 0 has {ref}")
     levels = []
-    for j, (name, xi_true) in enumerate(ref):
-        dsets = [r["datasets"][j] for r in results]
-        metrics = {m: describe([get(d) for d in dsets]) for m, (_, get) in METRICS.items()}
+    for name, xi_true in sorted(ref, key=lambda t: t[1]):
+        # a member that could not invert this level (too few underdamped modes) counts as
+        # missing (None) in every metric; "n" of each metric says how many members had it
+        dsets = [next((d for d in r["datasets"] if d["name"] == name), None) for r in results]
+        metrics = {m: describe([get(d) if d is not None else None for d in dsets])
+                   for m, (_, get) in METRICS.items()}
         levels.append({"name": name, "two_pi_xi_ms": 2e3 * math.pi * xi_true,
                        "xi_true": xi_true, "metrics": metrics})
     return {"n_members": len(results),

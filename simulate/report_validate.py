@@ -287,6 +287,17 @@ def _intro(result: Mapping[str, Any]) -> str:
             f"ξ estimator `{s['estimator']}` ({s['n_boot']} bootstrap replicates).")
 
 
+def _skipped_blocks(result: Mapping[str, Any]) -> list[Block]:
+    """A note on the damping levels the inversion could not fit (none: no block)."""
+    skipped = result.get("skipped_levels") or []
+    if not skipped:
+        return []
+    items = [f"2πξ = {num(d['two_pi_xi_ms'], 4)} ms ({d['file']}): {d['reason']}"
+             for d in skipped]
+    return [("p", "Damping levels simulated but not inverted (left out of every table "
+                  "below):"), ("list", items)]
+
+
 def blocks(result: Mapping[str, Any]) -> list[Block]:
     """The report as blocks shared by the Markdown and the HTML rendering.
 
@@ -305,6 +316,7 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
     out: list[Block] = [
         ("h1", "Validation run: simulate → CSV → invert → compare with the truth"),
         ("p", _intro(result)),
+        *_skipped_blocks(result),
         ("h2", "Damping parameter ξ"),
         ("p", TRUE_XI_TEXT), ("table", *_xi_table(ds)), ("p", ACCURACY_TEXT),
         ("h2", "Counts"),

@@ -865,20 +865,60 @@ def _spectrum(args: argparse.Namespace, packing_dir: Path, out: Path) -> dict:
     return cli_spectrum.run(cli_spectrum.get_parser().parse_args(argv))
 
 
+def _usable_underdamped(ms: Any) -> int:
+    """Underdamped modes of one read-back CSV that the circle fit of ξ can use."""
+    from invert.modes import classify
+
+    code = classify(ms).code
+    return int(np.count_nonzero((code == 0) & (ms.partner < 0)))
+
+
 def _read_inversion(spec_dir: Path, doc: dict):
-    """Read every measured-frequencies CSV back with invert.io.read_modes; one ModeSet."""
+    """Read every measured-frequencies CSV back with invert.io.read_modes; one ModeSet.
+
+    A damping level with fewer underdamped modes than the fit of ξ needs
+    (:data:`invert.circle.MIN_MODES`) cannot be inverted without being told ξ; it
+    is left out of the inversion and listed in ``skipped`` (never handed the truth).
+
+    Returns
+    -------
+    modes : ModeSet
+        The invertible levels, one dataset each.
+    inputs : list of dict
+        One entry per CSV read (file, sha256, unit, ...).
+    skipped : list of dict
+        ``dataset``, ``two_pi_xi_ms``, ``file``, ``reason`` of every level left out.
+
+    Raises
+    ------
+    ValueError
+        When no level can be inverted.
+    """
     from dataclasses import replace
 
+    from invert.circle import MIN_MODES
     from invert.io import read_modes
 
-    parts, inputs = [], []
+    parts, inputs, skipped = [], [], []
     for e in doc["xi"]:
         path = spec_dir / e["file"]
         ms = read_modes(path)
-        parts.append(ms)
         inputs.append({"file": f"spectrum/{e['file']}", "sha256": _sha256(path),
                        "unit": ms.unit, "quantity": ms.quantity, "convention": ms.convention,
                        "n_rows": len(ms), "datasets": ms.names})
+        n_ud = _usable_underdamped(ms)
+        if n_ud < MIN_MODES["xi"]:
+            skipped.append({
+                "dataset": e["dataset"], "two_pi_xi_ms": 2e3 * np.pi * float(e["xi"]),
+                "file": f"spectrum/{e['file']}",
+                "reason": f"{n_ud} underdamped mode(s): the circle fit of ξ needs at least "
+                          f"{MIN_MODES['xi']}, and the inversion is not told ξ"})
+            continue
+        parts.append(ms)
+    if not parts:
+        raise ValueError("no damping level can be inverted: every CSV has fewer than "
+                         f"{MIN_MODES['xi']} underdamped modes for the fit of ξ (give smaller "
+                         "--xi values)")
     offsets = np.cumsum([0] + [len(m) for m in parts[:-1]])
     partner = np.concatenate([np.where(m.partner >= 0, m.partner + o, -1)
                               for m, o in zip(parts, offsets, strict=True)])
@@ -892,7 +932,7 @@ def _read_inversion(spec_dir: Path, doc: dict):
         mode_id=np.concatenate([m.mode_id.astype(object) for m in parts]),
         partner=partner.astype(int), source="; ".join(m.source for m in parts),
         meta={"sources": [m.source for m in parts]})
-    return modes, inputs
+    return modes, inputs, skipped
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -964,7 +1004,7 @@ def run(args: argparse.Namespace) -> dict:
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            modes, inputs = _read_inversion(spec_dir, doc)
+            modes, inputs, skipped = _read_inversion(spec_dir, doc)
             analysis = analyze(modes, estimator=args.estimator, n_boot=args.n_boot,
                                seed=args.seed, progress=not args.quiet)
         messages = list(dict.fromkeys(
@@ -980,7 +1020,10 @@ def run(args: argparse.Namespace) -> dict:
         t0 = stage("comparison")
         truth = pd.read_csv(spec_dir / "truth.csv")
         comps = []
+        left_out = {d["dataset"] for d in skipped}
         for e in doc["xi"]:
+            if e["dataset"] in left_out:
+                continue
             roots = pd.read_csv(spec_dir / e["roots_file"])
             comp = compare_dataset(analysis.datasets[e["dataset"]], float(e["xi"]), roots,
                                    truth)
@@ -1014,6 +1057,7 @@ def run(args: argparse.Namespace) -> dict:
                     float(np.median(np.abs(truth["dB_nn"] / truth["omega0"] ** 2))),
             },
             "datasets": [c.summary for c in comps],
+            "skipped_levels": skipped,
             "collapse": analysis.collapse,
             "inversion_warnings": messages,
             "units": {"xi": "s", "omega0": "rad/s", "dB_nn": "(rad/s)^2",

@@ -186,6 +186,25 @@ def test_describe_and_level_checks():
     assert st["levels"][0]["metrics"]["dos_ks"]["n"] == 0   # key absent: no values, no error
 
 
+def test_level_a_member_could_not_invert_counts_as_missing():
+    """A member that left a level out (too few underdamped modes) gives None there, not a crash."""
+    lv0 = {"name": "xi0", "xi": {"true": 1e-7, "recovered": 1.2e-7}}
+    lv1 = {"name": "xi1", "xi": {"true": 1e-5, "recovered": 0.5e-5}}
+    full = {"datasets": [lv0, lv1]}
+    part = {"datasets": [{"name": "xi0", "xi": {"true": 1e-7, "recovered": 0.9e-7}}],
+            "skipped_levels": [{"dataset": "xi1", "two_pi_xi_ms": 2e3 * math.pi * 1e-5,
+                                "file": "spectrum/frequencies_xi1.csv", "reason": "0 modes"}]}
+    st = ensemble.ensemble_statistics([full, part])
+    assert [lv["name"] for lv in st["levels"]] == ["xi0", "xi1"]
+    m0, m1 = (lv["metrics"]["xi_rel_err"] for lv in st["levels"])
+    assert m0["n"] == 2 and m0["mean"] == pytest.approx((0.2 - 0.1) / 2)
+    assert m1["n"] == 1 and m1["values"] == [pytest.approx(-0.5), None]
+    other = {"datasets": [lv0], "skipped_levels": [{"dataset": "xi1", "two_pi_xi_ms": 1.0,
+                                                    "file": "f", "reason": "r"}]}
+    with pytest.raises(ValueError, match="member 1 has damping levels"):
+        ensemble.ensemble_statistics([full, other])     # a different ξ for xi1
+
+
 # --------------------------------------------------------------------------- dask = local
 
 

@@ -715,6 +715,28 @@ def test_bad_packing_dir_and_existing_out(tmp_path, capsys):
     assert rc == 2 and "--force" in err and err.count("\n") == 1
 
 
+def test_level_without_underdamped_modes_is_reported_not_fatal(packing_dir, tmp_path):
+    """At a ξ where every mode is overdamped the circle has nothing to fit: that level is
+    listed as not inverted (the inversion is never told ξ), the others are compared."""
+    truth = Truth(packing_dir, "eq22")
+    huge = 2.0e3 * np.pi * 50.0 / float(np.min(truth.omega0))   # 2πξ in ms: ξω0 ≥ 50 for all
+    out = tmp_path / "o"
+    rc = validate.main([str(packing_dir), "--xi", "0.0008", str(huge), "--n-boot", "0",
+                        "--no-figures", "--quiet", "--out", str(out)])
+    assert rc == 0
+    doc = json.loads((out / "validation.json").read_text())
+    assert [d["name"] for d in doc["datasets"]] == ["xi0"]
+    (sk,) = doc["skipped_levels"]
+    assert sk["dataset"] == "xi1" and sk["two_pi_xi_ms"] == pytest.approx(huge)
+    assert "0 underdamped" in sk["reason"]
+    csv = pd.read_csv(out / "spectrum" / "frequencies_xi1.csv", comment="#")
+    assert len(csv) > 0 and np.all(np.abs(csv["re"]) <= 1e-12 * np.abs(csv["im"]).max())
+    assert "not inverted" in (out / "validation.md").read_text()
+    rc = validate.main([str(packing_dir), "--xi", str(huge), "--n-boot", "0", "--no-figures",
+                        "--quiet", "--out", str(tmp_path / "none")])
+    assert rc == 2 and not (tmp_path / "none").exists()
+
+
 # --------------------------------------------------------------------------- paper's setup
 
 
