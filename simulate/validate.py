@@ -916,9 +916,10 @@ def _read_inversion(spec_dir: Path, doc: dict):
             continue
         parts.append(ms)
     if not parts:
-        raise ValueError("no damping level can be inverted: every CSV has fewer than "
-                         f"{MIN_MODES['xi']} underdamped modes for the fit of ξ (give smaller "
-                         "--xi values)")
+        files = ", ".join(str(spec_dir / e["file"]) for e in doc["xi"])
+        raise ValueError(f"no damping level can be inverted: {files}: each has fewer than "
+                         f"{MIN_MODES['xi']} underdamped modes for the circle fit of ξ (give "
+                         "smaller --xi values)")
     offsets = np.cumsum([0] + [len(m) for m in parts[:-1]])
     partner = np.concatenate([np.where(m.partner >= 0, m.partner + o, -1)
                               for m, o in zip(parts, offsets, strict=True)])

@@ -575,9 +575,10 @@ def test_settled_run_records_no_temporary_path(tmp_path):
 
 
 def test_error_names_files_as_in_out_not_the_temporary_folder(packing_dir, tmp_path, capsys):
-    """At 2πξ = 5 ms hardly any mode of the small packing is underdamped: the ξ fit fails."""
+    """At 2πξ = 5 and 50 ms hardly any mode of the small packing is underdamped: no level
+    can be fitted, the run fails naming the CSVs where they would have been in --out."""
     out = tmp_path / "o"
-    rc = validate.main([str(packing_dir), "--xi", "0.0008", "5", "--n-boot", "0",
+    rc = validate.main([str(packing_dir), "--xi", "5", "50", "--n-boot", "0",
                         "--no-figures", "--quiet", "--out", str(out)])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1
