@@ -30,8 +30,11 @@ Stages
    Armijo on the energy while the energy change is resolvable in float64, then
    on the force norm. Positions are carried as reference + displacement with
    overlaps from error-free arithmetic (:func:`simulate.forces.precise_contacts`).
-   If Newton stalls (a sphere at a saddle, a flickering contact), FIRE runs to a
-   10× tighter tolerance and Newton starts again (up to ``NEWTON_ATTEMPTS``).
+   If Newton stalls (a sphere at a saddle, a flickering contact) or diverges (the
+   residual rises ``NEWTON_DIVERGENCE`` × above its start: from a loose FIRE state
+   the bed still creeps by ~1e-3 R and forms new contacts, outside the quadratic
+   model), FIRE runs from Newton's best configuration to a 10× tighter tolerance and
+   Newton starts again (up to ``NEWTON_ATTEMPTS``).
 
 If a limit is reached first, :class:`NotConvergedError` is raised (it carries the
 unconverged :class:`~simulate.packing.Packing`, marked ``converged=False``).
@@ -74,7 +77,10 @@ FIRE2 = {"n_delay": 20, "f_inc": 1.1, "f_dec": 0.5, "alpha_start": 0.25, "f_alph
 
 #: Newton iterations per attempt, and attempts (FIRE to a 10x tighter tolerance between)
 NEWTON_CHUNK = 40
-NEWTON_ATTEMPTS = 4
+NEWTON_ATTEMPTS = 5
+#: an attempt stops as diverging once the residual exceeds this factor times its start:
+#: the start is then outside Newton's basin (the bed still has to creep and form contacts)
+NEWTON_DIVERGENCE = 100.0
 
 Callback = Callable[[str, int, float], None]
 
@@ -443,7 +449,8 @@ def _solve(mat: sp.csr_matrix, rhs: np.ndarray) -> np.ndarray:
 
 
 def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor: _Monitor,
-           log: StageLog, step0: int = 0) -> NewtonResult:
+           log: StageLog, step0: int = 0,
+           divergence: float = NEWTON_DIVERGENCE) -> NewtonResult:
     """Newton polishing to max_i |F_net,i| ≤ tol m_i g with the true moduli.
 
     Each iteration solves (H + μ k̄ I) Δ = F (H the sparse Hessian with the pre-stress
@@ -453,6 +460,13 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
     is not a descent direction is recomputed with K of Eq. 21 (positive
     semi-definite); a failed search raises μ ×100, a full step lowers it ×1000.
     Every accepted step is folded exactly into the reference positions.
+
+    The energy descent may raise the force residual far above its start (the
+    quadratic model only holds within ~ an overlap of the minimum, while from a
+    loose FIRE state the bed still creeps by ~1e-3 R and forms new contacts): the
+    attempt then stops as diverging once the residual exceeds ``divergence`` times
+    its start, and an unconverged attempt returns its best configuration (lowest
+    max residual), so that FIRE resumes from there rather than from a disturbed bed.
 
     Parameters
     ----------
@@ -468,12 +482,18 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
         Progress and record (``log`` accumulates over calls).
     step0 : int, optional
         Iterations already done (numbering of the history).
+    divergence : float, optional
+        Stop once max_i |F_net,i|/(m_i g) exceeds this factor times its start
+        (dimensionless, > 1; ``inf`` never stops).
 
     Returns
     -------
     NewtonResult
-        Positions as ``ref + disp``, final contacts, residual and status.
+        Positions as ``ref + disp``, contacts, residual and status: the final
+        configuration if converged, else the one with the lowest residual.
     """
+    if not divergence > 1.0:
+        raise ValueError(f"divergence must be > 1, got {divergence!r}")
     n = grains.n
     ref = np.array(pos, dtype=float)
     disp = np.zeros_like(ref)
@@ -490,9 +510,15 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
     monitor.open("Newton", res, tol)
     monitor.record("Newton", step, res, force=True)
     message = "converged"
+    res_start = res
+    best = (res, ref, disp, state)
     while res > tol:
         if step - step0 >= max_steps:
             message = f"Newton step limit ({max_steps}) reached"
+            break
+        if res > divergence * res_start:
+            message = (f"Newton diverging (residual {res:.3g} m g > {divergence:g} x its start"
+                       f" {res_start:.3g} m g)")
             break
         step += 1
         rhs = state.net.copy()
@@ -557,7 +583,13 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
             break
         res = float(residual(state.net, grains).max())
         monitor.record("Newton", step, res, force=True)
+        if res < best[0]:
+            best = (res, ref, disp, state)
     converged = res <= tol
+    if not converged and best[0] < res:
+        res, ref, disp, state = best
+        message += f"; best configuration kept (residual {res:.3g} m g)"
+        monitor.record("Newton", step, res, force=True)
     log.steps = step
     log.residual_end = res
     log.extra["factorisations"] = log.extra.get("factorisations", 0) + factorisations
