@@ -337,3 +337,42 @@ def test_dynamics_kernel_between_rebuilds_across_the_periodic_boundary():
     assert moved[9, 0] < grains.radii[9] and moved[10, 0] > grains.width - grains.radii[10]
     assert moved[11, 2] < grains.radii[11]
     assert np.any(moved[:9, 1] < 0) and np.any(moved[:9, 1] > length)
+
+
+def _newton_from(packing, x, **kw):
+    """Run settle.newton from centres x (m); its result and the residuals it recorded."""
+    import time
+
+    import simulate.settle as settle_mod
+
+    grains = settle_mod.make_grains(packing.params, packing.radii)
+    seen = []
+    mon = settle_mod._Monitor(False, lambda stage, step, res: seen.append(res),
+                              time.perf_counter())
+    nr = settle_mod.newton(x, grains, packing.params.tol, 40, mon,
+                           settle_mod.StageLog("Newton"), **kw)
+    return nr, seen
+
+
+def test_newton_stops_when_diverging_and_keeps_its_best_configuration(packing):
+    # outside the quadratic basin: every sphere displaced by ~1e-5 R (overlaps are ~1e-6 R);
+    # on this draw the unrestricted run converges through a residual twice its start
+    pk = packing
+    x = pk.positions + np.random.default_rng(3).normal(0.0, 1e-5 * R, pk.positions.shape)
+    free, hist = _newton_from(pk, x, divergence=math.inf)
+    rises = [k for k, h in enumerate(hist) if h > 1.5 * hist[0]]
+    assert free.converged and rises, "precondition: converges after rising 1.5x above its start"
+    k = rises[0]
+    nr, seen = _newton_from(pk, x, divergence=1.5)
+    assert "diverging" in nr.message and not nr.converged
+    assert seen[:k + 1] == hist[:k + 1]  # the same iterates up to the rise, then it stopped
+    best = min(hist[:k + 1])
+    assert nr.residual == best < hist[k] and seen[-1] == best
+    # the configuration returned is the one with that residual (independent force loop)
+    hi, lo = nr.ref, nr.disp
+    c = pk.params.container
+    net = independent_net_forces(hi, lo, pk.radii, c.width, c.length, pk.params.gravity, GLASS)
+    weight = GLASS.density * 4 / 3 * math.pi * pk.radii ** 3 * pk.params.gravity
+    assert np.max(np.linalg.norm(net, axis=1) / weight) == pytest.approx(best, rel=1e-6)
+    with pytest.raises(ValueError, match="divergence must be > 1"):
+        _newton_from(pk, x, divergence=1.0)
