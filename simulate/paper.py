@@ -39,7 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -116,37 +116,6 @@ _WHY = {
 }
 
 
-def explicit_dests(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[str]:
-    """The dest names of the options that ``argv`` gives explicitly.
-
-    argparse sets a default only on a namespace attribute that is missing, so
-    parsing into a namespace pre-filled with a sentinel leaves the sentinel
-    exactly where nothing was given.
-
-    Parameters
-    ----------
-    parser : argparse.ArgumentParser
-        The command's parser.
-    argv : sequence of str
-        Its arguments.
-
-    Returns
-    -------
-    set of str
-        Dest names given on the command line (positional ones included when given).
-    """
-    sentinel = object()
-    actions = [a for a in parser._actions if a.dest is not argparse.SUPPRESS]
-    ns = argparse.Namespace(**{a.dest: sentinel for a in actions})
-    parser.parse_args(list(argv), namespace=ns)
-    given = {k for k, v in vars(ns).items() if v is not sentinel}
-    # an absent optional positional (nargs "?" or "*") is still set, to its default
-    for a in actions:
-        if not a.option_strings and a.dest in given and getattr(ns, a.dest) == a.default:
-            given.discard(a.dest)
-    return given
-
-
 def _fmt_value(dest: str, value: Any) -> str:
     if dest in ("radius", "width", "length"):
         return f"{1e3 * float(value):g} mm"
@@ -167,7 +136,7 @@ def apply_paper_preset(args: argparse.Namespace, explicit: set[str]) -> list[str
         ``trajectories``; ``packing`` for a loaded packing). Modified in place;
         ``args.paper_choices`` is set to the returned list.
     explicit : set of str
-        Dest names given on the command line (e.g. from :func:`explicit_dests`);
+        Dest names given on the command line (e.g. from :func:`simulate.validate.explicit_dests`);
         those keep their values.
 
     Returns

@@ -31,16 +31,16 @@ def test_every_preset_dest_is_an_option_of_validate():
 
 def test_explicit_dests_sees_only_what_was_typed():
     p = validate.get_parser()
-    got = paper.explicit_dests(p, ["--radius", "2e-3", "--seed", "3", "--out", "x"])
+    got = validate.explicit_dests(p, ["--radius", "2e-3", "--seed", "3", "--out", "x"])
     assert got == {"radius", "seed", "out"}
-    assert paper.explicit_dests(p, ["--out", "x", "pk"]) == {"out", "packing"}
+    assert validate.explicit_dests(p, ["--out", "x", "pk"]) == {"out", "packing"}
 
 
 def test_preset_fills_defaults_and_keeps_explicit_values():
     p = validate.get_parser()
     argv = ["--radius", "2e-3", "--xi", "0.01", "0.1", "--out", "x"]
     args = p.parse_args(argv)
-    choices = paper.apply_paper_preset(args, paper.explicit_dests(p, argv))
+    choices = paper.apply_paper_preset(args, validate.explicit_dests(p, argv))
     assert args.radius == 2e-3 and args.xi == [0.01, 0.1]          # explicit: kept
     assert args.spheres == 314 and args.material == "glass"         # preset
     assert args.polydispersity == 0.0 and args.damping == "eq22" and args.unit == "kHz"
