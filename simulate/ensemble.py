@@ -46,28 +46,24 @@ from typing import Any
 
 import numpy as np
 
+from simulate.report_validate import get_path
+
 SCHEMA = "granular-dos/ensemble/1"
 SEED_RULE = ("member k (0-based) uses seed int(numpy.random.SeedSequence(seed).spawn(K)[k]"
              ".generate_state(1, numpy.uint64)[0] >> 1), for its packing and its bootstrap")
 
 
-def _get(d: Mapping[str, Any] | None, *keys: str) -> Any:
-    for k in keys:
-        if not isinstance(d, Mapping):
-            return None
-        d = d.get(k)
-    return d
 
 
 def _xi_ratio_minus_one(ds: Mapping[str, Any]) -> float | None:
-    rec, true = _get(ds, "xi", "recovered"), _get(ds, "xi", "true")
+    rec, true = get_path(ds, "xi", "recovered"), get_path(ds, "xi", "true")
     if rec is None or not true:
         return None
     return float(rec) / float(true) - 1.0
 
 
 def _path(*keys: str) -> Callable[[Mapping[str, Any]], Any]:
-    return lambda ds: _get(ds, *keys)
+    return lambda ds: get_path(ds, *keys)
 
 
 #: name -> (what it is, how to read it from one dataset summary of validation.json);
@@ -418,7 +414,7 @@ def run_ensemble(args: argparse.Namespace) -> dict:
         if o["status"] == "ok":
             v = o["validation"]
             entry.update(file=f"{member_folder(o['k'])}/validation.json",
-                         n_spheres=_get(v, "setup", "packing", "n_spheres"),
+                         n_spheres=get_path(v, "setup", "packing", "n_spheres"),
                          software=v.get("software"),
                          truth=v.get("truth"), datasets=v.get("datasets"),
                          collapse=v.get("collapse"))
@@ -528,7 +524,7 @@ def _member_rows(result: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]
     for m in result["members"]:
         if m["status"] == "ok":
             rows.append([str(m["k"]), str(m["seed"]), "ok", str(m.get("n_spheres")),
-                         str(_get(m, "truth", "n_modes")), m["file"]])
+                         str(get_path(m, "truth", "n_modes")), m["file"]])
         else:
             rows.append([str(m["k"]), str(m["seed"]), "FAILED", "–", "–",
                          f"{m['error']}: {m['message']}"])

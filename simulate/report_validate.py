@@ -151,7 +151,21 @@ def _yn(x: bool | None) -> str:
     return "–" if x is None else ("yes" if x else "no")
 
 
-def _get(d: Mapping[str, Any] | None, *keys: str) -> Any:
+def get_path(d: Mapping[str, Any] | None, *keys: str) -> Any:
+    """``d[k1][k2]...`` of a validation.json mapping, or None where a key is missing.
+
+    Parameters
+    ----------
+    d : mapping or None
+        A (part of a) ``validation.json`` document.
+    *keys : str
+        The keys, outermost first.
+
+    Returns
+    -------
+    object or None
+        The value (its unit is the document's: SI or dimensionless).
+    """
     for k in keys:
         if not isinstance(d, Mapping):
             return None
@@ -192,7 +206,7 @@ def _counts_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], lis
     rows = []
     for d in datasets:
         c = d["counts"]
-        tc = _get(d, "dos", "true_classes") or {}
+        tc = get_path(d, "dos", "true_classes") or {}
         rows.append([num(d["two_pi_xi_ms"], 4),
                      f"{c['underdamped']} / {c['overdamped_plus']} / {c['overdamped_minus']}",
                      f"{c['counted']} / {c['true_modes']}", str(c["modes_counted_twice"]),
@@ -217,7 +231,7 @@ def _omega0_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], lis
             num(o["sorted_within_class"]["median_abs"], 2),
             num(d["omega0"]["total_sorted"]["median_abs"], 2),
             num(d["omega0"]["total_sorted"]["max_abs"], 2),
-            num(_get(d, "matching", "median_overlap"), 2)])
+            num(get_path(d, "matching", "median_overlap"), 2)])
     return header, rows
 
 
@@ -236,9 +250,9 @@ def _dos_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[l
             num(d["two_pi_xi_ms"], 4), num(s.get("ks_total_vs_truth")),
             num(s.get("l1_total_vs_truth")), num(s.get("ks_underdamped")),
             num(s.get("l1_underdamped")),
-            f"{_get(n, 'underdamped', 'recovered')} / {_get(n, 'underdamped', 'true')}",
+            f"{get_path(n, 'underdamped', 'recovered')} / {get_path(n, 'underdamped', 'true')}",
             num(s.get("ks_overdamped")), num(s.get("l1_overdamped")),
-            f"{_get(n, 'overdamped', 'recovered')} / {_get(n, 'overdamped', 'true')}",
+            f"{get_path(n, 'overdamped', 'recovered')} / {get_path(n, 'overdamped', 'true')}",
             f"{max(len(bins) - 1, 0)} ({num(width)})"])
     return header, rows
 
@@ -353,8 +367,8 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
     if result.get("inversion_warnings"):
         out += [("p", "Warnings of the inversion:"),
                 ("list", list(result["inversion_warnings"]))]
-    figs = list(_get(result, "files", "figures") or [])
-    figs += [f for f in (_get(result, "paper", "files") or [])
+    figs = list(get_path(result, "files", "figures") or [])
+    figs += [f for f in (get_path(result, "paper", "files") or [])
              if str(f).lower().endswith((".png", ".gif"))]
     if figs:
         out += [("h2", "Figures"), ("figures", figs)]
