@@ -58,7 +58,9 @@ class PackingParams:
     max_deposition_time : float
         Limit on the simulated deposition time in s (0: automatic, several free-fall times).
     max_fire_steps : int
-        Limit on FIRE steps (all FIRE runs together).
+        Limit on FIRE steps (all FIRE runs together); 0 (default): automatic,
+        :attr:`fire_step_limit` = max(10⁶, 300 N) — the bed's creep at the true
+        moduli needs ~1.4 × 10⁶ steps at N = 10 000 (benchmarks/README.md).
     max_newton_steps : int
         Limit on Newton iterations (all Newton runs together).
     """
@@ -77,7 +79,7 @@ class PackingParams:
     deposition_softening: float = 0.0
     restitution: float = 0.2
     max_deposition_time: float = 0.0
-    max_fire_steps: int = 1_000_000
+    max_fire_steps: int = 0
     max_newton_steps: int = 300
 
     def __post_init__(self) -> None:
@@ -107,12 +109,24 @@ class PackingParams:
             raise ValueError(f"restitution must be in (0, 1], got {self.restitution!r}")
         if self.max_deposition_time < 0:
             raise ValueError("max_deposition_time must be >= 0")
+        if (isinstance(self.max_fire_steps, bool)
+                or not isinstance(self.max_fire_steps, (int, np.integer))
+                or self.max_fire_steps < 0):
+            raise ValueError("max_fire_steps must be an integer >= 0 (0: automatic), got"
+                             f" {self.max_fire_steps!r}")
         if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
         # geometry: the largest sphere must fit; the spheres must fit at any packing fraction
         rmax = self.radius * self.max_radius_factor
         volume = self.n_spheres * 4.0 / 3.0 * math.pi * self.radius ** 3 * self.volume_factor
         self.container.check_spheres(rmax, volume, monodisperse=self.polydispersity == 0)
+
+    @property
+    def fire_step_limit(self) -> int:
+        """FIRE steps allowed in all (``max_fire_steps``, or max(10⁶, 300 N) when it is 0)."""
+        if self.max_fire_steps:
+            return int(self.max_fire_steps)
+        return max(1_000_000, 300 * int(self.n_spheres))
 
     @property
     def max_radius_factor(self) -> float:

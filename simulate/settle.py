@@ -723,7 +723,7 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
             x[:, 1] = np.mod(x[:, 1], params.container.length)
             sub = StageLog("FIRE")
             level_tol = params.fire_tol
-            x, res = fire(x, grains, level_tol, params.max_fire_steps - fire_steps, e,
+            x, res = fire(x, grains, level_tol, params.fire_step_limit - fire_steps, e,
                           monitor, sub)
             fire_steps += sub.steps
             per_level.append({"e_scale": e, "steps": sub.steps, "residual": res,
@@ -758,7 +758,7 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
             t0 = time.perf_counter()
             sub = StageLog("FIRE")
             x, res = fire(_two_sum(nr.ref, nr.disp)[0], grains, fire_tol,
-                          params.max_fire_steps - fire_steps, 1.0, monitor, sub)
+                          params.fire_step_limit - fire_steps, 1.0, monitor, sub)
             fire_steps += sub.steps
             log.steps = fire_steps
             per_level.append({"e_scale": 1.0, "steps": sub.steps, "residual": res,

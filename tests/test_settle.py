@@ -212,10 +212,20 @@ def test_callback_sees_the_residual_fall():
     (dict(tol=-1.0), "tol"),
     (dict(polydispersity=0.7), "polydispersity"),
     (dict(size_distribution="bimodal"), "size_distribution"),
+    (dict(max_fire_steps=-1), "max_fire_steps"),
+    (dict(max_fire_steps=2.5), "max_fire_steps"),
 ])
 def test_bad_parameters_fail_before_any_work(kw, match):
     with pytest.raises(ValueError, match=match):
         small_params(**kw)
+
+
+def test_fire_step_limit_grows_with_n_unless_given():
+    """Automatic: 10⁶ up to N = 3333, then 300 per sphere; an explicit limit is kept."""
+    assert small_params().fire_step_limit == 1_000_000
+    big = PackingParams(n_spheres=10_000, container=Container(0.05, 0.05))
+    assert big.fire_step_limit == 3_000_000
+    assert small_params(max_fire_steps=1234).fire_step_limit == 1234
 
 
 def test_capacity_uses_kepler_bound_for_equal_spheres():
