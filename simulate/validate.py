@@ -1223,6 +1223,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if not args.quiet:
                 sys.stdout.write(f"wrote {args.out}\n")
             return 0
+        if getattr(args, "workers", 1) > 1 and not args.quiet:
+            sys.stderr.write(f"{PROG}: note: --workers {args.workers} has no effect on a single "
+                             "packing (--packings 1); it runs in this process\n")
         result = run(args)
     except NotConvergedError as exc:
         sys.stderr.write(f"{PROG}: {exc}; nothing written\n")

@@ -590,6 +590,13 @@ def test_error_names_files_as_in_out_not_the_temporary_folder(packing_dir, tmp_p
 # --------------------------------------------------------------------------- wiring
 
 
+def test_workers_without_packings_is_noted(packing_dir, tmp_path, capsys):
+    rc = validate.main([str(packing_dir), "--xi", "0.0008", "--n-boot", "0", "--no-figures",
+                        "--workers", "2", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 0 and "--workers 2 has no effect" in err
+
+
 def test_explicit_dests():
     p = validate.get_parser()
     got = validate.explicit_dests(p, ["pk", "--xi", "1", "--n-boot=0", "--out", "o", "--paper"])
