@@ -270,7 +270,8 @@ def dos_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], part:
     ax.set_xlim(edges[0], edges[-1])
     if part == "underdamped":
         ax.plot([], [], ":", color="0.3", lw=0.7, label="2/ξ (overdamped above)")
-    ax.legend(fontsize=7.5, framealpha=0.9)
+    if ax.get_legend_handles_labels()[0]:     # an empty panel has nothing to label
+        ax.legend(fontsize=7.5, framealpha=0.9)
     return fig
 
 
