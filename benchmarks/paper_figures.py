@@ -35,7 +35,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import hashlib  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import shutil  # noqa: E402
@@ -68,15 +67,6 @@ def copy_atomic(src: Path, dst: Path) -> None:
     os.replace(tmp, dst)
 
 
-def sha256(path: Path) -> str:
-    """Hex sha256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def refresh_docs(run: Path, doc: dict, docs: Path) -> list[str]:
     """Copy the run's report files into ``docs``; remove older ones it no longer makes."""
     docs.mkdir(parents=True, exist_ok=True)
@@ -104,6 +94,8 @@ def refresh_docs(run: Path, doc: dict, docs: Path) -> list[str]:
 
 def write_sample(run: Path, doc: dict, sample: Path, meta: dict) -> list[str]:
     """The files a user needs to invert the paper's case and compare with the truth."""
+    from invert.report import file_sha256, write_text
+
     sample.mkdir(parents=True, exist_ok=True)
     spec, pk = run / "spectrum", run / "packing"
     truth = json.loads((spec / "truth.json").read_text())
@@ -118,12 +110,11 @@ def write_sample(run: Path, doc: dict, sample: Path, meta: dict) -> list[str]:
     for old in sample.iterdir():
         if old.is_file() and old.name not in keep:
             old.unlink()
-    meta = {**meta, "files": {n: {"sha256": sha256(sample / n),
+    meta = {**meta, "files": {n: {"sha256": file_sha256(sample / n),
                                   "bytes": (sample / n).stat().st_size} for n in names},
             "levels": [{"file": e["file"], "dataset": e["dataset"], "xi_s": e["xi"],
                         "two_pi_xi_ms": e["two_pi_xi_ms"], "counts": e["counts"]}
                        for e in truth["xi"]]}
-    from invert.report import write_text
 
     write_text(sample / "metadata.json", json.dumps(meta, indent=1) + "\n")
     return names + ["metadata.json"]

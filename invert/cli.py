@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import hashlib
 import os
 import platform
 import re
@@ -276,14 +275,6 @@ def _check_args(args: argparse.Namespace) -> None:
 # --------------------------------------------------------------------------- reading
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _concat(parts: Sequence[Any]) -> Any:
     """One ModeSet from several (partner indices shifted; source/unit from the first)."""
     if len(parts) == 1:
@@ -330,6 +321,7 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
         Per file: path, sha256, unit, quantity, convention, n_rows, datasets.
     """
     from invert.io import read_modes
+    from invert.report import file_sha256
 
     parts, inputs = [], []
     for path in paths:
@@ -339,7 +331,7 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
             raise UsageError(f"{path}: cannot read input: {why}")
         ms = read_modes(pth, unit=unit, quantity=quantity, convention=convention)
         parts.append(ms)
-        inputs.append({"path": os.fspath(path), "sha256": _sha256(pth), "unit": ms.unit,
+        inputs.append({"path": os.fspath(path), "sha256": file_sha256(pth), "unit": ms.unit,
                        "quantity": ms.quantity, "convention": ms.convention,
                        "n_rows": len(ms), "datasets": ms.names})
     if len(parts) > 1:

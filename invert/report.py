@@ -14,6 +14,7 @@ holds) and the per-mode and DOS tables; no fitting happens in this module.
 from __future__ import annotations
 
 import base64
+import hashlib
 import html
 import json
 import math
@@ -273,6 +274,26 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes (read in 1 MiB chunks).
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def table_csv(df: pd.DataFrame, columns: Sequence[str]) -> str:

@@ -16,7 +16,6 @@ Exit status 0 on success, 2 on bad input (one-line message on stderr).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 import time
@@ -25,6 +24,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from invert.report import file_sha256
 
 KNOWN_UNITS = ("rad/s", "Hz", "kHz", "MHz")
 
@@ -63,14 +64,6 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, help="output folder")
     return p
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _parse_modes(spec: str, nonzero: np.ndarray) -> np.ndarray:
@@ -163,7 +156,7 @@ def run(args: argparse.Namespace) -> dict:
     unit, quantity = (args.unit, "omega") if args.unit == "rad/s" else (args.unit, "f")
     meta = {
         "packing": {"path": str(folder.resolve()), "n_spheres": n,
-                    "sha256": {f: _sha256(folder / f) for f in ("packing.npz", "packing.json")},
+                    "sha256": {f: file_sha256(folder / f) for f in ("packing.npz", "packing.json")},
                     "rattlers_packing_rule": [int(r) for r in np.flatnonzero(pk.rattlers)]},
         "matrices": {"K": "K.npz", "B": "B.npz", "order": "x0, y0, z0, x1, ...",
                      "unit": "N/m", "stiffness": "Eq. 21 k n n"

@@ -65,7 +65,6 @@ packing does not converge.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import os
@@ -83,6 +82,7 @@ import numpy as np
 import pandas as pd
 
 from invert.deviation import DOUBT_THRESHOLD
+from invert.report import file_sha256
 from simulate.report_validate import render_html, render_markdown
 
 PROG = "granular-dos validate"
@@ -802,14 +802,6 @@ def explicit_dests(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[
     return set(vars(ns))
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def check_args(args: argparse.Namespace) -> None:
     """Raise ValueError naming the first bad parameter (before any work)."""
     if args.packing is not None:
@@ -903,7 +895,7 @@ def _read_inversion(spec_dir: Path, doc: dict):
     for e in doc["xi"]:
         path = spec_dir / e["file"]
         ms = read_modes(path)
-        inputs.append({"file": f"spectrum/{e['file']}", "sha256": _sha256(path),
+        inputs.append({"file": f"spectrum/{e['file']}", "sha256": file_sha256(path),
                        "unit": ms.unit, "quantity": ms.quantity, "convention": ms.convention,
                        "n_rows": len(ms), "datasets": ms.names})
         n_ud = _usable_underdamped(ms)
@@ -984,7 +976,7 @@ def run(args: argparse.Namespace) -> dict:
             packing_dir, packing_src = Path(args.packing), "loaded"
         packing_info = {"source": packing_src,
                         "path": "packing" if packing_src == "settled" else str(packing_dir),
-                        "sha256": {f: _sha256(packing_dir / f)
+                        "sha256": {f: file_sha256(packing_dir / f)
                                    for f in ("packing.npz", "packing.json")}}
         timing["packing"] = time.perf_counter() - t0
         bar.update()
