@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import base64
 import html
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from invert.report import fmt
 
 KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
 MS = 2e3 * np.pi          # 2πξ in ms per ξ in s
@@ -133,13 +134,7 @@ def num(x: Any, digits: int = 3) -> str:
         return "–" if x is None else ("yes" if x else "no")
     if isinstance(x, (int, np.integer)):
         return str(int(x))
-    try:
-        x = float(x)
-    except (TypeError, ValueError):
-        return str(x)
-    if not math.isfinite(x):
-        return "–"
-    return f"{x:.{digits}g}"
+    return fmt(x, digits)
 
 
 def _ms(x: Any, digits: int = 4) -> str:
