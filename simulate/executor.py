@@ -96,6 +96,30 @@ def _bar(total: int, desc: str, progress: bool):
     return tqdm(total=total, desc=desc or "tasks", unit="task", disable=not progress)
 
 
+def _collect(completed: Callable[[], Iterable[Any]], index_of: Callable[[Any], int], n: int,
+             desc: str, bar: Any, cancel: Callable[[], None]) -> list:
+    """Results of submitted futures in input order, as they complete (both backends).
+
+    ``completed()`` iterates the futures in completion order and ``index_of``
+    gives a future's item index. The first task exception is re-raised through
+    :func:`task_failed`; on any exception (or interrupt) ``cancel()`` is called
+    before it propagates.
+    """
+    results: list[Any] = [None] * n
+    try:
+        for fut in completed():
+            i = index_of(fut)
+            try:
+                results[i] = fut.result()
+            except Exception as exc:
+                raise task_failed(exc, i, desc) from None
+            bar.update()
+    except BaseException:
+        cancel()
+        raise
+    return results
+
+
 class LocalExecutor:
     """Tasks in this process (``workers == 1``) or in ``workers`` local processes.
 
@@ -177,20 +201,13 @@ class LocalExecutor:
 
             pool = self._get_pool()
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
-            results: list[Any] = [None] * len(items)
-            try:
-                for fut in as_completed(futures):
-                    i = futures[fut]
-                    try:
-                        results[i] = fut.result()
-                    except Exception as exc:
-                        raise task_failed(exc, i, desc) from None
-                    bar.update()
-            except BaseException:
+
+            def cancel() -> None:
                 for fut in futures:
                     fut.cancel()
-                raise
-            return results
+
+            return _collect(lambda: as_completed(futures), futures.__getitem__, len(items),
+                            desc, bar, cancel)
         finally:
             bar.close()
 
@@ -306,21 +323,12 @@ class DaskExecutor:
         # pure=False: every item is its own task even if two items are equal
         futures = [self._client.submit(fn, item, pure=False) for item in items]
         index = {f.key: i for i, f in enumerate(futures)}
-        results: list[Any] = [None] * len(items)
         try:
-            for fut in as_completed(futures, loop=self._client.loop):
-                i = index[fut.key]
-                try:
-                    results[i] = fut.result()
-                except Exception as exc:
-                    raise task_failed(exc, i, desc) from None
-                bar.update()
-        except BaseException:
-            self._client.cancel(futures)
-            raise
+            return _collect(lambda: as_completed(futures, loop=self._client.loop),
+                            lambda fut: index[fut.key], len(items), desc, bar,
+                            lambda: self._client.cancel(futures))
         finally:
             bar.close()
-        return results
 
     def close(self) -> None:
         """Close the connection (the scheduler and its workers keep running)."""
