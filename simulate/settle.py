@@ -765,6 +765,7 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
                               "stopped_by": sub.extra["stopped_by"], "after_newton": True})
             timing["FIRE"] += time.perf_counter() - t0
         nlog.extra["attempts"] = attempt + 1
+        log.seconds = timing["FIRE"]  # with the FIRE runs between Newton attempts
         timing["Newton"] = nlog.seconds = t_newton
         logs.append(nlog)
     finally:

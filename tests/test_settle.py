@@ -200,6 +200,20 @@ def test_callback_sees_the_residual_fall():
     assert set(pk.timing["seconds"]) >= {"placement", "deposition", "FIRE", "Newton", "total"}
 
 
+def test_stage_times_include_the_fire_runs_between_newton_attempts(monkeypatch):
+    import simulate.settle as settle_mod
+
+    monkeypatch.setattr(settle_mod, "NEWTON_CHUNK", 1)  # one Newton step per attempt
+    pk = settle(small_params(n_spheres=12), progress=False, raise_on_failure=False)
+    newton = next(s for s in pk.stages if s["name"] == "Newton")
+    fire = next(s for s in pk.stages if s["name"] == "FIRE")
+    assert newton["attempts"] > 1 and any(lv.get("after_newton") for lv in fire["levels"])
+    assert pk.timing["stages_seconds"] == {k: pk.timing["seconds"][k]
+                                           for k in ("deposition", "FIRE", "Newton")}
+    t = pk.timing["seconds"]
+    assert t["placement"] + t["deposition"] + t["FIRE"] + t["Newton"] <= t["total"]
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(n_spheres=0), "n_spheres must be > 0"),
     (dict(n_spheres=-5), "n_spheres must be > 0"),
