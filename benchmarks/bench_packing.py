@@ -40,7 +40,8 @@ Usage::
 
     python benchmarks/bench_packing.py                       # N = 314, 1000, 10000
     python benchmarks/bench_packing.py --sizes 314 1000 --seed 1 --json out.json
-    python benchmarks/bench_packing.py --sizes 10000 --concurrent --lammps-cap 2700
+    python benchmarks/bench_packing.py --sizes 10000 --concurrent --lammps-cap 3600 --json big.json
+    python benchmarks/bench_packing.py --report small.json big.json   # one table from both
 
 ``--concurrent`` runs the two codes side by side, one run each (granular-dos to
 1e-10, its time to 1e-6 read from its residual history; LAMMPS to 1e-6 with a
@@ -584,6 +585,10 @@ def get_parser() -> argparse.ArgumentParser:
                    help="skip LAMMPS's fixed-budget run")
     p.add_argument("--json", type=Path, help="also write all measurements to this JSON file")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--report", type=Path, nargs="+", metavar="JSON",
+                   help="run nothing: print one table (and growth exponents) from the --json"
+                        " files of earlier runs, e.g. small N in one run and N = 10000 in"
+                        " another")
     p.add_argument("--_worker", nargs=2, type=Path, help=argparse.SUPPRESS)
     return p
 
@@ -594,6 +599,8 @@ def main(argv: list[str] | None = None) -> int:
     if args._worker:
         _worker(*args._worker)
         return 0
+    if args.report:
+        return report(args.report)
     if any(n <= 0 for n in args.sizes) or args.tol <= 0 or args.full_tol <= 0:
         raise SystemExit("bench_packing: --sizes, --tol and --full-tol must be > 0")
     if args.nprocs < 1 or args.lammps_cap <= 0:
@@ -626,6 +633,37 @@ def main(argv: list[str] | None = None) -> int:
     print(table(records, args))
     if args.json:
         _write_json(args.json, info, check, records, args)
+    return 0
+
+
+def report(paths: list[Path]) -> int:
+    """Print one table from the ``--json`` files of earlier runs; 0 on success.
+
+    The runs must share ``--tol`` and ``--full-tol`` (the table's columns); each
+    run's machine, load and options are printed with its sizes.
+    """
+    docs = []
+    for path in paths:
+        try:
+            doc = json.loads(Path(path).read_text())
+        except (OSError, ValueError) as exc:
+            raise SystemExit(f"bench_packing: cannot read {path}: {exc}") from None
+        if doc.get("schema") != "granular-dos/bench-packing/1" or not doc.get("records"):
+            raise SystemExit(f"bench_packing: {path} is not a bench_packing --json file"
+                             " with records")
+        docs.append((path, doc))
+    tols = {(d["options"]["tol"], d["options"]["full_tol"]) for _, d in docs}
+    if len(tols) != 1:
+        raise SystemExit(f"bench_packing: the files use different --tol/--full-tol: {tols}")
+    tol, full_tol = tols.pop()
+    records = sorted((r for _, d in docs for r in d["records"]), key=lambda r: r["n"])
+    for path, d in docs:
+        m, o = d["machine"], d["options"]
+        print(f"{path}: N = {', '.join(str(r['n']) for r in d['records'])}; {m['cpu']}, "
+              f"{m['cores']} cores, load {m['loadavg_start'][0]:.1f} at start; numpy "
+              f"{m['numpy']}, scipy {m['scipy']}; LAMMPS {m['lammps']} ({o['nprocs']} MPI "
+              f"ranks){'; concurrent' if o.get('concurrent') else ''}")
+    print(table(records, argparse.Namespace(tol=tol, full_tol=full_tol)))
     return 0
 
 
