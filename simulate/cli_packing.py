@@ -14,6 +14,9 @@ import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from simulate.container import Container
 from simulate.material import PRESETS, get_material
@@ -52,6 +55,30 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
+
+
+def shallow_bed_note(packing: Any) -> str:
+    """A warning when most spheres are rattlers (a bed about one layer deep), else "".
+
+    Parameters
+    ----------
+    packing : simulate.packing.Packing
+        A settled packing.
+
+    Returns
+    -------
+    str
+        The note (rattler count, bed depth in mean diameters, what to change), or
+        "" when at most half of the spheres are rattlers.
+    """
+    n_rat = int(packing.rattlers.sum())
+    if 2 * n_rat <= packing.n:
+        return ""
+    r = packing.radii
+    depth = float(np.max(packing.positions[:, 2] + r)) / (2.0 * float(r.mean()))
+    return (f"{n_rat} of {packing.n} spheres are rattlers (fewer than 3 contacts): the bed is "
+            f"{depth:.1f} mean diameters deep, too shallow to jam, and their modes are "
+            "near-zero; more spheres or a narrower box (--width, --length) give a deeper bed")
 
 
 def _fail(message: str) -> int:
@@ -115,6 +142,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise
     counts = packing.contact_counts()
     t = packing.timing["seconds"]
+    note = shallow_bed_note(packing)
+    if note:
+        sys.stderr.write(f"{PROG}: note: {note}\n")
     if not args.quiet:
         sys.stdout.write(
             f"{packing.n} spheres settled: residual {packing.residual:.2e} m g"

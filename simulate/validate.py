@@ -830,6 +830,7 @@ def check_args(args: argparse.Namespace) -> None:
 
 
 def _settle_packing(args: argparse.Namespace, folder: Path) -> None:
+    from simulate.cli_packing import shallow_bed_note
     from simulate.container import Container
     from simulate.material import get_material
     from simulate.packing_params import PackingParams
@@ -844,6 +845,9 @@ def _settle_packing(args: argparse.Namespace, folder: Path) -> None:
     packing = settle(params, progress=not args.quiet)
     folder.mkdir()
     packing.write_files(folder)
+    note = shallow_bed_note(packing)
+    if note and not args.quiet:
+        sys.stderr.write(f"{PROG}: note: {note}\n")
 
 
 def _spectrum(args: argparse.Namespace, packing_dir: Path, out: Path) -> dict:

@@ -30,6 +30,19 @@ def test_writes_packing_and_figures(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp folder left
 
 
+def test_a_monolayer_is_named_as_too_shallow(tmp_path, capsys):
+    # 6 spheres of R = 1 mm on a 20 x 20 mm floor: one layer, each on the floor alone
+    mono = ["--spheres", "6", "--radius", "1e-3", "--width", "0.02", "--length", "0.02",
+            "--seed", "1", "--quiet"]
+    assert main([*mono, "--out", str(tmp_path / "mono")]) == 0
+    pk = Packing.load(tmp_path / "mono")
+    assert np.all(pk.positions[:, 2] - pk.radii < 1e-6)  # precondition: all on the floor
+    err = capsys.readouterr().err
+    assert "note: 6 of 6 spheres are rattlers" in err and "1.0 mean diameters deep" in err
+    assert main([*SMALL, "--out", str(tmp_path / "deep")]) == 0
+    assert "rattlers" not in capsys.readouterr().err
+
+
 def test_existing_folder_needs_force(tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()

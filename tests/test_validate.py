@@ -574,6 +574,14 @@ def test_settled_run_records_no_temporary_path(tmp_path):
     assert doc["setup"]["packing"]["path"] == "packing"
 
 
+def test_a_monolayer_it_settles_is_noted(tmp_path, capsys):
+    rc = validate.main(["--spheres", "6", "--width", "0.02", "--length", "0.02", "--seed", "1",
+                        "--xi", "0.0008", "--n-boot", "0", "--no-figures",
+                        "--out", str(tmp_path / "v")])
+    err = capsys.readouterr().err
+    assert rc == 0 and "note: 6 of 6 spheres are rattlers" in err
+
+
 def test_error_names_files_as_in_out_not_the_temporary_folder(packing_dir, tmp_path, capsys):
     """At 2πξ = 5 and 50 ms hardly any mode of the small packing is underdamped: no level
     can be fitted, the run fails naming the CSVs where they would have been in --out."""
