@@ -316,7 +316,8 @@ def write_spectrum_files(out: str | os.PathLike, *, spectra: list[DampedSpectrum
         write_modes_csv(out / fname, spec.omega[listed], unit=unit, quantity=quantity,
                         dataset=name, mode_id=np.array([f"r{r}" for r in listed], dtype=object),
                         header={"xi_s": repr(spec.xi),
-                                "two_pi_xi_ms": repr(2 * np.pi * spec.xi * 1e3),
+                                # for reading; xi_s is the exact value
+                                "two_pi_xi_ms": f"{2 * np.pi * spec.xi * 1e3:.12g}",
                                 "source": "granular-dos simulate spectrum"})
         write_text(out / rname,
                           roots_table(spec, match, listed).to_csv(index=False,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from decimal import Decimal
 
 import numpy as np
 import pandas as pd
@@ -60,6 +61,12 @@ def test_measured_csv_reads_back_and_agrees_with_an_independent_solve(run_out, p
         xi = entry["xi"]
         assert entry["two_pi_xi_ms"] == pytest.approx(2 * np.pi * xi * 1e3)
         modes = read_modes(run_out / entry["file"])
+        head = dict(line[2:].split(": ", 1) for line in
+                    (run_out / entry["file"]).read_text().splitlines() if line.startswith("# "))
+        assert float(head["xi_s"]) == xi                        # exact
+        assert float(head["two_pi_xi_ms"]) == pytest.approx(2 * np.pi * xi * 1e3, rel=1e-11)
+        # for reading: at most 12 significant digits (no 0.39999999999999997)
+        assert len(Decimal(head["two_pi_xi_ms"]).normalize().as_tuple().digits) <= 12
         roots = pd.read_csv(run_out / entry["roots_file"])
         listed = roots[roots["row"] > 0].sort_values("row")
         np.testing.assert_array_equal(modes.omega, listed["re"] + 1j * listed["im"])
