@@ -76,9 +76,10 @@ def shallow_bed_note(packing: Any) -> str:
         return ""
     r = packing.radii
     depth = float(np.max(packing.positions[:, 2] + r)) / (2.0 * float(r.mean()))
+    why = ", too shallow to jam," if depth < 2.0 else ""
     return (f"{n_rat} of {packing.n} spheres are rattlers (fewer than 3 contacts): the bed is "
-            f"{depth:.1f} mean diameters deep, too shallow to jam, and their modes are "
-            "near-zero; more spheres or a narrower box (--width, --length) give a deeper bed")
+            f"{depth:.1f} mean diameters deep{why} and their modes are near-zero; more "
+            "spheres or a narrower box (--width, --length) give a deeper bed")
 
 
 def _fail(message: str) -> int:
