@@ -905,6 +905,22 @@ def _fit_reduced(params: lmfit.Parameters, names: list[str], L: np.ndarray, g: n
         par.value = min(max(v, par.min), par.max)
     mini = lmfit.Minimizer(fcn, params, scale_covar=False, nan_policy="propagate")
     res = mini.minimize(method="leastsq", Dfun=lambda pp: jac_m, col_deriv=1)
+    exact = th0 + np.asarray(theta, dtype=float)
+    got = np.array([float(res.params[nm].value) for nm in names])
+    if list(res.var_names) == list(names) and not np.all(
+            np.abs(got - exact) <= np.maximum(1e-9 * np.abs(exact), 1e-3 * err)):
+        # lmfit sets a parameter below 1e-15 in magnitude to 0 and then cannot leave it
+        # (e.g. ξ < 1e-15 s once |ω| > ~1e14 rad/s): the fit misses the exact minimiser
+        # θ̂ of this linear problem, which is used, with its covariance G⁻¹
+        for j, nm in enumerate(names):
+            res.params[nm].value = float(exact[j])
+        res.params.update_constraints()
+        res.residual = fcn(res.params)
+        res.covar = linalg.cho_solve((L, True), np.eye(p))
+        mini._calculate_uncertainties_correlations()    # scale_covar is False here
+        res.success = True
+        res.message = ("closed-form minimiser used: lmfit missed it (a parameter below "
+                       "its 1e-15 cutoff)")
     chisqr = float(np.sum(res.residual * res.residual))
     res.ndata = int(n)
     res.nfree = int(n - res.nvarys)
@@ -992,7 +1008,9 @@ def fit_xi_wls(omega, sigma_re=None, sigma_im=None) -> XiEstimate:
     del e
     L = np.array([[math.sqrt(saa)]])
     params = lmfit.Parameters()
-    params.add("xi", value=max(k, 0.0), min=0.0)
+    # no bound min=0: k >= 0 by construction (a > 0, b <= 0, w > 0), and lmfit's bound
+    # transform x = sqrt(u^2 + 1) - 1 keeps only ~1e-16/x of the digits of a small ξ (s)
+    params.add("xi", value=k)
     res = _fit_reduced(params, ["xi"], L, np.array([sab]), np.array([k]), chi2_min, d.n,
                        scale_covar=not d.weighted)
     xi = float(res.params["xi"].value)
@@ -1601,6 +1619,11 @@ def fit_free_circle(omega, sigma_re=None, sigma_im=None) -> FreeCircleFit:
     x, y = d.x[sub], d.y[sub]
     xs, ys = (None, None) if sx is None else (sx[sub], sy[sub])
     a0, b0, r0 = _kasa(x, y, None if xs is None else 1.0 / (xs * xs + ys * ys))
+    if not math.hypot(a0, b0) > 1e-12:
+        # lmfit sets parameters below 1e-15 in magnitude to 0: the centre is unresolvable
+        raise ValueError(f"fit_free_circle: the centre |c| = {math.hypot(a0, b0):.3g} rad/s "
+                         "is below what lmfit resolves (1e-12 rad/s); give ω in a smaller "
+                         "unit")
     theta = (a0, b0, math.hypot(a0, b0) - r0)
     if sub != slice(None):                 # polish the start on an evenly strided subset
         theta = _gauss_newton(*_circle_problem(x, y, xs, ys, iso)[2:], theta)

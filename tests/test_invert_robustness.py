@@ -1,0 +1,92 @@
+"""``granular-dos invert`` on inputs it never saw: one test per bug found by probing.
+
+Each test builds its input here, from an independent truth (modes on the circle of
+Eq. 11 from Eq. 9 of Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015)), runs the
+command in-process and checks the exit status, the one-line message (file, row,
+column or flag) or the number.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from invert import circle, cli
+
+FAST = ["--n-boot", "20", "--format", "json,csv", "--quiet"]
+
+
+def _eq9(xi: float, w0: np.ndarray) -> np.ndarray:
+    """ω⁺ of Eq. 9 (e^{-iωt}): −iξω0²/2 + ω0 √(1 − (ξω0/2)²), rad/s, for ξω0 < 2."""
+    return -0.5j * xi * w0**2 + w0 * np.sqrt(1.0 - (0.5 * xi * w0) ** 2)
+
+
+def _csv(path: Path, omega: np.ndarray, head: str = "re,im") -> Path:
+    lines = [head] + [f"{float(z.real)!r},{float(z.imag)!r}" for z in omega]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _run(capsys, *argv) -> tuple[int, str, str]:
+    rc = cli.main([str(a) for a in argv])
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+def _xi(out: Path) -> dict:
+    return json.loads((out / "report.json").read_text())["datasets"][0]["xi"]
+
+
+# --------------------------------------------------------------------------- numbers
+
+
+@pytest.mark.parametrize("xi", [1e-4, 1e-10, 1e-13, 1e-18])
+def test_wls_xi_is_right_at_any_frequency_scale(capsys, tmp_path, xi):
+    # ω0 = 0.05/ξ ... 1.5/ξ: the same circle in units of 1/ξ. Before: lmfit's bound ξ >= 0
+    # (transform √(u²+1) − 1) and its 1e-15 cutoff gave ξ̂/ξ = 1 − 8e-5 at ξ = 1e-13 s and
+    # ξ̂ = 0 with exit 0 at ξ = 1e-18 s.
+    rng = np.random.default_rng(5)
+    w0 = np.sort(rng.uniform(0.05, 1.5, 40)) / xi
+    path = _csv(tmp_path / "m.csv", _eq9(xi, w0))
+    rc, _, err = _run(capsys, path, "--out", tmp_path / "o", "--estimator", "wls", *FAST)
+    assert rc == 0, err
+    got = _xi(tmp_path / "o")
+    assert got["estimator"] == "wls"
+    assert got["value"] == pytest.approx(xi, rel=1e-9)
+    assert got["ci68"][0] <= xi * (1 + 1e-9) and got["ci68"][1] >= xi * (1 - 1e-9)
+
+
+def test_trend_slope_scales_as_a_physical_quantity():
+    # ξ_n = ξ0 (1 + |ω0|/W) (a trend of ξ_n with |ω|): with ω -> s ω the fitted slope
+    # (s/(rad/s)) scales as 1/s², its significance not at all. Before: at s = 1e12 the
+    # slope (~1e-33) was below lmfit's 1e-15 cutoff and came out 0 (0σ: no trend seen).
+    xi0, w_ref = 1e-4, 1e4
+    w0 = np.linspace(1e3, 8e3, 30)
+    xin = xi0 * (1 + w0 / w_ref)
+    omega = -0.5j * xin * w0**2 + w0 * np.sqrt(1 - (0.5 * xin * w0) ** 2)   # Eq. 9 per mode
+    noise = np.random.default_rng(3).normal(size=30) * (1 + 1j)             # 1 rad/s
+    base = circle.xi_trend(omega + noise)
+    assert base.slope == pytest.approx(xi0 / w_ref, rel=0.02)   # dξ_n/d|ω| = ξ0/W
+    assert base.significance > 10
+    for s in (1e12, 1e-8):
+        tr = circle.xi_trend((omega + noise) * s)
+        assert tr.slope * s**2 == pytest.approx(base.slope, rel=1e-6)
+        assert tr.significance == pytest.approx(base.significance, rel=1e-6)
+
+
+def test_free_circle_with_an_unresolvable_centre_is_skipped_not_a_crash(capsys, tmp_path):
+    # |ω| ~ 1e-26 rad/s: lmfit set the centre to 0 and the Jacobian divided by |c| = 0
+    # (exit 1, ZeroDivisionError). Now the free circle is skipped with its reason and ξ
+    # is still right.
+    xi = 1e26
+    w0 = np.linspace(0.05, 1.5, 30) / xi
+    path = _csv(tmp_path / "tiny.csv", _eq9(xi, w0))
+    rc, _, err = _run(capsys, path, "--out", tmp_path / "o", *FAST)
+    assert rc == 0, err
+    ds = json.loads((tmp_path / "o" / "report.json").read_text())["datasets"][0]
+    assert ds["xi"]["value"] == pytest.approx(xi, rel=1e-9)
+    assert "free_circle" in ds["proportional_damping"]["reason"]
+    assert "lmfit resolves" in ds["proportional_damping"]["reason"]
