@@ -381,6 +381,11 @@ def check_out(out: Path, force: bool) -> None:
     """
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out: {out} exists and is not a folder")
+    parent = Path(os.path.abspath(out)).parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"--out: {out} cannot be made: {parent} is a file, not a folder")
     if _is_nonempty_dir(out) and not force:
         raise UsageError(f"--out: folder {out} is not empty; use --force to replace it or "
                          "choose another --out")
@@ -414,12 +419,16 @@ def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool) -> li
     while not parent.exists():
         created.append(parent)
         parent = parent.parent
-    for d in reversed(created):
-        d.mkdir()
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
     old: Path | None = None
     try:
-        tmp.mkdir()
+        try:
+            for d in reversed(created):
+                d.mkdir()
+            tmp.mkdir()
+        except OSError as exc:
+            raise UsageError(f"--out: cannot create a folder in {exc.filename or out.parent}: "
+                             f"{exc.strerror or exc}") from None
         written = build(tmp)
         check_out(out, force)  # again: it may have appeared while we computed
         if out.is_dir():

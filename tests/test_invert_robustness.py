@@ -90,3 +90,26 @@ def test_free_circle_with_an_unresolvable_centre_is_skipped_not_a_crash(capsys, 
     assert ds["xi"]["value"] == pytest.approx(xi, rel=1e-9)
     assert "free_circle" in ds["proportional_damping"]["reason"]
     assert "lmfit resolves" in ds["proportional_damping"]["reason"]
+
+
+# --------------------------------------------------------------------------- flags
+
+
+@pytest.fixture()
+def good_csv(tmp_path) -> Path:
+    w0 = np.linspace(1e3, 1.5e4, 30)
+    return _csv(tmp_path / "good.csv", _eq9(1e-4, w0))
+
+
+def _nothing_left(folder: Path, keep: set[str]) -> None:
+    assert {p.name for p in folder.iterdir()} == keep
+
+
+def test_out_below_a_file_exits_2_naming_out(capsys, tmp_path, good_csv):
+    # before: exit 1, "failed: NotADirectoryError: ... .sub.tmp-..." (no flag named)
+    (tmp_path / "afile").write_text("x")
+    rc, _, err = _run(capsys, good_csv, "--out", tmp_path / "afile" / "sub", *FAST)
+    assert rc == 2
+    assert err.startswith("granular-dos invert: error: --out:") and "afile" in err
+    assert "is a file, not a folder" in err and err.count("\n") == 1
+    _nothing_left(tmp_path, {"good.csv", "afile"})
