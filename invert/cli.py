@@ -263,6 +263,8 @@ def _check_args(args: argparse.Namespace) -> None:
                          f"got {args.n_boot}")
     if args.bins is not None and args.bins < 1:
         raise UsageError(f"--bins: must be >= 1, got {args.bins}")
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be an integer >= 0, got {args.seed}")
     for flag in ("zero_rtol", "axis_rtol", "axis_nsigma"):
         v = getattr(args, flag)
         if v is not None and (not np.isfinite(v) or v < 0):

@@ -113,3 +113,10 @@ def test_out_below_a_file_exits_2_naming_out(capsys, tmp_path, good_csv):
     assert err.startswith("granular-dos invert: error: --out:") and "afile" in err
     assert "is a file, not a folder" in err and err.count("\n") == 1
     _nothing_left(tmp_path, {"good.csv", "afile"})
+
+
+def test_negative_seed_exits_2_naming_seed(capsys, tmp_path, good_csv):
+    # before: "dataset 'good': expected non-negative integer" (numpy's words, no flag)
+    rc, _, err = _run(capsys, good_csv, "--seed", "-3", "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and "--seed: must be an integer >= 0, got -3" in err
+    _nothing_left(tmp_path, {"good.csv"})
