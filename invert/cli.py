@@ -37,6 +37,8 @@ ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
 DEFAULT_FORMATS = ("json", "csv", "md", "html", "png")
 IMAGE_FORMATS = ("png", "svg", "pdf")
 ESTIMATORS = ("auto", "wls", "robust", "bootstrap")
+#: Most DOS bins --bins or --bin-width may ask for (a histogram, its CSV and figures).
+MAX_BINS = 100_000
 NORMS = ("count", "density", "area")
 
 #: --xi-unit -> seconds per unit of the given value (2π-forms divide by 2π).
@@ -261,8 +263,8 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.n_boot < 0 or (args.n_boot == 0 and args.estimator == "bootstrap"):
         raise UsageError(f"--n-boot: must be >= 1 (>= 0 unless --estimator bootstrap), "
                          f"got {args.n_boot}")
-    if args.bins is not None and args.bins < 1:
-        raise UsageError(f"--bins: must be >= 1, got {args.bins}")
+    if args.bins is not None and not 1 <= args.bins <= MAX_BINS:
+        raise UsageError(f"--bins: must be between 1 and {MAX_BINS}, got {args.bins}")
     if args.seed < 0:
         raise UsageError(f"--seed: must be an integer >= 0, got {args.seed}")
     for flag in ("zero_rtol", "axis_rtol", "axis_nsigma"):
@@ -588,8 +590,18 @@ def run(args: argparse.Namespace) -> int:
     progress = not args.quiet and sys.stderr.isatty()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        analysis = analyze(modes, progress=progress, **kw)
+        try:
+            analysis = analyze(modes, progress=progress, **kw)
+        except ValueError as exc:
+            if isinstance(kw["bins"], float) and str(exc).startswith("bins: width"):
+                raise UsageError(f"--bin-width: {args.bin_width} gives more than "
+                                 f"{MAX_BINS} bins; give a wider bin") from None
+            raise
     emit(caught)
+    nbins = analysis.dos.groupby(["dataset", "part"]).size().max() if len(analysis.dos) else 0
+    if nbins > MAX_BINS:
+        raise UsageError(f"--bin-width: {args.bin_width} gives {nbins} bins (at most "
+                         f"{MAX_BINS}); give a wider bin")
     full = analysis.to_dict()
     datasets = full["datasets"] if isinstance(full, dict) else full
     settings = dict(getattr(analysis, "settings", None) or {})

@@ -120,3 +120,16 @@ def test_negative_seed_exits_2_naming_seed(capsys, tmp_path, good_csv):
     rc, _, err = _run(capsys, good_csv, "--seed", "-3", "--out", tmp_path / "o", *FAST)
     assert rc == 2 and "--seed: must be an integer >= 0, got -3" in err
     _nothing_left(tmp_path, {"good.csv"})
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--bins", str(cli.MAX_BINS + 1)], "--bins: must be between 1 and"),      # was: ran on
+    (["--bin-width", "1e-7"], "--bin-width: 1e-7 gives more than"),            # was: exit 1
+    (["--bin-width", "0.01"], "--bin-width: 0.01 gives"),                      # 1.5e6 bins
+])
+def test_too_many_bins_exit_2_naming_the_flag(capsys, tmp_path, good_csv, argv, needle):
+    # --bins 10^8 ran out of memory (killed); a width for > 10^7 bins exited 1 with the
+    # library's "bins: width ... gives more than 10^7 bins" and no flag named.
+    rc, _, err = _run(capsys, good_csv, *argv, "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and needle in err, err
+    _nothing_left(tmp_path, {"good.csv"})
