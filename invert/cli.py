@@ -272,6 +272,11 @@ def _check_args(args: argparse.Namespace) -> None:
         if v is not None and (not np.isfinite(v) or v < 0):
             raise UsageError(f"--{flag.replace('_', '-')}: must be a finite number >= 0, "
                              f"got {v}")
+    for flag, what in (("zero_rtol", "every mode near-zero"),
+                       ("axis_rtol", "every mode overdamped")):
+        v = getattr(args, flag)
+        if v is not None and v >= 1:   # |ω| <= R max|ω|, |Re ω| <= R |ω| hold for all
+            raise UsageError(f"--{flag.replace('_', '-')}: must be < 1 ({v} makes {what})")
     if args.xi is None and args.xi_err not in (None, "0", "0.0"):
         raise UsageError("--xi-err: only meaningful together with --xi")
 

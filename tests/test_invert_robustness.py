@@ -133,3 +133,13 @@ def test_too_many_bins_exit_2_naming_the_flag(capsys, tmp_path, good_csv, argv, 
     rc, _, err = _run(capsys, good_csv, *argv, "--out", tmp_path / "o", *FAST)
     assert rc == 2 and needle in err, err
     _nothing_left(tmp_path, {"good.csv"})
+
+
+@pytest.mark.parametrize("flag", ["--zero-rtol", "--axis-rtol"])
+def test_classification_tolerance_of_one_or_more_exits_2(capsys, tmp_path, good_csv, flag):
+    # R >= 1 makes every mode near-zero (|ω| <= R max|ω|) or overdamped (|Re ω| <= R |ω|);
+    # before: "dataset 'good' has 0 usable underdamped mode(s)", no flag named
+    rc, _, err = _run(capsys, good_csv, flag, "1", "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and f"{flag}: must be < 1" in err
+    rc, _, err = _run(capsys, good_csv, flag, "0.5", "--out", tmp_path / "o", *FAST)
+    assert rc == 0, err
