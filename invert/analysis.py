@@ -35,6 +35,7 @@ DESIGN.md. ``flags`` holds ``;``-separated words:
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -254,6 +255,21 @@ def _input_error(modes: ModeSet, reason: str) -> InputError:
     return InputError(reason, file=modes.source)
 
 
+_MODE_INDEX = re.compile(r"\b(omega|sigma_re|sigma_im)\[(\d+)\]")
+_MODE_WORDS = {"omega": "ω", "sigma_re": "σ(Re ω)", "sigma_im": "σ(Im ω)"}
+
+
+def _mode_error(modes: ModeSet, name: str, pos: np.ndarray, exc: ValueError) -> InputError:
+    """A CircleData error about entry i of ``modes.omega[pos]``, as the input's data row."""
+    text = str(exc)
+    m = _MODE_INDEX.search(text)
+    if m is None:
+        return _input_error(modes, f"dataset {name!r}: {text}")
+    row = int(modes.row[pos[int(m.group(2))]])
+    text = _MODE_INDEX.sub(lambda mm: _MODE_WORDS[mm.group(1)], text)
+    return InputError(f"dataset {name!r}: {text}", file=modes.source, row=row)
+
+
 def _fit_xi(name: str, sub: ModeSet, data: circle.CircleData | None, *, estimator: str,
             n_boot: int, seed: int, progress: bool):
     n_ud = 0 if data is None else data.n
@@ -418,7 +434,7 @@ def analyze(
                 data = circle.CircleData.from_arrays(w_ud, u_sre, u_sim)
             except ValueError as exc:
                 if xi is None:
-                    raise _input_error(sub, f"dataset {name!r}: {exc}") from exc
+                    raise _mode_error(sub, name, ud_pos, exc) from exc
                 bad_data = str(exc)             # a given ξ: no fit needs the modes
         if data is not None:
             geo = (data.x, data.y, data.absw)   # |Re ω|, Im ω, |ω| of the underdamped modes

@@ -143,3 +143,20 @@ def test_classification_tolerance_of_one_or_more_exits_2(capsys, tmp_path, good_
     assert rc == 2 and f"{flag}: must be < 1" in err
     rc, _, err = _run(capsys, good_csv, flag, "0.5", "--out", tmp_path / "o", *FAST)
     assert rc == 0, err
+
+
+# --------------------------------------------------------------------------- messages
+
+
+def test_zero_sigma_names_the_data_row_of_the_file(capsys, tmp_path):
+    # before: "dataset 'a': sigma_re[3] = sigma_im[3] = 0: ..." — an index into the
+    # dataset's underdamped modes, not the file's data row (7 here)
+    lines = ["dataset,re,im,re_err,im_err"]
+    lines += [f"b,{1e3 * k},{-10.0 * k},1,1" for k in range(1, 4)]
+    lines += [f"a,{1e3 * k},{-10.0 * k},1,1" for k in range(1, 4)] + ["a,3000.5,-20,0,0"]
+    path = tmp_path / "s.csv"
+    path.write_text("\n".join(lines) + "\n")
+    rc, _, err = _run(capsys, path, "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and err.count("\n") == 1
+    assert f"{path}, row 7: dataset 'a': σ(Re ω) = σ(Im ω) = 0" in err
+    _nothing_left(tmp_path, {"s.csv"})
