@@ -521,7 +521,7 @@ def _real_column(series: pd.Series, column: object, ctx: _Context, *,
     """
     dt = series.dtype
     if pd.api.types.is_bool_dtype(dt):
-        raise ctx.err(f"{series.iloc[0]!r} is not a number", row=1, column=column)
+        raise ctx.err(f"{str(series.iloc[0])!r} is not a number", row=1, column=column)
     if pd.api.types.is_complex_dtype(dt):
         vals = series.to_numpy()
         bad = vals.imag != 0

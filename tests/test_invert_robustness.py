@@ -160,3 +160,11 @@ def test_zero_sigma_names_the_data_row_of_the_file(capsys, tmp_path):
     assert rc == 2 and err.count("\n") == 1
     assert f"{path}, row 7: dataset 'a': σ(Re ω) = σ(Im ω) = 0" in err
     _nothing_left(tmp_path, {"s.csv"})
+
+
+def test_a_boolean_cell_is_named_as_written(capsys, tmp_path):
+    # before: "np.True_ is not a number" (numpy's repr)
+    path = tmp_path / "b.csv"
+    path.write_text("re,im\nTrue,False\nFalse,True\n")
+    rc, _, err = _run(capsys, path, "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and f"{path}, row 1, column 're': 'True' is not a number" in err, err
