@@ -363,6 +363,34 @@ def _norm_name(name: object) -> str:
     return re.sub(r"\s+", "_", str(name).strip().lower())
 
 
+_UNIT_IN_NAME = re.compile(r"^(.*?)\s*[\[(]\s*([^\])]*?)\s*[\])]\s*$")
+
+
+def _unit_hint(names: list) -> str:
+    """'; ...' hint for a column named like ``Re [Hz]`` (a unit in the name), else ''."""
+    known = {a for aliases in _ALIASES.values() for a in aliases}
+    for name in names:
+        mt = _UNIT_IN_NAME.match(str(name))
+        if mt and _norm_name(mt.group(1)) in known:
+            return (f" (column names carry no unit: rename {str(name)!r} to "
+                    f"{_norm_name(mt.group(1))!r} and give the unit in a header line "
+                    f"'# unit: {mt.group(2)}' or with --unit)")
+    return ""
+
+
+def _number_hint(v: object) -> str:
+    """' (...)' hint for a cell that is a number in another notation, else ''."""
+    if not isinstance(v, str):
+        return ""
+    t = v.strip()
+    for fixed, why in ((t.replace(",", "."), "a decimal comma? write"),
+                       (t.replace(",", ""), "a thousands separator? write"),
+                       (t.replace("\u2212", "-"), "a Unicode minus sign? write")):
+        if fixed != t and not _not_float(fixed):
+            return f" ({why} {fixed!r})"
+    return ""
+
+
 def _resolve_columns(names: list, err) -> tuple[str, dict[str, object]]:
     """The form and the column of each role (role -> original column name)."""
     normed = [_norm_name(n) for n in names]
@@ -383,7 +411,7 @@ def _resolve_columns(names: list, err) -> tuple[str, dict[str, object]]:
                   f"(columns found: {found})")
     if not complete:
         raise err("no columns giving the modes: need (re, im), omega, (f_n, zeta), "
-                  f"(f_n, Q) or (s_re, s_im); columns found: {found}")
+                  f"(f_n, Q) or (s_re, s_im); columns found: {found}" + _unit_hint(names))
     form, _, errs = complete[0]
     for role in _ERR_ROLES:
         if role in roles and role not in errs:
@@ -550,7 +578,7 @@ def _real_column(series: pd.Series, column: object, ctx: _Context, *,
                     if _is_text_na(v):
                         raise ctx.err("an empty cell has no number", row=i + 1,
                                       column=column) from None
-                    raise ctx.err(f"{v!r} is not a number", row=i + 1,
+                    raise ctx.err(f"{v!r} is not a number{_number_hint(v)}", row=i + 1,
                                   column=column) from None
             raise  # pragma: no cover - every failure above is located
     bad = ~np.isfinite(arr)

@@ -162,6 +162,29 @@ def test_zero_sigma_names_the_data_row_of_the_file(capsys, tmp_path):
     _nothing_left(tmp_path, {"s.csv"})
 
 
+@pytest.mark.parametrize("text, needle", [
+    ("re;im\n998,75;-50,0\n", "'998,75' is not a number (a decimal comma? write '998.75')"),
+    ("re\tim\n1,234.5\t-5\n", "(a thousands separator? write '1234.5')"),
+    ("re,im\n998.75,\u221250.0\n", "'−50.0' is not a number (a Unicode minus sign? write "
+                                    "'-50.0')"),
+])
+def test_numbers_in_another_notation_get_a_hint(capsys, tmp_path, text, needle):
+    # before: "'998,75' is not a number" and nothing on how to fix it
+    path = tmp_path / "n.csv"
+    path.write_text(text + (text.splitlines()[1] + "\n") * 3)
+    rc, _, err = _run(capsys, path, "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and f"{path}, row 1, column " in err and needle in err, err
+
+
+def test_a_unit_in_a_column_name_gets_a_hint(capsys, tmp_path):
+    # before: "no columns giving the modes ... columns found: 'Re [kHz]', 'Im [kHz]'" only
+    path = tmp_path / "u.csv"
+    path.write_text("Re [kHz],Im [kHz]\n1.0,-0.01\n2.0,-0.04\n3.0,-0.09\n")
+    rc, _, err = _run(capsys, path, "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and str(path) in err
+    assert "rename 'Re [kHz]' to 're'" in err and "'# unit: kHz'" in err
+
+
 def test_a_boolean_cell_is_named_as_written(capsys, tmp_path):
     # before: "np.True_ is not a number" (numpy's repr)
     path = tmp_path / "b.csv"
