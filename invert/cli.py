@@ -333,11 +333,17 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
     from invert.report import file_sha256
 
     parts, inputs = [], []
+    given: dict[tuple[int, int], str] = {}
     for path in paths:
         pth = Path(path)
         if not pth.is_file():
             why = "no such file" if not pth.exists() else "not a file"
             raise UsageError(f"{path}: cannot read input: {why}")
+        st = pth.stat()
+        if (st.st_dev, st.st_ino) in given:   # its modes would be counted twice
+            raise UsageError(f"{path}: cannot read input: the same file as "
+                             f"{given[st.st_dev, st.st_ino]} (given twice)")
+        given[st.st_dev, st.st_ino] = os.fspath(path)
         ms = read_modes(pth, unit=unit, quantity=quantity, convention=convention)
         parts.append(ms)
         inputs.append({"path": os.fspath(path), "sha256": file_sha256(pth), "unit": ms.unit,

@@ -191,3 +191,16 @@ def test_a_boolean_cell_is_named_as_written(capsys, tmp_path):
     path.write_text("re,im\nTrue,False\nFalse,True\n")
     rc, _, err = _run(capsys, path, "--out", tmp_path / "o", *FAST)
     assert rc == 2 and f"{path}, row 1, column 're': 'True' is not a number" in err, err
+
+
+# --------------------------------------------------------------------------- several files
+
+
+def test_the_same_file_twice_exits_2(capsys, tmp_path, good_csv):
+    # before: exit 0 with ONE dataset of 60 modes (both copies got the same label, the
+    # path): every mode of the DOS counted twice
+    (tmp_path / "sub").mkdir()
+    twin = tmp_path / "sub" / ".." / "good.csv"
+    rc, _, err = _run(capsys, good_csv, twin, "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and f"{twin}: cannot read input: the same file as {good_csv}" in err
+    _nothing_left(tmp_path, {"good.csv", "sub"})
