@@ -14,6 +14,7 @@ failure), so tests call ``main([...])`` in-process.
 from __future__ import annotations
 
 import argparse
+import ast
 import contextlib
 import os
 import platform
@@ -527,6 +528,24 @@ def _settings(kw: dict[str, Any], names: list[str]) -> dict[str, Any]:
     return s
 
 
+_DATASET_IN = re.compile(r"dataset ('(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\")")
+
+
+def _in_its_file(exc: Any, inputs: list[dict[str, Any]]) -> Any:
+    """An analysis error about dataset D of several files, located in D's file."""
+    from invert.io import InputError
+
+    m = _DATASET_IN.search(exc.reason)
+    if len(inputs) < 2 or m is None:
+        return exc
+    name = ast.literal_eval(m.group(1))
+    path = next((i["path"] for i in inputs if name in i["datasets"]), None)
+    if path is None:
+        return exc
+    return InputError(exc.reason, file=path, row=exc.row, column=exc.column, line=exc.line,
+                      parameter=exc.parameter)
+
+
 def _warn_line(w: warnings.WarningMessage) -> str:
     return str(w.message).strip().replace("\n", " ")
 
@@ -551,6 +570,7 @@ def run(args: argparse.Namespace) -> int:
         statuses.
     """
     from invert.analysis import analyze
+    from invert.io import InputError
     from invert.report import (
         DOS_COLUMNS,
         MODES_COLUMNS,
@@ -603,6 +623,8 @@ def run(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         try:
             analysis = analyze(modes, progress=progress, **kw)
+        except InputError as exc:
+            raise _in_its_file(exc, inputs) from None
         except ValueError as exc:
             if isinstance(kw["bins"], float) and str(exc).startswith("bins: width"):
                 raise UsageError(f"--bin-width: {args.bin_width} gives more than "

@@ -204,3 +204,13 @@ def test_the_same_file_twice_exits_2(capsys, tmp_path, good_csv):
     rc, _, err = _run(capsys, good_csv, twin, "--out", tmp_path / "o", *FAST)
     assert rc == 2 and f"{twin}: cannot read input: the same file as {good_csv}" in err
     _nothing_left(tmp_path, {"good.csv", "sub"})
+
+
+def test_an_analysis_error_names_the_file_that_holds_the_dataset(capsys, tmp_path, good_csv):
+    # before: "<a>; <b>, row 7: dataset 'a': ..." — the row of which file?
+    bad = tmp_path / "bad.csv"
+    bad.write_text("dataset,re,im,re_err,im_err\n" + "".join(
+        f"a,{1e3 * k},{-10.0 * k},{0 if k == 2 else 1},{0 if k == 2 else 1}\n"
+        for k in range(1, 5)))
+    rc, _, err = _run(capsys, good_csv, bad, "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and err.startswith(f"granular-dos invert: error: {bad}, row 2: dataset 'a':")
