@@ -367,7 +367,10 @@ _UNIT_IN_NAME = re.compile(r"^(.*?)\s*[\[(]\s*([^\])]*?)\s*[\])]\s*$")
 
 
 def _unit_hint(names: list) -> str:
-    """'; ...' hint for a column named like ``Re [Hz]`` (a unit in the name), else ''."""
+    """' (...)' hint for an Excel ``sep=;`` line or a column named like ``Re [Hz]``, else ''."""
+    if names and re.match(r"^\s*sep=.?\s*$", str(names[0]), re.IGNORECASE):
+        return (f" (the first line {str(names[0])!r} is Excel's separator line: delete it; "
+                "tab and semicolon separators are recognised without it)")
     known = {a for aliases in _ALIASES.values() for a in aliases}
     for name in names:
         mt = _UNIT_IN_NAME.match(str(name))

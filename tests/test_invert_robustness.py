@@ -185,6 +185,14 @@ def test_a_unit_in_a_column_name_gets_a_hint(capsys, tmp_path):
     assert "rename 'Re [kHz]' to 're'" in err and "'# unit: kHz'" in err
 
 
+def test_an_excel_separator_line_gets_a_hint(capsys, tmp_path):
+    # before: "... columns found: 'sep=', ''" only
+    path = tmp_path / "x.csv"
+    path.write_text("sep=;\nre;im\n1.0;-0.01\n2.0;-0.04\n")
+    rc, _, err = _run(capsys, path, "--out", tmp_path / "o", *FAST)
+    assert rc == 2 and str(path) in err and "Excel's separator line: delete it" in err
+
+
 def test_a_boolean_cell_is_named_as_written(capsys, tmp_path):
     # before: "np.True_ is not a number" (numpy's repr)
     path = tmp_path / "b.csv"
