@@ -380,7 +380,7 @@ def _is_nonempty_dir(p: Path) -> bool:
     return p.is_dir() and any(p.iterdir())
 
 
-def check_out(out: Path, force: bool) -> None:
+def check_out(out: Path, force: bool, protect: Sequence[str | os.PathLike] = ()) -> None:
     """Refuse an output path that is a file, or a non-empty folder without ``force``.
 
     Parameters
@@ -389,6 +389,9 @@ def check_out(out: Path, force: bool) -> None:
         The output folder (``--out``).
     force : bool
         ``--force`` was given.
+    protect : sequence of path-like
+        Paths ``--force`` must not delete (the inputs, the current folder): a
+        non-empty ``out`` that is or contains one of them is refused even with it.
 
     Raises
     ------
@@ -405,6 +408,12 @@ def check_out(out: Path, force: bool) -> None:
     if _is_nonempty_dir(out) and not force:
         raise UsageError(f"--out: folder {out} is not empty; use --force to replace it or "
                          "choose another --out")
+    if _is_nonempty_dir(out):
+        top = out.resolve()
+        for p in protect:
+            if Path(p).resolve().is_relative_to(top):
+                raise UsageError(f"--out: folder {out} holds {os.fspath(p)}, which --force "
+                                 "would delete; choose another --out")
 
 
 def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool) -> list[str]:
@@ -588,7 +597,7 @@ def run(args: argparse.Namespace) -> int:
     formats = parse_formats(args.formats)
     _check_args(args)
     out = Path(args.out)
-    check_out(out, args.force)
+    check_out(out, args.force, protect=[*args.files, os.getcwd()])
     user_warnings: list[str] = []
 
     def emit(lines: Sequence[warnings.WarningMessage]) -> None:

@@ -222,3 +222,25 @@ def test_an_analysis_error_names_the_file_that_holds_the_dataset(capsys, tmp_pat
         for k in range(1, 5)))
     rc, _, err = _run(capsys, good_csv, bad, "--out", tmp_path / "o", *FAST)
     assert rc == 2 and err.startswith(f"granular-dos invert: error: {bad}, row 2: dataset 'a':")
+
+
+# --------------------------------------------------------------------------- output folder
+
+
+def test_force_never_deletes_the_input_or_the_current_folder(capsys, tmp_path, good_csv,
+                                                            monkeypatch):
+    # before: exit 0, and the folder holding good.csv (and everything else in it) was
+    # replaced by the report: the input was deleted
+    (tmp_path / "notes.txt").write_text("keep me")
+    rc, _, err = _run(capsys, good_csv, "--out", tmp_path, "--force", *FAST)
+    assert rc == 2 and f"--out: folder {tmp_path} holds {good_csv}" in err
+    _nothing_left(tmp_path, {"good.csv", "notes.txt"})
+    inner = tmp_path / "work"
+    inner.mkdir()
+    monkeypatch.chdir(inner)
+    rc, _, err = _run(capsys, good_csv.rename(tmp_path / "work" / "g.csv").resolve(), "--out",
+                      "..", "--force", *FAST)
+    assert rc == 2 and "--out: folder .. holds" in err and "would delete" in err
+    _nothing_left(tmp_path, {"work", "notes.txt"})
+    rc, _, err = _run(capsys, "g.csv", "--out", tmp_path / "o", *FAST)   # a new folder: fine
+    assert rc == 0, err
