@@ -555,6 +555,36 @@ def _in_its_file(exc: Any, inputs: list[dict[str, Any]]) -> Any:
                       parameter=exc.parameter)
 
 
+def branch_warnings(table: Any) -> list[str]:
+    """Warnings for datasets whose overdamped + roots mostly lack a − partner.
+
+    Only the − root of an overdamped pair (|ω| > 2/ξ) counts a mode (Eq. 25), so
+    + roots (|ω| < 2/ξ) beyond the number of − roots are modes missing from the
+    DOS: a wrong ``--xi``, or a file that lists only the slow root of each pair.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The per-mode table (columns of ``modes.csv``: ``dataset``, ``class``, ``branch``).
+
+    Returns
+    -------
+    list of str
+        One line per dataset with more than max(2, 10 %) of its + roots unmatched.
+    """
+    od = table[table["class"] == "overdamped"]
+    out = []
+    for name, g in od.groupby("dataset", sort=False):
+        n_plus, n_minus = int((g["branch"] == "+").sum()), int((g["branch"] == "-").sum())
+        if n_plus - n_minus > max(2, 0.1 * n_plus):
+            out.append(f"dataset {name!r}: {n_plus} overdamped roots on the + branch "
+                       f"(|omega| < 2/xi) but {n_minus} on the - branch; only - roots count "
+                       f"modes (Eq. 25), so up to {n_plus - n_minus} modes are missing from "
+                       "the DOS: check xi, or whether the file lists only the slow root of "
+                       "each overdamped pair")
+    return out
+
+
 def _warn_line(w: warnings.WarningMessage) -> str:
     return str(w.message).strip().replace("\n", " ")
 
@@ -644,6 +674,9 @@ def run(args: argparse.Namespace) -> int:
     if nbins > MAX_BINS:
         raise UsageError(f"--bin-width: {args.bin_width} gives {nbins} bins (at most "
                          f"{MAX_BINS}); give a wider bin")
+    for text in branch_warnings(analysis.table):
+        user_warnings.append(text)
+        sys.stderr.write(f"{PROG}: warning: {text}\n")
     full = analysis.to_dict()
     datasets = full["datasets"] if isinstance(full, dict) else full
     settings = dict(getattr(analysis, "settings", None) or {})

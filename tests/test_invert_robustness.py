@@ -244,3 +244,34 @@ def test_force_never_deletes_the_input_or_the_current_folder(capsys, tmp_path, g
     _nothing_left(tmp_path, {"work", "notes.txt"})
     rc, _, err = _run(capsys, "g.csv", "--out", tmp_path / "o", *FAST)   # a new folder: fine
     assert rc == 0, err
+
+
+# --------------------------------------------------------------------------- warnings
+
+
+def _overdamped_pairs(xi: float, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two overdamped roots of Eq. 9 for ξω0 > 2: ω⁺ (slow, |ω| < 2/ξ) and ω⁻ (fast)."""
+    b = xi * w0**2
+    d = np.sqrt(b * b - 4 * w0**2)
+    return -0.5j * (b - d), -0.5j * (b + d)
+
+
+def test_overdamped_roots_without_their_counted_partner_warn(capsys, tmp_path):
+    # A file listing only the slow root of each overdamped pair: the DOS silently lacked
+    # every overdamped mode (exit 0, no word). Now one warning on stderr and in report.json;
+    # the complete file (both roots) gives the modes back by Eq. 25 and no warning.
+    xi = 1e-4
+    w0u, w0o = np.linspace(1e3, 1.5e4, 30), np.linspace(2.2e4, 4e4, 20)
+    slow, fast = _overdamped_pairs(xi, w0o)
+    part = _csv(tmp_path / "slow.csv", np.concatenate([_eq9(xi, w0u), slow]))
+    rc, _, err = _run(capsys, part, "--out", tmp_path / "o1", *FAST)
+    assert rc == 0 and "20 overdamped roots on the + branch" in err and "0 on the - branch" in err
+    rep = json.loads((tmp_path / "o1" / "report.json").read_text())
+    assert any("+ branch" in w for w in rep["warnings"])
+    full = _csv(tmp_path / "full.csv", np.concatenate([_eq9(xi, w0u), slow, fast]))
+    rc, _, err = _run(capsys, full, "--out", tmp_path / "o2", *FAST)
+    assert rc == 0 and "branch" not in err
+    got = np.sort(np.genfromtxt(tmp_path / "o2" / "modes.csv", delimiter=",", names=True,
+                                dtype=None, encoding="utf-8")["omega0"])
+    got = got[np.isfinite(got)]
+    np.testing.assert_allclose(got, np.sort(np.concatenate([w0u, w0o])), rtol=1e-10)
