@@ -52,7 +52,8 @@ missing σ: missing entries of a component are filled with the median of that
 component's given entries (a component given nowhere takes the other
 component's value of the same mode); the count is recorded in ``details``.
 
-* ``wls`` — weighted least squares with lmfit (Parameter ``xi``, min 0).
+* ``wls`` — weighted least squares with lmfit (Parameter ``xi``, unbounded: ξ̂ ≥ 0
+  holds by construction, as every Im ω ≤ 0).
   The weights w_n = 1/σ_e,n²(ξ) depend on ξ; they are iterated to
   self-consistency (Orear's effective-variance iteration: ξ ← −Σ w a b / Σ w a²
   with a = |ω|², b = 2 Im ω, w at the previous ξ, from the unweighted closed
@@ -115,7 +116,11 @@ summed over the modes, not taken from G, which would cancel). The result's
 the n modes (lmfit's formulas), with ``scale_covar`` the covariance is scaled by
 that reduced χ², and ``result.residual`` holds the p + 1 reduced residuals; the
 fit report is lmfit's. A test checks all of it against a plain lmfit fit of
-every mode (1e-10). Sums over 10⁶ modes use ``np.einsum`` (single-threaded):
+every mode (1e-10). lmfit sets a parameter below 1e-15 in magnitude to 0 and
+stays there (ξ < 1e-15 s, i.e. |ω| beyond ~1e14 rad/s); where its result misses
+the exact θ̂, θ̂ and G⁻¹ are used instead (``result.message`` says so), so the
+linear fits are right at any frequency scale. Sums over 10⁶ modes use
+``np.einsum`` (single-threaded):
 ``np.dot`` goes to a threaded BLAS whose spinning threads cost more CPU than the
 sum itself on a shared machine. With exact
 (noise-free) data the errors are ~0; a deviation below a relative floor
