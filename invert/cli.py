@@ -130,10 +130,11 @@ def get_parser() -> argparse.ArgumentParser:
     g.add_argument("--n-boot", type=int, default=1000, metavar="N",
                    help="bootstrap resamples (0: no bootstrap estimate) [default: %(default)s]")
     g.add_argument("--seed", type=int, default=0,
-                   help="seed of the bootstrap [default: %(default)s]")
+                   help="seed of the bootstrap, an integer >= 0 [default: %(default)s]")
     g = p.add_argument_group("density of states")
     b = g.add_mutually_exclusive_group()
-    b.add_argument("--bins", type=int, metavar="N", help="number of bins [default: auto]")
+    b.add_argument("--bins", type=int, metavar="N",
+                   help=f"number of bins, 1 to {MAX_BINS} [default: auto]")
     b.add_argument("--bin-width", metavar="W",
                    help="bin width in the input's frequency unit (e.g. 0.5 for 0.5 kHz); "
                         "with --log-bins in decades")
