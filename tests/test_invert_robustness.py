@@ -46,8 +46,8 @@ def _xi(out: Path) -> dict:
 @pytest.mark.parametrize("xi", [1e-4, 1e-10, 1e-13, 1e-18])
 def test_wls_xi_is_right_at_any_frequency_scale(capsys, tmp_path, xi):
     # ω0 = 0.05/ξ ... 1.5/ξ: the same circle in units of 1/ξ. Before: lmfit's bound ξ >= 0
-    # (transform √(u²+1) − 1) and its 1e-15 cutoff gave ξ̂/ξ = 1 − 8e-5 at ξ = 1e-13 s and
-    # ξ̂ = 0 with exit 0 at ξ = 1e-18 s.
+    # (transform √(u²+1) − 1) and its 1e-15 cutoff gave ξ̂/ξ − 1 = 8e-8 at ξ = 1e-9 s,
+    # 9e-5 at 1e-12 s, −8e-4 at 1e-14 s, and ξ̂ = 0 with exit 0 below 1e-15 s.
     rng = np.random.default_rng(5)
     w0 = np.sort(rng.uniform(0.05, 1.5, 40)) / xi
     path = _csv(tmp_path / "m.csv", _eq9(xi, w0))
