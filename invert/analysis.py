@@ -250,9 +250,9 @@ class Analysis:
         })
 
 
-def _input_error(modes: ModeSet, reason: str) -> InputError:
+def _input_error(modes: ModeSet, reason: str, dataset: str | None = None) -> InputError:
     # InputError's message starts with the file name
-    return InputError(reason, file=modes.source)
+    return InputError(reason, file=modes.source, dataset=dataset)
 
 
 _MODE_INDEX = re.compile(r"\b(omega|sigma_re|sigma_im)\[(\d+)\]")
@@ -264,10 +264,10 @@ def _mode_error(modes: ModeSet, name: str, pos: np.ndarray, exc: ValueError) -> 
     text = str(exc)
     m = _MODE_INDEX.search(text)
     if m is None:
-        return _input_error(modes, f"dataset {name!r}: {text}")
+        return _input_error(modes, f"dataset {name!r}: {text}", name)
     row = int(modes.row[pos[int(m.group(2))]])
     text = _MODE_INDEX.sub(lambda mm: _MODE_WORDS[mm.group(1)], text)
-    return InputError(f"dataset {name!r}: {text}", file=modes.source, row=row)
+    return InputError(f"dataset {name!r}: {text}", file=modes.source, row=row, dataset=name)
 
 
 def _fit_xi(name: str, sub: ModeSet, data: circle.CircleData | None, *, estimator: str,
@@ -275,7 +275,8 @@ def _fit_xi(name: str, sub: ModeSet, data: circle.CircleData | None, *, estimato
     n_ud = 0 if data is None else data.n
     if n_ud < MIN_FIT_MODES:
         raise _input_error(sub, f"dataset {name!r} has {n_ud} usable underdamped mode(s); "
-                                f"the fit of xi needs at least {MIN_FIT_MODES} (or give xi)")
+                                f"the fit of xi needs at least {MIN_FIT_MODES} (or give xi)",
+                           name)
     ests: dict[str, Any] = {}
     try:
         ests["wls"] = circle.fit_xi_wls(data)
@@ -284,7 +285,7 @@ def _fit_xi(name: str, sub: ModeSet, data: circle.CircleData | None, *, estimato
             ests["bootstrap"] = circle.fit_xi_bootstrap(data, n_boot=n_boot, seed=seed,
                                                         progress=progress)
     except ValueError as exc:
-        raise _input_error(sub, f"dataset {name!r}: {exc}") from exc
+        raise _input_error(sub, f"dataset {name!r}: {exc}", name) from exc
     pick = circle.recommend(ests) if estimator == "auto" else estimator
     return ests[pick], ests
 

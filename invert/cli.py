@@ -14,7 +14,6 @@ failure), so tests call ``main([...])`` in-process.
 from __future__ import annotations
 
 import argparse
-import ast
 import contextlib
 import os
 import platform
@@ -538,22 +537,17 @@ def _settings(kw: dict[str, Any], names: list[str]) -> dict[str, Any]:
     return s
 
 
-_DATASET_IN = re.compile(r"dataset ('(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\")")
-
-
 def _in_its_file(exc: Any, inputs: list[dict[str, Any]]) -> Any:
     """An analysis error about dataset D of several files, located in D's file."""
     from invert.io import InputError
 
-    m = _DATASET_IN.search(exc.reason)
-    if len(inputs) < 2 or m is None:
+    if len(inputs) < 2 or exc.dataset is None:
         return exc
-    name = ast.literal_eval(m.group(1))
-    path = next((i["path"] for i in inputs if name in i["datasets"]), None)
+    path = next((i["path"] for i in inputs if exc.dataset in i["datasets"]), None)
     if path is None:
         return exc
     return InputError(exc.reason, file=path, row=exc.row, column=exc.column, line=exc.line,
-                      parameter=exc.parameter)
+                      parameter=exc.parameter, dataset=exc.dataset)
 
 
 def branch_warnings(table: Any) -> list[str]:

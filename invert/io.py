@@ -191,6 +191,9 @@ class InputError(ValueError):
         1-based line of the file, for header problems.
     parameter : str or None
         Name of the function argument at fault, for parameter problems.
+    dataset : str or None
+        The dataset at fault, for problems of one dataset (the reason names it;
+        it is not repeated in the location).
     reason : str
         The message without the location.
     """
@@ -204,12 +207,14 @@ class InputError(ValueError):
         column: str | None = None,
         line: int | None = None,
         parameter: str | None = None,
+        dataset: str | None = None,
     ) -> None:
         self.file = None if file is None else str(file)
         self.row = None if row is None else int(row)
         self.column = None if column is None else str(column)
         self.line = None if line is None else int(line)
         self.parameter = parameter
+        self.dataset = None if dataset is None else str(dataset)
         self.reason = reason
         where = []
         if self.file is not None:
