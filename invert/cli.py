@@ -405,10 +405,10 @@ def check_out(out: Path, force: bool, protect: Sequence[str | os.PathLike] = ())
         parent = parent.parent
     if not parent.is_dir():
         raise UsageError(f"--out: {out} cannot be made: {parent} is a file, not a folder")
-    if _is_nonempty_dir(out) and not force:
-        raise UsageError(f"--out: folder {out} is not empty; use --force to replace it or "
-                         "choose another --out")
     if _is_nonempty_dir(out):
+        if not force:
+            raise UsageError(f"--out: folder {out} is not empty; use --force to replace it or "
+                             "choose another --out")
         top = out.resolve()
         for p in protect:
             if Path(p).resolve().is_relative_to(top):

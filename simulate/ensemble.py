@@ -53,8 +53,6 @@ SEED_RULE = ("member k (0-based) uses seed int(numpy.random.SeedSequence(seed).s
              ".generate_state(1, numpy.uint64)[0] >> 1), for its packing and its bootstrap")
 
 
-
-
 def _xi_ratio_minus_one(ds: Mapping[str, Any]) -> float | None:
     rec, true = get_path(ds, "xi", "recovered"), get_path(ds, "xi", "true")
     if rec is None or not true:
