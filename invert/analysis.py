@@ -7,14 +7,28 @@ on a :class:`~invert.modes.ModeSet`, for each dataset (damping level) apart:
    3rd-quadrant mirrors of listed modes (``partner >= 0``) count no mode; other
    underdamped entries are folded to the 4th quadrant (ω → −ω*);
 2. ξ from the circle of Eq. 11 with every estimator of :mod:`invert.circle`
-   (or a fixed ξ), the recommended one, and the diagnostics of the paper's
-   assumption (Rayleigh fit, free circle, trend of ξ_n) with a verdict;
-3. branches of overdamped roots (Eq. 24: ``+`` if |ω| < 2/ξ, ``−`` if > 2/ξ);
+   and the median of ξ_n, ξ of the overdamped roots and of the whole spectrum
+   (:mod:`invert.xi_heavy`, trace identity of Eq. 23), or a fixed ξ; the
+   recommended ones, and the diagnostics of the paper's assumption (Rayleigh
+   fit, free circle, trend of ξ_n) with a verdict;
+3. branches of overdamped roots (Eq. 24: ``+`` below, ``−`` above; split by
+   count when both roots of the pairs are listed, else at 2/ξ,
+   :func:`invert.xi_heavy.split_axis`);
 4. undamped frequencies ω0 (Eq. 18 for underdamped modes, Eq. 25 for ``−``
-   roots; each undamped mode counted once) with 1σ (:mod:`invert.undamped`);
+   roots; each undamped mode counted once) with 1σ (:mod:`invert.undamped`),
+   the σ of Eq. 25 holding that of its ξ;
 5. Δθ_n, ΔB̃_nn (Eq. 17) with 1σ and the Fig. 6 bounds (:mod:`invert.deviation`);
 6. the partial and total DOS (Figs. 2-4) on bins common to all datasets, and
    the collapse measure (largest pairwise KS distance) (:mod:`invert.dos`).
+
+Two ξ per dataset. ``DatasetAnalysis.xi`` is the ξ of the circle of Eq. 11
+(Fig. 1), used for Eq. 17 and the Fig. 6 bounds of the underdamped modes;
+``DatasetAnalysis.xi_branch`` is the ξ of Eqs. 24-25, used for the branches
+and the undamped frequencies of the overdamped roots. With ``estimator="auto"``
+the first is the circle's recommendation (:func:`invert.circle.recommend`) and
+the second the ``overdamped`` estimator wherever the dataset has enough axis
+roots (the underdamped modes that survive heavy damping are a biased sample,
+see :mod:`invert.xi_heavy`); a named estimator or a fixed ξ sets both.
 
 All numbers are SI: ω and ω0 in rad/s (e^{-iωt}), ξ in s, ΔB̃_nn in (rad/s)²,
 angles in rad.
@@ -25,7 +39,7 @@ DESIGN.md. ``flags`` holds ``;``-separated words:
 * ``partner``           — 3rd-quadrant mirror of a listed mode (counted through it);
 * ``folded``            — a 3rd-quadrant entry without a listed twin, folded to the 4th;
 * ``zero``              — near-zero mode (never in a DOS);
-* ``plus_branch``       — overdamped root with |ω| < 2/ξ: counts no mode;
+* ``plus_branch``       — overdamped root of the ``+`` branch (slow root): counts no mode;
 * ``no_xi``             — ξ ≤ 0: overdamped branch and Eq. 25 undefined;
 * ``no_intersection``   — underdamped with ξ|ω| > 2: no ΔB̃_nn (Fig. 5);
 * ``first_order_doubt`` — ξ|ω|/2 > ``doubt_threshold``: Eq. 17 doubtful;
@@ -43,7 +57,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from invert import circle
+from invert import circle, xi_heavy
 from invert.deviation import DOUBT_THRESHOLD, _deviation_xyr
 from invert.dos import collapse, dos_histogram
 from invert.io import InputError
@@ -72,7 +86,9 @@ __all__ = [
 
 TABLE_COLUMNS = ["dataset", "row", "re", "im", "class", "branch", "omega0", "omega0_err",
                  "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi", "flags"]
-ESTIMATOR_CHOICES = ("auto", "wls", "robust", "bootstrap")
+ESTIMATOR_CHOICES = ("auto", "wls", "robust", "bootstrap", "median", "overdamped", "whole")
+#: estimators of the circle (Eq. 11) on the underdamped modes
+CIRCLE_ESTIMATORS = ("wls", "robust", "bootstrap", "median")
 #: flag words in the order they are written (bit i of the internal mask = FLAGS[i])
 FLAGS = ("partner", "folded", "zero", "plus_branch", "no_xi", "no_intersection",
          "first_order_doubt", "no_sigma")
@@ -142,7 +158,8 @@ class DatasetAnalysis:
     n_partners : int
         3rd-quadrant mirrors of listed modes.
     xi : XiEstimate
-        The recommended estimate of ξ (s), or the fixed one (estimator "fixed").
+        The ξ of the circle (Eq. 11) in s used for Eq. 17: the recommended one,
+        the one named, or the fixed one (estimator "fixed").
     xi_estimators : dict
         Estimator name → XiEstimate.
     rayleigh, free_circle, trend
@@ -153,6 +170,12 @@ class DatasetAnalysis:
         This dataset's rows of :attr:`Analysis.table`.
     dos : pandas.DataFrame
         This dataset's rows of :attr:`Analysis.dos`.
+    xi_branch : XiEstimate or None
+        The ξ of Eqs. 24-25 in s (branches and ω0 of the overdamped roots);
+        None: the same as ``xi``.
+    branch_split : str
+        How the axis roots were split into branches (``count``, ``threshold``,
+        or ``""`` without overdamped roots).
     summary : dict
         ``n_counted`` (undamped modes counted per part), ``deviation``
         (number of ΔB̃_nn, flags, median/mean/min/max in (rad/s)²) and
@@ -173,6 +196,13 @@ class DatasetAnalysis:
     table: pd.DataFrame
     dos: pd.DataFrame = field(default_factory=pd.DataFrame)
     summary: dict = field(default_factory=dict)
+    xi_branch: Any = None
+    branch_split: str = ""
+
+    @property
+    def xi_dos(self) -> Any:
+        """The XiEstimate of Eqs. 24-25 (``xi_branch``, or ``xi`` where they are the same)."""
+        return self.xi if self.xi_branch is None else self.xi_branch
 
     def omega0(self, part: str = "total") -> np.ndarray:
         """Counted undamped frequencies in rad/s (``underdamped``, ``overdamped`` or ``total``)."""
@@ -187,7 +217,7 @@ class DatasetAnalysis:
     def to_dict(self) -> dict:
         """A ``report.json`` dataset entry (JSON-ready; SI units)."""
         w0 = self.omega0()
-        xi = self.xi.value
+        xi = self.xi_dos.value
         out = {
             "name": self.name,
             "n_modes": len(self.modes),
@@ -197,6 +227,9 @@ class DatasetAnalysis:
             "xi": self.xi.to_dict(),
             "xi_estimators": {k: v.to_dict() for k, v in self.xi_estimators.items()},
             "recommended_estimator": self.xi.estimator,
+            "xi_branch": self.xi_dos.to_dict(),
+            "branch_estimator": self.xi_dos.estimator,
+            "branch_split": self.branch_split or None,
             "rayleigh": None if self.rayleigh is None else self.rayleigh.to_dict(),
             "proportional_damping": {"consistent": self.proportional.consistent,
                                      "reason": self.proportional.reason,
@@ -204,7 +237,7 @@ class DatasetAnalysis:
             "free_circle": None if self.free_circle is None else self.free_circle.to_dict(),
             "trend": None if self.trend is None else self.trend.to_dict(),
             "critical_frequency": {"value": 2.0 / xi if xi > 0 else None, "unit": "rad/s",
-                                   "meaning": "2/xi: overdamped above, Eq. 24"},
+                                   "meaning": "2/xi_branch: overdamped above, Eq. 24"},
             "omega0_range": ([float(w0.min()), float(w0.max())] if w0.size else None),
             "deviation": self.summary.get("deviation"),
             "diagnostics_skipped": self.summary.get("diagnostics_skipped") or {},
@@ -270,24 +303,65 @@ def _mode_error(modes: ModeSet, name: str, pos: np.ndarray, exc: ValueError) -> 
     return InputError(f"dataset {name!r}: {text}", file=modes.source, row=row, dataset=name)
 
 
-def _fit_xi(name: str, sub: ModeSet, data: circle.CircleData | None, *, estimator: str,
-            n_boot: int, seed: int, progress: bool):
+def _fit_xi(name: str, sub: ModeSet, data: circle.CircleData | None, od_abs: np.ndarray,
+            od_sig: np.ndarray, w_ud: np.ndarray, *, estimator: str, split: str, n_boot: int,
+            seed: int, progress: bool):
+    """Every estimator of ξ on one dataset → (circle ξ, branch ξ, all estimates, skipped)."""
     n_ud = 0 if data is None else data.n
-    if n_ud < MIN_FIT_MODES:
-        raise _input_error(sub, f"dataset {name!r} has {n_ud} usable underdamped mode(s); "
-                                f"the fit of xi needs at least {MIN_FIT_MODES} (or give xi)",
-                           name)
     ests: dict[str, Any] = {}
-    try:
-        ests["wls"] = circle.fit_xi_wls(data)
-        ests["robust"] = circle.fit_xi_robust(data)
-        if n_boot > 0:
-            ests["bootstrap"] = circle.fit_xi_bootstrap(data, n_boot=n_boot, seed=seed,
-                                                        progress=progress)
-    except ValueError as exc:
-        raise _input_error(sub, f"dataset {name!r}: {exc}", name) from exc
-    pick = circle.recommend(ests) if estimator == "auto" else estimator
-    return ests[pick], ests
+    skipped: dict[str, str] = {}
+    if n_ud >= MIN_FIT_MODES:
+        try:
+            ests["wls"] = circle.fit_xi_wls(data)
+            ests["robust"] = circle.fit_xi_robust(data)
+            if n_boot > 0:
+                ests["bootstrap"] = circle.fit_xi_bootstrap(data, n_boot=n_boot, seed=seed,
+                                                            progress=progress)
+            ests["median"] = xi_heavy.fit_xi_median(data.xi_n)
+        except ValueError as exc:
+            raise _input_error(sub, f"dataset {name!r}: {exc}", name) from exc
+    else:
+        skipped["circle"] = (f"{n_ud} usable underdamped mode(s); the circle fit needs at "
+                             f"least {MIN_FIT_MODES}")
+    circ = circle.recommend(ests) if ests else None
+    start = ests[circ].value if circ else None
+    minus = None
+    if od_abs.size >= xi_heavy.MIN_AXIS_ROOTS:
+        try:
+            od = xi_heavy.fit_xi_overdamped(od_abs, od_sig, xi_start=start, split=split,
+                                            n_boot=n_boot, seed=seed)
+            ests["overdamped"] = od
+            minus, _ = xi_heavy.split_axis(od_abs, od.value, split)
+        except ValueError as exc:
+            skipped["overdamped"] = str(exc)
+    else:
+        skipped["overdamped"] = (f"{od_abs.size} overdamped root(s); it needs at least "
+                                 f"{xi_heavy.MIN_AXIS_ROOTS}")
+    if "overdamped" in ests or (od_abs.size == 0 and n_ud >= MIN_FIT_MODES):
+        try:
+            ests["whole"] = xi_heavy.fit_xi_whole(
+                w_ud, od_abs, xi_od=ests["overdamped"].value if minus is not None else None,
+                minus=minus, n_boot=n_boot, seed=seed)
+        except ValueError as exc:
+            skipped["whole"] = str(exc)
+    elif "whole" not in skipped:
+        skipped["whole"] = "needs the overdamped estimator (" + skipped.get(
+            "overdamped", skipped.get("circle", "")) + ")"
+    if not ests:
+        raise _input_error(sub, f"dataset {name!r} has {n_ud} usable underdamped mode(s) and "
+                                f"{od_abs.size} overdamped root(s); the fit of xi needs at least "
+                                f"{MIN_FIT_MODES} underdamped modes or {xi_heavy.MIN_AXIS_ROOTS} "
+                                "overdamped roots (or give xi)", name)
+    if estimator == "auto":
+        branch = "overdamped" if "overdamped" in ests else circ
+        if circ is None:
+            circ = "whole" if "whole" in ests else branch
+        return ests[circ], ests[branch], ests, skipped
+    if estimator not in ests:
+        why = skipped.get(estimator) or skipped.get("circle") or "not computed"
+        raise _input_error(sub, f"dataset {name!r}: estimator {estimator!r} cannot run: {why}",
+                           name)
+    return ests[estimator], ests[estimator], ests, skipped
 
 
 def _diagnostics(data: circle.CircleData | None, bad_data: str | None = None):
@@ -333,6 +407,7 @@ def analyze(
     seed: int = 0,
     progress: bool = False,
     doubt_threshold: float = DOUBT_THRESHOLD,
+    branch_split: str = "auto",
     **classify_kw: float,
 ) -> Analysis:
     """Analyse measured modes per dataset: ξ, ω0, DOS, ΔB̃_nn, diagnostics.
@@ -341,9 +416,12 @@ def analyze(
     ----------
     modes : ModeSet
         Measured modes (ω in rad/s, e^{-iωt}), one or several datasets.
-    estimator : {"auto", "wls", "robust", "bootstrap"}
-        Which estimate of ξ is used downstream (branches, Eq. 25, Eq. 17); all
-        are computed. "auto" takes :func:`invert.circle.recommend`'s choice.
+    estimator : {"auto", "wls", "robust", "bootstrap", "median", "overdamped", "whole"}
+        Which estimate of ξ is used downstream; all that can run are computed.
+        A name sets the ξ of Eq. 17 and of Eqs. 24-25 alike. "auto": the
+        circle's recommendation (:func:`invert.circle.recommend`) for Eq. 17
+        and, where the dataset has ≥ 4 overdamped roots, the ``overdamped``
+        estimator for Eqs. 24-25 (:mod:`invert.xi_heavy`).
     xi : float, optional
         A known ξ in s: no fit, estimator "fixed" (the diagnostics still run).
     xi_err : float
@@ -359,6 +437,10 @@ def analyze(
         Show tqdm progress over datasets and bootstrap replicates.
     doubt_threshold : float
         Flag ``first_order_doubt`` where ξ|ω|/2 exceeds it.
+    branch_split : {"auto", "count", "threshold"}
+        How the overdamped roots are split into the ``+`` and ``−`` branches
+        (:func:`invert.xi_heavy.split_axis`): by count when both roots of most
+        pairs are listed (``auto``), or at 2/ξ.
     **classify_kw
         Tolerances passed to :func:`invert.modes.classify` (``axis_rtol``,
         ``axis_nsigma``, ``zero_rtol``, ``zero_atol``).
@@ -377,6 +459,9 @@ def analyze(
     """
     if estimator not in ESTIMATOR_CHOICES:
         raise ValueError(f"estimator must be one of {ESTIMATOR_CHOICES}, got {estimator!r}")
+    if branch_split not in xi_heavy.SPLIT_RULES:
+        raise ValueError(f"branch_split must be one of {xi_heavy.SPLIT_RULES}, "
+                         f"got {branch_split!r}")
     if isinstance(n_boot, bool) or not isinstance(n_boot, (int, np.integer)) or n_boot < 0:
         raise ValueError(f"n_boot must be an int >= 0, got {n_boot!r}")
     if estimator == "bootstrap" and n_boot == 0 and xi is None:
@@ -442,19 +527,29 @@ def analyze(
         else:
             geo = (np.abs(w_ud.real), np.ascontiguousarray(w_ud.imag), np.abs(w_ud))
 
+        od_pos = np.flatnonzero(od)
+        w_od = om[od_pos]
+        a_od = np.abs(w_od)
+        s_od = _abs_err_xy(w_od.real, w_od.imag, a_od, sre[od_pos], sim[od_pos])
         if xi is None:
-            est, ests = _fit_xi(name, sub, data, estimator=estimator, n_boot=int(n_boot),
-                                seed=seed, progress=progress)
+            est, est_b, ests, xi_skipped = _fit_xi(
+                name, sub, data, a_od, s_od, w_ud, estimator=estimator, split=branch_split,
+                n_boot=int(n_boot), seed=seed, progress=progress)
         else:
-            est = fixed_xi(xi, xi_err, ud_pos.size)
-            ests = {"fixed": est}
+            est = est_b = fixed_xi(xi, xi_err, ud_pos.size)
+            ests, xi_skipped = {"fixed": est}, {}
         rayleigh, free, trend, skipped = _diagnostics(data, bad_data)
+        skipped.update({f"xi_{k}": v for k, v in xi_skipped.items()})
         verdict = circle.proportional_verdict(rayleigh, free, trend, skipped=skipped)
         data = None      # the fits are done: free its work arrays (geo keeps x, y, |ω|)
 
         xv = float(est.value)
         xe = float(est.stderr) if np.isfinite(est.stderr) else 0.0
         have_xi = bool(np.isfinite(xv) and xv > 0)
+        xbv = float(est_b.value)
+        xbe = float(est_b.stderr) if np.isfinite(est_b.stderr) else 0.0
+        have_xb = bool(np.isfinite(xbv) and xbv > 0)
+        split_used = ""
         w0 = np.full(om.size, np.nan)
         w0e = np.full(om.size, np.nan)
         if ud_pos.size:
@@ -463,15 +558,12 @@ def analyze(
         branch = np.zeros(om.size, dtype=np.int8)
         n_minus = 0
         if od.any():
-            if have_xi:
-                od_pos = np.flatnonzero(od)
-                w_od = om[od_pos]
-                a = np.abs(w_od)
-                plus = a * xv < 2.0
-                n_minus = int(od_pos.size - np.count_nonzero(plus))
+            if have_xb:
+                minus, split_used = xi_heavy.split_axis(a_od, xbv, branch_split)
+                plus = ~minus
+                n_minus = int(np.count_nonzero(minus))
                 branch[od_pos] = 2 - plus
-                w0[od_pos], w0e[od_pos] = omega0_overdamped(
-                    a, _abs_err_xy(w_od.real, w_od.imag, a, sre[od_pos], sim[od_pos]), xv, xe)
+                w0[od_pos], w0e[od_pos] = omega0_overdamped(a_od, s_od, xbv, xbe, minus=minus)
                 mask[od_pos[plus]] |= bit["plus_branch"]
             else:
                 mask[od] |= bit["no_xi"]
@@ -513,7 +605,8 @@ def analyze(
                   ZERO: int(np.count_nonzero(zero))}
         results[name] = dict(
             idx=idx, sub=sub, cl=cl, counts=counts, n_partners=int(np.count_nonzero(partner)),
-            est=est, ests=ests, rayleigh=rayleigh, free=free, trend=trend, verdict=verdict,
+            est=est, est_b=None if est_b is est else est_b, split=split_used,
+            ests=ests, rayleigh=rayleigh, free=free, trend=trend, verdict=verdict,
             dos_in={UNDERDAMPED: geo[2], OVERDAMPED: w0[od][np.isfinite(w0[od])]},
             summary={"n_counted": {UNDERDAMPED: n_ud, OVERDAMPED: n_minus,
                                    "total": n_ud + n_minus},
@@ -559,12 +652,14 @@ def analyze(
             n_partners=r["n_partners"], xi=r["est"], xi_estimators=r["ests"],
             rayleigh=r["rayleigh"], free_circle=r["free"], trend=r["trend"],
             proportional=r["verdict"], table=dt, dos=dd, summary=r["summary"],
+            xi_branch=r["est_b"], branch_split=r["split"],
         )
     settings = {
         "estimator": estimator, "xi": xi, "xi_err": xi_err if xi is not None else None,
         "bins": (bins if isinstance(bins, str) else np.asarray(bins).tolist()),
         "log_bins": bool(log_bins), "norm": norm, "smear": smear, "n_boot": int(n_boot),
         "seed": int(seed), "doubt_threshold": float(doubt_threshold),
+        "branch_split": branch_split,
         "classify": {k: float(v) for k, v in classify_kw.items()},
     }
     return Analysis(datasets=datasets, modes=modes, table=table, dos=dos, collapse=coll,

@@ -114,6 +114,8 @@ def omega0_overdamped(
     sigma: np.ndarray | float | None,
     xi: float,
     xi_err: float = 0.0,
+    *,
+    minus: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Undamped frequency of overdamped roots on the ``−`` branch, Eq. 25.
 
@@ -139,6 +141,12 @@ def omega0_overdamped(
         Damping parameter ξ in s (> 0).
     xi_err : float
         1σ of ξ in s (≥ 0).
+    minus : ndarray of bool, optional
+        The ``−`` branch of each root when split otherwise than at 2/ξ (by
+        count, :func:`invert.xi_heavy.split_axis`). A ``−`` root below 2/ξ
+        belongs to a mode near critical damping whose own ξ_n exceeds ξ; it
+        gets the critical-damping limit of Eq. 25, ω0 = a (Eq. 25 is a at
+        ξa = 2 and grows without bound as ξa → 1 on that side).
 
     Returns
     -------
@@ -153,12 +161,18 @@ def omega0_overdamped(
         raise ValueError(f"xi_err must be a finite number >= 0 (s), got {xi_err!r}")
     a = np.asarray(absw, dtype=float)
     sig = np.broadcast_to(np.asarray(np.nan if sigma is None else sigma, float), a.shape)
-    minus = overdamped_branch(a, xi) == "-"
-    q = np.where(minus, xi * a - 1.0, np.nan)  # ≥ 1 on the − branch
+    if minus is None:
+        minus = overdamped_branch(a, xi) == "-"
+    minus = np.asarray(minus, dtype=bool)
+    # a − root below 2/ξ (count split): the critical-damping limit ω0 = a of Eq. 25
+    below = minus & (xi * a < 2.0)
+    q = np.where(minus, np.where(below, 1.0, xi * a - 1.0), np.nan)
     omega0 = a / np.sqrt(q)
     q32 = q * np.sqrt(q)
     d_a = (xi * a - 2.0) / (2.0 * q32)
     d_xi = -(a * a) / (2.0 * q32)
+    d_a = np.where(below, 1.0, d_a)
+    d_xi = np.where(below, 0.0, d_xi)
     err = np.hypot(d_a * _nan0(sig), d_xi * xi_err)
     err = np.where(~np.isfinite(sig) & (xi_err == 0.0), np.nan, err)
     return omega0, err

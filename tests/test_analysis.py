@@ -52,10 +52,14 @@ def test_proportional_network_recovers_xi_omega0_and_zero_deviation(net, factor)
     truth = net["truth"]
     res = analyze(ModeSet.from_omega(omega), n_boot=50, seed=1)
     ds = res.datasets["0"]
-    assert set(ds.xi_estimators) == {"wls", "robust", "bootstrap"}
-    for name, est in ds.xi_estimators.items():
+    n_axis = int(np.count_nonzero(kind == "overdamped"))
+    expected = {"wls", "robust", "bootstrap", "median", "whole"}
+    assert set(ds.xi_estimators) == expected | ({"overdamped"} if n_axis >= 4 else set())
+    for name, est in ds.xi_estimators.items():   # B = K: every estimator is exact
         assert est.value == pytest.approx(xi, rel=1e-8), name
     assert ds.xi.value == pytest.approx(xi, rel=1e-8)
+    assert ds.xi_dos.value == pytest.approx(xi, rel=1e-8)
+    assert ds.xi_dos.estimator == ("overdamped" if n_axis >= 4 else ds.xi.estimator)
     t = res.table
     assert list(t.columns) == TABLE_COLUMNS and len(t) == omega.size
     np.testing.assert_array_equal(t["class"].to_numpy(), kind)
@@ -206,10 +210,10 @@ def test_partners_folding_zero_modes_and_branches():
 
 def test_too_few_underdamped_modes_raise_input_error_naming_file_and_dataset():
     rng = np.random.default_rng(4)
-    under, _, over, _ = proportional_modes(rng, 1, 3, 0.01)
+    under, _, over, _ = proportional_modes(rng, 1, 1, 0.01)
     good, _, _, _ = proportional_modes(rng, 10, 0, 0.01)
     omega = np.concatenate([good, under, over])
-    labels = np.array(["ok"] * 10 + ["sparse"] * 7)
+    labels = np.array(["ok"] * 10 + ["sparse"] * 3)
     with pytest.raises(InputError) as info:
         analyze(ModeSet.from_omega(omega, dataset=labels, source="spectra.csv"), n_boot=0)
     msg = str(info.value)
@@ -218,9 +222,23 @@ def test_too_few_underdamped_modes_raise_input_error_naming_file_and_dataset():
     res = analyze(ModeSet.from_omega(omega, dataset=labels), xi=0.01, n_boot=0)
     assert res.datasets["sparse"].xi.estimator == "fixed"
     with pytest.raises(ValueError, match="estimator"):
-        analyze(ModeSet.from_omega(good), estimator="median")
+        analyze(ModeSet.from_omega(good), estimator="mean")
     with pytest.raises(ValueError, match="xi"):
         analyze(ModeSet.from_omega(good), xi=-1.0)
+
+
+def test_overdamped_roots_alone_give_xi_when_too_few_modes_are_underdamped():
+    # 1 underdamped mode (no circle fit) and 3 overdamped pairs: B = K, so the sum of
+    # the axis roots gives ξ exactly (trace identity) and Eq. 25 every ω0
+    rng = np.random.default_rng(4)
+    under, w_u, over, w_o = proportional_modes(rng, 1, 3, 0.01)
+    ds = analyze(ModeSet.from_omega(np.concatenate([under, over])), n_boot=0).datasets["0"]
+    assert (ds.xi.estimator, ds.xi_dos.estimator) == ("whole", "overdamped")
+    assert ds.xi.value == pytest.approx(0.01, rel=1e-10)
+    assert ds.xi_dos.value == pytest.approx(0.01, rel=1e-10)
+    np.testing.assert_allclose(np.sort(ds.omega0()), np.sort(np.concatenate([w_u, w_o])),
+                               rtol=1e-9)
+    assert "xi_circle" in ds.summary["diagnostics_skipped"]
 
 
 def test_scaling_all_frequencies_scales_xi_inversely():
