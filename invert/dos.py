@@ -126,7 +126,7 @@ def _edges(pooled: np.ndarray, bins: BinsSpec, log_bins: bool,
         if pooled.size == 0:
             return np.empty(0)
         lo, hi = float(pooled.min()), float(pooled.max())
-        if hi == lo:
+        if hi - lo <= 1e-9 * hi:          # one value (to rounding): a ±5 % window around it
             lo, hi = lo * 0.95, hi * 1.05
         inside = pooled
 
@@ -140,10 +140,7 @@ def _edges(pooled: np.ndarray, bins: BinsSpec, log_bins: bool,
     if isinstance(bins, str):
         if bins != "auto":
             raise ValueError(f"bins must be 'auto', an int, a width or edges, got {bins!r}")
-        if inside.size < 2:
-            nb = 1
-        else:
-            nb = np.histogram_bin_edges(fwd(inside), bins="auto", range=(flo, fhi)).size - 1
+        nb = 1 if inside.size < 2 else _auto_bins(fwd(inside), fhi - flo)
         edges = back(np.linspace(flo, fhi, nb + 1))
     elif isinstance(bins, (bool, np.bool_)):
         raise ValueError(f"bins must be 'auto', an int, a width or edges, got {bins!r}")
@@ -166,6 +163,22 @@ def _edges(pooled: np.ndarray, bins: BinsSpec, log_bins: bool,
         # exact end points despite the round trip through log10
         edges[0], edges[-1] = min(edges[0], lo), max(edges[-1], hi)
     return edges
+
+
+def _auto_bins(x: np.ndarray, span: float) -> int:
+    """numpy's ``bins="auto"`` count (the narrower of Sturges' and Freedman-Diaconis' widths).
+
+    Capped at ten bins per value: a near-degenerate sample (many ω0 equal to
+    rounding, a tiny interquartile range) would otherwise ask for ~10^15 bins.
+    """
+    n = x.size
+    sturges = span / (np.log2(n) + 1.0)
+    iqr = float(np.subtract(*np.percentile(x, [75, 25])))
+    fd = 2.0 * iqr * n ** (-1.0 / 3.0)
+    width = min(sturges, fd) if fd > 0 else sturges
+    if not width > 0:
+        return 1
+    return int(min(np.ceil(span / width), 10 * n))
 
 
 def _smeared_weights(x: np.ndarray, edges: np.ndarray, width: float,

@@ -192,3 +192,13 @@ def test_equal_bins_count_values_on_the_edges_like_the_edges_say():
     expected = np.bincount(k, minlength=edges.size - 1)
     got = df[df.part == "underdamped"]["count"].to_numpy()
     np.testing.assert_array_equal(got, expected)
+
+
+def test_auto_bins_survive_a_near_degenerate_sample():
+    # twelve ω0 equal to rounding (modes piled at 2/ξ by Eq. 25) and one apart: numpy's
+    # Freedman-Diaconis width is ~1e-11 of the range and asked for ~1e15 bins
+    w0 = np.concatenate([37621.28781215035 + np.arange(12) * 1e-11, [640.7]])
+    dos = dos_histogram({"d": {"overdamped": w0}})
+    tot = dos[dos.part == "total"]
+    assert 1 <= len(tot) <= 10 * w0.size
+    assert tot["count"].sum() == w0.size
