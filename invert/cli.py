@@ -36,7 +36,8 @@ DEFAULT_OUT = "granular-dos-out"
 ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
 DEFAULT_FORMATS = ("json", "csv", "md", "html", "png")
 IMAGE_FORMATS = ("png", "svg", "pdf")
-ESTIMATORS = ("auto", "wls", "robust", "bootstrap")
+ESTIMATORS = ("auto", "wls", "robust", "bootstrap", "median", "overdamped", "whole")
+BRANCH_SPLITS = ("auto", "count", "threshold")
 #: Most DOS bins --bins or --bin-width may ask for (a histogram, its CSV and figures).
 MAX_BINS = 100_000
 NORMS = ("count", "density", "area")
@@ -110,11 +111,21 @@ def get_parser() -> argparse.ArgumentParser:
                    help="analyse only this dataset (repeatable; default: all)")
     g = p.add_argument_group("damping parameter xi")
     g.add_argument("--estimator", choices=ESTIMATORS, default="auto",
-                   help="which fit of the circle is used downstream (all are reported): "
-                        "wls (weighted least squares, lmfit), robust (rejects outlying "
-                        "modes), bootstrap (seeded, percentile intervals), auto (robust "
-                        "when outliers matter, else wls, or bootstrap when the wls chi2 is "
-                        "bad) [default: %(default)s]")
+                   help="which xi is used downstream (all that can run are reported). "
+                        "The circle of Eq. 11 on the underdamped modes: wls (weighted least "
+                        "squares, lmfit), robust (rejects outlying modes), bootstrap "
+                        "(seeded, percentile intervals), median (median of the modes' "
+                        "xi_n); from the roots: overdamped (the sum of the overdamped roots, "
+                        "the xi of the modes Eq. 25 maps), whole (sum of all roots over "
+                        "sum omega0^2). auto: the circle's best (robust when outliers "
+                        "matter, else wls, or bootstrap when the wls chi2 is bad) for "
+                        "Eq. 17, and overdamped for the branches and Eq. 25 where a dataset "
+                        "has >= 4 overdamped roots [default: %(default)s]")
+    g.add_argument("--branch-split", choices=BRANCH_SPLITS, default="auto",
+                   help="split of the overdamped roots into the + (slow) and - (fast) "
+                        "branch of Eq. 24: count (the larger half are -, as every mode has "
+                        "one root of each), threshold (at 2/xi), auto (count when both "
+                        "roots of most pairs are listed) [default: %(default)s]")
     g.add_argument("--xi", metavar="VALUE",
                    help="fix xi for every dataset instead of fitting it, in --xi-unit (or "
                         "with a suffix, e.g. 3.2e-5s, 0.2ms, 0.2 2pi-ms)")
@@ -517,6 +528,7 @@ def _analysis_kwargs(args: argparse.Namespace, si_per_unit: float) -> dict[str, 
         bins = "auto"
     kw: dict[str, Any] = {
         "estimator": args.estimator, "xi": xi, "xi_err": xi_err or 0.0, "bins": bins,
+        "branch_split": args.branch_split,
         "log_bins": bool(args.log_bins), "norm": args.norm,
         "smear": parse_frequency(args.smear, si_per_unit, flag="--smear"),
         "n_boot": int(args.n_boot), "seed": int(args.seed),
@@ -531,6 +543,7 @@ def _settings(kw: dict[str, Any], names: list[str]) -> dict[str, Any]:
     s = {"estimator": kw["estimator"], "xi": kw["xi"], "xi_err": kw["xi_err"],
          "bins": kw["bins"], "log_bins": kw["log_bins"], "norm": kw["norm"],
          "smear": kw["smear"], "n_boot": kw["n_boot"], "seed": kw["seed"],
+         "branch_split": kw["branch_split"],
          "datasets": names,
          "units": {"xi": "s", "bins": "decades" if kw["log_bins"]
                    and isinstance(kw["bins"], float) else "rad/s", "smear": "rad/s"}}

@@ -471,7 +471,7 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
     sym = f"{units.xi_symbol} ({units.xi_unit})"
     lines = [f"granular-dos invert: {len(inputs)} file(s), {len(ds_list)} dataset(s); "
              f"{units.freq_symbol} in {units.freq_unit}; {sym} [68 % interval], "
-             "* = recommended"]
+             "* = recommended (circle, Eq. 17), † = used for Eq. 25 (overdamped DOS)"]
     for ds in ds_list:
         under, over, zero = _counts(ds)
         lines.append(f"{ds.get('name')}: {ds.get('n_modes', under + over + zero)} modes "
@@ -481,9 +481,10 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
         rec_name = rec.get("estimator")
         if rec_name not in ests:
             ests = {rec_name: rec, **ests}
-        width = max(len(str(n)) for n in ests) + 1
+        branch_name = ds.get("branch_estimator") or rec_name
+        width = max(len(str(n)) for n in ests) + 2
         for k, (name, est) in enumerate(ests.items()):
-            mark = "*" if name == rec_name else " "
+            mark = ("*" if name == rec_name else "") + ("†" if name == branch_name else "")
             head = f"  {sym}" if k == 0 else " " * (len(sym) + 2)
             lines.append(f"{head}  {str(name) + mark:<{width}} {xi_text(est, units)}")
         word, reason = _verdict(ds)
@@ -509,8 +510,10 @@ def _xi_rows(ds: Mapping[str, Any], units: DisplayUnits) -> list[list[str]]:
     ests = dict(ds.get("xi_estimators") or {})
     if rec.get("estimator") not in ests:
         ests = {rec.get("estimator", "recommended"): rec, **ests}
+    branch_name = ds.get("branch_estimator") or rec.get("estimator")
     for name, est in ests.items():
-        mark = "yes" if name == rec.get("estimator") else ""
+        mark = ", ".join(w for w, ok in (("circle, Eq. 17", name == rec.get("estimator")),
+                                          ("Eq. 25, DOS", name == branch_name)) if ok)
         f = units.xi_factor
         stderr = est.get("stderr")
         rows.append([str(name), mark, xi_text(est, units, ci="ci68"),
@@ -520,7 +523,7 @@ def _xi_rows(ds: Mapping[str, Any], units: DisplayUnits) -> list[list[str]]:
     return rows
 
 
-XI_HEADER = ("estimator", "recommended", "{sym} [68 %] ({u})", "95 % ({u})", "1σ ({u})",
+XI_HEADER = ("estimator", "used for", "{sym} [68 %] ({u})", "95 % ({u})", "1σ ({u})",
              "ξ (SI)", "modes used")
 
 
@@ -661,10 +664,18 @@ def _xi_intro(units: DisplayUnits) -> str:
     if units.cyclic:
         return (f"ξ (unit: time) is shown as {units.xi_symbol} in {units.xi_unit}, matching "
                 f"{units.freq_symbol} in {units.freq_unit} as in the paper (the circle reads "
-                f"|f + i/(2πξ)| = 1/(2πξ)), and in SI (s). The recommended estimate is used "
-                "for everything downstream.")
+                f"|f + i/(2πξ)| = 1/(2πξ)), and in SI (s). " + _XI_USE)
     return (f"ξ is shown in {units.xi_unit}, matching ω in {units.freq_unit}, and in SI (s). "
-            "The recommended estimate is used for everything downstream.")
+            + _XI_USE)
+
+
+_XI_USE = ("wls, robust, bootstrap and median fit the circle of Eq. 11 to the underdamped "
+           "modes; overdamped reads ξ from the sum of the overdamped roots (the ξ of the modes "
+           "that Eq. 25 maps), whole from the sum of all roots over Σ ω0² (trace of Eq. 23). "
+           "The circle's recommended estimate is used for Eq. 17 (ΔB̃_nn); the overdamped "
+           "one, where there are overdamped roots, for the branches and Eq. 25 — at heavy "
+           "damping the underdamped modes that survive are the less damped ones, so the "
+           "circle's ξ is too small for them.")
 
 
 def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUnits,
