@@ -177,7 +177,8 @@ def _solve_overdamped(s_minus: np.ndarray, total: float) -> float:
         b *= 2.0
         if b > lo * 1e15:
             raise ValueError("the overdamped estimator found no root")
-    return float(optimize.brentq(f, a, b, xtol=lo * 1e-15, rtol=4 * np.finfo(float).eps, maxiter=200))
+    return float(optimize.brentq(f, a, b, xtol=lo * 1e-15, rtol=4 * np.finfo(float).eps,
+                                 maxiter=200))
 
 
 def _solve_overdamped_weighted(s_minus: np.ndarray, W: np.ndarray, totals: np.ndarray,
