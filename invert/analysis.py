@@ -59,6 +59,7 @@ from tqdm.auto import tqdm
 
 from invert import circle, xi_heavy
 from invert.deviation import DOUBT_THRESHOLD, _deviation_xyr
+from invert.dos_band import MAX_BAND_CELLS, dos_band, draw_omega0
 from invert.dos import collapse, dos_histogram
 from invert.io import InputError
 from invert.modes import (
@@ -386,6 +387,32 @@ _CLASS_OBJ = np.asarray(CLASSES, dtype=object)
 _BRANCH_OBJ = np.asarray(["", "+", "-"], dtype=object)
 
 
+def _with_band(dos: pd.DataFrame, results: dict, n_band: int, seed: int, norm: str,
+               smear: float | None) -> pd.DataFrame:
+    """``dos`` with the 68 % band columns (NaN where no band was drawn)."""
+    attrs = dict(dos.attrs)
+    edges = attrs.get("edges", np.empty(0))
+    draws, used = {}, {}
+    if n_band and len(edges) >= 2:
+        rng = np.random.default_rng([int(seed), 0xBA4D])
+        for name, r in results.items():
+            b = r["band_in"]
+            if b is None:
+                continue
+            size = max(b[0].size + b[2].size, 1)
+            n = int(min(n_band, max(10, MAX_BAND_CELLS // size)))
+            draws[name] = list(draw_omega0(*b[:7], b[7], n, rng))
+            used[name] = n
+    band = dos_band(draws, edges, norm=norm, smear=smear) if draws else None
+    if band is None or band.empty:
+        out = dos.assign(density_lo=np.nan, density_hi=np.nan)
+    else:
+        out = dos.merge(band, on=["dataset", "part", "omega0_lo", "omega0_hi"], how="left")
+    out.attrs.update(attrs)
+    out.attrs["band_draws"] = used
+    return out
+
+
 def _flag_strings(mask: np.ndarray) -> np.ndarray:
     """Turn bit masks into ';'-joined flag words (a lookup table over all masks)."""
     words = np.array([";".join(f for i, f in enumerate(FLAGS) if (m >> i) & 1)
@@ -408,6 +435,7 @@ def analyze(
     progress: bool = False,
     doubt_threshold: float = DOUBT_THRESHOLD,
     branch_split: str = "auto",
+    n_band: int = 200,
     **classify_kw: float,
 ) -> Analysis:
     """Analyse measured modes per dataset: ξ, ω0, DOS, ΔB̃_nn, diagnostics.
@@ -441,6 +469,10 @@ def analyze(
         How the overdamped roots are split into the ``+`` and ``−`` branches
         (:func:`invert.xi_heavy.split_axis`): by count when both roots of most
         pairs are listed (``auto``), or at 2/ξ.
+    n_band : int
+        Draws for the DOS's 68 % uncertainty band (ξ of Eq. 25 and the modes'
+        σ resampled, :mod:`invert.dos_band`): columns ``density_lo``,
+        ``density_hi`` of :attr:`Analysis.dos`; 0: no band (NaN columns).
     **classify_kw
         Tolerances passed to :func:`invert.modes.classify` (``axis_rtol``,
         ``axis_nsigma``, ``zero_rtol``, ``zero_atol``).
@@ -464,6 +496,8 @@ def analyze(
                          f"got {branch_split!r}")
     if isinstance(n_boot, bool) or not isinstance(n_boot, (int, np.integer)) or n_boot < 0:
         raise ValueError(f"n_boot must be an int >= 0, got {n_boot!r}")
+    if isinstance(n_band, bool) or not isinstance(n_band, (int, np.integer)) or n_band < 0:
+        raise ValueError(f"n_band must be an int >= 0, got {n_band!r}")
     if estimator == "bootstrap" and n_boot == 0 and xi is None:
         raise ValueError("estimator 'bootstrap' needs n_boot > 0")
     if xi is not None:
@@ -608,6 +642,8 @@ def analyze(
             est=est, est_b=None if est_b is est else est_b, split=split_used,
             ests=ests, rayleigh=rayleigh, free=free, trend=trend, verdict=verdict,
             dos_in={UNDERDAMPED: geo[2], OVERDAMPED: w0[od][np.isfinite(w0[od])]},
+            band_in=(geo[2], _abs_err_xy(*geo, u_sre, u_sim), a_od, s_od, xbv, xbe,
+                     est_b.replicates, branch_split) if have_xb or not od.any() else None,
             summary={"n_counted": {UNDERDAMPED: n_ud, OVERDAMPED: n_minus,
                                    "total": n_ud + n_minus},
                      "deviation": {**dev_summary, "unit": "(rad/s)^2"},
@@ -639,6 +675,7 @@ def analyze(
 
     dos_in = {name: r["dos_in"] for name, r in results.items()}
     dos = dos_histogram(dos_in, bins=bins, log_bins=log_bins, norm=norm, smear=smear)
+    dos = _with_band(dos, results, n_band, seed, norm, smear)
     # one dataset has no collapse to measure: no pooled copy of its ω0
     coll = None if single else collapse(
         {k: np.concatenate(list(v.values())) for k, v in dos_in.items()})
@@ -659,7 +696,7 @@ def analyze(
         "bins": (bins if isinstance(bins, str) else np.asarray(bins).tolist()),
         "log_bins": bool(log_bins), "norm": norm, "smear": smear, "n_boot": int(n_boot),
         "seed": int(seed), "doubt_threshold": float(doubt_threshold),
-        "branch_split": branch_split,
+        "branch_split": branch_split, "n_band": int(n_band),
         "classify": {k: float(v) for k, v in classify_kw.items()},
     }
     return Analysis(datasets=datasets, modes=modes, table=table, dos=dos, collapse=coll,

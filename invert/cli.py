@@ -121,6 +121,10 @@ def get_parser() -> argparse.ArgumentParser:
                         "matter, else wls, or bootstrap when the wls chi2 is bad) for "
                         "Eq. 17, and overdamped for the branches and Eq. 25 where a dataset "
                         "has >= 4 overdamped roots [default: %(default)s]")
+    g.add_argument("--n-band", type=int, default=200, metavar="N",
+                   help="draws for the 68 %% uncertainty band of the DOS (the xi of Eq. 25 "
+                        "and the modes' sigma resampled; dos.csv density_lo/density_hi, "
+                        "shaded in dos.png); 0: no band [default: %(default)s]")
     g.add_argument("--branch-split", choices=BRANCH_SPLITS, default="auto",
                    help="split of the overdamped roots into the + (slow) and - (fast) "
                         "branch of Eq. 24: count (the larger half are -, as every mode has "
@@ -275,6 +279,8 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.n_boot < 0 or (args.n_boot == 0 and args.estimator == "bootstrap"):
         raise UsageError(f"--n-boot: must be >= 1 (>= 0 unless --estimator bootstrap), "
                          f"got {args.n_boot}")
+    if not 0 <= args.n_band <= 100_000:
+        raise UsageError(f"--n-band: must be between 0 and 100000, got {args.n_band}")
     if args.bins is not None and not 1 <= args.bins <= MAX_BINS:
         raise UsageError(f"--bins: must be between 1 and {MAX_BINS}, got {args.bins}")
     if args.seed < 0:
@@ -528,7 +534,7 @@ def _analysis_kwargs(args: argparse.Namespace, si_per_unit: float) -> dict[str, 
         bins = "auto"
     kw: dict[str, Any] = {
         "estimator": args.estimator, "xi": xi, "xi_err": xi_err or 0.0, "bins": bins,
-        "branch_split": args.branch_split,
+        "branch_split": args.branch_split, "n_band": int(args.n_band),
         "log_bins": bool(args.log_bins), "norm": args.norm,
         "smear": parse_frequency(args.smear, si_per_unit, flag="--smear"),
         "n_boot": int(args.n_boot), "seed": int(args.seed),
@@ -543,7 +549,7 @@ def _settings(kw: dict[str, Any], names: list[str]) -> dict[str, Any]:
     s = {"estimator": kw["estimator"], "xi": kw["xi"], "xi_err": kw["xi_err"],
          "bins": kw["bins"], "log_bins": kw["log_bins"], "norm": kw["norm"],
          "smear": kw["smear"], "n_boot": kw["n_boot"], "seed": kw["seed"],
-         "branch_split": kw["branch_split"],
+         "branch_split": kw["branch_split"], "n_band": kw["n_band"],
          "datasets": names,
          "units": {"xi": "s", "bins": "decades" if kw["log_bins"]
                    and isinstance(kw["bins"], float) else "rad/s", "smear": "rad/s"}}

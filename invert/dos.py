@@ -50,6 +50,7 @@ __all__ = [
     "dos_edges",
     "dos_histogram",
     "ks_distance",
+    "smeared_weights",
 ]
 
 PARTS = ("underdamped", "overdamped", "total")
@@ -181,7 +182,7 @@ def _auto_bins(x: np.ndarray, span: float) -> int:
     return int(min(np.ceil(span / width), 10 * n))
 
 
-def _smeared_weights(x: np.ndarray, edges: np.ndarray, width: float,
+def smeared_weights(x: np.ndarray, edges: np.ndarray, width: float,
                      chunk: int = 65536) -> tuple[np.ndarray, np.ndarray]:
     """Σ_i w_ik and Σ_i w_ik² for truncated Gaussians of width ``width`` at x."""
     nb = edges.size - 1
@@ -290,7 +291,7 @@ def dos_histogram(
                              else np.histogram(x, edges))[0].astype(np.int64)
                     sums[part] = (count, count.astype(float))
                 else:
-                    sums[part] = _smeared_weights(x, edges, float(smear))
+                    sums[part] = smeared_weights(x, edges, float(smear))
             if "total" not in sums:
                 # Σw and Σw² add up over the parts: no second pass over all modes
                 sums["total"] = (sum(c for c, _ in sums.values()), sum(v for _, v in sums.values()))

@@ -267,7 +267,8 @@ def dos_figure(
     dos : DataFrame
         dos.csv columns: ``dataset``, ``part``, ``omega0_lo``, ``omega0_hi``
         (rad/s), ``count``, ``density``, ``density_err`` (per rad/s unless
-        ``norm`` is ``count``).
+        ``norm`` is ``count``), optionally ``density_lo``, ``density_hi`` (the
+        68 % band, drawn shaded).
     units : DisplayUnits
         x axis in the input's unit; densities per that unit.
     norm : {"count", "density", "area"}
@@ -293,6 +294,7 @@ def dos_figure(
               "total": "total = underdamped + overdamped (Fig. 4)"}
     lab = dos["dataset"].astype(str).to_numpy()
     part = dos["part"].astype(str).to_numpy()
+    banded = False
     for ax, p in zip(axes, ("underdamped", "overdamped", "total"), strict=True):
         drawn = False
         for i, name in enumerate(names):
@@ -307,6 +309,11 @@ def dos_figure(
             # earlier datasets drawn wider, so identical histograms (a collapse) stay visible
             lw = max(1.0, 2.6 - 1.6 * i / max(len(names) - 1, 1))
             ax.stairs(y, np.append(lo, hi[-1]), color=c, lw=lw, label=name)
+            if "density_lo" in d and np.isfinite(d["density_lo"].to_numpy(float)).any():
+                ax.stairs(d["density_hi"].to_numpy(float) * yscale, np.append(lo, hi[-1]),
+                          baseline=d["density_lo"].to_numpy(float) * yscale, fill=True,
+                          color=c, alpha=0.2, lw=0)
+                banded = True
             # error bars dodged within the bin, one position per dataset
             shift = (i - (len(names) - 1) / 2) / max(len(names), 1) * 0.5
             if log_bins:
@@ -333,7 +340,8 @@ def dos_figure(
         fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
                    title="dataset", fontsize=8.5)
     axes[-1].set_xlabel(f"undamped frequency {units.freq_symbol}0  ({units.freq_unit})")
-    title = "Undamped density of states deduced from the damped modes (error bars: Poisson 1σ)"
+    title = "Undamped density of states deduced from the damped modes (error bars: Poisson 1σ"
+    title += ";\nshaded: 68 % band from the ξ of Eq. 25 and the modes' σ)" if banded else ")"
     if collapse and collapse.get("ks") is not None:
         pair = collapse.get("pair") or []
         title += (f"\ncollapse of the datasets: largest Kolmogorov–Smirnov distance of ω0 "

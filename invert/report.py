@@ -33,7 +33,8 @@ SCHEMA = "granular-dos/report/1"
 #: Columns of modes.csv and dos.csv, in order (DESIGN.md).
 MODES_COLUMNS = ("dataset", "row", "re", "im", "class", "branch", "omega0", "omega0_err",
                  "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi", "flags")
-DOS_COLUMNS = ("dataset", "part", "omega0_lo", "omega0_hi", "count", "density", "density_err")
+DOS_COLUMNS = ("dataset", "part", "omega0_lo", "omega0_hi", "count", "density", "density_err",
+               "density_lo", "density_hi")
 
 #: Frequency unit -> multiplier to Hz (cyclic) or rad/s (angular).
 UNIT_MULTIPLIER = {"hz": 1.0, "khz": 1e3, "mhz": 1e6, "ghz": 1e9,
