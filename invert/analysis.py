@@ -59,8 +59,8 @@ from tqdm.auto import tqdm
 
 from invert import circle, xi_heavy
 from invert.deviation import DOUBT_THRESHOLD, _deviation_xyr
-from invert.dos_band import MAX_BAND_CELLS, dos_band, draw_omega0
 from invert.dos import collapse, dos_histogram
+from invert.dos_band import MAX_BAND_CELLS, dos_band, draw_omega0
 from invert.io import InputError
 from invert.modes import (
     CLASSES,
