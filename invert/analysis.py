@@ -62,6 +62,7 @@ from invert.deviation import DOUBT_THRESHOLD, _deviation_xyr
 from invert.dos import collapse, dos_histogram
 from invert.dos_band import MAX_BAND_CELLS, dos_band, draw_omega0
 from invert.io import InputError
+from invert.joint import joint_dos, joint_name, joint_summary
 from invert.modes import (
     CLASSES,
     OVERDAMPED,
@@ -266,6 +267,10 @@ class Analysis:
         (:func:`invert.dos.collapse`); None for one dataset.
     settings : dict
         The options the analysis ran with.
+    joint : dict or None
+        With ``joint=True`` and several datasets: the collapse test of Fig. 4
+        over every pair of levels and the label of the joint DOS rows in
+        ``dos`` (:func:`invert.joint.joint_summary`).
     """
 
     datasets: dict[str, DatasetAnalysis]
@@ -274,12 +279,14 @@ class Analysis:
     dos: pd.DataFrame
     collapse: dict | None
     settings: dict
+    joint: dict | None = None
 
     def to_dict(self) -> dict:
         """``{"datasets": [...], "collapse": ..., "settings": ...}`` for ``report.json``."""
         return jsonable({
             "datasets": [d.to_dict() for d in self.datasets.values()],
             "collapse": self.collapse,
+            "joint": self.joint,
             "settings": self.settings,
         })
 
@@ -436,6 +443,7 @@ def analyze(
     doubt_threshold: float = DOUBT_THRESHOLD,
     branch_split: str = "auto",
     n_band: int = 200,
+    joint: bool = False,
     **classify_kw: float,
 ) -> Analysis:
     """Analyse measured modes per dataset: ξ, ω0, DOS, ΔB̃_nn, diagnostics.
@@ -473,6 +481,10 @@ def analyze(
         Draws for the DOS's 68 % uncertainty band (ξ of Eq. 25 and the modes'
         σ resampled, :mod:`invert.dos_band`): columns ``density_lo``,
         ``density_hi`` of :attr:`Analysis.dos`; 0: no band (NaN columns).
+    joint : bool
+        The datasets are damping levels of one medium: add the joint DOS (mean
+        of the levels' DOS, rows labelled ``joint``) and the collapse test of
+        Fig. 4 (:mod:`invert.joint`) as :attr:`Analysis.joint`.
     **classify_kw
         Tolerances passed to :func:`invert.modes.classify` (``axis_rtol``,
         ``axis_nsigma``, ``zero_rtol``, ``zero_atol``).
@@ -676,6 +688,19 @@ def analyze(
     dos_in = {name: r["dos_in"] for name, r in results.items()}
     dos = dos_histogram(dos_in, bins=bins, log_bins=log_bins, norm=norm, smear=smear)
     dos = _with_band(dos, results, n_band, seed, norm, smear)
+    joint_info = None
+    if joint and len(names) >= 2:
+        label = joint_name(names)
+        attrs = dict(dos.attrs)
+        jd = joint_dos(dos, names, label)
+        dos.attrs, jd.attrs = {}, {}            # concat compares attrs (an ndarray of edges)
+        dos = pd.concat([dos, jd], ignore_index=True)
+        dos.attrs.update(attrs)
+        w_tot = {k: np.concatenate(list(v.values())) for k, v in dos_in.items()}
+        joint_info = joint_summary(w_tot, {k: float((r["est_b"] or r["est"]).value)
+                                           for k, r in results.items()})
+        if joint_info is not None:
+            joint_info["label"] = label
     # one dataset has no collapse to measure: no pooled copy of its ω0
     coll = None if single else collapse(
         {k: np.concatenate(list(v.values())) for k, v in dos_in.items()})
@@ -696,8 +721,8 @@ def analyze(
         "bins": (bins if isinstance(bins, str) else np.asarray(bins).tolist()),
         "log_bins": bool(log_bins), "norm": norm, "smear": smear, "n_boot": int(n_boot),
         "seed": int(seed), "doubt_threshold": float(doubt_threshold),
-        "branch_split": branch_split, "n_band": int(n_band),
+        "branch_split": branch_split, "n_band": int(n_band), "joint": bool(joint),
         "classify": {k: float(v) for k, v in classify_kw.items()},
     }
     return Analysis(datasets=datasets, modes=modes, table=table, dos=dos, collapse=coll,
-                    settings=settings)
+                    settings=settings, joint=joint_info)

@@ -125,6 +125,11 @@ def get_parser() -> argparse.ArgumentParser:
                    help="draws for the 68 %% uncertainty band of the DOS (the xi of Eq. 25 "
                         "and the modes' sigma resampled; dos.csv density_lo/density_hi, "
                         "shaded in dos.png); 0: no band [default: %(default)s]")
+    g.add_argument("--joint", action="store_true",
+                   help="the datasets (of one or more files) are damping levels of one "
+                        "medium: add their joint DOS (the mean of the levels' DOS, dataset "
+                        "'joint' in dos.csv), test the collapse of Fig. 4 over every pair "
+                        "of levels (KS distance, p-value, Bonferroni) and draw collapse.png")
     g.add_argument("--branch-split", choices=BRANCH_SPLITS, default="auto",
                    help="split of the overdamped roots into the + (slow) and - (fast) "
                         "branch of Eq. 24: count (the larger half are -, as every mode has "
@@ -535,6 +540,7 @@ def _analysis_kwargs(args: argparse.Namespace, si_per_unit: float) -> dict[str, 
     kw: dict[str, Any] = {
         "estimator": args.estimator, "xi": xi, "xi_err": xi_err or 0.0, "bins": bins,
         "branch_split": args.branch_split, "n_band": int(args.n_band),
+        "joint": bool(args.joint),
         "log_bins": bool(args.log_bins), "norm": args.norm,
         "smear": parse_frequency(args.smear, si_per_unit, flag="--smear"),
         "n_boot": int(args.n_boot), "seed": int(args.seed),
@@ -549,7 +555,7 @@ def _settings(kw: dict[str, Any], names: list[str]) -> dict[str, Any]:
     s = {"estimator": kw["estimator"], "xi": kw["xi"], "xi_err": kw["xi_err"],
          "bins": kw["bins"], "log_bins": kw["log_bins"], "norm": kw["norm"],
          "smear": kw["smear"], "n_boot": kw["n_boot"], "seed": kw["seed"],
-         "branch_split": kw["branch_split"], "n_band": kw["n_band"],
+         "branch_split": kw["branch_split"], "n_band": kw["n_band"], "joint": kw["joint"],
          "datasets": names,
          "units": {"xi": "s", "bins": "decades" if kw["log_bins"]
                    and isinstance(kw["bins"], float) else "rad/s", "smear": "rad/s"}}
@@ -698,6 +704,7 @@ def run(args: argparse.Namespace) -> int:
     report = build_report(
         datasets, inputs=inputs, settings=settings,
         software=software_versions(), collapse=analysis.collapse, warnings=user_warnings,
+        joint=analysis.joint,
         created=datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
     )
     table = analysis.table
@@ -718,7 +725,8 @@ def run(args: argparse.Namespace) -> int:
             from invert.figures import figure_bytes, make_figures
 
             figs = make_figures(table, dos, report["datasets"], units, norm=kw["norm"],
-                                log_bins=kw["log_bins"], collapse=report["collapse"])
+                                log_bins=kw["log_bins"], collapse=report["collapse"],
+                                joint=report.get("joint"))
             png: dict[str, bytes] = {}
             for name, fig in figs.items():
                 for fmt in images:

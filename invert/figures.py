@@ -582,6 +582,69 @@ def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
     return buf.getvalue()
 
 
+def collapse_figure(table: pd.DataFrame, joint: Mapping[str, Any], units: DisplayUnits
+                    ) -> Figure:
+    """``--joint``: the levels' cumulative DOS on top of each other, and every pair's KS D.
+
+    Parameters
+    ----------
+    table : DataFrame
+        modes.csv content (SI): the counted ``omega0`` per ``dataset``.
+    joint : dict
+        :func:`invert.joint.joint_summary` (``levels``, ``pairs``, ``verdict``).
+    units : DisplayUnits
+        x axis in the input's unit.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    f = units.freq_factor
+    levels = [str(v) for v in joint.get("levels", [])]
+    fig = Figure(figsize=(11.0, 4.9), layout="constrained")
+    ax, axm = fig.subplots(1, 2, width_ratios=[1.6, 1.0])
+    lab = table["dataset"].astype(str).to_numpy()
+    w0 = table["omega0"].to_numpy(float)
+    grid = []
+    for i, name in enumerate(levels):
+        x = np.sort(w0[(lab == name) & np.isfinite(w0)]) * f
+        if x.size == 0:
+            continue
+        ax.step(x, np.arange(1, x.size + 1) / x.size, where="post", color=_color(i),
+                lw=1.4, label=name)
+        grid.append(x)
+    if grid:
+        xs = np.unique(np.concatenate(grid))
+        mean = np.mean([np.searchsorted(g, xs, side="right") / g.size for g in grid], axis=0)
+        ax.step(xs, mean, where="post", color="k", lw=2.2, ls="--", label="joint (mean)")
+    ax.set_xlabel(f"undamped frequency {units.freq_symbol}0  ({units.freq_unit})")
+    ax.set_ylabel("fraction of modes below (cumulative DOS)")
+    ax.grid(alpha=0.25)
+    ax.legend(fontsize=8, loc="lower right", title="level")
+    n = len(levels)
+    D = np.full((n, n), np.nan)
+    for q in joint.get("pairs", []):
+        a, b = (levels.index(str(v)) for v in q["pair"])
+        D[a, b] = D[b, a] = q["ks"]
+    np.fill_diagonal(D, 0.0)
+    im = axm.imshow(D, cmap="viridis", vmin=0.0, vmax=max(0.1, float(np.nanmax(D))))
+    axm.set_xticks(range(n), levels, rotation=45, ha="right", fontsize=8)
+    axm.set_yticks(range(n), levels, fontsize=8)
+    if n <= 12:
+        for a in range(n):
+            for b in range(n):
+                if a != b and np.isfinite(D[a, b]):
+                    axm.text(b, a, f"{D[a, b]:.2f}", ha="center", va="center", fontsize=7,
+                             color="w" if D[a, b] < 0.6 * im.get_clim()[1] else "k")
+    fig.colorbar(im, ax=axm, label="Kolmogorov–Smirnov D")
+    axm.set_title("KS distance of every pair of levels", fontsize=10)
+    verdict = "collapse: yes" if joint.get("collapse") else "collapse: no"
+    fig.suptitle(f"Levels of one medium inverted together — {verdict} (largest D = "
+                 f"{joint.get('ks_max', float('nan')):.3f}, p = "
+                 f"{joint.get('pvalue_of_max', float('nan')):.2g})", fontsize=10.5)
+    return fig
+
+
 def make_figures(
     table: pd.DataFrame,
     dos: pd.DataFrame,
@@ -591,8 +654,9 @@ def make_figures(
     norm: str = "count",
     log_bins: bool = False,
     collapse: Mapping[str, Any] | None = None,
+    joint: Mapping[str, Any] | None = None,
 ) -> dict[str, Figure]:
-    """All four figures, keyed by :data:`FIGURES` names.
+    """All four figures, keyed by :data:`FIGURES` names, and ``collapse`` with ``joint``.
 
     Parameters
     ----------
@@ -604,6 +668,8 @@ def make_figures(
         The input's units.
     norm, log_bins, collapse
         As for :func:`dos_figure`.
+    joint : dict, optional
+        ``--joint``'s collapse test: adds :func:`collapse_figure`.
 
     Returns
     -------
@@ -611,10 +677,13 @@ def make_figures(
     """
     with matplotlib.rc_context(RC):
         names = [str(d.get("name")) for d in datasets] or None
-        return {
+        out = {
             "complex_plane": complex_plane_figure(table, datasets, units),
             "dos": dos_figure(dos, units, norm=norm, log_bins=log_bins, collapse=collapse,
                               datasets=names),
             "deviation": deviation_figure(table, datasets, units),
             "xi_per_mode": xi_figure(table, datasets, units),
         }
+        if joint:
+            out["collapse"] = collapse_figure(table, joint, units)
+        return out

@@ -204,6 +204,7 @@ def build_report(
     collapse: Any = None,
     warnings: Sequence[str] = (),
     created: str = "",
+    joint: Any = None,
 ) -> dict[str, Any]:
     """The report.json dict, in its stable key order (all numbers SI).
 
@@ -224,6 +225,9 @@ def build_report(
         Warnings raised while reading and analysing.
     created : str
         ISO 8601 timestamp; the only entry that differs between identical runs.
+    joint : dict or None
+        ``--joint``: the collapse test over every pair of levels and the label
+        of the joint DOS (:func:`invert.joint.joint_summary`).
 
     Returns
     -------
@@ -237,6 +241,7 @@ def build_report(
         "settings": dict(settings),
         "datasets": list(datasets),
         "collapse": collapse,
+        **({"joint": joint} if joint else {}),
         "warnings": list(warnings),
     })
 
@@ -428,6 +433,20 @@ def _verdict(ds: Mapping[str, Any]) -> tuple[str, str]:
     return word, str(p.get("reason", ""))
 
 
+def _joint_text(report: Mapping[str, Any]) -> str:
+    """The --joint verdict in one sentence ("" without --joint)."""
+    j = report.get("joint")
+    if not j:
+        return ""
+    return (f"Levels inverted together ({len(j.get('levels', []))}): {j.get('verdict', '')}; "
+            f"the joint DOS (mean of the levels' DOS) is dataset '{j.get('label')}' of dos.csv")
+
+
+def _joint_rows(report: Mapping[str, Any]) -> list[list[str]]:
+    return [[" vs ".join(map(str, q.get("pair", []))), fmt(q.get("ks"), 3),
+             fmt(q.get("pvalue"), 2)] for q in (report.get("joint") or {}).get("pairs", [])]
+
+
 def _collapse_text(collapse: Any, units: DisplayUnits) -> str:
     if not collapse:
         return ""
@@ -496,6 +515,8 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
     col = _collapse_text(report.get("collapse"), units)
     if col:
         lines += textwrap.wrap("DOS collapse: " + col, width=100, subsequent_indent="    ")
+    if _joint_text(report):
+        lines += textwrap.wrap(_joint_text(report), width=100, subsequent_indent="    ")
     if out:
         lines += textwrap.wrap(f"wrote {out}/: " + ", ".join(written), width=100,
                                subsequent_indent="    ")
@@ -632,6 +653,10 @@ FIGURE_CAPTIONS = {
     "xi_per_mode": "Per-mode ξₙ = −2 Im ω/|ω|² against |ω| with the fitted ξ (line and 68 % "
                    "band) and the Rayleigh curve ξₙ = β + α/|ω|²; flat points mean "
                    "proportional damping.",
+    "collapse": "--joint: the cumulative count of undamped modes (total DOS) of every level "
+                "on top of each other with their mean (the joint DOS), and the Kolmogorov–"
+                "Smirnov distance of every pair of levels (the paper's Fig. 4 collapse, "
+                "tested).",
 }
 
 
@@ -721,6 +746,9 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     col = _collapse_text(report.get("collapse"), units)
     if col:
         out += ["## DOS collapse", "", col[0].upper() + col[1:] + ".", ""]
+    if _joint_text(report):
+        out += [_joint_text(report) + ".", "",
+                _md_table(["levels", "KS D", "p"], _joint_rows(report)), ""]
     out += ["## Figures", ""]
     if figures:
         for name, path in figures.items():
@@ -801,6 +829,9 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
     col = _collapse_text(report.get("collapse"), units)
     if col:
         parts += ["<h2>DOS collapse</h2>", f"<p>{esc(col[0].upper() + col[1:])}.</p>"]
+    if _joint_text(report):
+        parts += [f"<p>{esc(_joint_text(report))}.</p>",
+                  _html_table(["levels", "KS D", "p"], _joint_rows(report))]
     parts.append("<h2>Figures</h2>")
     for name, data in figures.items():
         cap = esc(FIGURE_CAPTIONS.get(name, name))

@@ -156,7 +156,7 @@ def test_recovers_the_truth_of_an_independent_proportional_system(capsys, tmp_pa
     dos = pd.read_csv(out / "dos.csv")
     assert dos.loc[dos["part"] == "total", "count"].sum() == w0.size  # conservation
     # the summary quotes 2πξ in s beside f in Hz (in ms beside kHz)
-    shown = re.search(r"2πξ \(s\)\s+wls\*\s+([\d.]+) \[", stdout)
+    shown = re.search(r"2πξ \(s\)\s+wls\*†?\s+([\d.]+) \[", stdout)
     assert shown and float(shown.group(1)) == pytest.approx(2 * math.pi * xi, rel=1e-4)
     assert "proportional damping: consistent" in stdout
     assert rep["inputs"][0]["unit"] == "Hz" and rep["inputs"][0]["quantity"] == "f"
@@ -224,7 +224,7 @@ def test_report_numbers_equal_the_librarys(capsys, tmp_path):
         c = d["counts"]
         assert (f"({c['underdamped']} underdamped, {c['overdamped']} overdamped, "
                 f"{c['zero']} zero)") in block
-        rec = re.search(r"(\w+)\*\s+([\d.]+) \[([\d.]+), ([\d.]+)\]", block)
+        rec = re.search(r"(\w+)\*†?\s+([\d.]+) \[([\d.]+), ([\d.]+)\]", block)
         assert rec.group(1) == d["xi"]["estimator"]
         shown = [float(x) for x in rec.groups()[1:]]
         want = [2 * math.pi * 1e3 * x for x in (d["xi"]["value"], *d["xi"]["ci68"])]
