@@ -489,9 +489,10 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
     ds_list = report.get("datasets", [])
     inputs = report.get("inputs", [])
     sym = f"{units.xi_symbol} ({units.xi_unit})"
-    lines = [f"granular-dos invert: {len(inputs)} file(s), {len(ds_list)} dataset(s); "
-             f"{units.freq_symbol} in {units.freq_unit}; {sym} [68 % interval], "
-             "* = recommended (circle, Eq. 17), † = used for Eq. 25 (overdamped DOS)"]
+    lines = textwrap.wrap(f"granular-dos invert: {len(inputs)} file(s), {len(ds_list)} "
+                          f"dataset(s); {units.freq_symbol} in {units.freq_unit}; {sym} "
+                          "[68 % interval], * = recommended (circle, Eq. 17), † = used for "
+                          "Eq. 25 (overdamped DOS)", width=100, subsequent_indent="    ")
     for ds in ds_list:
         under, over, zero = _counts(ds)
         lines.append(f"{ds.get('name')}: {ds.get('n_modes', under + over + zero)} modes "

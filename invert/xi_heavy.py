@@ -39,9 +39,11 @@ Estimators (each with a 68 % and a 95 % interval)
 * ``whole`` — the ω0²-weighted mean of ξ_n over every mode, (T) divided by
   tr K̃ = Σ ω0²: (Σ_ud 2|Im ω| + Σ_axis s) / (Σ_ud |ω|² + Σ_− ω0²(s, ξ_od)),
   with the overdamped ω0 of Eq. 25 at the ``overdamped`` ξ (the underdamped
-  ω0 = |ω|, Eq. 18). When every contact is damped with the mean stiffness (the
-  paper's Eq. 22) tr B̃ ≈ tr K̃, so this is the ξ of the medium's damping law.
-  Without overdamped roots it is Σ 2|Im ω| / Σ |ω|².
+  ω0 = |ω|, Eq. 18). It is ξ · tr B̃/tr K̃: the scale of the medium's damping
+  law (with the paper's Eq. 22, every contact damped with the mean stiffness,
+  tr B̃/tr K̃ is close to 1 — 1.10 in the paper's 314-sphere cup, where wall
+  contacts weigh half a pair contact). Without overdamped roots it is
+  Σ 2|Im ω| / Σ |ω|².
 * ``median`` — the median of the underdamped modes' ξ_n = −2 Im ω/|ω|², the
   plainest reading of Eq. 11; its interval is the distribution-free one of an
   order statistic (binomial ranks), not a bootstrap.

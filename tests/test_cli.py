@@ -393,7 +393,8 @@ def test_sample_html_holds_figures_and_key_numbers(capsys, tmp_path):
     for d in rep["datasets"]:
         assert f"<h3>{d['name']}</h3>" in page
         section = page.split(f"<h3>{d['name']}</h3>")[1]
-        row = re.search(r"<td>(\w+)</td><td>yes</td><td>([\d.]+) \[", section)
+        row = re.search(r"<td>(\w+)</td><td>circle, Eq\. 17[^<]*</td><td>([\d.]+) \[",
+                        section)
         assert row.group(1) == d["xi"]["estimator"]
         assert float(row.group(2)) == pytest.approx(2 * math.pi * 1e3 * d["xi"]["value"],
                                                     rel=2e-4)  # 2πξ in ms (kHz input)
