@@ -89,8 +89,6 @@ __all__ = [
 TABLE_COLUMNS = ["dataset", "row", "re", "im", "class", "branch", "omega0", "omega0_err",
                  "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi", "flags"]
 ESTIMATOR_CHOICES = ("auto", "wls", "robust", "bootstrap", "median", "overdamped", "whole")
-#: estimators of the circle (Eq. 11) on the underdamped modes
-CIRCLE_ESTIMATORS = ("wls", "robust", "bootstrap", "median")
 #: flag words in the order they are written (bit i of the internal mask = FLAGS[i])
 FLAGS = ("partner", "folded", "zero", "plus_branch", "no_xi", "no_intersection",
          "first_order_doubt", "no_sigma")
