@@ -14,12 +14,9 @@ failure), so tests call ``main([...])`` in-process.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import platform
 import re
-import secrets
-import shutil
 import sys
 import traceback
 import warnings
@@ -30,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from invert.common.output import interruptible
 
 PROG = "granular-dos invert"
 DEFAULT_OUT = "granular-dos-out"
@@ -375,13 +374,12 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
 
 # --------------------------------------------------------------------------- output folder
 
-
-def _is_nonempty_dir(p: Path) -> bool:
-    return p.is_dir() and any(p.iterdir())
+#: The command name recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "invert"
 
 
 def check_out(out: Path, force: bool, protect: Sequence[str | os.PathLike] = ()) -> None:
-    """Refuse an output path that is a file, or a non-empty folder without ``force``.
+    """Refuse an output folder :func:`invert.common.output.check_out` does not allow.
 
     Parameters
     ----------
@@ -390,34 +388,23 @@ def check_out(out: Path, force: bool, protect: Sequence[str | os.PathLike] = ())
     force : bool
         ``--force`` was given.
     protect : sequence of path-like
-        Paths ``--force`` must not delete (the inputs, the current folder): a
-        non-empty ``out`` that is or contains one of them is refused even with it.
+        The inputs (the current folder is always protected).
 
     Raises
     ------
-    UsageError
+    invert.common.output.OutputError
         With the message for stderr (exit status 2).
     """
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out: {out} exists and is not a folder")
-    parent = Path(os.path.abspath(out)).parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UsageError(f"--out: {out} cannot be made: {parent} is a file, not a folder")
-    if _is_nonempty_dir(out):
-        if not force:
-            raise UsageError(f"--out: folder {out} is not empty; use --force to replace it or "
-                             "choose another --out")
-        top = out.resolve()
-        for p in protect:
-            if Path(p).resolve().is_relative_to(top):
-                raise UsageError(f"--out: folder {out} holds {os.fspath(p)}, which --force "
-                                 "would delete; choose another --out")
+    from invert.common.output import check_out as _check
+
+    _check(out, command=COMMAND, force=force, protect=protect)
 
 
-def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool) -> list[str]:
+def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool,
+            protect: Sequence[str | os.PathLike] = ()) -> list[str]:
     """Build the output in a temporary folder beside ``out`` and move it into place.
+
+    See :func:`invert.common.output.publish` (the rules every command shares).
 
     Parameters
     ----------
@@ -426,58 +413,20 @@ def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool) -> li
     build : callable
         ``build(tmp) -> written file names``; writes everything into ``tmp``.
     force : bool
-        Replace a non-empty ``out`` (after the new one is complete).
+        ``--force``.
+    protect : sequence of path-like
+        The inputs.
 
     Returns
     -------
     list of str
         The file names written.
-
-    Notes
-    -----
-    On any failure neither the temporary folder nor (a new) ``out`` is left
-    behind, and an existing ``out`` is as it was.
     """
-    out = Path(os.path.abspath(out))
-    created: list[Path] = []
-    parent = out.parent
-    while not parent.exists():
-        created.append(parent)
-        parent = parent.parent
-    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
-    old: Path | None = None
-    try:
-        try:
-            for d in reversed(created):
-                d.mkdir()
-            tmp.mkdir()
-        except OSError as exc:
-            raise UsageError(f"--out: cannot create a folder in {exc.filename or out.parent}: "
-                             f"{exc.strerror or exc}") from None
-        written = build(tmp)
-        check_out(out, force)  # again: it may have appeared while we computed
-        if out.is_dir():
-            if any(out.iterdir()):
-                old = out.parent / f".{out.name}.old-{os.getpid()}-{secrets.token_hex(4)}"
-                os.replace(out, old)
-            else:
-                out.rmdir()
-        try:
-            os.replace(tmp, out)
-        except BaseException:
-            if old is not None and not out.exists():
-                os.replace(old, out)
-                old = None
-            raise
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-        return written
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        for d in created:
-            with contextlib.suppress(OSError):
-                d.rmdir()
-        raise
+    from invert import __version__
+    from invert.common.output import publish as _publish
+
+    return _publish(out, build, command=COMMAND, version=__version__, force=force,
+                    protect=protect)
 
 
 # --------------------------------------------------------------------------- the run
@@ -622,7 +571,7 @@ def run(args: argparse.Namespace) -> int:
     formats = parse_formats(args.formats)
     _check_args(args)
     out = Path(args.out)
-    check_out(out, args.force, protect=[*args.files, os.getcwd()])
+    check_out(out, args.force, protect=args.files)
     user_warnings: list[str] = []
 
     def emit(lines: Sequence[warnings.WarningMessage]) -> None:
@@ -722,13 +671,14 @@ def run(args: argparse.Namespace) -> int:
             written.append("report.html")
         return written
 
-    written = publish(out, build, force=args.force)
+    written = publish(out, build, force=args.force, protect=args.files)
     if not args.quiet:
         sys.stdout.write(format_summary(report, units, out=os.fspath(args.out),
                                         written=written))
     return 0
 
 
+@interruptible(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``granular-dos invert``.
 
@@ -748,19 +698,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(None if argv is None else list(argv))
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2, message printed)
         return int(exc.code or 0) if isinstance(exc.code, int) else 2
+    from invert.common.output import OutputError
     from invert.io import InputError
 
     try:
         return run(args)
-    except UsageError as exc:
+    except (UsageError, OutputError) as exc:
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         return 2
     except InputError as exc:
         sys.stderr.write(f"{PROG}: error: {str(exc).strip()}\n")
         return 2
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{PROG}: interrupted\n")
-        return 130
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         if args.verbose:
             traceback.print_exc(file=sys.stderr)

@@ -246,7 +246,7 @@ def dumps_json(report: Mapping[str, Any]) -> str:
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write text atomically (temp file in the same folder, then os.replace).
+    """Write text atomically (:func:`invert.common.output.write_text`).
 
     Parameters
     ----------
@@ -259,21 +259,16 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     -------
     Path
     """
-    return write_bytes(path, text.encode("utf-8"))
+    from invert.common.output import write_text as _write_text
+
+    return _write_text(path, text)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write bytes atomically (temp file in the same folder, then os.replace)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    """Write bytes atomically (:func:`invert.common.output.write_bytes`)."""
+    from invert.common.output import write_bytes as _write_bytes
+
+    return _write_bytes(path, data)
 
 
 def file_sha256(path: str | os.PathLike) -> str:

@@ -74,8 +74,9 @@ def _run(capsys, *argv):
 
 
 def _listing(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (the output marker ``.granular-dos`` aside) and its bytes."""
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file()}
+            if p.is_file() and p.name != ".granular-dos"}
 
 
 # --------------------------------------------------------------------------- parser
@@ -300,6 +301,7 @@ def test_non_empty_out_is_refused_and_untouched_then_replaced_with_force(capsys,
     rc, stdout, err = _run(capsys, path, "--out", out, *FAST, "--force")
     assert rc == 0, err
     assert sorted(_listing(out)) == ["dos.csv", "modes.csv", "report.json"]
+    assert (out / ".granular-dos").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
 
