@@ -9,15 +9,14 @@ writes ``packing.npz``, ``packing.json``, ``side_view.png`` and
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from invert.common.output import OutputError, check_out, interruptible, publish
 from simulate.container import Container
 from simulate.material import PRESETS, get_material
 from simulate.packing_params import STANDARD_GRAVITY, PackingParams
@@ -51,8 +50,12 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--tol", type=float, default=1e-10,
                    help="force tolerance in units of m_i g (default 1e-10)")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--out", required=True,
+                   help="output folder: new, empty, or an earlier output of this command "
+                        "(replaced); never the current folder or a parent of it")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty folder granular-dos did not write for this "
+                        "command (only once the new output is complete)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
@@ -87,6 +90,11 @@ def _fail(message: str) -> int:
     return 2
 
 
+#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "simulate packing"
+
+
+@interruptible(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command.
 
@@ -106,8 +114,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse already printed its message
         return int(exc.code or 0)
     out = Path(args.out)
-    if out.exists() and not args.force:
-        return _fail(f"output folder {out} exists (use --force to replace it)")
+    try:
+        check_out(out, command=COMMAND, force=args.force)
+    except OutputError as exc:
+        return _fail(str(exc))
     try:
         side = 20.0 * args.radius if args.radius > 0 else 1.0
         container = Container(args.width if args.width is not None else side,
@@ -121,7 +131,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(str(exc))
 
     from simulate.figures_packing import profile_figure, side_view
-    from simulate.packing import replace_dir
     from simulate.settle import NotConvergedError, settle
 
     try:
@@ -131,16 +140,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except ValueError as exc:
         return _fail(str(exc))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+
+    def build(tmp: Path) -> None:
         packing.write_files(tmp)
         side_view(packing, tmp / "side_view.png")
         profile_figure(packing, tmp / "profiles.png")
-        replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    import simulate
+
+    try:
+        publish(out, build, command=COMMAND, version=simulate.__version__, force=args.force)
+    except OutputError as exc:
+        return _fail(str(exc))
     counts = packing.contact_counts()
     t = packing.timing["seconds"]
     note = shallow_bed_note(packing)

@@ -25,15 +25,19 @@ from pathlib import Path
 
 import numpy as np
 
+from invert.common.output import check_out, interruptible, publish
 from invert.report import file_sha256
 
 KNOWN_UNITS = ("rad/s", "Hz", "kHz", "MHz")
+PROG = "granular-dos simulate spectrum"
+#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "simulate spectrum"
 
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos simulate spectrum``."""
     p = argparse.ArgumentParser(
-        prog="granular-dos simulate spectrum",
+        prog=PROG,
         description="K, B, undamped and damped spectra of a settled packing, with the truth "
                     "and the measured-frequencies CSVs (Johnson, Hu & Makse 2015, Sec. III).")
     p.add_argument("packing", metavar="PACKING_DIR",
@@ -59,10 +63,17 @@ def get_parser() -> argparse.ArgumentParser:
                    help="modes whose actual xi_nc is found by continuation: 'all' or "
                         "comma-separated indices (default: none, first-order values)")
     p.add_argument("--trajectories", type=int, default=3,
-                   help="number of mode trajectories in the complex-plane figure (default 3)")
+                   help="number of mode trajectories in the complex-plane figure (default 3); "
+                        "following them is the slow part of a run, done last (0 skips it)")
     p.add_argument("--no-figures", action="store_true", help="write no figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True,
+                   help="output folder: new, empty, or an earlier output of this command "
+                        "(replaced); never PACKING_DIR, the current folder or a parent of "
+                        "either")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty folder granular-dos did not write for this "
+                        "command (only once the new output is complete)")
     return p
 
 
@@ -126,16 +137,14 @@ def run(args: argparse.Namespace) -> dict:
     pk = Packing.load(folder)
     pk.require_converged()
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    protect = [folder / "packing.npz", folder / "packing.json"]
+    check_out(out, command=COMMAND, force=args.force, protect=protect)
+
     t0 = time.perf_counter()
     n, masses, contacts = pk.n, pk.masses, pk.contacts
     K = stiffness_matrix(contacts, n, full_hessian=args.full_hessian)
     B = damping_matrix(contacts, n, law=args.damping, mean_over=args.mean_over,
                        full_hessian=args.full_hessian)
-    save_matrix(out / "K.npz", K)
-    save_matrix(out / "B.npz", B)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         und = undamped(K, masses, B=B, vectors=True)
@@ -150,13 +159,11 @@ def run(args: argparse.Namespace) -> dict:
         matches.append(None if args.no_match else match_roots(und, spec))
         spectra.append(spec if args.no_match else _drop_vectors(spec))
     effect = prestress_effect(contacts, masses).summary()
-    trajs, note = ([], None) if args.no_figures else _trajectories(
-        K, B, masses, und, args.trajectories, progress)
-    _merge_trajectories(truth, trajs)
     unit, quantity = (args.unit, "omega") if args.unit == "rad/s" else (args.unit, "f")
-    meta = {
+
+    static = {
         "packing": {"path": str(folder.resolve()), "n_spheres": n,
-                    "sha256": {f: file_sha256(folder / f) for f in ("packing.npz", "packing.json")},
+                    "sha256": {p.name: file_sha256(p) for p in protect},
                     "rattlers_packing_rule": [int(r) for r in np.flatnonzero(pk.rattlers)]},
         "matrices": {"K": "K.npz", "B": "B.npz", "order": "x0, y0, z0, x1, ...",
                      "unit": "N/m", "stiffness": "Eq. 21 k n n"
@@ -176,20 +183,41 @@ def run(args: argparse.Namespace) -> dict:
                                 "||Kt||_inf^1/2); overdamped: |Re w| <= axis_rtol |w|"},
         "warnings": [str(w.message) for w in caught],
         "deflated_problem_size": solver.size,
-        "trajectories": [{"mode": tr.mode, "omega0": tr.omega0, "xi_nc": tr.xi_nc,
-                          "lambda_n": tr.lambda_n, "g_n": tr.g_n} for tr in trajs],
         "xi_form_given": args.xi_form, "xi_given": [float(x) for x in args.xi],
         "measured_csv_unit": unit,
         "software": {**software_versions(), "simulate": simulate.__version__},
         "arguments": {k: v for k, v in vars(args).items()},
     }
-    doc = write_spectrum_files(out, spectra=spectra, matches=matches, truth=truth,
-                               undamped=und, meta=meta, all_roots=args.all_roots,
-                               unit=unit, quantity=quantity)
-    if not args.no_figures:
-        _figures(out, spectra, und, trajs, note)
-    doc["elapsed_s"] = time.perf_counter() - t0
-    return doc
+
+    def meta(trajs: list) -> dict:
+        return {**static, "trajectories": [
+            {"mode": tr.mode, "omega0": tr.omega0, "xi_nc": tr.xi_nc, "lambda_n": tr.lambda_n,
+             "g_n": tr.g_n} for tr in trajs]}
+
+    def build(tmp: Path) -> dict:
+        save_matrix(tmp / "K.npz", K)
+        save_matrix(tmp / "B.npz", B)
+
+        def write(trajs: list) -> dict:
+            return write_spectrum_files(tmp, spectra=spectra, matches=matches, truth=truth,
+                                        undamped=und, meta=meta(trajs),
+                                        all_roots=args.all_roots, unit=unit,
+                                        quantity=quantity)
+
+        doc = write([])
+        if not args.no_figures:
+            _dos_figure(tmp, und)
+            # the trajectories are the slow part: last, once everything else is written
+            trajs, note = _trajectories(K, B, masses, und, args.trajectories, progress)
+            if trajs:
+                _merge_trajectories(truth, trajs)
+                doc = write(trajs)
+            _complex_plane_figure(tmp, spectra, trajs, note)
+        doc["elapsed_s"] = time.perf_counter() - t0
+        return doc
+
+    return publish(out, build, command=COMMAND, version=simulate.__version__,
+                   force=args.force, protect=protect)
 
 
 def _drop_vectors(spec):
@@ -223,16 +251,22 @@ def _merge_trajectories(truth, trajs) -> None:
             tab.loc[row[0], "xi_nc_method"] = "continuation"
 
 
-def _figures(out: Path, spectra, und, trajs, note) -> None:
-    from simulate.figures_spectrum import complex_plane_figure, dos_figure, save_figure
+def _dos_figure(out: Path, und) -> None:
+    from simulate.figures_spectrum import dos_figure, save_figure
+
+    save_figure(dos_figure(und.omega0[und.nonzero]), out / "fig_dos.png")
+
+
+def _complex_plane_figure(out: Path, spectra, trajs, note) -> None:
+    from simulate.figures_spectrum import complex_plane_figure, save_figure
 
     paths = [tr.path() for tr in trajs]
     shown = [s.omega[s.measured()] for s in spectra]
     save_figure(complex_plane_figure(shown, [s.xi for s in spectra], trajectories=paths,
                                      note=note), out / "fig_complex_plane.png")
-    save_figure(dos_figure(und.omega0[und.nonzero]), out / "fig_dos.png")
 
 
+@interruptible(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``granular-dos simulate spectrum``.
 
@@ -255,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         doc = run(args)
     except (ValueError, OSError, KeyError) as exc:          # KeyError: malformed packing.json
         msg = " ".join(str(exc).split())
-        sys.stderr.write(f"granular-dos simulate spectrum: error: {msg}\n")
+        sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
     if not args.no_progress:
         c = [e["counts"] for e in doc["xi"]]

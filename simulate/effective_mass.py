@@ -38,7 +38,6 @@ Units: K and B in N/m, masses in kg, ω in rad/s, ξ in s, M̃ in kg.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -426,12 +425,6 @@ def write_csv(results: EffectiveMass | Sequence[EffectiveMass], path: str | os.P
                 mk.real / r.grain_mass, mk.imag / r.grain_mass)))
     text = "\n".join(lines) + "\n"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    from invert.common.output import write_text
+
+    return write_text(path, text)

@@ -113,12 +113,11 @@ def save_figure(fig: plt.Figure, path: str | os.PathLike) -> Path:
     Path
     """
     path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    from invert.common.output import atomic_path
+
     try:
-        fig.savefig(tmp, dpi=130)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=130)
     finally:
         plt.close(fig)
-        if tmp.exists():
-            tmp.unlink()
     return path

@@ -34,7 +34,6 @@ With ξ in s, ξB is a dashpot matrix in N·s/m; K and B are in N/m.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -390,15 +389,10 @@ def save_matrix(path: str | os.PathLike, matrix: sp.sparray) -> Path:
     if path.suffix != ".npz":
         raise ValueError(f"{path}: sparse matrices are written as .npz")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
-    os.close(fd)
-    try:
+    from invert.common.output import atomic_path
+
+    with atomic_path(path) as tmp:
         sp.save_npz(tmp, sp.csr_array(matrix), compressed=True)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 

@@ -32,8 +32,6 @@ import io
 import json
 import os
 import platform
-import shutil
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -395,7 +393,9 @@ class Packing:
         """Write ``packing.npz`` and ``packing.json`` into ``directory``, atomically.
 
         The files are written into a temporary folder beside ``directory`` that then
-        replaces it (an existing ``directory`` is replaced as a whole). The npz has
+        replaces it (an existing ``directory`` is replaced as a whole, as with
+        ``--force``, by :func:`invert.common.output.publish`: never the current
+        folder or a parent of it). The npz has
         fixed zip timestamps, so the same packing gives the same bytes.
 
         Parameters
@@ -408,15 +408,12 @@ class Packing:
         Path
             The folder.
         """
+        import simulate
+        from invert.common.output import publish
+
         out = Path(directory)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-        try:
-            self.write_files(tmp)
-            replace_dir(tmp, out)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+        publish(out, self.write_files, command="simulate packing",
+                version=simulate.__version__, force=True)
         return out
 
     def write_files(self, folder: Path) -> None:
@@ -478,31 +475,13 @@ def software_versions() -> dict:
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write an uncompressed ``.npz`` with fixed zip metadata (reproducible bytes), atomically."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as zf:
-            for key, value in arrays.items():
-                buf = io.BytesIO()
-                np.lib.format.write_array(buf, np.ascontiguousarray(value), allow_pickle=False)
-                info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-                info.external_attr = 0o644 << 16
-                zf.writestr(info, buf.getvalue())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from invert.common.output import atomic_path
 
-
-def replace_dir(tmp: Path, out: Path) -> None:
-    """Move the finished folder ``tmp`` to ``out``, replacing an existing ``out``."""
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-        os.rmdir(old)
-        os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, out)
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "x",
+                                                   compression=zipfile.ZIP_STORED) as zf:
+        for key, value in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.ascontiguousarray(value), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, buf.getvalue())

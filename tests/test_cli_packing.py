@@ -17,7 +17,8 @@ def test_writes_packing_and_figures(tmp_path):
     out = tmp_path / "run"
     assert simulate_main(["packing", *SMALL, "--out", str(out)]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["packing.json", "packing.npz", "profiles.png", "side_view.png"]
+    assert names == [".granular-dos", "packing.json", "packing.npz", "profiles.png",
+                     "side_view.png"]
     for png in ("profiles.png", "side_view.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     meta = json.loads((out / "packing.json").read_text())
@@ -28,6 +29,7 @@ def test_writes_packing_and_figures(tmp_path):
     assert pk.positions.shape == (12, 3)
     assert np.all(pk.positions[:, 0] > 0) and np.all(pk.positions[:, 0] < 0.006)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp folder left
+    assert json.loads((out / ".granular-dos").read_text())["command"] == "simulate packing"
 
 
 def test_a_monolayer_is_named_as_too_shallow(tmp_path, capsys):
@@ -43,14 +45,20 @@ def test_a_monolayer_is_named_as_too_shallow(tmp_path, capsys):
     assert "rattlers" not in capsys.readouterr().err
 
 
-def test_existing_folder_needs_force(tmp_path, capsys):
+def test_foreign_folder_needs_force_and_an_own_output_is_replaced(tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()
+    (out / "thesis.tex").write_text("mine")
     assert main([*SMALL, "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "exists" in err and "--force" in err and "Traceback" not in err
+    assert "not empty" in err and "--force" in err and "Traceback" not in err
+    assert [p.name for p in out.iterdir()] == ["thesis.tex"]
     assert main([*SMALL, "--out", str(out), "--force", "--tol", "1e-8"]) == 0
     assert json.loads((out / "packing.json").read_text())["tolerance"] == 1e-8
+    # its own output: a rerun replaces it without --force
+    assert main([*SMALL, "--out", str(out), "--tol", "1e-9"]) == 0
+    assert json.loads((out / "packing.json").read_text())["tolerance"] == 1e-9
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
 @pytest.mark.parametrize("args, words", [

@@ -74,7 +74,8 @@ def test_save_replaces_folder_atomically(packing, tmp_path):
     out.mkdir()
     (out / "stale.txt").write_text("old")
     packing.save(out)
-    assert sorted(p.name for p in out.iterdir()) == ["packing.json", "packing.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [".granular-dos", "packing.json",
+                                                     "packing.npz"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
