@@ -27,7 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
+from invert.common.output import check_out, interruptible, publish
+
 PROG = "granular-dos simulate effective-mass"
+#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "simulate effective-mass"
 
 
 def get_parser() -> argparse.ArgumentParser:
@@ -68,7 +72,13 @@ def get_parser() -> argparse.ArgumentParser:
                    help="plot M~ in kg instead of normalised by the grain mass")
     p.add_argument("--no-figure", action="store_true", help="write no figure")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True,
+                   help="output folder: new, empty, or an earlier output of this command "
+                        "(replaced); never PACKING_DIR, the current folder or a parent of "
+                        "either")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty folder granular-dos did not write for this "
+                        "command (only once the new output is complete)")
     return p
 
 
@@ -144,8 +154,8 @@ def run(args: argparse.Namespace) -> dict:
     pk = Packing.load(folder)
     pk.require_converged()
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: exists and is not a folder")
+    protect = [folder / "packing.npz", folder / "packing.json"]
+    check_out(out, command=COMMAND, force=args.force, protect=protect)
     t0 = time.perf_counter()
     K = stiffness_matrix(pk.contacts, pk.n, full_hessian=args.full_hessian)
     B = damping_matrix(pk.contacts, pk.n, law=args.damping, mean_over=args.mean_over,
@@ -163,45 +173,50 @@ def run(args: argparse.Namespace) -> dict:
     t_solve = time.perf_counter() - t0 - t_matrices
     isolated = np.flatnonzero(np.asarray(abs(K).sum(axis=1)).ravel().reshape(-1, 3).sum(1)
                               == 0)
-    out.mkdir(parents=True, exist_ok=True)
-    csv = write_csv(results, out / "effective_mass.csv",
-                    extra_header={"packing": str(folder.resolve()),
-                                  "damping_law": args.damping})
-    figure = None
-    if not args.no_figure:
-        from simulate.figures_effmass import effective_mass_figure, save_figure
 
-        figure = save_figure(effective_mass_figure(results, unit=args.freq_unit,
-                                                   normalise=not args.figure_kg),
-                             out / "fig_effective_mass.png").name
-    doc = {
-        "schema": SCHEMA,
-        "formula": "M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1",
-        "convention": "exp(-iwt); Im M~ >= 0 for passive damping",
-        "packing": {"path": str(folder.resolve()), "n_spheres": pk.n},
-        "grain_mass_kg": results[0].grain_mass,
-        "isolated_spheres": {"count": int(isolated.size),
-                             "mass_kg": float(pk.masses[isolated].sum()),
-                             "meaning": "spheres without contacts do not follow the cup: "
-                                        "M~(0+) = M_grains - their mass (M~(0) = M_grains "
-                                        "by definition)"},
-        "matrices": {"stiffness": "Eq. 21" + (" + pre-stress" if args.full_hessian else ""),
-                     "damping_law": args.damping, "mean_over": args.mean_over},
-        "xi_s": [float(x) for x in xis], "xi_given": [float(x) for x in args.xi],
-        "xi_form_given": args.xi_form,
-        "frequency": {"spec": args.freq, "unit": args.freq_unit, "n": int(omega.size),
-                      "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
-        "method": [r.info for r in results],
-        "files": {"csv": csv.name, "figure": figure},
-        "timing_s": {"matrices": t_matrices, "solves": t_solve,
-                     "per_frequency": t_solve / max(1, omega.size * len(xis))},
-        "software": {**software_versions(), "simulate": simulate.__version__},
-        "arguments": dict(vars(args)),
-    }
-    _write_json(out / "effective_mass.json", doc)
-    return doc
+    def build(tmp: Path) -> dict:
+        csv = write_csv(results, tmp / "effective_mass.csv",
+                        extra_header={"packing": str(folder.resolve()),
+                                      "damping_law": args.damping})
+        figure = None
+        if not args.no_figure:
+            from simulate.figures_effmass import effective_mass_figure, save_figure
+
+            figure = save_figure(effective_mass_figure(results, unit=args.freq_unit,
+                                                       normalise=not args.figure_kg),
+                                 tmp / "fig_effective_mass.png").name
+        doc = {
+            "schema": SCHEMA,
+            "formula": "M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1",
+            "convention": "exp(-iwt); Im M~ >= 0 for passive damping",
+            "packing": {"path": str(folder.resolve()), "n_spheres": pk.n},
+            "grain_mass_kg": results[0].grain_mass,
+            "isolated_spheres": {"count": int(isolated.size),
+                                 "mass_kg": float(pk.masses[isolated].sum()),
+                                 "meaning": "spheres without contacts do not follow the cup: "
+                                            "M~(0+) = M_grains - their mass (M~(0) = M_grains "
+                                            "by definition)"},
+            "matrices": {"stiffness": "Eq. 21" + (" + pre-stress" if args.full_hessian else ""),
+                         "damping_law": args.damping, "mean_over": args.mean_over},
+            "xi_s": [float(x) for x in xis], "xi_given": [float(x) for x in args.xi],
+            "xi_form_given": args.xi_form,
+            "frequency": {"spec": args.freq, "unit": args.freq_unit, "n": int(omega.size),
+                          "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
+            "method": [r.info for r in results],
+            "files": {"csv": csv.name, "figure": figure},
+            "timing_s": {"matrices": t_matrices, "solves": t_solve,
+                         "per_frequency": t_solve / max(1, omega.size * len(xis))},
+            "software": {**software_versions(), "simulate": simulate.__version__},
+            "arguments": dict(vars(args)),
+        }
+        _write_json(tmp / "effective_mass.json", doc)
+        return doc
+
+    return publish(out, build, command=COMMAND, version=simulate.__version__,
+                   force=args.force, protect=protect)
 
 
+@interruptible(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``granular-dos simulate effective-mass``.
 

@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shutil
 import tempfile
 import time
 import warnings
@@ -453,16 +452,13 @@ def run_ensemble(args: argparse.Namespace) -> dict:
 
 def _write(args: argparse.Namespace, result: dict, ok: list[dict], t_start: float) -> None:
     """Build the output folder beside ``args.out`` and rename it into place."""
+    import simulate
+    from invert.common.output import publish
     from invert.report import write_bytes, write_text
     from simulate.figures_ensemble import ensemble_figure
-    from simulate.packing import replace_dir
+    from simulate.validate import COMMAND, protected_inputs
 
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.exists() and not args.force:   # appeared while the members ran
-        raise ValueError(f"--out {out}: exists (use --force to replace it)")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    def build(tmp: Path) -> None:
         for o in ok:
             folder = tmp / member_folder(o["k"])
             folder.mkdir(parents=True)
@@ -475,10 +471,10 @@ def _write(args: argparse.Namespace, result: dict, ok: list[dict], t_start: floa
         write_text(tmp / "ensemble.json", json.dumps(result, indent=1, allow_nan=False) + "\n")
         write_text(tmp / "ensemble.md", render_markdown(result))
         write_bytes(tmp / "ensemble.html", render_html(result, png).encode("utf-8"))
-        replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    # checked again (the folder may have appeared while the members ran)
+    publish(args.out, build, command=COMMAND, version=simulate.__version__, force=args.force,
+            protect=protected_inputs(args))
 
 
 # --------------------------------------------------------------------------- reports

@@ -68,9 +68,7 @@ import argparse
 import json
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Sequence
@@ -81,11 +79,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from invert.common.output import check_out, interruptible, publish
 from invert.deviation import DOUBT_THRESHOLD
 from invert.report import file_sha256
 from simulate.report_validate import render_html, render_markdown
 
 PROG = "granular-dos validate"
+#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "validate"
 SCHEMA = "granular-dos/validation/1"
 #: The paper's damping levels 2πξ in ms: 0.0008, 0.008, 0.08 (Fig. 6a) and 0.4 (Fig. 5)
 #: are quoted; "a factor of 2000" overall fixes the largest at 1.6; 0.8 is our choice.
@@ -760,8 +761,13 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--trajectories", type=int, default=3,
                    help="mode trajectories drawn in Fig. 1 (default 3; 0: none)")
     p.add_argument("--no-figures", action="store_true", help="write no figures")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--out", required=True,
+                   help="output folder: new, empty, or an earlier output of this command "
+                        "(replaced); never PACKING_DIR, the current folder or a parent of "
+                        "either")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty folder granular-dos did not write for this "
+                        "command (only once the new output is complete)")
     p.add_argument("--quiet", action="store_true", help="no progress bars or summary")
     p.add_argument("--paper", action="store_true",
                    help="the paper's case (314 spheres, its six damping levels, kHz material), "
@@ -822,11 +828,14 @@ def check_args(args: argparse.Namespace) -> None:
         raise ValueError("--estimator bootstrap needs --n-boot > 0")
     if args.trajectories < 0:
         raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: exists and is not a folder")
-    if out.exists() and not args.force:
-        raise ValueError(f"--out {out}: exists (use --force to replace it)")
+    check_out(args.out, command=COMMAND, force=args.force, protect=protected_inputs(args))
+
+
+def protected_inputs(args: argparse.Namespace) -> list[Path]:
+    """The input files of a validation run, which ``--out`` may never replace."""
+    if args.packing is None:
+        return []
+    return [Path(args.packing) / "packing.npz", Path(args.packing) / "packing.json"]
 
 
 def _settle_packing(args: argparse.Namespace, folder: Path) -> None:
@@ -957,8 +966,6 @@ def run(args: argparse.Namespace) -> dict:
     check_args(args)
     t_start = time.perf_counter()
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     stages = ["packing", "spectrum", "inversion", "comparison"]
     paper = bool(getattr(args, "paper", False))
     if paper:
@@ -967,7 +974,11 @@ def run(args: argparse.Namespace) -> dict:
         stages.append("figures")
     timing: dict[str, float] = {}
     bar = tqdm(total=len(stages), desc="validate", unit="stage", disable=args.quiet)
-    try:
+    tmps: list[Path] = []
+
+    def build(tmp: Path) -> dict:
+        tmps.append(tmp)
+
         def stage(name: str) -> float:
             bar.set_postfix_str(name)
             return time.perf_counter()
@@ -1095,20 +1106,22 @@ def run(args: argparse.Namespace) -> dict:
         write_text(tmp / "validation.md", render_markdown(result))
         write_text(tmp / "validation.html", render_html(result, tmp))
         bar.close()
-        from simulate.packing import replace_dir
+        return result
 
-        replace_dir(tmp, out)
+    import simulate
+
+    try:
+        return publish(out, build, command=COMMAND, version=simulate.__version__,
+                       force=args.force, protect=protected_inputs(args))
     except BaseException as exc:
         bar.close()
-        shutil.rmtree(tmp, ignore_errors=True)
         # the files a message names were in the temporary folder, which is gone: name them
         # as they would have been in --out
         text = str(exc)
-        if isinstance(exc, ValueError) and str(tmp) in text:
-            raise ValueError(text.replace(str(tmp), str(out))
+        if isinstance(exc, ValueError) and tmps and str(tmps[0]) in text:
+            raise ValueError(text.replace(str(tmps[0]), str(out))
                              + " (nothing was written)") from exc
         raise
-    return result
 
 
 def _relocate(obj: Any, old: str, new: str) -> Any:
@@ -1183,6 +1196,7 @@ def _trajectories(args: argparse.Namespace, spec_dir: Path, packing_dir: Path,
     return trs
 
 
+@interruptible(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``granular-dos validate``.
 

@@ -32,8 +32,8 @@ def test_files_and_values_against_a_dense_solve(packing_dir, tmp_path):
                  "--freq", "0:20:41", "--freq-unit", "kHz", "--out", str(out),
                  "--no-progress"])
     assert code == 0
-    assert {p.name for p in out.iterdir()} == {"effective_mass.csv", "effective_mass.json",
-                                              "fig_effective_mass.png"}
+    assert {p.name for p in out.iterdir()} == {".granular-dos", "effective_mass.csv",
+                                              "effective_mass.json", "fig_effective_mass.png"}
     doc = json.loads((out / "effective_mass.json").read_text())
     pk = Packing.load(packing_dir)
     grain = pk.masses.sum()

@@ -283,11 +283,18 @@ def test_bad_ensemble_arguments_exit_2(tmp_path, capsys, extra, message):
     assert not (tmp_path / "out").exists()
 
 
-def test_existing_out_refused_without_force(runs, capsys):
-    before = (runs["serial"] / "ensemble.json").read_bytes()
-    assert run_main([*ARGV, "--out", runs["serial"]]) == 2
-    assert "exists (use --force to replace it)" in capsys.readouterr().err
-    assert (runs["serial"] / "ensemble.json").read_bytes() == before
+def test_out_with_a_foreign_file_refused_without_force(runs, capsys, tmp_path):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(runs["serial"], out)
+    (out / "notes.txt").write_text("mine")
+    before = (out / "ensemble.json").read_bytes()
+    assert run_main([*ARGV, "--out", out]) == 2   # refused before any member runs
+    err = capsys.readouterr().err
+    assert "notes.txt" in err and "did not write" in err and "--force" in err
+    assert (out / "ensemble.json").read_bytes() == before
+    assert (out / "notes.txt").read_text() == "mine"
 
 
 def test_add_ensemble_arguments_twice_is_harmless():

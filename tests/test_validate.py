@@ -726,6 +726,7 @@ def test_bad_packing_dir_and_existing_out(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "PACKING_DIR" in err and "packing.npz" in err
     (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "thesis.tex").write_text("mine")
     rc = validate.main(["--out", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and "--force" in err and err.count("\n") == 1
