@@ -396,27 +396,30 @@ def save_matrix(path: str | os.PathLike, matrix: sp.sparray) -> Path:
     return path
 
 
-def load_matrix(path: str | os.PathLike) -> sp.csr_array:
-    """Read a matrix written by :func:`save_matrix` (K.npz, B.npz).
+def load_matrix(path: str | os.PathLike, n_dof: int | None = None) -> sp.csr_array:
+    """Read a matrix written by :func:`save_matrix` (K.npz, B.npz), checked as untrusted.
 
     Parameters
     ----------
     path : path-like
         The ``.npz`` file.
+    n_dof : int, optional
+        Expected order 3N.
 
     Returns
     -------
     scipy.sparse.csr_array
         The matrix (N/m).
+
+    Raises
+    ------
+    simulate.simfiles.SimulatorFileError
+        A ``ValueError`` naming the file and the key (see
+        :func:`simulate.simfiles.read_matrix_npz`).
     """
-    path = Path(path)
-    try:
-        mat = sp.load_npz(path)
-    except (OSError, ValueError, KeyError) as exc:
-        raise ValueError(f"{path}: not a scipy sparse .npz matrix ({exc})") from exc
-    if mat.ndim != 2 or mat.shape[0] != mat.shape[1] or mat.shape[0] % 3:
-        raise ValueError(f"{path}: expected a square 3N x 3N matrix, got shape {mat.shape}")
-    return sp.csr_array(mat)
+    from simulate.simfiles import read_matrix_npz
+
+    return read_matrix_npz(path, n_dof)
 
 
 def random_network(n_spheres: int, *, seed: int = 0, radius: float = 1e-3,

@@ -438,21 +438,27 @@ class Packing:
 
         Raises
         ------
-        ValueError
-            If a file is missing or of another schema.
+        simulate.simfiles.SimulatorFileError
+            A ``ValueError`` naming the file and the key: a file missing, of
+            another schema, or failing the checks of :mod:`simulate.simfiles`
+            (both files are untrusted input; nothing is unpickled).
         """
+        from simulate.simfiles import (
+            SimulatorFileError,
+            packing_params,
+            read_packing_json,
+            read_packing_npz,
+        )
+
         folder = Path(directory)
         for name in ("packing.npz", "packing.json"):
             if not (folder / name).is_file():
-                raise ValueError(f"{folder / name}: missing (not a packing folder)")
-        meta = json.loads((folder / "packing.json").read_text())
-        if meta.get("schema") != SCHEMA:
-            raise ValueError(f"{folder / 'packing.json'}: schema {meta.get('schema')!r},"
-                             f" expected {SCHEMA!r}")
-        with np.load(folder / "packing.npz", allow_pickle=False) as z:
-            arr = {k: z[k] for k in z.files}
+                raise SimulatorFileError(folder / name, "missing (not a packing folder)")
+        meta = read_packing_json(folder / "packing.json", SCHEMA)
+        arr = read_packing_npz(folder / "packing.npz", n_spheres=meta["n_spheres"])
+        params = packing_params(folder / "packing.json", meta)
         contacts = Contacts(*(arr[f"contact_{f}"] for f in _CONTACT_FIELDS))
-        pk = cls(params=PackingParams.from_dict(meta["params"]), positions=arr["positions"],
+        pk = cls(params=params, positions=arr["positions"],
                  positions_lo=arr["positions_lo"], radii=arr["radii"], masses=arr["masses"],
                  contacts=contacts, converged=bool(meta["converged"]),
                  residual=meta["residual"]["max_all"],

@@ -704,12 +704,11 @@ def paper_extras(folder: str | Path, args: argparse.Namespace, spec_dir: str | P
     npz = packing_dir / "packing.npz"
     if not npz.is_file():
         raise ValueError(f"packing folder {packing_dir}: no packing.npz")
-    with np.load(npz) as z:
-        if "masses" not in z:
-            raise ValueError(f"{npz}: no 'masses' array")
-        masses = np.asarray(z["masses"], dtype=float)
-    K = load_matrix(spec_dir / "K.npz")
-    B = load_matrix(spec_dir / "B.npz")
+    from simulate.simfiles import read_packing_npz
+
+    masses = read_packing_npz(npz)["masses"]
+    K = load_matrix(spec_dir / "K.npz", 3 * masses.size)
+    B = load_matrix(spec_dir / "B.npz", 3 * masses.size)
     n_frames = int(getattr(args, "animation_frames", None) or PAPER_ANIMATION_FRAMES)
     levels = [float(e["xi"]) for e in _levels(doc)]
     xi = paper_xi_grid(levels, max(n_frames, len(set(levels)) + 1))

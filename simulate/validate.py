@@ -1174,9 +1174,9 @@ def _trajectories(args: argparse.Namespace, spec_dir: Path, packing_dir: Path,
     except ImportError as exc:  # pragma: no cover - depends on the other helpers' files
         result["trajectories"] = {"note": f"simulate.trajectories not usable: {exc}"}
         return []
-    K = load_matrix(spec_dir / "K.npz")
-    B = load_matrix(spec_dir / "B.npz")
     masses = Packing.load(packing_dir).masses
+    K = load_matrix(spec_dir / "K.npz", 3 * masses.size)
+    B = load_matrix(spec_dir / "B.npz", 3 * masses.size)
     w = truth.sort_values("omega0")
     # modes spread over the lower half of the spectrum: they reach critical damping
     # inside the xi range and stay in the frame of Fig. 1
