@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from invert.common.output import interruptible
+from invert.common.text import error_line
 
 PROG = "granular-dos invert"
 DEFAULT_OUT = "granular-dos-out"
@@ -530,7 +531,7 @@ def branch_warnings(table: Any) -> list[str]:
 
 
 def _warn_line(w: warnings.WarningMessage) -> str:
-    return str(w.message).strip().replace("\n", " ")
+    return error_line(w.message)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -704,15 +705,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return run(args)
     except (UsageError, OutputError) as exc:
-        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        sys.stderr.write(f"{PROG}: error: {error_line(exc)}\n")
         return 2
     except InputError as exc:
-        sys.stderr.write(f"{PROG}: error: {str(exc).strip()}\n")
+        sys.stderr.write(f"{PROG}: error: {error_line(exc)}\n")
         return 2
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         if args.verbose:
             traceback.print_exc(file=sys.stderr)
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {exc}"
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}"
                          + ("" if args.verbose else " (run with --verbose for details)") + "\n")
         return 1
 

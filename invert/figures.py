@@ -601,6 +601,13 @@ def make_figures(
     -------
     dict of str to Figure
     """
+    # user text is plain text in a figure: no mathtext ($), no control characters
+    from invert.common.text import plain_text
+
+    table, dos = table.copy(), dos.copy()
+    table["dataset"] = [plain_text(x) for x in table["dataset"]]
+    dos["dataset"] = [plain_text(x) for x in dos["dataset"]]
+    datasets = [{**d, "name": plain_text(d.get("name"))} for d in datasets]
     with matplotlib.rc_context(RC):
         names = [str(d.get("name")) for d in datasets] or None
         return {

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import html
 import json
 import math
 import os
@@ -27,6 +26,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from invert.common.text import clean, csv_cell, html_escape, md_escape
 
 SCHEMA = "granular-dos/report/1"
 
@@ -316,6 +317,8 @@ def table_csv(df: pd.DataFrame, columns: Sequence[str]) -> str:
     for c in out.columns:
         if pd.api.types.is_float_dtype(out[c]):
             out[c] = [("" if not math.isfinite(v) else repr(float(v))) for v in out[c]]
+        elif out[c].dtype == object:     # text cells: no spreadsheet formulas (OWASP)
+            out[c] = [csv_cell(v) for v in out[c]]
     return out.to_csv(index=False, na_rep="", lineterminator="\n")
 
 
@@ -469,7 +472,7 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
              "* = recommended"]
     for ds in ds_list:
         under, over, zero = _counts(ds)
-        lines.append(f"{ds.get('name')}: {ds.get('n_modes', under + over + zero)} modes "
+        lines.append(f"{clean(ds.get('name'))}: {ds.get('n_modes', under + over + zero)} modes "
                      f"({under} underdamped, {over} overdamped, {zero} zero)")
         rec = ds.get("xi") or {}
         ests = dict(ds.get("xi_estimators") or {})
@@ -595,9 +598,8 @@ def _s(x: Any) -> str:
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    def esc(c: str) -> str:
-        return str(c).replace("|", "\\|")
-    out = ["| " + " | ".join(esc(h) for h in header) + " |",
+    esc = md_escape       # every cell: user text (names, paths, mode ids) is inert
+    out = ["| " + " | ".join(str(h).replace("|", "\\|") for h in header) + " |",
            "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
@@ -605,8 +607,8 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]], cls: str = "") -> str:
     c = f' class="{cls}"' if cls else ""
-    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
-    body = "\n".join("<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in r) + "</tr>"
+    head = "".join(f"<th>{html_escape(h)}</th>" for h in header)
+    body = "\n".join("<tr>" + "".join(f"<td>{html_escape(x)}</td>" for x in r) + "</tr>"
                      for r in rows)
     return f"<table{c}>\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>"
 
@@ -691,19 +693,20 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     h, r = _count_rows(report)
     out += [_md_table(h, r), "", f"Settings: {_settings_text(report)}.", ""]
     if report.get("warnings"):
-        out += ["Warnings:", ""] + [f"- {w}" for w in report["warnings"]] + [""]
+        out += ["Warnings:", ""] + [f"- {md_escape(w)}" for w in report["warnings"]] + [""]
     out += ["## Damping parameter ξ (circle of Eq. 11)", "", _xi_intro(units), ""]
     for ds in report.get("datasets", []):
-        out += [f"### {ds.get('name')}", "", _md_table(_xi_header(units), _xi_rows(ds, units)),
+        out += [f"### {md_escape(ds.get('name'))}", "",
+                _md_table(_xi_header(units), _xi_rows(ds, units)),
                 ""]
         word, reason = _verdict(ds)
-        out += [f"**Proportional damping: {word}.** {reason}", ""]
+        out += [f"**Proportional damping: {word}.** {md_escape(reason)}", ""]
         diag = _diagnostic_rows(ds, units)
         if diag:
             out += [_md_table(["diagnostic", "result"], diag), ""]
     col = _collapse_text(report.get("collapse"), units)
     if col:
-        out += ["## DOS collapse", "", col[0].upper() + col[1:] + ".", ""]
+        out += ["## DOS collapse", "", md_escape(col[0].upper() + col[1:]) + ".", ""]
     out += ["## Figures", ""]
     if figures:
         for name, path in figures.items():
@@ -752,7 +755,7 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
     -------
     str
     """
-    esc = html.escape
+    esc = html_escape
     sw = report.get("software") or {}
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
              "<title>granular-dos invert report</title>", f"<style>{_CSS}</style>",

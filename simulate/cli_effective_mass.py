@@ -238,9 +238,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         doc = run(args)
     except (ValueError, OSError) as exc:
-        msg = " ".join(str(exc).split())
+        from invert.common.text import error_line
+
+        msg = error_line(exc)
         sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
+    except (MemoryError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
+        from invert.common.text import error_line
+
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
+        return 1
     sys.stdout.write(json.dumps({"out": str(args.out), "n_frequencies": doc["frequency"]["n"],
                                  "xi_s": doc["xi_s"],
                                  "grain_mass_kg": doc["grain_mass_kg"]}) + "\n")

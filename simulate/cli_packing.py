@@ -86,7 +86,9 @@ def shallow_bed_note(packing: Any) -> str:
 
 
 def _fail(message: str) -> int:
-    sys.stderr.write(f"{PROG}: error: {message}\n")
+    from invert.common.text import error_line
+
+    sys.stderr.write(f"{PROG}: error: {error_line(message)}\n")
     return 2
 
 

@@ -288,9 +288,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         doc = run(args)
     except (ValueError, OSError, KeyError) as exc:          # KeyError: malformed packing.json
-        msg = " ".join(str(exc).split())
+        from invert.common.text import error_line
+
+        msg = error_line(exc)
         sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
+    except (MemoryError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
+        from invert.common.text import error_line
+
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
+        return 1
     if not args.no_progress:
         c = [e["counts"] for e in doc["xi"]]
         sys.stdout.write(f"wrote {args.out}: {doc['n_modes']} modes, "

@@ -1241,9 +1241,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
         return 1
     except (ValueError, OSError) as exc:
-        msg = " ".join(str(exc).split())
+        from invert.common.text import error_line
+
+        msg = error_line(exc)
         sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
+    except (MemoryError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
+        from invert.common.text import error_line
+
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
+        return 1
     if not args.quiet:
         sys.stdout.write(render_markdown(result).split("## Undamped")[0])
         sys.stdout.write(f"wrote {args.out}/validation.json, validation.md, "

@@ -23,7 +23,8 @@ README states for every command that writes a folder (``granular-dos invert``,
 :func:`interruptible` wraps a command's ``main`` so that SIGINT and SIGTERM end
 it with one line on stderr and exit status 130 or 143.
 
-This module imports nothing else of the project (issue 13's shared layer).
+This module imports nothing of the project outside :mod:`invert.common` (issue 13's shared
+layer).
 """
 
 from __future__ import annotations
@@ -517,8 +518,40 @@ def interrupted_status(prog: str, exc: BaseException) -> int:
     return 128 + signum
 
 
+@contextlib.contextmanager
+def one_line_warnings(prog: str) -> Iterator[None]:
+    """Python warnings shown as ``PROG: warning: MESSAGE`` (one bounded line, once each).
+
+    Without this a warning prints its source path and line (``.../figure.py:3385:
+    UserWarning: ...`` and the source line) to stderr.
+    """
+    import warnings
+
+    from invert.common.text import error_line
+
+    seen: set[str] = set()
+
+    def show(message: Any, category: Any, filename: str, lineno: int, file: Any = None,
+             line: Any = None) -> None:
+        text = error_line(message)
+        if text in seen:
+            return
+        seen.add(text)
+        with contextlib.suppress(OSError, ValueError):
+            (file or sys.stderr).write(f"{prog}: warning: {text}\n")
+
+    old = warnings.showwarning
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = old
+
+
 def interruptible(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
     """Decorate a command's ``main``: SIGINT/SIGTERM end it with one line, exit 130/143.
+
+    Python warnings are shown as one line each (:func:`one_line_warnings`).
 
     Parameters
     ----------
@@ -534,7 +567,7 @@ def interruptible(prog: str) -> Callable[[Callable[..., int]], Callable[..., int
         @functools.wraps(main)
         def wrapper(*args: Any, **kwargs: Any) -> int:
             try:
-                with interrupt_handlers():
+                with interrupt_handlers(), one_line_warnings(prog):
                     return main(*args, **kwargs)
             except KeyboardInterrupt as exc:
                 return interrupted_status(prog, exc)
