@@ -1031,6 +1031,8 @@ def _label_setting(dataset: object, header: dict, ctx: _Context) -> _Setting:
 
 _KEY = re.compile(r"^#\s*([A-Za-z][A-Za-z0-9_.\- ]{0,39}?)\s*:\s*(.*?)\s*$")
 _KNOWN_KEYS = ("unit", "quantity", "convention", "dataset")
+#: Longest header or column-name line read (characters); a longer one is refused.
+MAX_LINE_CHARS = 1_000_000
 
 
 def _read_header(path: Path, ctx: _Context):
@@ -1041,7 +1043,10 @@ def _read_header(path: Path, ctx: _Context):
         with open(path, encoding="utf-8-sig", newline="") as fh:
             skip = 0
             column_line = None
-            for lineno, line in enumerate(fh, 1):
+            for lineno, line in enumerate(iter(lambda: fh.readline(MAX_LINE_CHARS + 1), ""), 1):
+                if len(line) > MAX_LINE_CHARS:
+                    raise ctx.err(f"longer than {MAX_LINE_CHARS} characters "
+                                  "(a file without line breaks?)", line=lineno)
                 text = line.strip()
                 if not text:
                     skip += 1
@@ -1134,7 +1139,10 @@ def read_modes(
     )
     label = _label_setting(dataset, header, ctx)
     sep = _separator(column_line)
-    names = next(csv.reader([column_line.rstrip("\r\n")], delimiter=sep))
+    try:
+        names = next(csv.reader([column_line.rstrip("\r\n")], delimiter=sep))
+    except csv.Error as exc:
+        raise ctx.err(f"cannot read the column names: {exc}", line=skip + 1) from None
     form, roles = _resolve_columns([n for n in names], ctx.err)
     text_cols = [roles[r] for r in ("dataset", "mode_id") if r in roles]
     try:

@@ -713,11 +713,23 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
             out += [f"![{name}]({path})", "", FIGURE_CAPTIONS.get(name, ""), ""]
     else:
         out += ["(no figure format was requested)", ""]
+    if len(table) > REPORT_MAX_ROWS:
+        out += ["## Modes", "", _too_many_rows(len(table)), ""]
+        return "\n".join(out)
     h, r = _modes_display(table, units)
     out += ["## Modes", "",
             "One row per input row, in the input's units (SI values in modes.csv).", "",
             _md_table(h, r), ""]
     return "\n".join(out)
+
+
+#: Most per-mode rows a report shows; beyond, the table is in modes.csv only (said so).
+REPORT_MAX_ROWS = 5000
+
+
+def _too_many_rows(n: int) -> str:
+    return (f"{n} modes: more than the {REPORT_MAX_ROWS} rows a report shows, so the per-mode "
+            "table is in modes.csv only (SI units, one row per input row).")
 
 
 _CSS = """
@@ -796,6 +808,9 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
         else:
             img = data[data.find("<svg"):] if "<svg" in data else data
         parts.append(f'<figure id="fig-{esc(name)}">{img}<figcaption>{cap}</figcaption></figure>')
+    if len(table) > REPORT_MAX_ROWS:
+        parts += ["<h2>Modes</h2>", f"<p>{esc(_too_many_rows(len(table)))}</p>", "</body></html>"]
+        return "\n".join(parts) + "\n"
     h, r = _modes_display(table, units)
     parts += ["<h2>Modes</h2>",
               "<p>One row per input row, in the input's units (SI values in modes.csv).</p>",
