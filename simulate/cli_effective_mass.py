@@ -53,7 +53,8 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
                    help="how --xi is given: xi in s (default) or 2 pi xi in ms")
     p.add_argument("--freq", required=True, metavar="START:STOP:N",
-                   help="linear frequency grid: N points from START to STOP (in --freq-unit)")
+                   help="linear frequency grid: N points (2 to 1000000) from START to STOP "
+                        "(in --freq-unit, at most 1e9 Hz)")
     p.add_argument("--freq-unit", choices=("Hz", "kHz"), default="kHz",
                    help="unit of START and STOP (default kHz)")
     p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
@@ -108,6 +109,13 @@ def parse_freq(spec: str, unit: str) -> np.ndarray:
     except ValueError:
         raise ValueError(f"--freq {spec!r}: START and STOP must be numbers and N an "
                          "integer") from None
+    from simulate.limits import MAX_FREQUENCIES, MAX_FREQUENCY_HZ
+
+    if num > MAX_FREQUENCIES:
+        raise ValueError(f"--freq {spec!r}: N must be at most {MAX_FREQUENCIES}")
+    hz = {"Hz": 1.0, "kHz": 1e3}.get(unit, 1.0)
+    if not (np.isfinite(stop) and abs(stop) * hz <= MAX_FREQUENCY_HZ):
+        raise ValueError(f"--freq {spec!r}: STOP must be at most {MAX_FREQUENCY_HZ:g} Hz")
     try:
         return frequency_grid(start, stop, num, unit=unit)
     except ValueError as exc:
@@ -140,11 +148,13 @@ def run(args: argparse.Namespace) -> dict:
         effective_mass_lanczos,
         write_csv,
     )
+    from simulate.limits import check_xi_seconds
     from simulate.matrices import damping_matrix, stiffness_matrix
     from simulate.packing import Packing, software_versions
     from simulate.spectrum import xi_to_seconds
 
     xis = xi_to_seconds(args.xi, args.xi_form)
+    check_xi_seconds(list(xis), allow_zero=True)
     omega = parse_freq(args.freq, args.freq_unit)
     if args.method == "lanczos" and np.any(xis <= 0):
         raise ValueError("--method lanczos needs every --xi > 0")

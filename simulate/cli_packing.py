@@ -18,6 +18,14 @@ import numpy as np
 
 from invert.common.output import OutputError, check_out, interruptible, publish
 from simulate.container import Container
+from simulate.limits import (
+    GRAVITY_RANGE,
+    MAX_SIDE_RADII,
+    MAX_SPHERES,
+    RADIUS_RANGE,
+    TOL_RANGE,
+    check_packing_options,
+)
 from simulate.material import PRESETS, get_material
 from simulate.packing_params import STANDARD_GRAVITY, PackingParams
 
@@ -31,10 +39,14 @@ def get_parser() -> argparse.ArgumentParser:
         description="Settle N frictionless Hertz spheres under gravity in a box with rigid walls"
                     " at x=0 and x=width, a rigid floor at z=0 and periodic y (length), to"
                     " max_i |F_net,i| <= tol m_i g. All lengths in metres.")
-    p.add_argument("--spheres", type=int, default=314, help="number of spheres N (default 314)")
+    p.add_argument("--spheres", type=int, default=314,
+                   help=f"number of spheres N, 1 to {MAX_SPHERES} (default 314)")
     p.add_argument("--material", default="glass", choices=sorted(PRESETS),
                    help="grain material preset (default glass)")
-    p.add_argument("--radius", type=float, default=1e-3, help="mean radius in m (default 1e-3)")
+    p.add_argument("--radius", type=float, default=1e-3,
+                   help=f"mean radius in m, {RADIUS_RANGE[0]:g} to {RADIUS_RANGE[1]:g} "
+                        "(default 1e-3); --width, --length, --height: 2 to "
+                        f"{MAX_SIDE_RADII} mean radii")
     p.add_argument("--width", type=float, default=None,
                    help="distance between the walls in m (default 10 mean diameters)")
     p.add_argument("--length", type=float, default=None,
@@ -42,14 +54,17 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=float, default=None,
                    help="depth of the cup in m, only checked against the spheres' volume")
     p.add_argument("--polydispersity", type=float, default=0.0,
-                   help="relative standard deviation of the radii (default 0)")
+                   help="relative standard deviation of the radii, 0 to 0.5 (uniform: < 0.577)"
+                        " (default 0)")
     p.add_argument("--distribution", default="uniform", choices=["uniform", "lognormal"],
                    help="radius distribution when polydisperse (default uniform)")
     p.add_argument("--gravity", type=float, default=STANDARD_GRAVITY,
-                   help=f"g in m/s^2 (default {STANDARD_GRAVITY})")
+                   help=f"g in m/s^2, {GRAVITY_RANGE[0]:g} to {GRAVITY_RANGE[1]:g} "
+                        f"(default {STANDARD_GRAVITY})")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--tol", type=float, default=1e-10,
-                   help="force tolerance in units of m_i g (default 1e-10)")
+                   help=f"force tolerance in units of m_i g, {TOL_RANGE[0]:g} to "
+                        f"{TOL_RANGE[1]:g} (default 1e-10)")
     p.add_argument("--out", required=True,
                    help="output folder: new, empty, or an earlier output of this command "
                         "(replaced); never the current folder or a parent of it")
@@ -117,8 +132,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     out = Path(args.out)
     try:
+        check_packing_options(args)
         check_out(out, command=COMMAND, force=args.force)
-    except OutputError as exc:
+    except ValueError as exc:       # OutputError included
         return _fail(str(exc))
     try:
         side = 20.0 * args.radius if args.radius > 0 else 1.0

@@ -43,7 +43,8 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("packing", metavar="PACKING_DIR",
                    help="folder with packing.npz and packing.json")
     p.add_argument("--xi", type=float, nargs="+", required=True,
-                   help="damping parameters (in s, or 2*pi*xi in ms with --xi-form 2pi-ms)")
+                   help="damping parameters (in s, or 2*pi*xi in ms with --xi-form 2pi-ms); "
+                        "each > 0 and at most 1000 s, at most 100 of them")
     p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
                    help="how --xi is given (default: xi in s)")
     p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
@@ -133,9 +134,13 @@ def run(args: argparse.Namespace) -> dict:
     xis = xi_to_seconds(args.xi, args.xi_form)
     if args.trajectories < 0:
         raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
+    from simulate.limits import check_memory, check_xi_seconds
+
+    check_xi_seconds(list(xis), allow_zero=True)
     folder = Path(args.packing)
     pk = Packing.load(folder)
     pk.require_converged()
+    check_memory(pk.n, f"PACKING_DIR {folder}")
     out = Path(args.out)
     protect = [folder / "packing.npz", folder / "packing.json"]
     check_out(out, command=COMMAND, force=args.force, protect=protect)

@@ -817,11 +817,17 @@ def check_args(args: argparse.Namespace) -> None:
                 raise ValueError(f"PACKING_DIR {folder}: no {name} (not a packing folder)")
     if args.spheres < 2:
         raise ValueError(f"--spheres must be >= 2, got {args.spheres}")
+    from simulate.limits import check_packing_options, check_xi_seconds
+    from simulate.spectrum import xi_to_seconds
+
+    if args.packing is None:
+        check_packing_options(args)
     bad = [x for x in args.xi if not (math.isfinite(x) and x > 0)]
     if bad:
         raise ValueError(f"--xi values must be finite and > 0, got {bad[0]!r}")
     if len(set(args.xi)) != len(args.xi):
         raise ValueError("--xi values must be distinct")
+    check_xi_seconds(list(xi_to_seconds(args.xi, args.xi_form)))
     if args.n_boot < 0:
         raise ValueError(f"--n-boot must be >= 0, got {args.n_boot}")
     if args.estimator == "bootstrap" and args.n_boot == 0:

@@ -62,9 +62,9 @@ def test_foreign_folder_needs_force_and_an_own_output_is_replaced(tmp_path, caps
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--spheres", "0"], "n_spheres must be > 0"),
-    (["--spheres", "-3"], "n_spheres must be > 0"),
-    (["--width", "0.001"], "narrower than a sphere"),
+    (["--spheres", "0"], "--spheres: must be between 1 and"),
+    (["--spheres", "-3"], "--spheres: must be between 1 and"),
+    (["--width", "0.001"], "--width: must be between 0.002"),
     (["--radius", "-1"], "radius"),
     (["--gravity", "-9.8"], "gravity"),
     (["--spheres", "5000", "--height", "0.005"], "cannot fit"),
