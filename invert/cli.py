@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from invert.common.output import interruptible
+from invert.common.output import interruptible, one_line_usage_errors
 from invert.common.text import error_line
 
 PROG = "granular-dos invert"
@@ -164,7 +164,7 @@ def get_parser() -> argparse.ArgumentParser:
                    help="no summary or progress on the terminal (warnings still go to stderr)")
     v.add_argument("--verbose", "-v", action="store_true",
                    help="more detail; a traceback on unexpected failures")
-    return p
+    return one_line_usage_errors(p)
 
 
 # --------------------------------------------------------------------------- flag parsing

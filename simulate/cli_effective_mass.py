@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from invert.common.output import check_out, interruptible, publish
+from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
 
 PROG = "granular-dos simulate effective-mass"
 #: The command recorded in the output folder's marker (:mod:`invert.common.output`).
@@ -80,7 +80,7 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace a non-empty folder granular-dos did not write for this "
                         "command (only once the new output is complete)")
-    return p
+    return one_line_usage_errors(p)
 
 
 def parse_freq(spec: str, unit: str) -> np.ndarray:
@@ -153,7 +153,10 @@ def run(args: argparse.Namespace) -> dict:
     from simulate.packing import Packing, software_versions
     from simulate.spectrum import xi_to_seconds
 
-    xis = xi_to_seconds(args.xi, args.xi_form)
+    try:
+        xis = xi_to_seconds(args.xi, args.xi_form)
+    except ValueError as exc:
+        raise ValueError(f"--xi: {exc}") from None
     check_xi_seconds(list(xis), allow_zero=True)
     omega = parse_freq(args.freq, args.freq_unit)
     if args.method == "lanczos" and np.any(xis <= 0):

@@ -16,7 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from invert.common.output import OutputError, check_out, interruptible, publish
+from invert.common.output import (
+    OutputError,
+    check_out,
+    interruptible,
+    one_line_usage_errors,
+    publish,
+)
 from simulate.container import Container
 from simulate.limits import (
     GRAVITY_RANGE,
@@ -72,7 +78,7 @@ def get_parser() -> argparse.ArgumentParser:
                    help="replace a non-empty folder granular-dos did not write for this "
                         "command (only once the new output is complete)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    return p
+    return one_line_usage_errors(p)
 
 
 def shallow_bed_note(packing: Any) -> str:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from invert.common.output import check_out, interruptible, publish
+from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
 from invert.report import file_sha256
 
 KNOWN_UNITS = ("rad/s", "Hz", "kHz", "MHz")
@@ -75,7 +75,7 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace a non-empty folder granular-dos did not write for this "
                         "command (only once the new output is complete)")
-    return p
+    return one_line_usage_errors(p)
 
 
 def _parse_modes(spec: str, nonzero: np.ndarray) -> np.ndarray:
@@ -131,7 +131,10 @@ def run(args: argparse.Namespace) -> dict:
     from simulate.truth import match_roots, mode_truth, write_spectrum_files
 
     progress = not args.no_progress
-    xis = xi_to_seconds(args.xi, args.xi_form)
+    try:
+        xis = xi_to_seconds(args.xi, args.xi_form)
+    except ValueError as exc:
+        raise ValueError(f"--xi: {exc}") from None
     if args.trajectories < 0:
         raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
     from simulate.limits import check_memory, check_xi_seconds

@@ -79,7 +79,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from invert.common.output import check_out, interruptible, publish
+from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
 from invert.deviation import DOUBT_THRESHOLD
 from invert.report import file_sha256
 from simulate.report_validate import render_html, render_markdown
@@ -778,7 +778,7 @@ def get_parser() -> argparse.ArgumentParser:
         pass
     else:
         add_ensemble_arguments(p)
-    return p
+    return one_line_usage_errors(p)
 
 
 def explicit_dests(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[str]:

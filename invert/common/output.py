@@ -548,6 +548,31 @@ def one_line_warnings(prog: str) -> Iterator[None]:
         warnings.showwarning = old
 
 
+def one_line_usage_errors(parser: Any) -> Any:
+    """Make an ``argparse`` parser report a usage error as one line (exit status 2).
+
+    argparse prints the whole usage text before its message; a command of this
+    project prints ``PROG: error: MESSAGE (see --help)`` instead. The parser is
+    changed in place (its ``error`` method) and returned.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    from invert.common.text import error_line
+
+    def error(message: str) -> None:
+        sys.stderr.write(f"{parser.prog}: error: {error_line(message)} (see --help)\n")
+        raise SystemExit(2)
+
+    parser.error = error
+    return parser
+
+
 def interruptible(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
     """Decorate a command's ``main``: SIGINT/SIGTERM end it with one line, exit 130/143.
 
