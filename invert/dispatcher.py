@@ -54,8 +54,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if name not in COMMANDS:
         sys.stderr.write(f"granular-dos: error: unknown command {name!r}\n{USAGE}")
         return 2
-    module = importlib.import_module(COMMANDS[name][0])
-    return int(module.main(args[1:]) or 0)
+    from invert.common.output import interrupt_handlers, interrupted_status, one_line_warnings
+
+    prog = "granular-dos " + " ".join(args[:2] if name == "simulate" and len(args) > 1
+                                      and not args[1].startswith("-") else args[:1])
+    try:        # a signal during the (slow) imports ends the run as cleanly as one later
+        with interrupt_handlers(), one_line_warnings(prog):
+            module = importlib.import_module(COMMANDS[name][0])
+            return int(module.main(args[1:]) or 0)
+    except KeyboardInterrupt as exc:
+        return interrupted_status(prog, exc)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -43,5 +43,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args[0] not in COMMANDS:
         sys.stderr.write(f"granular-dos simulate: error: unknown command {args[0]!r}\n{USAGE}")
         return 2
-    module = importlib.import_module(COMMANDS[args[0]][0])
-    return int(module.main(args[1:]) or 0)
+    from invert.common.output import interrupt_handlers, interrupted_status, one_line_warnings
+
+    prog = f"granular-dos simulate {args[0]}"
+    try:        # a signal during the (slow) imports ends the run as cleanly as one later
+        with interrupt_handlers(), one_line_warnings(prog):
+            module = importlib.import_module(COMMANDS[args[0]][0])
+            return int(module.main(args[1:]) or 0)
+    except KeyboardInterrupt as exc:
+        return interrupted_status(prog, exc)
