@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import html
 import json
 import math
 import os
@@ -27,6 +26,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from invert.common.text import clean, csv_cell, html_escape, md_escape
 
 SCHEMA = "granular-dos/report/1"
 
@@ -252,7 +253,7 @@ def dumps_json(report: Mapping[str, Any]) -> str:
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write text atomically (temp file in the same folder, then os.replace).
+    """Write text atomically (:func:`invert.common.output.write_text`).
 
     Parameters
     ----------
@@ -265,21 +266,16 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     -------
     Path
     """
-    return write_bytes(path, text.encode("utf-8"))
+    from invert.common.output import write_text as _write_text
+
+    return _write_text(path, text)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write bytes atomically (temp file in the same folder, then os.replace)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    """Write bytes atomically (:func:`invert.common.output.write_bytes`)."""
+    from invert.common.output import write_bytes as _write_bytes
+
+    return _write_bytes(path, data)
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -327,6 +323,8 @@ def table_csv(df: pd.DataFrame, columns: Sequence[str]) -> str:
     for c in out.columns:
         if pd.api.types.is_float_dtype(out[c]):
             out[c] = [("" if not math.isfinite(v) else repr(float(v))) for v in out[c]]
+        elif out[c].dtype == object:     # text cells: no spreadsheet formulas (OWASP)
+            out[c] = [csv_cell(v) for v in out[c]]
     return out.to_csv(index=False, na_rep="", lineterminator="\n")
 
 
@@ -495,7 +493,7 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
                           "Eq. 25 (overdamped DOS)", width=100, subsequent_indent="    ")
     for ds in ds_list:
         under, over, zero = _counts(ds)
-        lines.append(f"{ds.get('name')}: {ds.get('n_modes', under + over + zero)} modes "
+        lines.append(f"{clean(ds.get('name'))}: {ds.get('n_modes', under + over + zero)} modes "
                      f"({under} underdamped, {over} overdamped, {zero} zero)")
         rec = ds.get("xi") or {}
         ests = dict(ds.get("xi_estimators") or {})
@@ -626,9 +624,8 @@ def _s(x: Any) -> str:
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    def esc(c: str) -> str:
-        return str(c).replace("|", "\\|")
-    out = ["| " + " | ".join(esc(h) for h in header) + " |",
+    esc = md_escape       # every cell: user text (names, paths, mode ids) is inert
+    out = ["| " + " | ".join(str(h).replace("|", "\\|") for h in header) + " |",
            "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
@@ -636,8 +633,8 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]], cls: str = "") -> str:
     c = f' class="{cls}"' if cls else ""
-    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
-    body = "\n".join("<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in r) + "</tr>"
+    head = "".join(f"<th>{html_escape(h)}</th>" for h in header)
+    body = "\n".join("<tr>" + "".join(f"<td>{html_escape(x)}</td>" for x in r) + "</tr>"
                      for r in rows)
     return f"<table{c}>\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>"
 
@@ -734,21 +731,22 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     h, r = _count_rows(report)
     out += [_md_table(h, r), "", f"Settings: {_settings_text(report)}.", ""]
     if report.get("warnings"):
-        out += ["Warnings:", ""] + [f"- {w}" for w in report["warnings"]] + [""]
+        out += ["Warnings:", ""] + [f"- {md_escape(w)}" for w in report["warnings"]] + [""]
     out += ["## Damping parameter ξ (circle of Eq. 11)", "", _xi_intro(units), ""]
     for ds in report.get("datasets", []):
-        out += [f"### {ds.get('name')}", "", _md_table(_xi_header(units), _xi_rows(ds, units)),
+        out += [f"### {md_escape(ds.get('name'))}", "",
+                _md_table(_xi_header(units), _xi_rows(ds, units)),
                 ""]
         word, reason = _verdict(ds)
-        out += [f"**Proportional damping: {word}.** {reason}", ""]
+        out += [f"**Proportional damping: {word}.** {md_escape(reason)}", ""]
         diag = _diagnostic_rows(ds, units)
         if diag:
             out += [_md_table(["diagnostic", "result"], diag), ""]
     col = _collapse_text(report.get("collapse"), units)
     if col:
-        out += ["## DOS collapse", "", col[0].upper() + col[1:] + ".", ""]
+        out += ["## DOS collapse", "", md_escape(col[0].upper() + col[1:]) + ".", ""]
     if _joint_text(report):
-        out += [_joint_text(report) + ".", "",
+        out += [md_escape(_joint_text(report)) + ".", "",
                 _md_table(["levels", "KS D", "p"], _joint_rows(report)), ""]
     out += ["## Figures", ""]
     if figures:
@@ -756,11 +754,23 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
             out += [f"![{name}]({path})", "", FIGURE_CAPTIONS.get(name, ""), ""]
     else:
         out += ["(no figure format was requested)", ""]
+    if len(table) > REPORT_MAX_ROWS:
+        out += ["## Modes", "", _too_many_rows(len(table)), ""]
+        return "\n".join(out)
     h, r = _modes_display(table, units)
     out += ["## Modes", "",
             "One row per input row, in the input's units (SI values in modes.csv).", "",
             _md_table(h, r), ""]
     return "\n".join(out)
+
+
+#: Most per-mode rows a report shows; beyond, the table is in modes.csv only (said so).
+REPORT_MAX_ROWS = 5000
+
+
+def _too_many_rows(n: int) -> str:
+    return (f"{n} modes: more than the {REPORT_MAX_ROWS} rows a report shows, so the per-mode "
+            "table is in modes.csv only (SI units, one row per input row).")
 
 
 _CSS = """
@@ -798,7 +808,7 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
     -------
     str
     """
-    esc = html.escape
+    esc = html_escape
     sw = report.get("software") or {}
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
              "<title>granular-dos invert report</title>", f"<style>{_CSS}</style>",
@@ -842,6 +852,9 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
         else:
             img = data[data.find("<svg"):] if "<svg" in data else data
         parts.append(f'<figure id="fig-{esc(name)}">{img}<figcaption>{cap}</figcaption></figure>')
+    if len(table) > REPORT_MAX_ROWS:
+        parts += ["<h2>Modes</h2>", f"<p>{esc(_too_many_rows(len(table)))}</p>", "</body></html>"]
+        return "\n".join(parts) + "\n"
     h, r = _modes_display(table, units)
     parts += ["<h2>Modes</h2>",
               "<p>One row per input row, in the input's units (SI values in modes.csv).</p>",

@@ -20,16 +20,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
+
 PROG = "granular-dos simulate effective-mass"
+#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "simulate effective-mass"
 
 
 def get_parser() -> argparse.ArgumentParser:
@@ -51,7 +53,8 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
                    help="how --xi is given: xi in s (default) or 2 pi xi in ms")
     p.add_argument("--freq", required=True, metavar="START:STOP:N",
-                   help="linear frequency grid: N points from START to STOP (in --freq-unit)")
+                   help="linear frequency grid: N points (2 to 1000000) from START to STOP "
+                        "(in --freq-unit, at most 1e9 Hz)")
     p.add_argument("--freq-unit", choices=("Hz", "kHz"), default="kHz",
                    help="unit of START and STOP (default kHz)")
     p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
@@ -70,8 +73,14 @@ def get_parser() -> argparse.ArgumentParser:
                    help="plot M~ in kg instead of normalised by the grain mass")
     p.add_argument("--no-figure", action="store_true", help="write no figure")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--out", required=True, help="output folder")
-    return p
+    p.add_argument("--out", required=True,
+                   help="output folder: new, empty, or an earlier output of this command "
+                        "(replaced); never PACKING_DIR, the current folder or a parent of "
+                        "either")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty folder granular-dos did not write for this "
+                        "command (only once the new output is complete)")
+    return one_line_usage_errors(p)
 
 
 def parse_freq(spec: str, unit: str) -> np.ndarray:
@@ -100,6 +109,13 @@ def parse_freq(spec: str, unit: str) -> np.ndarray:
     except ValueError:
         raise ValueError(f"--freq {spec!r}: START and STOP must be numbers and N an "
                          "integer") from None
+    from simulate.limits import MAX_FREQUENCIES, MAX_FREQUENCY_HZ
+
+    if num > MAX_FREQUENCIES:
+        raise ValueError(f"--freq {spec!r}: N must be at most {MAX_FREQUENCIES}")
+    hz = {"Hz": 1.0, "kHz": 1e3}.get(unit, 1.0)
+    if not (np.isfinite(stop) and abs(stop) * hz <= MAX_FREQUENCY_HZ):
+        raise ValueError(f"--freq {spec!r}: STOP must be at most {MAX_FREQUENCY_HZ:g} Hz")
     try:
         return frequency_grid(start, stop, num, unit=unit)
     except ValueError as exc:
@@ -107,15 +123,9 @@ def parse_freq(spec: str, unit: str) -> np.ndarray:
 
 
 def _write_json(path: Path, doc: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from invert.common.output import write_text
+
+    write_text(path, json.dumps(doc, indent=2) + "\n")
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -138,11 +148,16 @@ def run(args: argparse.Namespace) -> dict:
         effective_mass_lanczos,
         write_csv,
     )
+    from simulate.limits import check_xi_seconds
     from simulate.matrices import damping_matrix, stiffness_matrix
     from simulate.packing import Packing, software_versions
     from simulate.spectrum import xi_to_seconds
 
-    xis = xi_to_seconds(args.xi, args.xi_form)
+    try:
+        xis = xi_to_seconds(args.xi, args.xi_form)
+    except ValueError as exc:
+        raise ValueError(f"--xi: {exc}") from None
+    check_xi_seconds(list(xis), allow_zero=True)
     omega = parse_freq(args.freq, args.freq_unit)
     if args.method == "lanczos" and np.any(xis <= 0):
         raise ValueError("--method lanczos needs every --xi > 0")
@@ -152,8 +167,8 @@ def run(args: argparse.Namespace) -> dict:
     pk = Packing.load(folder)
     pk.require_converged()
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: exists and is not a folder")
+    protect = [folder / "packing.npz", folder / "packing.json"]
+    check_out(out, command=COMMAND, force=args.force, protect=protect)
     t0 = time.perf_counter()
     K = stiffness_matrix(pk.contacts, pk.n, full_hessian=args.full_hessian)
     B = damping_matrix(pk.contacts, pk.n, law=args.damping, mean_over=args.mean_over,
@@ -171,45 +186,50 @@ def run(args: argparse.Namespace) -> dict:
     t_solve = time.perf_counter() - t0 - t_matrices
     isolated = np.flatnonzero(np.asarray(abs(K).sum(axis=1)).ravel().reshape(-1, 3).sum(1)
                               == 0)
-    out.mkdir(parents=True, exist_ok=True)
-    csv = write_csv(results, out / "effective_mass.csv",
-                    extra_header={"packing": str(folder.resolve()),
-                                  "damping_law": args.damping})
-    figure = None
-    if not args.no_figure:
-        from simulate.figures_effmass import effective_mass_figure, save_figure
 
-        figure = save_figure(effective_mass_figure(results, unit=args.freq_unit,
-                                                   normalise=not args.figure_kg),
-                             out / "fig_effective_mass.png").name
-    doc = {
-        "schema": SCHEMA,
-        "formula": "M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1",
-        "convention": "exp(-iwt); Im M~ >= 0 for passive damping",
-        "packing": {"path": str(folder.resolve()), "n_spheres": pk.n},
-        "grain_mass_kg": results[0].grain_mass,
-        "isolated_spheres": {"count": int(isolated.size),
-                             "mass_kg": float(pk.masses[isolated].sum()),
-                             "meaning": "spheres without contacts do not follow the cup: "
-                                        "M~(0+) = M_grains - their mass (M~(0) = M_grains "
-                                        "by definition)"},
-        "matrices": {"stiffness": "Eq. 21" + (" + pre-stress" if args.full_hessian else ""),
-                     "damping_law": args.damping, "mean_over": args.mean_over},
-        "xi_s": [float(x) for x in xis], "xi_given": [float(x) for x in args.xi],
-        "xi_form_given": args.xi_form,
-        "frequency": {"spec": args.freq, "unit": args.freq_unit, "n": int(omega.size),
-                      "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
-        "method": [r.info for r in results],
-        "files": {"csv": csv.name, "figure": figure},
-        "timing_s": {"matrices": t_matrices, "solves": t_solve,
-                     "per_frequency": t_solve / max(1, omega.size * len(xis))},
-        "software": {**software_versions(), "simulate": simulate.__version__},
-        "arguments": dict(vars(args)),
-    }
-    _write_json(out / "effective_mass.json", doc)
-    return doc
+    def build(tmp: Path) -> dict:
+        csv = write_csv(results, tmp / "effective_mass.csv",
+                        extra_header={"packing": str(folder.resolve()),
+                                      "damping_law": args.damping})
+        figure = None
+        if not args.no_figure:
+            from simulate.figures_effmass import effective_mass_figure, save_figure
+
+            figure = save_figure(effective_mass_figure(results, unit=args.freq_unit,
+                                                       normalise=not args.figure_kg),
+                                 tmp / "fig_effective_mass.png").name
+        doc = {
+            "schema": SCHEMA,
+            "formula": "M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1",
+            "convention": "exp(-iwt); Im M~ >= 0 for passive damping",
+            "packing": {"path": str(folder.resolve()), "n_spheres": pk.n},
+            "grain_mass_kg": results[0].grain_mass,
+            "isolated_spheres": {"count": int(isolated.size),
+                                 "mass_kg": float(pk.masses[isolated].sum()),
+                                 "meaning": "spheres without contacts do not follow the cup: "
+                                            "M~(0+) = M_grains - their mass (M~(0) = M_grains "
+                                            "by definition)"},
+            "matrices": {"stiffness": "Eq. 21" + (" + pre-stress" if args.full_hessian else ""),
+                         "damping_law": args.damping, "mean_over": args.mean_over},
+            "xi_s": [float(x) for x in xis], "xi_given": [float(x) for x in args.xi],
+            "xi_form_given": args.xi_form,
+            "frequency": {"spec": args.freq, "unit": args.freq_unit, "n": int(omega.size),
+                          "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
+            "method": [r.info for r in results],
+            "files": {"csv": csv.name, "figure": figure},
+            "timing_s": {"matrices": t_matrices, "solves": t_solve,
+                         "per_frequency": t_solve / max(1, omega.size * len(xis))},
+            "software": {**software_versions(), "simulate": simulate.__version__},
+            "arguments": dict(vars(args)),
+        }
+        _write_json(tmp / "effective_mass.json", doc)
+        return doc
+
+    return publish(out, build, command=COMMAND, version=simulate.__version__,
+                   force=args.force, protect=protect)
 
 
+@interruptible(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``granular-dos simulate effective-mass``.
 
@@ -231,9 +251,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         doc = run(args)
     except (ValueError, OSError) as exc:
-        msg = " ".join(str(exc).split())
+        from invert.common.text import error_line
+
+        msg = error_line(exc)
         sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
+    except (MemoryError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
+        from invert.common.text import error_line
+
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
+        return 1
     sys.stdout.write(json.dumps({"out": str(args.out), "n_frequencies": doc["frequency"]["n"],
                                  "xi_s": doc["xi_s"],
                                  "grain_mass_kg": doc["grain_mass_kg"]}) + "\n")

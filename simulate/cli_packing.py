@@ -9,16 +9,29 @@ writes ``packing.npz``, ``packing.json``, ``side_view.png`` and
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from invert.common.output import (
+    OutputError,
+    check_out,
+    interruptible,
+    one_line_usage_errors,
+    publish,
+)
 from simulate.container import Container
+from simulate.limits import (
+    GRAVITY_RANGE,
+    MAX_SIDE_RADII,
+    MAX_SPHERES,
+    RADIUS_RANGE,
+    TOL_RANGE,
+    check_packing_options,
+)
 from simulate.material import PRESETS, get_material
 from simulate.packing_params import STANDARD_GRAVITY, PackingParams
 
@@ -32,10 +45,14 @@ def get_parser() -> argparse.ArgumentParser:
         description="Settle N frictionless Hertz spheres under gravity in a box with rigid walls"
                     " at x=0 and x=width, a rigid floor at z=0 and periodic y (length), to"
                     " max_i |F_net,i| <= tol m_i g. All lengths in metres.")
-    p.add_argument("--spheres", type=int, default=314, help="number of spheres N (default 314)")
+    p.add_argument("--spheres", type=int, default=314,
+                   help=f"number of spheres N, 1 to {MAX_SPHERES} (default 314)")
     p.add_argument("--material", default="glass", choices=sorted(PRESETS),
                    help="grain material preset (default glass)")
-    p.add_argument("--radius", type=float, default=1e-3, help="mean radius in m (default 1e-3)")
+    p.add_argument("--radius", type=float, default=1e-3,
+                   help=f"mean radius in m, {RADIUS_RANGE[0]:g} to {RADIUS_RANGE[1]:g} "
+                        "(default 1e-3); --width, --length, --height: 2 to "
+                        f"{MAX_SIDE_RADII} mean radii")
     p.add_argument("--width", type=float, default=None,
                    help="distance between the walls in m (default 10 mean diameters)")
     p.add_argument("--length", type=float, default=None,
@@ -43,18 +60,25 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=float, default=None,
                    help="depth of the cup in m, only checked against the spheres' volume")
     p.add_argument("--polydispersity", type=float, default=0.0,
-                   help="relative standard deviation of the radii (default 0)")
+                   help="relative standard deviation of the radii, 0 to 0.5 (uniform: < 0.577)"
+                        " (default 0)")
     p.add_argument("--distribution", default="uniform", choices=["uniform", "lognormal"],
                    help="radius distribution when polydisperse (default uniform)")
     p.add_argument("--gravity", type=float, default=STANDARD_GRAVITY,
-                   help=f"g in m/s^2 (default {STANDARD_GRAVITY})")
+                   help=f"g in m/s^2, {GRAVITY_RANGE[0]:g} to {GRAVITY_RANGE[1]:g} "
+                        f"(default {STANDARD_GRAVITY})")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--tol", type=float, default=1e-10,
-                   help="force tolerance in units of m_i g (default 1e-10)")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+                   help=f"force tolerance in units of m_i g, {TOL_RANGE[0]:g} to "
+                        f"{TOL_RANGE[1]:g} (default 1e-10)")
+    p.add_argument("--out", required=True,
+                   help="output folder: new, empty, or an earlier output of this command "
+                        "(replaced); never the current folder or a parent of it")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty folder granular-dos did not write for this "
+                        "command (only once the new output is complete)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    return p
+    return one_line_usage_errors(p)
 
 
 def shallow_bed_note(packing: Any) -> str:
@@ -83,10 +107,17 @@ def shallow_bed_note(packing: Any) -> str:
 
 
 def _fail(message: str) -> int:
-    sys.stderr.write(f"{PROG}: error: {message}\n")
+    from invert.common.text import error_line
+
+    sys.stderr.write(f"{PROG}: error: {error_line(message)}\n")
     return 2
 
 
+#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "simulate packing"
+
+
+@interruptible(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command.
 
@@ -106,8 +137,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse already printed its message
         return int(exc.code or 0)
     out = Path(args.out)
-    if out.exists() and not args.force:
-        return _fail(f"output folder {out} exists (use --force to replace it)")
+    try:
+        check_packing_options(args)
+        check_out(out, command=COMMAND, force=args.force)
+    except ValueError as exc:       # OutputError included
+        return _fail(str(exc))
     try:
         side = 20.0 * args.radius if args.radius > 0 else 1.0
         container = Container(args.width if args.width is not None else side,
@@ -121,7 +155,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(str(exc))
 
     from simulate.figures_packing import profile_figure, side_view
-    from simulate.packing import replace_dir
     from simulate.settle import NotConvergedError, settle
 
     try:
@@ -131,16 +164,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except ValueError as exc:
         return _fail(str(exc))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+
+    def build(tmp: Path) -> None:
         packing.write_files(tmp)
         side_view(packing, tmp / "side_view.png")
         profile_figure(packing, tmp / "profiles.png")
-        replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    import simulate
+
+    try:
+        publish(out, build, command=COMMAND, version=simulate.__version__, force=args.force)
+    except OutputError as exc:
+        return _fail(str(exc))
     counts = packing.contact_counts()
     t = packing.timing["seconds"]
     note = shallow_bed_note(packing)

@@ -34,7 +34,6 @@ With ξ in s, ξB is a dashpot matrix in N·s/m; K and B are in N/m.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -390,39 +389,37 @@ def save_matrix(path: str | os.PathLike, matrix: sp.sparray) -> Path:
     if path.suffix != ".npz":
         raise ValueError(f"{path}: sparse matrices are written as .npz")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
-    os.close(fd)
-    try:
+    from invert.common.output import atomic_path
+
+    with atomic_path(path) as tmp:
         sp.save_npz(tmp, sp.csr_array(matrix), compressed=True)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
-def load_matrix(path: str | os.PathLike) -> sp.csr_array:
-    """Read a matrix written by :func:`save_matrix` (K.npz, B.npz).
+def load_matrix(path: str | os.PathLike, n_dof: int | None = None) -> sp.csr_array:
+    """Read a matrix written by :func:`save_matrix` (K.npz, B.npz), checked as untrusted.
 
     Parameters
     ----------
     path : path-like
         The ``.npz`` file.
+    n_dof : int, optional
+        Expected order 3N.
 
     Returns
     -------
     scipy.sparse.csr_array
         The matrix (N/m).
+
+    Raises
+    ------
+    simulate.simfiles.SimulatorFileError
+        A ``ValueError`` naming the file and the key (see
+        :func:`simulate.simfiles.read_matrix_npz`).
     """
-    path = Path(path)
-    try:
-        mat = sp.load_npz(path)
-    except (OSError, ValueError, KeyError) as exc:
-        raise ValueError(f"{path}: not a scipy sparse .npz matrix ({exc})") from exc
-    if mat.ndim != 2 or mat.shape[0] != mat.shape[1] or mat.shape[0] % 3:
-        raise ValueError(f"{path}: expected a square 3N x 3N matrix, got shape {mat.shape}")
-    return sp.csr_array(mat)
+    from simulate.simfiles import read_matrix_npz
+
+    return read_matrix_npz(path, n_dof)
 
 
 def random_network(n_spheres: int, *, seed: int = 0, radius: float = 1e-3,
