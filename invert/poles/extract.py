@@ -1,0 +1,241 @@
+"""From a spectrum M̃(ω) to poles with uncertainties: the whole pipeline.
+
+1. weights 1/σ from the spectrum's σ columns (σ² the mean of the Re and Im
+   variances), else 1 (σ then estimated from the residuals);
+2. vector fitting at each order of a scan (:mod:`invert.poles.order`), or from
+   the AAA approximant's poles (``start="aaa"``, :mod:`invert.poles.rational`);
+3. clean-up of spurious poles (:mod:`invert.poles.cleanup`);
+4. the order with the least AICc (or BIC);
+5. lmfit refinement of that model and its covariance (:mod:`invert.poles.refine`);
+   poles that the refinement moves into the wrong half-plane, or whose term
+   falls below the noise, are removed and the refinement repeated.
+
+The poles in the measured band are the result; out-of-band poles stay in the
+model as background and are reported apart. ``mass`` units are the spectrum's.
+The poles are the damped frequencies of Eq. 4 of Johnson, Hu & Makse,
+PRE 91, 062208 (2015), in its convention e^{-iωt} (Im ω < 0), which is what
+``granular-dos invert`` reads.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from invert.poles.cleanup import NOISE_FLOOR, SNR_MIN, Cleaned, cleanup, n_params
+from invert.poles.model import PoleModel
+from invert.poles.order import (
+    OrderFit,
+    default_orders,
+    information_criteria,
+    scan_orders,
+    stabilisation,
+)
+from invert.poles.rational import aaa_poles, vector_fit
+from invert.poles.refine import PoleFit, refine
+from invert.poles.spectrum import Spectrum
+
+__all__ = ["PoleResult", "extract_poles", "CRITERIA", "STARTS"]
+
+CRITERIA = ("aicc", "bic")
+STARTS = ("vf", "aaa")
+
+
+@dataclass
+class PoleResult:
+    """Poles of one spectrum.
+
+    Attributes
+    ----------
+    spectrum : Spectrum
+        The input.
+    fit : PoleFit
+        The refined model (every pole kept, background included) and its covariance.
+    background : ndarray of bool
+        Out-of-band poles of ``fit.model``.
+    removed : list of dict
+        Poles removed by the clean-up, with the reason.
+    orders : list of OrderFit
+        The scan (empty with ``start="aaa"``).
+    chosen_order : int
+        Number of trial pairs of the chosen fit (AAA: its number of poles).
+    criterion : str
+        ``aicc`` or ``bic``.
+    noise : float
+        RMS residual per real number (mass unit) of the refined fit.
+    timing : dict
+        Seconds spent per stage.
+    """
+
+    spectrum: Spectrum
+    fit: PoleFit
+    background: np.ndarray
+    removed: list
+    orders: list
+    chosen_order: int
+    criterion: str
+    noise: float
+    timing: dict = field(default_factory=dict)
+    start: str = "vf"
+
+    @property
+    def model(self) -> PoleModel:
+        """The refined model (all poles, background included)."""
+        return self.fit.model
+
+    @property
+    def physical(self) -> np.ndarray:
+        """Mask of the in-band poles: the result."""
+        return ~self.background
+
+    def table(self) -> pd.DataFrame:
+        """The in-band poles, SI units (rad/s; residues in (mass unit)·rad/s).
+
+        Columns ``dataset, mode_id, re, im, re_err, im_err, cov_re_im, abs, zeta,
+        modal_mass, modal_mass_err, residue_re, residue_im, residue_re_err,
+        residue_im_err, class`` (class ``underdamped`` or ``overdamped``), and
+        ``modal_mass_fraction`` (m_p/M_grains) when the grain mass is known.
+        """
+        f, m = self.fit, self.fit.model
+        keep = self.physical
+        p, a = m.poles[keep], m.residues[keep]
+        cov = f.cov_pole[keep]
+        mm = m.modal_mass[keep]
+        df = pd.DataFrame({
+            "dataset": self.spectrum.name,
+            "mode_id": np.arange(1, p.size + 1),
+            "re": p.real, "im": p.imag,
+            "re_err": np.sqrt(np.maximum(cov[:, 0, 0], 0.0)),
+            "im_err": np.sqrt(np.maximum(cov[:, 1, 1], 0.0)),
+            "cov_re_im": cov[:, 0, 1],
+            "abs": np.abs(p), "zeta": -p.imag / np.abs(p),
+            "modal_mass": mm, "modal_mass_err": f.sigma_modal_mass[keep],
+            "residue_re": a.real, "residue_im": a.imag,
+            "residue_re_err": f.sigma_residue[keep, 0],
+            "residue_im_err": f.sigma_residue[keep, 1],
+            "class": np.where(m.axis[keep], "overdamped", "underdamped"),
+        })
+        if self.spectrum.grain_mass:
+            df["modal_mass_fraction"] = mm / self.spectrum.grain_mass
+        return df
+
+
+def _weights(spec: Spectrum) -> tuple[np.ndarray, bool]:
+    if spec.has_sigma:
+        s = np.sqrt(0.5 * (spec.sigma_re ** 2 + spec.sigma_im ** 2))
+        if np.all(s > 0):
+            return 1.0 / s, True
+    return np.ones(len(spec)), False
+
+
+def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
+                  max_pairs: int | None = None, criterion: str = "aicc", start: str = "vf",
+                  snr_min: float = SNR_MIN, n_iter: int = 8,
+                  progress: bool = False) -> PoleResult:
+    """Poles, residues and modal masses of a spectrum with 1σ (module docstring).
+
+    Parameters
+    ----------
+    spec : Spectrum
+        The measured M̃(ω) (rad/s, e^{-iωt}).
+    orders : list of int, optional
+        Numbers of trial pairs to scan (default :func:`~invert.poles.order.default_orders`).
+    max_pairs : int, optional
+        Largest order of the default scan.
+    criterion : {"aicc", "bic"}
+        Information criterion choosing the order.
+    start : {"vf", "aaa"}
+        Order scan of vector fitting from evenly spread trial poles, or the AAA
+        approximant's poles (Froissart doublets removed) relocated by vector fitting.
+    snr_min : float
+        Threshold of the clean-up's "below noise" test.
+    n_iter : int
+        Most vector-fitting iterations per order.
+    progress : bool
+        tqdm progress bar over the orders.
+
+    Returns
+    -------
+    PoleResult
+    """
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {STARTS}, got {start!r}")
+    w, h = spec.omega, spec.mass
+    weight, given = _weights(spec)
+    band = spec.band
+    timing = {}
+    t0 = time.perf_counter()
+    fits: list[OrderFit] = []
+    if start == "aaa":
+        rtol = 1e-13
+        if given:
+            rtol = max(float(np.median(1.0 / weight)) / float(np.max(np.abs(h))), 1e-13)
+        aaa, zeros = aaa_poles(w, h, rtol=rtol)
+        cl0 = cleanup(aaa, w, h, weight, sigma_given=given, zeros=zeros, band=band,
+                      snr_min=snr_min)
+        vf = vector_fit(w, h, weight=weight, poles=cl0.model.poles, n_iter=n_iter, tol=1e-10)
+        best = cleanup(vf, w, h, weight, sigma_given=given, band=band, snr_min=snr_min)
+        removed = cl0.removed + best.removed
+        chosen = len(aaa)
+    else:
+        orders = default_orders(w.size, max_pairs) if orders is None else list(orders)
+        fits = scan_orders(w, h, weight, orders, sigma_given=given, snr_min=snr_min,
+                           n_iter=n_iter, criterion=criterion, progress=progress,
+                           desc=f"poles {spec.name}")
+        score = [f.aicc if criterion == "aicc" else f.bic for f in fits]
+        k = int(np.argmin(score))
+        best, chosen = fits[k].cleaned, fits[k].order
+        removed = list(best.removed)
+    timing["rational"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    sr = spec.sigma_re if given else None
+    si = spec.sigma_im if given else None
+    model = best.model
+    fit = refine(model, w, h, sigma_re=sr, sigma_im=si)
+    for _ in range(3):
+        m = fit.model
+        bad = m.poles.imag > 0
+        reason = "wrong half-plane (after refinement)"
+        if not bad.any():
+            noise = 1.0 if given else max(
+                np.sqrt(fit.chi2 / max(fit.n_data - fit.n_params, 1)),
+                NOISE_FLOOR * float(np.max(np.abs(h))))
+            t = m.terms(w) * weight[:, None]
+            energy = np.sum(np.abs(t) ** 2, axis=0) / noise ** 2
+            bad = energy < snr_min
+            reason = "below noise (after refinement)"
+        if not bad.any():
+            break
+        for p, a in zip(m.poles[bad], m.residues[bad], strict=True):
+            removed.append({"pole": complex(p), "residue": complex(a), "reason": reason})
+        fit = refine(m.take(~bad), w, h, sigma_re=sr, sigma_im=si)
+    timing["refine"] = time.perf_counter() - t1
+    m = fit.model
+    order = np.argsort(np.abs(m.poles), kind="stable")
+    fit = _reorder(fit, order)
+    f = np.where(fit.model.axis, np.abs(fit.model.poles), fit.model.poles.real)
+    background = (f < band[0]) | (f > band[1])
+    resid = fit.model(w) - h
+    noise = float(np.sqrt(np.mean(0.5 * (resid.real ** 2 + resid.imag ** 2))))
+    timing["total"] = time.perf_counter() - t0
+    return PoleResult(spectrum=spec, fit=fit, background=background, removed=removed,
+                      orders=fits, chosen_order=chosen, criterion=criterion, noise=noise,
+                      timing=timing, start=start)
+
+
+def _reorder(fit: PoleFit, order: np.ndarray) -> PoleFit:
+    m = fit.model
+    return PoleFit(model=PoleModel(m.poles[order], m.residues[order], m.constant, m.info),
+                   cov_pole=fit.cov_pole[order], sigma_residue=fit.sigma_residue[order],
+                   sigma_modal_mass=fit.sigma_modal_mass[order],
+                   sigma_constant=fit.sigma_constant, chi2=fit.chi2, redchi=fit.redchi,
+                   n_data=fit.n_data, n_params=fit.n_params, success=fit.success,
+                   info=fit.info)
+
+
+_unused = (Cleaned, n_params, information_criteria, stabilisation)

@@ -1,0 +1,363 @@
+"""Non-linear refinement of the pole–residue model with lmfit, and its covariance.
+
+The model of :mod:`invert.poles.model` (poles ω_p, residues A_p, M_∞; pairs
+with their conjugate-symmetric partners, overdamped poles on the imaginary
+axis) is fitted to M̃(ω) by weighted least squares (Levenberg–Marquardt,
+``lmfit.minimize(method="leastsq")``), the real and imaginary parts of
+(model − data)/σ as residuals, by variable projection: the poles are lmfit's
+parameters and the residues, linear, are solved for at each step. The covariance of the
+parameters, (JᵀJ)⁻¹ at the optimum — scaled by the reduced χ² when σ is not
+given (lmfit's ``scale_covar``), used as it is when it is — gives 1σ of Re ω_p
+and Im ω_p, their 2 × 2 covariance (the error ellipses), 1σ of Re A_p, Im A_p
+and of the modal mass m_p = −2 Re(A_p/ω_p) (pair) or a_p/γ_p (axis) by
+first-order propagation.
+
+Parameters are fitted on scaled numbers (ω/ω_ref, M̃/M_ref) and converted back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import lmfit
+import numpy as np
+
+from invert.poles.model import PoleModel
+
+__all__ = ["PoleFit", "refine"]
+
+
+@dataclass
+class PoleFit:
+    """The refined model with uncertainties.
+
+    Attributes
+    ----------
+    model : PoleModel
+        Poles (rad/s), residues ((mass unit)·rad/s), M_∞.
+    cov_pole : ndarray, shape (n, 2, 2)
+        Covariance of (Re ω_p, Im ω_p) in (rad/s)² (axis poles: Re fixed at 0,
+        its variance 0).
+    sigma_residue : ndarray, shape (n, 2)
+        1σ of Re A_p and Im A_p.
+    sigma_modal_mass : ndarray, shape (n,)
+        1σ of the modal mass (mass unit).
+    sigma_constant : float
+        1σ of M_∞.
+    chi2, redchi : float
+        Weighted χ² and χ²/(N − k) at the optimum.
+    n_data, n_params : int
+        Real data (2 × frequencies) and real parameters.
+    success : bool
+        lmfit reported success and the covariance exists.
+    info : dict
+        Function evaluations, message, whether σ was given.
+    """
+
+    model: PoleModel
+    cov_pole: np.ndarray
+    sigma_residue: np.ndarray
+    sigma_modal_mass: np.ndarray
+    sigma_constant: float
+    chi2: float
+    redchi: float
+    n_data: int
+    n_params: int
+    success: bool
+    info: dict = field(default_factory=dict)
+
+    @property
+    def sigma_re(self) -> np.ndarray:
+        """1σ of Re ω_p in rad/s."""
+        return np.sqrt(np.maximum(self.cov_pole[:, 0, 0], 0.0))
+
+    @property
+    def sigma_im(self) -> np.ndarray:
+        """1σ of Im ω_p in rad/s."""
+        return np.sqrt(np.maximum(self.cov_pole[:, 1, 1], 0.0))
+
+
+class _Layout:
+    """Where each pole's parameters sit in the lmfit vector."""
+
+    def __init__(self, model: PoleModel):
+        self.axis = model.axis.copy()
+        self.names: list[str] = []
+        for j, ax in enumerate(self.axis):
+            if ax:
+                self.names += [f"g{j}", f"a{j}"]
+            else:
+                self.names += [f"x{j}", f"y{j}", f"u{j}", f"v{j}"]
+        self.names.append("minf")
+        self.n = len(self.names)
+
+
+def _values(params: lmfit.Parameters, lay: _Layout) -> np.ndarray:
+    return np.array([params[n].value for n in lay.names])
+
+
+def _unpack(v: np.ndarray, lay: _Layout):
+    p = np.empty(lay.axis.size, complex)
+    a = np.empty(lay.axis.size, complex)
+    i = 0
+    for j, ax in enumerate(lay.axis):
+        if ax:
+            p[j], a[j] = -1j * v[i], 1j * v[i + 1]
+            i += 2
+        else:
+            p[j], a[j] = v[i] + 1j * v[i + 1], v[i + 2] + 1j * v[i + 3]
+            i += 4
+    return p, a, v[-1]
+
+
+def _model_and_jac(v: np.ndarray, lay: _Layout, x: np.ndarray, jac: bool):
+    p, a, minf = _unpack(v, lay)
+    w = x[:, None]
+    ax = lay.axis[None, :]
+    d1 = 1.0 / (w - p[None, :])
+    d2 = 1.0 / (w + np.conj(p)[None, :])
+    terms = np.where(ax, a[None, :] * d1, a[None, :] * d1 - np.conj(a)[None, :] * d2)
+    model = minf + terms.sum(axis=1)
+    if not jac:
+        return model, None
+    J = np.empty((x.size, lay.n), complex)
+    i = 0
+    for j, isax in enumerate(lay.axis):
+        if isax:
+            # t = i a/(ω + iγ): ∂t/∂γ = a/(ω + iγ)², ∂t/∂a = i/(ω + iγ)
+            J[:, i] = a[j].imag * d1[:, j] ** 2
+            J[:, i + 1] = 1j * d1[:, j]
+            i += 2
+        else:
+            e1, e2 = d1[:, j], d2[:, j]
+            A, Ac = a[j], np.conj(a[j])
+            J[:, i] = A * e1 ** 2 + Ac * e2 ** 2
+            J[:, i + 1] = 1j * A * e1 ** 2 - 1j * Ac * e2 ** 2
+            J[:, i + 2] = e1 - e2
+            J[:, i + 3] = 1j * (e1 + e2)
+            i += 4
+    J[:, -1] = 1.0
+    return model, J
+
+
+def _linear_basis(p: np.ndarray, axis: np.ndarray, x: np.ndarray):
+    """Complex basis of the linear parameters (u, v per pair, a per axis pole, M_∞)."""
+    d1 = 1.0 / (x[:, None] - p[None, :])
+    d2 = 1.0 / (x[:, None] + np.conj(p)[None, :])
+    cols, owner = [], []
+    for j, ax in enumerate(axis):
+        if ax:
+            cols.append(1j * d1[:, j])
+            owner.append(j)
+        else:
+            cols += [d1[:, j] - d2[:, j], 1j * (d1[:, j] + d2[:, j])]
+            owner += [j, j]
+    cols.append(np.ones(x.size, complex))
+    return np.stack(cols, axis=1), d1, d2
+
+
+def _residues_from_linear(c: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, float]:
+    a = np.empty(axis.size, complex)
+    i = 0
+    for j, ax in enumerate(axis):
+        if ax:
+            a[j] = 1j * c[i]
+            i += 1
+        else:
+            a[j] = c[i] + 1j * c[i + 1]
+            i += 2
+    return a, float(c[-1])
+
+
+def _poles_from_nonlinear(theta: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    p = np.empty(axis.size, complex)
+    i = 0
+    for j, ax in enumerate(axis):
+        if ax:
+            p[j] = -1j * theta[i]
+            i += 1
+        else:
+            p[j] = theta[i] + 1j * theta[i + 1]
+            i += 2
+    return p
+
+
+class _VarPro:
+    """Variable projection (Golub & Pereyra 1973; Kaufman's Jacobian): the residues and
+    M_∞ enter linearly and are solved for at every step, only the poles are iterated."""
+
+    def __init__(self, axis, x, h, wr, wi):
+        self.axis, self.x, self.h = axis, x, h
+        self.w = np.concatenate([wr, wi])
+        self.hw = np.concatenate([h.real, h.imag]) * self.w
+        self._key = None
+
+    def _solve(self, theta):
+        key = theta.tobytes()
+        if key == self._key:
+            return self._cache
+        p = _poles_from_nonlinear(theta, self.axis)
+        phi, d1, d2 = _linear_basis(p, self.axis, self.x)
+        a = np.concatenate([phi.real, phi.imag], axis=0) * self.w[:, None]
+        norm = np.linalg.norm(a, axis=0)
+        norm[norm == 0] = 1.0
+        q, r = np.linalg.qr(a / norm)
+        c = np.linalg.solve(r, q.T @ self.hw) / norm
+        resid = a @ c - self.hw
+        self._key, self._cache = key, (p, d1, d2, q, c, resid)
+        return self._cache
+
+    def residual(self, theta):
+        return self._solve(theta)[5]
+
+    def jacobian(self, theta):
+        p, d1, d2, q, c, _ = self._solve(theta)
+        a, _ = _residues_from_linear(c, self.axis)
+        cols = []
+        for j, ax in enumerate(self.axis):
+            if ax:
+                cols.append(a[j].imag * d1[:, j] ** 2)
+            else:
+                e1, e2 = d1[:, j] ** 2, d2[:, j] ** 2
+                A, Ac = a[j], np.conj(a[j])
+                cols += [A * e1 + Ac * e2, 1j * A * e1 - 1j * Ac * e2]
+        dm = np.stack(cols, axis=1)
+        D = np.concatenate([dm.real, dm.imag], axis=0) * self.w[:, None]
+        return D - q @ (q.T @ D)
+
+
+def refine(model: PoleModel, omega: np.ndarray, data: np.ndarray, *,
+           sigma_re: np.ndarray | None = None, sigma_im: np.ndarray | None = None,
+           max_nfev: int | None = None, ftol: float = 1e-7, xtol: float = 1e-9) -> PoleFit:
+    """Refine a pole–residue model by weighted non-linear least squares (lmfit).
+
+    The poles are lmfit's parameters (Re ω_p, Im ω_p per pair, γ_p per axis
+    pole); the residues and M_∞, which enter linearly, are solved for at every
+    evaluation (variable projection, with Kaufman's Jacobian). The covariance of
+    every parameter — poles, residues, M_∞ — is then (JᵀJ)⁻¹ of the full model's
+    Jacobian at the optimum (the same optimum and covariance as a fit of all
+    parameters at once), times the reduced χ² when σ is not given.
+
+    Parameters
+    ----------
+    model : PoleModel
+        Starting model (rad/s, mass unit), e.g. from vector fitting and clean-up.
+    omega : array of float
+        Angular frequency in rad/s.
+    data : array of complex
+        M̃(ω) in the mass unit, e^{-iωt}.
+    sigma_re, sigma_im : array of float, optional
+        1σ of Re M̃ and Im M̃. When given the covariance is used as it is
+        (absolute σ); when not, every point has the same unknown σ and the
+        covariance is scaled by the reduced χ².
+    max_nfev : int, optional
+        Bound on function evaluations (default 100 × (poles + 1)).
+    ftol, xtol : float
+        MINPACK's relative tolerances on χ² and on the poles (ftol 10⁻⁷: a
+        change of χ² far below 1, statistically nothing, stops the fit).
+
+    Returns
+    -------
+    PoleFit
+    """
+    w_ref = float(np.max(omega))
+    m_ref = float(np.max(np.abs(data))) or 1.0
+    x = np.asarray(omega, dtype=float) / w_ref
+    h = np.asarray(data, dtype=complex) / m_ref
+    given = sigma_re is not None and sigma_im is not None
+    if given:
+        sr = np.asarray(sigma_re, dtype=float) / m_ref
+        si = np.asarray(sigma_im, dtype=float) / m_ref
+    else:
+        sr = si = np.ones(x.size)
+    wr, wi = 1.0 / sr, 1.0 / si
+    axis = model.axis.copy()
+    lay = _Layout(model)
+    vp = _VarPro(axis, x, h, wr, wi)
+    params = lmfit.Parameters()
+    names = []
+    for j, (p, ax) in enumerate(zip(model.poles / w_ref, axis, strict=True)):
+        if ax:
+            params.add(f"g{j}", value=-p.imag)
+            names.append(f"g{j}")
+        else:
+            params.add(f"x{j}", value=p.real)
+            params.add(f"y{j}", value=p.imag)
+            names += [f"x{j}", f"y{j}"]
+
+    def theta_of(pars):
+        return np.array([pars[n].value for n in names])
+
+    nfev = 100 * (axis.size + 1) if max_nfev is None else int(max_nfev)
+    if names:
+        res = lmfit.minimize(lambda pars: vp.residual(theta_of(pars)), params,
+                             method="leastsq", Dfun=lambda pars: vp.jacobian(theta_of(pars)),
+                             max_nfev=nfev, ftol=ftol, xtol=xtol)
+        theta = theta_of(res.params)
+        success, message, n_ev = bool(res.success), str(res.message), int(res.nfev)
+    else:
+        theta = np.zeros(0)
+        success, message, n_ev = True, "no poles: M_inf only", 1
+    p, _, _, _, c, resid = vp._solve(theta)
+    a, minf = _residues_from_linear(c, axis)
+    # the full parameter vector in _Layout's order and the full Jacobian there
+    v = np.empty(lay.n)
+    i = 0
+    for j, ax in enumerate(axis):
+        if ax:
+            v[i], v[i + 1] = -p[j].imag, a[j].imag
+            i += 2
+        else:
+            v[i:i + 4] = p[j].real, p[j].imag, a[j].real, a[j].imag
+            i += 4
+    v[-1] = minf
+    _, J = _model_and_jac(v, lay, x, True)
+    Jw = np.concatenate([J.real * wr[:, None], J.imag * wi[:, None]], axis=0)
+    chi2 = float(resid @ resid)
+    ndata = 2 * x.size
+    redchi = chi2 / max(ndata - lay.n, 1)
+    norm = np.linalg.norm(Jw, axis=0)
+    norm[norm == 0] = 1.0
+    try:
+        _, sv, vt = np.linalg.svd(Jw / norm, full_matrices=False)
+        ok_rank = sv[-1] > 1e-12 * sv[0]
+        cov = (vt.T / sv ** 2) @ vt / np.outer(norm, norm)
+    except np.linalg.LinAlgError:
+        ok_rank, cov = False, np.full((lay.n, lay.n), np.nan)
+    if not given:
+        cov = cov * redchi
+    ok = success and bool(ok_rank)
+    n = lay.axis.size
+    cov_pole = np.zeros((n, 2, 2))
+    sig_res = np.zeros((n, 2))
+    sig_mm = np.zeros(n)
+    i = 0
+    for j, isax in enumerate(lay.axis):
+        if isax:
+            g, av = v[i], v[i + 1]
+            c = cov[i:i + 2, i:i + 2]
+            cov_pole[j] = [[0.0, 0.0], [0.0, c[0, 0] * w_ref ** 2]]
+            sig_res[j] = [0.0, np.sqrt(max(c[1, 1], 0.0)) * w_ref * m_ref]
+            grad = np.array([-av / g ** 2, 1.0 / g])          # m = a/γ (scaled: × m_ref)
+            sig_mm[j] = np.sqrt(max(grad @ c @ grad, 0.0)) * m_ref
+            i += 2
+        else:
+            xr, yi, u, vv = v[i:i + 4]
+            c = cov[i:i + 4, i:i + 4]
+            cov_pole[j] = c[:2, :2] * w_ref ** 2
+            sig_res[j] = np.sqrt(np.maximum(np.diag(c)[2:], 0.0)) * w_ref * m_ref
+            D = xr * xr + yi * yi
+            N = u * xr + vv * yi
+            grad = -2.0 * np.array([(u * D - 2 * xr * N) / D ** 2, (vv * D - 2 * yi * N) / D ** 2,
+                                    xr / D, yi / D])
+            sig_mm[j] = np.sqrt(max(grad @ c @ grad, 0.0)) * m_ref
+            i += 4
+    sig_c = float(np.sqrt(max(cov[-1, -1], 0.0)) * m_ref) if np.isfinite(cov[-1, -1]) \
+        else float("nan")
+    out = PoleModel(p * w_ref, a * w_ref * m_ref, float(minf) * m_ref,
+                    {"method": "lmfit leastsq"})
+    return PoleFit(model=out, cov_pole=cov_pole, sigma_residue=sig_res,
+                   sigma_modal_mass=sig_mm, sigma_constant=sig_c, chi2=chi2, redchi=redchi,
+                   n_data=ndata, n_params=lay.n, success=ok,
+                   info={"nfev": n_ev, "message": message, "sigma_given": bool(given),
+                         "full_rank": bool(ok_rank)})
