@@ -108,6 +108,16 @@ def get_parser() -> argparse.ArgumentParser:
                         '"exp(+iwt)", "laplace" (poles s, e^{st})')
     g.add_argument("--dataset", action="append", metavar="NAME", default=None,
                    help="analyse only this dataset (repeatable; default: all)")
+    g.add_argument("--spectrum", action="store_true",
+                   help="the FILEs are effective-mass spectra M~(omega): extract their poles "
+                        "first (as `granular-dos poles`, written to DIR/poles/), then invert "
+                        "them with their 1-sigma; detected without the flag for the "
+                        "simulator's effective_mass.csv and files with re_kg, abs/phase, "
+                        "frequency_hz, omega_rad_s columns")
+    from invert.poles.cli import add_fit_options, add_reading_options
+
+    add_reading_options(p, with_common=False)
+    add_fit_options(p)
     g = p.add_argument_group("damping parameter xi")
     g.add_argument("--estimator", choices=ESTIMATORS, default="auto",
                    help="which fit of the circle is used downstream (all are reported): "
@@ -633,10 +643,11 @@ def run(args: argparse.Namespace) -> int:
                     user_warnings.append(text)
                     sys.stderr.write(f"{PROG}: warning: {text}\n")
 
+    from invert.poles.cli import spectrum_step
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        modes, inputs = read_inputs(args.files, unit=args.unit, quantity=args.quantity,
-                                    convention=args.convention)
+        modes, inputs, poles_step = spectrum_step(args, read_inputs, UsageError, PROG)
     emit(caught)
     if args.dataset:
         names = modes.names
@@ -712,6 +723,8 @@ def run(args: argparse.Namespace) -> int:
                     png[name] = figure_bytes(fig, "png")
         else:
             figs, png = {}, {}
+        if poles_step is not None:
+            written += poles_step.write(tmp, formats)
         if "md" in formats:
             ref = next((f for f in IMAGE_FORMATS if f in images), None)
             fig_files = {name: f"{name}.{ref}" for name in figs} if ref else {}

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 #: subcommand -> (module with ``main(argv)``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "invert": ("invert.cli", "measured complex frequencies -> xi, undamped DOS, deviation"),
+    "poles": ("invert.poles.cli", "effective-mass spectrum M~(omega) -> poles with 1-sigma"),
     "simulate": ("simulate.cli", "Hertz packings, their spectra and effective mass"),
     "validate": ("simulate.validate", "simulate -> invert -> compare with the truth"),
 }

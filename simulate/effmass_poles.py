@@ -93,7 +93,8 @@ def effective_mass_poles(K, B, masses: np.ndarray, xi: float, *,
     res = np.empty(idx.size, complex)
     for j, k in enumerate(idx):
         e = E[:, k]
-        res[j] = roots[k] ** 2 * (e @ rhs) ** 2 / (e @ ((-1j * xi * Bd) @ e - 2 * roots[k] * (m * e)))
+        dq = (-1j * xi * Bd) @ e - 2 * roots[k] * (m * e)
+        res[j] = roots[k] ** 2 * (e @ rhs) ** 2 / (e @ dq)
     p = roots[idx]
     ax = axis[idx]
     p = np.where(ax, 1j * p.imag, p)

@@ -25,15 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from invert.poles.cleanup import NOISE_FLOOR, SNR_MIN, Cleaned, cleanup, n_params
+from invert.poles.cleanup import NOISE_FLOOR, SNR_MIN, cleanup
 from invert.poles.model import PoleModel
-from invert.poles.order import (
-    OrderFit,
-    default_orders,
-    information_criteria,
-    scan_orders,
-    stabilisation,
-)
+from invert.poles.order import OrderFit, default_orders, scan_orders
 from invert.poles.rational import aaa_poles, vector_fit
 from invert.poles.refine import PoleFit, refine
 from invert.poles.spectrum import Spectrum
@@ -237,5 +231,3 @@ def _reorder(fit: PoleFit, order: np.ndarray) -> PoleFit:
                    n_data=fit.n_data, n_params=fit.n_params, success=fit.success,
                    info=fit.info)
 
-
-_unused = (Cleaned, n_params, information_criteria, stabilisation)

@@ -51,7 +51,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -587,5 +586,3 @@ def spectrum_from_arrays(omega: np.ndarray, mass: np.ndarray, *,
                     unit=unit, quantity=quantity, mass_unit=mass_unit, grain_mass=grain_mass,
                     rows=np.arange(1, w.size + 1)[o])
 
-
-_ = re  # (kept for symmetry with invert.io's imports)
