@@ -95,7 +95,7 @@ def default_orders(n_freq: int, max_pairs: int | None = None, n_orders: int = 16
 
 def scan_orders(omega: np.ndarray, data: np.ndarray, weight: np.ndarray, orders: Sequence[int],
                 *, sigma_given: bool, snr_min: float, n_iter: int = 8,
-                criterion: str = "aicc", patience: int = 3,
+                criterion: str = "aicc", patience: int = 5,
                 progress: bool = False, desc: str = "orders") -> list[OrderFit]:
     """Vector fitting and clean-up at each order, with AICc and BIC.
 
