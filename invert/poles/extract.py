@@ -7,8 +7,10 @@
 3. clean-up of spurious poles (:mod:`invert.poles.cleanup`);
 4. the order with the least AICc (or BIC);
 5. lmfit refinement of that model and its covariance (:mod:`invert.poles.refine`);
-   poles that the refinement moves into the wrong half-plane, or whose term
-   falls below the noise, are removed and the refinement repeated.
+   poles that the refinement moves into the wrong half-plane, whose term falls
+   below the noise, or that are not significant (residue within 2σ of zero, or
+   σ(Im ω_p) > |Im ω_p|: the place of the pole unknown; the weakest first) are
+   removed and the refinement repeated.
 
 The poles in the measured band are the result; out-of-band poles stay in the
 model as background and are reported apart. ``mass`` units are the spectrum's.
@@ -191,7 +193,7 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
     si = spec.sigma_im if given else None
     model = best.model
     fit = refine(model, w, h, sigma_re=sr, sigma_im=si)
-    for _ in range(3):
+    for _ in range(8):
         m = fit.model
         bad = m.poles.imag > 0
         reason = "wrong half-plane (after refinement)"
@@ -203,6 +205,18 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
             energy = np.sum(np.abs(t) ** 2, axis=0) / noise ** 2
             bad = energy < snr_min
             reason = "below noise (after refinement)"
+        if not bad.any() and len(m) > 1:
+            # not significant: the residue within 2σ of zero, or the pole's place unknown
+            # (σ of Im ω above |Im ω|); the weakest one first, then refit
+            s_a = np.hypot(fit.sigma_residue[:, 0], fit.sigma_residue[:, 1])
+            z_a = np.abs(m.residues) / np.maximum(s_a, 1e-300)
+            z_p = np.abs(m.poles.imag) / np.maximum(fit.sigma_im, 1e-300)
+            z = np.minimum(z_a / 2.0, z_p)
+            k = int(np.argmin(z))
+            if z[k] < 1.0:
+                bad = np.zeros(len(m), bool)
+                bad[k] = True
+                reason = "not significant (after refinement)"
         if not bad.any():
             break
         for p, a in zip(m.poles[bad], m.residues[bad], strict=True):
