@@ -56,7 +56,8 @@ def test_other_forms_give_the_same_spectrum(tmp_path):
     f_khz = w / (2 * np.pi) / 1e3
     a = tmp_path / "khz.csv"
     a.write_text("# unit: kHz\n# quantity: f\nf,re,im,re_err,im_err\n" + "\n".join(
-        f"{float(x)!r},{float(z.real)!r},{float(z.imag)!r},1e-4,2e-4" for x, z in zip(f_khz, h, strict=True)))
+        f"{float(x)!r},{float(z.real)!r},{float(z.imag)!r},1e-4,2e-4"
+        for x, z in zip(f_khz, h, strict=True)))
     b = tmp_path / "magphase.csv"
     b.write_text("# phase_unit: deg\n# convention: exp(+iwt)\nfrequency,abs,phase\n" + "\n".join(
         f"{float(x)!r},{float(abs(z))!r},{float(-np.degrees(np.angle(z)))!r}"
