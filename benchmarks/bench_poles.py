@@ -140,7 +140,7 @@ def main() -> None:
           f"(|m| >= {a.visible:g} M_grains); zeta in band "
           f"{np.min(-tp.poles[inb].imag / np.abs(tp.poles[inb])):.3g}-"
           f"{np.max(-tp.poles[inb].imag / np.abs(tp.poles[inb])):.3g}; "
-          f"M~ {t_em:.1f} s, truth {t_tp:.1f} s")
+          f"M~ {t_em:.1f} s, truth {t_tp:.1f} s", flush=True)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load {os.getloadavg()[0]:.1f}, OPENBLAS_NUM_THREADS="
           f"{os.environ.get('OPENBLAS_NUM_THREADS')}")

@@ -760,6 +760,12 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--trajectories", type=int, default=3,
                    help="mode trajectories drawn in Fig. 1 (default 3; 0: none)")
     p.add_argument("--no-figures", action="store_true", help="write no figures")
+    p.add_argument("--poles-noise", type=float, nargs="+", default=None, metavar="EPS",
+                   help="also take the experimental path at each level: M~(omega) with "
+                        "complex noise EPS*|M~| (e.g. 0.001 0.01 0.05), its poles by "
+                        "granular-dos poles, their inversion (poles_path/; small packings)")
+    p.add_argument("--poles-freq", type=int, default=1000, metavar="N",
+                   help="frequencies of the pole path's M~ grid [default: %(default)s]")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bars or summary")
@@ -822,6 +828,10 @@ def check_args(args: argparse.Namespace) -> None:
         raise ValueError("--estimator bootstrap needs --n-boot > 0")
     if args.trajectories < 0:
         raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
+    if getattr(args, "poles_noise", None) is not None:
+        from simulate.validate_poles import check_poles_args
+
+        check_poles_args(args.poles_noise, args.poles_freq)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a folder")
@@ -1035,6 +1045,16 @@ def run(args: argparse.Namespace) -> dict:
         write_text(tmp / "comparison.csv", table_csv(rows, list(rows.columns)))
         timing["comparison"] = time.perf_counter() - t0
         bar.update()
+        poles_path = None
+        if getattr(args, "poles_noise", None):
+            from simulate.validate_poles import poles_stage
+
+            t0 = time.perf_counter()
+            poles_path = poles_stage(tmp / "poles_path", packing_dir, doc["xi"],
+                                     damping=args.damping, noise=list(args.poles_noise),
+                                     n_freq=args.poles_freq, seed=args.seed,
+                                     progress=not args.quiet)
+            timing["poles_path"] = time.perf_counter() - t0
 
         result = {
             "schema": SCHEMA,
@@ -1061,6 +1081,9 @@ def run(args: argparse.Namespace) -> dict:
                       "errors": "relative (dimensionless); dB_nn errors relative to omega0^2"},
             "files": {},
         }
+        if poles_path is not None:
+            result["poles_path"] = poles_path
+            result["files"]["poles_path"] = "poles_path/summary.md"
 
         if paper:
             t0 = stage("paper")

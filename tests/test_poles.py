@@ -114,6 +114,9 @@ def test_coverage_of_the_intervals_from_repeated_noise():
 # ------------------------------------------------------------------ the simulator's M~
 
 
+_PACKING: list = []   # the settled packing of the fixture, for the stage that loads a folder
+
+
 @pytest.fixture(scope="module")
 def packing_matrices():
     from simulate.container import Container
@@ -128,6 +131,7 @@ def packing_matrices():
     B = damping_matrix(pk.contacts, pk.n)
     m = np.repeat(pk.masses, 3)
     wmax = float(np.sqrt(scipy.linalg.eigh(K.toarray(), np.diag(m), eigvals_only=True)[-1]))
+    _PACKING[:] = [pk]
     return K, B, pk.masses, wmax
 
 
@@ -193,3 +197,25 @@ def test_poles_of_the_simulated_packing_with_noise(packing_matrices, eps, min_re
     xi_t = analyze(true_modes, estimator="wls", n_boot=0).datasets["0"].xi
     # (the circle's ξ differs from the simulated ξ with Eq. 22 damping: validate's subject)
     assert abs(xi_f.value - xi_t.value) <= 3 * xi_f.stderr + 1e-3 * xi_t.value
+
+
+def test_validate_pole_path_stage(packing_matrices, tmp_path):
+    """The stage ``granular-dos validate --poles-noise`` runs, on a saved packing."""
+    from simulate.validate_poles import check_poles_args, poles_stage
+
+    K, B, masses, wmax = packing_matrices
+    folder = _PACKING[0].save(tmp_path / "packing")
+    xi = 0.05 / wmax
+    summary = poles_stage(tmp_path / "pp", folder, [{"dataset": "lvl", "xi": xi}],
+                          damping="eq22", noise=[0.001], n_freq=600, seed=1)
+    (row,) = summary["rows"]
+    assert row["n_visible"] >= 10 and row["recovered_fraction"] >= 0.8
+    assert row["spurious_visible"] <= 2
+    # ξ of the recovered poles against ξ of the same true poles, same σ
+    assert abs(row["xi_hat_s"] - row["xi_hat_true_poles_s"]) <= 3 * row["xi_hat_err_s"] \
+        + 1e-3 * row["xi_hat_true_poles_s"]
+    assert (tmp_path / "pp" / "summary.md").exists() and (tmp_path / "pp" / row["file"]).exists()
+    with pytest.raises(ValueError, match="--poles-noise"):
+        check_poles_args([0.0], 100)
+    with pytest.raises(ValueError, match="--poles-freq"):
+        check_poles_args([0.01], 10)
