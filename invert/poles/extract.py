@@ -9,8 +9,9 @@
 5. lmfit refinement of that model and its covariance (:mod:`invert.poles.refine`);
    poles that the refinement moves into the wrong half-plane, whose term falls
    below the noise, or that are not significant (residue within 2σ of zero, or
-   σ(Im ω_p) > |Im ω_p|: the place of the pole unknown; the weakest first) are
-   removed and the refinement repeated.
+   σ(Im ω_p) > |Im ω_p|: the place of the pole unknown; the weakest first, and
+   only when the fit without it is no worse by AIC) are removed and the
+   refinement repeated.
 
 The poles in the measured band are the result; out-of-band poles stay in the
 model as background and are reported apart. ``mass`` units are the spectrum's.
@@ -207,16 +208,21 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
             reason = "below noise (after refinement)"
         if not bad.any() and len(m) > 1:
             # not significant: the residue within 2σ of zero, or the pole's place unknown
-            # (σ of Im ω above |Im ω|); the weakest one first, then refit
+            # (σ of Im ω above |Im ω|). The weakest such pole is dropped when the fit
+            # without it is no worse by AIC (Δχ² < 2 × its parameters); then again.
             s_a = np.hypot(fit.sigma_residue[:, 0], fit.sigma_residue[:, 1])
             z_a = np.abs(m.residues) / np.maximum(s_a, 1e-300)
             z_p = np.abs(m.poles.imag) / np.maximum(fit.sigma_im, 1e-300)
             z = np.minimum(z_a / 2.0, z_p)
             k = int(np.argmin(z))
             if z[k] < 1.0:
-                bad = np.zeros(len(m), bool)
-                bad[k] = True
-                reason = "not significant (after refinement)"
+                trial = refine(m.take(np.arange(len(m)) != k), w, h, sigma_re=sr, sigma_im=si)
+                scale = 1.0 if given else max(fit.redchi, 1e-300)
+                if (trial.chi2 - fit.chi2) / scale < 2.0 * (2 if m.axis[k] else 4):
+                    removed.append({"pole": complex(m.poles[k]), "residue": complex(m.residues[k]),
+                                    "reason": "not significant (after refinement)"})
+                    fit = trial
+                    continue
         if not bad.any():
             break
         for p, a in zip(m.poles[bad], m.residues[bad], strict=True):

@@ -95,7 +95,7 @@ def default_orders(n_freq: int, max_pairs: int | None = None, n_orders: int = 16
 
 def scan_orders(omega: np.ndarray, data: np.ndarray, weight: np.ndarray, orders: Sequence[int],
                 *, sigma_given: bool, snr_min: float, n_iter: int = 8,
-                criterion: str = "aicc", patience: int = 5,
+                criterion: str = "aicc", patience: int = 5, fast: bool = False,
                 progress: bool = False, desc: str = "orders") -> list[OrderFit]:
     """Vector fitting and clean-up at each order, with AICc and BIC.
 
@@ -113,6 +113,9 @@ def scan_orders(omega: np.ndarray, data: np.ndarray, weight: np.ndarray, orders:
         Most vector-fitting iterations per order.
     criterion : {"aicc", "bic"}
         The criterion watched for stopping early.
+    fast : bool
+        Vector fitting's relocation steps by the normal equations (about 3x faster
+        on noisy data; the chosen order and poles can differ from the QR solution).
     patience : int
         Stop after this many orders in a row that do not lower the criterion
         below its best so far (the scan then ends above the chosen order).
@@ -130,7 +133,8 @@ def scan_orders(omega: np.ndarray, data: np.ndarray, weight: np.ndarray, orders:
     out = []
     best, worse = np.inf, 0
     for n in tqdm(list(orders), disable=not progress, desc=desc, unit="order", leave=False):
-        vf = vector_fit(omega, data, weight=weight, n_pairs=int(n), n_iter=n_iter, tol=1e-10)
+        vf = vector_fit(omega, data, weight=weight, n_pairs=int(n), n_iter=n_iter, tol=1e-10,
+                        fast=fast)
         cl = cleanup(vf, omega, data, weight, sigma_given=sigma_given, snr_min=snr_min)
         k = n_params(cl.model)
         aicc, bic = information_criteria(cl.rss, 2 * omega.size, k, sigma_given)

@@ -92,6 +92,23 @@ def _lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x / norm
 
 
+def _normal_lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least squares by the normal equations with column scaling (Cholesky; 4x cheaper
+    than QR); falls back to QR when the Gram matrix is not numerically positive definite."""
+    norm = np.linalg.norm(a, axis=0)
+    norm[norm == 0] = 1.0
+    an = a / norm
+    g = an.T @ an
+    try:
+        c = sla.cho_factor(g, check_finite=False)
+        x = sla.cho_solve(c, an.T @ b, check_finite=False)
+    except np.linalg.LinAlgError:
+        return _lstsq(a, b)
+    if not np.all(np.isfinite(x)):
+        return _lstsq(a, b)
+    return x / norm
+
+
 def _coefficients_to_residues(x: np.ndarray, n_real: int, n_pair: int):
     r_real = x[:n_real]
     c = x[n_real:n_real + 2 * n_pair]
@@ -163,7 +180,7 @@ def linear_residues(omega: np.ndarray, data: np.ndarray, weight: np.ndarray,
 
 def vector_fit(omega: np.ndarray, data: np.ndarray, *, weight: np.ndarray | None = None,
                poles: np.ndarray | None = None, n_pairs: int = 10, n_iter: int = 30,
-               tol: float = 1e-12) -> PoleModel:
+               tol: float = 1e-12, fast: bool = False) -> PoleModel:
     """Relaxed vector fitting of M̃(ω) with the conjugate-symmetric pole–residue model.
 
     Parameters
@@ -182,6 +199,10 @@ def vector_fit(omega: np.ndarray, data: np.ndarray, *, weight: np.ndarray | None
         Most pole relocations.
     tol : float
         Stop when the poles move by less than ``tol`` (relative to ω_ref).
+    fast : bool
+        Solve the pole-relocation problems by the normal equations (about 4x
+        faster, condition number squared; for the order scan, whose poles the
+        refinement polishes); the final residues always by QR.
 
     Returns
     -------
@@ -215,7 +236,7 @@ def vector_fit(omega: np.ndarray, data: np.ndarray, *, weight: np.ndarray | None
         a = np.vstack([a, scale * row])
         b = np.zeros(a.shape[0])
         b[-1] = scale * k
-        sol = _lstsq(a, b)
+        sol = _normal_lstsq(a, b) if fast else _lstsq(a, b)
         c_sigma, d_sigma = sol[nb + 1:2 * nb + 1], sol[-1]
         if abs(d_sigma) < 1e-8:
             d_sigma = 1e-8 if d_sigma >= 0 else -1e-8
