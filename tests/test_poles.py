@@ -207,7 +207,7 @@ def test_validate_pole_path_stage(packing_matrices, tmp_path):
     folder = _PACKING[0].save(tmp_path / "packing")
     xi = 0.05 / wmax
     summary = poles_stage(tmp_path / "pp", folder, [{"dataset": "lvl", "xi": xi}],
-                          damping="eq22", noise=[0.001], n_freq=600, seed=1)
+                          damping="eq22", noise=[0.001], n_freq=400, seed=1)
     (row,) = summary["rows"]
     assert row["n_visible"] >= 10 and row["recovered_fraction"] >= 0.8
     assert row["spurious_visible"] <= 2

@@ -123,7 +123,7 @@ def test_cli_poles_writes_a_file_invert_reads(tmp_path, capsys):
     assert rep["datasets"][0]["n_poles"] == 3 and rep["datasets"][0]["n_overdamped"] == 1
     # a second run into the same folder is refused without --force, and nothing changes
     before = (out / "poles.csv").read_bytes()
-    assert poles_main([str(path), "--out", str(out), "-q"]) == 2
+    assert poles_main([str(path), "--out", str(out), "-q", "--format", "csv"]) == 2
     assert "not empty" in capsys.readouterr().err
     assert (out / "poles.csv").read_bytes() == before
 
@@ -153,7 +153,7 @@ def test_invert_spectrum_carries_the_pole_sigma(tmp_path, capsys):
     assert not looks_like_spectrum(path)          # f, re, im: needs --spectrum
     out = tmp_path / "dos"
     assert invert_main([str(path), "--spectrum", "--out", str(out), "--max-order", "6",
-                        "-q", "--n-boot", "0"]) == 0
+                        "-q", "--n-boot", "0", "--format", "json,csv"]) == 0
     assert (out / "poles" / "poles.csv").exists() and (out / "report.json").exists()
     modes = pd.read_csv(out / "modes.csv")
     assert len(modes) == 3
@@ -169,5 +169,5 @@ def test_invert_spectrum_carries_the_pole_sigma(tmp_path, capsys):
     # the detected simulator file needs no flag, and says so
     sim = write_simulator_csv(tmp_path / "effective_mass.csv")
     assert invert_main([str(sim), "--out", str(tmp_path / "d2"), "--max-order", "6", "-q",
-                        "--n-boot", "0"]) == 0
+                        "--n-boot", "0", "--format", "json"]) == 0
     assert "effective-mass spectrum M~(omega) detected" in capsys.readouterr().err

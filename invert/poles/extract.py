@@ -194,18 +194,22 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
     si = spec.sigma_im if given else None
     model = best.model
     fit = refine(model, w, h, sigma_re=sr, sigma_im=si)
-    for _ in range(8):
+    for _ in range(6):
         m = fit.model
-        bad = m.poles.imag > 0
-        reason = "wrong half-plane (after refinement)"
-        if not bad.any():
-            noise = 1.0 if given else max(
-                np.sqrt(fit.chi2 / max(fit.n_data - fit.n_params, 1)),
-                NOISE_FLOOR * float(np.max(np.abs(h))))
-            t = m.terms(w) * weight[:, None]
-            energy = np.sum(np.abs(t) ** 2, axis=0) / noise ** 2
-            bad = energy < snr_min
-            reason = "below noise (after refinement)"
+        noise = 1.0 if given else max(
+            np.sqrt(fit.chi2 / max(fit.n_data - fit.n_params, 1)),
+            NOISE_FLOOR * float(np.max(np.abs(h))))
+        t = m.terms(w) * weight[:, None]
+        energy = np.sum(np.abs(t) ** 2, axis=0) / noise ** 2
+        wrong = m.poles.imag > 0
+        low = (energy < snr_min) & ~wrong
+        bad = wrong | low
+        for p, a in zip(m.poles[wrong], m.residues[wrong], strict=True):
+            removed.append({"pole": complex(p), "residue": complex(a),
+                            "reason": "wrong half-plane (after refinement)"})
+        for p, a in zip(m.poles[low], m.residues[low], strict=True):
+            removed.append({"pole": complex(p), "residue": complex(a),
+                            "reason": "below noise (after refinement)"})
         if not bad.any() and len(m) > 1:
             # not significant: the residue within 2σ of zero, or the pole's place unknown
             # (σ of Im ω above |Im ω|). The weakest such pole is dropped when the fit
@@ -216,17 +220,16 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
             z = np.minimum(z_a / 2.0, z_p)
             k = int(np.argmin(z))
             if z[k] < 1.0:
-                trial = refine(m.take(np.arange(len(m)) != k), w, h, sigma_re=sr, sigma_im=si)
+                trial = refine(m.take(np.arange(len(m)) != k), w, h, sigma_re=sr, sigma_im=si,
+                               max_nfev=40)
                 scale = 1.0 if given else max(fit.redchi, 1e-300)
                 if (trial.chi2 - fit.chi2) / scale < 2.0 * (2 if m.axis[k] else 4):
                     removed.append({"pole": complex(m.poles[k]), "residue": complex(m.residues[k]),
                                     "reason": "not significant (after refinement)"})
-                    fit = trial
+                    fit = refine(trial.model, w, h, sigma_re=sr, sigma_im=si)
                     continue
         if not bad.any():
             break
-        for p, a in zip(m.poles[bad], m.residues[bad], strict=True):
-            removed.append({"pole": complex(p), "residue": complex(a), "reason": reason})
         fit = refine(m.take(~bad), w, h, sigma_re=sr, sigma_im=si)
     timing["refine"] = time.perf_counter() - t1
     m = fit.model

@@ -228,7 +228,7 @@ class _VarPro:
 
 def refine(model: PoleModel, omega: np.ndarray, data: np.ndarray, *,
            sigma_re: np.ndarray | None = None, sigma_im: np.ndarray | None = None,
-           max_nfev: int | None = None, ftol: float = 1e-7, xtol: float = 1e-9) -> PoleFit:
+           max_nfev: int | None = None, ftol: float = 1e-5, xtol: float = 1e-9) -> PoleFit:
     """Refine a pole–residue model by weighted non-linear least squares (lmfit).
 
     The poles are lmfit's parameters (Re ω_p, Im ω_p per pair, γ_p per axis
@@ -251,10 +251,12 @@ def refine(model: PoleModel, omega: np.ndarray, data: np.ndarray, *,
         (absolute σ); when not, every point has the same unknown σ and the
         covariance is scaled by the reduced χ².
     max_nfev : int, optional
-        Bound on function evaluations (default 100 × (poles + 1)).
+        Bound on function evaluations (default 100 + 2 × poles; a fit stopped by
+        it is reported as not converged).
     ftol, xtol : float
-        MINPACK's relative tolerances on χ² and on the poles (ftol 10⁻⁷: a
-        change of χ² far below 1, statistically nothing, stops the fit).
+        MINPACK's relative tolerances on χ² and on the poles. ftol = 10⁻⁵ stops
+        when χ² changes by less than 10⁻⁵ χ² ≈ 10⁻⁵ × (2 × frequencies), far
+        below 1 for any spectrum up to 10⁵ frequencies: statistically nothing.
 
     Returns
     -------
@@ -288,7 +290,7 @@ def refine(model: PoleModel, omega: np.ndarray, data: np.ndarray, *,
     def theta_of(pars):
         return np.array([pars[n].value for n in names])
 
-    nfev = 100 * (axis.size + 1) if max_nfev is None else int(max_nfev)
+    nfev = 100 + 2 * axis.size if max_nfev is None else int(max_nfev)
     if names:
         res = lmfit.minimize(lambda pars: vp.residual(theta_of(pars)), params,
                              method="leastsq", Dfun=lambda pars: vp.jacobian(theta_of(pars)),
