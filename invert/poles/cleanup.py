@@ -9,8 +9,7 @@ four tests, in this order, and the reason of each verdict is kept:
   passive medium has none. Removed.
 * ``Froissart doublet``: a pole with a zero of the approximant within
   ``froissart_rtol``·|ω_p| (AAA's zeros): pole and zero cancel, the pair models
-  noise (Froissart; Gilewicz & Pindor, J. Comput. Appl. Math. 87, 199 (1997)).
-  Removed.
+  noise (a Froissart doublet). Removed.
 * ``out of band``: an underdamped pole with Re ω_p, or an overdamped one with
   |ω_p|, outside the measured band. Such poles stand for modes outside the
   band (or for the background); they are kept in the model as *background*
