@@ -95,7 +95,7 @@ def stabilisation_figure(res: PoleResult, units: DisplayUnits) -> Figure:
     from invert.poles.order import stabilisation
 
     spec = res.spectrum
-    fig = Figure(figsize=(8.0, 4.8), layout="constrained")
+    fig = Figure(figsize=(8.0, 5.4), layout="constrained")
     ax = fig.subplots()
     if not res.orders:
         ax.text(0.5, 0.5, "no order scan (poles started from AAA)", ha="center",
@@ -130,7 +130,8 @@ def stabilisation_figure(res: PoleResult, units: DisplayUnits) -> Figure:
     ax2.set_ylabel(f"|M̃| ({spec.mass_unit}), grey")
     ax.set_zorder(ax2.get_zorder() + 1)
     ax.patch.set_visible(False)
-    ax.legend(fontsize=8, loc="upper left", framealpha=0.9)
+    fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="outside lower center",
+               ncol=3)
     ax.set_title(f"{spec.name}: stabilisation chart", fontsize=10)
     return fig
 
