@@ -129,9 +129,23 @@ def main() -> None:
     ap.add_argument("--visible", type=float, default=0.005)
     ap.add_argument("--max-pairs", type=int, default=None)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--cache", metavar="NPZ",
+                    help="keep the clean spectrum and the truth in this file (read it when "
+                         "it exists: the same --packing/--xi-2pi-ms/--fmin/--fmax/--n-freq)")
     a = ap.parse_args()
-    w, clean, tp, xi, n, t_em, t_tp = truth_and_spectrum(Path(a.packing), a.xi_2pi_ms,
-                                                         a.fmin, a.fmax, a.n_freq)
+    from simulate.effmass_poles import TruePoles
+
+    if a.cache and Path(a.cache).exists():
+        d = np.load(a.cache)
+        w, clean = d["w"], d["clean"]
+        tp = TruePoles(d["poles"], d["residues"], d["mm"], float(d["grain"]))
+        n, t_em, t_tp = int(d["n"]), float("nan"), float("nan")
+    else:
+        w, clean, tp, xi, n, t_em, t_tp = truth_and_spectrum(Path(a.packing), a.xi_2pi_ms,
+                                                             a.fmin, a.fmax, a.n_freq)
+        if a.cache:
+            np.savez(a.cache, w=w, clean=clean, poles=tp.poles, residues=tp.residues,
+                     mm=tp.modal_mass, grain=tp.grain_mass, n=n)
     band = (w[0], w[-1])
     inb = (np.abs(tp.poles) >= band[0]) & (np.abs(tp.poles) <= band[1])
     print(f"packing {a.packing}: {n} spheres, 2 pi xi = {a.xi_2pi_ms} ms, band "

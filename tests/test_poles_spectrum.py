@@ -69,8 +69,10 @@ def test_other_forms_give_the_same_spectrum(tmp_path):
     np.testing.assert_allclose(sa.omega, w, rtol=1e-13)
     np.testing.assert_allclose(sa.mass, h, rtol=1e-13)
     np.testing.assert_allclose(sa.sigma_im, 2e-4)
-    with pytest.warns(SpectrumWarning, match="converted from exp\\(\\+iwt\\)"):
+    with pytest.warns(SpectrumWarning) as rec:
         sb = read_spectrum(b)[0]
+    notes = " ".join(str(w.message) for w in rec)
+    assert "converted from exp(+iwt)" in notes and "read as cyclic f in Hz" in notes
     np.testing.assert_allclose(sb.mass, h, rtol=1e-12, atol=1e-15)
     with pytest.warns(SpectrumWarning, match="read as exp\\(\\+iwt\\) and converted"):
         sc = read_spectrum(c)[0]
