@@ -153,6 +153,12 @@ def fit_kwargs(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"--orders: orders must be integers >= 1, got {args.orders!r}")
     if args.max_order is not None and args.max_order < 1:
         raise UsageError(f"--max-order: must be >= 1, got {args.max_order}")
+    if args.start == "aaa":
+        from invert.poles.rational import HAVE_AAA
+
+        if not HAVE_AAA:
+            raise UsageError("--start aaa: needs scipy >= 1.15 (scipy.interpolate.AAA); "
+                             "use --start vf")
     if not (args.snr_min >= 0 and args.snr_min < float("inf")):
         raise UsageError(f"--snr-min: must be a finite number >= 0, got {args.snr_min}")
     return {"orders": orders, "max_pairs": args.max_order, "criterion": args.criterion,
