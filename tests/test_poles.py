@@ -179,7 +179,7 @@ def test_poles_of_the_simulated_packing_with_noise(packing_matrices, eps, min_re
     big = np.abs(tab["modal_mass"].to_numpy()) >= VISIBLE * tp.grain_mass
     assert np.count_nonzero(big & (of_found < 0)) <= 1
     # errors against σ on the recovered visible poles (measured: 95 % intervals cover
-    # 0.96-1.0, 68 % intervals only 0.42-0.58: σ is too small by ~1.5x at the core)
+    # 0.92-1.0, 68 % intervals only 0.42-0.62: σ is too small at the core)
     idx = of_true[recovered]
     z = np.abs(np.r_[(got[idx].real - tp.poles[recovered].real) / tab["re_err"].to_numpy()[idx],
                      (got[idx].imag - tp.poles[recovered].imag) / tab["im_err"].to_numpy()[idx]])
