@@ -98,8 +98,7 @@ def poles_stage(out: Path, packing_dir: Path, levels: list[dict], *, damping: st
     from invert.analysis import analyze
     from invert.io import modes_from_array
     from invert.poles import extract_poles, spectrum_from_arrays
-    from invert.poles.cli import display_units
-    from invert.poles.report import poles_csv
+    from invert.poles.report import display_units, poles_csv
     from invert.report import write_text
     from simulate.effective_mass import effective_mass
     from simulate.effmass_poles import effective_mass_poles, match_poles

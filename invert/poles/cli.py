@@ -286,20 +286,10 @@ def settings_of(args: argparse.Namespace, kw: dict[str, Any]) -> dict[str, Any]:
             "unit": args.unit, "quantity": args.quantity, "convention": args.convention}
 
 
-def display_units(spectra: Sequence) -> Any:
-    """The first spectrum's frequency units for reports and poles.csv."""
-    from invert.report import DisplayUnits
-
-    try:
-        return DisplayUnits.from_input(spectra[0].unit, spectra[0].quantity)
-    except (ValueError, IndexError):
-        return DisplayUnits()
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``granular-dos poles`` on parsed arguments (exceptions map to exit statuses)."""
     from invert.cli import check_out, publish, software_versions
-    from invert.poles.report import build_report, format_summary
+    from invert.poles.report import build_report, display_units, format_summary
 
     formats = parse_formats(args.formats)
     kw = fit_kwargs(args)
@@ -360,7 +350,7 @@ def extract_for_invert(paths: Sequence[str], args: argparse.Namespace, tmpdir: P
         The reader's notes.
     """
     from invert.cli import software_versions
-    from invert.poles.report import build_report, poles_csv
+    from invert.poles.report import build_report, display_units, poles_csv
     from invert.report import write_text
 
     kw = fit_kwargs(args)

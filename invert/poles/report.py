@@ -31,7 +31,7 @@ from invert.poles.extract import PoleResult
 from invert.poles.order import stabilisation
 from invert.report import _CSS, DisplayUnits, _html_table, _md_table, fmt
 
-__all__ = ["SCHEMA", "POLES_COLUMNS", "poles_frame", "poles_csv", "build_report",
+__all__ = ["SCHEMA", "POLES_COLUMNS", "display_units", "poles_frame", "poles_csv", "build_report",
            "render_markdown", "render_html", "format_summary", "FIGURE_CAPTIONS"]
 
 SCHEMA = "granular-dos/poles/1"
@@ -51,6 +51,25 @@ FIGURE_CAPTIONS = {
              "ellipses from the fit covariance; background (out-of-band) and removed "
              "poles in grey and red.",
 }
+
+
+def display_units(spectra: Sequence) -> DisplayUnits:
+    """The first spectrum's frequency units, for the reports and ``poles.csv``.
+
+    Parameters
+    ----------
+    spectra : sequence of Spectrum
+        The spectra of a run.
+
+    Returns
+    -------
+    DisplayUnits
+        rad/s when the unit is unknown or there is no spectrum.
+    """
+    try:
+        return DisplayUnits.from_input(spectra[0].unit, spectra[0].quantity)
+    except (ValueError, IndexError):
+        return DisplayUnits()
 
 
 def poles_frame(results: Sequence[PoleResult], units: DisplayUnits) -> pd.DataFrame:
