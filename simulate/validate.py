@@ -83,6 +83,7 @@ from invert.common.output import check_out, interruptible, one_line_usage_errors
 from invert.deviation import DOUBT_THRESHOLD
 from invert.report import file_sha256
 from simulate.report_validate import render_html, render_markdown
+from simulate.validate_poles import check_poles_args, poles_stage
 
 PROG = "granular-dos validate"
 #: The command recorded in the output folder's marker (:mod:`invert.common.output`).
@@ -761,6 +762,12 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--trajectories", type=int, default=3,
                    help="mode trajectories drawn in Fig. 1 (default 3; 0: none)")
     p.add_argument("--no-figures", action="store_true", help="write no figures")
+    p.add_argument("--poles-noise", type=float, nargs="+", default=None, metavar="EPS",
+                   help="also take the experimental path at each level: M~(omega) with "
+                        "complex noise EPS*|M~| (e.g. 0.001 0.01 0.05), its poles by "
+                        "granular-dos poles, their inversion (poles_path/; small packings)")
+    p.add_argument("--poles-freq", type=int, default=1000, metavar="N",
+                   help="frequencies of the pole path's M~ grid [default: %(default)s]")
     p.add_argument("--out", required=True,
                    help="output folder: new, empty, or an earlier output of this command "
                         "(replaced); never PACKING_DIR, the current folder or a parent of "
@@ -834,6 +841,8 @@ def check_args(args: argparse.Namespace) -> None:
         raise ValueError("--estimator bootstrap needs --n-boot > 0")
     if args.trajectories < 0:
         raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
+    if getattr(args, "poles_noise", None) is not None:
+        check_poles_args(args.poles_noise, args.poles_freq)
     check_out(args.out, command=COMMAND, force=args.force, protect=protected_inputs(args))
 
 
@@ -1052,6 +1061,14 @@ def run(args: argparse.Namespace) -> dict:
         write_text(tmp / "comparison.csv", table_csv(rows, list(rows.columns)))
         timing["comparison"] = time.perf_counter() - t0
         bar.update()
+        poles_path = None
+        if getattr(args, "poles_noise", None):
+            t0 = time.perf_counter()
+            poles_path = poles_stage(tmp / "poles_path", packing_dir, doc["xi"],
+                                     damping=args.damping, noise=list(args.poles_noise),
+                                     n_freq=args.poles_freq, seed=args.seed,
+                                     progress=not args.quiet)
+            timing["poles_path"] = time.perf_counter() - t0
 
         result = {
             "schema": SCHEMA,
@@ -1078,6 +1095,9 @@ def run(args: argparse.Namespace) -> dict:
                       "errors": "relative (dimensionless); dB_nn errors relative to omega0^2"},
             "files": {},
         }
+        if poles_path is not None:
+            result["poles_path"] = poles_path
+            result["files"]["poles_path"] = "poles_path/summary.md"
 
         if paper:
             t0 = stage("paper")
