@@ -22,7 +22,10 @@ CSVs read back), with the truth of the simulator beside it where it helps:
   with the p16–p84 band of the true per-mode ξ_n/ξ (Eq. 6), KS and L1
   distances of the DOS to the truth, ΔB̃_nn (Eq. 17) correlation and RMS error
   against the truth re-expressed at ξ̂, fractions inside the Fig. 6 bounds,
-  median |Δω0|/ω0 of Eqs. 18 and 25 — the paper's discussion of Fig. 6.
+  median |Δω0|/ω0 of Eqs. 18 and 25 — the paper's discussion of Fig. 6; with
+  the heavy-damping measurements (:mod:`simulate.heavy_damping`) also the KS
+  of the total DOS for every ξ estimator, the median-ξ_n baseline and the best
+  single ξ, and the oracle gap.
 
 Units on the axes as the paper: f in kHz, 2πξ in ms, ΔB̃_nn/(2π)² in kHz²
 (the data come in SI: rad/s, s, (rad/s)²). Every function takes plain tables
@@ -532,7 +535,63 @@ def _log_minor_label(value: float, _pos: int) -> str:
     return f"{value:g}" if mantissa in (2, 3, 5, 7) else ""
 
 
-def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
+def heavy_damping_panels(ax_ks: Any, ax_gap: Any, heavy: Mapping[str, Any]) -> None:
+    """KS of the total DOS per ξ estimator, baseline and oracle, and the oracle gap (2πξ axis).
+
+    Parameters
+    ----------
+    ax_ks, ax_gap : matplotlib Axes
+        The two panels.
+    heavy : dict
+        ``validation.json`` → ``heavy_damping`` (:mod:`simulate.heavy_damping`).
+    """
+    levels = sorted(heavy["levels"], key=lambda lv: float(lv["two_pi_xi_ms"]))
+    tp = np.array([float(lv["two_pi_xi_ms"]) for lv in levels])
+
+    def vals(get_entry: Any, key: str) -> np.ndarray:
+        out = []
+        for lv in levels:
+            e = get_entry(lv) or {}
+            v = e.get(key)
+            out.append(np.nan if v is None else float(v))
+        return np.array(out, dtype=float)
+
+    names = list(heavy.get("estimators") or [])
+    markers = "os^vD<>ph"
+    for i, name in enumerate(names):
+        ks = vals(lambda lv, n=name: lv["estimators"].get(n), "ks")
+        gap = vals(lambda lv, n=name: lv["estimators"].get(n), "oracle_gap")
+        m = markers[i % len(markers)]
+        ax_ks.plot(tp, ks, f"{m}-", color=_color(i), ms=5, mfc="none", lw=1.0, label=name)
+        ax_gap.plot(tp, gap, f"{m}-", color=_color(i), ms=5, mfc="none", lw=1.0, label=name)
+    rec = vals(lambda lv: lv.get("recommended"), "ks")
+    chosen = [str((lv.get("recommended") or {}).get("chosen")) for lv in levels]
+    ax_ks.plot(tp, rec, "*", color="k", ms=10, label="recommended (auto)")
+    for x, y, c in zip(tp, rec, chosen, strict=True):
+        if np.isfinite(y):
+            ax_ks.annotate(c, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=6)
+    ax_gap.plot(tp, vals(lambda lv: lv, "oracle_gap"), "*", color="k", ms=10,
+                label="recommended (auto)")
+    ax_ks.plot(tp, vals(lambda lv: lv.get("baseline"), "ks"), "s--", color="0.35", ms=5,
+               label="baseline: median ξ_n")
+    ax_gap.plot(tp, vals(lambda lv: lv.get("baseline"), "oracle_gap"), "s--", color="0.35",
+                ms=5, label="baseline: median ξ_n")
+    ax_ks.plot(tp, vals(lambda lv: lv.get("oracle"), "ks"), "-", color="0.6", lw=3,
+               alpha=0.7, label="oracle: best single ξ")
+    limit = float((heavy.get("targets") or {}).get("limits", {}).get("gap_max", 0.01))
+    ax_gap.axhline(limit, color="C3", ls=":", lw=1.0, label=f"target gap ≤ {limit:g}")
+    ax_gap.axhline(0.0, color="0.6", lw=0.6)
+    ax_ks.set_ylim(bottom=0)
+    ax_ks.set_ylabel("KS, total DOS vs true ω0")
+    ax_ks.set_title("(e) KS of the total DOS for every ξ (Eqs. 18, 24, 25)")
+    ax_ks.legend(fontsize=7)
+    ax_gap.set_ylabel("KS − KS(oracle)")
+    ax_gap.set_title("(f) oracle gap")
+    ax_gap.legend(fontsize=7)
+
+
+def degradation_figure(datasets: Sequence[Mapping[str, Any]],
+                       heavy: Mapping[str, Any] | None = None) -> Figure:
     """The comparison metrics of every level against 2πξ (log axis).
 
     Parameters
@@ -550,13 +609,23 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
         (b) KS and L1 distances, total and per class;
         (c) Pearson r of ΔB̃ at ξ̂ and the fractions inside the Fig. 6 bounds;
         (d) RMS and median |ΔB̃ error|/ω0² at ξ̂ and median |Δω0|/ω0 per class
-        (log).
+        (log); with ``heavy`` (``validation.json`` → ``heavy_damping``) also
+        (e) KS of the total DOS for every estimator, the baseline and the
+        oracle and (f) the oracle gap (:func:`heavy_damping_panels`).
     """
     ds = sorted(datasets, key=lambda d: float(d["two_pi_xi_ms"]))
     tp = np.array([float(d["two_pi_xi_ms"]) for d in ds])
     xt = np.array([float(d["xi"]["true"]) for d in ds])
-    fig = Figure(figsize=(11.0, 8.4), layout="constrained")
-    (ax1, ax2), (ax3, ax4) = fig.subplots(2, 2, sharex=True)
+    if heavy:
+        fig = Figure(figsize=(11.0, 12.0), layout="constrained")
+        (ax1, ax2), (ax3, ax4), (ax5, ax6) = fig.subplots(3, 2, sharex=True)
+        heavy_damping_panels(ax5, ax6, heavy)
+        bottom = (ax5, ax6)
+    else:
+        fig = Figure(figsize=(11.0, 8.4), layout="constrained")
+        (ax1, ax2), (ax3, ax4) = fig.subplots(2, 2, sharex=True)
+        ax5 = ax6 = None
+        bottom = (ax3, ax4)
 
     rec = _series(ds, "xi", "recovered") / xt
     lo = np.array([d["xi"]["ci95"][0] for d in ds]) / xt
@@ -577,6 +646,13 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
                  color="C0", capsize=3, label="ξ̂/ξ (95 % interval)")
     ax1.plot(tp, _series(ds, "xi", "first_order_effective") / xt, "s", mfc="none",
              color="C3", label="ξ_eff/ξ (first order, Eq. 6)")
+    if heavy:
+        hl = {lv["name"]: lv for lv in heavy["levels"]}
+        for key, style, lab in (("oracle", "D", "oracle ξ/ξ (best single ξ for the DOS)"),
+                                ("baseline", "x", "baseline ξ/ξ (median ξ_n)")):
+            y = [((hl.get(d["name"]) or {}).get(key) or {}).get("xi_over_true") for d in ds]
+            ax1.plot(tp, [np.nan if v is None else v for v in y], style, color="0.3", ms=6,
+                     mfc="none", label=lab)
     ax1.axhline(1.0, color="0.4", lw=0.8)
     lo_y, hi_y = ax1.get_ylim()
     if lo_y > 0 and hi_y / lo_y > 4.0:
@@ -626,9 +702,10 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     ax4.set_ylabel("relative error")
     ax4.set_title(f"(d) errors (floor {floor:g})")
     ax4.legend(fontsize=7)
-    for a in (ax1, ax2, ax3, ax4):
-        a.set_xscale("log")
-    for a in (ax3, ax4):
+    for a in (ax1, ax2, ax3, ax4, ax5, ax6):
+        if a is not None:
+            a.set_xscale("log")
+    for a in bottom:
         a.set_xlabel("simulated 2πξ  (ms)")
     fig.suptitle("How the inversion degrades as ξ grows (every number against the truth)")
     return fig
@@ -678,7 +755,7 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
         "fig5_delta_theta.png": delta_theta_figure(table, target),
         "fig6_deviation.png": deviation_figure(table, ds),
         "fig_truth.png": truth_figure(rows, ds),
-        "fig_degradation.png": degradation_figure(ds),
+        "fig_degradation.png": degradation_figure(ds, heavy=result.get("heavy_damping")),
     }
     for fname, fig in figs.items():
         save_figure(fig, folder / fname)

@@ -11,6 +11,8 @@ file and the self-contained HTML page hold the same tables:
   ξ_n = ξ B̃_nn/ω_n0²; the statement of accuracy the run checks;
 * the undamped frequencies of Eqs. 18 and 25 and the DOS (Figs. 2-4): KS and
   L1 distances to the truth, in total and per class;
+* every ξ estimator, the median-ξ_n baseline and the best single ξ against the
+  truth, with the targets (:func:`simulate.heavy_damping.report_blocks`);
 * ΔB̃_nn of Eq. 17 against the truth of Eq. 15 re-expressed at ξ̂, with the
   bounds of Fig. 6;
 * with ``--paper``: the paper's claims beside ours and the choices made.
@@ -56,7 +58,9 @@ FIGURE_CAPTIONS = {
     "fig_degradation": "How the inversion degrades as ξ grows (log axis): ξ̂/ξ with the "
                        "p16–p84 band of the true ξ_n/ξ, KS and L1 distances of the DOS, ΔB̃ "
                        "correlation, RMS error and fractions inside the Fig. 6 bounds, median "
-                       "|Δω0|/ω0 per class.",
+                       "|Δω0|/ω0 per class; with the heavy-damping measurements, KS of the "
+                       "total DOS for every ξ estimator, the median-ξ_n baseline and the best "
+                       "single ξ (oracle), and the oracle gap with its 0.01 target.",
 }
 
 TRUE_XI_TEXT = (
@@ -346,6 +350,10 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
         pair = " and ".join(f"2πξ = {names.get(p, p)} ms" for p in col["pair"])
         out.append(("p", f"Collapse of the total DOS (Fig. 4): largest pairwise KS distance "
                          f"{col['ks']:.3g} ({pair})."))
+    if result.get("heavy_damping"):
+        from simulate.heavy_damping import report_blocks
+
+        out += report_blocks(result["heavy_damping"])
     out += [("h2", "Deviation ΔB̃_nn (Eq. 17)"), ("p", DB_TEXT),
             ("table", *_deviation_table(ds))]
     paper = result.get("paper")

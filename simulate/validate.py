@@ -38,7 +38,11 @@ A validation run of the whole method of Johnson, Hu & Makse, Phys. Rev. E 91,
    * ΔB̃_nn against the truth re-expressed at ξ̂: RMS error, and the fractions
      of deduced and of true values inside the bounds of Fig. 6 at ξ̂;
    * counts: zero modes are left out of the CSVs; each undamped mode must be
-     counted once (one ``−`` root per overdamped pair).
+     counted once (one ``−`` root per overdamped pair);
+   * heavy damping (:mod:`simulate.heavy_damping`, ``heavy_damping`` in
+     validation.json, ``heavy_damping.csv``): KS and L1 of the total DOS for
+     every ξ estimator, the median-ξ_n baseline and the best single ξ (oracle),
+     the oracle gap, the collapse across levels and the targets, pass/fail.
 
 5. ``validation.json`` (numbers, SI), ``validation.md`` and the self-contained
    ``validation.html`` (the same tables for people, kHz and 2πξ in ms;
@@ -50,7 +54,7 @@ A validation run of the whole method of Johnson, Hu & Makse, Phys. Rev. E 91,
 
 Output folder (built in a temporary folder beside ``--out``, then renamed)::
 
-    validation.json  validation.md  validation.html  comparison.csv
+    validation.json  validation.md  validation.html  comparison.csv  heavy_damping.csv
     fig1_complex_plane.png ... fig6_deviation.png  fig_truth.png  fig_degradation.png
     animation.gif (--paper)
     packing/    packing.npz, packing.json (when settled here; truth.json names it
@@ -959,7 +963,7 @@ def run(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    stages = ["packing", "spectrum", "inversion", "comparison"]
+    stages = ["packing", "spectrum", "inversion", "comparison", "heavy_damping"]
     paper = bool(getattr(args, "paper", False))
     if paper:
         stages.append("paper")
@@ -1062,6 +1066,18 @@ def run(args: argparse.Namespace) -> dict:
             "files": {},
         }
 
+        t0 = stage("heavy_damping")
+        from simulate.heavy_damping import exact_numbers, heavy_damping_measures, level_rows
+
+        result["heavy_damping"] = heavy_damping_measures(
+            analysis, {c.name: c.xi_true for c in comps}, truth["omega0"].to_numpy(float),
+            n_boot=args.n_boot, seed=args.seed, progress=not args.quiet,
+            exact=exact_numbers(result["datasets"]) if args.damping == "proportional" else None)
+        heavy_rows = level_rows(result["heavy_damping"])
+        write_text(tmp / "heavy_damping.csv", table_csv(heavy_rows, list(heavy_rows.columns)))
+        timing["heavy_damping"] = time.perf_counter() - t0
+        bar.update()
+
         if paper:
             t0 = stage("paper")
             try:
@@ -1082,7 +1098,9 @@ def run(args: argparse.Namespace) -> dict:
             result["files"]["figures"] = written
             timing["figures"] = time.perf_counter() - t0
             bar.update()
-        result["files"].update({"comparison": "comparison.csv", "inversion": ["inversion/modes.csv",
+        result["files"].update({"comparison": "comparison.csv",
+                                "heavy_damping": "heavy_damping.csv",
+                                "inversion": ["inversion/modes.csv",
                                 "inversion/dos.csv"], "spectrum": "spectrum/",
                                 "markdown": "validation.md", "html": "validation.html"})
         timing["total"] = time.perf_counter() - t_start
