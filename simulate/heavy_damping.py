@@ -20,8 +20,9 @@ true ω0 (:func:`invert.dos.ks_distance`, :func:`simulate.validate.l1_distance`)
   ``analyze(level, xi=baseline)`` (Eq. 18, the axis split at 2/ξ, Eq. 25);
 * the oracle, the best any single ξ can do with Eqs. 18, 24 and 25: KS of
   ``analyze(level, xi=ξ)`` against the truth minimised over ξ (a log grid over
-  :data:`ORACLE_SPAN` × the simulated ξ plus every estimate above, refined with
-  a bounded scalar minimiser around the best point); the oracle gap
+  :data:`ORACLE_SPAN` × the simulated ξ plus every estimate above, refined by
+  golden section between the best point's neighbours, ties of the
+  piecewise-constant KS broken by the Wasserstein-1 distance); the oracle gap
   KS(recommended) − KS(oracle);
 * across levels, the collapse of Fig. 4: the largest pairwise KS distance of
   the levels' recovered total ω0 with its p-value (:func:`invert.dos.collapse`),
@@ -62,7 +63,9 @@ __all__ = [
     "baseline_xi",
     "dos_distance",
     "evaluate_targets",
+    "exact_numbers",
     "heavy_damping_measures",
+    "ks_statistic",
     "level_rows",
     "measure_level",
     "oracle_xi",
@@ -73,12 +76,8 @@ __all__ = [
 ORACLE_SPAN = (0.2, 5.0)
 #: Points of the oracle's log grid.
 ORACLE_GRID = 61
-#: Absolute tolerance in ln ξ of the oracle's refinement (bounded Brent).
-ORACLE_XATOL = 1e-10
-#: Weight of the tie-break (Wasserstein-1 distance / median true ω0) added to the KS
-#: distance inside the refinement: KS is piecewise constant in ξ, the tie-break makes the
-#: minimiser converge inside a plateau; it is far below any KS step (1/(n_a n_b)).
-TIE_WEIGHT = 1e-9
+#: Absolute tolerance in ln ξ of the oracle's refinement (golden section).
+ORACLE_XATOL = 1e-12
 #: The targets of the heavy-damping measurements (dimensionless).
 TARGETS = {
     "not_worse_slack": 1e-12,      # KS(recommended) <= KS(baseline) + this
@@ -94,8 +93,9 @@ BASELINE_DEFINITION = (
 ORACLE_DEFINITION = (
     "oracle xi = the single xi minimising KS(total omega0 of analyze(level, xi=xi), true "
     "omega0): log grid of {n} points over [{lo:g}, {hi:g}] x the simulated xi plus every "
-    "estimate of the level, refined by bounded Brent in ln xi around the best point (ties "
-    "broken by the Wasserstein-1 distance, then by closeness to the simulated xi)")
+    "estimate of the level, refined by golden section in ln xi between the neighbours of the "
+    "best point (ties of the piecewise-constant KS broken by the Wasserstein-1 distance, then "
+    "by closeness to the simulated xi)")
 
 
 # --------------------------------------------------------------------------- distances
@@ -108,6 +108,39 @@ def get(d: Mapping[str, Any] | None, *keys: str) -> Any:
             return None
         d = d.get(k)
     return d
+
+
+def ks_statistic(a: np.ndarray, b: np.ndarray, *, rtol: float = 1e-9) -> float:
+    """The statistic of :func:`invert.dos.ks_distance` (values within ``rtol`` equal), no p-value.
+
+    scipy's exact p-value costs milliseconds on samples of a few hundred; the
+    oracle scan needs only the distance, thousands of times.
+
+    Parameters
+    ----------
+    a, b : array_like of float
+        ω0 in rad/s (at least one value each).
+    rtol : float
+        Relative tolerance under which two values count as equal.
+
+    Returns
+    -------
+    float
+        sup |F_a − F_b| of the empirical distribution functions (0..1).
+    """
+    from invert.dos import _snap
+
+    a = np.asarray(a, dtype=float).ravel()
+    b = np.asarray(b, dtype=float).ravel()
+    if a.size == 0 or b.size == 0:
+        raise ValueError("ks_statistic needs at least one value in each sample")
+    if rtol > 0:
+        a, b = _snap(a, b, float(rtol))
+    a, b = np.sort(a), np.sort(b)
+    x = np.concatenate([a, b])
+    fa = np.searchsorted(a, x, side="right") / a.size
+    fb = np.searchsorted(b, x, side="right") / b.size
+    return float(np.max(np.abs(fa - fb)))
 
 
 def dos_distance(recovered: np.ndarray, true: np.ndarray) -> dict[str, Any]:
@@ -218,6 +251,29 @@ def _only(analysis: Any) -> Any:
     return next(iter(analysis.datasets.values()))
 
 
+def _golden(f: Callable[[float], tuple], a: float, b: float, xatol: float) -> float:
+    """Golden-section search for a minimum of ``f`` on [a, b] to the absolute ``xatol``.
+
+    ``f`` returns tuples compared lexicographically (KS first, then its tie-breaks), so
+    a plateau of the piecewise-constant KS does not stop the search.
+    """
+    inv = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = b - inv * (b - a), a + inv * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(200):
+        if b - a <= xatol:
+            break
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - inv * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + inv * (b - a)
+            fd = f(d)
+    return 0.5 * (a + b)
+
+
 def oracle_xi(omega0_of_xi: Callable[[float], np.ndarray], true: np.ndarray, xi_ref: float, *,
               span: tuple[float, float] = ORACLE_SPAN, n_grid: int = ORACLE_GRID,
               extra: Sequence[float] = (), xatol: float = ORACLE_XATOL) -> dict[str, Any]:
@@ -238,7 +294,9 @@ def oracle_xi(omega0_of_xi: Callable[[float], np.ndarray], true: np.ndarray, xi_
     extra : sequence of float
         More ξ (s) to evaluate (e.g. the estimates); non-finite or ≤ 0 are ignored.
     xatol : float
-        Absolute tolerance in ln ξ of the refinement.
+        Absolute tolerance in ln ξ of the refinement (golden section, ties of the
+        piecewise-constant KS broken by the Wasserstein-1 distance, then by
+        closeness to ``xi_ref``).
 
     Returns
     -------
@@ -249,9 +307,7 @@ def oracle_xi(omega0_of_xi: Callable[[float], np.ndarray], true: np.ndarray, xi_
         ω0 set size and KS: e.g. no overdamped root), ``grid`` (``xi_over_true``
         and ``ks`` of the grid points, for figures).
     """
-    from scipy import optimize, stats
-
-    from invert.dos import ks_distance
+    from scipy import stats
 
     if not (xi_ref > 0 and math.isfinite(xi_ref)):
         raise ValueError(f"xi_ref must be a finite number > 0 (s), got {xi_ref!r}")
@@ -272,7 +328,7 @@ def oracle_xi(omega0_of_xi: Callable[[float], np.ndarray], true: np.ndarray, xi_
             if w.size == 0:
                 seen[log_xi] = (1.0, math.inf, abs(log_xi - log_ref))
             else:
-                seen[log_xi] = (ks_distance(w, t)[0],
+                seen[log_xi] = (ks_statistic(w, t),
                                 float(stats.wasserstein_distance(w, t)) / scale,
                                 abs(log_xi - log_ref))
         return seen[log_xi]
@@ -289,11 +345,7 @@ def oracle_xi(omega0_of_xi: Callable[[float], np.ndarray], true: np.ndarray, xi_
     k = int(np.searchsorted(pts, best))
     lo, hi = pts[max(k - 1, 0)], pts[min(k + 1, pts.size - 1)]
     if hi > lo:
-        res = optimize.minimize_scalar(
-            lambda v: score(float(v))[0] + TIE_WEIGHT * min(score(float(v))[1], 1e6),
-            bounds=(float(lo), float(hi)), method="bounded",
-            options={"xatol": float(xatol), "maxiter": 500})
-        score(float(res.x))
+        _golden(score, float(lo), float(hi), float(xatol))
         best = min(seen, key=seen.get)
     vals = list(seen.values())
     matters = len({v[0] for v in vals}) > 1 or len({v[1] for v in vals}) > 1

@@ -248,6 +248,81 @@ def test_eq22_outputs(eq22_run):
     assert [p.name for p in eq22_run.parent.iterdir() if p.name.startswith(".")] == []
 
 
+def _eq25_total(sub: pd.DataFrame, xi: float) -> np.ndarray:
+    """Counted ω0 of one level at a single ξ, by hand: |ω| (Eq. 18), Eq. 25 above 2/ξ."""
+    keep = ~sub["flags"].fillna("").str.contains("partner").to_numpy()
+    w = (sub["re"] + 1j * sub["im"]).to_numpy()
+    cls = sub["class"].to_numpy()
+    ud = np.abs(w[keep & (cls == "underdamped")])
+    a = np.abs(w[keep & (cls == "overdamped")])
+    a = a[a * xi >= 2.0]
+    return np.concatenate([ud, a / np.sqrt(xi * a - 1.0)])
+
+
+def test_eq22_heavy_damping_measurements(eq22_run, packing_dir):
+    """validation.json's heavy_damping: every estimator, the baseline (median ξ_n, checked
+    against modes.csv and an independent eigh truth) and the oracle, the csv and report."""
+    from invert.analysis import ESTIMATOR_CHOICES
+    from invert.dos import ks_distance
+
+    doc = json.loads((eq22_run / "validation.json").read_text())
+    h = doc["heavy_damping"]
+    names = [e for e in ESTIMATOR_CHOICES if e != "auto"]
+    assert h["estimators"] == names
+    assert [lv["name"] for lv in h["levels"]] == [d["name"] for d in doc["datasets"]]
+    truth = Truth(packing_dir, "eq22")
+    table = read_modes_table(eq22_run)
+    for lv, d in zip(h["levels"], doc["datasets"], strict=True):
+        assert lv["xi_true"] == pytest.approx(d["xi"]["true"], rel=1e-12)
+        sub = table[table["dataset"] == lv["name"]]
+        keep = (sub["class"] == "underdamped").to_numpy() & \
+            ~sub["flags"].fillna("").str.contains("partner").to_numpy()
+        w = (sub["re"] + 1j * sub["im"]).to_numpy()[keep]
+        xb = float(np.median(-2.0 * w.imag / np.abs(w) ** 2))
+        assert lv["baseline"]["xi"] == pytest.approx(xb, rel=1e-12)
+        rec = _eq25_total(sub, xb)
+        assert lv["baseline"]["n_counted"] == rec.size
+        assert lv["baseline"]["ks"] == pytest.approx(ks_distance(rec, truth.omega0)[0],
+                                                     abs=1e-12)
+        assert set(lv["estimators"]) == set(names)
+        ks = [e["ks"] for e in lv["estimators"].values() if "ks" in e]
+        assert ks and lv["oracle"]["ks"] <= min(ks) + 1e-12
+        assert lv["oracle"]["ks"] <= lv["baseline"]["ks"] + 1e-12
+        assert lv["oracle_gap"] == pytest.approx(lv["recommended"]["ks"] - lv["oracle"]["ks"])
+        # the inversion's own estimate is one of the rows
+        est = d["xi"]["estimator"]
+        assert lv["estimators"][est]["xi"] == pytest.approx(d["xi"]["recovered"], rel=1e-12)
+        assert lv["estimators"][est]["ks"] == pytest.approx(d["dos"]["ks_total_vs_truth"])
+    assert h["collapse"]["recommended"]["ks"] >= 0 and "pvalue" in h["collapse"]["oracle"]
+    assert set(h["targets"]["overall"]) == {"not_worse_than_baseline", "gap_ok"}
+    assert h["targets"]["collapse"]["criterion"] is not None
+    rows = pd.read_csv(eq22_run / "heavy_damping.csv")
+    assert len(rows) == len(h["levels"]) * (len(names) + 2)
+    md = (eq22_run / "validation.md").read_text()
+    assert "## Heavy damping" in md and "| method | 2πξ̂ (ms) | ξ̂/ξ | KS | L1 |" in md
+    assert "oracle: best single ξ" in md and "baseline: median ξ_n" in md
+
+
+def test_proportional_heavy_damping_exact(proportional_run, packing_dir):
+    """B = K: the oracle is the simulated ξ with KS 0 at every level, the B = K target holds,
+    the bootstrap (no replicates in this run) is listed as not run."""
+    doc = json.loads((proportional_run / "validation.json").read_text())
+    h = doc["heavy_damping"]
+    assert doc["datasets"][-1]["counts"]["overdamped_minus"] > 0
+    for lv in h["levels"]:
+        assert lv["oracle"]["ks"] == 0.0
+        assert lv["recommended"]["ks"] == 0.0 and lv["baseline"]["ks"] == 0.0
+        assert lv["baseline"]["xi"] == pytest.approx(lv["xi_true"], rel=1e-8)
+        assert "n_boot" in lv["estimators"]["bootstrap"]["error"]
+    # at the level with overdamped modes ξ changes the DOS: the oracle found the true ξ
+    assert h["levels"][-1]["oracle"]["scan"]["xi_matters"] is True
+    assert h["levels"][-1]["oracle"]["xi"] == pytest.approx(h["levels"][-1]["xi_true"],
+                                                            rel=1e-8)
+    assert all(v["exact"] for v in h["targets"]["per_level"].values())
+    assert h["targets"]["all_pass"] is True
+    assert h["collapse"]["recommended"]["ks"] == 0.0
+
+
 # --------------------------------------------------------------------------- pure functions
 
 
