@@ -40,7 +40,27 @@ in microseconds instead of analyze's ~30 ms; the numbers reported at the
 oracle ξ come from ``analyze(level, xi=ξ_oracle)`` itself, and the fast path is
 checked against it there (the scan is redone with ``analyze`` if they differ).
 
-SI throughout: ω0 in rad/s, ξ in s; KS in 0..1, L1 in 0..2.
+``validation.json`` → ``heavy_damping`` (SI; KS in 0..1, L1 in 0..2)::
+
+    definitions      text: what each method and number is
+    estimators       the estimator names measured
+    levels[]         name, two_pi_xi_ms, xi_true (s), seconds,
+                     estimators{name: estimator, xi, xi_over_true, ci95, ks, pvalue, l1,
+                                n_counted, oracle_gap | error}
+                     recommended{chosen, estimator, xi, ..., ks, l1 | error}
+                     baseline{xi, xi_over_true, n_xi_n, ks, pvalue, l1, n_counted, oracle_gap}
+                     oracle{xi, xi_over_true, ks, pvalue, l1, n_counted,
+                            scan{w1_rel, n_evaluations, at_edge, xi_matters,
+                                 grid{xi_over_true, ks}, path, check_max_rel_diff}}
+                     oracle_gap      KS(recommended) - KS(oracle)
+    collapse         recommended, baseline, oracle: {ks, pvalue, pair, pairs[]};
+                     estimators{name: the same}
+    targets          per_level{name: not_worse_than_baseline, gap_ok[, exact]},
+                     overall{...}, collapse{pass, criterion, value, oracle_value, limit},
+                     all_pass, limits (TARGETS)
+    seconds
+
+``heavy_damping.csv`` holds the same per level and method (:func:`level_rows`).
 """
 
 from __future__ import annotations
