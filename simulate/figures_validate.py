@@ -648,9 +648,13 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]],
              color="C3", label="ξ_eff/ξ (first order, Eq. 6)")
     if heavy:
         hl = {lv["name"]: lv for lv in heavy["levels"]}
-        for key, style, lab in (("oracle", "D", "oracle ξ/ξ (best single ξ for the DOS)"),
+        for key, style, lab in (("oracle", "D", "oracle ξ/ξ (best single ξ for the DOS, "
+                                                 "where ξ matters)"),
                                 ("baseline", "x", "baseline ξ/ξ (median ξ_n)")):
-            y = [((hl.get(d["name"]) or {}).get(key) or {}).get("xi_over_true") for d in ds]
+            ents = [(hl.get(d["name"]) or {}).get(key) or {} for d in ds]
+            # the oracle only where ξ changes the DOS (some root on the axis)
+            y = [e.get("xi_over_true") if key != "oracle" or
+                 (e.get("scan") or {}).get("xi_matters", True) else None for e in ents]
             ax1.plot(tp, [np.nan if v is None else v for v in y], style, color="0.3", ms=6,
                      mfc="none", label=lab)
     ax1.axhline(1.0, color="0.4", lw=0.8)
