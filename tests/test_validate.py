@@ -11,6 +11,7 @@ files (``inversion/modes.csv``).
 
 from __future__ import annotations
 
+import html
 import json
 import math
 from pathlib import Path
@@ -621,10 +622,10 @@ def test_eq22_html_is_self_contained_with_every_figure(eq22_run):
     # the same tables: every markdown table row's cells appear in the html
     for line in md.splitlines():
         if line.startswith("| ") and not line.startswith("|---"):
-            cells = [c.strip() for c in line.strip("|").split(" | ")]
+            cells = [html.escape(c.strip()) for c in line.strip("|").split(" | ")]
             row = "".join(f"<td>{c}</td>" for c in cells)
             head = "".join(f"<th>{c}</th>" for c in cells)
-            assert row.replace("&", "&amp;") in page or head.replace("&", "&amp;") in page, line
+            assert row in page or head in page, line
     d = doc["datasets"][0]
     shown = f"{d['xi']['recovered'] * 2e3 * np.pi:.4g}"
     assert f"<td>{shown}</td>" in page
