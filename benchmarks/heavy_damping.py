@@ -12,6 +12,8 @@ targets of the issue pass/fail:
 
 * ``paper``: the committed packing of the paper's case, ``sample_data/paper``
   (314 glass spheres, R = 4 mm, 20 × 20 radii, about 3.4 diameters deep);
+* ``paper-bk``: the same packing with B = K (Eq. 8): ξ̂ and every ω0 must be
+  exact to 1e-8 at the same levels (nothing lost at the easy end);
 * ``deep``: a deeper, wider bed, 1000 glass spheres, R = 4 mm, 104 × 104 mm
   (13 × 13 diameters), about 5.8 diameters deep, settled with seed 1 by
   ``granular-dos simulate packing --spheres 1000 --material glass --radius
@@ -49,6 +51,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 DEEP_PACKING = ["--spheres", "1000", "--material", "glass", "--radius", "0.004",
                 "--width", "0.104", "--length", "0.104", "--seed", "1"]
 LEVELS = ("0.0008", "0.008", "0.08", "0.4", "0.8", "1.6")
+GEOMETRIES = ("paper", "paper-bk", "deep")
 
 
 def deep_packing(cache: Path, quiet: bool) -> Path:
@@ -67,11 +70,13 @@ def deep_packing(cache: Path, quiet: bool) -> Path:
     return cache
 
 
-def run_validate(packing: Path, out: Path, n_boot: int, quiet: bool) -> tuple[dict, float]:
+def run_validate(packing: Path, out: Path, n_boot: int, quiet: bool,
+                 damping: str = "eq22") -> tuple[dict, float]:
     """``granular-dos validate PACKING`` (no figures); validation.json and the wall time."""
     from simulate import validate
 
-    argv = [str(packing), "--xi", *LEVELS, "--xi-form", "2pi-ms", "--seed", "1",
+    argv = [str(packing), "--damping", damping, "--xi", *LEVELS, "--xi-form", "2pi-ms",
+            "--seed", "1",
             "--n-boot", str(n_boot), "--no-figures", "--out", str(out), "--force"]
     if quiet:
         argv.append("--quiet")
@@ -129,7 +134,10 @@ def table(doc: dict) -> str:
               f"targets: recommended ≤ baseline at every level: "
               f"{_pf(tg['overall']['not_worse_than_baseline'])}; gap ≤ 0.01 at every level: "
               f"{_pf(tg['overall']['gap_ok'])}; collapse {_f(c['value'])} ≤ {_f(c['limit'])} "
-              f"({c['criterion']}): {_pf(c['pass'])}; all: {_pf(tg['all_pass'])}"]
+              f"({c['criterion']}): {_pf(c['pass'])}"
+              + (f"; B = K exact to 1e-8 at every level: {_pf(tg['overall']['exact'])}"
+                 if "exact" in tg["overall"] else "")
+              + f"; all: {_pf(tg['all_pass'])}"]
     return "\n".join(lines)
 
 
@@ -143,8 +151,9 @@ def _git(*args: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--geometry", nargs="+", choices=("paper", "deep"),
-                   default=["paper", "deep"], help="which geometries (default both)")
+    p.add_argument("--geometry", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES),
+                   help="which runs (default all): paper, paper-bk (the paper's packing "
+                        "with B = K), deep")
     p.add_argument("--label", default="run",
                    help="name of the JSON and figures in benchmarks/results (default run)")
     p.add_argument("--cache", type=Path, default=ROOT / "benchmarks" / "out" / "heavy_damping"
@@ -168,15 +177,17 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="heavy-damping-") as tmp:
         base = args.keep or Path(tmp)
         for geo in args.geometry:
-            packing = (ROOT / "sample_data" / "paper" if geo == "paper"
-                       else deep_packing(args.cache, args.quiet))
-            doc, wall = run_validate(packing, base / geo, args.n_boot, args.quiet)
+            packing = (deep_packing(args.cache, args.quiet) if geo == "deep"
+                       else ROOT / "sample_data" / "paper")
+            damping = "proportional" if geo == "paper-bk" else "eq22"
+            doc, wall = run_validate(packing, base / geo, args.n_boot, args.quiet, damping)
             h = doc["heavy_damping"]
             report["geometries"][geo] = {
                 "packing": str(packing.relative_to(ROOT) if packing.is_relative_to(ROOT)
                                else packing),
-                "packing_command": (None if geo == "paper" else
-                                    "granular-dos simulate packing " + " ".join(DEEP_PACKING)),
+                "packing_command": ("granular-dos simulate packing " + " ".join(DEEP_PACKING)
+                                    if geo == "deep" else None),
+                "damping": damping,
                 "n_spheres": doc["setup"]["packing"]["n_spheres"],
                 "n_modes": doc["truth"]["n_modes"], "wall_s": wall,
                 "timing_s": doc["timing_s"], "heavy_damping": h,
