@@ -22,7 +22,8 @@ targets of the issue pass/fail:
   about a minute per level on an idle core.
 
 Writes ``benchmarks/results/heavy_damping_<label>.json`` (the setup, timings and
-the ``heavy_damping`` section of each run) and
+the ``heavy_damping`` section of each run; a rerun with the same label replaces
+the geometries it runs and keeps the others) and
 ``benchmarks/results/heavy_damping_<label>_<geometry>.png`` (the degradation
 figure with the heavy-damping panels, drawn from the JSON).
 
@@ -174,6 +175,11 @@ def main(argv: list[str] | None = None) -> int:
                           "loadavg_start": list(os.getloadavg()),
                           "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")},
               "levels_two_pi_xi_ms": [float(x) for x in LEVELS], "geometries": {}}
+    out = RESULTS / f"heavy_damping_{args.label}.json"
+    if out.is_file():            # the same label: keep the geometries not rerun now
+        old = json.loads(out.read_text())
+        if old.get("schema") == report["schema"]:
+            report["geometries"] = old.get("geometries", {})
     with tempfile.TemporaryDirectory(prefix="heavy-damping-") as tmp:
         base = args.keep or Path(tmp)
         for geo in args.geometry:
@@ -187,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
                                else packing),
                 "packing_command": ("granular-dos simulate packing " + " ".join(DEEP_PACKING)
                                     if geo == "deep" else None),
-                "damping": damping,
+                "damping": damping, "commit": report["commit"], "dirty": report["dirty"],
                 "n_spheres": doc["setup"]["packing"]["n_spheres"],
                 "n_modes": doc["truth"]["n_modes"], "wall_s": wall,
                 "timing_s": doc["timing_s"], "heavy_damping": h,
@@ -205,7 +211,6 @@ def main(argv: list[str] | None = None) -> int:
             print(table(doc))
             sys.stdout.flush()
             report["machine"]["loadavg_end"] = list(os.getloadavg())
-            out = RESULTS / f"heavy_damping_{args.label}.json"
             out.write_text(json.dumps(report, indent=1) + "\n")
     print(f"\nwrote {out}")
     return 0
