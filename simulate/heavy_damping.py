@@ -95,7 +95,7 @@ __all__ = [
 #: Range of the oracle's log grid, in units of the simulated ξ.
 ORACLE_SPAN = (0.2, 5.0)
 #: Points of the oracle's log grid.
-ORACLE_GRID = 61
+ORACLE_GRID = 201
 #: Absolute tolerance in ln ξ of the oracle's refinement (golden section).
 ORACLE_XATOL = 1e-12
 #: The targets of the heavy-damping measurements (dimensionless).
