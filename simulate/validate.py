@@ -757,7 +757,9 @@ def get_parser() -> argparse.ArgumentParser:
                    help="B of Eq. 22 (default) or B = K exactly")
     p.add_argument("--unit", choices=CSV_UNITS, default="kHz",
                    help="unit of the written CSVs (default kHz, cyclic f as the paper)")
-    p.add_argument("--estimator", choices=("auto", "wls", "robust", "bootstrap"),
+    from invert.analysis import ESTIMATOR_CHOICES
+
+    p.add_argument("--estimator", choices=ESTIMATOR_CHOICES,
                    default="auto", help="estimate of xi used downstream (default auto)")
     p.add_argument("--n-boot", type=int, default=200,
                    help="bootstrap replicates of the xi fit (default 200; 0: none)")
