@@ -21,7 +21,7 @@ true ω0 (:func:`invert.dos.ks_distance`, :func:`simulate.validate.l1_distance`)
 * the oracle, the best any single ξ can do with Eqs. 18, 24 and 25: KS of
   ``analyze(level, xi=ξ)`` against the truth minimised over ξ (a log grid over
   :data:`ORACLE_SPAN` × the simulated ξ plus every estimate above, refined by
-  golden section between the best point's neighbours, ties of the
+  golden section around its best local minima, ties of the
   piecewise-constant KS broken by the Wasserstein-1 distance); the oracle gap
   KS(recommended) − KS(oracle);
 * across levels, the collapse of Fig. 4: the largest pairwise KS distance of
@@ -96,6 +96,8 @@ __all__ = [
 ORACLE_SPAN = (0.2, 5.0)
 #: Points of the oracle's log grid.
 ORACLE_GRID = 201
+#: The oracle refines this many of the best local minima of its scan.
+REFINE_MINIMA = 5
 #: Absolute tolerance in ln ξ of the oracle's refinement (golden section).
 ORACLE_XATOL = 1e-12
 #: The targets of the heavy-damping measurements (dimensionless).
@@ -113,9 +115,9 @@ BASELINE_DEFINITION = (
 ORACLE_DEFINITION = (
     "oracle xi = the single xi minimising KS(total omega0 of analyze(level, xi=xi), true "
     "omega0): log grid of {n} points over [{lo:g}, {hi:g}] x the simulated xi plus every "
-    "estimate of the level, refined by golden section in ln xi between the neighbours of the "
-    "best point (ties of the piecewise-constant KS broken by the Wasserstein-1 distance, then "
-    "by closeness to the simulated xi)")
+    "estimate of the level, refined by golden section in ln xi between the neighbours of each "
+    "of the {k} best local minima (ties of the piecewise-constant KS broken by the "
+    "Wasserstein-1 distance, then by closeness to the simulated xi)")
 
 
 # --------------------------------------------------------------------------- distances
@@ -359,14 +361,18 @@ def oracle_xi(omega0_of_xi: Callable[[float], np.ndarray], true: np.ndarray, xi_
         if x is not None and math.isfinite(x) and x > 0:
             score(math.log(x))
     pts = np.array(sorted(seen))
-    best = min(seen, key=seen.get)
     i_grid = int(np.argmin([seen[float(g)] for g in grid]))
     at_edge = i_grid in (0, grid.size - 1)
-    k = int(np.searchsorted(pts, best))
-    lo, hi = pts[max(k - 1, 0)], pts[min(k + 1, pts.size - 1)]
-    if hi > lo:
-        _golden(score, float(lo), float(hi), float(xatol))
-        best = min(seen, key=seen.get)
+    # KS(ξ) is a noisy step function: refine the best few local minima, not only the best
+    vals = [seen[float(v)] for v in pts]
+    last = pts.size - 1
+    local = [i for i in range(pts.size) if (i == 0 or vals[i] <= vals[i - 1])
+             and (i == last or vals[i] <= vals[i + 1])]
+    for i in sorted(local, key=lambda j: vals[j])[:REFINE_MINIMA]:
+        lo, hi = pts[max(i - 1, 0)], pts[min(i + 1, pts.size - 1)]
+        if hi > lo:
+            _golden(score, float(lo), float(hi), float(xatol))
+    best = min(seen, key=seen.get)
     vals = list(seen.values())
     matters = len({v[0] for v in vals}) > 1 or len({v[1] for v in vals}) > 1
     return {"xi": math.exp(best), "ks": seen[best][0], "w1_rel": seen[best][1],
@@ -632,7 +638,7 @@ def heavy_damping_measures(analysis: Any, levels: Mapping[str, float], true_omeg
             "recommended": "analyze(level, estimator='auto'): its chosen estimator",
             "baseline": BASELINE_DEFINITION,
             "oracle": ORACLE_DEFINITION.format(n=o.get("n_grid", ORACLE_GRID), lo=span[0],
-                                               hi=span[1]),
+                                               hi=span[1], k=REFINE_MINIMA),
             "oracle_gap": "KS(recommended) - KS(oracle); also given per estimator and for the "
                           "baseline",
             "collapse": "largest pairwise KS distance between the levels' recovered total "
