@@ -802,7 +802,7 @@ def report_blocks(heavy: Mapping[str, Any]) -> list[tuple]:
              f"collapse {n(c.get('value'))} ≤ {n(c.get('limit'))} ({c.get('criterion')}; oracle "
              f"collapse {n(c.get('oracle_value'))}): {_pf(c.get('pass'))}"]
     if "exact" in ov:
-        items.append(f"B = K: ξ̂ and every ω0 exact to {TARGETS['exact_rtol']:g}: "
+        items.append(f"B = K: ξ̂ and every ω0 exact to 1e-8 (relative): "
                      f"{_pf(ov.get('exact'))}")
     out += [("p", f"Targets (all: {_pf(tg.get('all_pass'))}):"), ("list", items)]
     return out
