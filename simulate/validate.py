@@ -1252,6 +1252,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if not args.quiet:
         sys.stdout.write(render_markdown(result).split("## Undamped")[0])
+        tg = (result.get("heavy_damping") or {}).get("targets")
+        if tg:
+            def pf(v: Any) -> str:
+                return "–" if v is None else ("pass" if v else "FAIL")
+            sys.stdout.write(
+                f"heavy damping (validation.md, 'Heavy damping'): recommended not worse than "
+                f"the median-xi_n baseline {pf(tg['overall'].get('not_worse_than_baseline'))}, "
+                f"oracle gap <= 0.01 {pf(tg['overall'].get('gap_ok'))}, collapse "
+                f"{pf(tg['collapse'].get('pass'))}\n")
         sys.stdout.write(f"wrote {args.out}/validation.json, validation.md, "
                          "validation.html\n")
     return 0
