@@ -171,3 +171,31 @@ def test_targets_hand_cases():
                                     "omega0_max_rel_err": 3e-8}])
     assert t["per_level"]["a"]["exact"] is False and t["overall"]["exact"] is False
     assert t["collapse"]["pass"] is True
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="issue 11: the current recommended xi (WLS) is worse than the "
+                          "median-xi_n baseline at heavy damping; remove this mark when the "
+                          "new estimators make it pass")
+def test_small_eq22_packing_recommended_not_worse_than_baseline(tmp_path):
+    """A 30-sphere packing under Eq. 22 damping at 2πξ = 0.0008, 0.8, 1.6 ms (measured with
+    the WLS estimator: KS 0.186 / 0.279 against the baseline's 0.140 / 0.233 at the two
+    heavy levels)."""
+    import json
+
+    from simulate import validate
+    from simulate.container import Container
+    from simulate.packing_params import PackingParams
+    from simulate.settle import settle
+
+    pk = tmp_path / "packing"
+    pk.mkdir()
+    params = PackingParams(n_spheres=30, radius=4e-3, container=Container(0.024, 0.024), seed=1)
+    settle(params, progress=False).write_files(pk)
+    out = tmp_path / "run"
+    assert validate.main([str(pk), "--xi", "0.0008", "0.8", "1.6", "--n-boot", "0",
+                          "--no-figures", "--quiet", "--out", str(out)]) == 0
+    h = json.loads((out / "validation.json").read_text())["heavy_damping"]
+    assert h["levels"][-1]["oracle"]["scan"]["xi_matters"] is True
+    for lv in h["levels"]:
+        assert lv["recommended"]["ks"] <= lv["baseline"]["ks"] + 1e-12, lv["name"]
