@@ -691,16 +691,17 @@ def level_rows(heavy: Mapping[str, Any]) -> pd.DataFrame:
         chosen = get(lv, "recommended", "chosen")
         items = [*lv["estimators"].items(), ("baseline", lv["baseline"]),
                  ("oracle", lv["oracle"])]
-        if chosen is not None and chosen not in lv["estimators"]:
+        extra = chosen is not None and chosen not in lv["estimators"]
+        if extra:
             items.insert(0, (f"auto ({chosen})", lv["recommended"]))
-        for method, e in items:
+        for k, (method, e) in enumerate(items):
+            rec = method == chosen or (extra and k == 0)
             rows.append({"dataset": lv["name"], "two_pi_xi_ms": lv["two_pi_xi_ms"],
-                         "method": method, "recommended": method == chosen,
+                         "method": method, "recommended": rec,
                          "xi": e.get("xi"), "xi_over_true": e.get("xi_over_true"),
                          "ks": e.get("ks"), "pvalue": e.get("pvalue"), "l1": e.get("l1"),
                          "n_counted": e.get("n_counted"),
-                         "oracle_gap": (lv.get("oracle_gap") if method == chosen
-                                        else e.get("oracle_gap")),
+                         "oracle_gap": lv.get("oracle_gap") if rec else e.get("oracle_gap"),
                          "error": e.get("error") or ""})
     return pd.DataFrame(rows, columns=["dataset", "two_pi_xi_ms", "method", "recommended", "xi",
                                        "xi_over_true", "ks", "pvalue", "l1", "n_counted",

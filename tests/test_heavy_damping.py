@@ -151,6 +151,24 @@ def test_ks_statistic_is_ks_distances_statistic():
                                                                abs=1e-15)
 
 
+def test_a_recommendation_outside_the_measured_names_gets_its_own_row(proportional_level,
+                                                                      monkeypatch):
+    from invert import circle
+
+    modes, w0, xi = proportional_level
+    monkeypatch.setattr(an, "ESTIMATOR_CHOICES", ("auto", "wls"))
+    monkeypatch.setattr(circle, "recommend", lambda ests: "robust")
+    result = an.analyze(modes, xi=xi, n_boot=0)
+    h = hd.heavy_damping_measures(result, {result.modes.names[0]: xi}, w0, n_boot=0)
+    assert h["levels"][0]["recommended"]["chosen"] == "robust"
+    rows = hd.level_rows(h)
+    assert list(rows["method"]) == ["auto (robust)", "wls", "baseline", "oracle"]
+    assert list(rows["recommended"]) == [True, False, False, False]
+    assert rows["oracle_gap"].iloc[0] == h["levels"][0]["oracle_gap"]
+    md_rows = [b for b in hd.report_blocks(h) if b[0] == "table"][0][2]
+    assert md_rows[0][0] == "auto → robust"
+
+
 def test_targets_hand_cases():
     def level(name, rec, base, orc):
         return {"name": name, "recommended": {"ks": rec}, "baseline": {"ks": base},
