@@ -48,6 +48,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))      # paper_figures.compact_png
 RESULTS = ROOT / "benchmarks" / "results"
 DEEP_PACKING = ["--spheres", "1000", "--material", "glass", "--radius", "0.004",
                 "--width", "0.104", "--length", "0.104", "--seed", "1"]
@@ -165,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     args = p.parse_args(argv)
 
+    from paper_figures import compact_png
+
     from invert.figures import save_figure
     from simulate.figures_validate import degradation_figure
 
@@ -204,7 +207,9 @@ def main(argv: list[str] | None = None) -> int:
             fig.suptitle(f"{geo}: {doc['setup']['packing']['n_spheres']} spheres, "
                          f"{doc['truth']['n_modes']} modes — how the inversion degrades as ξ "
                          "grows")
-            save_figure(fig, RESULTS / f"heavy_damping_{args.label}_{geo}.png")
+            png = RESULTS / f"heavy_damping_{args.label}_{geo}.png"
+            save_figure(fig, png)
+            compact_png(png, png)          # a 64-colour palette: ~3x smaller in the repository
             print(f"\n## {geo}: {doc['setup']['packing']['n_spheres']} spheres, "
                   f"{doc['truth']['n_modes']} modes (validate {wall:.0f} s, heavy-damping "
                   f"measurements {h['seconds']:.1f} s)\n")
