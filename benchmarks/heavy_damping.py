@@ -29,7 +29,12 @@ figure with the heavy-damping panels, drawn from the JSON).
 
 Usage::
 
-    python benchmarks/heavy_damping.py [--geometry paper deep] [--label before]
+    python benchmarks/heavy_damping.py [--geometry paper paper-bk deep] [--label before]
+        [--keep DIR] [--reuse DIR]
+
+``--keep DIR`` keeps the validation folders (DIR/paper, DIR/paper-bk, DIR/deep);
+``--reuse DIR`` inverts the CSVs of such a folder again with the code now (the
+spectra do not depend on the estimators), without solving the spectra again.
 """
 
 from __future__ import annotations
@@ -88,6 +93,37 @@ def run_validate(packing: Path, out: Path, n_boot: int, quiet: bool,
     if rc != 0:
         raise SystemExit(f"granular-dos validate {packing} failed (exit {rc})")
     return json.loads((out / "validation.json").read_text()), wall
+
+
+def reinvert(run: Path, n_boot: int) -> tuple[dict, float]:
+    """Invert a kept validation folder's CSVs again (no new spectrum): the numbers of
+    ``validation.json`` this script uses, with the estimators of the code now."""
+    import pandas as pd
+
+    from invert.analysis import analyze, jsonable
+    from simulate import validate
+    from simulate.heavy_damping import exact_numbers, heavy_damping_measures
+
+    t0 = time.perf_counter()
+    spec = run / "spectrum"
+    old = json.loads((run / "validation.json").read_text())
+    doc = json.loads((spec / "truth.json").read_text())
+    modes, _, skipped = validate._read_inversion(spec, doc)
+    an = analyze(modes, n_boot=n_boot, seed=1)
+    truth = pd.read_csv(spec / "truth.csv")
+    left = {d["dataset"] for d in skipped}
+    comps = [validate.compare_dataset(an.datasets[e["dataset"]], float(e["xi"]),
+                                      pd.read_csv(spec / e["roots_file"]), truth)
+             for e in doc["xi"] if e["dataset"] not in left]
+    datasets = jsonable([c.summary for c in comps])
+    prop = old["setup"]["damping"] == "proportional"
+    heavy = heavy_damping_measures(an, {c.name: c.xi_true for c in comps},
+                                   truth["omega0"].to_numpy(float), n_boot=n_boot, seed=1,
+                                   exact=exact_numbers(datasets) if prop else None)
+    wall = time.perf_counter() - t0
+    out = {**old, "datasets": datasets, "heavy_damping": jsonable(heavy),
+           "timing_s": {**old.get("timing_s", {}), "reinverted_s": wall}}
+    return out, wall
 
 
 def _f(x, digits: int = 3) -> str:
@@ -164,6 +200,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="keep the validation folders here (default: a temporary folder)")
     p.add_argument("--n-boot", type=int, default=200, help="bootstrap replicates (default 200)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--reuse", type=Path, default=None,
+                   help="a --keep folder of an earlier run: invert its CSVs again with the "
+                        "code now instead of solving the spectra again (minutes instead of "
+                        "an hour for the 1000-sphere bed); geometries missing there run in full")
     args = p.parse_args(argv)
 
     from paper_figures import compact_png
@@ -189,7 +229,11 @@ def main(argv: list[str] | None = None) -> int:
             packing = (deep_packing(args.cache, args.quiet) if geo == "deep"
                        else ROOT / "sample_data" / "paper")
             damping = "proportional" if geo == "paper-bk" else "eq22"
-            doc, wall = run_validate(packing, base / geo, args.n_boot, args.quiet, damping)
+            kept = None if args.reuse is None else args.reuse / geo
+            if kept is not None and (kept / "spectrum" / "truth.json").is_file():
+                doc, wall = reinvert(kept, args.n_boot)
+            else:
+                doc, wall = run_validate(packing, base / geo, args.n_boot, args.quiet, damping)
             h = doc["heavy_damping"]
             report["geometries"][geo] = {
                 "packing": str(packing.relative_to(ROOT) if packing.is_relative_to(ROOT)
@@ -197,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
                 "packing_command": ("granular-dos simulate packing " + " ".join(DEEP_PACKING)
                                     if geo == "deep" else None),
                 "damping": damping, "commit": report["commit"], "dirty": report["dirty"],
+                "reused_spectra": (str(kept) if kept is not None
+                                   and (kept / "spectrum" / "truth.json").is_file() else None),
                 "n_spheres": doc["setup"]["packing"]["n_spheres"],
                 "n_modes": doc["truth"]["n_modes"], "wall_s": wall,
                 "timing_s": doc["timing_s"], "heavy_damping": h,
