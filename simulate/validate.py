@@ -38,7 +38,11 @@ A validation run of the whole method of Johnson, Hu & Makse, Phys. Rev. E 91,
    * ΔB̃_nn against the truth re-expressed at ξ̂: RMS error, and the fractions
      of deduced and of true values inside the bounds of Fig. 6 at ξ̂;
    * counts: zero modes are left out of the CSVs; each undamped mode must be
-     counted once (one ``−`` root per overdamped pair).
+     counted once (one ``−`` root per overdamped pair);
+   * heavy damping (:mod:`simulate.heavy_damping`, ``heavy_damping`` in
+     validation.json, ``heavy_damping.csv``): KS and L1 of the total DOS for
+     every ξ estimator, the median-ξ_n baseline and the best single ξ (oracle),
+     the oracle gap, the collapse across levels and the targets, pass/fail.
 
 5. ``validation.json`` (numbers, SI), ``validation.md`` and the self-contained
    ``validation.html`` (the same tables for people, kHz and 2πξ in ms;
@@ -50,7 +54,7 @@ A validation run of the whole method of Johnson, Hu & Makse, Phys. Rev. E 91,
 
 Output folder (built in a temporary folder beside ``--out``, then renamed)::
 
-    validation.json  validation.md  validation.html  comparison.csv
+    validation.json  validation.md  validation.html  comparison.csv  heavy_damping.csv
     fig1_complex_plane.png ... fig6_deviation.png  fig_truth.png  fig_degradation.png
     animation.gif (--paper)
     packing/    packing.npz, packing.json (when settled here; truth.json names it
@@ -82,6 +86,7 @@ import pandas as pd
 from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
 from invert.deviation import DOUBT_THRESHOLD
 from invert.report import file_sha256
+from simulate.heavy_damping import exact_numbers, heavy_damping_measures, level_rows
 from simulate.report_validate import render_html, render_markdown
 from simulate.validate_poles import check_poles_args, poles_stage
 
@@ -755,7 +760,9 @@ def get_parser() -> argparse.ArgumentParser:
                    help="B of Eq. 22 (default) or B = K exactly")
     p.add_argument("--unit", choices=CSV_UNITS, default="kHz",
                    help="unit of the written CSVs (default kHz, cyclic f as the paper)")
-    p.add_argument("--estimator", choices=("auto", "wls", "robust", "bootstrap"),
+    from invert.analysis import ESTIMATOR_CHOICES
+
+    p.add_argument("--estimator", choices=ESTIMATOR_CHOICES,
                    default="auto", help="estimate of xi used downstream (default auto)")
     p.add_argument("--n-boot", type=int, default=200,
                    help="bootstrap replicates of the xi fit (default 200; 0: none)")
@@ -981,7 +988,7 @@ def run(args: argparse.Namespace) -> dict:
     check_args(args)
     t_start = time.perf_counter()
     out = Path(args.out)
-    stages = ["packing", "spectrum", "inversion", "comparison"]
+    stages = ["packing", "spectrum", "inversion", "comparison", "heavy_damping"]
     paper = bool(getattr(args, "paper", False))
     if paper:
         stages.append("paper")
@@ -1099,6 +1106,16 @@ def run(args: argparse.Namespace) -> dict:
             result["poles_path"] = poles_path
             result["files"]["poles_path"] = "poles_path/summary.md"
 
+        t0 = stage("heavy_damping")
+        result["heavy_damping"] = heavy_damping_measures(
+            analysis, {c.name: c.xi_true for c in comps}, truth["omega0"].to_numpy(float),
+            n_boot=args.n_boot, seed=args.seed, progress=not args.quiet,
+            exact=exact_numbers(result["datasets"]) if args.damping == "proportional" else None)
+        heavy_rows = level_rows(result["heavy_damping"])
+        write_text(tmp / "heavy_damping.csv", table_csv(heavy_rows, list(heavy_rows.columns)))
+        timing["heavy_damping"] = time.perf_counter() - t0
+        bar.update()
+
         if paper:
             t0 = stage("paper")
             try:
@@ -1119,7 +1136,9 @@ def run(args: argparse.Namespace) -> dict:
             result["files"]["figures"] = written
             timing["figures"] = time.perf_counter() - t0
             bar.update()
-        result["files"].update({"comparison": "comparison.csv", "inversion": ["inversion/modes.csv",
+        result["files"].update({"comparison": "comparison.csv",
+                                "heavy_damping": "heavy_damping.csv",
+                                "inversion": ["inversion/modes.csv",
                                 "inversion/dos.csv"], "spectrum": "spectrum/",
                                 "markdown": "validation.md", "html": "validation.html"})
         timing["total"] = time.perf_counter() - t_start
@@ -1279,6 +1298,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     if not args.quiet:
         sys.stdout.write(render_markdown(result).split("## Undamped")[0])
+        tg = (result.get("heavy_damping") or {}).get("targets")
+        if tg:
+            def pf(v: Any) -> str:
+                return "–" if v is None else ("pass" if v else "FAIL")
+            sys.stdout.write(
+                f"heavy damping (validation.md, 'Heavy damping'): recommended not worse than "
+                f"the median-xi_n baseline {pf(tg['overall'].get('not_worse_than_baseline'))}, "
+                f"oracle gap <= 0.01 {pf(tg['overall'].get('gap_ok'))}, collapse "
+                f"{pf(tg['collapse'].get('pass'))}\n")
         sys.stdout.write(f"wrote {args.out}/validation.json, validation.md, "
                          "validation.html\n")
     return 0
