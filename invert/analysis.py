@@ -20,7 +20,8 @@ All numbers are SI: ω and ω0 in rad/s (e^{-iωt}), ξ in s, ΔB̃_nn in (rad/s
 angles in rad.
 
 ``Analysis.table`` has one row per input row, columns as ``modes.csv`` of
-DESIGN.md. ``flags`` holds ``;``-separated words:
+DESIGN.md. ``mode_flags`` (``flags`` in files written before 0.2) holds ``;``-separated
+words:
 
 * ``partner``           — 3rd-quadrant mirror of a listed mode (counted through it);
 * ``folded``            — a 3rd-quadrant entry without a listed twin, folded to the 4th;
@@ -29,7 +30,16 @@ DESIGN.md. ``flags`` holds ``;``-separated words:
 * ``no_xi``             — ξ ≤ 0: overdamped branch and Eq. 25 undefined;
 * ``no_intersection``   — underdamped with ξ|ω| > 2: no ΔB̃_nn (Fig. 5);
 * ``first_order_doubt`` — ξ|ω|/2 > ``doubt_threshold``: Eq. 17 doubtful;
-* ``no_sigma``          — no measurement σ: errors hold ξ's part only (or NaN).
+* ``no_sigma``          — no measurement σ: errors hold ξ's part only (or NaN);
+* ``stated_fn``         — overdamped row that states its natural frequency (``f_n`` with
+  ζ > 1): counted once at the stated ω_n = 2π f_n, whatever its branch at the fitted ξ.
+
+A row of the ``f_n``/``zeta`` (or ``Q``) form states the undamped frequency of its mode:
+for ζ ≤ 1 that is |ω| (Eq. 18 gives it back exactly); for ζ > 1 the reader returns the
+− root |ω| = ω_n(ζ + √(ζ² − 1)), and Eq. 25 maps it back to ω_n only at the row's own
+ξ_row = 2ζ/ω_n = 1/|ω| + |ω|/ω_n². With the fitted ξ the two differ, so the stated ω_n
+is kept, and ``summary["stated_natural_frequency"]`` says how far Eq. 25 at the fitted ξ
+is from it (ratio) and which ξ_row the rows imply.
 """
 
 from __future__ import annotations
@@ -70,12 +80,16 @@ __all__ = [
     "jsonable",
 ]
 
-TABLE_COLUMNS = ["dataset", "row", "re", "im", "class", "branch", "omega0", "omega0_err",
-                 "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi", "flags"]
+TABLE_COLUMNS = ["dataset", "row", "mode_id", "re", "im", "class", "branch", "omega0",
+                 "omega0_err", "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi",
+                 "mode_flags"]
+#: the column of flag words was called ``flags`` before 0.2 (pandas' ``DataFrame.flags``
+#: shadowed it as an attribute); readers of old modes.csv files rename it
+OLD_FLAGS_COLUMN = "flags"
 ESTIMATOR_CHOICES = ("auto", "wls", "robust", "bootstrap")
 #: flag words in the order they are written (bit i of the internal mask = FLAGS[i])
 FLAGS = ("partner", "folded", "zero", "plus_branch", "no_xi", "no_intersection",
-         "first_order_doubt", "no_sigma")
+         "first_order_doubt", "no_sigma", "stated_fn")
 #: fewest usable underdamped modes the fit of ξ needs (one parameter and one dof)
 MIN_FIT_MODES = circle.MIN_MODES["xi"]
 
@@ -208,6 +222,7 @@ class DatasetAnalysis:
             "omega0_range": ([float(w0.min()), float(w0.max())] if w0.size else None),
             "deviation": self.summary.get("deviation"),
             "diagnostics_skipped": self.summary.get("diagnostics_skipped") or {},
+            "stated_natural_frequency": self.summary.get("stated_natural_frequency"),
         }
         return jsonable(out)
 
@@ -306,6 +321,60 @@ def _diagnostics(data: circle.CircleData | None, bad_data: str | None = None):
             out.append(None)
             skipped[key] = str(exc)
     return (*out, skipped)
+
+
+def _stated_overdamped(sub: ModeSet, od: np.ndarray, w0: np.ndarray, branch: np.ndarray,
+                       xi: float):
+    """Overdamped rows that state their natural frequency ω_n (``f_n`` with ζ > 1).
+
+    Parameters
+    ----------
+    sub : ModeSet
+        One dataset's modes (``omega_n`` in rad/s, NaN where not stated).
+    od : ndarray of bool
+        Overdamped rows that count (mirrors excluded).
+    w0 : ndarray of float
+        ω0 so far (Eq. 25 at the fitted ξ for − roots, NaN for + roots), rad/s.
+    branch : ndarray of int8
+        0 none, 1 ``+``, 2 ``-`` so far.
+    xi : float
+        The fitted ξ in s (NaN if none).
+
+    Returns
+    -------
+    tuple or None
+        ``(positions, ω_n, σ(ω_n), summary)``, None when no such row. The summary: ``n``,
+        ``n_plus_branch_at_xi`` (rows whose root lies on the ``+`` branch at the fitted ξ:
+        Eq. 25 would have dropped them), ``eq25_over_stated`` (median, min, max of Eq. 25's
+        ω0 at the fitted ξ over the stated ω_n, − roots only), ``xi_row`` (median, min,
+        max of ξ_row = 1/|ω| + |ω|/ω_n² = 2ζ/ω_n in s, at which Eq. 25 gives ω_n exactly)
+        and ``xi`` (the fitted ξ in s).
+    """
+    if sub.omega_n is None:
+        return None
+    wn = np.asarray(sub.omega_n, dtype=float)
+    pos = np.flatnonzero(od & np.isfinite(wn))
+    if not pos.size:
+        return None
+    a = np.abs(sub.omega[pos])
+    xi_row = 1.0 / a + a / wn[pos] ** 2
+    minus = branch[pos] == 2
+    ratio = w0[pos][minus] / wn[pos][minus]
+    ratio = ratio[np.isfinite(ratio)]
+
+    def stats(v: np.ndarray) -> dict | None:
+        if not v.size:
+            return None
+        return {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max())}
+
+    err = (np.full(pos.size, np.nan) if sub.omega_n_err is None
+           else np.asarray(sub.omega_n_err, dtype=float)[pos])
+    summary = {"n": int(pos.size), "n_plus_branch_at_xi": int(np.count_nonzero(branch[pos] == 1)),
+               "eq25_over_stated": stats(ratio), "xi_row": {**(stats(xi_row) or {}), "unit": "s"},
+               "xi": xi if np.isfinite(xi) else None,
+               "meaning": "rows stating f_n with zeta > 1 are counted at their stated omega_n; "
+                          "Eq. 25 gives omega_n back only at xi_row = 2 zeta/omega_n"}
+    return pos, wn[pos], err, summary
 
 
 _CLASS_OBJ = np.asarray(CLASSES, dtype=object)
@@ -475,6 +544,13 @@ def analyze(
                 mask[od_pos[plus]] |= bit["plus_branch"]
             else:
                 mask[od] |= bit["no_xi"]
+        stated = _stated_overdamped(sub, od, w0, branch, xv if have_xi else float("nan"))
+        if stated is not None:                          # rows that state f_n with ζ > 1
+            st_pos, w0[st_pos], w0e[st_pos], stated_summary = stated
+            n_minus += int(np.count_nonzero(branch[st_pos] != 2))
+            branch[st_pos] = 2
+            mask[st_pos] &= ~(bit["plus_branch"] | bit["no_xi"])
+            mask[st_pos] |= bit["stated_fn"]
         dev_summary = {"n": 0, "n_no_intersection": 0, "n_first_order_doubt": 0}
         dev = None
         if ud_pos.size and have_xi:
@@ -518,7 +594,8 @@ def analyze(
             summary={"n_counted": {UNDERDAMPED: n_ud, OVERDAMPED: n_minus,
                                    "total": n_ud + n_minus},
                      "deviation": {**dev_summary, "unit": "(rad/s)^2"},
-                     "diagnostics_skipped": skipped},
+                     "diagnostics_skipped": skipped,
+                     "stated_natural_frequency": None if stated is None else stated[3]},
         )
 
     def text(a: np.ndarray) -> pd.Series:
@@ -536,12 +613,13 @@ def analyze(
     table = pd.DataFrame({
         "dataset": text(col_ds),
         "row": np.asarray(modes.row, dtype=np.int64),
+        "mode_id": text(modes.mode_id),
         "re": modes.omega.real, "im": modes.omega.imag,
         "class": text(col_cls), "branch": text(_BRANCH_OBJ[col_branch]),
         "omega0": col_w0, "omega0_err": col_w0e,
         "delta_theta": col_dev["dt"], "dB_nn": col_dev["db"], "dB_nn_err": col_dev["dbe"],
         "dB_nn_lo": col_dev["lo"], "dB_nn_hi": col_dev["hi"],
-        "flags": text(_flag_strings(col_mask)),
+        "mode_flags": text(_flag_strings(col_mask)),
     }, copy=False)  # no consolidation copy of the fresh column arrays
 
     dos_in = {name: r["dos_in"] for name, r in results.items()}

@@ -293,6 +293,7 @@ def _concat(parts: Sequence[Any]) -> Any:
     partner = np.concatenate([np.where(m.partner >= 0, m.partner + o, -1)
                               for m, o in zip(parts, offsets, strict=True)])
     meta = {"sources": [m.source for m in parts]}
+    omega_n, omega_n_err = type(parts[0]).concat_stated(list(parts))
     return replace(
         parts[0],
         omega=np.concatenate([m.omega for m in parts]),
@@ -303,7 +304,7 @@ def _concat(parts: Sequence[Any]) -> Any:
         mode_id=np.concatenate([m.mode_id.astype(object) for m in parts]),
         partner=partner.astype(int),
         source="; ".join(m.source for m in parts),
-        meta=meta,
+        meta=meta, omega_n=omega_n, omega_n_err=omega_n_err,
     )
 
 
@@ -349,7 +350,8 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
         parts.append(ms)
         inputs.append({"path": os.fspath(path), "sha256": file_sha256(pth), "unit": ms.unit,
                        "quantity": ms.quantity, "convention": ms.convention,
-                       "n_rows": len(ms), "datasets": ms.names})
+                       "unit_assumed": bool(ms.meta.get("unit_assumed", False)),
+                       "form": ms.meta.get("form"), "n_rows": len(ms), "datasets": ms.names})
     if len(parts) > 1:
         stems = [Path(p).stem for p in paths]
         seen: dict[str, int] = {}
@@ -550,33 +552,87 @@ def _in_its_file(exc: Any, inputs: list[dict[str, Any]]) -> Any:
                       parameter=exc.parameter, dataset=exc.dataset)
 
 
-def branch_warnings(table: Any) -> list[str]:
-    """Warnings for datasets whose overdamped + roots mostly lack a − partner.
+def branch_warnings(table: Any, forms: dict[str, str] | None = None) -> list[str]:
+    """Warnings for datasets whose overdamped + roots lack a − partner, from the first one.
 
     Only the − root of an overdamped pair (|ω| > 2/ξ) counts a mode (Eq. 25), so
     + roots (|ω| < 2/ξ) beyond the number of − roots are modes missing from the
-    DOS: a wrong ``--xi``, or a file that lists only the slow root of each pair.
+    DOS: a wrong ``--xi``, a fitted ξ off the true one (a root near 2/ξ lands on the
+    wrong branch), or a file that lists only the slow root of each pair.
 
     Parameters
     ----------
     table : pandas.DataFrame
         The per-mode table (columns of ``modes.csv``: ``dataset``, ``class``, ``branch``).
+    forms : dict of str to str, optional
+        Dataset -> the input's form (``re/im``, ``omega``, ``laplace``, ``f_n/zeta``,
+        ``f_n/Q``), to fit the advice to it.
 
     Returns
     -------
     list of str
-        One line per dataset with more than max(2, 10 %) of its + roots unmatched.
+        One line per dataset with more + roots than − roots.
     """
     od = table[table["class"] == "overdamped"]
     out = []
     for name, g in od.groupby("dataset", sort=False):
         n_plus, n_minus = int((g["branch"] == "+").sum()), int((g["branch"] == "-").sum())
-        if n_plus - n_minus > max(2, 0.1 * n_plus):
-            out.append(f"dataset {name!r}: {n_plus} overdamped roots on the + branch "
-                       f"(|omega| < 2/xi) but {n_minus} on the - branch; only - roots count "
-                       f"modes (Eq. 25), so up to {n_plus - n_minus} modes are missing from "
-                       "the DOS: check xi, or whether the file lists only the slow root of "
-                       "each overdamped pair")
+        if n_plus <= n_minus:
+            continue
+        form = (forms or {}).get(name, "")
+        if form.startswith("f_n"):
+            advice = ("a row with f_n and zeta > 1 (or Q < 1/2) is counted at its f_n; these "
+                      "rows are roots given as complex values: check xi")
+        elif form == "laplace":
+            advice = ("check xi (a pole near 2/xi changes branch when xi is off), or whether "
+                      "the file lists only the slower pole s of each pair of real poles")
+        else:
+            advice = ("check xi (a root near 2/xi changes branch when xi is off), or whether "
+                      "the file lists only the slow root of each overdamped pair (list both)")
+        k = n_plus - n_minus
+        out.append(f"dataset {name!r}: {n_plus} overdamped root{'s' if n_plus > 1 else ''} on "
+                   f"the + branch (|omega| < 2/xi) but {n_minus} on the - branch; only - roots "
+                   f"count modes (Eq. 25), so {'up to ' if n_minus else ''}{k} "
+                   f"mode{'s are' if k > 1 else ' is'} missing from the DOS: {advice}")
+    return out
+
+
+def stated_fn_notes(datasets: Sequence[dict[str, Any]], units: Any) -> list[str]:
+    """Lines saying how rows that state f_n with ζ > 1 were counted, per dataset.
+
+    Parameters
+    ----------
+    datasets : sequence of dict
+        ``report.json`` dataset entries (``stated_natural_frequency``).
+    units : invert.report.DisplayUnits
+        For ξ in the input's units.
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    for ds in datasets:
+        st = ds.get("stated_natural_frequency")
+        if not st:
+            continue
+        n = st["n"]
+        text = (f"dataset {ds.get('name')!r}: {n} overdamped row{'s' if n > 1 else ''} "
+                f"(f_n with zeta > 1) counted at the stated f_n")
+        r = st.get("eq25_over_stated")
+        xr = st.get("xi_row") or {}
+        if r:
+            text += (f"; Eq. 25 at the fitted xi would give {r['min']:.3g}–{r['max']:.3g} × "
+                     "f_n" if r["min"] != r["max"] else
+                     f"; Eq. 25 at the fitted xi would give {r['min']:.3g} × f_n")
+        if st.get("n_plus_branch_at_xi"):
+            text += (f"; {st['n_plus_branch_at_xi']} of them lie on the + branch at the fitted "
+                     "xi, where Eq. 25 counts no mode")
+        if xr.get("median") is not None and st.get("xi"):
+            text += (f" (the rows imply {units.xi_symbol} = 2ζ/ω_n = "
+                     f"{xr['median'] * units.xi_factor:.4g} {units.xi_unit} (median), the fit "
+                     f"{st['xi'] * units.xi_factor:.4g} {units.xi_unit})")
+        out.append(text)
     return out
 
 
@@ -669,17 +725,21 @@ def run(args: argparse.Namespace) -> int:
     if nbins > MAX_BINS:
         raise UsageError(f"--bin-width: {args.bin_width} gives {nbins} bins (at most "
                          f"{MAX_BINS}); give a wider bin")
-    for text in branch_warnings(analysis.table):
-        user_warnings.append(text)
-        sys.stderr.write(f"{PROG}: warning: {text}\n")
+    forms = {d: i.get("form") or "" for i in inputs for d in i["datasets"]}
     full = analysis.to_dict()
     datasets = full["datasets"] if isinstance(full, dict) else full
+    for text in branch_warnings(analysis.table, forms) + stated_fn_notes(datasets, units):
+        user_warnings.append(text)
+        sys.stderr.write(f"{PROG}: warning: {text}\n")
     settings = dict(getattr(analysis, "settings", None) or {})
     settings.update(_settings(kw, modes.names))
     report = build_report(
         datasets, inputs=inputs, settings=settings,
         software=software_versions(), collapse=analysis.collapse, warnings=user_warnings,
         created=datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
+        mode_ids={"dataset": analysis.table["dataset"].tolist(),
+                  "row": analysis.table["row"].tolist(),
+                  "mode_id": analysis.table["mode_id"].tolist()},
     )
     table = analysis.table
     dos = analysis.dos

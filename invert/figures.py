@@ -384,7 +384,7 @@ def deviation_figure(
         err = d["dB_nn_err"].to_numpy(float) * g if "dB_nn_err" in d else np.zeros_like(db)
         blo = d["dB_nn_lo"].to_numpy(float) * g
         bhi = d["dB_nn_hi"].to_numpy(float) * g
-        flags = d["flags"].fillna("").astype(str).to_numpy() if "flags" in d else \
+        flags = d["mode_flags"].fillna("").astype(str).to_numpy() if "mode_flags" in d else \
             np.full(len(d), "")
         ok = np.isfinite(w0) & np.isfinite(db)
         flagged = ok & (np.char.find(flags.astype(str), "first_order_doubt") >= 0)

@@ -129,6 +129,9 @@ from invert.modes import AXIS_RTOL, ModeSet
 __all__ = [
     "InputError",
     "MirroredModeWarning",
+    "InputWarning",
+    "read_header",
+    "ERR_SUFFIXES",
     "read_modes",
     "modes_from_frame",
     "modes_from_array",
@@ -234,6 +237,11 @@ class MirroredModeWarning(UserWarning):
     """3rd-quadrant entries were recognised as mirrors −ω* of listed 4th-quadrant entries."""
 
 
+class InputWarning(UserWarning):
+    """Something of the input was not used or was assumed: an unused column, a unit taken
+    by default, σ cells left empty. The message names the file and says what was done."""
+
+
 # ---------------------------------------------------------------------------------------
 # Units, quantities, conventions
 # ---------------------------------------------------------------------------------------
@@ -333,7 +341,7 @@ def frequency_factor(unit: str, quantity: str) -> float:
 # Columns
 # ---------------------------------------------------------------------------------------
 
-_ALIASES: dict[str, tuple[str, ...]] = {
+_BASE_ALIASES: dict[str, tuple[str, ...]] = {
     "re": ("re", "real"),
     "im": ("im", "imag"),
     "omega": ("omega", "ω"),
@@ -342,14 +350,20 @@ _ALIASES: dict[str, tuple[str, ...]] = {
     "q": ("q",),
     "s_re": ("s_re",),
     "s_im": ("s_im",),
-    "re_err": ("re_err", "sigma_re"),
-    "im_err": ("im_err", "sigma_im"),
-    "omega_err": ("omega_err",),
-    "f_n_err": ("f_n_err", "fn_err", "f_err", "freq_err", "frequency_err"),
-    "zeta_err": ("zeta_err", "ζ_err"),
-    "q_err": ("q_err",),
-    "s_re_err": ("s_re_err",),
-    "s_im_err": ("s_im_err",),
+}
+#: Spellings of a 1σ column: ``<name><suffix>`` (lmfit writes ``_stderr``) or ``sigma_<name>``.
+ERR_SUFFIXES = ("_err", "_stderr", "_sigma", "_unc", "_error", "_uncertainty", "_std")
+
+
+def _err_aliases(role: str) -> tuple[str, ...]:
+    names = _BASE_ALIASES[role]
+    return tuple([n + sfx for sfx in ERR_SUFFIXES for n in names]
+                 + [f"sigma_{n}" for n in names])
+
+
+_ALIASES: dict[str, tuple[str, ...]] = {
+    **_BASE_ALIASES,
+    **{f"{role}_err": _err_aliases(role) for role in _BASE_ALIASES},
     "dataset": ("dataset",),
     "mode_id": ("mode_id",),
 }
@@ -451,6 +465,7 @@ class _Context:
 
     def __init__(self, source: str) -> None:
         self.source = source
+        self.stated: tuple[np.ndarray, np.ndarray] | None = None
 
     def err(self, reason: str, **where) -> InputError:
         return InputError(reason, file=self.source, **where)
@@ -741,6 +756,7 @@ def _convert(df: pd.DataFrame, form: str, roles: dict, conv: str, c: float,
             zeta = 0.5 / q
             s_zeta = _sigma(df, roles, "q_err", ctx, n) * 0.5 / (q * q)
         omega, s_re, s_im = _zeta_to_omega(c * fn, zeta, c * s_fn, s_zeta)
+        ctx.stated = (c * fn, c * s_fn)   # the stated natural frequencies (ModeSet.omega_n)
         return omega, s_re, s_im, None, None, None, None
     if form == "omega":
         col = roles["omega"]
@@ -990,13 +1006,67 @@ def _build(df: pd.DataFrame, ctx: _Context, *, unit: _Setting, quantity: _Settin
             stacklevel=3)
     meta = dict(meta)
     meta.setdefault("form", form)
+    _input_warnings(df, list(df.columns), roles, form, unit, quantity, u, q, ctx, meta)
+    stated = ctx.stated if ctx.stated is not None else (None, None)
     modes = ModeSet(omega=omega, sigma_re=s_re, sigma_im=s_im, dataset=dataset,
                     row=np.arange(1, n + 1), mode_id=mode_id, partner=partner,
-                    source=ctx.source, unit=u, quantity=q, convention=conv, meta=meta)
+                    source=ctx.source, unit=u, quantity=q, convention=conv, meta=meta,
+                    omega_n=stated[0], omega_n_err=stated[1])
     # the dataset codes are known here: save ModeSet.dataset_codes() a factorisation
     modes._cache["codes"] = (np.zeros(n, dtype=np.intp) if codes is None
                              else np.asarray(codes, dtype=np.intp), names)
     return modes
+
+
+_LOOKS_LIKE_SIGMA = re.compile(r"(err|sigma|unc|std|dev|error)", re.IGNORECASE)
+
+
+def _input_warnings(df: pd.DataFrame, names: list, roles: dict, form: str, unit: _Setting,
+                    quantity: _Setting, u: str, q: str, ctx: _Context, meta: dict) -> None:
+    """Warn (:class:`InputWarning`) about what of the input is not used or was assumed.
+
+    * every column that gives no role (an uncertainty-like name gets the spelling to use);
+    * the unit and quantity taken by default (no ``# unit:``/``# quantity:`` line, no
+      argument) — also recorded as ``meta["unit_assumed"] = True``;
+    * σ columns with empty (``nan``, ``n/a``) cells: those rows have no σ.
+    """
+    used = set(map(str, roles.values()))
+    unused = [str(c) for c in names if str(c) not in used]
+    if unused:
+        _, keys, errs = next(f for f in _FORMS if f[0] == form)
+        hints = []
+        for c in unused:
+            if _LOOKS_LIKE_SIGMA.search(c):
+                hints.append(f"{c!r} looks like an uncertainty: name it one of "
+                             f"{', '.join(errs)} (suffixes {', '.join(ERR_SUFFIXES)} are read)")
+        warnings.warn(InputWarning(
+            f"{ctx.source}: column{'s' if len(unused) > 1 else ''} "
+            f"{', '.join(repr(c) for c in unused)} not used (the modes are read from "
+            f"{', '.join(str(roles[k]) for k in keys)}"
+            + (f"; σ from {', '.join(str(roles[e]) for e in errs if e in roles)}"
+               if any(e in roles for e in errs) else "; no σ column")
+            + ")" + ("; " + "; ".join(hints) if hints else "")), stacklevel=4)
+    if unit.source == "default" and quantity.source == "default":
+        meta["unit_assumed"] = True
+        what = "cyclic f in Hz (f_n columns)" if q == "f" else "angular ω in rad/s"
+        warnings.warn(InputWarning(
+            f"{ctx.source}: no '# unit:' line and no unit given: read as {what}; write "
+            f"'# unit: kHz' (or Hz, MHz, rad/s) at the top of the file or pass --unit"),
+            stacklevel=4)
+    for role in _ERR_ROLES:
+        if role not in roles:
+            continue
+        col = df[roles[role]]
+        if col.dtype == object or pd.api.types.is_string_dtype(col.dtype):
+            na = col.isna() | col.astype(str).str.strip().str.lower().isin(_NA_TEXT)
+        else:
+            na = col.isna()
+        k = int(na.sum())
+        if k:
+            warnings.warn(InputWarning(
+                f"{ctx.source}: {k} of {len(col)} rows have no uncertainty in column "
+                f"{str(roles[role])!r} (empty, nan or n/a): those rows carry no σ"),
+                stacklevel=4)
 
 
 def _check_rtol(mirror_rtol: float, source: str) -> float:
@@ -1066,6 +1136,43 @@ def _read_header(path: Path, ctx: _Context):
         raise InputError(f"not a UTF-8 text file ({exc.reason} at byte {exc.start})",
                          file=ctx.source) from None
     return header, comments, skip, column_line
+
+
+def read_header(path: str | os.PathLike) -> dict[str, str]:
+    """The ``# key: value`` lines at the top of a CSV file, checked as :func:`read_modes` does.
+
+    Every CSV the project writes (measured frequencies, ``effective_mass.csv``) starts with
+    such lines; this is the one reader of them. The known keys ``unit``, ``quantity``,
+    ``convention`` must hold a value :func:`parse_unit`, :func:`parse_quantity` or
+    :func:`parse_convention` accepts; a key given twice with two values is an error.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The CSV file.
+
+    Returns
+    -------
+    dict of str to str
+        Lower-case key -> value as written (the known keys canonicalised), in file order;
+        ``#`` lines that are not ``key: value`` are left out.
+
+    Raises
+    ------
+    InputError
+        A known key with a value the reader does not understand (names the line).
+    """
+    path = Path(path)
+    ctx = _Context(str(path))
+    header, _, _, _ = _read_header(path, ctx)
+    out: dict[str, str] = {}
+    parsers = {"unit": parse_unit, "quantity": parse_quantity, "convention": parse_convention}
+    for key, (value, _line) in header.items():
+        if key in parsers:
+            out[key] = str(_pick(key, None, header, parsers[key], ctx).value)
+        else:
+            out[key] = value
+    return out
 
 
 def _separator(column_line: str) -> str:

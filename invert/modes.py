@@ -66,6 +66,12 @@ class ModeSet:
         ``f`` (cyclic) or ``omega`` (angular) in the input.
     convention : str
         The input's convention (``exp(-iwt)``, ``exp(+iwt)``, ``laplace``, ``zeta``, ``Q``).
+    omega_n, omega_n_err : ndarray of float, shape (n,), or None
+        The natural (undamped) angular frequency ω_n = 2π f_n in rad/s that a row of the
+        ``f_n``/``zeta`` or ``f_n``/``Q`` forms states, and its 1σ (NaN where not stated);
+        None when the input states none. A row with ζ > 1 is an overdamped mode whose
+        undamped frequency the row gives directly: the analysis counts it at ω_n
+        instead of mapping its root back with Eq. 25 (see :mod:`invert.analysis`).
     """
 
     omega: np.ndarray
@@ -80,6 +86,8 @@ class ModeSet:
     quantity: str = "omega"
     convention: str = "exp(-iwt)"
     meta: dict = field(default_factory=dict)
+    omega_n: np.ndarray | None = None
+    omega_n_err: np.ndarray | None = None
     # integer dataset codes, computed once (see dataset_codes); not an init argument,
     # so dataclasses.replace() starts with an empty cache
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
@@ -177,6 +185,8 @@ class ModeSet:
             omega=self.omega[idx], sigma_re=self.sigma_re[idx], sigma_im=self.sigma_im[idx],
             dataset=self.dataset[idx], row=self.row[idx], mode_id=self.mode_id[idx],
             partner=partner,
+            omega_n=None if self.omega_n is None else self.omega_n[idx],
+            omega_n_err=None if self.omega_n_err is None else self.omega_n_err[idx],
         )
 
     def select(self, name: str) -> ModeSet:
@@ -189,6 +199,29 @@ class ModeSet:
     def split(self) -> dict[str, ModeSet]:
         """One mode set per dataset label, in order of first appearance."""
         return {name: self.select(name) for name in self.names}
+
+    @staticmethod
+    def concat_stated(parts: list[ModeSet]) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``omega_n`` and ``omega_n_err`` of several mode sets joined end to end.
+
+        Parameters
+        ----------
+        parts : list of ModeSet
+            The mode sets, in order.
+
+        Returns
+        -------
+        omega_n, omega_n_err : ndarray or None
+            NaN for the parts that state no ω_n; None when none of them does.
+        """
+        if all(m.omega_n is None for m in parts):
+            return None, None
+
+        def col(m: ModeSet, a: np.ndarray | None) -> np.ndarray:
+            return np.full(len(m), np.nan) if a is None else np.asarray(a, dtype=float)
+
+        return (np.concatenate([col(m, m.omega_n) for m in parts]),
+                np.concatenate([col(m, m.omega_n_err) for m in parts]))
 
     @property
     def omega4(self) -> np.ndarray:

@@ -31,8 +31,9 @@ import pandas as pd
 SCHEMA = "granular-dos/report/1"
 
 #: Columns of modes.csv and dos.csv, in order (DESIGN.md).
-MODES_COLUMNS = ("dataset", "row", "re", "im", "class", "branch", "omega0", "omega0_err",
-                 "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi", "flags")
+MODES_COLUMNS = ("dataset", "row", "mode_id", "re", "im", "class", "branch", "omega0",
+                 "omega0_err", "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi",
+                 "mode_flags")
 DOS_COLUMNS = ("dataset", "part", "omega0_lo", "omega0_hi", "count", "density", "density_err")
 
 #: Frequency unit -> multiplier to Hz (cyclic) or rad/s (angular).
@@ -203,6 +204,7 @@ def build_report(
     collapse: Any = None,
     warnings: Sequence[str] = (),
     created: str = "",
+    mode_ids: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The report.json dict, in its stable key order (all numbers SI).
 
@@ -223,11 +225,18 @@ def build_report(
         Warnings raised while reading and analysing.
     created : str
         ISO 8601 timestamp; the only entry that differs between identical runs.
+    mode_ids : dict, optional
+        ``{"dataset": [...], "row": [...], "mode_id": [...]}``: the input's ``mode_id`` of
+        every row of modes.csv (in its order), written as ``"modes"`` when any is given.
 
     Returns
     -------
     dict
     """
+    extra = {}
+    if mode_ids is not None and any(v is not None for v in mode_ids.get("mode_id", [])):
+        extra["modes"] = {"file": "modes.csv", "order": "the rows of modes.csv",
+                          **{k: list(v) for k, v in mode_ids.items()}}
     return jsonable({
         "schema": SCHEMA,
         "software": dict(software),
@@ -237,6 +246,7 @@ def build_report(
         "datasets": list(datasets),
         "collapse": collapse,
         "warnings": list(warnings),
+        **extra,
     })
 
 
@@ -294,6 +304,29 @@ def file_sha256(path: str | os.PathLike) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def read_modes_table(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a ``modes.csv`` back (any version): the flag words are in ``mode_flags``.
+
+    Files written before 0.2 call that column ``flags`` (an attribute pandas' DataFrame
+    shadows); it is renamed on reading.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``modes.csv`` written by ``granular-dos invert`` (SI units).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Its columns (:data:`MODES_COLUMNS`; ``mode_id`` as text).
+    """
+    df = pd.read_csv(path, dtype={"mode_id": str, "dataset": str}, keep_default_na=False,
+                     na_values=[""])
+    if "flags" in df.columns and "mode_flags" not in df.columns:
+        df = df.rename(columns={"flags": "mode_flags"})
+    return df
 
 
 def table_csv(df: pd.DataFrame, columns: Sequence[str]) -> str:
@@ -571,19 +604,34 @@ def _modes_display(table: pd.DataFrame, units: DisplayUnits) -> tuple[list[str],
     f = units.freq_factor
     s = units.freq_symbol
     u = units.freq_unit
-    header = ["dataset", "row", "class", "branch", f"Re {s} ({u})", f"Im {s} ({u})",
-              f"{s}0 ({u})", f"σ {s}0 ({u})", "Δθ (rad)", units.db_label, "flags"]
+    ids = "mode_id" in table.columns and table["mode_id"].notna().any()
+    flag_col = "mode_flags" if "mode_flags" in table.columns else "flags"
+    header = (["dataset", "row"] + (["mode_id"] if ids else [])
+              + ["class", "branch", f"Re {s} ({u})", f"Im {s} ({u})", f"{s}0 ± 1σ ({u})",
+                 "ω0 (rad/s, SI)", "Δθ (rad)", units.db_label + " ± 1σ", "flags"])
     rows = []
     for d in table.to_dict("records"):
         get = d.get
-        rows.append([
-            str(get("dataset", "")), str(get("row", "")), str(get("class", "")),
-            _s(get("branch")), fmt(_num(get("re")) * f, 7), fmt(_num(get("im")) * f, 7),
-            fmt(_num(get("omega0")) * f, 7), fmt(_num(get("omega0_err")) * f, 2),
-            fmt(get("delta_theta"), 3), fmt(_num(get("dB_nn")) * units.db_factor, 3),
-            _s(get("flags")),
-        ])
+        rows.append([str(get("dataset", "")), str(get("row", ""))]
+                    + ([_s(get("mode_id"))] if ids else [])
+                    + [str(get("class", "")), _s(get("branch")),
+                       fmt(_num(get("re")) * f, 7), fmt(_num(get("im")) * f, 7),
+                       _pm(_num(get("omega0")) * f, _num(get("omega0_err")) * f, 7),
+                       fmt(_num(get("omega0")), 7),
+                       fmt(get("delta_theta"), 3),
+                       _pm(_num(get("dB_nn")) * units.db_factor,
+                           _num(get("dB_nn_err")) * units.db_factor, 3),
+                       _s(get(flag_col)).replace(";", "; ")])
     return header, rows
+
+
+def _pm(value: float, err: float, digits: int) -> str:
+    """``1.234 ± 0.002``; the value alone without a finite σ; empty without a value."""
+    if not math.isfinite(value):
+        return ""
+    if not math.isfinite(err):
+        return fmt(value, digits)
+    return f"{fmt(value, digits)} ± {fmt(err, 2)}"
 
 
 def _num(x: Any) -> float:
@@ -635,8 +683,11 @@ def _reading_rows(report: Mapping[str, Any]) -> tuple[list[str], list[list[str]]
     header = ["file", "sha256", "unit", "quantity", "convention", "rows"]
     rows = []
     for inp in report.get("inputs", []):
+        unit = str(inp.get("unit", ""))
+        if inp.get("unit_assumed"):
+            unit += " (assumed: no '# unit:' line)"
         rows.append([str(inp.get("path", "")), str(inp.get("sha256", ""))[:16] + "…",
-                     str(inp.get("unit", "")), str(inp.get("quantity", "")),
+                     unit, str(inp.get("quantity", "")),
                      str(inp.get("convention", "")), str(inp.get("n_rows", ""))])
     return header, rows
 

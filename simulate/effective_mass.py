@@ -412,7 +412,8 @@ def write_csv(results: EffectiveMass | Sequence[EffectiveMass], path: str | os.P
         raise ValueError("write_csv: nothing to write")
     path = Path(path)
     lines = [f"# schema: {SCHEMA}",
-             f"# convention: {CONVENTION} (Im M~ >= 0 for passive damping)",
+             f"# convention: {CONVENTION}",
+             "# passive_damping: Im M~ >= 0",
              f"# grain_mass_kg: {items[0].grain_mass:.17g}",
              "# M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1"]
     for key, value in (extra_header or {}).items():

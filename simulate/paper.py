@@ -719,7 +719,9 @@ def paper_extras(folder: str | Path, args: argparse.Namespace, spec_dir: str | P
     od = np.array([int(np.sum(np.asarray(s.cls) == "overdamped")) for s in spectra])
     onset = onset_bracket(xi, od)
     modes_path = folder / "inversion" / "modes.csv"
-    modes = pd.read_csv(modes_path) if modes_path.is_file() else None
+    from invert.report import read_modes_table
+
+    modes = read_modes_table(modes_path) if modes_path.is_file() else None
     claims = paper_claims(truth, doc, roots, result, modes=modes, onset=onset,
                           known_xi=known_xi_omega0(spec_dir, doc))
     choices = list(getattr(args, "paper_choices", None) or [])

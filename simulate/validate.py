@@ -695,7 +695,7 @@ def compare_dataset(ds: Any, xi_true: float, roots: pd.DataFrame, truth: pd.Data
     at["fraction_all_true_inside_bounds"] = (bounds_fraction(ref_all, w_all, xi_rec)
                                              if good_xi else None)
     dev["at_recovered_xi"] = at
-    flags = t["flags"].astype(str)
+    flags = t["mode_flags"].astype(str)
     dev["n_no_intersection"] = int(flags.str.contains("no_intersection").sum())
     dev["n_first_order_doubt"] = int(flags.str.contains("first_order_doubt").sum())
     rec = {"total": w0[counted], "underdamped": w0[ud], "overdamped": w0[od]}

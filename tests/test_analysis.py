@@ -71,7 +71,7 @@ def test_proportional_network_recovers_xi_omega0_and_zero_deviation(net, factor)
     assert np.all(t.loc[under, "dB_nn_lo"] < 0) and np.all(t.loc[under, "dB_nn_hi"] > 0)
     over = t["class"] == "overdamped"
     assert np.all(t.loc[over & (t.branch == "+"), "omega0"].isna())
-    assert np.all(t.loc[over & (t.branch == "+"), "flags"].str.contains("plus_branch"))
+    assert np.all(t.loc[over & (t.branch == "+"), "mode_flags"].str.contains("plus_branch"))
     assert np.all(t.loc[over & (t.branch == "-"), "omega0"] > 2.0 / xi)
     assert (t.loc[over, "branch"] == "-").sum() == (t.loc[over, "branch"] == "+").sum()
     assert np.all(t.loc[~over, "branch"] == "")
@@ -188,12 +188,12 @@ def test_partners_folding_zero_modes_and_branches():
     ds = res.datasets["0"]
     assert ds.n_partners == 4
     assert ds.counts == {"underdamped": 30, "overdamped": 10, "zero": 2}
-    assert t["flags"][partner >= 0].str.contains("partner").all()
+    assert t["mode_flags"][partner >= 0].str.contains("partner").all()
     assert t.omega0[partner >= 0].isna().all()
     lone_row = t.iloc[-3]
-    assert "folded" in lone_row["flags"] and lone_row.omega0 == pytest.approx(w_u[4], rel=1e-12)
+    assert "folded" in lone_row["mode_flags"] and lone_row.omega0 == pytest.approx(w_u[4], rel=1e-12)
     assert t.iloc[-2:]["class"].tolist() == ["zero", "zero"]
-    assert t.iloc[-2:].omega0.isna().all() and t.iloc[-2:]["flags"].str.contains("zero").all()
+    assert t.iloc[-2:].omega0.isna().all() and t.iloc[-2:]["mode_flags"].str.contains("zero").all()
     np.testing.assert_allclose(np.sort(ds.omega0()), np.sort(np.concatenate([w_u, w_o])),
                                rtol=1e-10)
     assert res.dos[res.dos.part == "total"]["count"].sum() == 35  # no zero mode, no partner
@@ -257,7 +257,7 @@ def test_permuting_rows_changes_nothing(seed, n_under, n_over):
             a.datasets["0"].xi_estimators[name].value, rel=1e-9)
     ta = a.table.iloc[perm].reset_index(drop=True)
     tb = b.table
-    assert (ta["row"] == tb["row"]).all() and (ta["flags"] == tb["flags"]).all()
+    assert (ta["row"] == tb["row"]).all() and (ta["mode_flags"] == tb["mode_flags"]).all()
     for col in ("omega0", "omega0_err", "dB_nn", "dB_nn_err"):
         np.testing.assert_allclose(tb[col], ta[col], rtol=1e-8, equal_nan=True)
     np.testing.assert_array_equal(a.dos["count"], b.dos["count"])
@@ -354,7 +354,7 @@ def test_free_network_zero_mode_is_reported_never_counted():
     np.testing.assert_array_equal(t["class"].to_numpy(), meas.kind)
     zero = t["class"] == "zero"
     assert zero.sum() == 1 and t.loc[zero, "omega0"].isna().all()
-    assert t.loc[zero, "flags"].str.contains("zero").all()
+    assert t.loc[zero, "mode_flags"].str.contains("zero").all()
     np.testing.assert_allclose(np.sort(t.omega0.dropna()), truth.omega0[1:], rtol=1e-8)
     assert res.dos[res.dos.part == "total"]["count"].sum() == n - 1
     assert res.dos.attrs["edges"][0] >= truth.omega0[1] * (1 - 1e-12)
@@ -395,6 +395,6 @@ def test_no_sigma_flag_marks_exactly_the_modes_without_any_sigma(missing):
         sre[:] = np.nan
         sim[:] = np.nan
     want = np.isnan(sre) & np.isnan(sim)
-    flags = analyze(ModeSet.from_omega(om, sre, sim), n_boot=0).table["flags"]
+    flags = analyze(ModeSet.from_omega(om, sre, sim), n_boot=0).table["mode_flags"]
     got = np.array(["no_sigma" in f.split(";") for f in flags])
     np.testing.assert_array_equal(got, want)

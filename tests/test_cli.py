@@ -149,7 +149,7 @@ def test_recovers_the_truth_of_an_independent_proportional_system(capsys, tmp_pa
                             "zero": 0}
     assert ds["proportional_damping"]["consistent"] is True
     modes = pd.read_csv(out / "modes.csv", keep_default_na=False, na_values=[""])
-    assert list(modes.columns)[:14] == list(cli_columns())
+    assert list(modes.columns)[:15] == list(cli_columns())
     got = np.sort(modes["omega0"].dropna().to_numpy())
     np.testing.assert_allclose(got, w0, rtol=1e-8)  # Eqs. 18 and 25, each mode once
     np.testing.assert_allclose(modes["dB_nn"].dropna(), 0.0, atol=1e-8 * w0.max() ** 2)
@@ -257,7 +257,7 @@ BAD_INPUTS = {
     "sign.csv": ("# convention: exp(-iwt)\nre,im\n1.0,0.1\n2.0,0.2\n",
                  ["row 1", "'im'", "exp(+iwt)"]),
     "empty.csv": ("", ["empty"]),
-    "few.csv": ("re,im\n1.0,-0.1\n", ["needs at least"]),
+    "few.csv": ("# unit: rad/s\nre,im\n1.0,-0.1\n", ["needs at least"]),
 }
 
 

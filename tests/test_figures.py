@@ -47,7 +47,7 @@ def _proportional_table(name="lvl", xi=XI, n=40):
         "dB_nn": np.where(np.array(cls) == "underdamped", 1e5 * np.sin(np.arange(m)), np.nan),
         "dB_nn_err": 1e4, "dB_nn_lo": -w0.mean() ** 2 * 0.1 * np.ones(m),
         "dB_nn_hi": w0.mean() ** 2 * 0.1 * np.ones(m),
-        "flags": ["first_order_doubt" if k % 5 == 0 else "" for k in range(m)]})
+        "mode_flags": ["first_order_doubt" if k % 5 == 0 else "" for k in range(m)]})
 
 
 def _entry(name="lvl", xi=XI, rel=0.01):

@@ -100,7 +100,7 @@ def test_table_csv_is_exact_with_empty_nan_and_contract_columns_first():
     df["row"] = np.arange(1, n + 1)
     df["class"] = "underdamped"
     df["branch"] = ""
-    df["flags"] = ""
+    df["mode_flags"] = ""
     df.loc[2, "omega0"] = np.nan
     df.insert(0, "extra", 1.0)
     text = table_csv(df, MODES_COLUMNS)
@@ -139,7 +139,7 @@ def _table(n=4):
         "re": np.linspace(1e3, 4e3, n), "im": -np.linspace(1, 4, n), "class": "underdamped",
         "branch": "", "omega0": np.linspace(1e3, 4e3, n), "omega0_err": np.nan,
         "delta_theta": 1e-3, "dB_nn": 10.0, "dB_nn_err": 1.0, "dB_nn_lo": -5e4,
-        "dB_nn_hi": 5e4, "flags": "no_sigma"})
+        "dB_nn_hi": 5e4, "mode_flags": "no_sigma"})
 
 
 def _report():
