@@ -191,9 +191,11 @@ def test_partners_folding_zero_modes_and_branches():
     assert t["mode_flags"][partner >= 0].str.contains("partner").all()
     assert t.omega0[partner >= 0].isna().all()
     lone_row = t.iloc[-3]
-    assert "folded" in lone_row["mode_flags"] and lone_row.omega0 == pytest.approx(w_u[4], rel=1e-12)
+    assert "folded" in lone_row["mode_flags"]
+    assert lone_row.omega0 == pytest.approx(w_u[4], rel=1e-12)
     assert t.iloc[-2:]["class"].tolist() == ["zero", "zero"]
-    assert t.iloc[-2:].omega0.isna().all() and t.iloc[-2:]["mode_flags"].str.contains("zero").all()
+    assert t.iloc[-2:].omega0.isna().all()
+    assert t.iloc[-2:]["mode_flags"].str.contains("zero").all()
     np.testing.assert_allclose(np.sort(ds.omega0()), np.sort(np.concatenate([w_u, w_o])),
                                rtol=1e-10)
     assert res.dos[res.dos.part == "total"]["count"].sum() == 35  # no zero mode, no partner

@@ -101,7 +101,8 @@ def test_one_unpartnered_root_is_warned_about(tmp_path, capsys):
     s1 = np.sort(np.abs(np.roots([1, -xi * w_over ** 2, w_over ** 2])))[0]   # the + root
     rows.append(complex(0, -s1))
     src = tmp_path / "slow.csv"
-    src.write_text("# unit: rad/s\nre,im\n" + "".join(f"{float(r.real)!r},{float(r.imag)!r}\n" for r in rows))
+    body = "".join(f"{float(r.real)!r},{float(r.imag)!r}\n" for r in rows)
+    src.write_text("# unit: rad/s\nre,im\n" + body)
     rc, _, err = _run(capsys, src, "--out", tmp_path / "o", *FAST)
     assert rc == 0, err
     assert "1 overdamped root on the + branch" in err and "1 mode is missing" in err
@@ -113,8 +114,8 @@ def test_one_unpartnered_root_is_warned_about(tmp_path, capsys):
 
 @pytest.mark.parametrize("suffix", ["_err", "_stderr", "_sigma", "_unc"])
 def test_error_column_spellings_are_read(tmp_path, suffix):
-    text = ("# unit: kHz\nf_n,Q,f_n{s},Q{s}\n1.0,50,0.001,2\n2.0,40,0.002,1\n3.0,30,0.003,1\n"
-            .format(s=suffix))
+    text = (f"# unit: kHz\nf_n,Q,f_n{suffix},Q{suffix}\n"
+            "1.0,50,0.001,2\n2.0,40,0.002,1\n3.0,30,0.003,1\n")
     ms = read_modes(_write(tmp_path / "a.csv", text))
     ref = read_modes(_write(tmp_path / "b.csv", text.replace(suffix, "_err")))
     assert np.isfinite(ms.sigma_im).all()
