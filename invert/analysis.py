@@ -468,7 +468,8 @@ def analyze(
     bit = {f: np.int16(1 << i) for i, f in enumerate(FLAGS)}
 
     results: dict[str, dict[str, Any]] = {}
-    for k, name in enumerate(tqdm(names, desc="datasets", disable=not progress or single)):
+    for k, name in enumerate(tqdm(names, desc="datasets", leave=False,
+                                  disable=not progress or single)):
         if single:
             idx, sub = None, modes
         else:

@@ -1246,7 +1246,7 @@ def fit_xi_bootstrap(omega, sigma_re=None, sigma_im=None, *, n_boot: int = 1000,
     else:
         value = float(np.median(xi_n))
     reps = np.empty(n_boot)
-    bar = tqdm(total=n_boot, desc="bootstrap xi", unit="rep", disable=not progress)
+    bar = tqdm(leave=False, total=n_boot, desc="bootstrap xi", unit="rep", disable=not progress)
     try:
         if n * n_boot <= _BOOT_BLOCK or n <= 4096:
             block = max(1, min(n_boot, _BOOT_BLOCK // n))

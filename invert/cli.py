@@ -31,6 +31,10 @@ from typing import Any
 
 import numpy as np
 
+#: --xi-unit -> seconds per unit of the given value (2π-forms divide by 2π); one table for
+#: every command
+from invert.xi_units import XI_UNITS
+
 PROG = "granular-dos invert"
 DEFAULT_OUT = "granular-dos-out"
 ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
@@ -41,11 +45,6 @@ ESTIMATORS = ("auto", "wls", "robust", "bootstrap")
 MAX_BINS = 100_000
 NORMS = ("count", "density", "area")
 
-#: --xi-unit -> seconds per unit of the given value (2π-forms divide by 2π).
-XI_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9,
-            "2pi-s": 1.0 / (2 * np.pi), "2pi-ms": 1e-3 / (2 * np.pi),
-            "2pi-us": 1e-6 / (2 * np.pi), "2pi-µs": 1e-6 / (2 * np.pi),
-            "2pi-ns": 1e-9 / (2 * np.pi)}
 
 DESCRIPTION = """\
 Invert measured complex resonance frequencies of a damped granular medium
@@ -70,7 +69,8 @@ examples:
   granular-dos invert sample_data/spring_network.csv --dataset 2pi_xi_0.2ms \\
       --out out/one-level --format json,csv,html,png,svg --force
   granular-dos invert run1.csv run2.csv --unit Hz --quantity f --convention "exp(+iwt)"
-  granular-dos invert modes.csv --xi 0.2 --xi-unit 2pi-ms     # xi known: no fit
+  granular-dos invert modes.csv --xi 0.2        # xi known, 2*pi*xi = 0.2 ms: no fit
+  granular-dos invert modes.csv --xi 3.2e-5 --xi-unit s       # the same xi in s
   granular-dos invert modes.csv --estimator bootstrap --n-boot 2000 --seed 1
 
 written into --out DIR (built in a temporary folder and moved into place):
@@ -79,7 +79,8 @@ written into --out DIR (built in a temporary folder and moved into place):
   complex_plane, dos, deviation, xi_per_mode   figures (.png by default)
 
 exit status: 0 success; 2 bad input or usage (one line on stderr naming the
-file, row, column or flag); 1 any other failure (--verbose for a traceback)."""
+file, row, column or flag); 1 any other failure (--verbose for a traceback);
+130 interrupted."""
 
 
 class UsageError(Exception):
@@ -120,12 +121,9 @@ def get_parser() -> argparse.ArgumentParser:
                         "with a suffix, e.g. 3.2e-5s, 0.2ms, 0.2 2pi-ms)")
     g.add_argument("--xi-err", metavar="VALUE", default="0",
                    help="1-sigma of the fixed xi, same unit [default: 0]")
-    g.add_argument("--xi-unit", choices=sorted(XI_UNITS, key=lambda k: (k.startswith("2pi"),
-                                                                        XI_UNITS[k])),
-                   default="s", metavar="UNIT",
-                   help="unit of --xi/--xi-err: s, ms, us, or 2pi-s, 2pi-ms, 2pi-us for "
-                        "2*pi*xi as the paper quotes it beside f in kHz (2pi-ms) "
-                        "[default: s]")
+    from invert.cli_common import add_standard_options, add_xi_unit_option
+
+    add_xi_unit_option(g, what="--xi/--xi-err (the same in every granular-dos command)")
     g.add_argument("--n-boot", type=int, default=1000, metavar="N",
                    help="bootstrap resamples (0: no bootstrap estimate) [default: %(default)s]")
     g.add_argument("--seed", type=int, default=0,
@@ -159,11 +157,7 @@ def get_parser() -> argparse.ArgumentParser:
                         + " [default: " + ",".join(DEFAULT_FORMATS) + "]")
     g.add_argument("--force", action="store_true",
                    help="replace a non-empty DIR (only once the new one is complete)")
-    v = g.add_mutually_exclusive_group()
-    v.add_argument("--quiet", "-q", action="store_true",
-                   help="no summary or progress on the terminal (warnings still go to stderr)")
-    v.add_argument("--verbose", "-v", action="store_true",
-                   help="more detail; a traceback on unexpected failures")
+    add_standard_options(g)
     return p
 
 
@@ -708,7 +702,12 @@ def run(args: argparse.Namespace) -> int:
         units = DisplayUnits()
     si_per_unit = 1.0 / units.freq_factor
     kw = _analysis_kwargs(args, si_per_unit)
-    progress = not args.quiet and sys.stderr.isatty()
+    from invert.cli_common import progress_enabled
+
+    progress = progress_enabled(args.quiet)
+    if kw["xi"] is not None and not args.quiet:
+        sys.stderr.write(f"{PROG}: note: --xi {args.xi} (--xi-unit {args.xi_unit}) is "
+                         f"xi = {kw['xi']:.6g} s, 2*pi*xi = {2e3 * np.pi * kw['xi']:.6g} ms\n")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

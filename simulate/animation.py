@@ -117,8 +117,8 @@ def damped_frames(K: sp.sparray | np.ndarray, B: sp.sparray | np.ndarray, masses
     xi = check_inputs(K, B, masses, xi_values)
     solver = DampedSolver.from_matrices(sp.csr_array(K), sp.csr_array(B),
                                         np.asarray(masses, dtype=float))
-    return [solver.solve(float(x)) for x in tqdm(xi, desc="animation spectra", unit="xi",
-                                                   disable=not progress)]
+    return [solver.solve(float(x)) for x in tqdm(xi, desc="animation spectra", leave=False,
+                                                   unit="xi", disable=not progress)]
 
 
 def frame_extent(omegas: Sequence[np.ndarray]) -> tuple[float, float, float, float]:
@@ -212,7 +212,7 @@ def render_animation(spectra: Sequence, path: str | os.PathLike, *, fps: float =
         with writer.saving(fig, str(tmp), DPI):
             prev = None
             for k, (spec, w) in enumerate(tqdm(list(zip(spectra, omegas, strict=True)),
-                                               desc="animation frames", unit="frame",
+                                               desc="animation frames", unit="frame", leave=False,
                                                disable=not progress)):
                 f = w / KHZ
                 if prev is not None:      # last frame's roots join the history (blue)

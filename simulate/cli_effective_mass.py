@@ -13,7 +13,8 @@ grain mass, rattler mass, timing) and ``fig_effective_mass.png``.
 ``--freq START:STOP:N`` is a linear grid of N frequencies from START to STOP in
 the unit of ``--freq-unit`` (Hz or kHz, default kHz), e.g. ``--freq 0:5:2000``.
 
-Exit status 0 on success, 2 on bad input (one-line message on stderr).
+Exit status 0 on success, 2 on bad input (one-line message on stderr), 1 on any
+other failure.
 """
 
 from __future__ import annotations
@@ -40,16 +41,26 @@ def get_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
         Parser of ``granular-dos simulate effective-mass``.
     """
+    from invert.cli_common import (
+        add_standard_options,
+        add_threads_option,
+        add_xi_unit_option,
+        exit_status_text,
+    )
+
     p = argparse.ArgumentParser(
         prog=PROG, description="Effective mass M~(omega) of the grains in a vertically "
         "driven cup: M~ = M_grains + w^2 1^T M (K - i w xi B - w^2 M)^-1 M 1, "
-        "convention exp(-iwt) (Im M~ >= 0).")
+        "convention exp(-iwt) (Im M~ >= 0).",
+        epilog="example: granular-dos simulate effective-mass packing314 --xi 0.008 "
+               "--freq 0.1:40:2000 --out effmass314   (2*pi*xi in ms, f in kHz). "
+               + exit_status_text())
     p.add_argument("packing", metavar="PACKING_DIR",
                    help="folder with packing.npz and packing.json (a converged packing)")
     p.add_argument("--xi", type=float, nargs="+", required=True,
-                   help="damping parameter(s), in s or as 2 pi xi in ms (--xi-form)")
-    p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
-                   help="how --xi is given: xi in s (default) or 2 pi xi in ms")
+                   help="damping parameter(s), in --xi-unit (default 2*pi*xi in ms, as the "
+                        "paper)")
+    add_xi_unit_option(p, dest="xi_form")
     p.add_argument("--freq", required=True, metavar="START:STOP:N",
                    help="linear frequency grid: N points from START to STOP (in --freq-unit)")
     p.add_argument("--freq-unit", choices=("Hz", "kHz"), default="kHz",
@@ -71,6 +82,8 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figure", action="store_true", help="write no figure")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, help="output folder")
+    add_threads_option(p)
+    add_standard_options(p)
     return p
 
 
@@ -118,6 +131,25 @@ def _write_json(path: Path, doc: dict) -> None:
         raise
 
 
+def _grid_warnings(xis: np.ndarray, omega: np.ndarray, unit: str) -> list[str]:
+    """Say when every ξ puts the whole grid on one side of critical damping.
+
+    With B ≈ K (Eq. 22 scales B to the mean stiffness) a mode of frequency ω is
+    critically damped near ξω = 2: above 2/ξ the grid sees no resonance peaks.
+    """
+    w_lo = float(omega.min())
+    x = np.asarray(xis, dtype=float)
+    x = x[x > 0]
+    if not x.size:
+        return []
+    read = "2*pi*xi in ms" if unit == "2pi-ms" else unit
+    if np.all(2.0 / x < max(w_lo, 1e-300)):
+        return [f"at every xi ({', '.join(f'{v:.3g}' for v in x)} s) the whole frequency grid "
+                f"lies above 2/xi, where modes with B ~ K are overdamped: M~ shows no "
+                f"resonance peaks (the levels were read in --xi-unit {unit}: {read})"]
+    return []
+
+
 def run(args: argparse.Namespace) -> dict:
     """Do the work of the command (raises ValueError or OSError on bad input).
 
@@ -132,6 +164,7 @@ def run(args: argparse.Namespace) -> dict:
         The content of effective_mass.json.
     """
     import simulate
+    from invert.cli_common import progress_enabled
     from simulate.effective_mass import (
         SCHEMA,
         effective_mass,
@@ -144,6 +177,7 @@ def run(args: argparse.Namespace) -> dict:
 
     xis = xi_to_seconds(args.xi, args.xi_form)
     omega = parse_freq(args.freq, args.freq_unit)
+    progress = progress_enabled(getattr(args, "quiet", False) or args.no_progress)
     if args.method == "lanczos" and np.any(xis <= 0):
         raise ValueError("--method lanczos needs every --xi > 0")
     if not (np.isfinite(args.lanczos_tol) and args.lanczos_tol >= 0):
@@ -164,10 +198,10 @@ def run(args: argparse.Namespace) -> dict:
         if args.method == "lanczos":
             results.append(effective_mass_lanczos(K, B, pk.masses, omega, float(xi),
                                                   tol=args.lanczos_tol,
-                                                  progress=not args.no_progress))
+                                                  progress=progress))
         else:
             results.append(effective_mass(K, B, pk.masses, omega, float(xi),
-                                          progress=not args.no_progress))
+                                          progress=progress))
     t_solve = time.perf_counter() - t0 - t_matrices
     isolated = np.flatnonzero(np.asarray(abs(K).sum(axis=1)).ravel().reshape(-1, 3).sum(1)
                               == 0)
@@ -200,6 +234,7 @@ def run(args: argparse.Namespace) -> dict:
         "frequency": {"spec": args.freq, "unit": args.freq_unit, "n": int(omega.size),
                       "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
         "method": [r.info for r in results],
+        "warnings": _grid_warnings(xis, omega, args.xi_form),
         "files": {"csv": csv.name, "figure": figure},
         "timing_s": {"matrices": t_matrices, "solves": t_solve,
                      "per_frequency": t_solve / max(1, omega.size * len(xis))},
@@ -223,17 +258,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
+    from invert.cli_common import limit_threads
+
     parser = get_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
     try:
-        doc = run(args)
+        with limit_threads(args.threads):
+            doc = run(args)
     except (ValueError, OSError) as exc:
         msg = " ".join(str(exc).split())
         sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{PROG}: interrupted\n")
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        if args.verbose:
+            raise
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {exc} (run with --verbose "
+                         "for details)\n")
+        return 1
+    for text in doc.get("warnings") or []:
+        sys.stderr.write(f"{PROG}: warning: {text}\n")
+    if args.quiet:
+        return 0
     sys.stdout.write(json.dumps({"out": str(args.out), "n_frequencies": doc["frequency"]["n"],
                                  "xi_s": doc["xi_s"],
                                  "grain_mass_kg": doc["grain_mass_kg"]}) + "\n")

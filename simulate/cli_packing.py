@@ -27,11 +27,17 @@ PROG = "granular-dos simulate packing"
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos simulate packing``."""
+    from invert.cli_common import add_standard_options, add_threads_option, exit_status_text
+
     p = argparse.ArgumentParser(
         prog=PROG,
         description="Settle N frictionless Hertz spheres under gravity in a box with rigid walls"
                     " at x=0 and x=width, a rigid floor at z=0 and periodic y (length), to"
-                    " max_i |F_net,i| <= tol m_i g. All lengths in metres.")
+                    " max_i |F_net,i| <= tol m_i g. All lengths in metres.",
+        epilog="example: granular-dos simulate packing --spheres 314 --radius 1e-3 --seed 1 "
+               "--out packing314. " + exit_status_text(
+                   {1: "the packing did not settle to --tol (nothing written), or any other "
+                       "failure"}))
     p.add_argument("--spheres", type=int, default=314, help="number of spheres N (default 314)")
     p.add_argument("--material", default="glass", choices=sorted(PRESETS),
                    help="grain material preset (default glass)")
@@ -53,7 +59,8 @@ def get_parser() -> argparse.ArgumentParser:
                    help="force tolerance in units of m_i g (default 1e-10)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_threads_option(p)
+    add_standard_options(p)
     return p
 
 
@@ -120,12 +127,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         return _fail(str(exc))
 
+    from invert.cli_common import limit_threads, progress_enabled
     from simulate.figures_packing import profile_figure, side_view
     from simulate.packing import replace_dir
     from simulate.settle import NotConvergedError, settle
 
     try:
-        packing = settle(params, progress=not args.quiet)
+        with limit_threads(args.threads):
+            packing = settle(params, progress=progress_enabled(args.quiet))
     except NotConvergedError as exc:
         sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
         return 1

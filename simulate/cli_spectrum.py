@@ -10,7 +10,8 @@ and ``roots_xiK.csv`` (all 6N roots with class, matched mode, CSV row);
 ``truth.csv``, ``truth.json``; ``fig_complex_plane.png`` (Fig. 1 with the
 circles of Eq. 11 and mode trajectories) and ``fig_dos.png``.
 
-Exit status 0 on success, 2 on bad input (one-line message on stderr).
+Exit status 0 on success, 2 on bad input (one-line message on stderr), 1 on any
+other failure.
 """
 
 from __future__ import annotations
@@ -32,16 +33,27 @@ KNOWN_UNITS = ("rad/s", "Hz", "kHz", "MHz")
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos simulate spectrum``."""
+    from invert.cli_common import (
+        add_standard_options,
+        add_threads_option,
+        add_xi_unit_option,
+        exit_status_text,
+    )
+
     p = argparse.ArgumentParser(
         prog="granular-dos simulate spectrum",
         description="K, B, undamped and damped spectra of a settled packing, with the truth "
-                    "and the measured-frequencies CSVs (Johnson, Hu & Makse 2015, Sec. III).")
+                    "and the measured-frequencies CSVs (Johnson, Hu & Makse 2015, Sec. III). "
+                    "The damped spectra are quick; the mode trajectories of the complex-plane "
+                    "figure (--trajectories, followed through critical damping) are the slow "
+                    "part: --trajectories 0 or --no-figures skips them.",
+        epilog="example: granular-dos simulate spectrum packing314 --xi 0.0008 0.08 0.4 "
+               "--unit kHz --out spectrum314   (2*pi*xi in ms). " + exit_status_text())
     p.add_argument("packing", metavar="PACKING_DIR",
                    help="folder with packing.npz and packing.json")
     p.add_argument("--xi", type=float, nargs="+", required=True,
-                   help="damping parameters (in s, or 2*pi*xi in ms with --xi-form 2pi-ms)")
-    p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
-                   help="how --xi is given (default: xi in s)")
+                   help="damping parameters, in --xi-unit (default 2*pi*xi in ms, as the paper)")
+    add_xi_unit_option(p, dest="xi_form")
     p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
                    help="B of Eq. 22 (default) or B = K exactly")
     p.add_argument("--mean-over", choices=("all", "pairs"), default="all",
@@ -63,6 +75,8 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="write no figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, help="output folder")
+    add_threads_option(p)
+    add_standard_options(p)
     return p
 
 
@@ -98,6 +112,7 @@ def run(args: argparse.Namespace) -> dict:
     from tqdm.auto import tqdm
 
     import simulate
+    from invert.cli_common import critical_damping_warning, progress_enabled
     from simulate.matrices import (
         damping_matrix,
         mass_normalise,
@@ -118,7 +133,7 @@ def run(args: argparse.Namespace) -> dict:
     )
     from simulate.truth import match_roots, mode_truth, write_spectrum_files
 
-    progress = not args.no_progress
+    progress = progress_enabled(getattr(args, "quiet", False) or args.no_progress)
     xis = xi_to_seconds(args.xi, args.xi_form)
     if args.trajectories < 0:
         raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
@@ -145,7 +160,7 @@ def run(args: argparse.Namespace) -> dict:
                        progress=progress)
     solver = DampedSolver.from_matrices(K, B, masses)
     spectra, matches = [], []
-    for xi in tqdm(xis, desc="damped spectra", unit="xi", disable=not progress):
+    for xi in tqdm(xis, desc="damped spectra", unit="xi", leave=False, disable=not progress):
         spec = solver.solve(float(xi), vectors=not args.no_match)
         matches.append(None if args.no_match else match_roots(und, spec))
         spectra.append(spec if args.no_match else _drop_vectors(spec))
@@ -183,9 +198,15 @@ def run(args: argparse.Namespace) -> dict:
         "software": {**software_versions(), "simulate": simulate.__version__},
         "arguments": {k: v for k, v in vars(args).items()},
     }
+    side = critical_damping_warning([s.counts() for s in spectra], [s.xi for s in spectra],
+                                    args.xi_form)
+    if side:
+        meta["warnings"].append(side)
     doc = write_spectrum_files(out, spectra=spectra, matches=matches, truth=truth,
                                undamped=und, meta=meta, all_roots=args.all_roots,
                                unit=unit, quantity=quantity)
+    if side:
+        doc["critical_damping_warning"] = side
     if not args.no_figures:
         _figures(out, spectra, und, trajs, note)
     doc["elapsed_s"] = time.perf_counter() - t0
@@ -246,17 +267,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
+    from invert.cli_common import limit_threads
+
+    prog = "granular-dos simulate spectrum"
     parser = get_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
     try:
-        doc = run(args)
+        with limit_threads(args.threads):
+            doc = run(args)
     except (ValueError, OSError, KeyError) as exc:          # KeyError: malformed packing.json
         msg = " ".join(str(exc).split())
-        sys.stderr.write(f"granular-dos simulate spectrum: error: {msg}\n")
+        sys.stderr.write(f"{prog}: error: {msg}\n")
         return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{prog}: interrupted\n")
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        if args.verbose:
+            raise
+        sys.stderr.write(f"{prog}: failed: {type(exc).__name__}: {exc} (run with --verbose "
+                         "for details)\n")
+        return 1
+    if doc.get("critical_damping_warning"):
+        sys.stderr.write(f"{prog}: warning: {doc['critical_damping_warning']}\n")
+    if args.quiet:
+        return 0
     if not args.no_progress:
         c = [e["counts"] for e in doc["xi"]]
         sys.stdout.write(f"wrote {args.out}: {doc['n_modes']} modes, "

@@ -210,7 +210,7 @@ def effective_mass(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray,
     grain = float(one @ rhs)
     dyn = _Dynamic(K, B, m)
     out = np.empty(w.size, complex)
-    for k in tqdm(range(w.size), disable=not progress, desc=f"M~ at xi={xi:.3g} s",
+    for k in tqdm(range(w.size), leave=False, disable=not progress, desc=f"M~ at xi={xi:.3g} s",
                   unit="freq"):
         wk = complex(w[k])
         if wk == 0:
@@ -334,7 +334,8 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
     change = np.inf
     next_check = check_every
     converged = False
-    bar = tqdm(total=max_steps, disable=not progress, desc=f"Lanczos M~ at xi={xi:.3g} s",
+    bar = tqdm(leave=False, total=max_steps, disable=not progress,
+               desc=f"Lanczos M~ at xi={xi:.3g} s",
                unit="step")
     breakdown = False
     for step in range(1, max_steps + 1):

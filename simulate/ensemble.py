@@ -387,7 +387,7 @@ def run_ensemble(args: argparse.Namespace) -> dict:
     tasks = [{"k": k, "seed": s, "args": plain} for k, s in enumerate(seeds)]
     with make_executor(workers, scheduler) as ex:
         backend = {"kind": ex.backend, "workers": workers, "scheduler": scheduler}
-        outcomes = ex.map(run_member, tasks, desc="packings", progress=not args.quiet)
+        outcomes = ex.map(run_member, tasks, desc="packings", progress=validate._progress(args))
     wall = time.perf_counter() - t_start
 
     ok = [o for o in outcomes if o["status"] == "ok"]

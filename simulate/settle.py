@@ -135,7 +135,7 @@ class _Monitor:
                 total = target * 1e3
             self.bar = tqdm(total=round(total, 2), desc=f"{stage:<10}", unit=unit,
                             bar_format="{desc}{percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} "
-                                       + unit + " [{elapsed}{postfix}]", leave=True)
+                                       + unit + " [{elapsed}{postfix}]", leave=False)
 
     def record(self, stage: str, step: int, residual: float, sim_time: float | None = None,
                force: bool = False) -> None:

@@ -69,22 +69,28 @@ def xi_to_seconds(xi: float | Sequence[float] | np.ndarray, xi_form: str = "s") 
     ----------
     xi : float or array_like
         ξ in s (``xi_form="s"``) or 2πξ in ms (``xi_form="2pi-ms"``, as the
-        paper's Fig. 1 legend quotes it beside f in kHz).
-    xi_form : {"s", "2pi-ms"}
-        How ``xi`` is given.
+        paper's Fig. 1 legend quotes it beside f in kHz), or in any other unit of
+        :data:`invert.xi_units.XI_UNITS` (``ms``, ``2pi-us``, ...).
+    xi_form : str
+        How ``xi`` is given (a key of :data:`invert.xi_units.XI_UNITS`).
 
     Returns
     -------
     ndarray of float
         ξ in s (finite, >= 0).
     """
+    from invert.xi_units import XI_UNITS
+
     arr = np.atleast_1d(np.asarray(xi, dtype=float))
     if xi_form == "s":
         out = arr.copy()
     elif xi_form == "2pi-ms":
         out = arr * 1e-3 / (2.0 * np.pi)
+    elif xi_form in XI_UNITS:
+        out = arr * XI_UNITS[xi_form]
     else:
-        raise ValueError(f"xi_form must be one of {XI_FORMS}, got {xi_form!r}")
+        raise ValueError(f"xi_form must be one of {XI_FORMS} or another unit of "
+                         f"invert.xi_units.XI_UNITS, got {xi_form!r}")
     bad = np.flatnonzero(~np.isfinite(out) | (out < 0))
     if bad.size:
         raise ValueError(f"xi[{bad[0]}] = {arr[bad[0]]} ({xi_form}) must be finite and >= 0")
@@ -608,7 +614,7 @@ def damped(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float | Sequenc
     xis = xi_to_seconds(xi, xi_form)
     solver = DampedSolver.from_matrices(K, B, masses, deflate=deflate)
     return [solver.solve(x, vectors=vectors)
-            for x in tqdm(xis, desc="damped spectra", unit="xi", disable=not progress)]
+            for x in tqdm(xis, desc="damped spectra", unit="xi", leave=False, disable=not progress)]
 
 
 @dataclass(frozen=True)

@@ -869,7 +869,8 @@ def trajectories(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masse
         raise ValueError("trajectories: a chosen mode is a zero mode (rattler or free slide)")
     out = []
     labels = list(modes) if modes is not None else [None] * omega0.size
-    for k in tqdm(range(omega0.size), disable=not progress, desc="trajectories", unit="mode"):
+    for k in tqdm(range(omega0.size), leave=False, disable=not progress, desc="trajectories",
+                  unit="mode"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", sp.SparseEfficiencyWarning)
             out.append(follow_mode(K, B, masses, float(omega0[k]), vecs[:, k], xi_max=xi_max,

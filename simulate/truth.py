@@ -130,7 +130,7 @@ def mode_truth(undamped: UndampedSpectrum, Bt: sp.sparray, *,
         from simulate.trajectories import follow_mode
 
         inv_sqrt_m = 1.0 / np.sqrt(np.repeat(np.asarray(masses, dtype=float), 3))
-        for mode in tqdm(todo, desc="xi_nc by continuation", unit="mode",
+        for mode in tqdm(todo, desc="xi_nc by continuation", leave=False, unit="mode",
                          disable=not progress):
             k = pos[int(mode)]
             with warnings.catch_warnings():

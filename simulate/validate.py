@@ -719,11 +719,22 @@ def compare_dataset(ds: Any, xi_true: float, roots: pd.DataFrame, truth: pd.Data
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos validate``."""
+    from invert.cli_common import (
+        add_standard_options,
+        add_threads_option,
+        add_xi_unit_option,
+        exit_status_text,
+    )
+
     p = argparse.ArgumentParser(
         prog=PROG,
         description="Validation run: settle (or load) a Hertz packing, simulate its damped "
                     "spectrum at each xi, write the measured-frequencies CSVs, read them back, "
-                    "invert them and compare with the truth (Johnson, Hu & Makse 2015).")
+                    "invert them and compare with the truth (Johnson, Hu & Makse 2015).",
+        epilog="examples: granular-dos validate --paper --seed 1 --out validation; "
+               "granular-dos validate --spheres 60 --radius 4e-3 --width 0.032 --length 0.032 "
+               "--xi 0.0008 0.08 --out small   (2*pi*xi in ms). " + exit_status_text(
+                   {1: "the packing did not settle (nothing written), or any other failure"}))
     p.add_argument("packing", metavar="PACKING_DIR", nargs="?", default=None,
                    help="folder with packing.npz and packing.json (default: settle one "
                         "from --spheres, --seed, ...)")
@@ -745,10 +756,9 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1,
                    help="seed of the packing and of the bootstrap (default 1)")
     p.add_argument("--xi", type=float, nargs="+", default=list(PAPER_TWO_PI_XI_MS),
-                   help="damping levels (default: the paper's 2*pi*xi = 0.0008 0.008 0.08 0.4 "
-                        "0.8 1.6 ms)")
-    p.add_argument("--xi-form", choices=("2pi-ms", "s"), default="2pi-ms",
-                   help="how --xi is given: 2*pi*xi in ms (default, as the paper) or xi in s")
+                   help="damping levels in --xi-unit (default: the paper's 2*pi*xi = 0.0008 "
+                        "0.008 0.08 0.4 0.8 1.6 ms)")
+    add_xi_unit_option(p, dest="xi_form")
     p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
                    help="B of Eq. 22 (default) or B = K exactly")
     p.add_argument("--unit", choices=CSV_UNITS, default="kHz",
@@ -762,7 +772,9 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="write no figures")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
-    p.add_argument("--quiet", action="store_true", help="no progress bars or summary")
+    add_threads_option(p)
+    add_standard_options(p, quiet_help="no progress bars or summary (warnings and errors still "
+                                       "go to stderr)")
     p.add_argument("--paper", action="store_true",
                    help="the paper's case (314 spheres, its six damping levels, kHz material), "
                         "its claims beside ours and the animation; flags given explicitly win")
@@ -800,6 +812,13 @@ def explicit_dests(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[
     probe._defaults.clear()
     ns, _ = probe.parse_known_args(list(argv))
     return set(vars(ns))
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    """Progress bars: not with --quiet, and only on a terminal."""
+    from invert.cli_common import progress_enabled
+
+    return progress_enabled(bool(getattr(args, "quiet", False)))
 
 
 def check_args(args: argparse.Namespace) -> None:
@@ -842,7 +861,7 @@ def _settle_packing(args: argparse.Namespace, folder: Path) -> None:
     params = PackingParams(n_spheres=args.spheres, radius=args.radius, container=container,
                            material=get_material(args.material),
                            polydispersity=args.polydispersity, seed=args.seed, tol=args.tol)
-    packing = settle(params, progress=not args.quiet)
+    packing = settle(params, progress=_progress(args))
     folder.mkdir()
     packing.write_files(folder)
     note = shallow_bed_note(packing)
@@ -854,7 +873,7 @@ def _spectrum(args: argparse.Namespace, packing_dir: Path, out: Path) -> dict:
     from simulate import cli_spectrum
 
     argv = [str(packing_dir), "--xi", *[repr(float(x)) for x in args.xi],
-            "--xi-form", args.xi_form, "--damping", args.damping, "--unit", args.unit,
+            "--xi-unit", args.xi_form, "--damping", args.damping, "--unit", args.unit,
             "--no-figures", "--out", str(out)]
     if args.quiet:
         argv.append("--no-progress")
@@ -966,7 +985,10 @@ def run(args: argparse.Namespace) -> dict:
     if not args.no_figures:
         stages.append("figures")
     timing: dict[str, float] = {}
-    bar = tqdm(total=len(stages), desc="validate", unit="stage", disable=args.quiet)
+    from invert.cli_common import progress_enabled
+
+    bar = tqdm(total=len(stages), desc="validate", unit="stage",
+               disable=not progress_enabled(args.quiet), leave=False)
     try:
         def stage(name: str) -> float:
             bar.set_postfix_str(name)
@@ -1003,7 +1025,7 @@ def run(args: argparse.Namespace) -> dict:
             warnings.simplefilter("always")
             modes, inputs, skipped = _read_inversion(spec_dir, doc)
             analysis = analyze(modes, estimator=args.estimator, n_boot=args.n_boot,
-                               seed=args.seed, progress=not args.quiet)
+                               seed=args.seed, progress=_progress(args))
         messages = list(dict.fromkeys(
             " ".join(str(w.message).replace(str(tmp), str(out)).split()) for w in caught
             if issubclass(w.category, UserWarning)))
@@ -1057,6 +1079,8 @@ def run(args: argparse.Namespace) -> dict:
             "skipped_levels": skipped,
             "collapse": analysis.collapse,
             "inversion_warnings": messages,
+            "spectrum_warnings": ([doc["critical_damping_warning"]]
+                                  if doc.get("critical_damping_warning") else []),
             "units": {"xi": "s", "omega0": "rad/s", "dB_nn": "(rad/s)^2",
                       "errors": "relative (dimensionless); dB_nn errors relative to omega0^2"},
             "files": {},
@@ -1069,7 +1093,7 @@ def run(args: argparse.Namespace) -> dict:
             except ImportError as exc:
                 raise ValueError(f"--paper: simulate.paper is not available ({exc})") from exc
             result["paper"] = paper_extras(tmp, args, spec_dir, packing_dir, result,
-                                           progress=not args.quiet)
+                                           progress=_progress(args))
             timing["paper"] = time.perf_counter() - t0
             bar.update()
         if not args.no_figures:
@@ -1109,6 +1133,45 @@ def run(args: argparse.Namespace) -> dict:
                              + " (nothing was written)") from exc
         raise
     return result
+
+
+def summary_lines(result: dict[str, Any]) -> list[str]:
+    """The short terminal summary of a validation run: one line per damping level.
+
+    Parameters
+    ----------
+    result : dict
+        The ``validation.json`` dict.
+
+    Returns
+    -------
+    list of str
+        A heading, then per level 2πξ (ms), ξ̂/ξ − 1, the median |ω0| error of the
+        under- and overdamped modes, the KS distance of the total DOS to the truth, the
+        ΔB̃_nn correlation and whether the 95 % interval of ξ̂ holds the first-order ξ.
+    """
+    def pct(x: Any) -> str:
+        return "–" if x is None else f"{100 * float(x):+.1f} %"
+
+    def num(x: Any, f: str = ".2g") -> str:
+        return "–" if x is None else format(float(x), f)
+
+    n_true = (result.get("truth") or {}).get("n_modes")
+    lines = [f"{PROG}: {len(result.get('datasets', []))} damping level(s), {n_true} true modes;"
+             " per level: 2πξ, ξ̂/ξ−1, median |ω0 error| under/over, KS(total DOS, truth), "
+             "r(ΔB̃)"]
+    for d in result.get("datasets", []):
+        xi = d.get("xi") or {}
+        om = d.get("omega0") or {}
+        med = [((om.get(p) or {}).get("matched") or {}).get("median_abs")
+               for p in ("underdamped", "overdamped")]
+        ks = (d.get("dos") or {}).get("ks_total_vs_truth")
+        r = (d.get("dB_nn") or {}).get("pearson")
+        lines.append(f"  2πξ = {float(d['two_pi_xi_ms']):g} ms: ξ̂/ξ−1 {pct(xi.get('rel_err'))},"
+                     f" ω0 err {num(med[0])}/{num(med[1])}, KS {num(ks, '.3f')}, r {num(r, '.3f')}")
+    for s in result.get("skipped_levels") or []:
+        lines.append(f"  2πξ = {float(s['two_pi_xi_ms']):g} ms: left out ({s['reason']})")
+    return lines
 
 
 def _relocate(obj: Any, old: str, new: str) -> Any:
@@ -1173,7 +1236,7 @@ def _trajectories(args: argparse.Namespace, spec_dir: Path, packing_dir: Path,
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             # each followed through its own critical damping to 1.5 ξ_nc (Fig. 1's dashes)
-            trs = trajectories(K, B, masses, modes=pick, progress=not args.quiet)
+            trs = trajectories(K, B, masses, modes=pick, progress=_progress(args))
     except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
         result["trajectories"] = {"note": f"trajectories failed: {exc}"}
         return []
@@ -1202,6 +1265,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
+    from invert.cli_common import limit_threads
+
+    try:
+        with limit_threads(args.threads):
+            return _main(args, parser, argv)
+    except ValueError as exc:            # --threads < 0
+        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{PROG}: interrupted\n")
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        if args.verbose:
+            raise
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {exc} (run with --verbose "
+                         "for details)\n")
+        return 1
+
+
+def _main(args: argparse.Namespace, parser: argparse.ArgumentParser, argv: list[str]) -> int:
     from simulate.settle import NotConvergedError
 
     try:
@@ -1230,10 +1313,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = " ".join(str(exc).split())
         sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
+    for text in result.get("spectrum_warnings") or []:
+        sys.stderr.write(f"{PROG}: warning: {text}\n")
     if not args.quiet:
-        sys.stdout.write(render_markdown(result).split("## Undamped")[0])
+        sys.stdout.write("\n".join(summary_lines(result)) + "\n")
         sys.stdout.write(f"wrote {args.out}/validation.json, validation.md, "
-                         "validation.html\n")
+                         "validation.html (all the numbers)\n")
     return 0
 
 

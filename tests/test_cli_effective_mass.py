@@ -28,7 +28,7 @@ def packing_dir(tmp_path_factory):
 
 def test_files_and_values_against_a_dense_solve(packing_dir, tmp_path):
     out = tmp_path / "out"
-    code = main([str(packing_dir), "--xi", "0.05", "0.4", "--xi-form", "2pi-ms",
+    code = main([str(packing_dir), "--xi", "0.05", "0.4", "--xi-unit", "2pi-ms",
                  "--freq", "0:20:41", "--freq-unit", "kHz", "--out", str(out),
                  "--no-progress"])
     assert code == 0
@@ -61,7 +61,8 @@ def test_files_and_values_against_a_dense_solve(packing_dir, tmp_path):
 
 def test_dispatcher_and_proportional(packing_dir, tmp_path, capsys):
     out = tmp_path / "p"
-    code = simulate_main(["effective-mass", str(packing_dir), "--xi", "1e-5", "--damping",
+    code = simulate_main(["effective-mass", str(packing_dir), "--xi", "1e-5", "--xi-unit", "s",
+                          "--damping",
                           "proportional", "--freq", "100:5000:5", "--freq-unit", "Hz",
                           "--out", str(out), "--no-progress", "--no-figure"])
     assert code == 0
@@ -71,7 +72,8 @@ def test_dispatcher_and_proportional(packing_dir, tmp_path, capsys):
     np.testing.assert_allclose(df.frequency_hz, [100, 1325, 2550, 3775, 5000])
     assert not (out / "fig_effective_mass.png").exists()
     lz = tmp_path / "lz"
-    assert main([str(packing_dir), "--xi", "1e-5", "--damping", "proportional", "--freq",
+    assert main([str(packing_dir), "--xi", "1e-5", "--xi-unit", "s",
+                 "--damping", "proportional", "--freq",
                  "100:5000:5", "--freq-unit", "Hz", "--out", str(lz), "--no-progress",
                  "--no-figure", "--method", "lanczos"]) == 0
     dl = pd.read_csv(lz / "effective_mass.csv", comment="#")
@@ -86,7 +88,7 @@ def test_dispatcher_and_proportional(packing_dir, tmp_path, capsys):
                                         ("5:1:10", "start < stop"), ("0:5:1", ">= 2"),
                                         ("0:5:2.5", "integer")])
 def test_bad_frequency_grid_exit_2(packing_dir, tmp_path, capsys, freq, text):
-    assert main([str(packing_dir), "--xi", "1e-5", "--freq", freq, "--out",
+    assert main([str(packing_dir), "--xi", "1e-5", "--xi-unit", "s", "--freq", freq, "--out",
                  str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert text in err and err.count("\n") == 1 and "--freq" in err
@@ -95,14 +97,15 @@ def test_bad_frequency_grid_exit_2(packing_dir, tmp_path, capsys, freq, text):
 
 def test_bad_input_exit_2(packing_dir, tmp_path, capsys):
     args = ["--freq", "0:5:10", "--no-progress"]
-    assert main([str(tmp_path / "nowhere"), "--xi", "1e-5", "--out", str(tmp_path / "o"),
+    assert main([str(tmp_path / "nowhere"), "--xi", "1e-5", "--xi-unit", "s",
+                 "--out", str(tmp_path / "o"),
                  *args]) == 2
     assert capsys.readouterr().err.count("\n") == 1
     assert main([str(packing_dir), "--xi", "-1", "--out", str(tmp_path / "o"), *args]) == 2
     assert "xi[0]" in capsys.readouterr().err
     bad = dataclasses.replace(Packing.load(packing_dir), converged=False)
     bad.save(tmp_path / "unconverged")
-    assert main([str(tmp_path / "unconverged"), "--xi", "1e-5", "--out",
+    assert main([str(tmp_path / "unconverged"), "--xi", "1e-5", "--xi-unit", "s", "--out",
                  str(tmp_path / "o2"), *args]) == 2
     assert "not converged" in capsys.readouterr().err
     assert main([str(packing_dir), "--xi", "0", "--method", "lanczos", "--out",

@@ -30,7 +30,7 @@ def packing_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run_out(packing_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("spec") / "out"
-    code = main([str(packing_dir), "--xi", "0.0008", "0.08", "0.4", "--xi-form", "2pi-ms",
+    code = main([str(packing_dir), "--xi", "0.0008", "0.08", "0.4", "--xi-unit", "2pi-ms",
                  "--out", str(out), "--no-progress", "--trajectories", "1"])
     assert code == 0
     return out
@@ -101,7 +101,8 @@ def test_truth_table(run_out):
 
 def test_all_roots_and_proportional(packing_dir, tmp_path):
     out = tmp_path / "o"
-    assert main([str(packing_dir), "--xi", "2e-5", "--damping", "proportional", "--all-roots",
+    assert main([str(packing_dir), "--xi", "2e-5", "--xi-unit", "s",
+                 "--damping", "proportional", "--all-roots",
                  "--out", str(out), "--no-progress", "--no-figures", "--unit", "kHz"]) == 0
     doc = json.loads((out / "truth.json").read_text())
     with pytest.warns(UserWarning, match="mirrors"):        # all 6N: ± pairs both listed
@@ -115,7 +116,8 @@ def test_all_roots_and_proportional(packing_dir, tmp_path):
 
 
 def test_bad_input_exit_2(packing_dir, tmp_path, capsys):
-    assert main([str(tmp_path / "nowhere"), "--xi", "1e-5", "--out", str(tmp_path / "o")]) == 2
+    assert main([str(tmp_path / "nowhere"), "--xi", "1e-5", "--xi-unit", "s",
+                 "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "packing.npz" in err and err.count("\n") == 1
     assert main([str(packing_dir), "--xi", "-1", "--out", str(tmp_path / "o")]) == 2
@@ -123,7 +125,7 @@ def test_bad_input_exit_2(packing_dir, tmp_path, capsys):
     pk = Packing.load(packing_dir)
     bad = dataclasses.replace(pk, converged=False)
     bad.save(tmp_path / "unconverged")
-    assert main([str(tmp_path / "unconverged"), "--xi", "1e-5", "--out",
+    assert main([str(tmp_path / "unconverged"), "--xi", "1e-5", "--xi-unit", "s", "--out",
                  str(tmp_path / "o2"), "--no-progress"]) == 2
     assert "not converged" in capsys.readouterr().err
     assert not (tmp_path / "o2").exists()
@@ -148,7 +150,8 @@ def test_continuation_xi_nc_is_a_coalescence(run_out, packing_dir):
 
 def test_full_hessian_and_xi_nc_modes(packing_dir, tmp_path):
     out = tmp_path / "fh"
-    assert main([str(packing_dir), "--xi", "1e-5", "--full-hessian", "--xi-nc-modes", "5,9",
+    assert main([str(packing_dir), "--xi", "1e-5", "--xi-unit", "s",
+                 "--full-hessian", "--xi-nc-modes", "5,9",
                  "--out", str(out), "--no-progress", "--no-figures"]) == 0
     pk = Packing.load(packing_dir)
     K = load_matrix(out / "K.npz")
@@ -158,5 +161,6 @@ def test_full_hessian_and_xi_nc_modes(packing_dir, tmp_path):
     assert 0 < doc["prestress_effect_on_omega0"]["max_abs"] < 0.5
     tab = pd.read_csv(out / "truth.csv").set_index("mode")
     assert list(tab.index[tab["xi_nc_method"] == "continuation"]) == [5, 9]
-    assert main([str(packing_dir), "--xi", "1e-5", "--xi-nc-modes", "0,x", "--out",
+    assert main([str(packing_dir), "--xi", "1e-5", "--xi-unit", "s",
+                 "--xi-nc-modes", "0,x", "--out",
                  str(tmp_path / "bad"), "--no-progress"]) == 2

@@ -265,7 +265,7 @@ def test_paper_extras_on_a_small_packing(tmp_path):
     spec = tmp_path / "spectrum"
     levels = (0.0008, 0.08, 0.4, 1.6)
     ns = cli_spectrum.get_parser().parse_args(
-        [str(pk_dir), "--xi", *map(str, levels), "--xi-form", "2pi-ms", "--no-figures",
+        [str(pk_dir), "--xi", *map(str, levels), "--xi-unit", "2pi-ms", "--no-figures",
          "--no-progress", "--out", str(spec)])
     cli_spectrum.run(ns)
     args = argparse.Namespace(animation_frames=9, paper_choices=["a choice"])

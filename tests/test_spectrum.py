@@ -185,8 +185,9 @@ def test_measured_selection(net):
 def test_xi_forms():
     np.testing.assert_allclose(xi_to_seconds([0.4], "2pi-ms"), [0.4e-3 / (2 * np.pi)])
     np.testing.assert_allclose(xi_to_seconds(3e-5), [3e-5])
+    np.testing.assert_allclose(xi_to_seconds(1.0, "ms"), [1e-3])   # every --xi-unit
     with pytest.raises(ValueError, match="xi_form"):
-        xi_to_seconds(1.0, "ms")
+        xi_to_seconds(1.0, "furlong")
     with pytest.raises(ValueError, match=r"xi\[1\]"):
         xi_to_seconds([1e-5, -1.0])
 

@@ -102,7 +102,7 @@ def packing_dir(tmp_path_factory) -> Path:
 def proportional_run(packing_dir, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("runs") / "prop"
     rc = validate.main([str(packing_dir), "--damping", "proportional", "--xi",
-                        *map(str, TWO_PI_XI_PROP), "--xi-form", "2pi-ms", "--n-boot", "0",
+                        *map(str, TWO_PI_XI_PROP), "--xi-unit", "2pi-ms", "--n-boot", "0",
                         "--no-figures", "--quiet", "--out", str(out)])
     assert rc == 0
     return out

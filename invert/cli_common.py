@@ -1,0 +1,242 @@
+"""What every ``granular-dos`` command shares on its command line.
+
+One spelling per thing across ``invert``, ``simulate packing``, ``simulate spectrum``,
+``simulate effective-mass`` and ``validate``:
+
+* ``--xi-unit`` (default ``2pi-ms``: 2πξ in ms, as Johnson, Hu & Makse, PRE 91, 062208
+  (2015) quote it beside f in kHz; see :mod:`invert.xi_units`); the old ``--xi-form``
+  still works, with a deprecation warning;
+* ``-q/--quiet``, ``-v/--verbose``, ``--version``;
+* the exit statuses, written in every ``--help``;
+* progress bars only when stderr is a terminal;
+* ``--threads`` for the commands whose work is dense linear algebra, applied with
+  threadpoolctl (BLAS and OpenMP pools of numpy and scipy).
+
+This is a command-line module (it uses argparse); library modules do not import it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+from invert.xi_units import DEFAULT_XI_UNIT, XI_UNIT_CHOICES, XI_UNITS
+
+__all__ = [
+    "EXIT_STATUS",
+    "add_standard_options",
+    "add_threads_option",
+    "add_xi_unit_option",
+    "critical_damping_warning",
+    "exit_status_text",
+    "limit_threads",
+    "progress_enabled",
+    "resolve_threads",
+]
+
+#: Exit statuses shared by every command.
+EXIT_STATUS = {0: "success", 2: "bad input or usage (one line on stderr naming the file, "
+                               "row, column or option)",
+               1: "any other failure (-v/--verbose for a traceback)", 130: "interrupted"}
+
+
+def exit_status_text(extra: dict[int, str] | None = None) -> str:
+    """The ``exit status:`` paragraph of a command's ``--help``.
+
+    Parameters
+    ----------
+    extra : dict of int to str, optional
+        Command-specific meanings, added to (or replacing) :data:`EXIT_STATUS`'s.
+
+    Returns
+    -------
+    str
+    """
+    codes = {**EXIT_STATUS, **(extra or {})}
+    return "exit status: " + "; ".join(f"{k} {v}" for k, v in sorted(codes.items())) + "."
+
+
+def _version() -> str:
+    from invert import __version__
+
+    return f"granular-dos {__version__}"
+
+
+def add_standard_options(p: argparse.ArgumentParser | Any, *,
+                         quiet_help: str = "no summary or progress bars on the terminal "
+                                           "(warnings and errors still go to stderr)"
+                         ) -> None:
+    """Add ``-q/--quiet``, ``-v/--verbose`` (mutually exclusive) and ``--version``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser or argument group
+        Where to add them (``--version`` goes on the group's parser too).
+    quiet_help : str
+        Help text of ``--quiet``.
+    """
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quiet", "-q", action="store_true", help=quiet_help)
+    g.add_argument("--verbose", "-v", action="store_true",
+                   help="more detail; a traceback on unexpected failures")
+    p.add_argument("--version", action="version", version=_version(),
+                   help="print the version and exit")
+
+
+class _DeprecatedXiForm(argparse.Action):
+    """``--xi-form`` (before 0.2): stores like ``--xi-unit`` and says it is deprecated."""
+
+    def __call__(self, parser, namespace, values, option_string=None):  # noqa: D102
+        sys.stderr.write(f"{parser.prog}: warning: {option_string} is deprecated; write "
+                         f"--xi-unit {values}\n")
+        setattr(namespace, self.dest, values)
+
+
+def add_xi_unit_option(p: argparse.ArgumentParser | Any, *, dest: str = "xi_unit",
+                       what: str = "--xi") -> None:
+    """Add ``--xi-unit`` (default :data:`~invert.xi_units.DEFAULT_XI_UNIT`) and the
+    deprecated alias ``--xi-form``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser or argument group
+        Where to add them.
+    dest : str
+        Attribute name of the value.
+    what : str
+        The option(s) whose numbers the unit applies to, for the help text.
+    """
+    choices = sorted(XI_UNITS, key=lambda k: (k.startswith("2pi"), XI_UNITS[k]))
+    p.add_argument("--xi-unit", dest=dest, choices=choices, default=DEFAULT_XI_UNIT,
+                   metavar="UNIT",
+                   help=f"unit of {what}: {', '.join(XI_UNIT_CHOICES)}; 2pi-X means the "
+                        "number is 2*pi*xi in X, as the paper quotes it beside f in kHz "
+                        f"(2pi-ms) [default: {DEFAULT_XI_UNIT}]")
+    p.add_argument("--xi-form", dest=dest, choices=choices, action=_DeprecatedXiForm,
+                   help=argparse.SUPPRESS)
+
+
+def progress_enabled(quiet: bool, stream: Any = None) -> bool:
+    """Progress bars only on a terminal and never with ``--quiet``.
+
+    Parameters
+    ----------
+    quiet : bool
+        ``--quiet`` (or ``--no-progress``) was given.
+    stream : file-like, optional
+        Where the bars go (default ``sys.stderr``).
+
+    Returns
+    -------
+    bool
+    """
+    stream = sys.stderr if stream is None else stream
+    try:
+        return (not quiet) and bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+def add_threads_option(p: argparse.ArgumentParser | Any) -> None:
+    """Add ``--threads N`` (BLAS/OpenMP threads of this process; default 1).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser or argument group
+        Where to add it.
+    """
+    p.add_argument("--threads", type=int, default=1, metavar="N",
+                   help="BLAS/OpenMP threads of numpy and scipy in this process; 0 = one per "
+                        "available core. The default 1 never oversubscribes a shared machine "
+                        "(the linear algebra here is medium-sized: more threads gained little "
+                        "and, on a busy 2-core machine, cost up to 5x) [default: 1]")
+
+
+def resolve_threads(n: int) -> int:
+    """The thread count ``--threads n`` means (0: the cores this process may use).
+
+    Parameters
+    ----------
+    n : int
+        The option's value, >= 0.
+
+    Returns
+    -------
+    int
+        >= 1.
+
+    Raises
+    ------
+    ValueError
+        For n < 0.
+    """
+    if n < 0:
+        raise ValueError(f"--threads must be >= 0 (0: one per core), got {n}")
+    if n == 0:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # pragma: no cover - not on Linux
+            return max(1, os.cpu_count() or 1)
+    return int(n)
+
+
+@contextlib.contextmanager
+def limit_threads(n: int) -> Iterator[int]:
+    """Limit the BLAS and OpenMP pools of this process to ``n`` threads while inside.
+
+    Parameters
+    ----------
+    n : int
+        ``--threads`` (0: one per available core).
+
+    Yields
+    ------
+    int
+        The thread count applied.
+    """
+    from threadpoolctl import threadpool_limits
+
+    k = resolve_threads(n)
+    with threadpool_limits(limits=k):
+        yield k
+
+
+def critical_damping_warning(counts: Sequence[dict[str, int]], xi_s: Sequence[float],
+                             unit: str) -> str | None:
+    """A warning when every level puts every mode on one side of critical damping.
+
+    Parameters
+    ----------
+    counts : sequence of dict
+        Per level, roots by class (``underdamped``, ``overdamped``; zero roots ignored).
+    xi_s : sequence of float
+        ξ of each level in s.
+    unit : str
+        The ``--xi-unit`` the levels were given in (said in the advice).
+
+    Returns
+    -------
+    str or None
+        The warning, or None when some level has modes on both sides (or the levels
+        differ in side).
+    """
+    under = [int(c.get("underdamped", 0)) for c in counts]
+    over = [int(c.get("overdamped", 0)) for c in counts]
+    if not counts:
+        return None
+    shown = ", ".join(f"{x:.3g}" for x in xi_s)
+    hint = (f" (the levels were read in --xi-unit {unit}: "
+            + ("2*pi*xi in ms" if unit == "2pi-ms" else unit) + ")")
+    if all(o == 0 for o in over):
+        return (f"at every level (xi = {shown} s) every mode is underdamped: no level reaches "
+                "critical damping, so the overdamped branch (Eq. 25) is never exercised"
+                + hint)
+    if all(u == 0 for u in under):
+        return (f"at every level (xi = {shown} s) every mode is overdamped: the circle of "
+                "Eq. 11 has no underdamped mode to fit; did you mean smaller values or "
+                "another --xi-unit?" + hint)
+    return None
