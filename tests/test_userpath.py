@@ -189,3 +189,82 @@ def test_old_modes_csv_with_flags_column_reads(tmp_path):
     p = _write(tmp_path / "modes.csv", "dataset,row,re,im,flags\na,1,1.0,-0.1,zero\n")
     df = read_modes_table(p)
     assert df.mode_flags.tolist() == ["zero"]
+
+
+# ------------------------------------------------------------------ one convention
+
+
+COMMANDS = {
+    "invert": ("invert.cli", True),
+    "simulate packing": ("simulate.cli_packing", False),
+    "simulate spectrum": ("simulate.cli_spectrum", True),
+    "simulate effective-mass": ("simulate.cli_effective_mass", True),
+    "validate": ("simulate.validate", True),
+}
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_every_help_has_version_verbosity_exit_status_and_one_xi_unit(name, capsys):
+    import importlib
+
+    module, has_xi = COMMANDS[name]
+    mod = importlib.import_module(module)
+    assert mod.main(["--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    for needle in ("--version", "--quiet, -q", "--verbose, -v", "exit status: 0 success",
+                   "2 bad input"):
+        assert needle in out, (name, needle)
+    if has_xi:
+        assert "--xi-unit UNIT" in out and "[default: 2pi-ms]" in out
+        assert "--xi-form" not in out          # deprecated: accepted, not advertised
+    if name != "invert":
+        assert "--threads N" in out
+    assert mod.main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("granular-dos ")
+
+
+def test_deprecated_xi_form_still_works_and_says_so(capsys):
+    from simulate import cli_spectrum
+
+    p = cli_spectrum.get_parser()
+    args = p.parse_args(["pk", "--xi", "0.4", "--xi-form", "s", "--out", "o"])
+    assert args.xi_form == "s"
+    assert "--xi-form is deprecated; write --xi-unit s" in capsys.readouterr().err
+    assert p.parse_args(["pk", "--xi", "0.4", "--out", "o"]).xi_form == "2pi-ms"
+
+
+def test_invert_default_xi_unit_is_2pi_ms_and_said(tmp_path, capsys):
+    """2πξ = 0.2 ms given bare is ξ = 0.2e-3/(2π) s; the run says which ξ it used."""
+    src = _write(tmp_path / "a.csv", "# unit: kHz\nre,im\n1,-0.001\n2,-0.004\n3,-0.009\n")
+    out = tmp_path / "o"
+    rc, _, err = _run(capsys, src, "--out", out, "--xi", "0.2", *FAST)
+    assert rc == 0, err
+    xi = json.loads((out / "report.json").read_text())["datasets"][0]["xi"]["value"]
+    assert xi == pytest.approx(0.2e-3 / (2 * np.pi), rel=1e-12)
+    assert "xi = 3.1831e-05 s" in err
+
+
+def test_critical_damping_warning_for_one_sided_levels():
+    from invert.cli_common import critical_damping_warning
+
+    over = [{"underdamped": 0, "overdamped": 60, "zero": 2}]
+    assert "every mode is overdamped" in critical_damping_warning(over, [0.4], "s")
+    under = [{"underdamped": 30, "overdamped": 0}] * 2
+    assert "every mode is underdamped" in critical_damping_warning(under, [1e-9, 1e-8],
+                                                                   "2pi-ms")
+    mixed = [{"underdamped": 30, "overdamped": 0}, {"underdamped": 0, "overdamped": 60}]
+    assert critical_damping_warning(mixed, [1e-9, 1.0], "s") is None
+
+
+def test_threads_limit_the_blas_pools():
+    from threadpoolctl import threadpool_info
+
+    from invert.cli_common import limit_threads, progress_enabled, resolve_threads
+
+    with limit_threads(1) as k:
+        assert k == 1
+        assert all(p["num_threads"] == 1 for p in threadpool_info())
+    assert resolve_threads(0) >= 1
+    with pytest.raises(ValueError, match="--threads"):
+        resolve_threads(-1)
+    assert progress_enabled(False) is False          # pytest's stderr is not a terminal
