@@ -10,6 +10,7 @@ seconds and ratios to the baseline. The bootstrap is timed on its own.
 
 from __future__ import annotations
 
+import argparse
 import sys
 import tempfile
 import time
@@ -43,10 +44,22 @@ def _time(fn, repeat: int = 3) -> float:
     return best
 
 
+def get_parser() -> argparse.ArgumentParser:
+    """Command-line options."""
+    p = argparse.ArgumentParser(
+        prog="python benchmarks/bench_circle.py",
+        description="Time the circle fits of invert.circle on n_modes noisy modes against "
+                    "pandas.read_csv of the same modes (CPU seconds, best of 3).")
+    p.add_argument("n_modes", nargs="?", type=int, default=1_000_000,
+                   help="number of modes [default: %(default)s]")
+    p.add_argument("n_boot", nargs="?", type=int, default=1000,
+                   help="bootstrap replicates [default: %(default)s]")
+    return p
+
+
 def main(argv: list[str] | None = None) -> None:
-    argv = sys.argv[1:] if argv is None else argv
-    n = int(argv[0]) if argv else 1_000_000
-    n_boot = int(argv[1]) if len(argv) > 1 else 1000
+    args = get_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    n, n_boot = args.n_modes, args.n_boot
     om, s = _modes(n)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "modes.csv"

@@ -547,8 +547,16 @@ def table(records: list[dict], args: argparse.Namespace) -> str:
                             [r["lammps_tol"]["seconds"] for r in reached])
     b_full = growth_exponent(ns, [r["ours_full"]["seconds"] for r in records])
     rows.append("")
-    rows.append(f"growth exponent t ~ N^b: ours to {args.tol:g}: b = {b_ours:.2f}; ours to "
-                f"{args.full_tol:g}: b = {b_full:.2f}; LAMMPS to {args.tol:g}: b = {b_lmp:.2f}")
+
+    def b_text(b: float) -> str:
+        return f"{b:.2f}" if math.isfinite(b) else "n/a (needs two sizes)"
+
+    if len(set(ns)) < 2:
+        rows.append("growth exponent t ~ N^b: needs at least two sizes")
+    else:
+        rows.append(f"growth exponent t ~ N^b: ours to {args.tol:g}: b = {b_text(b_ours)}; "
+                    f"ours to {args.full_tol:g}: b = {b_text(b_full)}; LAMMPS to "
+                    f"{args.tol:g}: b = {b_text(b_lmp)}")
     rows.append("* = LAMMPS did not reach the tolerance within the cap (time shown is the cap"
                 " used); ratio then undefined.")
     rows.append("Residuals: max_i |F_net,i| / (m g) by the independent force loop; 'ours res.'"

@@ -216,6 +216,9 @@ def main(argv: list[str] | None = None) -> int:
             line += f"; speed-up wall {b['wall'] / a['wall']:.2f}x cpu {b['cpu'] / a['cpu']:.2f}x"
         print(line)
     for lab, _ in trees:
+        if len(set(args.sizes)) < 2:
+            print(f"growth exponent ({lab}): needs at least two sizes (--sizes N1 N2 ...)")
+            continue
         print(f"growth exponent ({lab}): wall t ∝ N^"
               f"{exponent(args.sizes, [summary[lab][n]['wall'] for n in args.sizes]):.2f},"
               f" cpu t ∝ N^"

@@ -268,3 +268,12 @@ def test_threads_limit_the_blas_pools():
     with pytest.raises(ValueError, match="--threads"):
         resolve_threads(-1)
     assert progress_enabled(False) is False          # pytest's stderr is not a terminal
+
+
+def test_bench_circle_help_does_not_crash():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_circle.py"), "--help"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "n_modes" in r.stdout, r.stderr
