@@ -758,7 +758,8 @@ def run(args: argparse.Namespace) -> int:
             from invert.figures import figure_bytes, make_figures
 
             figs = make_figures(table, dos, report["datasets"], units, norm=kw["norm"],
-                                log_bins=kw["log_bins"], collapse=report["collapse"])
+                                log_bins=kw["log_bins"], collapse=report["collapse"],
+                                sigma=(analysis.modes.sigma_re, analysis.modes.sigma_im))
             png: dict[str, bytes] = {}
             for name, fig in figs.items():
                 for fmt in images:

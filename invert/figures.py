@@ -95,6 +95,24 @@ def _legend_label(name: str, ds: Mapping[str, Any], units: DisplayUnits) -> str:
     return f"{name}: {units.xi_symbol} = {v * f:.4g} {units.xi_unit}"
 
 
+def _wrap(text: str, width_in: float, fontsize: float = 10.5) -> str:
+    """``text`` with each line wrapped to fit ``width_in`` inches at ``fontsize`` points."""
+    import textwrap
+
+    chars = max(20, int(width_in * 72.0 / (0.55 * fontsize)))
+    return "\n".join(textwrap.fill(line, chars) for line in text.split("\n"))
+
+
+#: At most this many counted modes per dataset get the few-modes DOS view (sticks with σ
+#: and the cumulative count instead of histograms).
+FEW_MODES = 40
+#: Above this many datasets the overlaid DOS histograms carry no error bars (dos.csv does).
+MAX_ERRORBAR_DATASETS = 3
+#: What a cup measurement sees (said beside a DOS of few modes).
+FEW_MODES_NOTE = ("A cup shaken vertically sees only the modes that couple to vertical "
+                  "shaking: counts from a few poles are not the 3N-mode DOS of the grains.")
+
+
 def _circle_xy(cx: float, cy: float, r: float, t0: float, t1: float, n: int = 721
                ) -> tuple[np.ndarray, np.ndarray]:
     t = np.linspace(t0, t1, n)
@@ -110,8 +128,13 @@ def complex_plane_figure(
     units: DisplayUnits,
     *,
     n_const_circles: int = 3,
+    sigma: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Figure:
-    """The complex plane of the measured modes (the paper's Fig. 1).
+    """The complex plane of the measured modes (the paper's Fig. 1), and each level apart.
+
+    Left, the paper's view (equal axes); right, −Im on a log scale against Re, so that
+    lightly damped levels (Im ≈ 0 on the left) and a handful of poles are readable,
+    with the given 1σ as error bars.
 
     Parameters
     ----------
@@ -125,6 +148,8 @@ def complex_plane_figure(
     n_const_circles : int
         How many circles |ω| = |ω_n| (Eq. 10) to draw, for modes spread over
         the frequency range of the most damped dataset.
+    sigma : (ndarray, ndarray), optional
+        σ(Re ω), σ(Im ω) in rad/s of each row of ``table`` (NaN: none), drawn as error bars.
 
     Returns
     -------
@@ -132,8 +157,8 @@ def complex_plane_figure(
     """
     f = units.freq_factor
     s, u = units.freq_symbol, units.freq_unit
-    fig = Figure(figsize=(7.2, 7.0), layout="constrained")
-    ax = fig.add_subplot()
+    fig = Figure(figsize=(12.0, 6.6), layout="constrained")
+    ax, axl = fig.subplots(1, 2)
     names = _names(table, datasets)
     by_name = {str(d.get("name")): d for d in datasets}
     cls = table["class"].astype(str).to_numpy()
@@ -164,6 +189,7 @@ def complex_plane_figure(
                 zorder=3)
         ax.plot(re[sel & over], im[sel & over], "D", ms=4.0, mfc="none", mew=1.0, color=c,
                 zorder=3)
+        _log_panel(axl, re, im, sel & under, sel & over, c, xi, f, sigma, xneg)
         handles.append(Line2D([], [], marker="o", ls="-", ms=4, color=c,
                               label=_legend_label(name, ds, units)))
         if np.isfinite(xi) and xi > 0:
@@ -224,11 +250,56 @@ def complex_plane_figure(
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel(f"Re {s}  ({u})")
     ax.set_ylabel(f"Im {s}  ({u})")
-    ax.set_title(f"Measured complex frequencies (convention e$^{{-i\\omega t}}$) and the circle "
-                 f"of Eq. 11\nfitted per dataset ({units.xi_symbol} in {units.xi_unit})")
-    ax.legend(handles=handles, loc="best", framealpha=0.92)
+    ax.set_title("as the paper's Fig. 1 (equal axes)", loc="left", fontsize=9.5)
     ax.grid(alpha=0.25)
+    axl.set_yscale("log")
+    axl.set_xlabel(f"Re {s}  ({u})")
+    axl.set_ylabel(f"−Im {s}  ({u}, log scale)")
+    axl.set_title("each level apart: −Im on a log scale" + (", ±1σ as given" if sigma is not
+                                                            None else ""),
+                  loc="left", fontsize=9.5)
+    axl.grid(alpha=0.25)
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, framealpha=0.92,
+               fontsize=8.5)
+    fig.suptitle(f"Measured complex frequencies (convention e$^{{-i\\omega t}}$) and the circle "
+                 f"of Eq. 11 fitted per dataset ({units.xi_symbol} in {units.xi_unit})",
+                 fontsize=10.5)
     return fig
+
+
+def _log_panel(ax: Any, re: np.ndarray, im: np.ndarray, under: np.ndarray, over: np.ndarray,
+               c: str, xi: float, f: float, sigma: tuple[np.ndarray, np.ndarray] | None,
+               xneg: bool) -> None:
+    """−Im ω on a log axis against Re ω for one dataset, with its circle of Eq. 11."""
+    pos = (under | over) & (im < 0)
+    if sigma is not None:
+        sre = np.asarray(sigma[0], dtype=float) * f
+        sim = np.asarray(sigma[1], dtype=float) * f
+        has = pos & (np.isfinite(sre) | np.isfinite(sim))
+        if np.any(has):
+            y = -im[has]
+            lo = np.minimum(np.nan_to_num(sim[has]), 0.999 * y)   # the log axis keeps y > 0
+            ax.errorbar(re[has], y, xerr=np.nan_to_num(sre[has]),
+                        yerr=[lo, np.nan_to_num(sim[has])], fmt="none", ecolor=c,
+                        elinewidth=0.8, capsize=1.5, alpha=0.8, zorder=2)
+    ax.plot(re[under & pos], -im[under & pos], "o", ms=3.2, mec="none", color=c, alpha=0.85,
+            zorder=3)
+    ax.plot(re[over & pos], -im[over & pos], "D", ms=4.0, mfc="none", mew=1.0, color=c,
+            zorder=3)
+    if np.isfinite(xi) and xi > 0 and np.any(pos):
+        r = f / xi
+        top = float(np.max(-im[pos]))
+        lo = float(np.min(-im[pos]))
+        xmax = min(r, 1.15 * float(np.max(np.abs(re[pos]), initial=0.0)))
+        x = np.linspace(0.0, xmax, 1500)[1:]
+        root = np.sqrt(np.maximum(r * r - x * x, 0.0))
+        upper = x * x / (r + root)            # −Im of the arc near 0, r − √(r² − x²), stable
+        lower = r + root                      # −Im of the far arc (ξ|ω| > √2)
+        for yy in (upper, lower):
+            keep = (yy >= 0.3 * lo) & (yy <= 3 * max(top, lo))
+            for sign in ((1.0, -1.0) if xneg else (1.0,)):
+                ax.plot(sign * np.where(keep, x, np.nan), np.where(keep, yy, np.nan), "-",
+                        lw=1.0, color=c, zorder=1)
 
 
 # --------------------------------------------------------------------------- 2. DOS
@@ -259,8 +330,15 @@ def dos_figure(
     log_bins: bool = False,
     collapse: Mapping[str, Any] | None = None,
     datasets: Sequence[str] | None = None,
+    table: pd.DataFrame | None = None,
 ) -> Figure:
     """Undamped DOS: underdamped part, overdamped part and total (Figs. 2, 3, 4).
+
+    With at most :data:`FEW_MODES` counted modes per dataset (and ``table`` given) a
+    histogram says little: the figure shows instead each mode as a stick at ω0 with its
+    1σ and the cumulative count, and says what a cup measurement sees
+    (:data:`FEW_MODES_NOTE`). With more than :data:`MAX_ERRORBAR_DATASETS` datasets the
+    overlaid histograms carry no error bars (their Poisson σ is in dos.csv).
 
     Parameters
     ----------
@@ -278,6 +356,9 @@ def dos_figure(
         ``{"ks", "pair"}``: the largest pairwise KS distance, shown in the title.
     datasets : sequence of str, optional
         Dataset order (default: order of appearance).
+    table : DataFrame, optional
+        modes.csv columns (``dataset``, ``class``, ``omega0``, ``omega0_err``), for the
+        few-modes view.
 
     Returns
     -------
@@ -286,6 +367,12 @@ def dos_figure(
     f = units.freq_factor
     yscale = 1.0 if norm == "count" else 1.0 / f  # per rad/s -> per display unit
     names = list(datasets) if datasets else list(dict.fromkeys(dos["dataset"].astype(str)))
+    if table is not None and len(table):
+        counted = table[np.isfinite(table["omega0"].to_numpy(float))]
+        per = counted.groupby(counted["dataset"].astype(str)).size()
+        if len(per) and int(per.max()) <= FEW_MODES:
+            return _few_modes_dos(counted, names, units)
+    errorbars = len(names) <= MAX_ERRORBAR_DATASETS
     fig = Figure(figsize=(7.2, 8.4), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     titles = {"underdamped": "from underdamped modes, ω0 = |ω| (Eq. 18; Fig. 2)",
@@ -307,6 +394,9 @@ def dos_figure(
             # earlier datasets drawn wider, so identical histograms (a collapse) stay visible
             lw = max(1.0, 2.6 - 1.6 * i / max(len(names) - 1, 1))
             ax.stairs(y, np.append(lo, hi[-1]), color=c, lw=lw, label=name)
+            drawn = True
+            if not errorbars:
+                continue
             # error bars dodged within the bin, one position per dataset
             shift = (i - (len(names) - 1) / 2) / max(len(names), 1) * 0.5
             if log_bins:
@@ -333,13 +423,59 @@ def dos_figure(
         fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
                    title="dataset", fontsize=8.5)
     axes[-1].set_xlabel(f"undamped frequency {units.freq_symbol}0  ({units.freq_unit})")
-    title = "Undamped density of states deduced from the damped modes (error bars: Poisson 1σ)"
+    title = ("Undamped density of states deduced from the damped modes"
+             + (" (error bars: Poisson 1σ)" if errorbars else
+                f"\n({len(names)} datasets: their Poisson 1σ is in dos.csv, not drawn)"))
     if collapse and collapse.get("ks") is not None:
         pair = collapse.get("pair") or []
-        title += (f"\ncollapse of the datasets: largest Kolmogorov–Smirnov distance of ω0 "
-                  f"D = {collapse['ks']:.3f}" + (f"\n({' vs '.join(map(str, pair))})"
+        title += (f"\ncollapse: largest Kolmogorov–Smirnov distance of ω0 between datasets "
+                  f"D = {collapse['ks']:.3f}" + (f" ({' vs '.join(map(str, pair))})"
                                                  if pair else ""))
-    fig.suptitle(title, fontsize=10.5)
+    fig.suptitle(_wrap(title, 7.0), fontsize=10.5)
+    return fig
+
+
+def _few_modes_dos(counted: pd.DataFrame, names: Sequence[str], units: DisplayUnits) -> Figure:
+    """Few modes: each counted mode a stick at ω0 ± 1σ, and the cumulative count."""
+    f = units.freq_factor
+    fig = Figure(figsize=(7.2, 4.6 + 0.35 * len(names)), layout="constrained")
+    ax, axc = fig.subplots(2, 1, sharex=True,
+                           height_ratios=[0.45 + 0.25 * len(names), 1.3])
+    lab = counted["dataset"].astype(str).to_numpy()
+    cls = counted["class"].astype(str).to_numpy()
+    w0 = counted["omega0"].to_numpy(float) * f
+    err = (counted["omega0_err"].to_numpy(float) * f if "omega0_err" in counted
+           else np.full(w0.size, np.nan))
+    for i, name in enumerate(names):
+        c = _color(i)
+        for klass, mk in (("underdamped", "o"), ("overdamped", "D")):
+            sel = (lab == name) & (cls == klass)
+            if not np.any(sel):
+                continue
+            ax.vlines(w0[sel], i - 0.32, i + 0.32, color=c, lw=1.6)
+            ax.errorbar(w0[sel], np.full(sel.sum(), float(i)),
+                        xerr=np.nan_to_num(err[sel]), fmt=mk, ms=4,
+                        mfc=c if klass == "underdamped" else "white", color=c,
+                        elinewidth=1.0, capsize=2.5)
+        sel = lab == name
+        xs = np.sort(w0[sel])
+        if xs.size:
+            axc.step(np.r_[xs[0], xs], np.r_[0, np.arange(1, xs.size + 1)], where="post",
+                     color=c, lw=1.6, label=f"{name} ({xs.size} modes)")
+    ax.set_yticks(range(len(names)), [str(n) for n in names])
+    ax.set_ylim(-0.7, len(names) - 0.3)
+    ax.set_title("each counted mode at its undamped frequency, ±1σ (filled: underdamped, "
+                 "Eq. 18; open: overdamped)", loc="left", fontsize=9)
+    ax.grid(alpha=0.25, axis="x")
+    axc.set_ylabel(f"modes below {units.freq_symbol}0 (cumulative)")
+    axc.set_xlabel(f"undamped frequency {units.freq_symbol}0  ({units.freq_unit})")
+    axc.grid(alpha=0.25)
+    axc.legend(loc="upper left", fontsize=8.5)
+    axc.text(0.99, 0.03, _wrap(FEW_MODES_NOTE, 3.6, 8), transform=axc.transAxes, ha="right",
+             va="bottom", fontsize=8, color="0.25",
+             bbox={"fc": "white", "ec": "0.8", "alpha": 0.9})
+    fig.suptitle("Undamped modes deduced from a few damped poles (a histogram would say "
+                 "little)", fontsize=10.5)
     return fig
 
 
@@ -357,7 +493,7 @@ def deviation_figure(
     ----------
     table : DataFrame
         modes.csv columns ``dataset``, ``class``, ``omega0`` (rad/s), ``dB_nn``,
-        ``dB_nn_err``, ``dB_nn_lo``, ``dB_nn_hi`` ((rad/s)²), ``flags``.
+        ``dB_nn_err``, ``dB_nn_lo``, ``dB_nn_hi`` ((rad/s)²), ``mode_flags``.
     datasets : sequence of dict
         Report dataset entries (for names and ξ in the panel titles).
     units : DisplayUnits
@@ -427,8 +563,8 @@ def deviation_figure(
         ax.set_xlabel(f"{units.freq_symbol}0  ({units.freq_unit})")
         ax.set_ylabel(units.db_label)
         ax.grid(alpha=0.25)
-    fig.suptitle("Deviation from proportional damping ΔB̃ₙₙ = ẽᵀΔB̃ẽ per mode, deduced from "
-                 "Δθₙ (Eq. 17)", fontsize=10.5)
+    fig.suptitle(_wrap("Deviation from proportional damping ΔB̃ₙₙ = ẽᵀΔB̃ẽ per mode, deduced "
+                       "from Δθₙ (Eq. 17)", fig.get_figwidth() - 0.3), fontsize=10.5)
     return fig
 
 
@@ -439,6 +575,8 @@ def xi_figure(
     table: pd.DataFrame,
     datasets: Sequence[Mapping[str, Any]],
     units: DisplayUnits,
+    *,
+    sigma: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Figure:
     """Per-mode ξ_n = −2 Im ω/|ω|² against |ω|: the proportional-damping diagnostic.
 
@@ -451,6 +589,9 @@ def xi_figure(
         (``alpha`` in 1/s, ``beta`` in s).
     units : DisplayUnits
         |ω| in the input's unit, ξ as 2πξ (cyclic) or ξ in the reciprocal unit.
+    sigma : (ndarray, ndarray), optional
+        σ(Re ω), σ(Im ω) in rad/s per row of ``table``: error bars on ξ_n, propagated to
+        first order (∂ξ_n/∂Re = 4 Re Im/|ω|⁴, ∂ξ_n/∂Im = 2(Im² − Re²)/|ω|⁴).
 
     Returns
     -------
@@ -466,14 +607,25 @@ def xi_figure(
     absw = np.abs(w)
     with np.errstate(divide="ignore", invalid="ignore"):
         xin = -2.0 * w.imag / absw**2
+        if sigma is not None:
+            sre, sim = (np.asarray(a, dtype=float) for a in sigma)
+            xin_err = np.hypot(4 * w.real * w.imag * sre,
+                               2 * (w.imag**2 - w.real**2) * sim) / absw**4
+        else:
+            xin_err = np.full(w.size, np.nan)
     for i, (ax, name) in enumerate(zip(axes, names, strict=False)):
         c = _color(i)
         sel = under & (lab == name) & np.isfinite(xin)
         ds = by_name.get(name, {})
         v, lo, hi = _xi_of(ds)
         y = xin[sel] * fx
+        ye = xin_err[sel] * fx
+        if np.any(np.isfinite(ye)):
+            ax.errorbar(absw[sel] * f, y, yerr=np.nan_to_num(ye), fmt="none", ecolor=c,
+                        elinewidth=0.7, alpha=0.6)
         ax.plot(absw[sel] * f, y, "o", ms=3, mec="none", color=c, alpha=0.8,
-                label="ξₙ of each underdamped mode")
+                label="ξₙ of each underdamped mode" + (" ±1σ" if np.any(np.isfinite(ye))
+                                                       else ""))
         est = (ds.get("xi") or {}).get("estimator", "")
         ax.set_title(_legend_label(name, ds, units) + (f" ({est})" if est else ""), loc="left",
                      fontsize=9.5)
@@ -504,11 +656,12 @@ def xi_figure(
         ax.set_visible(False)
     handles, labels = axes[0].get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labels, loc="outside lower center", ncol=len(handles),
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(len(handles), 2),
                    fontsize=8)
-    fig.suptitle("Per-mode damping ξₙ = −2 Im ωₙ/|ωₙ|² (Eq. 11 solved for ξ) against |ω|:\n"
-                 "flat at the fitted ξ under proportional damping; a slope, or a Rayleigh "
-                 "α ≠ 0, means it is not", fontsize=10.5)
+    fig.suptitle(_wrap("Per-mode damping ξₙ = −2 Im ωₙ/|ωₙ|² (Eq. 11 solved for ξ) against "
+                       "|ω|:\nflat at the fitted ξ under proportional damping; a slope, or a "
+                       "Rayleigh α ≠ 0, means it is not", fig.get_figwidth() - 0.3),
+                 fontsize=10.5)
     return fig
 
 
@@ -517,12 +670,74 @@ def _panels(n: int) -> tuple[Figure, list[Any]]:
     n = max(n, 1)
     ncol = 1 if n == 1 else 2
     nrow = int(np.ceil(n / ncol))
-    fig = Figure(figsize=(7.2 if ncol == 2 else 6.4, 2.9 * nrow + 1.0), layout="constrained")
+    fig = Figure(figsize=(7.2, 2.9 * nrow + 1.3), layout="constrained")
     axes = np.atleast_1d(fig.subplots(nrow, ncol, squeeze=False)).ravel()
     return fig, list(axes)
 
 
 # --------------------------------------------------------------------------- output
+
+
+def _text_artists(fig: Figure) -> list[Any]:
+    """Every text a draw of ``fig`` puts on the canvas (titles, labels, drawn tick labels,
+    offset texts, annotations, legend entries and titles, figure texts)."""
+    out: list[Any] = list(fig.texts)
+    legends = list(fig.legends)
+    for ax in fig.axes:
+        if not ax.get_visible():
+            continue
+        out += [ax.title, ax._left_title, ax._right_title, ax.xaxis.label, ax.yaxis.label,
+                ax.xaxis.offsetText, ax.yaxis.offsetText]
+        for axis in (ax.xaxis, ax.yaxis):
+            if not axis.get_visible():
+                continue
+            for tick in axis._update_ticks():
+                out += [tick.label1, tick.label2]
+        out += list(ax.texts)
+        if ax.get_legend() is not None:
+            legends.append(ax.get_legend())
+    for leg in legends:
+        if leg.get_visible():
+            out += [*leg.get_texts(), leg.get_title()]
+    return [t for t in out if t.get_visible() and str(t.get_text()).strip()]
+
+
+def clipped_texts(fig: Figure, *, tol: float = 0.5) -> list[str]:
+    """The texts of ``fig`` that a save would cut at the canvas edge (empty: nothing cut).
+
+    Draws the figure as :func:`save_figure` does (its rcParams, layout settled) and
+    compares each text's window extent (matplotlib's ``get_window_extent`` with the
+    renderer) with the canvas.
+
+    Parameters
+    ----------
+    fig : Figure
+        The figure.
+    tol : float
+        Allowed overhang in pixels.
+
+    Returns
+    -------
+    list of str
+        ``"'text' at x0..x1 x y0..y1 px of W x H"`` for each text not wholly inside.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    with matplotlib.rc_context(RC):
+        if not isinstance(fig.canvas, FigureCanvasAgg):
+            FigureCanvasAgg(fig)
+        _settle(fig)
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        W, H = fig.bbox.width, fig.bbox.height
+        bad = []
+        for t in _text_artists(fig):
+            bb = t.get_window_extent(renderer)
+            if bb.x0 < -tol or bb.y0 < -tol or bb.x1 > W + tol or bb.y1 > H + tol:
+                text = " ".join(str(t.get_text()).split())
+                bad.append(f"{text[:60]!r} at {bb.x0:.0f}..{bb.x1:.0f} x {bb.y0:.0f}..{bb.y1:.0f}"
+                           f" px of {W:.0f} x {H:.0f}")
+    return bad
 
 
 def _settle(fig: Figure) -> None:
@@ -532,8 +747,19 @@ def _settle(fig: Figure) -> None:
     figure differs (slightly) from later ones.
     """
     if not getattr(fig, "_granular_dos_settled", False):
+        def state() -> list:
+            return [tuple(np.round(ax.get_position().bounds, 12)) for ax in fig.axes]
+
         fig.draw_without_rendering()
         fig.draw_without_rendering()
+        for _ in range(6):           # until the layout stops moving (outside legends: slower)
+            before = state()
+            fig.draw_without_rendering()
+            if state() == before:
+                break
+        # an equal-aspect panel beside others drifts by a few 1e-5 per draw: freeze the
+        # settled layout so that every save (and format) is the same picture
+        fig.set_layout_engine("none")
         fig._granular_dos_settled = True
 
 
@@ -583,6 +809,7 @@ def make_figures(
     norm: str = "count",
     log_bins: bool = False,
     collapse: Mapping[str, Any] | None = None,
+    sigma: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Figure]:
     """All four figures, keyed by :data:`FIGURES` names.
 
@@ -596,6 +823,9 @@ def make_figures(
         The input's units.
     norm, log_bins, collapse
         As for :func:`dos_figure`.
+    sigma : (ndarray, ndarray), optional
+        σ(Re ω), σ(Im ω) in rad/s of each row of ``table`` (the input's), drawn as
+        error bars in the complex plane and on ξ_n.
 
     Returns
     -------
@@ -604,9 +834,9 @@ def make_figures(
     with matplotlib.rc_context(RC):
         names = [str(d.get("name")) for d in datasets] or None
         return {
-            "complex_plane": complex_plane_figure(table, datasets, units),
+            "complex_plane": complex_plane_figure(table, datasets, units, sigma=sigma),
             "dos": dos_figure(dos, units, norm=norm, log_bins=log_bins, collapse=collapse,
-                              datasets=names),
+                              datasets=names, table=table),
             "deviation": deviation_figure(table, datasets, units),
-            "xi_per_mode": xi_figure(table, datasets, units),
+            "xi_per_mode": xi_figure(table, datasets, units, sigma=sigma),
         }

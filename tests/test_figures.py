@@ -78,6 +78,8 @@ def _texts(fig):
         leg = ax.get_legend()
         if leg is not None:
             out += [t.get_text() for t in leg.get_texts()]
+    for leg in fig.legends:
+        out += [t.get_text() for t in leg.get_texts()]
     if fig._suptitle is not None:
         out.append(fig._suptitle.get_text())
     return "\n".join(out)
