@@ -45,7 +45,8 @@ def effective_mass_figure(results: EffectiveMass | Sequence[EffectiveMass], *,
     if unit not in _SCALE:
         raise ValueError(f"unit must be one of {sorted(_SCALE)}, got {unit!r}")
     items = [results] if isinstance(results, EffectiveMass) else list(results)
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 6.5), sharex=True)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 6.5), sharex=True,
+                                      layout="constrained")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, r in enumerate(items):
         f = np.asarray(r.omega).real / (2 * np.pi) * _SCALE[unit]
@@ -56,8 +57,9 @@ def effective_mass_figure(results: EffectiveMass | Sequence[EffectiveMass], *,
         bottom.plot(f, y.real, color=c, label=f"Re, {label}")
         bottom.plot(f, y.imag, color=c, ls="--", label=f"Im, {label}")
     ylab = r"$\tilde M / M_{\rm grains}$" if normalise else r"$\tilde M$ (kg)"
-    top.set_ylabel("|" + ylab + "|")
-    bottom.set_ylabel(ylab)
+    top.set_ylabel("|" + ylab + "|" if normalise else r"$|\tilde M|$ (kg)")
+    bottom.set_ylabel(("Re (solid), Im (dashed) of " + ylab) if normalise else
+                      r"Re $\tilde M$ (solid), Im $\tilde M$ (dashed)  (kg)")
     bottom.set_xlabel(f"frequency ({unit})")
     bottom.axhline(0.0, color="0.6", lw=0.6)
     top.set_title("Effective mass of the grains, cup driven vertically (e$^{-i\\omega t}$)")
@@ -65,7 +67,6 @@ def effective_mass_figure(results: EffectiveMass | Sequence[EffectiveMass], *,
     bottom.legend(fontsize=7, ncol=2)
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
-    fig.tight_layout()
     return fig
 
 

@@ -4,11 +4,11 @@ For every damping level of :mod:`simulate.ensemble` (K packings × the ξ list o
 Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015)) the member values and
 their mean ± standard error of the mean:
 
-(a) ξ̂/ξ − 1 (circle of Eq. 11 against the simulated ξ) and ξ̂/median(ξ_n) − 1
-    against the true per-mode ξ_n = ξ B̃_nn/ω_n0² (Eq. 6);
+(a) ξ̂/ξ − 1 (circle of Eq. 11 against the simulated ξ) and ξ̂/median(ξₙ) − 1
+    against the true per-mode ξ_n = ξ B̃ₙₙ/ω_n0² (Eq. 6);
 (b) KS and L1 distances of the recovered total DOS to the true one;
 (c) median |Δω0|/ω0 of the underdamped (Eq. 18) and overdamped (Eq. 25) modes;
-(d) Pearson r of the deduced ΔB̃_nn (Eq. 17) against the truth at ξ̂.
+(d) Pearson r of the deduced ΔB̃ₙₙ (Eq. 17) against the truth at ξ̂.
 
 Input: the ``ensemble.json`` dict (2πξ in ms, metrics dimensionless). Agg backend.
 """
@@ -32,13 +32,13 @@ from invert.figures import save_figure  # noqa: E402
 PANELS = (
     ("ξ̂ bias", "relative error", False,
      (("xi_rel_err", "ξ̂/ξ − 1 (simulated ξ)", "C0"),
-      ("xi_rel_err_vs_per_mode_median", "ξ̂/median(ξ_n) − 1 (Eq. 6)", "C1"))),
+      ("xi_rel_err_vs_per_mode_median", "ξ̂/median(ξₙ) − 1 (Eq. 6)", "C1"))),
     ("DOS error (total)", "distance to the true ω0", False,
      (("dos_ks", "KS", "C0"), ("dos_l1", "L1 of histograms", "C3"))),
     ("undamped frequencies", "median |Δω0|/ω0", True,
      (("omega0_under_median_abs", "underdamped (Eq. 18)", "C2"),
       ("omega0_over_median_abs", "overdamped (Eq. 25)", "C4"))),
-    ("ΔB̃_nn (Eq. 17) at ξ̂", "Pearson r vs truth", False,
+    ("ΔB̃ₙₙ (Eq. 17) at ξ̂", "Pearson r vs truth", False,
      (("dB_pearson_at_xi_hat", "r", "C5"),)),
 )
 

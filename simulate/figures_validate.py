@@ -7,24 +7,24 @@ CSVs read back), with the truth of the simulator beside it where it helps:
 * Fig. 1 — complex frequencies f = ω/2π (kHz) at every ξ, both members of each
   underdamped pair (ω and −ω*), overdamped roots on the −Im axis, the circles
   of Eq. 11 |f + i/(2πξ)| = 1/(2πξ) with the recovered ξ, and trajectories
-  ω_n(ξ) of a few modes (dashed, from :mod:`simulate.trajectories`);
+  ωₙ(ξ) of a few modes (dashed, from :mod:`simulate.trajectories`);
 * Fig. 2 — DOS of ω0 = |ω| from the underdamped modes (Eq. 18);
 * Fig. 3 — DOS of ω0 from the overdamped ``−`` roots (Eq. 25);
 * Fig. 4 — total DOS, all levels overlaid (they should coincide), truth in grey;
 * Fig. 5 — Δθ_n of one mode at 2πξ ≈ 0.4 ms: the circle |ω| = |ω_n| (Eq. 10,
   dashed), the circle of Eq. 11 (solid), their intersection (Eq. 26) and the
   angle to the measured root (Eqs. 16-17);
-* Fig. 6 — ΔB̃_nn (Eq. 17) against ω0 with the bounds of the method (dashed),
+* Fig. 6 — ΔB̃ₙₙ (Eq. 17) against ω0 with the bounds of the method (dashed),
   (a) the three least damped levels, (b) the others;
-* truth figure — deduced against true ΔB̃_nn (Eq. 15), recovered against true
+* truth figure — deduced against true ΔB̃ₙₙ (Eq. 15), recovered against true
   ω0, recovered ξ against the simulated one;
 * degradation figure — the comparison metrics against 2πξ (log axis): ξ̂/ξ
-  with the p16–p84 band of the true per-mode ξ_n/ξ (Eq. 6), KS and L1
-  distances of the DOS to the truth, ΔB̃_nn (Eq. 17) correlation and RMS error
+  with the p16–p84 band of the true per-mode ξₙ/ξ (Eq. 6), KS and L1
+  distances of the DOS to the truth, ΔB̃ₙₙ (Eq. 17) correlation and RMS error
   against the truth re-expressed at ξ̂, fractions inside the Fig. 6 bounds,
   median |Δω0|/ω0 of Eqs. 18 and 25 — the paper's discussion of Fig. 6.
 
-Units on the axes as the paper: f in kHz, 2πξ in ms, ΔB̃_nn/(2π)² in kHz²
+Units on the axes as the paper: f in kHz, 2πξ in ms, ΔB̃ₙₙ/(2π)² in kHz²
 (the data come in SI: rad/s, s, (rad/s)²). Every function takes plain tables
 and returns a :class:`matplotlib.figure.Figure` (Agg, no screen).
 """
@@ -141,7 +141,7 @@ def complex_plane_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, An
                     a.plot(p.real, p.imag, "--", lw=0.8, color="k")
     if trajectories:
         axes[0].plot([], [], "--", lw=0.8, color="k",
-                     label=f"trajectories ω_n(ξ) of {len(trajectories)} modes")
+                     label=f"trajectories ωₙ(ξ) of {len(trajectories)} modes")
     axes[0].plot([], [], "_", ms=6, color="0.3", label="overdamped roots (−Im axis)")
     for p, (a, (x0, x1, y0, y1)) in enumerate(zip(axes, frames, strict=True)):
         a.axhline(0, color="0.6", lw=0.6, zorder=0)
@@ -159,7 +159,9 @@ def complex_plane_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, An
     title = "Fig. 1: complex frequencies read back from the CSVs; solid: circles of Eq. 11"
     if n_below:
         title += f" ({n_below} overdamped roots lie below the frame of (a))"
-    fig.suptitle(title)
+    from invert.figures import _wrap
+
+    fig.suptitle(_wrap(title, fig.get_figwidth() - 0.4, 12))
     return fig
 
 
@@ -238,7 +240,7 @@ def dos_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], part:
     cls = table["class"].astype(str).to_numpy()
     w0 = table["omega0"].to_numpy(float) / KHZ
     ok = np.isfinite(w0)
-    outside, shown = 0, 0
+    outside, shown, n_lines = 0, 0, 0
     for k, (name, xi_t, xi_r) in enumerate(_levels(datasets)):
         sel = ok & (lab == name)
         if part != "total":
@@ -254,6 +256,7 @@ def dos_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], part:
             fc = 1.0 / (np.pi * xi_r) / 1e3    # 2/ξ as cyclic kHz
             if fc < edges[-1]:
                 ax.axvline(fc, color=_color(k), lw=0.7, ls=":")
+                n_lines += 1
         shown += 1
     what = {"underdamped": "Fig. 2: from the underdamped modes, ω0 = |ω| (Eq. 18)",
             "overdamped": "Fig. 3: from the overdamped − roots, Eq. 25",
@@ -261,14 +264,17 @@ def dos_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], part:
     title = f"Undamped DOS {what}"
     if outside:
         title += f"\n({outside} values outside the frame)"
-    if not shown:
-        ax.text(0.5, 0.5, "no overdamped modes at these ξ", transform=ax.transAxes,
-                ha="center")
+    if not shown:                     # nothing to draw: a small note, not an empty frame
+        fig.set_size_inches(6.8, 1.2)
+        ax.set_axis_off()
+        ax.text(0.5, 0.5, f"{what}: no {part} modes at these ξ", transform=ax.transAxes,
+                ha="center", va="center", color="0.3")
+        return fig
     ax.set_title(title)
     ax.set_xlabel("f0 = ω0/2π  (kHz)")
     ax.set_ylabel("modes per kHz")
     ax.set_xlim(edges[0], edges[-1])
-    if part == "underdamped":
+    if part == "underdamped" and n_lines:
         ax.plot([], [], ":", color="0.3", lw=0.7, label="2/ξ (overdamped above)")
     if ax.get_legend_handles_labels()[0]:     # an empty panel has nothing to label
         ax.legend(fontsize=7.5, framealpha=0.9)
@@ -328,21 +334,19 @@ def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any]) -> Figur
         r = abs(z)
         th_c = float(critical_angle(np.array([r * KHZ]), xi)[0])
         dx, dy = _circle(0.0, 0.0, r, -np.pi / 2, 0.0)
-        ax.plot(dx, dy, "--", color="k", lw=1.0, label=f"Eq. 10: |f| = |f_n| = {r:.3g} kHz")
+        ax.plot(dx, dy, "--", color="k", lw=1.0, label=f"Eq. 10: |f| = |fₙ| = {r:.3g} kHz")
         zc = r * np.exp(1j * th_c)
         ax.plot([0, z.real], [0, z.imag], "-", color="C3", lw=0.8)
         ax.plot([0, zc.real], [0, zc.imag], "-", color="C0", lw=0.8)
-        ax.plot(z.real, z.imag, "o", ms=8, color="C3", label="the measured mode ω_n")
+        ax.plot(z.real, z.imag, "o", ms=8, color="C3", label="the measured mode ωₙ")
         ax.plot(zc.real, zc.imag, "o", ms=8, mfc="white", color="C0",
                 label="intersection (B = K would put it here)")
         th = float(np.angle(z))
         a = np.linspace(th_c, th, 60)
-        ax.plot(0.45 * r * np.cos(a), 0.45 * r * np.sin(a), "-", color="C3", lw=1.5)
         dtheta = float(table["delta_theta"].iloc[k])
-        mid = 0.5 * (th + th_c)
-        ax.annotate(f"Δθ_n = {np.degrees(dtheta):.2f}°", (0.45 * r * np.cos(mid),
-                    0.45 * r * np.sin(mid)), xytext=(12, -4), textcoords="offset points",
-                    color="C3", fontsize=9)
+        # the angle's value in the legend: a label on the plot would sit on the modes
+        ax.plot(0.45 * r * np.cos(a), 0.45 * r * np.sin(a), "-", color="C3", lw=1.5,
+                label=f"Δθₙ = {np.degrees(dtheta):.2f}° (arc)")
         lim = 1.1 * max(r, 2 * R * 0.55)
     else:
         lim = 2.2 * R
@@ -353,7 +357,7 @@ def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any]) -> Figur
     ax.axvline(0, color="0.6", lw=0.6)
     ax.set_xlabel("Re f  (kHz)")
     ax.set_ylabel("Im f  (kHz)")
-    ax.set_title(f"Fig. 5: Δθ_n of one mode, {_label(2e3 * np.pi * float(dataset['xi']['true']))}"
+    ax.set_title(f"Fig. 5: Δθₙ of one mode, {_label(2e3 * np.pi * float(dataset['xi']['true']))}"
                  f"\n(circle of Eq. 11 from the recovered 2πξ = {2e3 * np.pi * xi:.4g} ms)")
     ax.legend(fontsize=7.5, loc="lower right", framealpha=0.9)
     return fig
@@ -363,7 +367,7 @@ def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any]) -> Figur
 
 
 def deviation_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> Figure:
-    """Fig. 6: deduced ΔB̃_nn (Eq. 17) against ω0, bounds dashed; (a) 3 lowest ξ, (b) others.
+    """Fig. 6: deduced ΔB̃ₙₙ (Eq. 17) against ω0, bounds dashed; (a) 3 lowest ξ, (b) others.
 
     Parameters
     ----------
@@ -375,7 +379,7 @@ def deviation_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]])
     Returns
     -------
     Figure
-        ΔB̃_nn/(2π)² in kHz² against f0 in kHz.
+        ΔB̃ₙₙ/(2π)² in kHz² against f0 in kHz.
     """
     levels = _levels(datasets)
     order = np.argsort([x for _, x, _ in levels], kind="stable")
@@ -408,12 +412,17 @@ def deviation_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]])
         reach = max(min(fmax, 1.0 / (np.pi * levels[k][2]) / 1e3) for k in grp)
         ax.set_xlim(0, 1.05 * reach if p else fmax)
         ax.axhline(0, color="0.6", lw=0.6)
-        ax.set_ylabel("ΔB̃_nn/(2π)²  (kHz²)")
-        ax.set_title(f"({'ab'[p]}) " + ("the three least damped levels" if p == 0 else
-                                         "the more damped levels (underdamped modes only)"))
+        ax.set_ylabel("ΔB̃ₙₙ/(2π)²  (kHz²)")
+        n_lev = len(grp)
+        first = ("the least damped level" if n_lev == 1 else
+                 f"the {'two' if n_lev == 2 else 'three'} least damped levels")
+        if len(groups) == 1:
+            first = "every level" if n_lev > 1 else "the level"
+        ax.set_title((f"({'ab'[p]}) " if len(groups) > 1 else "")
+                     + (first if p == 0 else "the more damped levels (underdamped modes only)"))
         ax.legend(fontsize=7.5, framealpha=0.9)
-    axes[-1].set_xlabel("f0 ≈ |f_n|  (kHz)")
-    fig.suptitle("Fig. 6: ΔB̃_nn deduced with Eq. 17; dashed: bounds of the method")
+    axes[-1].set_xlabel("f0 ≈ |fₙ|  (kHz)")
+    fig.suptitle("Fig. 6: ΔB̃ₙₙ deduced with Eq. 17; dashed: bounds of the method")
     return fig
 
 
@@ -441,13 +450,13 @@ def _db_panel(ax: Any, rows: pd.DataFrame, levels: list, column: str, xlabel: st
         ax.set_xlim(lim)
         ax.set_ylim(lim)
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("deduced ΔB̃_nn / ω0²  (Eq. 17)")
+    ax.set_ylabel("deduced ΔB̃ₙₙ / ω0²  (Eq. 17)")
     ax.set_title(title)
     ax.legend(fontsize=7)
 
 
 def truth_figure(rows: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> Figure:
-    """Deduced against true ΔB̃_nn, ω0 errors, recovered against simulated ξ.
+    """Deduced against true ΔB̃ₙₙ, ω0 errors, recovered against simulated ξ.
 
     Parameters
     ----------
@@ -460,16 +469,16 @@ def truth_figure(rows: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> F
     Returns
     -------
     Figure
-        (a) deduced ΔB̃_nn/ω0² against the truth, (b) against the truth referred
+        (a) deduced ΔB̃ₙₙ/ω0² against the truth, (b) against the truth referred
         to the recovered ξ, (c) |ω0 errors| against f0, (d) ξ/ξ_true.
     """
     fig = Figure(figsize=(10.5, 8.6), layout="constrained")
     (ax1, ax2), (ax3, ax4) = fig.subplots(2, 2)
     levels = _levels(datasets)
-    _db_panel(ax1, rows, levels, "dB_nn_true", "true ΔB̃_nn / ω0²  (Eq. 15)",
-              "(a) ΔB̃_nn against the truth")
+    _db_panel(ax1, rows, levels, "dB_nn_true", "true ΔB̃ₙₙ / ω0²  (Eq. 15)",
+              "(a) ΔB̃ₙₙ against the truth")
     _db_panel(ax2, rows, levels, "dB_nn_true_at_xi_rec",
-              "true ((ξ/ξ_rec) B̃_nn − ω0²) / ω0²",
+              "true ((ξ/ξ̂) B̃ₙₙ − ω0²) / ω0²",
               "(b) against the truth referred to the recovered ξ")
     lab = rows["dataset"].astype(str).to_numpy()
     cls = rows["class"].astype(str).to_numpy()
@@ -499,7 +508,7 @@ def truth_figure(rows: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> F
     ax4.errorbar(tp, rec, yerr=[np.maximum(rec - lo, 0), np.maximum(hi - rec, 0)], fmt="o",
                  color="C0", capsize=3, label="recovered ξ (95 % interval)")
     ax4.plot(tp, eff, "s", mfc="none", color="C3",
-             label="first order: same fit on ω_n0 − iξB̃_nn/2 (Eq. 6)")
+             label="first order: same fit on ωₙ₀ − iξB̃ₙₙ/2 (Eq. 6)")
     ax4.axhline(1.0, color="0.4", lw=0.8)
     ax4.set_xscale("log")
     ax4.set_xlabel("simulated 2πξ  (ms)")
@@ -532,6 +541,13 @@ def _log_minor_label(value: float, _pos: int) -> str:
     return f"{value:g}" if mantissa in (2, 3, 5, 7) else ""
 
 
+def _plot_some(ax: Any, x: np.ndarray, y: np.ndarray, *args: Any, **kw: Any) -> None:
+    """``ax.plot`` when ``y`` has a finite value: a series without data gets no legend entry."""
+    y = np.asarray(y, dtype=float)
+    if np.isfinite(y).any():
+        ax.plot(x, y, *args, **kw)
+
+
 def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     """The comparison metrics of every level against 2πξ (log axis).
 
@@ -545,7 +561,7 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     Returns
     -------
     Figure
-        (a) ξ̂/ξ (95 % interval), ξ_eff/ξ and the p16–p84 bands of ξ_n/ξ (all
+        (a) ξ̂/ξ (95 % interval), ξ_eff/ξ and the p16–p84 bands of ξₙ/ξ (all
         modes, underdamped modes; log when they span more than a factor 4);
         (b) KS and L1 distances, total and per class;
         (c) Pearson r of ΔB̃ at ξ̂ and the fractions inside the Fig. 6 bounds;
@@ -561,22 +577,22 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     rec = _series(ds, "xi", "recovered") / xt
     lo = np.array([d["xi"]["ci95"][0] for d in ds]) / xt
     hi = np.array([d["xi"]["ci95"][1] for d in ds]) / xt
-    for key, color, lab in (("per_mode_true", "0.85", "true ξ_n/ξ, all modes"),
+    for key, color, lab in (("per_mode_true", "0.85", "true ξₙ/ξ, all modes"),
                             ("per_mode_true_underdamped", "C2",
-                             "true ξ_n/ξ, underdamped modes")):
+                             "true ξₙ/ξ, underdamped modes")):
         b0 = _series(ds, "xi", key, "p16") / xt
         b1 = _series(ds, "xi", key, "p84") / xt
         med = _series(ds, "xi", key, "median") / xt
         if key == "per_mode_true":
             ax1.fill_between(tp, b0, b1, color=color, label=f"p16–p84 of {lab}")
         else:
-            ax1.plot(tp, b0, "-", color=color, lw=1.0, label=f"p16–p84 of {lab}")
-            ax1.plot(tp, b1, "-", color=color, lw=1.0)
-            ax1.plot(tp, med, ":", color=color, lw=1.0, label="their median")
+            _plot_some(ax1, tp, b0, "-", color=color, lw=1.0, label=f"p16–p84 of {lab}")
+            _plot_some(ax1, tp, b1, "-", color=color, lw=1.0)
+            _plot_some(ax1, tp, med, ":", color=color, lw=1.0, label="their median")
     ax1.errorbar(tp, rec, yerr=[np.maximum(rec - lo, 0), np.maximum(hi - rec, 0)], fmt="o",
                  color="C0", capsize=3, label="ξ̂/ξ (95 % interval)")
-    ax1.plot(tp, _series(ds, "xi", "first_order_effective") / xt, "s", mfc="none",
-             color="C3", label="ξ_eff/ξ (first order, Eq. 6)")
+    _plot_some(ax1, tp, _series(ds, "xi", "first_order_effective") / xt, "s", mfc="none",
+             color="C3", label="ξ$_{\\rm eff}$/ξ (first order, Eq. 6)")
     ax1.axhline(1.0, color="0.4", lw=0.8)
     lo_y, hi_y = ax1.get_ylim()
     if lo_y > 0 and hi_y / lo_y > 4.0:
@@ -591,9 +607,9 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     for key, color in (("total_vs_truth", "k"), ("underdamped", "C0"),
                        ("overdamped", "C3")):
         name = "total" if key == "total_vs_truth" else key
-        ax2.plot(tp, _series(ds, "dos", f"ks_{key}"), "o-", color=color, ms=4,
+        _plot_some(ax2, tp, _series(ds, "dos", f"ks_{key}"), "o-", color=color, ms=4,
                  label=f"KS {name}")
-        ax2.plot(tp, _series(ds, "dos", f"l1_{key}"), "s--", color=color, ms=4, mfc="none",
+        _plot_some(ax2, tp, _series(ds, "dos", f"l1_{key}"), "s--", color=color, ms=4, mfc="none",
                  label=f"L1 {name}")
     ax2.set_ylim(bottom=0)
     ax2.set_ylabel("distance to the true ω0 set")
@@ -601,16 +617,16 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
     ax2.legend(fontsize=7, ncol=2)
 
     at = ("dB_nn", "at_recovered_xi")
-    ax3.plot(tp, _series(ds, *at, "pearson"), "o-", color="C0", label="Pearson r at ξ̂")
-    ax3.plot(tp, _series(ds, *at, "fraction_inside_bounds"), "s-", color="C1",
+    _plot_some(ax3, tp, _series(ds, *at, "pearson"), "o-", color="C0", label="Pearson r at ξ̂")
+    _plot_some(ax3, tp, _series(ds, *at, "fraction_inside_bounds"), "s-", color="C1",
              label="deduced inside the bounds")
-    ax3.plot(tp, _series(ds, *at, "fraction_true_inside_bounds"), "^--", color="C2",
+    _plot_some(ax3, tp, _series(ds, *at, "fraction_true_inside_bounds"), "^--", color="C2",
              label="re-expressed truth inside (same modes)")
-    ax3.plot(tp, _series(ds, *at, "fraction_all_true_inside_bounds"), "v:", color="C4",
+    _plot_some(ax3, tp, _series(ds, *at, "fraction_all_true_inside_bounds"), "v:", color="C4",
              label="re-expressed truth inside (all modes)")
     ax3.axhline(1.0, color="0.6", lw=0.6)
     ax3.set_ylabel("r, fraction")
-    ax3.set_title("(c) ΔB̃_nn against the truth at ξ̂; Fig. 6 bounds")
+    ax3.set_title("(c) ΔB̃ₙₙ against the truth at ξ̂; Fig. 6 bounds")
     ax3.legend(fontsize=7)
 
     floor = 1e-17
@@ -621,7 +637,7 @@ def degradation_figure(datasets: Sequence[Mapping[str, Any]]) -> Figure:
              "ω0: median |Δω0|/ω0, underdamped"),
             (_series(ds, "omega0", "overdamped", "matched", "median_abs"), "^-C3",
              "ω0: median |Δω0|/ω0, overdamped")):
-        ax4.plot(tp, np.maximum(vals, floor), style[:-2], color=style[-2:], ms=4, label=lab)
+        _plot_some(ax4, tp, np.maximum(vals, floor), style[:-2], color=style[-2:], ms=4, label=lab)
     ax4.set_yscale("log")
     ax4.set_ylabel("relative error")
     ax4.set_title(f"(d) errors (floor {floor:g})")
