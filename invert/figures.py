@@ -747,16 +747,8 @@ def _settle(fig: Figure) -> None:
     figure differs (slightly) from later ones.
     """
     if not getattr(fig, "_granular_dos_settled", False):
-        def state() -> list:
-            return [tuple(np.round(ax.get_position().bounds, 12)) for ax in fig.axes]
-
         fig.draw_without_rendering()
         fig.draw_without_rendering()
-        for _ in range(6):           # until the layout stops moving (outside legends: slower)
-            before = state()
-            fig.draw_without_rendering()
-            if state() == before:
-                break
         # an equal-aspect panel beside others drifts by a few 1e-5 per draw: freeze the
         # settled layout so that every save (and format) is the same picture
         fig.set_layout_engine("none")
