@@ -124,6 +124,19 @@ def _fmt_value(dest: str, value: Any) -> str:
     return str(value)
 
 
+def _same_value(a: Any, b: Any) -> bool:
+    """Two option values equal (numbers to 1e-12 relative, lists element by element)."""
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        if not (isinstance(a, (list, tuple)) and isinstance(b, (list, tuple))) \
+                or len(a) != len(b):
+            return False
+        return all(_same_value(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) \
+            and not isinstance(a, bool) and not isinstance(b, bool):
+        return math.isclose(float(a), float(b), rel_tol=1e-12, abs_tol=0.0)
+    return a == b
+
+
 def apply_paper_preset(args: argparse.Namespace, explicit: set[str]) -> list[str]:
     """Set the paper's case on ``args``, except where the command line was explicit.
 
@@ -159,11 +172,22 @@ def apply_paper_preset(args: argparse.Namespace, explicit: set[str]) -> list[str
                        "radius and container are not used (the paper's case needs a packing "
                        f"of {PAPER_SPHERES} spheres).")
     packing_keys = {"spheres", "material", "radius", "width", "length", "polydispersity"}
+    if "xi" not in explicit and "xi_form" in explicit:
+        # the preset's levels are numbers in 2pi-ms: a unit given alone cannot apply to them
+        if getattr(args, "xi_form", "2pi-ms") != "2pi-ms":
+            choices.append(f"--xi-unit {args.xi_form} given without --xi: the paper's levels "
+                           "are 2πξ in ms, so they are read in 2pi-ms.")
+        explicit = set(explicit) - {"xi_form"}
     for dest, value in preset.items():
         if dest in explicit:
-            choices.append(f"{dest} = {_fmt_value(dest, getattr(args, dest, None))} given on "
-                           f"the command line (the paper preset's "
-                           f"{_fmt_value(dest, value)} not used).")
+            given = getattr(args, dest, None)
+            if _same_value(given, value):
+                choices.append(f"{dest} = {_fmt_value(dest, given)} given on the command "
+                               "line, the paper preset's value.")
+            else:
+                choices.append(f"{dest} = {_fmt_value(dest, given)} given on the command "
+                               f"line instead of the paper preset's "
+                               f"{_fmt_value(dest, value)}.")
             continue
         setattr(args, dest, list(value) if isinstance(value, list) else value)
         why = _WHY.get(dest)
