@@ -450,14 +450,62 @@ def _counts(ds: Mapping[str, Any]) -> tuple[int, int, int]:
     return int(c.get("underdamped", 0)), int(c.get("overdamped", 0)), int(c.get("zero", 0))
 
 
-def _verdict(ds: Mapping[str, Any]) -> tuple[str, str]:
+_NUM = r"([-+]?(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?)"
+
+
+def localise_reason(text: str, units: DisplayUnits) -> str:
+    """A verdict's reason (written in SI by :mod:`invert.circle`) in the input's units.
+
+    With cyclic input in kHz: the Rayleigh fit −2 Im ω = α + β|ω|² reads
+    −2 Im f = α/2π + 2πβ|f|², so α is shown as α/2π in kHz and β as 2πβ in ms (as ξ);
+    free-circle offsets in rad/s as frequencies in kHz (the f plane); the slope of ξ_n
+    with |ω| (s²) as d(2πξ_n)/d|f| in ms/kHz. Angular input in rad/s is left as it is.
+
+    Parameters
+    ----------
+    text : str
+        The reason, SI.
+    units : DisplayUnits
+        The input's units.
+
+    Returns
+    -------
+    str
+    """
+    import re
+
+    if units.freq_factor == 1.0 and units.xi_factor == 1.0:
+        return text
+    ff, fx, fu, tu = units.freq_factor, units.xi_factor, units.freq_unit, units.xi_unit
+    sym = "α/2π" if units.cyclic else "α"
+    bsym = units.xi_symbol.replace("ξ", "β")
+
+    def freq(m: re.Match) -> str:
+        return f"{float(m.group(1)) * ff:.4g} ± {float(m.group(2)) * ff:.2g} {fu}"
+
+    text = re.sub(r"α = " + _NUM + r" ± " + _NUM + r" 1/s",
+                  lambda m: f"{sym} = {float(m.group(1)) * ff:.4g} ± "
+                            f"{float(m.group(2)) * ff:.2g} {fu}", text)
+    text = re.sub(r"\(β = " + _NUM + r" s\)",
+                  lambda m: f"({bsym} = {float(m.group(1)) * fx:.4g} {tu})", text)
+    text = re.sub(_NUM + r" ± " + _NUM + r" rad/s", freq, text)
+    text = re.sub(r"slope " + _NUM + r" ± " + _NUM + r" s²",
+                  lambda m: f"slope {float(m.group(1)) * fx / ff:.4g} ± "
+                            f"{float(m.group(2)) * fx / ff:.2g} {tu}/{fu}", text)
+    return text
+
+
+def _verdict(ds: Mapping[str, Any], units: DisplayUnits | None = None) -> tuple[str, str]:
     p = ds.get("proportional_damping") or {}
     consistent = p.get("consistent")
+    reason = str(p.get("reason", ""))
+    if units is not None:
+        reason = localise_reason(reason, units)
     if p.get("tested") is False:
-        return "not tested", str(p.get("reason", ""))
+        return "not tested", reason
     word = {True: "consistent", False: "NOT consistent", None: "undecided"}.get(consistent,
                                                                                "undecided")
-    return word, str(p.get("reason", ""))
+    return word, reason
 
 
 def _collapse_text(collapse: Any, units: DisplayUnits) -> str:
@@ -519,7 +567,7 @@ def format_summary(report: Mapping[str, Any], units: DisplayUnits, *, out: str =
             mark = "*" if name == rec_name else " "
             head = f"  {sym}" if k == 0 else " " * (len(sym) + 2)
             lines.append(f"{head}  {str(name) + mark:<{width}} {xi_text(est, units)}")
-        word, reason = _verdict(ds)
+        word, reason = _verdict(ds, units)
         first = reason.split(";")[0].strip()
         more = " (…; all reasons in report.md)" if first != reason.strip() else ""
         text = f"  proportional damping: {word}" + (f" — {first}{more}" if first else "")
@@ -573,10 +621,17 @@ def _diagnostic_rows(ds: Mapping[str, Any], units: DisplayUnits) -> list[list[st
     if r:
         sig = r.get("alpha_significance", r.get("significance"))
         beta = r.get("beta")
+        ff, fu = units.freq_factor, units.freq_unit
+        a_sym = "α/2π" if units.cyclic else "α"
+        b_sym = sym.replace("ξ", "β")
+        alpha, a_err, b_err = r.get("alpha"), r.get("alpha_err"), r.get("beta_err")
         rows.append(["Rayleigh fit −2 Im ω = α + β|ω|² (α = 0 under the paper's circle)",
-                     f"α = {fmt(r.get('alpha'))} ± {fmt(r.get('alpha_err'), 2)} 1/s "
-                     f"(|α|/σ = {fmt(sig, 3)}); β = {fmt(beta)} ± {fmt(r.get('beta_err'), 2)} s"
-                     + (f" ({sym} = {fmt(beta * fx)} {tu})" if beta is not None else "")])
+                     f"{a_sym} = {fmt(None if alpha is None else alpha * ff)} ± "
+                     f"{fmt(None if a_err is None else a_err * ff, 2)} {fu} "
+                     f"(|α|/σ = {fmt(sig, 3)}); {b_sym} = "
+                     f"{fmt(None if beta is None else beta * fx)} ± "
+                     f"{fmt(None if b_err is None else b_err * fx, 2)} {tu} "
+                     f"(SI: α = {fmt(alpha)} 1/s, β = {fmt(beta)} s)"])
     fc = ds.get("free_circle") or {}
     if fc:
         bits = []
@@ -667,10 +722,15 @@ def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]], cls: str =
 FIGURE_CAPTIONS = {
     "complex_plane": "Measured complex frequencies, the fitted circle of Eq. 11 (band: 68 % "
                      "interval of ξ) and circles |ω| = const of Eq. 10 (dashed) for a few modes; "
-                     "overdamped roots lie on the negative imaginary axis.",
+                     "overdamped roots lie on the negative imaginary axis. Right: −Im on a "
+                     "log scale, so that each damping level (and a handful of poles, with "
+                     "their 1σ) can be read.",
     "dos": "Undamped density of states from the underdamped modes (Eq. 18), from the "
            "overdamped ones (Eq. 25, − branch) and their total, per dataset, with Poisson "
-           "error bars; datasets of one medium should collapse (the paper's Figs. 2–4).",
+           "error bars; datasets of one medium should collapse (the paper's Figs. 2–4). "
+           "With a few poles: each mode at its undamped frequency ± 1σ and the cumulative "
+           "count. A cup shaken vertically sees only the modes that couple to vertical "
+           "shaking: counts from a few poles are not the 3N-mode DOS of the grains.",
     "deviation": "Deviation from proportional damping ΔB̃ₙₙ (Eq. 17) against ω0, with the "
                  "largest values the method can deduce (dashed, the paper's Fig. 6).",
     "xi_per_mode": "Per-mode ξₙ = −2 Im ω/|ω|² against |ω| with the fitted ξ (line and 68 % "
@@ -699,6 +759,21 @@ def _count_rows(report: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
         u, o, z = _counts(ds)
         rows.append([str(ds.get("name")), str(ds.get("n_modes", u + o + z)), str(u), str(o),
                      str(z)])
+    return header, rows
+
+
+def _answer_rows(report: Mapping[str, Any], units: DisplayUnits
+                 ) -> tuple[list[str], list[list[str]]]:
+    """The answer, one row per dataset: ξ with its interval, modes counted, the verdict."""
+    sym = f"{units.xi_symbol} [68 %] ({units.xi_unit})"
+    header = ["dataset", sym, "estimator", "undamped modes counted", "proportional damping"]
+    rows = []
+    for ds in report.get("datasets", []):
+        est = ds.get("xi") or {}
+        n = (ds.get("n_counted") or {}).get("total")
+        word, _ = _verdict(ds, units)
+        rows.append([str(ds.get("name")), xi_text(est, units), str(est.get("estimator", "")),
+                     "" if n is None else str(n), word])
     return header, rows
 
 
@@ -741,7 +816,16 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     out = ["# granular-dos invert report", "",
            f"{sw.get('name', 'granular-dos')} {sw.get('version', '')} · created "
            f"{report.get('created', '')} · method of Johnson, Hu & Makse, PRE 91, 062208 (2015)",
-           "", "## What was read", ""]
+           "", "## Result", ""]
+    h, r = _answer_rows(report, units)
+    out += [_md_table(h, r), ""]
+    for ds in report.get("datasets", []):
+        word, reason = _verdict(ds, units)
+        out += [f"- **{ds.get('name')}: proportional damping {word}.** {reason}"]
+    out += [""]
+    if "dos" in figures:
+        out += [f"![dos]({figures['dos']})", "", FIGURE_CAPTIONS.get("dos", ""), ""]
+    out += ["## What was read", ""]
     h, r = _reading_rows(report)
     out += [_md_table(h, r), ""]
     h, r = _count_rows(report)
@@ -752,7 +836,7 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     for ds in report.get("datasets", []):
         out += [f"### {ds.get('name')}", "", _md_table(_xi_header(units), _xi_rows(ds, units)),
                 ""]
-        word, reason = _verdict(ds)
+        word, reason = _verdict(ds, units)
         out += [f"**Proportional damping: {word}.** {reason}", ""]
         diag = _diagnostic_rows(ds, units)
         if diag:
@@ -763,6 +847,8 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     out += ["## Figures", ""]
     if figures:
         for name, path in figures.items():
+            if name == "dos":
+                continue          # shown with the result
             out += [f"![{name}]({path})", "", FIGURE_CAPTIONS.get(name, ""), ""]
     else:
         out += ["(no figure format was requested)", ""]
@@ -784,7 +870,12 @@ th{background:#f2f2f2}td{font-variant-numeric:tabular-nums}
 .ok{border-color:#2a7d2a}.bad{border-color:#b03030}
 figure{margin:1rem 0}figure img,figure svg{max-width:100%;height:auto}
 figcaption{font-size:.9rem;color:#444}
-.modes{max-height:32rem;overflow:auto;display:block}
+.scroll{max-height:36rem;overflow:auto;border:1px solid #ccc;margin:.5rem 0 1rem}
+.scroll table{margin:0;border:none}
+.modes thead th{position:sticky;top:0;z-index:1;background:#f2f2f2;
+box-shadow:inset 0 -1px 0 #bbb}
+.modes td{white-space:nowrap}
+.answer td,.answer th{font-size:1rem}
 .meta{color:#555;font-size:.9rem}
 """
 
@@ -816,7 +907,17 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
              f'<p class="meta">{esc(str(sw.get("name", "granular-dos")))} '
              f'{esc(str(sw.get("version", "")))} · created {esc(str(report.get("created", "")))}'
              " · method of Johnson, Hu &amp; Makse, Phys. Rev. E 91, 062208 (2015)</p>",
-             "<h2>What was read</h2>"]
+             '<h2 id="result">Result</h2>']
+    h, r = _answer_rows(report, units)
+    parts.append(_html_table(h, r, cls="answer"))
+    for ds in report.get("datasets", []):
+        word, reason = _verdict(ds, units)
+        cls = {"consistent": "ok", "NOT consistent": "bad"}.get(word, "")
+        parts.append(f'<p class="verdict {cls}"><b>{esc(str(ds.get("name")))}: proportional '
+                     f"damping {esc(word)}.</b> {esc(reason)}</p>")
+    if "dos" in figures:
+        parts.append(_figure_html("dos", figures["dos"]))
+    parts.append("<h2>What was read</h2>")
     h, r = _reading_rows(report)
     parts.append(_html_table(h, r))
     h, r = _count_rows(report)
@@ -830,7 +931,7 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
     for ds in report.get("datasets", []):
         parts.append(f"<h3>{esc(str(ds.get('name')))}</h3>")
         parts.append(_html_table(_xi_header(units), _xi_rows(ds, units)))
-        word, reason = _verdict(ds)
+        word, reason = _verdict(ds, units)
         cls = {"consistent": "ok", "NOT consistent": "bad"}.get(word, "")
         parts.append(f'<p class="verdict {cls}"><b>Proportional damping: {esc(word)}.</b> '
                      f"{esc(reason)}</p>")
@@ -842,15 +943,22 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
         parts += ["<h2>DOS collapse</h2>", f"<p>{esc(col[0].upper() + col[1:])}.</p>"]
     parts.append("<h2>Figures</h2>")
     for name, data in figures.items():
-        cap = esc(FIGURE_CAPTIONS.get(name, name))
-        if isinstance(data, bytes):
-            b64 = base64.b64encode(data).decode("ascii")
-            img = f'<img alt="{esc(name)}" src="data:image/png;base64,{b64}">'
-        else:
-            img = data[data.find("<svg"):] if "<svg" in data else data
-        parts.append(f'<figure id="fig-{esc(name)}">{img}<figcaption>{cap}</figcaption></figure>')
+        if name != "dos":                # shown with the result
+            parts.append(_figure_html(name, data))
     h, r = _modes_display(table, units)
     parts += ["<h2>Modes</h2>",
               "<p>One row per input row, in the input's units (SI values in modes.csv).</p>",
-              _html_table(h, r, cls="modes"), "</body></html>"]
+              '<div class="scroll">' + _html_table(h, r, cls="modes") + "</div>",
+              "</body></html>"]
     return "\n".join(parts) + "\n"
+
+
+def _figure_html(name: str, data: bytes | str) -> str:
+    esc = html.escape
+    cap = esc(FIGURE_CAPTIONS.get(name, name))
+    if isinstance(data, bytes):
+        b64 = base64.b64encode(data).decode("ascii")
+        img = f'<img alt="{esc(name)}" src="data:image/png;base64,{b64}">'
+    else:
+        img = data[data.find("<svg"):] if "<svg" in data else data
+    return f'<figure id="fig-{esc(name)}">{img}<figcaption>{cap}</figcaption></figure>'

@@ -399,7 +399,12 @@ def test_sample_html_holds_figures_and_key_numbers(capsys, tmp_path):
                                                     rel=2e-4)  # 2πξ in ms (kHz input)
         word = "consistent" if d["proportional_damping"]["consistent"] else "NOT consistent"
         assert f"Proportional damping: {word}." in page
-        assert html.escape(d["proportional_damping"]["reason"]) in page
+        from invert.report import DisplayUnits, localise_reason
+
+        local = localise_reason(d["proportional_damping"]["reason"],
+                                DisplayUnits("kHz", "f"))
+        assert html.escape(local) in page          # the verdict in the input's units
+        assert " 1/s" not in local and " rad/s" not in local
     assert "spring_network.csv" in page and "kHz" in page
     assert page.count("<tr>") > 861  # the per-mode table
     for n in FIGS:

@@ -277,3 +277,20 @@ def test_bench_circle_help_does_not_crash():
     r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_circle.py"), "--help"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "n_modes" in r.stdout, r.stderr
+
+
+def test_verdict_is_written_in_the_input_units():
+    """−2 Im ω = α + β|ω|² reads −2 Im f = α/2π + 2πβ|f|²: kHz and ms beside f in kHz."""
+    from invert.report import DisplayUnits, localise_reason
+
+    si = ("Rayleigh α = 5950 ± 490 1/s (β = 4.874e-05 s) differs from 0 by 12.2σ; "
+          "free-circle centre Re c = -2000 ± 100 rad/s is off the imaginary axis by 3.1σ; "
+          "ξ_n changes with |ω| (slope -1.5e-13 ± 2.5e-14 s², -23 % across the modes)")
+    got = localise_reason(si, DisplayUnits("kHz", "f"))
+    assert f"α/2π = {5950 / (2 * np.pi * 1e3):.4g} ± {490 / (2 * np.pi * 1e3):.2g} kHz" in got
+    assert f"(2πβ = {4.874e-05 * 2 * np.pi * 1e3:.4g} ms)" in got
+    assert f"Re c = {-2000 / (2 * np.pi * 1e3):.4g} ± {100 / (2 * np.pi * 1e3):.2g} kHz" in got
+    slope = -1.5e-13 * (2 * np.pi * 1e3) ** 2
+    assert f"slope {slope:.4g} ±" in got and "ms/kHz" in got
+    assert "1/s" not in got and "rad/s" not in got
+    assert localise_reason(si, DisplayUnits("rad/s", "omega")) == si
