@@ -173,9 +173,9 @@ def get_path(d: Mapping[str, Any] | None, *keys: str) -> Any:
 
 def _xi_table(datasets: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """ξ̂ against the simulated ξ, ξ_eff and the true per-mode ξ_n (2πξ in ms)."""
-    header = ["2πξ (ms)", "ξ̂ (ms)", "95 % interval (ms)", "ξ̂/ξ − 1", "ξ_eff (ms)",
-              "ξ̂/ξ_eff − 1", "true ξ_n median, all (ms)", "ξ̂/median − 1",
-              "true ξ_n p16–p84, underdamped (ms)", "n underdamped", "estimator",
+    header = ["2πξ (ms)", "2πξ̂ (ms)", "95 % interval of 2πξ̂ (ms)", "ξ̂/ξ − 1",
+              "2πξ_eff (ms)", "ξ̂/ξ_eff − 1", "true 2πξₙ median, all (ms)", "ξ̂/median − 1",
+              "true 2πξₙ p16–p84, underdamped (ms)", "n underdamped", "estimator",
               "95 % ∩ band", "95 % ∋ ξ_eff"]
     rows = []
     for d in datasets:
@@ -307,6 +307,47 @@ def _skipped_blocks(result: Mapping[str, Any]) -> list[Block]:
                   "below):"), ("list", items)]
 
 
+def summary_items(result: Mapping[str, Any]) -> list[str]:
+    """The verdict of each damping level in one sentence (the top of the report).
+
+    Parameters
+    ----------
+    result : dict
+        ``validation.json`` (SI).
+
+    Returns
+    -------
+    list of str
+        Per level: how far ξ̂ is from the simulated ξ, whether its 95 % interval holds
+        the first-order ξ_eff and overlaps the true per-mode band, the median ω0 errors
+        and the KS distance of the total DOS to the truth; then the levels left out.
+    """
+    def pct(x: Any) -> str:
+        return "–" if x is None else f"{100 * float(x):+.1f} %"
+
+    out = []
+    for d in sorted(result.get("datasets", []), key=lambda d: float(d["two_pi_xi_ms"])):
+        x = d.get("xi") or {}
+        med = [get_path(d, "omega0", p, "matched", "median_abs")
+               for p in ("underdamped", "overdamped")]
+        ks = get_path(d, "dos", "ks_total_vs_truth")
+        holds = x.get("ci95_contains_first_order")
+        band = x.get("ci95_overlaps_band")
+        verdict = ("*ξ̂ matches the first-order truth*" if holds and band else
+                   "*ξ̂ within the per-mode spread*" if band else "*ξ̂ off the truth*")
+        eff = ("ξ_eff is undefined (overdamped modes)" if holds is None else
+               f"its 95 % interval {'holds' if holds else 'misses'} ξ_eff")
+        out.append(
+            f"2πξ = {num(d['two_pi_xi_ms'], 4)} ms: {verdict} — ξ̂ {pct(x.get('rel_err'))} "
+            f"from the simulated ξ; {eff}; the interval "
+            f"{'overlaps' if band else 'misses'} the true p16–p84 band of ξₙ; "
+            f"median |Δω0|/ω0 {num(med[0], 2)} (underdamped), {num(med[1], 2)} (overdamped);"
+            f" KS of the total DOS to the truth {num(ks, 2)}")
+    for s in result.get("skipped_levels") or []:
+        out.append(f"2πξ = {num(s['two_pi_xi_ms'], 4)} ms: left out ({s['reason']})")
+    return out
+
+
 def blocks(result: Mapping[str, Any]) -> list[Block]:
     """The report as blocks shared by the Markdown and the HTML rendering.
 
@@ -324,6 +365,8 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
     ds = result["datasets"]
     out: list[Block] = [
         ("h1", "Validation run: simulate → CSV → invert → compare with the truth"),
+        ("h2", "Summary"),
+        ("list", summary_items(result)),
         ("p", _intro(result)),
         *_skipped_blocks(result),
         ("h2", "Damping parameter ξ"),
@@ -346,7 +389,7 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
         pair = " and ".join(f"2πξ = {names.get(p, p)} ms" for p in col["pair"])
         out.append(("p", f"Collapse of the total DOS (Fig. 4): largest pairwise KS distance "
                          f"{col['ks']:.3g} ({pair})."))
-    out += [("h2", "Deviation ΔB̃_nn (Eq. 17)"), ("p", DB_TEXT),
+    out += [("h2", "Deviation ΔB̃ₙₙ (Eq. 17)"), ("p", DB_TEXT),
             ("table", *_deviation_table(ds))]
     paper = result.get("paper")
     if paper:
