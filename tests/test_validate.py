@@ -238,7 +238,7 @@ def test_eq22_outputs(eq22_run):
         data = (eq22_run / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, name
     md = (eq22_run / "validation.md").read_text()
-    assert "| 2πξ (ms) | ξ̂ (ms) |" in md and "fig6_deviation.png" in md
+    assert "| 2πξ (ms) | 2πξ̂ (ms) |" in md and "fig6_deviation.png" in md and "## Summary" in md
     rows = pd.read_csv(eq22_run / "comparison.csv")
     assert len(rows) == sum(d["counts"]["listed"] for d in doc["datasets"])
     assert doc["trajectories"]["modes"] and math.isfinite(doc["trajectories"]["xi_nc"][0])
