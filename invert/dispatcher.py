@@ -18,13 +18,17 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "validate": ("simulate.validate", "simulate -> invert -> compare with the truth"),
 }
 
-USAGE = "usage: granular-dos {" + ",".join(COMMANDS) + "} [-h] ...\n"
+USAGE = "usage: granular-dos [-h] [--version] {" + ",".join(COMMANDS) + "} ...\n"
 
 
 def _help() -> str:
     lines = [USAGE, "subcommands:"]
     lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
-    lines.append("\nRun `granular-dos COMMAND --help` for the options of one command.")
+    lines += ["", "options:", "  -h, --help  show this help and exit",
+              "  --version   print the version and exit",
+              "", "Run `granular-dos COMMAND --help` for the options of one command.",
+              "exit status: 0 success; 2 bad input or usage (one line on stderr); 1 any other "
+              "failure; 130 interrupted."]
     return "\n".join(lines) + "\n"
 
 

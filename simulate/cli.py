@@ -37,7 +37,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args or args[0] in ("-h", "--help"):
         lines = [USAGE, "subcommands:"]
         lines += [f"  {name:<15} {text}" for name, (_, text) in COMMANDS.items()]
-        lines.append("\nRun `granular-dos simulate COMMAND --help` for the options of one command.")
+        lines.append("\nRun `granular-dos simulate COMMAND --help` for the options of one command"
+                     " (each has -q, -v, --version, --threads and --xi-unit where it takes xi).")
         sys.stdout.write("\n".join(lines) + "\n")
         return 0 if args else 2
     if args[0] not in COMMANDS:

@@ -294,3 +294,13 @@ def test_verdict_is_written_in_the_input_units():
     assert f"slope {slope:.4g} ±" in got and "ms/kHz" in got
     assert "1/s" not in got and "rad/s" not in got
     assert localise_reason(si, DisplayUnits("rad/s", "omega")) == si
+
+
+def test_top_level_help_shows_version_and_exit_status(capsys):
+    from invert import dispatcher
+
+    assert dispatcher.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "--version" in out and "exit status: 0 success" in out
+    assert dispatcher.main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("granular-dos ")
