@@ -151,7 +151,7 @@ def test_classification_tolerance_of_one_or_more_exits_2(capsys, tmp_path, good_
 def test_zero_sigma_names_the_data_row_of_the_file(capsys, tmp_path):
     # before: "dataset 'a': sigma_re[3] = sigma_im[3] = 0: ..." — an index into the
     # dataset's underdamped modes, not the file's data row (7 here)
-    lines = ["dataset,re,im,re_err,im_err"]
+    lines = ["# unit: rad/s", "dataset,re,im,re_err,im_err"]
     lines += [f"b,{1e3 * k},{-10.0 * k},1,1" for k in range(1, 4)]
     lines += [f"a,{1e3 * k},{-10.0 * k},1,1" for k in range(1, 4)] + ["a,3000.5,-20,0,0"]
     path = tmp_path / "s.csv"
