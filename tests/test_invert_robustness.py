@@ -221,7 +221,9 @@ def test_an_analysis_error_names_the_file_that_holds_the_dataset(capsys, tmp_pat
         f"a,{1e3 * k},{-10.0 * k},{0 if k == 2 else 1},{0 if k == 2 else 1}\n"
         for k in range(1, 5)))
     rc, _, err = _run(capsys, good_csv, bad, "--out", tmp_path / "o", *FAST)
-    assert rc == 2 and err.startswith(f"granular-dos invert: error: {bad}, row 2: dataset 'a':")
+    *notes, last = err.strip().splitlines()      # warnings (e.g. an assumed unit) come first
+    assert all(n.startswith("granular-dos invert: warning: ") for n in notes)
+    assert rc == 2 and last.startswith(f"granular-dos invert: error: {bad}, row 2: dataset 'a':")
 
 
 # --------------------------------------------------------------------------- output folder
