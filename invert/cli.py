@@ -31,6 +31,10 @@ import numpy as np
 from invert.common.output import interruptible, one_line_usage_errors
 from invert.common.text import error_line
 
+#: --xi-unit -> seconds per unit of the given value (2π-forms divide by 2π); one table for
+#: every command
+from invert.xi_units import XI_UNITS
+
 PROG = "granular-dos invert"
 DEFAULT_OUT = "granular-dos-out"
 ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
@@ -42,11 +46,6 @@ BRANCH_SPLITS = ("auto", "count", "threshold")
 MAX_BINS = 100_000
 NORMS = ("count", "density", "area")
 
-#: --xi-unit -> seconds per unit of the given value (2π-forms divide by 2π).
-XI_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9,
-            "2pi-s": 1.0 / (2 * np.pi), "2pi-ms": 1e-3 / (2 * np.pi),
-            "2pi-us": 1e-6 / (2 * np.pi), "2pi-µs": 1e-6 / (2 * np.pi),
-            "2pi-ns": 1e-9 / (2 * np.pi)}
 
 DESCRIPTION = """\
 Invert measured complex resonance frequencies of a damped granular medium
@@ -71,7 +70,8 @@ examples:
   granular-dos invert sample_data/spring_network.csv --dataset 2pi_xi_0.2ms \\
       --out out/one-level --format json,csv,html,png,svg --force
   granular-dos invert run1.csv run2.csv --unit Hz --quantity f --convention "exp(+iwt)"
-  granular-dos invert modes.csv --xi 0.2 --xi-unit 2pi-ms     # xi known: no fit
+  granular-dos invert modes.csv --xi 0.2        # xi known, 2*pi*xi = 0.2 ms: no fit
+  granular-dos invert modes.csv --xi 3.2e-5 --xi-unit s       # the same xi in s
   granular-dos invert modes.csv --estimator bootstrap --n-boot 2000 --seed 1
 
 written into --out DIR (built in a temporary folder and moved into place):
@@ -80,7 +80,8 @@ written into --out DIR (built in a temporary folder and moved into place):
   complex_plane, dos, deviation, xi_per_mode   figures (.png by default)
 
 exit status: 0 success; 2 bad input or usage (one line on stderr naming the
-file, row, column or flag); 1 any other failure (--verbose for a traceback)."""
+file, row, column or flag); 1 any other failure (--verbose for a traceback);
+130 interrupted."""
 
 
 class UsageError(Exception):
@@ -150,12 +151,9 @@ def get_parser() -> argparse.ArgumentParser:
                         "with a suffix, e.g. 3.2e-5s, 0.2ms, 0.2 2pi-ms)")
     g.add_argument("--xi-err", metavar="VALUE", default="0",
                    help="1-sigma of the fixed xi, same unit [default: 0]")
-    g.add_argument("--xi-unit", choices=sorted(XI_UNITS, key=lambda k: (k.startswith("2pi"),
-                                                                        XI_UNITS[k])),
-                   default="s", metavar="UNIT",
-                   help="unit of --xi/--xi-err: s, ms, us, or 2pi-s, 2pi-ms, 2pi-us for "
-                        "2*pi*xi as the paper quotes it beside f in kHz (2pi-ms) "
-                        "[default: s]")
+    from invert.cli_common import add_standard_options, add_xi_unit_option
+
+    add_xi_unit_option(g, what="--xi/--xi-err (the same in every granular-dos command)")
     g.add_argument("--n-boot", type=int, default=1000, metavar="N",
                    help="bootstrap resamples (0: no bootstrap estimate) [default: %(default)s]")
     g.add_argument("--seed", type=int, default=0,
@@ -189,11 +187,7 @@ def get_parser() -> argparse.ArgumentParser:
                         + " [default: " + ",".join(DEFAULT_FORMATS) + "]")
     g.add_argument("--force", action="store_true",
                    help="replace a non-empty DIR (only once the new one is complete)")
-    v = g.add_mutually_exclusive_group()
-    v.add_argument("--quiet", "-q", action="store_true",
-                   help="no summary or progress on the terminal (warnings still go to stderr)")
-    v.add_argument("--verbose", "-v", action="store_true",
-                   help="more detail; a traceback on unexpected failures")
+    add_standard_options(g)
     return one_line_usage_errors(p)
 
 
@@ -325,6 +319,7 @@ def _concat(parts: Sequence[Any]) -> Any:
     partner = np.concatenate([np.where(m.partner >= 0, m.partner + o, -1)
                               for m, o in zip(parts, offsets, strict=True)])
     meta = {"sources": [m.source for m in parts]}
+    omega_n, omega_n_err = type(parts[0]).concat_stated(list(parts))
     return replace(
         parts[0],
         omega=np.concatenate([m.omega for m in parts]),
@@ -335,7 +330,7 @@ def _concat(parts: Sequence[Any]) -> Any:
         mode_id=np.concatenate([m.mode_id.astype(object) for m in parts]),
         partner=partner.astype(int),
         source="; ".join(m.source for m in parts),
-        meta=meta,
+        meta=meta, omega_n=omega_n, omega_n_err=omega_n_err,
     )
 
 
@@ -381,7 +376,8 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
         parts.append(ms)
         inputs.append({"path": os.fspath(path), "sha256": file_sha256(pth), "unit": ms.unit,
                        "quantity": ms.quantity, "convention": ms.convention,
-                       "n_rows": len(ms), "datasets": ms.names})
+                       "unit_assumed": bool(ms.meta.get("unit_assumed", False)),
+                       "form": ms.meta.get("form"), "n_rows": len(ms), "datasets": ms.names})
     if len(parts) > 1:
         stems = [Path(p).stem for p in paths]
         seen: dict[str, int] = {}
@@ -535,33 +531,87 @@ def _in_its_file(exc: Any, inputs: list[dict[str, Any]]) -> Any:
                       parameter=exc.parameter, dataset=exc.dataset)
 
 
-def branch_warnings(table: Any) -> list[str]:
-    """Warnings for datasets whose overdamped + roots mostly lack a − partner.
+def branch_warnings(table: Any, forms: dict[str, str] | None = None) -> list[str]:
+    """Warnings for datasets whose overdamped + roots lack a − partner, from the first one.
 
     Only the − root of an overdamped pair (|ω| > 2/ξ) counts a mode (Eq. 25), so
     + roots (|ω| < 2/ξ) beyond the number of − roots are modes missing from the
-    DOS: a wrong ``--xi``, or a file that lists only the slow root of each pair.
+    DOS: a wrong ``--xi``, a fitted ξ off the true one (a root near 2/ξ lands on the
+    wrong branch), or a file that lists only the slow root of each pair.
 
     Parameters
     ----------
     table : pandas.DataFrame
         The per-mode table (columns of ``modes.csv``: ``dataset``, ``class``, ``branch``).
+    forms : dict of str to str, optional
+        Dataset -> the input's form (``re/im``, ``omega``, ``laplace``, ``f_n/zeta``,
+        ``f_n/Q``), to fit the advice to it.
 
     Returns
     -------
     list of str
-        One line per dataset with more than max(2, 10 %) of its + roots unmatched.
+        One line per dataset with more + roots than − roots.
     """
     od = table[table["class"] == "overdamped"]
     out = []
     for name, g in od.groupby("dataset", sort=False):
         n_plus, n_minus = int((g["branch"] == "+").sum()), int((g["branch"] == "-").sum())
-        if n_plus - n_minus > max(2, 0.1 * n_plus):
-            out.append(f"dataset {name!r}: {n_plus} overdamped roots on the + branch "
-                       f"(|omega| < 2/xi) but {n_minus} on the - branch; only - roots count "
-                       f"modes (Eq. 25), so up to {n_plus - n_minus} modes are missing from "
-                       "the DOS: check xi, or whether the file lists only the slow root of "
-                       "each overdamped pair")
+        if n_plus <= n_minus:
+            continue
+        form = (forms or {}).get(name, "")
+        if form.startswith("f_n"):
+            advice = ("a row with f_n and zeta > 1 (or Q < 1/2) is counted at its f_n; these "
+                      "rows are roots given as complex values: check xi")
+        elif form == "laplace":
+            advice = ("check xi (a pole near 2/xi changes branch when xi is off), or whether "
+                      "the file lists only the slower pole s of each pair of real poles")
+        else:
+            advice = ("check xi (a root near 2/xi changes branch when xi is off), or whether "
+                      "the file lists only the slow root of each overdamped pair (list both)")
+        k = n_plus - n_minus
+        out.append(f"dataset {name!r}: {n_plus} overdamped root{'s' if n_plus > 1 else ''} on "
+                   f"the + branch (|omega| < 2/xi) but {n_minus} on the - branch; only - roots "
+                   f"count modes (Eq. 25), so {'up to ' if n_minus else ''}{k} "
+                   f"mode{'s are' if k > 1 else ' is'} missing from the DOS: {advice}")
+    return out
+
+
+def stated_fn_notes(datasets: Sequence[dict[str, Any]], units: Any) -> list[str]:
+    """Lines saying how rows that state f_n with ζ > 1 were counted, per dataset.
+
+    Parameters
+    ----------
+    datasets : sequence of dict
+        ``report.json`` dataset entries (``stated_natural_frequency``).
+    units : invert.report.DisplayUnits
+        For ξ in the input's units.
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    for ds in datasets:
+        st = ds.get("stated_natural_frequency")
+        if not st:
+            continue
+        n = st["n"]
+        text = (f"dataset {ds.get('name')!r}: {n} overdamped row{'s' if n > 1 else ''} "
+                f"(f_n with zeta > 1) counted at the stated f_n")
+        r = st.get("eq25_over_stated")
+        xr = st.get("xi_row") or {}
+        if r:
+            text += (f"; Eq. 25 at the fitted xi would give {r['min']:.3g}–{r['max']:.3g} × "
+                     "f_n" if r["min"] != r["max"] else
+                     f"; Eq. 25 at the fitted xi would give {r['min']:.3g} × f_n")
+        if st.get("n_plus_branch_at_xi"):
+            text += (f"; {st['n_plus_branch_at_xi']} of them lie on the + branch at the fitted "
+                     "xi, where Eq. 25 counts no mode")
+        if xr.get("median") is not None and st.get("xi"):
+            text += (f" (the rows imply {units.xi_symbol} = 2ζ/ω_n = "
+                     f"{xr['median'] * units.xi_factor:.4g} {units.xi_unit} (median), the fit "
+                     f"{st['xi'] * units.xi_factor:.4g} {units.xi_unit})")
+        out.append(text)
     return out
 
 
@@ -638,7 +688,12 @@ def run(args: argparse.Namespace) -> int:
         units = DisplayUnits()
     si_per_unit = 1.0 / units.freq_factor
     kw = _analysis_kwargs(args, si_per_unit)
-    progress = not args.quiet and sys.stderr.isatty()
+    from invert.cli_common import progress_enabled
+
+    progress = progress_enabled(args.quiet)
+    if kw["xi"] is not None and not args.quiet:
+        sys.stderr.write(f"{PROG}: note: --xi {args.xi} (--xi-unit {args.xi_unit}) is "
+                         f"xi = {kw['xi']:.6g} s, 2*pi*xi = {2e3 * np.pi * kw['xi']:.6g} ms\n")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -655,11 +710,12 @@ def run(args: argparse.Namespace) -> int:
     if nbins > MAX_BINS:
         raise UsageError(f"--bin-width: {args.bin_width} gives {nbins} bins (at most "
                          f"{MAX_BINS}); give a wider bin")
-    for text in branch_warnings(analysis.table):
-        user_warnings.append(text)
-        sys.stderr.write(f"{PROG}: warning: {text}\n")
+    forms = {d: i.get("form") or "" for i in inputs for d in i["datasets"]}
     full = analysis.to_dict()
     datasets = full["datasets"] if isinstance(full, dict) else full
+    for text in branch_warnings(analysis.table, forms) + stated_fn_notes(datasets, units):
+        user_warnings.append(text)
+        sys.stderr.write(f"{PROG}: warning: {text}\n")
     settings = dict(getattr(analysis, "settings", None) or {})
     settings.update(_settings(kw, modes.names))
     report = build_report(
@@ -667,6 +723,9 @@ def run(args: argparse.Namespace) -> int:
         software=software_versions(), collapse=analysis.collapse, warnings=user_warnings,
         joint=analysis.joint,
         created=datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
+        mode_ids={"dataset": analysis.table["dataset"].tolist(),
+                  "row": analysis.table["row"].tolist(),
+                  "mode_id": analysis.table["mode_id"].tolist()},
     )
     table = analysis.table
     dos = analysis.dos
@@ -687,7 +746,8 @@ def run(args: argparse.Namespace) -> int:
 
             figs = make_figures(table, dos, report["datasets"], units, norm=kw["norm"],
                                 log_bins=kw["log_bins"], collapse=report["collapse"],
-                                joint=report.get("joint"))
+                                joint=report.get("joint"),
+                                sigma=(analysis.modes.sigma_re, analysis.modes.sigma_im))
             png: dict[str, bytes] = {}
             for name, fig in figs.items():
                 for fmt in images:

@@ -10,7 +10,8 @@ and ``roots_xiK.csv`` (all 6N roots with class, matched mode, CSV row);
 ``truth.csv``, ``truth.json``; ``fig_complex_plane.png`` (Fig. 1 with the
 circles of Eq. 11 and mode trajectories) and ``fig_dos.png``.
 
-Exit status 0 on success, 2 on bad input (one-line message on stderr).
+Exit status 0 on success, 2 on bad input (one-line message on stderr), 1 on any
+other failure.
 """
 
 from __future__ import annotations
@@ -36,17 +37,28 @@ COMMAND = "simulate spectrum"
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos simulate spectrum``."""
+    from invert.cli_common import (
+        add_standard_options,
+        add_threads_option,
+        add_xi_unit_option,
+        exit_status_text,
+    )
+
     p = argparse.ArgumentParser(
         prog=PROG,
         description="K, B, undamped and damped spectra of a settled packing, with the truth "
-                    "and the measured-frequencies CSVs (Johnson, Hu & Makse 2015, Sec. III).")
+                    "and the measured-frequencies CSVs (Johnson, Hu & Makse 2015, Sec. III). "
+                    "The damped spectra are quick; the mode trajectories of the complex-plane "
+                    "figure (--trajectories, followed through critical damping) are the slow "
+                    "part: --trajectories 0 or --no-figures skips them.",
+        epilog="example: granular-dos simulate spectrum packing314 --xi 0.0008 0.08 0.4 "
+               "--unit kHz --out spectrum314   (2*pi*xi in ms). " + exit_status_text())
     p.add_argument("packing", metavar="PACKING_DIR",
                    help="folder with packing.npz and packing.json")
     p.add_argument("--xi", type=float, nargs="+", required=True,
-                   help="damping parameters (in s, or 2*pi*xi in ms with --xi-form 2pi-ms); "
-                        "each > 0 and at most 1000 s, at most 100 of them")
-    p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
-                   help="how --xi is given (default: xi in s)")
+                   help="damping parameters, in --xi-unit (default 2*pi*xi in ms, as the paper); "
+                        "each > 0 and xi at most 1000 s, at most 100 of them")
+    add_xi_unit_option(p, dest="xi_form")
     p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
                    help="B of Eq. 22 (default) or B = K exactly")
     p.add_argument("--mean-over", choices=("all", "pairs"), default="all",
@@ -75,6 +87,8 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace a non-empty folder granular-dos did not write for this "
                         "command (only once the new output is complete)")
+    add_threads_option(p)
+    add_standard_options(p)
     return one_line_usage_errors(p)
 
 
@@ -110,6 +124,7 @@ def run(args: argparse.Namespace) -> dict:
     from tqdm.auto import tqdm
 
     import simulate
+    from invert.cli_common import critical_damping_warning, progress_enabled
     from simulate.matrices import (
         damping_matrix,
         mass_normalise,
@@ -130,7 +145,7 @@ def run(args: argparse.Namespace) -> dict:
     )
     from simulate.truth import match_roots, mode_truth, write_spectrum_files
 
-    progress = not args.no_progress
+    progress = progress_enabled(getattr(args, "quiet", False) or args.no_progress)
     try:
         xis = xi_to_seconds(args.xi, args.xi_form)
     except ValueError as exc:
@@ -162,7 +177,7 @@ def run(args: argparse.Namespace) -> dict:
                        progress=progress)
     solver = DampedSolver.from_matrices(K, B, masses)
     spectra, matches = [], []
-    for xi in tqdm(xis, desc="damped spectra", unit="xi", disable=not progress):
+    for xi in tqdm(xis, desc="damped spectra", unit="xi", leave=False, disable=not progress):
         spec = solver.solve(float(xi), vectors=not args.no_match)
         matches.append(None if args.no_match else match_roots(und, spec))
         spectra.append(spec if args.no_match else _drop_vectors(spec))
@@ -196,6 +211,10 @@ def run(args: argparse.Namespace) -> dict:
         "software": {**software_versions(), "simulate": simulate.__version__},
         "arguments": {k: v for k, v in vars(args).items()},
     }
+    side = critical_damping_warning([s.counts() for s in spectra], [s.xi for s in spectra],
+                                    args.xi_form)
+    if side:
+        static["warnings"].append(side)
 
     def meta(trajs: list) -> dict:
         return {**static, "trajectories": [
@@ -221,6 +240,8 @@ def run(args: argparse.Namespace) -> dict:
                 _merge_trajectories(truth, trajs)
                 doc = write(trajs)
             _complex_plane_figure(tmp, spectra, trajs, note)
+        if side:
+            doc["critical_damping_warning"] = side
         doc["elapsed_s"] = time.perf_counter() - t0
         return doc
 
@@ -288,13 +309,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
+    from invert.cli_common import limit_threads
+
+    prog = "granular-dos simulate spectrum"
     parser = get_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
     try:
-        doc = run(args)
+        with limit_threads(args.threads):
+            doc = run(args)
     except (ValueError, OSError, KeyError) as exc:          # KeyError: malformed packing.json
         from invert.common.text import error_line
 
@@ -306,6 +331,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
         return 1
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        if args.verbose:
+            raise
+        from invert.common.text import error_line
+
+        sys.stderr.write(f"{prog}: failed: {type(exc).__name__}: {error_line(exc)} (run with "
+                         "--verbose for details)\n")
+        return 1
+    if doc.get("critical_damping_warning"):
+        sys.stderr.write(f"{prog}: warning: {doc['critical_damping_warning']}\n")
+    if args.quiet:
+        return 0
     if not args.no_progress:
         c = [e["counts"] for e in doc["xi"]]
         sys.stdout.write(f"wrote {args.out}: {doc['n_modes']} modes, "

@@ -209,7 +209,7 @@ def effective_mass(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray,
     grain = float(one @ rhs)
     dyn = _Dynamic(K, B, m)
     out = np.empty(w.size, complex)
-    for k in tqdm(range(w.size), disable=not progress, desc=f"M~ at xi={xi:.3g} s",
+    for k in tqdm(range(w.size), leave=False, disable=not progress, desc=f"M~ at xi={xi:.3g} s",
                   unit="freq"):
         wk = complex(w[k])
         if wk == 0:
@@ -333,7 +333,8 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
     change = np.inf
     next_check = check_every
     converged = False
-    bar = tqdm(total=max_steps, disable=not progress, desc=f"Lanczos M~ at xi={xi:.3g} s",
+    bar = tqdm(leave=False, total=max_steps, disable=not progress,
+               desc=f"Lanczos M~ at xi={xi:.3g} s",
                unit="step")
     breakdown = False
     for step in range(1, max_steps + 1):
@@ -411,7 +412,8 @@ def write_csv(results: EffectiveMass | Sequence[EffectiveMass], path: str | os.P
         raise ValueError("write_csv: nothing to write")
     path = Path(path)
     lines = [f"# schema: {SCHEMA}",
-             f"# convention: {CONVENTION} (Im M~ >= 0 for passive damping)",
+             f"# convention: {CONVENTION}",
+             "# passive_damping: Im M~ >= 0",
              f"# grain_mass_kg: {items[0].grain_mass:.17g}",
              "# M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1"]
     for key, value in (extra_header or {}).items():

@@ -150,7 +150,7 @@ def test_recovers_the_truth_of_an_independent_proportional_system(capsys, tmp_pa
                             "zero": 0}
     assert ds["proportional_damping"]["consistent"] is True
     modes = pd.read_csv(out / "modes.csv", keep_default_na=False, na_values=[""])
-    assert list(modes.columns)[:14] == list(cli_columns())
+    assert list(modes.columns)[:15] == list(cli_columns())
     got = np.sort(modes["omega0"].dropna().to_numpy())
     np.testing.assert_allclose(got, w0, rtol=1e-8)  # Eqs. 18 and 25, each mode once
     np.testing.assert_allclose(modes["dB_nn"].dropna(), 0.0, atol=1e-8 * w0.max() ** 2)
@@ -258,7 +258,7 @@ BAD_INPUTS = {
     "sign.csv": ("# convention: exp(-iwt)\nre,im\n1.0,0.1\n2.0,0.2\n",
                  ["row 1", "'im'", "exp(+iwt)"]),
     "empty.csv": ("", ["empty"]),
-    "few.csv": ("re,im\n1.0,-0.1\n", ["needs at least"]),
+    "few.csv": ("# unit: rad/s\nre,im\n1.0,-0.1\n", ["needs at least"]),
 }
 
 
@@ -402,7 +402,12 @@ def test_sample_html_holds_figures_and_key_numbers(capsys, tmp_path):
                                                     rel=2e-4)  # 2πξ in ms (kHz input)
         word = "consistent" if d["proportional_damping"]["consistent"] else "NOT consistent"
         assert f"Proportional damping: {word}." in page
-        assert html.escape(d["proportional_damping"]["reason"]) in page
+        from invert.report import DisplayUnits, localise_reason
+
+        local = localise_reason(d["proportional_damping"]["reason"],
+                                DisplayUnits("kHz", "f"))
+        assert html.escape(local) in page          # the verdict in the input's units
+        assert " 1/s" not in local and " rad/s" not in local
     assert "spring_network.csv" in page and "kHz" in page
     assert page.count("<tr>") > 861  # the per-mode table
     for n in FIGS:

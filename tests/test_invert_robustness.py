@@ -151,7 +151,7 @@ def test_classification_tolerance_of_one_or_more_exits_2(capsys, tmp_path, good_
 def test_zero_sigma_names_the_data_row_of_the_file(capsys, tmp_path):
     # before: "dataset 'a': sigma_re[3] = sigma_im[3] = 0: ..." — an index into the
     # dataset's underdamped modes, not the file's data row (7 here)
-    lines = ["dataset,re,im,re_err,im_err"]
+    lines = ["# unit: rad/s", "dataset,re,im,re_err,im_err"]
     lines += [f"b,{1e3 * k},{-10.0 * k},1,1" for k in range(1, 4)]
     lines += [f"a,{1e3 * k},{-10.0 * k},1,1" for k in range(1, 4)] + ["a,3000.5,-20,0,0"]
     path = tmp_path / "s.csv"
@@ -221,7 +221,9 @@ def test_an_analysis_error_names_the_file_that_holds_the_dataset(capsys, tmp_pat
         f"a,{1e3 * k},{-10.0 * k},{0 if k == 2 else 1},{0 if k == 2 else 1}\n"
         for k in range(1, 5)))
     rc, _, err = _run(capsys, good_csv, bad, "--out", tmp_path / "o", *FAST)
-    assert rc == 2 and err.startswith(f"granular-dos invert: error: {bad}, row 2: dataset 'a':")
+    *notes, last = err.strip().splitlines()      # warnings (e.g. an assumed unit) come first
+    assert all(n.startswith("granular-dos invert: warning: ") for n in notes)
+    assert rc == 2 and last.startswith(f"granular-dos invert: error: {bad}, row 2: dataset 'a':")
 
 
 # --------------------------------------------------------------------------- output folder

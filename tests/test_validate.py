@@ -103,7 +103,7 @@ def packing_dir(tmp_path_factory) -> Path:
 def proportional_run(packing_dir, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("runs") / "prop"
     rc = validate.main([str(packing_dir), "--damping", "proportional", "--xi",
-                        *map(str, TWO_PI_XI_PROP), "--xi-form", "2pi-ms", "--n-boot", "0",
+                        *map(str, TWO_PI_XI_PROP), "--xi-unit", "2pi-ms", "--n-boot", "0",
                         "--no-figures", "--quiet", "--out", str(out)])
     assert rc == 0
     return out
@@ -239,7 +239,7 @@ def test_eq22_outputs(eq22_run):
         data = (eq22_run / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, name
     md = (eq22_run / "validation.md").read_text()
-    assert "| 2πξ (ms) | ξ̂ (ms) |" in md and "fig6_deviation.png" in md
+    assert "| 2πξ (ms) | 2πξ̂ (ms) |" in md and "fig6_deviation.png" in md and "## Summary" in md
     rows = pd.read_csv(eq22_run / "comparison.csv")
     assert len(rows) == sum(d["counts"]["listed"] for d in doc["datasets"])
     assert doc["trajectories"]["modes"] and math.isfinite(doc["trajectories"]["xi_nc"][0])
