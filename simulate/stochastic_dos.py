@@ -344,7 +344,7 @@ def kpm_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
         mu[2 * k + 1] = 2.0 * np.einsum("ij,ij->j", a2, a1) - mu[1]
         a0, a1 = a1, a2
     ratio = mu / mu[0]                         # per-vector normalised moments
-    om = _grid(b, n_grid)
+    om = _grid(hi, n_grid)
     x = np.clip((om ** 2 - c) / h, -1.0, 1.0)
     theta = np.arccos(x)
 
