@@ -10,6 +10,10 @@ and ``roots_xiK.csv`` (all 6N roots with class, matched mode, CSV row);
 ``truth.csv``, ``truth.json``; ``fig_complex_plane.png`` (Fig. 1 with the
 circles of Eq. 11 and mode trajectories) and ``fig_dos.png``.
 
+``--method kpm`` / ``arnoldi`` (large packings, :mod:`simulate.spectrum_large`):
+``dos_undamped.csv`` (KPM cumulative DOS with its errors), the band's roots in
+``frequencies_xiK.csv`` (arnoldi), ``truth.json`` without per-mode truth.
+
 Exit status 0 on success, 2 on bad input (one-line message on stderr).
 """
 
@@ -38,8 +42,9 @@ def get_parser() -> argparse.ArgumentParser:
                     "and the measured-frequencies CSVs (Johnson, Hu & Makse 2015, Sec. III).")
     p.add_argument("packing", metavar="PACKING_DIR",
                    help="folder with packing.npz and packing.json")
-    p.add_argument("--xi", type=float, nargs="+", required=True,
-                   help="damping parameters (in s, or 2*pi*xi in ms with --xi-form 2pi-ms)")
+    p.add_argument("--xi", type=float, nargs="+", default=None,
+                   help="damping parameters (in s, or 2*pi*xi in ms with --xi-form 2pi-ms); "
+                        "required except with --method kpm")
     p.add_argument("--xi-form", choices=("s", "2pi-ms"), default="s",
                    help="how --xi is given (default: xi in s)")
     p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
@@ -63,6 +68,32 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="write no figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, help="output folder")
+    g = p.add_argument_group("large packings (simulate.spectrum_large)")
+    g.add_argument("--method", choices=("auto", "dense", "kpm", "arnoldi"), default="auto",
+                   help="dense: all roots and the per-mode truth; kpm: undamped DOS by the "
+                        "kernel polynomial method (no --xi); arnoldi: KPM DOS + the damped roots "
+                        "of --band by shift-invert windows; auto (default): dense up to 2000 "
+                        "spheres, else kpm or arnoldi")
+    g.add_argument("--band", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="arnoldi: roots with LO <= |omega| <= HI, in the unit of --unit")
+    g.add_argument("--im-floor", type=float, default=None,
+                   help="arnoldi: cover only Im omega >= this (< 0, unit of --unit); default: "
+                        "the proven bound Im omega >= -xi c |omega|^2 / 2, c = max b_c/k_c, "
+                        "which needs slow windows far from the roots")
+    g.add_argument("--moments", type=int, default=256,
+                   help="KPM Chebyshev moments (resolution ~ pi/moments of the band; default 256)")
+    g.add_argument("--vectors", type=int, default=16,
+                   help="KPM random vectors (statistical error ~ vectors^-1/2; default 16)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the random vectors (default 0)")
+    g.add_argument("--windows", type=int, default=4,
+                   help="arnoldi: windows of the first round (more are added until the band "
+                        "is covered; default 4)")
+    g.add_argument("--window-roots", type=int, default=40,
+                   help="arnoldi: roots per window (default 40)")
+    g.add_argument("--workers", type=int, default=1,
+                   help="arnoldi: local processes for the windows (default 1)")
+    g.add_argument("--scheduler", default=None,
+                   help="arnoldi: address of a dask.distributed scheduler for the windows")
     return p
 
 
@@ -116,15 +147,19 @@ def run(args: argparse.Namespace) -> dict:
         undamped,
         xi_to_seconds,
     )
+    from simulate.spectrum_large import choose_method
     from simulate.truth import match_roots, mode_truth, write_spectrum_files
 
     progress = not args.no_progress
-    xis = xi_to_seconds(args.xi, args.xi_form)
+    xis = xi_to_seconds(args.xi if args.xi is not None else [], args.xi_form)
     if args.trajectories < 0:
         raise ValueError(f"--trajectories must be >= 0, got {args.trajectories}")
     folder = Path(args.packing)
     pk = Packing.load(folder)
     pk.require_converged()
+    method = choose_method(args.method, pk.n, args.xi is not None, args.band is not None)
+    if method != "dense":
+        _check_large_args(args, method)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a folder")
@@ -136,6 +171,10 @@ def run(args: argparse.Namespace) -> dict:
                        full_hessian=args.full_hessian)
     save_matrix(out / "K.npz", K)
     save_matrix(out / "B.npz", B)
+    if method != "dense":
+        doc = _run_large(args, method, out, folder, pk, K, B, xis)
+        doc["elapsed_s"] = time.perf_counter() - t0
+        return doc
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         und = undamped(K, masses, B=B, vectors=True)
@@ -175,6 +214,7 @@ def run(args: argparse.Namespace) -> dict:
                                 "|omega| <= zero_omega_rtol * omega_ref (omega_ref = "
                                 "||Kt||_inf^1/2); overdamped: |Re w| <= axis_rtol |w|"},
         "warnings": [str(w.message) for w in caught],
+        "method": "dense",
         "deflated_problem_size": solver.size,
         "trajectories": [{"mode": tr.mode, "omega0": tr.omega0, "xi_nc": tr.xi_nc,
                           "lambda_n": tr.lambda_n, "g_n": tr.g_n} for tr in trajs],
@@ -189,6 +229,63 @@ def run(args: argparse.Namespace) -> dict:
     if not args.no_figures:
         _figures(out, spectra, und, trajs, note)
     doc["elapsed_s"] = time.perf_counter() - t0
+    return doc
+
+
+def _check_large_args(args: argparse.Namespace, method: str) -> None:
+    """Refuse the options the KPM / Arnoldi routes cannot honour (one clear message)."""
+    asked = [name for name, on in (("--xi-nc-modes", bool(args.xi_nc_modes.strip())),
+                                   ("--all-roots", args.all_roots)) if on]
+    if asked:
+        raise ValueError(f"{', '.join(asked)}: needs the per-mode truth, which --method "
+                         f"{method} does not compute (use --method dense)")
+    for name, val, lo in (("--moments", args.moments, 8), ("--vectors", args.vectors, 2),
+                          ("--windows", args.windows, 1), ("--window-roots", args.window_roots, 2),
+                          ("--workers", args.workers, 1)):
+        if val < lo:
+            raise ValueError(f"{name} must be >= {lo}, got {val}")
+    if args.moments % 2:
+        raise ValueError(f"--moments must be even, got {args.moments}")
+    if args.band is not None and not (0 < args.band[0] < args.band[1] < np.inf):
+        raise ValueError(f"--band {args.band[0]} {args.band[1]}: need 0 < LO < HI")
+
+
+def _run_large(args, method, out, folder, pk, K, B, xis) -> dict:
+    """The kpm / arnoldi routes (:mod:`simulate.spectrum_large`)."""
+    import simulate
+    from simulate.executor import make_executor
+    from simulate.packing import software_versions
+    from simulate.spectrum_large import damping_ratio, write_large
+
+    unit, quantity = (args.unit, "omega") if args.unit == "rad/s" else (args.unit, "f")
+    to_rad = {"rad/s": 1.0, "Hz": 2 * np.pi, "kHz": 2e3 * np.pi, "MHz": 2e6 * np.pi}[args.unit]
+    band = None if args.band is None else (args.band[0] * to_rad, args.band[1] * to_rad)
+    im_floor = None if args.im_floor is None else args.im_floor * to_rad
+    meta = {"packing": {"path": str(folder.resolve()), "n_spheres": pk.n,
+                        "sha256": {f: file_sha256(folder / f)
+                                   for f in ("packing.npz", "packing.json")}},
+            "matrices": {"K": "K.npz", "B": "B.npz", "order": "x0, y0, z0, x1, ...",
+                         "unit": "N/m", "full_hessian": bool(args.full_hessian),
+                         "damping_law": args.damping, "mean_over": args.mean_over},
+            "band_rad_s": None if band is None else list(band),
+            "xi_form_given": args.xi_form,
+            "xi_given": None if args.xi is None else [float(x) for x in args.xi],
+            "measured_csv_unit": unit,
+            "software": {**software_versions(), "simulate": simulate.__version__},
+            "arguments": {k: v for k, v in vars(args).items()}}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        with make_executor(args.workers, args.scheduler) as ex:
+            doc = write_large(out, K, B, pk.masses, method=method, xis=xis, band=band,
+                              unit=unit, quantity=quantity, n_moments=args.moments,
+                              n_vectors=args.vectors, seed=args.seed, n_windows=args.windows,
+                              window_roots=args.window_roots, im_floor=im_floor,
+                              ratio=damping_ratio(pk.contacts, args.damping, args.mean_over),
+                              executor=ex, figures=not args.no_figures,
+                              progress=not args.no_progress,
+                              meta={**meta, "warnings": []})
+    if caught:
+        doc["warnings"] = doc.get("warnings", []) + [str(w.message) for w in caught]
     return doc
 
 
@@ -257,7 +354,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = " ".join(str(exc).split())
         sys.stderr.write(f"granular-dos simulate spectrum: error: {msg}\n")
         return 2
-    if not args.no_progress:
+    if not args.no_progress and doc.get("method", "dense") == "dense":
         c = [e["counts"] for e in doc["xi"]]
         sys.stdout.write(f"wrote {args.out}: {doc['n_modes']} modes, "
                          f"{len(c)} xi values, truth.json\n")

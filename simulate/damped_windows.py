@@ -29,7 +29,10 @@ holds it, so roots found by several windows are merged (the distances of the
 duplicates are reported) and none is counted twice.
 
 Isolated DOFs (zero rows of K and B) are dropped: their roots are exact zeros,
-as in the dense route, and are not in any band with lo > 0.
+as in the dense route, and are not in any band with lo > 0. Free translations
+(common null vectors of K̃ and B̃) give defective double zeros on which ARPACK
+stalls; they are moved far above the band by a rank-t update of K̃ (Woodbury
+in the solve) and left out, as the dense route deflates them.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ import scipy.sparse.linalg as spla
 
 from invert.modes import OVERDAMPED, UNDERDAMPED
 from simulate.matrices import mass_normalise
-from simulate.spectrum import AXIS_RTOL, _inf_norm, isolated_dofs
+from simulate.spectrum import AXIS_RTOL, _inf_norm, isolated_dofs, null_translations
 
 #: default roots per window
 WINDOW_K = 40
@@ -65,6 +68,13 @@ class WindowTask:
         Roots asked for.
     seed : int
         Seed of the ARPACK start vector.
+    nulls : ndarray, shape (m, t), optional
+        Orthonormal common null vectors of K̃ and B̃ (free translations): their
+        defective double roots at ω = 0 (Jordan blocks, on which ARPACK stalls)
+        are moved to ω = ±``null_shift`` by K̃ → K̃ + null_shift² S Sᵀ
+        (Woodbury in the solve, no fill-in) and left out of the results.
+    null_shift : float
+        rad/s, far above every band asked for.
     """
 
     Kt: sp.sparray
@@ -73,6 +83,8 @@ class WindowTask:
     shift: complex
     k: int
     seed: int = 0
+    nulls: np.ndarray | None = None
+    null_shift: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -120,34 +132,59 @@ def solve_window(task: WindowTask) -> WindowResult:
     eye = sp.eye_array(m, dtype=complex, format="csc")
     lu = spla.splu(sp.csc_array(Kt + (sigma * xi) * Bt + sigma ** 2 * eye))
     xiB = xi * Bt
+    S = task.nulls if task.nulls is not None and task.nulls.size else None
+    gamma = float(task.null_shift) ** 2
+    if S is not None:                        # Woodbury: (Q + γ S Sᵀ)⁻¹
+        QS = lu.solve(np.asarray(S, dtype=complex))
+        cap = np.linalg.inv(np.eye(S.shape[1]) / gamma + S.T @ QS)
+
+    def qsolve(rhs):
+        x = lu.solve(rhs)
+        if S is not None:
+            x = x - QS @ (cap @ (S.T @ x))
+        return x
+
+    def kmul(x):
+        y = Kt @ x
+        return y if S is None else y + gamma * (S @ (S.T @ x))
 
     def opinv(r):
         r = np.asarray(r).ravel()
         a, b = r[:m], r[m:]
-        x = lu.solve(-b - xiB @ a - sigma * a)
+        x = qsolve(-b - xiB @ a - sigma * a)
         return np.concatenate([x, a + sigma * x])
 
     def amul(r):
         r = np.asarray(r).ravel()
-        return np.concatenate([r[m:], -(Kt @ r[:m]) - xiB @ r[m:]])
+        return np.concatenate([r[m:], -kmul(r[:m]) - xiB @ r[m:]])
 
     n2 = 2 * m
     k = min(task.k, n2 - 2)
     A = spla.LinearOperator((n2, n2), matvec=amul, dtype=complex)
     Op = spla.LinearOperator((n2, n2), matvec=opinv, dtype=complex)
     v0 = np.random.default_rng(task.seed).standard_normal(n2).astype(complex)
-    lam, vec = spla.eigs(A, k=k, sigma=sigma, OPinv=Op, v0=v0, which="LM", tol=0,
-                         ncv=min(n2, max(2 * k + 1, 20)))
+    try:
+        lam, vec = spla.eigs(A, k=k, sigma=sigma, OPinv=Op, v0=v0, which="LM", tol=1e-13,
+                             ncv=min(n2, max(2 * k + 1, 20)), maxiter=100)
+        converged = True
+    except spla.ArpackNoConvergence as exc:   # keep what converged, certify nothing
+        lam, vec, converged = exc.eigenvalues, exc.eigenvectors, False
     omega = 1j * lam
     dist = np.abs(omega - task.shift)
     order = np.argsort(dist)
     omega, vec, dist = omega[order], vec[:, order], dist[order]
     x = vec[:m]
-    res = (Kt @ x) + (lam[order] * xi) * (Bt @ x) + lam[order] ** 2 * x
+    res = kmul(x) + (lam[order] * xi) * (Bt @ x) + lam[order] ** 2 * x
     scale = (_inf_norm(task.Kt) + xi * np.abs(lam[order]) * _inf_norm(task.Bt)
              + np.abs(lam[order]) ** 2)
     berr = np.linalg.norm(res, axis=0) / (scale * np.linalg.norm(x, axis=0))
-    radius = float(dist[-1]) * (1.0 - 1e-9) if k < n2 - 2 else np.inf
+    if not converged or not dist.size:
+        radius = 0.0
+    else:
+        radius = float(dist[-1]) * (1.0 - 1e-9) if k < n2 - 2 else np.inf
+    if S is not None:                        # the moved null roots are not roots of Eq. 5
+        moved = np.abs(np.abs(omega) - task.null_shift) <= 1e-6 * task.null_shift
+        omega, berr = omega[~moved], berr[~moved]
     return WindowResult(shift=complex(task.shift), omega=omega, radius=radius,
                         backward_error=berr, seconds=time.perf_counter() - t0)
 
@@ -209,7 +246,7 @@ class BandSpectrum:
                 "radii_rad_s": [w.radius for w in self.windows]}
 
 
-def _samples(lo, hi, xi, beta, ratio, n_r=48, n_a=96):
+def _samples(lo, hi, xi, beta, ratio, im_floor=None, n_r=48, n_a=96):
     """Polar samples (and their cell half-diagonals) of the region where band roots can be."""
     r = np.linspace(lo, hi, n_r)
     a = np.linspace(-np.pi / 2, 0.0, n_a)
@@ -218,8 +255,11 @@ def _samples(lo, hi, xi, beta, ratio, n_r=48, n_a=96):
     depth = 0.5 * xi * beta * np.ones_like(R)
     if ratio is not None:
         depth = np.minimum(depth, 0.5 * xi * ratio * R ** 2)
+    if im_floor is not None:
+        depth = np.minimum(depth, -float(im_floor))
     keep = -p.imag <= depth + (hi - lo) / n_r + R * (np.pi / 2) / n_a
-    keep[:, 0] = True                                   # the overdamped axis
+    if im_floor is None:
+        keep[:, 0] = True                               # the overdamped axis
     dr = (hi - lo) / max(n_r - 1, 1)
     half = 0.5 * np.sqrt(dr ** 2 + (R * (np.pi / 2) / max(n_a - 1, 1)) ** 2)
     return p[keep], half[keep], float(depth.max())
@@ -227,7 +267,8 @@ def _samples(lo, hi, xi, beta, ratio, n_r=48, n_a=96):
 
 def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
                band: tuple[float, float], *, n_windows: int = 4, k: int = WINDOW_K,
-               damping_ratio: float | None = None, executor=None, max_rounds: int = 8,
+               damping_ratio: float | None = None, im_floor: float | None = None,
+               executor=None, max_rounds: int = 8,
                seed: int = 0, progress: bool = False) -> BandSpectrum:
     """Every damped root with lo ≤ |ω| ≤ hi and Re ω ≥ 0, by shift-invert windows.
 
@@ -249,6 +290,11 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
         c with B̃ ≤ c K̃ (max over contacts of b_c/k_c): bounds how deep below
         the real axis a root of modulus |ω| can lie (module docstring). None:
         only the bound λ_max(B̃) is used.
+    im_floor : float, optional
+        rad/s (< 0): cover only Im ω ≥ im_floor, the user's assertion that no
+        root of the band lies deeper (recorded in the summary; the default, the
+        bounds above, needs windows far from the roots, whose Arnoldi
+        iterations converge slowly).
     executor : Executor, optional
         Where windows run (:func:`simulate.executor.make_executor`); None: serially here.
     max_rounds : int
@@ -277,7 +323,13 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
     Kt = sp.csc_array(Kt[active][:, active])
     Bt = sp.csc_array(Bt[active][:, active])
     beta = _inf_norm(Bt)                                   # ≥ λ_max(B̃)
-    pts, half, depth = _samples(lo, hi, xi, beta, damping_ratio)
+    trans = null_translations(mass_normalise(K, masses), mass_normalise(B, masses), masses)
+    nulls = (np.stack([t[active] for t, _, _ in trans], axis=1) if trans
+             else np.zeros((active.size, 0)))
+    null_shift = 10.0 * max(np.sqrt(_inf_norm(Kt)), hi)     # far above the band
+    if im_floor is not None and not (np.isfinite(im_floor) and im_floor < 0):
+        raise ValueError(f"im_floor = {im_floor!r} rad/s must be finite and < 0")
+    pts, half, depth = _samples(lo, hi, xi, beta, damping_ratio, im_floor)
     ex = executor if executor is not None else LocalExecutor(1)
     shifts = list(locus(np.linspace(lo, hi, max(n_windows, 1) + 2)[1:-1] if n_windows > 1
                         else np.array([0.5 * (lo + hi)]), xi))
@@ -285,7 +337,8 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
     covered = False
     for rnd in range(max_rounds):
         tasks = [WindowTask(Kt=Kt, Bt=Bt, xi=float(xi), shift=complex(s), k=k,
-                            seed=seed + len(windows) + q) for q, s in enumerate(shifts)]
+                            seed=seed + len(windows) + q, nulls=nulls, null_shift=null_shift)
+                 for q, s in enumerate(shifts)]
         windows += ex.map(solve_window, tasks, desc=f"damped windows (round {rnd + 1})",
                           progress=progress)
         s = np.array([w.shift for w in windows])
@@ -295,10 +348,13 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
             covered = True
             break
         todo = pts[~inside]
-        step = max(float(np.median(r)), 1e-300)
+        step = max(float(np.median(r[r > 0])) if np.any(r > 0) else hi - lo, 1e-300)
         shifts = []
         while todo.size and len(shifts) < 4 * max(n_windows, 1):
             c = todo[np.argmin(np.abs(todo))]
+            # off the imaginary axis: a shift on it is equidistant from each mirror pair
+            # ω, −ω* (conjugate λ), which stalls ARPACK when k splits a pair
+            c = c + (0.02 * (rnd + 1)) * abs(c)
             shifts.append(c)
             todo = todo[np.abs(todo - c) > 0.7 * step]
     kept, dup_d = [], []
@@ -324,5 +380,7 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
     return BandSpectrum(xi=float(xi), band=(lo, hi), omega=omega, cls=cls, windows=windows,
                         n_duplicates=len(dup_d),
                         max_duplicate_distance=float(max(dup_d, default=0.0)), covered=covered,
-                        region={"im_floor_rad_s": -depth, "lambda_max_B_bound": beta,
+                        region={"im_floor_rad_s": -depth,
+                                "im_floor_source": "bound" if im_floor is None else "user",
+                        "lambda_max_B_bound": beta,
                                 "damping_ratio": damping_ratio, "n_samples": int(pts.size)})

@@ -72,6 +72,9 @@ class ZeroSubspace:
         its residual, capped by ‖K̃‖_∞).
     norm : float
         ‖K̃‖_∞ in (rad/s)².
+    lower : float
+        Lower bound of the spectrum in (rad/s)²: 0, or below the most negative
+        eigenvalue when K is not positive semi-definite (full Hessian).
     """
 
     active: np.ndarray
@@ -79,6 +82,7 @@ class ZeroSubspace:
     zero_modes: ZeroModes
     upper: float
     norm: float
+    lower: float = 0.0
 
 
 def _lambda_max(A: sp.sparray, norm: float, seed: int) -> float:
@@ -141,7 +145,14 @@ def zero_subspace(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = N
         basis, n_neg = v[:, keep], int(np.sum(w < -thr))
         if keep.any():
             basis, _ = np.linalg.qr(basis)
+    lower = 0.0
     if n_neg:
+        if m <= DENSE_ZERO_MAX:
+            wmin = float(w.min())
+        else:
+            wl, vl = spla.eigsh(A, k=1, which="SA", v0=rng.standard_normal(m), tol=1e-6)
+            wmin = float(wl[0]) - float(np.linalg.norm(A @ vl[:, 0] - wl[0] * vl[:, 0]))
+        lower = min(0.0, 1.05 * wmin)
         warnings.warn(f"K has {n_neg} negative eigenvalues below -{thr:.3g} (rad/s)^2: the "
                       "configuration is not a stable equilibrium for this stiffness",
                       RuntimeWarning, stacklevel=2)
@@ -154,7 +165,7 @@ def zero_subspace(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = N
                    translations=trans, other=count - int(iso.sum()) - len(trans),
                    threshold=float(thr))
     return ZeroSubspace(active=active, basis=basis, zero_modes=zm,
-                        upper=_lambda_max(A, norm, seed), norm=norm)
+                        upper=_lambda_max(A, norm, seed), norm=norm, lower=lower)
 
 
 def jackson_kernel(n_moments: int) -> np.ndarray:
@@ -325,7 +336,7 @@ def kpm_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
     if n_vectors < 2:
         raise ValueError(f"n_vectors must be >= 2, got {n_vectors}")
     zs, op, n_modes = _setup(K, masses, B, zero_rtol, seed)
-    a, b = 0.0, zs.upper
+    a, b = zs.lower, zs.upper
     lo = -0.01 * (b - a)                      # margin: the rescaled spectrum stays in (-1, 1)
     hi = b + 0.01 * (b - a)
     c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)

@@ -1,0 +1,265 @@
+"""Large-N spectra (issue 16): KPM DOS vs dense eigh, one shift-invert window vs dense eig,
+and the error of the first-order fast path (Eqs. 9, 14) against ξ.
+
+Every measurement runs in a fresh child process (``--one``) so that its peak
+memory is its own: ``tracemalloc`` peak (numpy/scipy allocations made through
+Python's allocator, incl. LAPACK work arrays that numpy owns) and the child's
+``ru_maxrss`` (all memory, incl. SuperLU's and OpenBLAS's own mallocs). The
+two routes of one N run one after the other in the same invocation, so their
+ratio is taken under the same load; the load average is printed.
+
+Networks: N = 314 is the settled packing of ``sample_data/paper``; other N are
+synthetic contact networks (:func:`simulate.matrices.random_network`: jittered
+fcc, contacts within 1.15 diameters, Hertz-like stiffness, walls and floor)
+with ~12 contacts per sphere, about twice a settled packing's, so the matvec
+and LU costs are upper estimates of a packing's; ``--packing DIR`` uses a
+settled packing instead.
+
+    python benchmarks/bench_large.py --sizes 314,1000,3000 --kpm-sizes 10000,30000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+
+def _network(n: int, packing: str | None):
+    from simulate.matrices import damping_matrix, random_network, stiffness_matrix
+
+    dirs = {314: str(ROOT / "sample_data" / "paper")}
+    for d in (packing or "").split(","):
+        if d.strip():
+            dirs[int(json.loads((Path(d) / "packing.json").read_text())["n_spheres"])] = d
+    if n in dirs:
+        from simulate.packing import Packing
+
+        pk = Packing.load(dirs[n])
+        c, m, src = pk.contacts, pk.masses, f"settled packing {Path(dirs[n]).name}"
+    elif n <= 3000:
+        c, m, _ = random_network(n, seed=1)
+        src = "synthetic random_network (seed 1)"
+    else:
+        c, m = _synthetic(n, seed=1)
+        src = "synthetic fcc network, KD-tree (seed 1)"
+    n = m.size
+    return c, m, stiffness_matrix(c, n), damping_matrix(c, n), src
+
+
+def _synthetic(n: int, seed: int = 1, radius: float = 1e-3, k_scale: float = 1e5):
+    """random_network's construction in O(N log N) (KD-tree, no periodic image), for N > 3000."""
+    from scipy.spatial import cKDTree
+
+    from simulate.contacts import Contacts
+
+    rng = np.random.default_rng(seed)
+    d = 2 * radius
+    a = d * np.sqrt(2.0)
+    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a
+    nc = max(1, int(round((n / 4) ** (1 / 3))))
+    nz = int(np.ceil(n / (4 * nc * nc)))
+    cells = np.stack(np.meshgrid(np.arange(nc), np.arange(nc), np.arange(nz), indexing="ij"),
+                     axis=-1).reshape(-1, 3)
+    sites = (cells[:, None, :] * a + basis[None]).reshape(-1, 3)
+    sites = sites[np.lexsort((sites[:, 1], sites[:, 0], sites[:, 2]))][:n]
+    pos = sites + radius + rng.normal(0, 0.02 * radius, sites.shape)
+    pairs = cKDTree(pos).query_pairs(1.15 * d, output_type="ndarray")
+    ii, jj = pairs[:, 0], pairs[:, 1]
+    dv = pos[jj] - pos[ii]
+    dist = np.linalg.norm(dv, axis=1)
+    lists = [(ii, jj, dv / dist[:, None], dist)]
+    for code, axis, sgn, sel in ((-1, 2, -1.0, pos[:, 2] < pos[:, 2].min() + 0.25 * a),
+                                 (-2, 0, -1.0, pos[:, 0] < pos[:, 0].min() + 0.25 * a),
+                                 (-3, 0, 1.0, pos[:, 0] > pos[:, 0].max() - 0.25 * a)):
+        idx = np.flatnonzero(sel)
+        nrm = np.zeros((idx.size, 3))
+        nrm[:, axis] = sgn
+        lists.append((idx, np.full(idx.size, code), nrm, np.full(idx.size, radius)))
+    i = np.concatenate([x[0] for x in lists]).astype(np.int64)
+    j = np.concatenate([x[1] for x in lists]).astype(np.int64)
+    normal = np.concatenate([x[2] for x in lists])
+    distance = np.concatenate([x[3] for x in lists]).astype(float)
+    overlap = 1e-3 * radius * rng.lognormal(0.0, 0.8, i.size)
+    stiff = k_scale * np.sqrt(overlap / (1e-3 * radius))
+    c = Contacts(i=i, j=j, normal=normal, overlap=overlap, force=(2 / 3) * stiff * overlap,
+                 stiffness=stiff, distance=distance)
+    return c, np.full(n, 7800.0 * 4 / 3 * np.pi * radius ** 3)
+
+
+def one(kind: str, n: int, args) -> dict:
+    """One measurement in this (fresh) process."""
+    from simulate.damped_windows import WindowTask, locus, solve_window
+    from simulate.matrices import mass_normalise
+    from simulate.spectrum import DampedSolver, isolated_dofs, undamped
+    from simulate.stochastic_dos import kpm_dos
+
+    c, m, K, B, src = _network(n, args.packing)
+    xi = args.xi_2pi_ms * 1e-3 / (2 * np.pi)
+    out = {"kind": kind, "N": int(m.size), "dof": int(3 * m.size), "network": src,
+           "nnz_K": int(K.nnz)}
+    tracemalloc.start()
+    t0, c0 = time.perf_counter(), time.process_time()
+    if kind == "kpm":
+        est = kpm_dos(K, m, B=B, n_moments=args.moments, n_vectors=args.vectors, seed=0)
+        out.update(zero=est.zero_modes.count, bound=est.error_bound(), n_modes=est.n_modes,
+                   trunc=est.truncation_error, stderr=float(est.stderr.max()))
+        np.savez(args.tmp / f"kpm_{n}.npz", omega=est.omega, cum=est.cumulative)
+    elif kind == "eigh":
+        u = undamped(K, m, B=B)
+        np.save(args.tmp / f"eigh_{n}.npy", u.omega0[u.nonzero])
+        out.update(zero=u.zero_modes.count)
+    elif kind in ("window", "eig"):
+        Kt, Bt = mass_normalise(K, m), mass_normalise(B, m)
+        act = np.flatnonzero(~isolated_dofs(Kt, Bt))
+        w_mid = float(np.sqrt(0.25 * np.abs(Kt).sum(axis=1).max()))      # ≈ mid-spectrum
+        shift = complex(locus(np.array([w_mid]), xi)[0])
+        if kind == "window":
+            r = solve_window(WindowTask(Kt=Kt[act][:, act], Bt=Bt[act][:, act], xi=xi,
+                                        shift=shift, k=args.window_k))
+            np.save(args.tmp / f"window_{n}.npy", r.omega)
+            out.update(k=args.window_k, radius=r.radius, berr=float(r.backward_error.max()))
+        else:
+            spec = DampedSolver.from_matrices(K, B, m).solve(xi)
+            np.save(args.tmp / f"eig_{n}.npy", spec.omega)
+    out["wall_s"] = time.perf_counter() - t0
+    out["cpu_s"] = time.process_time() - c0
+    out["traced_peak_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
+    tracemalloc.stop()
+    out["maxrss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def run_child(kind, n, args) -> dict:
+    cmd = [sys.executable, __file__, "--one", kind, str(n), "--tmp", str(args.tmp),
+           "--moments", str(args.moments), "--vectors", str(args.vectors),
+           "--window-k", str(args.window_k), "--xi-2pi-ms", str(args.xi_2pi_ms)]
+    if args.packing:
+        cmd += ["--packing", args.packing]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": str(args.threads)}
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    if res.returncode:
+        sys.stderr.write(res.stderr[-2000:])
+        return {"kind": kind, "N": n, "failed": True}
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def fast_path_table(args) -> list[dict]:
+    from simulate.first_order import fast_path_error
+
+    c, m, K, B, src = _network(314, None)
+    tp = np.array([0.01, 0.02, 0.04, 0.1, 0.2, 0.4, 0.8])             # 2πξ in ms (Fig. 1)
+    rows = []
+    for form in ("eq14", "modal"):
+        t = fast_path_error(K, B, m, tp * 1e-3 / (2 * np.pi), form=form).table()
+        t.insert(0, "form", form)
+        rows += t.to_dict("records")
+    return rows
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", default="314,1000,2000,3000",
+                   help="N with KPM and dense eigh side by side")
+    p.add_argument("--kpm-sizes", default="", help="N with KPM only")
+    p.add_argument("--window-sizes", default="314,1000", help="N with window and dense eig")
+    p.add_argument("--window-only-sizes", default="", help="N with the window only")
+    p.add_argument("--moments", type=int, default=256)
+    p.add_argument("--vectors", type=int, default=16)
+    p.add_argument("--window-k", type=int, default=40)
+    p.add_argument("--xi-2pi-ms", type=float, default=0.04)
+    p.add_argument("--threads", type=int, default=1, help="OPENBLAS_NUM_THREADS of the children")
+    p.add_argument("--packing", default=None,
+                   help="comma-separated settled packing folders, used for their own N")
+    p.add_argument("--no-fast-path", action="store_true")
+    p.add_argument("--tmp", type=Path, default=Path("/tmp/bench_large"))
+    p.add_argument("--one", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
+    args = p.parse_args()
+    args.tmp.mkdir(parents=True, exist_ok=True)
+    if args.one:
+        print(json.dumps(one(args.one[0], int(args.one[1]), args)))
+        return 0
+    def ints(s):
+        return [int(float(x)) for x in s.split(",") if x.strip()]
+
+    load = os.getloadavg()
+    print(f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; OPENBLAS_NUM_THREADS="
+          f"{args.threads}; {os.cpu_count()} cores; KPM {args.moments} moments, "
+          f"{args.vectors} vectors; window k = {args.window_k}; 2πξ = {args.xi_2pi_ms} ms")
+    results = {"load": load, "threads": args.threads, "undamped": [], "damped": []}
+    print("\n| N | DOF | network | KPM wall s | KPM CPU s | KPM traced MB | KPM maxrss MB | "
+          "eigh wall s | eigh CPU s | eigh traced MB | eigh maxrss MB | CPU ratio eigh/KPM | "
+          "max CDF diff (modes) | stated bound | fraction |")
+    print("|" + "---|" * 15)
+    for n in ints(args.sizes) + ints(args.kpm_sizes):
+        k = run_child("kpm", n, args)
+        e = run_child("eigh", n, args) if n in ints(args.sizes) else None
+        row = {"kpm": k, "eigh": e}
+        if e and not e.get("failed") and not k.get("failed"):
+            d = np.load(args.tmp / f"kpm_{n}.npz")
+            w = np.sort(np.load(args.tmp / f"eigh_{n}.npy"))
+            pts = np.concatenate([d["omega"], w, w * (1 - 1e-12)])
+            ks = float(np.max(np.abs(np.interp(pts, d["omega"], d["cum"])
+                                     - np.searchsorted(w, pts, side="right"))))
+            row["ks"] = ks
+            print(f"| {k['N']} | {k['dof']} | {k['network'][:9]} | {k['wall_s']:.2f} | "
+                  f"{k['cpu_s']:.2f} | {k['traced_peak_MB']:.0f} | {k['maxrss_MB']:.0f} | "
+                  f"{e['wall_s']:.2f} | {e['cpu_s']:.2f} | {e['traced_peak_MB']:.0f} | "
+                  f"{e['maxrss_MB']:.0f} | {e['cpu_s'] / k['cpu_s']:.1f} | {ks:.1f} | "
+                  f"{k['bound']:.1f} | {ks / k['n_modes']:.4f} |", flush=True)
+        elif not k.get("failed"):
+            print(f"| {k['N']} | {k['dof']} | {k['network'][:9]} | {k['wall_s']:.2f} | "
+                  f"{k['cpu_s']:.2f} | {k['traced_peak_MB']:.0f} | {k['maxrss_MB']:.0f} | — | — "
+                  f"| — | — | — | — | {k['bound']:.1f} | — |", flush=True)
+        results["undamped"].append(row)
+    print("\n| N | DOF | window wall s | window CPU s | window traced MB | window maxrss MB | "
+          "eig wall s | eig CPU s | eig traced MB | eig maxrss MB | CPU ratio eig/window | "
+          "max rel. diff of the k roots | backward error |")
+    print("|" + "---|" * 13)
+    for n in ints(args.window_sizes) + ints(args.window_only_sizes):
+        wv = run_child("window", n, args)
+        e = run_child("eig", n, args) if n in ints(args.window_sizes) else None
+        row = {"window": wv, "eig": e}
+        if e and not e.get("failed") and not wv.get("failed"):
+            ro = np.load(args.tmp / f"window_{n}.npy")
+            ref = np.load(args.tmp / f"eig_{n}.npy")
+            d = np.abs(ro[:, None] - ref[None, :]).min(axis=1) / np.abs(ro)
+            row["max_rel"] = float(d.max())
+            print(f"| {wv['N']} | {wv['dof']} | {wv['wall_s']:.2f} | {wv['cpu_s']:.2f} | "
+                  f"{wv['traced_peak_MB']:.0f} | {wv['maxrss_MB']:.0f} | {e['wall_s']:.1f} | "
+                  f"{e['cpu_s']:.1f} | {e['traced_peak_MB']:.0f} | {e['maxrss_MB']:.0f} | "
+                  f"{e['cpu_s'] / wv['cpu_s']:.1f} | {d.max():.1e} | {wv['berr']:.1e} |",
+                  flush=True)
+        elif not wv.get("failed"):
+            print(f"| {wv['N']} | {wv['dof']} | {wv['wall_s']:.2f} | {wv['cpu_s']:.2f} | "
+                  f"{wv['traced_peak_MB']:.0f} | {wv['maxrss_MB']:.0f} | — | — | — | — | — | — "
+                  f"| {wv['berr']:.1e} |", flush=True)
+        results["damped"].append(row)
+    if not args.no_fast_path:
+        rows = fast_path_table(args)
+        results["fast_path"] = rows
+        print("\nFast path vs exact roots (sample_data/paper, B of Eq. 22):\n")
+        print("| form | 2πξ (ms) | ξ·max ω0 | max rel. error | median rel. error |")
+        print("|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['form']} | {r['two_pi_xi_ms']:.3g} | {r['xi_max_omega0']:.3g} | "
+                  f"{r['max_rel_error']:.2e} | {r['median_rel_error']:.2e} |")
+    (HERE / "results").mkdir(exist_ok=True)
+    (HERE / "results" / "bench_large.json").write_text(json.dumps(results, indent=1,
+                                                                   default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
