@@ -377,7 +377,8 @@ def kpm_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
     coef[1:] *= 2.0
     with np.errstate(divide="ignore", invalid="ignore"):
         rho_x = n_modes * (t @ coef) / (np.pi * np.sqrt(1.0 - x ** 2))
-        dens = np.where(np.abs(x) < 1, rho_x * 2.0 * om / h, 0.0)   # dN/dω = ρ_x dx/dλ dλ/dω
+        edge = np.abs(x) < np.cos(np.pi / n_moments)      # the 1/(1-x²)^½ ends: no resolution
+        dens = np.where(edge, rho_x * 2.0 * om / h, 0.0)   # dN/dω = ρ_x dx/dλ dλ/dω
         sig_l = h * np.pi / n_moments * np.sqrt(np.maximum(1.0 - x ** 2, 1.0 / n_moments))
         res = np.where(om > 0, sig_l / (2.0 * om), np.sqrt(sig_l))
     cum = np.maximum.accumulate(np.clip(cum, 0.0, n_modes))

@@ -1,0 +1,100 @@
+"""``simulate spectrum --method kpm|arnoldi`` (simulate.spectrum_large), run in-process.
+
+Truth: exact eigenvalues of K̃ (dense eigh) for the KPM cumulative, the dense
+roots of Eq. 23 for the band's frequencies.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from invert.io import read_modes
+from simulate.cli_spectrum import main
+from simulate.container import Container
+from simulate.matrices import damping_matrix, stiffness_matrix
+from simulate.packing import Packing
+from simulate.packing_params import PackingParams
+from simulate.settle import settle
+from simulate.spectrum import DampedSolver, undamped
+from simulate.spectrum_large import AUTO_DENSE_MAX_SPHERES, choose_method
+
+PAPER = Path(__file__).resolve().parents[1] / "sample_data" / "paper"
+
+
+@pytest.fixture(scope="module")
+def small_dir(tmp_path_factory):
+    pk = settle(PackingParams(n_spheres=10, radius=1e-3, container=Container(0.005, 0.005),
+                              seed=1), progress=False)
+    return pk.save(tmp_path_factory.mktemp("pk") / "packing")
+
+
+def test_kpm_files_and_cumulative_against_eigh(tmp_path):
+    out = tmp_path / "kpm"
+    assert main([str(PAPER), "--method", "kpm", "--moments", "256", "--vectors", "16",
+                 "--out", str(out), "--no-progress"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"K.npz", "B.npz", "dos_undamped.csv", "truth.json", "fig_dos.png"} <= names
+    assert "truth.csv" not in names and not [n for n in names if n.startswith(".")]
+    doc = json.loads((out / "truth.json").read_text())
+    assert doc["method"] == "kpm" and doc["per_mode_truth"] is None
+    assert "eigenvector" in doc["per_mode_truth_reason"]
+    pk = Packing.load(PAPER)
+    u = undamped(stiffness_matrix(pk.contacts, pk.n), pk.masses,
+                 B=damping_matrix(pk.contacts, pk.n))
+    assert doc["zero_modes"]["count"] == u.zero_modes.count
+    w = np.sort(u.omega0[u.nonzero])
+    tab = pd.read_csv(out / "dos_undamped.csv")
+    est = np.interp(w, tab["omega0"], tab["cumulative"])
+    ks = np.max(np.abs(est - np.arange(1, w.size + 1)))
+    assert ks <= doc["undamped_dos"]["stated_bound_modes"]
+    assert doc["undamped_dos"]["n_moments"] == 256 and doc["undamped_dos"]["n_vectors"] == 16
+
+
+def test_arnoldi_band_equals_dense_roots(small_dir, tmp_path):
+    pk = Packing.load(small_dir)
+    K, B = stiffness_matrix(pk.contacts, pk.n), damping_matrix(pk.contacts, pk.n)
+    w0 = undamped(K, pk.masses).omega0
+    lo, hi = (float(q) for q in np.quantile(w0[w0 > 0], [0.2, 0.7]))
+    xi = float(0.3 / w0.max())
+    out = tmp_path / "arn"
+    assert main([str(small_dir), "--method", "arnoldi", "--xi", repr(xi), "--band", repr(lo),
+                 repr(hi), "--window-roots", "10", "--windows", "2", "--out", str(out),
+                 "--no-progress", "--no-figures"]) == 0
+    doc = json.loads((out / "truth.json").read_text())
+    assert doc["xi"][0]["band"]["covered"]
+    got = read_modes(out / "frequencies_xi0.csv").omega
+    spec = DampedSolver.from_matrices(K, B, pk.masses).solve(xi)
+    ref = spec.omega[spec.measured()]
+    ref = ref[(np.abs(ref) >= lo) & (np.abs(ref) <= hi)]
+    assert got.size == ref.size > 0
+    d = np.abs(got[:, None] - ref[None, :]) / np.abs(ref)[None, :]
+    assert d.min(axis=1).max() < 1e-8 and d.min(axis=0).max() < 1e-8
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--method", "kpm", "--xi", "1e-6"], "undamped DOS only"),
+    (["--method", "kpm", "--xi-nc-modes", "all"], "per-mode truth"),
+    (["--method", "arnoldi", "--xi", "1e-6"], "--band"),
+    (["--method", "dense"], "--xi"),
+    (["--method", "kpm", "--moments", "7"], "--moments"),
+    (["--method", "arnoldi", "--xi", "1e-6", "--band", "5", "1"], "--band"),
+])
+def test_refusals_exit_2(small_dir, tmp_path, capsys, argv, msg):
+    out = tmp_path / "o"
+    assert main([str(small_dir), "--out", str(out), "--no-progress", *argv]) == 2
+    err = capsys.readouterr().err
+    assert msg in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_auto_method_by_size():
+    n = AUTO_DENSE_MAX_SPHERES
+    assert choose_method("auto", n, True, False) == "dense"
+    assert choose_method("auto", n + 1, False, False) == "kpm"
+    assert choose_method("auto", n + 1, True, True) == "arnoldi"
+    with pytest.raises(ValueError, match="--band"):
+        choose_method("auto", n + 1, True, False)
