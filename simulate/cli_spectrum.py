@@ -92,7 +92,6 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace a non-empty folder granular-dos did not write for this "
                         "command (only once the new output is complete)")
-    p.add_argument("--out", required=True, help="output folder")
     g = p.add_argument_group("large packings (simulate.spectrum_large)")
     g.add_argument("--method", choices=("auto", "dense", "kpm", "arnoldi"), default="auto",
                    help="dense: all roots and the per-mode truth; kpm: undamped DOS by the "

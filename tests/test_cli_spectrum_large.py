@@ -39,7 +39,8 @@ def test_kpm_files_and_cumulative_against_eigh(tmp_path):
                  "--out", str(out), "--no-progress"]) == 0
     names = {p.name for p in out.iterdir()}
     assert {"K.npz", "B.npz", "dos_undamped.csv", "truth.json", "fig_dos.png"} <= names
-    assert "truth.csv" not in names and not [n for n in names if n.startswith(".")]
+    assert "truth.csv" not in names
+    assert not [n for n in names if n.startswith(".") and n != ".granular-dos"]  # marker only
     doc = json.loads((out / "truth.json").read_text())
     assert doc["method"] == "kpm" and doc["per_mode_truth"] is None
     assert "eigenvector" in doc["per_mode_truth_reason"]
@@ -62,8 +63,8 @@ def test_arnoldi_band_equals_dense_roots(small_dir, tmp_path):
     lo, hi = (float(q) for q in np.quantile(w0[w0 > 0], [0.2, 0.7]))
     xi = float(0.3 / w0.max())
     out = tmp_path / "arn"
-    assert main([str(small_dir), "--method", "arnoldi", "--xi", repr(xi), "--band", repr(lo),
-                 repr(hi), "--window-roots", "10", "--windows", "2", "--out", str(out),
+    assert main([str(small_dir), "--method", "arnoldi", "--xi", repr(xi), "--xi-unit", "s",
+                 "--band", repr(lo), repr(hi), "--window-roots", "10", "--windows", "2", "--out", str(out),
                  "--no-progress", "--no-figures"]) == 0
     doc = json.loads((out / "truth.json").read_text())
     assert doc["xi"][0]["band"]["covered"]
