@@ -64,8 +64,8 @@ def test_arnoldi_band_equals_dense_roots(small_dir, tmp_path):
     xi = float(0.3 / w0.max())
     out = tmp_path / "arn"
     assert main([str(small_dir), "--method", "arnoldi", "--xi", repr(xi), "--xi-unit", "s",
-                 "--band", repr(lo), repr(hi), "--window-roots", "10", "--windows", "2", "--out", str(out),
-                 "--no-progress", "--no-figures"]) == 0
+                 "--band", repr(lo), repr(hi), "--window-roots", "10", "--windows", "2",
+                 "--out", str(out), "--no-progress", "--no-figures"]) == 0
     doc = json.loads((out / "truth.json").read_text())
     assert doc["xi"][0]["band"]["covered"]
     got = read_modes(out / "frequencies_xi0.csv").omega
