@@ -164,6 +164,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except ValueError as exc:
         return _fail(str(exc))
+    except (ArithmeticError, MemoryError, RuntimeError) as exc:   # one line, no traceback
+        from invert.common.text import error_line
+
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}; nothing "
+                         "written\n")
+        return 1
 
     def build(tmp: Path) -> None:
         packing.write_files(tmp)

@@ -85,9 +85,16 @@ def task_failed(exc: BaseException, index: int, desc: str = "") -> BaseException
 
 
 def _limit_threads() -> None:
-    """Worker initializer: one BLAS/OpenMP thread per process (before numpy is imported)."""
+    """Worker initializer: one BLAS/OpenMP thread per process (before numpy is imported).
+
+    Workers also ignore SIGINT: a Ctrl-C reaches the whole process group, and the
+    parent alone answers it (one line, exit 130) and terminates the workers.
+    """
+    import signal
+
     for name in THREAD_LIMITS:
         os.environ[name] = "1"
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _bar(total: int, desc: str, progress: bool):
@@ -220,7 +227,15 @@ class LocalExecutor:
     def __enter__(self) -> LocalExecutor:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: Any, exc: object, tb: object) -> None:
+        if (exc_type is not None and issubclass(exc_type, KeyboardInterrupt)
+                and self._pool is not None):
+            # interrupted (SIGINT/SIGTERM): do not wait for the running members
+            for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+                proc.terminate()
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+            return
         self.close()
 
 

@@ -265,3 +265,25 @@ def test_a_signal_into_validate_is_one_line_and_leaves_nothing(packing_dir, tmp_
     assert "Traceback" not in err
     assert err.strip().splitlines()[-1] == f"granular-dos validate: interrupted by {sig.name}"
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_ctrl_c_into_an_ensemble_with_workers_ends_at_once(tmp_path):
+    # Ctrl-C reaches the whole process group: the workers stay quiet, the parent
+    # answers with one line and terminates them instead of waiting for their members
+    env = {**os.environ, "PYTHONWARNINGS": "default"}
+    proc = subprocess.Popen([sys.executable, "-m", "invert.dispatcher", "validate",
+                             "--packings", "2", "--workers", "2", "--spheres", "200",
+                             "--xi", "0.01", "--quiet", "--out", "o"], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    time.sleep(8.0)                      # the members are settling in the workers
+    assert proc.poll() is None
+    os.killpg(proc.pid, signal.SIGINT)
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=120)
+    assert time.monotonic() - t0 < 30
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines() == ["granular-dos validate: interrupted by SIGINT"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
