@@ -35,7 +35,7 @@ MAX_XI_LEVELS = 100
 MAX_FREQUENCIES = 1_000_000
 MAX_FREQUENCY_HZ = 1e9
 #: Largest seed.
-MAX_SEED = 2 ** 32 - 1
+MAX_SEED = 2 ** 64 - 1
 
 
 def _finite(option: str, value: Any) -> float:

@@ -531,21 +531,21 @@ def one_line_warnings(prog: str) -> Iterator[None]:
 
     seen: set[str] = set()
 
-    def show(message: Any, category: Any, filename: str, lineno: int, file: Any = None,
-             line: Any = None) -> None:
+    def fmt(message: Any, category: Any, filename: str, lineno: int, line: Any = None) -> str:
         text = error_line(message)
         if text in seen:
-            return
+            return ""
         seen.add(text)
-        with contextlib.suppress(OSError, ValueError):
-            (file or sys.stderr).write(f"{prog}: warning: {text}\n")
+        return f"{prog}: warning: {text}\n"
 
-    old = warnings.showwarning
-    warnings.showwarning = show
+    # formatwarning, not showwarning: warnings recorded (catch_warnings(record=True),
+    # pytest.warns) are left alone, only printed ones take this form
+    old = warnings.formatwarning
+    warnings.formatwarning = fmt
     try:
         yield
     finally:
-        warnings.showwarning = old
+        warnings.formatwarning = old
 
 
 def one_line_usage_errors(parser: Any) -> Any:
