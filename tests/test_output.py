@@ -255,7 +255,16 @@ def test_signals_are_held_back_during_the_swap(tmp_path, monkeypatch):
         publish(out, _build(), command="invert", version="0", force=True)
         return 0
 
-    assert main() == 143
+    # another thread (tqdm and dask start some) may be the one the kernel delivers to
+    import threading
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        assert main() == 143
+    finally:
+        stop.set()
     assert seen == ["swapping", "swapped"]
     assert sorted(_tree(out)) == [MARKER, "a.txt"] and _dotted(tmp_path) == []
 

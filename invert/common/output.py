@@ -342,19 +342,30 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(err, os.strerror(err), os.fspath(b))
 
 
+#: Critical sections in progress and a signal that arrived during one (see signals_held).
+_HELD: dict[str, Any] = {"depth": 0, "pending": None}
+
+
 @contextlib.contextmanager
 def signals_held() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back (delivered when the block ends)."""
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    except (AttributeError, OSError, ValueError):   # pragma: no cover - not POSIX
-        yield
-        return
+    """Hold SIGINT and SIGTERM back: :class:`Interrupted` is raised when the block ends.
+
+    Python runs signal handlers in the main thread between bytecodes whichever
+    thread the kernel delivered the signal to (tqdm and dask start threads), so a
+    signal mask alone cannot protect a block of Python code: the handler of
+    :func:`interrupt_handlers` records a signal that arrives inside the block and
+    this raises it after the block.
+    """
+    _HELD["depth"] += 1
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _HELD["depth"] -= 1
+        signum = _HELD["pending"]
+        if _HELD["depth"] == 0 and signum is not None:
+            _HELD["pending"] = None
+            _ignore_further_signals()
+            raise Interrupted(signum)
 
 
 def _write_marker(folder: Path, command: str, version: str, files: list[str],
@@ -473,10 +484,18 @@ class Interrupted(KeyboardInterrupt):
         self.signum = int(signum)
 
 
-def _raise_interrupted(signum: int, frame: Any) -> None:
+def _ignore_further_signals() -> None:
     # once: a second signal while the first one's cleanup runs is ignored
     for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, signal.SIG_IGN)
+        with contextlib.suppress(ValueError, OSError):   # not the main thread
+            signal.signal(s, signal.SIG_IGN)
+
+
+def _raise_interrupted(signum: int, frame: Any) -> None:
+    if _HELD["depth"]:                  # inside signals_held: raised when it ends
+        _HELD["pending"] = signum
+        return
+    _ignore_further_signals()
     raise Interrupted(signum)
 
 
