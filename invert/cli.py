@@ -530,6 +530,41 @@ def branch_warnings(table: Any) -> list[str]:
     return out
 
 
+def figure_warnings(caught: Sequence[warnings.WarningMessage],
+                    datasets: Sequence[Any]) -> list[str]:
+    """What matplotlib's warnings while drawing mean for the user, one line each.
+
+    Parameters
+    ----------
+    caught : sequence of warnings.WarningMessage
+        Recorded while the figures were made and saved.
+    datasets : sequence of dict
+        The report's datasets (their names make labels long or many).
+
+    Returns
+    -------
+    list of str
+        A layout warning becomes one line saying what to change; missing glyphs
+        one line; any other warning its message.
+    """
+    names = [str(d.get("name")) for d in datasets]
+    longest = max((len(n) for n in names), default=0)
+    out: list[str] = []
+    for w in caught:
+        text = _warn_line(w)
+        if "layout" in text and ("collapsed" in text or "not applied" in text
+                                 or "cannot" in text):
+            text = (f"figures: the labels do not fit ({len(names)} dataset(s), the longest "
+                    f"name {longest} characters), so some figures are crowded; shorter "
+                    "dataset names or fewer datasets per run give readable figures")
+        elif text.startswith("Glyph") or "missing from font" in text:
+            text = ("figures: some characters of the names are not in the figure font and "
+                    "are drawn as boxes")
+        if text not in out:
+            out.append(text)
+    return out
+
+
 def _warn_line(w: warnings.WarningMessage) -> str:
     return error_line(w.message)
 
@@ -648,18 +683,22 @@ def run(args: argparse.Namespace) -> int:
         if images or need_png:
             from invert.figures import figure_bytes, make_figures
 
-            figs = make_figures(table, dos, report["datasets"], units, norm=kw["norm"],
-                                log_bins=kw["log_bins"], collapse=report["collapse"])
             png: dict[str, bytes] = {}
-            for name, fig in figs.items():
-                for fmt in images:
-                    data = figure_bytes(fig, fmt)
-                    write_bytes(tmp / f"{name}.{fmt}", data)
-                    written.append(f"{name}.{fmt}")
-                    if fmt == "png":
-                        png[name] = data
-                if need_png and name not in png:
-                    png[name] = figure_bytes(fig, "png")
+            with warnings.catch_warnings(record=True) as drawn:
+                warnings.simplefilter("always")
+                figs = make_figures(table, dos, report["datasets"], units, norm=kw["norm"],
+                                    log_bins=kw["log_bins"], collapse=report["collapse"])
+                for name, fig in figs.items():
+                    for fmt in images:
+                        data = figure_bytes(fig, fmt)
+                        write_bytes(tmp / f"{name}.{fmt}", data)
+                        written.append(f"{name}.{fmt}")
+                        if fmt == "png":
+                            png[name] = data
+                    if need_png and name not in png:
+                        png[name] = figure_bytes(fig, "png")
+            for text in figure_warnings(drawn, report["datasets"]):
+                sys.stderr.write(f"{PROG}: warning: {text}\n")
         else:
             figs, png = {}, {}
         if "md" in formats:

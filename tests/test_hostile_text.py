@@ -107,3 +107,18 @@ def test_the_helpers():
     assert plain_text("$x$") == "\\$x\\$" and plain_text("a\x1bb") == "a\ufffdb"
     long = error_line("f.csv, row 1: '" + "x" * 10 ** 6 + "' is not a number")
     assert len(long) < 200 and long.endswith("…' is not a number")
+
+
+def test_a_long_name_gives_one_warning_a_user_can_act_on(tmp_path, capsys):
+    # before: matplotlib's "constrained_layout not applied because axes sizes collapsed to
+    # zero" with its source path and line, several times
+    w = _eq9(1e-4, np.linspace(1e3, 8e3, 12))
+    src = tmp_path / "long.csv"
+    src.write_text("dataset,re,im\n" + "".join(f"{'n' * 300},{z.real!r},{z.imag!r}\n"
+                                               for z in w.tolist()))
+    assert main([str(src), "--out", str(tmp_path / "o"), "--n-boot", "0", "-q",
+                 "--format", "png"]) == 0
+    err = capsys.readouterr().err
+    lines = [x for x in err.splitlines() if "figures:" in x]
+    assert len(lines) == 1 and "the longest name 300 characters" in lines[0], err
+    assert not re.search(r"\.py:\d+", err) and "collapsed" not in err
