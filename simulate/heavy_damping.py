@@ -203,7 +203,7 @@ def dos_distance(recovered: np.ndarray, true: np.ndarray) -> dict[str, Any]:
 def _level_rows(table: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """Masks of the counted-able underdamped and overdamped rows (mirrors left out)."""
     cls = table["class"].astype(str).to_numpy()
-    partner = table["flags"].astype(str).str.contains("partner").to_numpy()
+    partner = table["mode_flags"].astype(str).str.contains("partner").to_numpy()
     return (cls == "underdamped") & ~partner, (cls == "overdamped") & ~partner
 
 
