@@ -860,7 +860,8 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     out += [_md_table(h, r), ""]
     for ds in report.get("datasets", []):
         word, reason = _verdict(ds, units)
-        out += [f"- **{ds.get('name')}: proportional damping {word}.** {reason}"]
+        out += [f"- **{md_escape(ds.get('name'))}: proportional damping {word}.** "
+                f"{md_escape(reason)}"]
     out += [""]
     if "dos" in figures:
         out += [f"![dos]({figures['dos']})", "", FIGURE_CAPTIONS.get("dos", ""), ""]

@@ -38,7 +38,7 @@ def write_simulator_csv(path, xis=(1e-6,)):
 def test_reads_the_simulators_csv_as_written(tmp_path):
     path = write_simulator_csv(tmp_path / "effective_mass.csv", xis=(1e-6, 2e-6))
     text = path.read_text()
-    assert "# convention: exp(-iwt) (Im M~ >= 0 for passive damping)" in text
+    assert "# convention: exp(-iwt)\n" in text and "# passive_damping: Im M~ >= 0" in text
     assert looks_like_spectrum(path)
     with pytest.warns(SpectrumWarning, match="not used \\(redundant\\)"):
         specs = read_spectrum(path)
@@ -123,11 +123,14 @@ def test_cli_poles_writes_a_file_invert_reads(tmp_path, capsys):
     rep = json.loads((out / "report.json").read_text())
     assert rep["schema"] == "granular-dos/poles/1"
     assert rep["datasets"][0]["n_poles"] == 3 and rep["datasets"][0]["n_overdamped"] == 1
-    # a second run into the same folder is refused without --force, and nothing changes
+    # a second run replaces the folder granular-dos wrote; once it holds a user's file it
+    # is refused without --force, and nothing changes
+    assert poles_main([str(path), "--out", str(out), "-q", "--format", "csv"]) == 0
+    (out / "notes.txt").write_text("mine")
     before = (out / "poles.csv").read_bytes()
     assert poles_main([str(path), "--out", str(out), "-q", "--format", "csv"]) == 2
-    assert "not empty" in capsys.readouterr().err
-    assert (out / "poles.csv").read_bytes() == before
+    assert "--force" in capsys.readouterr().err
+    assert (out / "poles.csv").read_bytes() == before and (out / "notes.txt").exists()
 
 
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):

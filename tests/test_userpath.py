@@ -147,7 +147,8 @@ def test_assumed_unit_is_said_in_terminal_and_report(tmp_path, capsys):
     assert "no '# unit:' line" in err and "rad/s" in err
     rep = json.loads((out / "report.json").read_text())
     assert rep["inputs"][0]["unit_assumed"] is True
-    assert "assumed: no '# unit:' line" in (out / "report.md").read_text()
+    md = (out / "report.md").read_text().replace("\\", "")   # Markdown escapes aside
+    assert "assumed: no '# unit:' line" in md
     with warnings.catch_warnings():
         warnings.simplefilter("error", InputWarning)
         read_modes(src, unit="rad/s")     # given: no warning

@@ -12,6 +12,7 @@ files (``inversion/modes.csv``).
 from __future__ import annotations
 
 import html
+import re
 import json
 import math
 from pathlib import Path
@@ -251,7 +252,7 @@ def test_eq22_outputs(eq22_run):
 
 def _eq25_total(sub: pd.DataFrame, xi: float) -> np.ndarray:
     """Counted ω0 of one level at a single ξ, by hand: |ω| (Eq. 18), Eq. 25 above 2/ξ."""
-    keep = ~sub["flags"].fillna("").str.contains("partner").to_numpy()
+    keep = ~sub["mode_flags"].fillna("").str.contains("partner").to_numpy()
     w = (sub["re"] + 1j * sub["im"]).to_numpy()
     cls = sub["class"].to_numpy()
     ud = np.abs(w[keep & (cls == "underdamped")])
@@ -277,7 +278,7 @@ def test_eq22_heavy_damping_measurements(eq22_run, packing_dir):
         assert lv["xi_true"] == pytest.approx(d["xi"]["true"], rel=1e-12)
         sub = table[table["dataset"] == lv["name"]]
         keep = (sub["class"] == "underdamped").to_numpy() & \
-            ~sub["flags"].fillna("").str.contains("partner").to_numpy()
+            ~sub["mode_flags"].fillna("").str.contains("partner").to_numpy()
         w = (sub["re"] + 1j * sub["im"]).to_numpy()[keep]
         xb = float(np.median(-2.0 * w.imag / np.abs(w) ** 2))
         assert lv["baseline"]["xi"] == pytest.approx(xb, rel=1e-12)
@@ -293,7 +294,8 @@ def test_eq22_heavy_damping_measurements(eq22_run, packing_dir):
         # the inversion's own estimate is one of the rows
         est = d["xi"]["estimator"]
         assert lv["estimators"][est]["xi"] == pytest.approx(d["xi"]["recovered"], rel=1e-12)
-        assert lv["estimators"][est]["ks"] == pytest.approx(d["dos"]["ks_total_vs_truth"])
+        # the inversion's DOS (Eq. 25 at its branch ξ) is the recommended row's
+        assert lv["recommended"]["ks"] == pytest.approx(d["dos"]["ks_total_vs_truth"])
     assert h["collapse"]["recommended"]["ks"] >= 0 and "pvalue" in h["collapse"]["oracle"]
     assert set(h["targets"]["overall"]) == {"not_worse_than_baseline", "gap_ok"}
     assert h["targets"]["collapse"]["criterion"] is not None
@@ -301,6 +303,7 @@ def test_eq22_heavy_damping_measurements(eq22_run, packing_dir):
     assert len(rows) == len(h["levels"]) * (len(names) + 2)
     md = (eq22_run / "validation.md").read_text()
     assert "## Heavy damping" in md and "| method | 2πξ̂ (ms) | ξ̂/ξ | KS | L1 |" in md
+    md = md.replace("\\", "")                   # Markdown escapes aside
     assert "oracle: best single ξ" in md and "baseline: median ξ_n" in md
 
 
@@ -622,7 +625,9 @@ def test_eq22_html_is_self_contained_with_every_figure(eq22_run):
     # the same tables: every markdown table row's cells appear in the html
     for line in md.splitlines():
         if line.startswith("| ") and not line.startswith("|---"):
-            cells = [html.escape(c.strip()) for c in line.strip("|").split(" | ")]
+            # Markdown's backslash escapes aside, the same text, HTML-escaped
+            cells = [html.escape(re.sub(r"\\(.)", r"\1", c.strip()))
+                     for c in line.strip("|").split(" | ")]
             row = "".join(f"<td>{c}</td>" for c in cells)
             head = "".join(f"<th>{c}</th>" for c in cells)
             assert row in page or head in page, line
