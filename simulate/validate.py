@@ -84,6 +84,7 @@ import numpy as np
 import pandas as pd
 
 from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
+from invert.common.text import error_line
 from invert.deviation import DOUBT_THRESHOLD
 from invert.report import file_sha256
 from simulate.heavy_damping import exact_numbers, heavy_damping_measures, level_rows
@@ -1332,14 +1333,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:            # --threads < 0
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         return 2
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{PROG}: interrupted\n")
-        return 130
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         if args.verbose:
             raise
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {exc} (run with --verbose "
-                         "for details)\n")
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)} (run with "
+                         "--verbose for details)\n")
         return 1
 
 

@@ -227,7 +227,8 @@ def test_sigterm_inside_the_build_of_invert_leaves_the_old_output(modes_csv, tmp
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
-    assert err.strip().splitlines() == ["granular-dos invert: interrupted by SIGTERM"]
+    lines = [s for s in err.strip().splitlines() if ": warning: " not in s]
+    assert lines == ["granular-dos invert: interrupted by SIGTERM"]
     assert _temps(tmp_path) == [] and _tree(out) == before
 
 

@@ -12,9 +12,9 @@ files (``inversion/modes.csv``).
 from __future__ import annotations
 
 import html
-import re
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -607,7 +607,6 @@ def test_eq22_recovered_xi_to_the_accuracy_the_report_claims(eq22_run, packing_d
 
 def test_eq22_html_is_self_contained_with_every_figure(eq22_run):
     import base64
-    import re
 
     from simulate.figures_validate import FIGURE_FILES
 
