@@ -398,7 +398,9 @@ def _entry(ds: Any, true: np.ndarray, xi_true: float) -> dict[str, Any]:
 
 
 def _error(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    # an InputError's reason without its location: the file is a temporary path of the run
+    text = getattr(exc, "reason", None) or str(exc)
+    return f"{type(exc).__name__}: {' '.join(str(text).split())}"
 
 
 def measure_level(modes: Any, true_omega0: np.ndarray, xi_true: float, *,
