@@ -872,7 +872,7 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     out += [_md_table(h, r), "", f"Settings: {_settings_text(report)}.", ""]
     if report.get("warnings"):
         out += ["Warnings:", ""] + [f"- {md_escape(w)}" for w in report["warnings"]] + [""]
-    out += ["## Damping parameter ξ (circle of Eq. 11)", "", _xi_intro(units), ""]
+    out += ["## Damping parameter ξ (the circle of Eq. 11 and the roots)", "", _xi_intro(units), ""]
     for ds in report.get("datasets", []):
         out += [f"### {md_escape(ds.get('name'))}", "",
                 _md_table(_xi_header(units), _xi_rows(ds, units)),
@@ -982,7 +982,7 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
     if report.get("warnings"):
         parts.append("<p>Warnings:</p><ul>" + "".join(f"<li>{esc(w)}</li>"
                                                       for w in report["warnings"]) + "</ul>")
-    parts += ["<h2>Damping parameter ξ (circle of Eq. 11)</h2>",
+    parts += ["<h2>Damping parameter ξ (the circle of Eq. 11 and the roots)</h2>",
               f"<p>{esc(_xi_intro(units))}</p>"]
     for ds in report.get("datasets", []):
         parts.append(f"<h3>{esc(str(ds.get('name')))}</h3>")
