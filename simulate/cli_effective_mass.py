@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
+from invert.common.text import error_line
 
 PROG = "granular-dos simulate effective-mass"
 #: The command recorded in the output folder's marker (:mod:`invert.common.output`).
@@ -289,21 +290,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         with limit_threads(args.threads):
             doc = run(args)
     except (ValueError, OSError) as exc:
-        from invert.common.text import error_line
-
         msg = error_line(exc)
         sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
     except (MemoryError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
-        from invert.common.text import error_line
-
         sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
         return 1
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         if args.verbose:
             raise
-        from invert.common.text import error_line
-
         sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)} (run with "
                          "--verbose for details)\n")
         return 1
