@@ -100,7 +100,8 @@ def reinvert(run: Path, n_boot: int) -> tuple[dict, float]:
     ``validation.json`` this script uses, with the estimators of the code now."""
     import pandas as pd
 
-    from invert.analysis import analyze, jsonable
+    from invert.analysis import analyze
+    from invert.common.jsonio import jsonable
     from simulate import validate
     from simulate.heavy_damping import exact_numbers, heavy_damping_measures
 
@@ -208,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from paper_figures import compact_png
 
-    from invert.figures import save_figure
+    from invert.common.figure_files import save_figure
     from simulate.figures_validate import degradation_figure
 
     RESULTS.mkdir(parents=True, exist_ok=True)

@@ -94,7 +94,7 @@ def refresh_docs(run: Path, doc: dict, docs: Path) -> list[str]:
 
 def write_sample(run: Path, doc: dict, sample: Path, meta: dict) -> list[str]:
     """The files a user needs to invert the paper's case and compare with the truth."""
-    from invert.report import file_sha256, write_text
+    from invert.common.files import file_sha256, write_text
 
     sample.mkdir(parents=True, exist_ok=True)
     spec, pk = run / "spectrum", run / "packing"

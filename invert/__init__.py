@@ -9,4 +9,6 @@ Conventions: ω in rad/s with time dependence e^{-iωt} (decaying modes have
 Im ω < 0); ξ in s.
 """
 
-__version__ = "0.1.0"
+from invert.common.versions import __version__
+
+__all__ = ["__version__"]

@@ -58,7 +58,6 @@ is from it (ratio) and which ξ_row the rows imply.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -68,10 +67,11 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from invert import circle, xi_heavy
+from invert.common.errors import InputError
+from invert.common.jsonio import jsonable
 from invert.deviation import DOUBT_THRESHOLD, _deviation_xyr
 from invert.dos import collapse, dos_histogram
 from invert.dos_band import MAX_BAND_CELLS, dos_band, draw_omega0
-from invert.io import InputError
 from invert.joint import joint_dos, joint_name, joint_summary
 from invert.modes import (
     CLASSES,
@@ -93,7 +93,6 @@ __all__ = [
     "DatasetAnalysis",
     "analyze",
     "fixed_xi",
-    "jsonable",
 ]
 
 TABLE_COLUMNS = ["dataset", "row", "mode_id", "re", "im", "class", "branch", "omega0",
@@ -108,26 +107,6 @@ FLAGS = ("partner", "folded", "zero", "plus_branch", "no_xi", "no_intersection",
          "first_order_doubt", "no_sigma", "stated_fn")
 #: fewest usable underdamped modes the fit of ξ needs (one parameter and one dof)
 MIN_FIT_MODES = circle.MIN_MODES["xi"]
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` with numpy scalars/arrays turned into Python ones and NaN/inf into None."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return [jsonable(v) for v in obj.tolist()]
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if hasattr(obj, "to_dict") and not isinstance(obj, pd.DataFrame):
-        return jsonable(obj.to_dict())
-    return obj
 
 
 def fixed_xi(xi: float, xi_err: float = 0.0, n_modes: int = 0) -> circle.XiEstimate:

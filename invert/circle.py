@@ -150,6 +150,8 @@ import numpy as np
 from scipy import linalg, special, stats
 from tqdm.auto import tqdm
 
+from invert.common.jsonio import jsonable
+
 __all__ = [
     "CircleData",
     "ESTIMATORS",
@@ -197,26 +199,6 @@ _BOOT_BLOCK = 2_000_000
 
 
 # --------------------------------------------------------------------------- results
-
-
-def _json(v):
-    """A JSON-ready copy of ``v`` (numpy scalars to Python, non-finite floats to None)."""
-    if isinstance(v, Mapping):
-        return {str(k): _json(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return [_json(x) for x in v.tolist()]
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    if v is None or isinstance(v, str):
-        return v
-    return str(v)
 
 
 @dataclass
@@ -281,7 +263,7 @@ class XiEstimate:
         }
         for k, v in self.details.items():
             out.setdefault(k, v)
-        return _json(out)
+        return jsonable(out)
 
 
 @dataclass
@@ -330,7 +312,7 @@ class RayleighFit:
                "weighted": self.weighted}
         for k, v in self.details.items():
             out.setdefault(k, v)
-        return _json(out)
+        return jsonable(out)
 
 
 @dataclass
@@ -389,7 +371,7 @@ class FreeCircleFit:
         out["unit"] = "rad/s"
         for k, v in self.details.items():
             out.setdefault(k, v)
-        return _json(out)
+        return jsonable(out)
 
 
 @dataclass
@@ -441,7 +423,7 @@ class TrendFit:
         out.update(unit_slope="s^2", unit_intercept="s")
         for k, v in self.details.items():
             out.setdefault(k, v)
-        return _json(out)
+        return jsonable(out)
 
 
 @dataclass(frozen=True)
@@ -477,7 +459,7 @@ class Verdict:
         -------
         dict
         """
-        return _json({"consistent": self.consistent, "reason": self.reason,
+        return jsonable({"consistent": self.consistent, "reason": self.reason,
                       "tested": self.tested, "nsigma": self.nsigma, "tests": self.tests})
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import re
 import sys
 import traceback
@@ -28,12 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from invert.common.errors import UsageError
 from invert.common.output import interruptible, one_line_usage_errors
 from invert.common.text import error_line
 
 #: --xi-unit -> seconds per unit of the given value (2π-forms divide by 2π); one table for
 #: every command
-from invert.xi_units import XI_UNITS
+from invert.common.units import XI_UNITS
+from invert.common.versions import __version__, software_versions
 
 PROG = "granular-dos invert"
 DEFAULT_OUT = "granular-dos-out"
@@ -82,10 +83,6 @@ written into --out DIR (built in a temporary folder and moved into place):
 exit status: 0 success; 2 bad input or usage (one line on stderr naming the
 file, row, column or flag); 1 any other failure (--verbose for a traceback);
 130 interrupted."""
-
-
-class UsageError(Exception):
-    """A bad flag value or output folder: exit status 2."""
 
 
 def get_parser() -> argparse.ArgumentParser:
@@ -357,8 +354,8 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
     inputs : list of dict
         Per file: path, sha256, unit, quantity, convention, n_rows, datasets.
     """
+    from invert.common.files import file_sha256
     from invert.io import read_modes
-    from invert.report import file_sha256
 
     parts, inputs = [], []
     given: dict[tuple[int, int], str] = {}
@@ -451,7 +448,6 @@ def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool,
     list of str
         The file names written.
     """
-    from invert import __version__
     from invert.common.output import publish as _publish
 
     return _publish(out, build, command=COMMAND, version=__version__, force=force,
@@ -459,28 +455,6 @@ def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool,
 
 
 # --------------------------------------------------------------------------- the run
-
-
-def software_versions() -> dict[str, str]:
-    """Name and versions of the software that made a report (``report.json`` "software").
-
-    Returns
-    -------
-    dict of str to str
-        ``name``, ``version`` (granular-dos), ``python``, ``numpy``, ``scipy``,
-        ``pandas``, ``lmfit``, ``matplotlib``.
-    """
-    import lmfit
-    import matplotlib
-    import pandas
-    import scipy
-
-    from invert import __version__
-
-    return {"name": "granular-dos", "version": __version__,
-            "python": platform.python_version(), "numpy": np.__version__,
-            "scipy": scipy.__version__, "pandas": pandas.__version__,
-            "lmfit": lmfit.__version__, "matplotlib": matplotlib.__version__}
 
 
 def _analysis_kwargs(args: argparse.Namespace, si_per_unit: float) -> dict[str, Any]:
@@ -674,19 +648,18 @@ def run(args: argparse.Namespace) -> int:
         statuses.
     """
     from invert.analysis import analyze
-    from invert.io import InputError
+    from invert.common.errors import InputError
+    from invert.common.files import write_bytes, write_text
+    from invert.common.jsonio import dumps_json
+    from invert.common.units import DisplayUnits
     from invert.report import (
         DOS_COLUMNS,
         MODES_COLUMNS,
-        DisplayUnits,
         build_report,
-        dumps_json,
         format_summary,
         render_html,
         render_markdown,
         table_csv,
-        write_bytes,
-        write_text,
     )
 
     formats = parse_formats(args.formats)
@@ -777,7 +750,8 @@ def run(args: argparse.Namespace) -> int:
         images = [f for f in IMAGE_FORMATS if f in formats]
         need_png = "html" in formats
         if images or need_png:
-            from invert.figures import figure_bytes, make_figures
+            from invert.common.figure_files import figure_bytes
+            from invert.figures import make_figures
 
             png: dict[str, bytes] = {}
             with warnings.catch_warnings(record=True) as drawn:

@@ -4,7 +4,7 @@ One spelling per thing across ``invert``, ``simulate packing``, ``simulate spect
 ``simulate effective-mass`` and ``validate``:
 
 * ``--xi-unit`` (default ``2pi-ms``: 2πξ in ms, as Johnson, Hu & Makse, PRE 91, 062208
-  (2015) quote it beside f in kHz; see :mod:`invert.xi_units`); the old ``--xi-form``
+  (2015) quote it beside f in kHz; see :mod:`invert.common.units`); the old ``--xi-form``
   still works, with a deprecation warning;
 * ``-q/--quiet``, ``-v/--verbose``, ``--version``;
 * the exit statuses, written in every ``--help``;
@@ -24,7 +24,8 @@ import sys
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from invert.xi_units import DEFAULT_XI_UNIT, XI_UNIT_CHOICES, XI_UNITS
+from invert.common.units import DEFAULT_XI_UNIT, XI_UNIT_CHOICES, XI_UNITS
+from invert.common.versions import __version__
 
 __all__ = [
     "EXIT_STATUS",
@@ -61,8 +62,6 @@ def exit_status_text(extra: dict[int, str] | None = None) -> str:
 
 
 def _version() -> str:
-    from invert import __version__
-
     return f"granular-dos {__version__}"
 
 
@@ -98,7 +97,7 @@ class _DeprecatedXiForm(argparse.Action):
 
 def add_xi_unit_option(p: argparse.ArgumentParser | Any, *, dest: str = "xi_unit",
                        what: str = "--xi") -> None:
-    """Add ``--xi-unit`` (default :data:`~invert.xi_units.DEFAULT_XI_UNIT`) and the
+    """Add ``--xi-unit`` (default :data:`~invert.common.units.DEFAULT_XI_UNIT`) and the
     deprecated alias ``--xi-form``.
 
     Parameters

@@ -11,6 +11,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from invert.common.versions import __version__
+
 #: subcommand -> (module with ``main(argv)``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "invert": ("invert.cli", "measured complex frequencies -> xi, undamped DOS, deviation"),
@@ -51,8 +53,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(_help())
         return 0 if args else 2
     if args[0] == "--version":
-        from invert import __version__
-
         sys.stdout.write(f"granular-dos {__version__}\n")
         return 0
     name = args[0]

@@ -23,10 +23,7 @@ shown as 2πξ in ms, as in the paper.
 
 from __future__ import annotations
 
-import io
-import os
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -40,27 +37,11 @@ from matplotlib.patches import PathPatch  # noqa: E402
 from matplotlib.path import Path as MplPath  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
-from invert.report import DisplayUnits  # noqa: E402
+from invert.common.figure_files import RC, settle_layout  # noqa: E402
+from invert.common.units import DisplayUnits  # noqa: E402
 
 #: Figure name -> file stem; the order is the report's.
 FIGURES = ("complex_plane", "dos", "deviation", "xi_per_mode")
-FORMATS = ("png", "svg", "pdf")
-
-#: rcParams that make output reproducible and legible.
-RC = {
-    "svg.hashsalt": "granular-dos",
-    "svg.fonttype": "path",
-    "font.size": 9.5,
-    "axes.titlesize": 10.5,
-    "legend.fontsize": 8.5,
-    "figure.dpi": 100,
-    "savefig.dpi": 150,
-}
-_METADATA = {
-    "png": {"Software": None},
-    "svg": {"Date": None, "Creator": None},
-    "pdf": {"CreationDate": None, "ModDate": None, "Creator": None, "Producer": None},
-}
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
            "#17becf", "#7f7f7f", "#bcbd22")
 
@@ -736,7 +717,7 @@ def clipped_texts(fig: Figure, *, tol: float = 0.5) -> list[str]:
     with matplotlib.rc_context(RC):
         if not isinstance(fig.canvas, FigureCanvasAgg):
             FigureCanvasAgg(fig)
-        _settle(fig)
+        settle_layout(fig)
         fig.canvas.draw()
         renderer = fig.canvas.get_renderer()
         W, H = fig.bbox.width, fig.bbox.height
@@ -748,58 +729,6 @@ def clipped_texts(fig: Figure, *, tol: float = 0.5) -> list[str]:
                 bad.append(f"{text[:60]!r} at {bb.x0:.0f}..{bb.x1:.0f} x {bb.y0:.0f}..{bb.y1:.0f}"
                            f" px of {W:.0f} x {H:.0f}")
     return bad
-
-
-def _settle(fig: Figure) -> None:
-    """Let the layout engine and legend placement settle before the first save.
-
-    The constrained layout converges over draws: without this, the first save of a
-    figure differs (slightly) from later ones.
-    """
-    if not getattr(fig, "_granular_dos_settled", False):
-        fig.draw_without_rendering()
-        fig.draw_without_rendering()
-        # an equal-aspect panel beside others drifts by a few 1e-5 per draw: freeze the
-        # settled layout so that every save (and format) is the same picture
-        fig.set_layout_engine("none")
-        fig._granular_dos_settled = True
-
-
-def save_figure(fig: Figure, path: str | os.PathLike, fmt: str | None = None) -> Path:
-    """Save a figure reproducibly (no dates or software stamps in the file).
-
-    Parameters
-    ----------
-    fig : Figure
-        The figure.
-    path : path-like
-        Destination; its suffix gives the format unless ``fmt`` is given.
-    fmt : {"png", "svg", "pdf"}, optional
-        File format.
-
-    Returns
-    -------
-    Path
-    """
-    path = Path(path)
-    fmt = (fmt or path.suffix.lstrip(".")).lower()
-    if fmt not in FORMATS:
-        raise ValueError(f"figure format must be one of {FORMATS}, got {fmt!r}")
-    with matplotlib.rc_context(RC):
-        _settle(fig)
-        fig.savefig(path, format=fmt, metadata=_METADATA[fmt])
-    return path
-
-
-def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
-    """The figure as file content (PNG or PDF bytes, SVG as UTF-8), reproducibly."""
-    if fmt not in FORMATS:
-        raise ValueError(f"figure format must be one of {FORMATS}, got {fmt!r}")
-    buf = io.BytesIO()
-    with matplotlib.rc_context(RC):
-        _settle(fig)
-        fig.savefig(buf, format=fmt, metadata=_METADATA[fmt])
-    return buf.getvalue()
 
 
 def collapse_figure(table: pd.DataFrame, joint: Mapping[str, Any], units: DisplayUnits

@@ -115,7 +115,6 @@ import csv
 import math
 import os
 import re
-import tempfile
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -124,6 +123,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from invert.common.errors import InputError, InputWarning, MirroredModeWarning
+from invert.common.files import write_csv
+from invert.common.units import UNITS, frequency_factor, parse_quantity, parse_unit
 from invert.modes import AXIS_RTOL, ModeSet
 
 __all__ = [
@@ -147,17 +149,6 @@ __all__ = [
     "MIRROR_RTOL",
 ]
 
-#: Frequency units and their scale to s⁻¹ (canonical spelling -> factor).
-UNITS: dict[str, float] = {"Hz": 1.0, "kHz": 1e3, "MHz": 1e6, "GHz": 1e9, "rad/s": 1.0}
-_UNIT_ALIASES = {
-    "hz": "Hz", "1/s": "Hz", "khz": "kHz", "mhz": "MHz", "ghz": "GHz",
-    "rad/s": "rad/s", "rad/sec": "rad/s", "rad*s^-1": "rad/s", "rads^-1": "rad/s",
-    "rad.s^-1": "rad/s", "radian/s": "rad/s", "radians/s": "rad/s",
-}
-_QUANTITY_ALIASES = {
-    "f": "f", "freq": "f", "frequency": "f", "cyclic": "f", "nu": "f",
-    "omega": "omega", "w": "omega", "ω": "omega", "angular": "omega",
-}
 #: Conventions of the complex values (canonical names).
 CONVENTIONS = ("exp(-iwt)", "exp(+iwt)", "laplace")
 _CONVENTION_ALIASES = {
@@ -179,115 +170,9 @@ MIRROR_ATOL_REL = 1e-12
 _NA_TEXT = frozenset({"", "nan", "na", "n/a", "none", "null"})
 
 
-class InputError(ValueError):
-    """Bad input: a message naming the file, the data row and the column.
-
-    Attributes
-    ----------
-    file : str or None
-        Path of the input (or ``"<DataFrame>"``/``"<array>"``).
-    row : int or None
-        1-based data row (the first line after the column names is row 1).
-    column : str or None
-        Column name as written in the input.
-    line : int or None
-        1-based line of the file, for header problems.
-    parameter : str or None
-        Name of the function argument at fault, for parameter problems.
-    dataset : str or None
-        The dataset at fault, for problems of one dataset (the reason names it;
-        it is not repeated in the location).
-    reason : str
-        The message without the location.
-    """
-
-    def __init__(
-        self,
-        reason: str,
-        *,
-        file: str | os.PathLike | None = None,
-        row: int | None = None,
-        column: str | None = None,
-        line: int | None = None,
-        parameter: str | None = None,
-        dataset: str | None = None,
-    ) -> None:
-        self.file = None if file is None else str(file)
-        self.row = None if row is None else int(row)
-        self.column = None if column is None else str(column)
-        self.line = None if line is None else int(line)
-        self.parameter = parameter
-        self.dataset = None if dataset is None else str(dataset)
-        self.reason = reason
-        where = []
-        if self.file is not None:
-            where.append(self.file)
-        if self.line is not None:
-            where.append(f"line {self.line}")
-        if self.row is not None:
-            where.append(f"row {self.row}")
-        if self.column is not None:
-            where.append(f"column {self.column!r}")
-        if self.parameter is not None:
-            where.append(f"parameter {self.parameter!r}")
-        super().__init__(", ".join(where) + ": " + reason if where else reason)
-
-
-class MirroredModeWarning(UserWarning):
-    """3rd-quadrant entries were recognised as mirrors −ω* of listed 4th-quadrant entries."""
-
-
-class InputWarning(UserWarning):
-    """Something of the input was not used or was assumed: an unused column, a unit taken
-    by default, σ cells left empty. The message names the file and says what was done."""
-
-
 # ---------------------------------------------------------------------------------------
 # Units, quantities, conventions
 # ---------------------------------------------------------------------------------------
-
-def parse_unit(text: str) -> str:
-    """Canonical spelling of a frequency unit.
-
-    Parameters
-    ----------
-    text : str
-        ``Hz``, ``kHz``, ``MHz``, ``GHz`` or ``rad/s`` in any case (so ``mhz`` is MHz).
-
-    Returns
-    -------
-    str
-        The canonical spelling, a key of :data:`UNITS`.
-
-    Raises
-    ------
-    ValueError
-        For an unknown unit.
-    """
-    key = re.sub(r"\s+", "", str(text)).lower()
-    if key not in _UNIT_ALIASES:
-        raise ValueError(f"unknown unit {text!r}; use one of Hz, kHz, MHz, GHz, rad/s")
-    return _UNIT_ALIASES[key]
-
-
-def parse_quantity(text: str) -> str:
-    """``"f"`` (cyclic frequency) or ``"omega"`` (angular frequency).
-
-    Parameters
-    ----------
-    text : str
-        ``f``/``freq``/``frequency``/``cyclic`` or ``omega``/``w``/``angular``.
-
-    Returns
-    -------
-    str
-        ``"f"`` or ``"omega"``.
-    """
-    key = re.sub(r"\s+", "", str(text)).lower()
-    if key not in _QUANTITY_ALIASES:
-        raise ValueError(f"unknown quantity {text!r}; use 'f' (cyclic) or 'omega' (angular)")
-    return _QUANTITY_ALIASES[key]
-
 
 def parse_convention(text: str) -> str:
     """Canonical name of a sign convention.
@@ -313,28 +198,6 @@ def parse_convention(text: str) -> str:
         raise ValueError(
             f"unknown convention {text!r}; use 'exp(-iwt)', 'exp(+iwt)' or 'laplace'")
     return _CONVENTION_ALIASES[key]
-
-
-def frequency_factor(unit: str, quantity: str) -> float:
-    """Factor c taking a value in ``unit``/``quantity`` to angular frequency in rad/s.
-
-    Parameters
-    ----------
-    unit : str
-        A unit accepted by :func:`parse_unit`.
-    quantity : str
-        ``"f"`` (c = 2π·scale) or ``"omega"`` (c = scale).
-
-    Returns
-    -------
-    float
-        c in rad/s per input unit.
-    """
-    unit, quantity = parse_unit(unit), parse_quantity(quantity)
-    if unit == "rad/s" and quantity == "f":
-        raise ValueError("unit 'rad/s' is angular; it contradicts quantity 'f' (cyclic)")
-    scale = UNITS[unit]
-    return 2.0 * math.pi * scale if quantity == "f" else scale
 
 
 # ---------------------------------------------------------------------------------------
@@ -1516,20 +1379,4 @@ def write_modes_csv(
             raise InputError(f"header value for {key!r} spans lines", file=src,
                              parameter="header")
         lines.append(f"# {k}: {v}")
-    frame = pd.DataFrame(cols)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write("\n".join(lines) + "\n")
-            frame.to_csv(fh, index=False, lineterminator="\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_csv(path, pd.DataFrame(cols), header_lines=lines)

@@ -14,20 +14,18 @@ holds) and the per-mode and DOS tables; no fitting happens in this module.
 from __future__ import annotations
 
 import base64
-import hashlib
-import json
 import math
 import os
 import textwrap
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
+from invert.common.jsonio import jsonable
+from invert.common.render import CSS, digits_for, fmt, html_table, interval_text, md_table
 from invert.common.text import clean, csv_cell, html_escape, md_escape
+from invert.common.units import DisplayUnits
 
 SCHEMA = "granular-dos/report/1"
 
@@ -37,165 +35,6 @@ MODES_COLUMNS = ("dataset", "row", "mode_id", "re", "im", "class", "branch", "om
                  "mode_flags")
 DOS_COLUMNS = ("dataset", "part", "omega0_lo", "omega0_hi", "count", "density", "density_err",
                "density_lo", "density_hi")
-
-#: Frequency unit -> multiplier to Hz (cyclic) or rad/s (angular).
-UNIT_MULTIPLIER = {"hz": 1.0, "khz": 1e3, "mhz": 1e6, "ghz": 1e9,
-                   "rad/s": 1.0, "krad/s": 1e3, "mrad/s": 1e6}
-_TIME_UNIT = {1.0: "s", 1e3: "ms", 1e6: "µs", 1e9: "ns"}
-
-
-@dataclass(frozen=True)
-class DisplayUnits:
-    """The input's units, used by every human-readable output.
-
-    Attributes
-    ----------
-    unit : str
-        Frequency unit of the input: ``Hz``, ``kHz``, ``MHz``, ``GHz``, ``rad/s``.
-    quantity : str
-        ``f`` (cyclic frequency, ω = 2πf) or ``omega`` (angular).
-
-    Notes
-    -----
-    A value in SI (rad/s) times :attr:`freq_factor` is the value in the input's
-    unit; ξ in s times :attr:`xi_factor` is 2πξ (cyclic input) or ξ (angular
-    input) in the reciprocal time unit (kHz -> ms).
-    """
-
-    unit: str = "rad/s"
-    quantity: str = "omega"
-
-    @classmethod
-    def from_input(cls, unit: str | None, quantity: str | None) -> DisplayUnits:
-        """Normalise the unit and quantity an input declared.
-
-        Parameters
-        ----------
-        unit : str or None
-            ``Hz``, ``kHz``, ``MHz``, ``GHz``, ``rad/s`` (any case); None -> rad/s.
-        quantity : str or None
-            ``f`` or ``omega``; None -> ``omega`` for rad/s, ``f`` otherwise.
-        """
-        u = (unit or "rad/s").strip()
-        key = u.lower()
-        if key not in UNIT_MULTIPLIER:
-            raise ValueError(f"unknown frequency unit {unit!r}")
-        canonical = {"hz": "Hz", "khz": "kHz", "mhz": "MHz", "ghz": "GHz",
-                     "rad/s": "rad/s", "krad/s": "krad/s", "mrad/s": "Mrad/s"}[key]
-        q = (quantity or ("omega" if "rad" in key else "f")).strip().lower()
-        if q in ("omega", "w", "angular"):
-            q = "omega"
-        elif q in ("f", "cyclic", "freq", "frequency"):
-            q = "f"
-        else:
-            raise ValueError(f"unknown quantity {quantity!r} (use f or omega)")
-        if "rad" in key:
-            q = "omega"
-        return cls(unit=canonical, quantity=q)
-
-    @property
-    def multiplier(self) -> float:
-        """The unit's multiplier (kHz -> 1e3)."""
-        return UNIT_MULTIPLIER[self.unit.lower()]
-
-    @property
-    def cyclic(self) -> bool:
-        """True when the input gave cyclic frequencies f = ω/2π."""
-        return self.quantity == "f"
-
-    @property
-    def freq_factor(self) -> float:
-        """Multiply rad/s by this to get the input's unit (1/(2π·1e3) for kHz)."""
-        return 1.0 / ((2.0 * np.pi if self.cyclic else 1.0) * self.multiplier)
-
-    @property
-    def freq_symbol(self) -> str:
-        """``f`` or ``ω``."""
-        return "f" if self.cyclic else "ω"
-
-    @property
-    def freq_unit(self) -> str:
-        """The frequency unit label (``kHz``, ``rad/s``)."""
-        if self.cyclic and "rad" in self.unit:
-            return "Hz"
-        return self.unit
-
-    @property
-    def xi_factor(self) -> float:
-        """Multiply ξ in s by this to get :attr:`xi_symbol` in :attr:`xi_unit`."""
-        return (2.0 * np.pi if self.cyclic else 1.0) * self.multiplier
-
-    @property
-    def xi_symbol(self) -> str:
-        """``2πξ`` (cyclic input) or ``ξ`` (angular input)."""
-        return "2πξ" if self.cyclic else "ξ"
-
-    @property
-    def xi_unit(self) -> str:
-        """Reciprocal of the frequency unit (kHz -> ms, rad/s -> s)."""
-        return _TIME_UNIT.get(self.multiplier, f"{1 / self.multiplier:g} s")
-
-    @property
-    def db_factor(self) -> float:
-        """Multiply ΔB̃_nn in (rad/s)² by this for the unit of :attr:`db_label`."""
-        return self.freq_factor ** 2
-
-    @property
-    def db_label(self) -> str:
-        """Axis label of ΔB̃_nn in the input's unit."""
-        if self.cyclic:
-            return f"ΔB̃ₙₙ/(2π)²  ({self.freq_unit}²)"
-        return f"ΔB̃ₙₙ  (({self.freq_unit})²)"
-
-    def freq(self, omega: Any) -> Any:
-        """Angular frequency in rad/s -> the input's unit."""
-        return np.asarray(omega) * self.freq_factor if np.ndim(omega) else omega * self.freq_factor
-
-    def xi(self, xi_s: Any) -> Any:
-        """ξ in s -> 2πξ (or ξ) in :attr:`xi_unit`."""
-        return xi_s * self.xi_factor
-
-
-# --------------------------------------------------------------------------- JSON
-
-
-def jsonable(obj: Any) -> Any:
-    """Convert to plain JSON types, keeping key order; NaN and ±inf become None.
-
-    Parameters
-    ----------
-    obj : any
-        Nested dicts, lists, tuples, numpy scalars and arrays, objects with a
-        ``to_dict()`` method, dataclasses.
-
-    Returns
-    -------
-    Any
-        The same structure with only dict, list, str, int, float, bool, None.
-    """
-    if obj is None or isinstance(obj, (bool, str)):
-        return obj
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        x = float(obj)
-        return x if math.isfinite(x) else None
-    if isinstance(obj, (complex, np.complexfloating)):
-        return [jsonable(obj.real), jsonable(obj.imag)]
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, np.ndarray):
-        return [jsonable(v) for v in obj.tolist()]
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if hasattr(obj, "to_dict") and not isinstance(obj, pd.DataFrame):
-        return jsonable(obj.to_dict())
-    if isinstance(obj, os.PathLike):
-        return os.fspath(obj)
-    return str(obj)
-
 
 def build_report(
     datasets: Sequence[Mapping[str, Any]],
@@ -257,57 +96,6 @@ def build_report(
     })
 
 
-def dumps_json(report: Mapping[str, Any]) -> str:
-    """Serialise a report dict: 2-space indent, key order kept, floats at repr precision."""
-    return json.dumps(jsonable(report), indent=2, ensure_ascii=False, allow_nan=False) + "\n"
-
-
-def write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write text atomically (:func:`invert.common.output.write_text`).
-
-    Parameters
-    ----------
-    path : path-like
-        Destination.
-    text : str
-        Content (UTF-8, ``\\n`` line ends).
-
-    Returns
-    -------
-    Path
-    """
-    from invert.common.output import write_text as _write_text
-
-    return _write_text(path, text)
-
-
-def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write bytes atomically (:func:`invert.common.output.write_bytes`)."""
-    from invert.common.output import write_bytes as _write_bytes
-
-    return _write_bytes(path, data)
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """Hex SHA-256 of a file's bytes (read in 1 MiB chunks).
-
-    Parameters
-    ----------
-    path : path-like
-        The file.
-
-    Returns
-    -------
-    str
-        64 hex digits.
-    """
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def read_modes_table(path: str | os.PathLike) -> pd.DataFrame:
     """Read a ``modes.csv`` back (any version): the flag words are in ``mode_flags``.
 
@@ -364,60 +152,6 @@ def table_csv(df: pd.DataFrame, columns: Sequence[str]) -> str:
 # --------------------------------------------------------------------------- numbers for people
 
 
-def fmt(x: Any, digits: int = 4) -> str:
-    """A number for people: ``digits`` significant digits, ``–`` for missing."""
-    if x is None:
-        return "–"
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return str(x)
-    if not math.isfinite(v):
-        return "–"
-    return f"{v:.{digits}g}"
-
-
-def _digits_for(value: float, lo: float, hi: float) -> int:
-    """Enough significant digits to tell ``lo``, ``value`` and ``hi`` apart."""
-    try:
-        width = abs(float(hi) - float(lo))
-        v = abs(float(value))
-    except (TypeError, ValueError):
-        return 4
-    if not (math.isfinite(width) and math.isfinite(v)) or width == 0 or v == 0:
-        return 4
-    return int(min(10, max(3, math.ceil(math.log10(v / width)) + 2)))
-
-
-def _fixed(x: float, decimals: int) -> str:
-    return f"{x:.{decimals}f}"
-
-
-def interval_text(value: float, lo: float | None, hi: float | None) -> str:
-    """``value [lo, hi]`` with a common number of decimals that resolves the interval.
-
-    Parameters
-    ----------
-    value, lo, hi : float
-        A value and its interval (any unit); ``lo``/``hi`` None: value only.
-
-    Returns
-    -------
-    str
-    """
-    if lo is None or hi is None or not all(math.isfinite(float(x)) for x in (value, lo, hi)):
-        return fmt(value)
-    half = abs(float(hi) - float(lo)) / 2
-    big = max(abs(float(value)), abs(float(lo)), abs(float(hi)))
-    if half == 0 or big == 0:
-        return f"{fmt(value)} [{fmt(lo)}, {fmt(hi)}]"
-    decimals = 1 - math.floor(math.log10(half))
-    if 1e-4 <= big < 1e6 and 0 <= decimals <= 12:
-        return f"{_fixed(value, decimals)} [{_fixed(lo, decimals)}, {_fixed(hi, decimals)}]"
-    d = _digits_for(value, lo, hi)
-    return f"{fmt(value, d)} [{fmt(lo, d)}, {fmt(hi, d)}]"
-
-
 def xi_text(est: Mapping[str, Any] | None, units: DisplayUnits, *, ci: str = "ci68") -> str:
     """``0.2112 [0.2104, 0.2120]`` — ξ as 2πξ (or ξ) in the input's time unit.
 
@@ -445,7 +179,7 @@ def xi_text(est: Mapping[str, Any] | None, units: DisplayUnits, *, ci: str = "ci
 def _xi_si_text(est: Mapping[str, Any]) -> str:
     v = est.get("value")
     lo, hi = (est.get("ci68") or [None, None])[:2]
-    d = _digits_for(v, lo, hi) if lo is not None and hi is not None else 4
+    d = digits_for(v, lo, hi) if lo is not None and hi is not None else 4
     return f"{fmt(v, d)} s"
 
 
@@ -726,22 +460,6 @@ def _s(x: Any) -> str:
     return str(x)
 
 
-def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    esc = md_escape       # every cell: user text (names, paths, mode ids) is inert
-    out = ["| " + " | ".join(str(h).replace("|", "\\|") for h in header) + " |",
-           "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
-    return "\n".join(out)
-
-
-def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]], cls: str = "") -> str:
-    c = f' class="{cls}"' if cls else ""
-    head = "".join(f"<th>{html_escape(h)}</th>" for h in header)
-    body = "\n".join("<tr>" + "".join(f"<td>{html_escape(x)}</td>" for x in r) + "</tr>"
-                     for r in rows)
-    return f"<table{c}>\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>"
-
-
 FIGURE_CAPTIONS = {
     "complex_plane": "Measured complex frequencies, the fitted circle of Eq. 11 (band: 68 % "
                      "interval of ξ) and circles |ω| = const of Eq. 10 (dashed) for a few modes; "
@@ -857,7 +575,7 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
            f"{report.get('created', '')} · method of Johnson, Hu & Makse, PRE 91, 062208 (2015)",
            "", "## Result", ""]
     h, r = _answer_rows(report, units)
-    out += [_md_table(h, r), ""]
+    out += [md_table(h, r), ""]
     for ds in report.get("datasets", []):
         word, reason = _verdict(ds, units)
         out += [f"- **{md_escape(ds.get('name'))}: proportional damping {word}.** "
@@ -867,27 +585,27 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
         out += [f"![dos]({figures['dos']})", "", FIGURE_CAPTIONS.get("dos", ""), ""]
     out += ["## What was read", ""]
     h, r = _reading_rows(report)
-    out += [_md_table(h, r), ""]
+    out += [md_table(h, r), ""]
     h, r = _count_rows(report)
-    out += [_md_table(h, r), "", f"Settings: {_settings_text(report)}.", ""]
+    out += [md_table(h, r), "", f"Settings: {_settings_text(report)}.", ""]
     if report.get("warnings"):
         out += ["Warnings:", ""] + [f"- {md_escape(w)}" for w in report["warnings"]] + [""]
     out += ["## Damping parameter ξ (the circle of Eq. 11 and the roots)", "", _xi_intro(units), ""]
     for ds in report.get("datasets", []):
         out += [f"### {md_escape(ds.get('name'))}", "",
-                _md_table(_xi_header(units), _xi_rows(ds, units)),
+                md_table(_xi_header(units), _xi_rows(ds, units)),
                 ""]
         word, reason = _verdict(ds, units)
         out += [f"**Proportional damping: {word}.** {md_escape(reason)}", ""]
         diag = _diagnostic_rows(ds, units)
         if diag:
-            out += [_md_table(["diagnostic", "result"], diag), ""]
+            out += [md_table(["diagnostic", "result"], diag), ""]
     col = _collapse_text(report.get("collapse"), units)
     if col:
         out += ["## DOS collapse", "", md_escape(col[0].upper() + col[1:]) + ".", ""]
     if _joint_text(report):
         out += [md_escape(_joint_text(report)) + ".", "",
-                _md_table(["levels", "KS D", "p"], _joint_rows(report)), ""]
+                md_table(["levels", "KS D", "p"], _joint_rows(report)), ""]
     out += ["## Figures", ""]
     if figures:
         for name, path in figures.items():
@@ -902,7 +620,7 @@ def render_markdown(report: Mapping[str, Any], table: pd.DataFrame, units: Displ
     h, r = _modes_display(table, units)
     out += ["## Modes", "",
             "One row per input row, in the input's units (SI values in modes.csv).", "",
-            _md_table(h, r), ""]
+            md_table(h, r), ""]
     return "\n".join(out)
 
 
@@ -913,27 +631,6 @@ REPORT_MAX_ROWS = 5000
 def _too_many_rows(n: int) -> str:
     return (f"{n} modes: more than the {REPORT_MAX_ROWS} rows a report shows, so the per-mode "
             "table is in modes.csv only (SI units, one row per input row).")
-
-
-_CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;max-width:72rem;
-margin:2rem auto;padding:0 1rem;color:#1b1b1b;line-height:1.45}
-h1{font-size:1.6rem}h2{margin-top:2rem;border-bottom:1px solid #ccc}h3{margin-bottom:.3rem}
-table{border-collapse:collapse;margin:.5rem 0 1rem;font-size:.9rem}
-th,td{border:1px solid #ccc;padding:.2rem .5rem;text-align:left}
-th{background:#f2f2f2}td{font-variant-numeric:tabular-nums}
-.verdict{padding:.4rem .7rem;border-left:4px solid #888;background:#f7f7f7}
-.ok{border-color:#2a7d2a}.bad{border-color:#b03030}
-figure{margin:1rem 0}figure img,figure svg{max-width:100%;height:auto}
-figcaption{font-size:.9rem;color:#444}
-.scroll{max-height:36rem;overflow:auto;border:1px solid #ccc;margin:.5rem 0 1rem}
-.scroll table{margin:0;border:none}
-.modes thead th{position:sticky;top:0;z-index:1;background:#f2f2f2;
-box-shadow:inset 0 -1px 0 #bbb}
-.modes td{white-space:nowrap}
-.answer td,.answer th{font-size:1rem}
-.meta{color:#555;font-size:.9rem}
-"""
 
 
 def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUnits,
@@ -958,14 +655,14 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
     esc = html_escape
     sw = report.get("software") or {}
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-             "<title>granular-dos invert report</title>", f"<style>{_CSS}</style>",
+             "<title>granular-dos invert report</title>", f"<style>{CSS}</style>",
              "</head><body>", "<h1>granular-dos invert report</h1>",
              f'<p class="meta">{esc(str(sw.get("name", "granular-dos")))} '
              f'{esc(str(sw.get("version", "")))} · created {esc(str(report.get("created", "")))}'
              " · method of Johnson, Hu &amp; Makse, Phys. Rev. E 91, 062208 (2015)</p>",
              '<h2 id="result">Result</h2>']
     h, r = _answer_rows(report, units)
-    parts.append(_html_table(h, r, cls="answer"))
+    parts.append(html_table(h, r, cls="answer"))
     for ds in report.get("datasets", []):
         word, reason = _verdict(ds, units)
         cls = {"consistent": "ok", "NOT consistent": "bad"}.get(word, "")
@@ -975,9 +672,9 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
         parts.append(_figure_html("dos", figures["dos"]))
     parts.append("<h2>What was read</h2>")
     h, r = _reading_rows(report)
-    parts.append(_html_table(h, r))
+    parts.append(html_table(h, r))
     h, r = _count_rows(report)
-    parts.append(_html_table(h, r))
+    parts.append(html_table(h, r))
     parts.append(f"<p>Settings: {esc(_settings_text(report))}.</p>")
     if report.get("warnings"):
         parts.append("<p>Warnings:</p><ul>" + "".join(f"<li>{esc(w)}</li>"
@@ -986,20 +683,20 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
               f"<p>{esc(_xi_intro(units))}</p>"]
     for ds in report.get("datasets", []):
         parts.append(f"<h3>{esc(str(ds.get('name')))}</h3>")
-        parts.append(_html_table(_xi_header(units), _xi_rows(ds, units)))
+        parts.append(html_table(_xi_header(units), _xi_rows(ds, units)))
         word, reason = _verdict(ds, units)
         cls = {"consistent": "ok", "NOT consistent": "bad"}.get(word, "")
         parts.append(f'<p class="verdict {cls}"><b>Proportional damping: {esc(word)}.</b> '
                      f"{esc(reason)}</p>")
         diag = _diagnostic_rows(ds, units)
         if diag:
-            parts.append(_html_table(["diagnostic", "result"], diag))
+            parts.append(html_table(["diagnostic", "result"], diag))
     col = _collapse_text(report.get("collapse"), units)
     if col:
         parts += ["<h2>DOS collapse</h2>", f"<p>{esc(col[0].upper() + col[1:])}.</p>"]
     if _joint_text(report):
         parts += [f"<p>{esc(_joint_text(report))}.</p>",
-                  _html_table(["levels", "KS D", "p"], _joint_rows(report))]
+                  html_table(["levels", "KS D", "p"], _joint_rows(report))]
     parts.append("<h2>Figures</h2>")
     for name, data in figures.items():
         if name != "dos":                # shown with the result
@@ -1010,7 +707,7 @@ def render_html(report: Mapping[str, Any], table: pd.DataFrame, units: DisplayUn
     h, r = _modes_display(table, units)
     parts += ["<h2>Modes</h2>",
               "<p>One row per input row, in the input's units (SI values in modes.csv).</p>",
-              '<div class="scroll">' + _html_table(h, r, cls="modes") + "</div>",
+              '<div class="scroll">' + html_table(h, r, cls="modes") + "</div>",
               "</body></html>"]
     return "\n".join(parts) + "\n"
 

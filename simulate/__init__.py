@@ -5,4 +5,6 @@ stiffness and damping matrices, and the damped complex frequencies at any ξ
 (Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015), Sec. III).
 """
 
-__version__ = "0.1.0"
+from invert.common.versions import __version__
+
+__all__ = ["__version__"]

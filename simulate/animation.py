@@ -33,7 +33,9 @@ import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
+from invert.common.files import atomic_path  # noqa: E402
+from invert.common.units import KHZ  # noqa: E402
+
 #: Axes rectangle (left, bottom, width, height) in figure fractions: fixed, so that a
 #: pixel of a frame maps to a known complex frequency.
 AXES_RECT = (0.13, 0.11, 0.83, 0.79)
@@ -206,9 +208,8 @@ def render_animation(spectra: Sequence, path: str | os.PathLike, *, fps: float =
     ax.text(0.01, 0.015, "red: roots at this ξ;  blue: at the smaller ξ;  line: circle of "
             "Eq. 11", transform=ax.transAxes, fontsize=7, color="0.3")
     theta = np.linspace(0.0, 2.0 * np.pi, 721)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
     writer = PillowWriter(fps=fps)
-    try:
+    with atomic_path(path) as tmp:
         with writer.saving(fig, str(tmp), DPI):
             prev = None
             for k, (spec, w) in enumerate(tqdm(list(zip(spectra, omegas, strict=True)),
@@ -232,10 +233,6 @@ def render_animation(spectra: Sequence, path: str | os.PathLike, *, fps: float =
                                f"\n{w.size} roots, {n_od} overdamped ({below} below the frame)")
                 writer.grab_frame()
                 prev = f
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

@@ -137,7 +137,7 @@ def parse_freq(spec: str, unit: str) -> np.ndarray:
 
 
 def _write_json(path: Path, doc: dict) -> None:
-    from invert.common.output import write_text
+    from invert.common.files import write_text
 
     write_text(path, json.dumps(doc, indent=2) + "\n")
 

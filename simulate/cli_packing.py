@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from invert.common.errors import OutputError
 from invert.common.output import (
-    OutputError,
     check_out,
     interruptible,
     one_line_usage_errors,

@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
+from invert.common.files import file_sha256
 from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
 from invert.common.text import error_line
-from invert.report import file_sha256
 
 KNOWN_UNITS = ("rad/s", "Hz", "kHz", "MHz")
 PROG = "granular-dos simulate spectrum"

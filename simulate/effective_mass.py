@@ -427,6 +427,6 @@ def write_csv(results: EffectiveMass | Sequence[EffectiveMass], path: str | os.P
                 mk.real / r.grain_mass, mk.imag / r.grain_mass)))
     text = "\n".join(lines) + "\n"
     path.parent.mkdir(parents=True, exist_ok=True)
-    from invert.common.output import write_text
+    from invert.common.files import write_text
 
     return write_text(path, text)

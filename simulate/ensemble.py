@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from invert.common.render import CSS_PLAIN as _CSS
 from simulate.report_validate import get_path
 
 SCHEMA = "granular-dos/ensemble/1"
@@ -401,7 +402,7 @@ def run_ensemble(args: argparse.Namespace) -> dict:
                       "of the ensemble statistics: " + "; ".join(
                           f"member {f['k']} (seed {f['seed']}): {f['message']}" for f in failed),
                       UserWarning, stacklevel=2)
-    from invert.analysis import jsonable
+    from invert.common.jsonio import jsonable
 
     stats = ensemble_statistics([o["validation"] for o in ok])
     stats["members"] = [o["k"] for o in ok]
@@ -453,8 +454,8 @@ def run_ensemble(args: argparse.Namespace) -> dict:
 def _write(args: argparse.Namespace, result: dict, ok: list[dict], t_start: float) -> None:
     """Build the output folder beside ``args.out`` and rename it into place."""
     import simulate
+    from invert.common.files import write_bytes, write_text
     from invert.common.output import publish
-    from invert.report import write_bytes, write_text
     from simulate.figures_ensemble import ensemble_figure
     from simulate.validate import COMMAND, protected_inputs
 
@@ -486,7 +487,7 @@ SHOWN = ("xi_rel_err", "xi_rel_err_vs_per_mode_median", "xi_rel_err_vs_first_ord
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
-    from invert.report import fmt
+    from invert.common.render import fmt
 
     return fmt(x, digits)
 
@@ -552,7 +553,7 @@ def render_markdown(result: Mapping[str, Any]) -> str:
     str
         Markdown text.
     """
-    from invert.report import _md_table
+    from invert.common.render import md_table as _md_table
 
     out = ["# Validation ensemble: K packings × the ξ list", ""]
     for p in _intro(result):
@@ -564,11 +565,6 @@ def render_markdown(result: Mapping[str, Any]) -> str:
                 f"{lev['xi_true']:.4g} s)", "", _md_table(*_level_rows(lev, defs)), ""]
     out += ["## Figure", "", f"![fig_ensemble]({result['files']['figure']})", ""]
     return "\n".join(out)
-
-
-_CSS = """body{font-family:sans-serif;max-width:70rem;margin:1rem auto;padding:0 1rem}
-table{border-collapse:collapse;margin:.5rem 0}td,th{border:1px solid #bbb;padding:.2rem .5rem}
-th{background:#eee}img{max-width:100%}.bad{color:#a00}"""
 
 
 def render_html(result: Mapping[str, Any], png: bytes) -> str:
@@ -589,7 +585,7 @@ def render_html(result: Mapping[str, Any], png: bytes) -> str:
     import base64
     import html
 
-    from invert.report import _html_table
+    from invert.common.render import html_table as _html_table
 
     esc = html.escape
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',

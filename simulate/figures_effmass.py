@@ -6,9 +6,8 @@ the grain mass M_grains; one curve per ξ. Convention e^{-iωt}: Im M̃ ≥ 0.
 
 from __future__ import annotations
 
-import os
+import functools
 from collections.abc import Sequence
-from pathlib import Path
 
 import matplotlib
 
@@ -16,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from invert.common.figure_files import save_figure as _save_figure  # noqa: E402
 from simulate.effective_mass import EffectiveMass  # noqa: E402
 
 __all__ = ["effective_mass_figure", "save_figure"]
@@ -69,30 +69,6 @@ def effective_mass_figure(results: EffectiveMass | Sequence[EffectiveMass], *,
     return fig
 
 
-def save_figure(fig: plt.Figure, path: str | os.PathLike, dpi: int = 150) -> Path:
-    """Save a figure atomically (temporary file in the same folder, then rename) and close it.
-
-    Parameters
-    ----------
-    fig : matplotlib.figure.Figure
-        The figure.
-    path : path
-        Output file; the format follows the suffix (``.png``, ``.pdf``, ``.svg``).
-    dpi : int
-        Resolution for raster formats, dots per inch.
-
-    Returns
-    -------
-    Path
-        The file written.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    from invert.common.output import atomic_path
-
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=dpi)
-    finally:
-        plt.close(fig)
-    return path
+#: Save a figure atomically (its folder made if missing) and close it; 150 dpi by default.
+save_figure = functools.partial(_save_figure, reproducible=False, dpi=150, close=True,
+                                mkdir=True)

@@ -26,7 +26,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from invert.figures import save_figure  # noqa: E402
+from invert.common.figure_files import save_figure  # noqa: E402
 
 #: panel -> [(metric, label, colour)]
 PANELS = (

@@ -8,9 +8,8 @@ the caller saves the figure (Agg backend, no screen).
 
 from __future__ import annotations
 
-import os
+import functools
 from collections.abc import Sequence
-from pathlib import Path
 
 import matplotlib
 
@@ -18,7 +17,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-KHZ = 2.0 * np.pi * 1e3          # rad/s per kHz of cyclic frequency
+from invert.common.figure_files import save_figure as _save_figure  # noqa: E402
+from invert.common.units import KHZ  # noqa: E402
 
 
 def complex_plane_figure(omegas: Sequence[np.ndarray], xis: Sequence[float], *,
@@ -99,25 +99,5 @@ def dos_figure(omega0: np.ndarray, *, bins: int = 40) -> plt.Figure:
     return fig
 
 
-def save_figure(fig: plt.Figure, path: str | os.PathLike) -> Path:
-    """Save a figure atomically (temp file in the same folder, then os.replace) and close it.
-
-    Parameters
-    ----------
-    fig : matplotlib.figure.Figure
-    path : path-like
-        Output (format from the suffix).
-
-    Returns
-    -------
-    Path
-    """
-    path = Path(path)
-    from invert.common.output import atomic_path
-
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=130)
-    finally:
-        plt.close(fig)
-    return path
+#: Save a figure atomically and close it (the format follows the suffix, 130 dpi).
+save_figure = functools.partial(_save_figure, reproducible=False, dpi=130, close=True)

@@ -47,10 +47,10 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from invert.common.figure_files import save_figure  # noqa: E402
+from invert.common.units import KHZ  # noqa: E402
 from invert.deviation import critical_angle, delta_b_bounds  # noqa: E402
-from invert.figures import save_figure  # noqa: E402
 
-KHZ = 2.0 * np.pi * 1e3          # rad/s per kHz of cyclic frequency
 DB_KHZ2 = KHZ ** 2               # (rad/s)² per kHz² of ΔB̃/(2π)²
 FIGURE_FILES = ("fig1_complex_plane.png", "fig2_dos_underdamped.png",
                 "fig3_dos_overdamped.png", "fig4_dos_total.png", "fig5_delta_theta.png",

@@ -745,7 +745,7 @@ def report_blocks(heavy: Mapping[str, Any]) -> list[tuple]:
     list of tuple
         ``("h2", text)``, ``("p", text)``, ``("table", header, rows)``, ``("list", items)``.
     """
-    from invert.report import fmt
+    from invert.common.render import fmt
 
     def n(x: Any, d: int = 3) -> str:
         return "–" if x is None else fmt(x, d)

@@ -389,7 +389,7 @@ def save_matrix(path: str | os.PathLike, matrix: sp.sparray) -> Path:
     if path.suffix != ".npz":
         raise ValueError(f"{path}: sparse matrices are written as .npz")
     path.parent.mkdir(parents=True, exist_ok=True)
-    from invert.common.output import atomic_path
+    from invert.common.files import atomic_path
 
     with atomic_path(path) as tmp:
         sp.save_npz(tmp, sp.csr_array(matrix), compressed=True)

@@ -28,18 +28,16 @@ rule is local: the spectrum's zero modes remain the final word.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import platform
-import zipfile
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from invert.report import write_text
+from invert.common.files import write_npz, write_text
 from simulate.contacts import Contacts
 from simulate.packing_params import PackingParams
 
@@ -477,17 +475,3 @@ def software_versions() -> dict:
 
     return {"granular-dos": simulate.__version__, "python": platform.python_version(),
             "numpy": np.__version__, "scipy": scipy.__version__}
-
-
-def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write an uncompressed ``.npz`` with fixed zip metadata (reproducible bytes), atomically."""
-    from invert.common.output import atomic_path
-
-    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "x",
-                                                   compression=zipfile.ZIP_STORED) as zf:
-        for key, value in arrays.items():
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(value), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, buf.getvalue())

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
+from invert.common.units import KHZ
 
 #: The paper's number of spheres (Sec. III): 1884 = 6N complex frequencies.
 PAPER_SPHERES = 314

@@ -32,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from invert.report import fmt
+from invert.common.render import fmt
+from invert.common.units import KHZ
 from simulate.heavy_damping import report_blocks
 
-KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
 MS = 2e3 * np.pi          # 2πξ in ms per ξ in s
 
 #: What every figure of a validation run shows (file stem → caption).
@@ -436,7 +436,7 @@ def render_markdown(result: Mapping[str, Any]) -> str:
     str
         Markdown text.
     """
-    from invert.report import _md_table
+    from invert.common.render import md_table as _md_table
 
     out: list[str] = []
     for b in blocks(result):
@@ -481,7 +481,8 @@ def render_html(result: Mapping[str, Any], folder: str | Path | None = None) -> 
     str
         HTML text (UTF-8, no external resources).
     """
-    from invert.report import _CSS, _html_table
+    from invert.common.render import CSS as _CSS
+    from invert.common.render import html_table as _html_table
 
     esc = html.escape
     sw = result.get("software") or {}

@@ -79,7 +79,7 @@ def xi_to_seconds(xi: float | Sequence[float] | np.ndarray, xi_form: str = "s") 
     ndarray of float
         ξ in s (finite, >= 0).
     """
-    from invert.xi_units import XI_UNITS
+    from invert.common.units import XI_UNITS
 
     arr = np.atleast_1d(np.asarray(xi, dtype=float))
     if xi_form == "s":

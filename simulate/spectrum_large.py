@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 
-from invert.report import write_text
+from invert.common.files import write_text
 
 #: ``--method auto``: dense up to this many spheres (the dense damped spectrum at
 #: N = 2000 takes ~500 s and 6N × 6N doubles = 1.2 GB).

@@ -39,8 +39,8 @@ import scipy.sparse as sp
 from scipy.optimize import linear_sum_assignment
 from tqdm.auto import tqdm
 
+from invert.common.files import write_text
 from invert.modes import OVERDAMPED, UNDERDAMPED, ZERO
-from invert.report import write_text
 from simulate.spectrum import DampedSpectrum, UndampedSpectrum
 
 #: Largest number of roots matched by the Hungarian algorithm (else greedy).

@@ -83,10 +83,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from invert.common.files import file_sha256
 from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
 from invert.common.text import error_line
 from invert.deviation import DOUBT_THRESHOLD
-from invert.report import file_sha256
 from simulate.heavy_damping import exact_numbers, heavy_damping_measures, level_rows
 from simulate.report_validate import render_html, render_markdown
 from simulate.validate_poles import check_poles_args, poles_stage
@@ -101,7 +101,6 @@ PAPER_TWO_PI_XI_MS = (0.0008, 0.008, 0.08, 0.4, 0.8, 1.6)
 #: A root ↔ mode match with a squared eigenvector overlap below this is called unreliable.
 RELIABLE_OVERLAP = 0.5
 CSV_UNITS = ("kHz", "Hz", "MHz", "rad/s")
-KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
 
 
 # --------------------------------------------------------------------------- statistics
@@ -1053,7 +1052,8 @@ def run(args: argparse.Namespace) -> dict:
 
         t0 = stage("inversion")
         from invert.analysis import analyze
-        from invert.report import DOS_COLUMNS, MODES_COLUMNS, table_csv, write_text
+        from invert.common.files import write_text
+        from invert.report import DOS_COLUMNS, MODES_COLUMNS, table_csv
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -1168,7 +1168,7 @@ def run(args: argparse.Namespace) -> dict:
                                 "markdown": "validation.md", "html": "validation.html"})
         timing["total"] = time.perf_counter() - t_start
         result["timing_s"] = timing
-        from invert.analysis import jsonable
+        from invert.common.jsonio import jsonable
 
         result = jsonable(result)
         write_text(tmp / "validation.json",
@@ -1265,7 +1265,7 @@ def _relocate_truth_json(spec_dir: Path, doc: dict, tmp: Path, out: Path, *,
             d["packing"] = {**d["packing"], "path": "../packing",
                             "path_relative_to": "the folder of truth.json"}
         fixed.append(d)
-    from invert.report import write_text
+    from invert.common.files import write_text
 
     write_text(spec_dir / "truth.json", json.dumps(fixed[0], indent=1) + "\n")
     return fixed[1]

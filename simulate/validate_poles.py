@@ -96,10 +96,10 @@ def poles_stage(out: Path, packing_dir: Path, levels: list[dict], *, damping: st
     from tqdm.auto import tqdm
 
     from invert.analysis import analyze
+    from invert.common.files import write_text
     from invert.io import modes_from_array
     from invert.poles import extract_poles, spectrum_from_arrays
     from invert.poles.report import display_units, poles_csv
-    from invert.report import write_text
     from simulate.effective_mass import effective_mass
     from simulate.effmass_poles import effective_mass_poles, match_poles
     from simulate.matrices import damping_matrix, stiffness_matrix

@@ -9,16 +9,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from invert.common.figure_files import figure_bytes, save_figure
+from invert.common.units import DisplayUnits
 from invert.figures import (
     complex_plane_figure,
     deviation_figure,
     dos_figure,
-    figure_bytes,
     make_figures,
-    save_figure,
     xi_figure,
 )
-from invert.report import DisplayUnits
 
 KHZ = DisplayUnits.from_input("kHz", "f")
 TO_KHZ = 1.0 / (2 * np.pi * 1e3)

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from invert.common import output
+from invert.common import files, output
+from invert.common.errors import OutputError
 from invert.common.output import (
     MARKER,
-    OutputError,
     check_out,
     interruptible,
     publish,
@@ -197,14 +197,14 @@ def test_stale_temporaries_of_dead_runs_are_removed_others_kept(tmp_path):
 
 def test_outputs_follow_the_umask(tmp_path):
     # before: simulate packing's folders were 0700 and files 0600 (mkdtemp/mkstemp)
+    from invert.common.files import write_npz
     from simulate.matrices import save_matrix
-    from simulate.packing import write_npz
 
     def build(tmp):
         write_npz(tmp / "p.npz", {"x": np.arange(3)})
         import scipy.sparse as sp
         save_matrix(tmp / "K.npz", sp.eye(3))
-        output.write_text(tmp / "t.txt", "t")
+        files.write_text(tmp / "t.txt", "t")
 
     for umask, fmode, dmode in ((0o022, 0o644, 0o755), (0o077, 0o600, 0o700)):
         old = os.umask(umask)

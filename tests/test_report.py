@@ -11,19 +11,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from invert.common.files import write_text
+from invert.common.jsonio import dumps_json, jsonable
+from invert.common.units import DisplayUnits
 from invert.report import (
     DOS_COLUMNS,
     MODES_COLUMNS,
     SCHEMA,
-    DisplayUnits,
     build_report,
-    dumps_json,
     format_summary,
-    jsonable,
     render_html,
     render_markdown,
     table_csv,
-    write_text,
     xi_text,
 )
 

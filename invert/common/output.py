@@ -41,10 +41,15 @@ import shutil
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, TypeVar
+
+from invert.common.errors import OutputError
+from invert.common.files import PathLike, write_text
+from invert.common.text import error_line
 
 #: Name of the marker file in every folder granular-dos publishes.
 MARKER = ".granular-dos"
@@ -54,91 +59,14 @@ MARKER_SCHEMA = "granular-dos/output/1"
 MARKER_MAX_BYTES = 1 << 16
 
 T = TypeVar("T")
-PathLike = str | os.PathLike
-
-
-class OutputError(ValueError):
-    """A refused output folder (exit status 2); the message names ``--out``."""
 
 
 # --------------------------------------------------------------------------- atomic writes
 
 
-def _temp_sibling(path: Path, kind: str = "tmp") -> Path:
-    """A fresh name beside ``path``: ``.NAME.KIND-PID-HEX`` (suffix of ``path`` kept)."""
-    return path.with_name(f".{path.stem}.{kind}-{os.getpid()}-{secrets.token_hex(4)}"
-                          f"{path.suffix}")
-
-
 def _temp_dir(target: Path, kind: str) -> Path:
     """``.NAME.KIND-PID-HEX`` beside the folder ``target`` (found by stale_temporaries)."""
     return target.parent / f".{target.name}.{kind}-{os.getpid()}-{secrets.token_hex(4)}"
-
-
-@contextlib.contextmanager
-def atomic_path(path: PathLike) -> Iterator[Path]:
-    """A temporary path beside ``path`` that replaces ``path`` when the block succeeds.
-
-    For writers that want a file name (``numpy.savez``, ``scipy.sparse.save_npz``,
-    ``Figure.savefig``): the temporary name keeps ``path``'s suffix. The file is
-    created by the writer, so its mode follows the umask. On any exception the
-    temporary file is removed and ``path`` is untouched.
-
-    Parameters
-    ----------
-    path : path-like
-        The destination.
-
-    Yields
-    ------
-    Path
-        The temporary path to write.
-    """
-    path = Path(path)
-    tmp = _temp_sibling(path)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-
-
-def write_bytes(path: PathLike, data: bytes) -> Path:
-    """Write bytes atomically (a temporary file beside ``path``, then ``os.replace``).
-
-    Parameters
-    ----------
-    path : path-like
-        Destination; its folder must exist.
-    data : bytes
-        Content.
-
-    Returns
-    -------
-    Path
-        ``path``. The file's mode follows the umask (0644 under umask 022).
-    """
-    with atomic_path(path) as tmp, open(tmp, "xb") as fh:
-        fh.write(data)
-    return Path(path)
-
-
-def write_text(path: PathLike, text: str) -> Path:
-    """Write UTF-8 text atomically (see :func:`write_bytes`).
-
-    Parameters
-    ----------
-    path : path-like
-        Destination.
-    text : str
-        Content (written as given: ``\\n`` line ends stay ``\\n``).
-
-    Returns
-    -------
-    Path
-    """
-    return write_bytes(path, text.encode("utf-8"))
 
 
 # --------------------------------------------------------------------------- the guard
@@ -544,10 +472,6 @@ def one_line_warnings(prog: str) -> Iterator[None]:
     Without this a warning prints its source path and line (``.../figure.py:3385:
     UserWarning: ...`` and the source line) to stderr.
     """
-    import warnings
-
-    from invert.common.text import error_line
-
     seen: set[str] = set()
 
     def fmt(message: Any, category: Any, filename: str, lineno: int, line: Any = None) -> str:
@@ -582,8 +506,6 @@ def one_line_usage_errors(parser: Any) -> Any:
     -------
     argparse.ArgumentParser
     """
-    from invert.common.text import error_line
-
     def error(message: str) -> None:
         sys.stderr.write(f"{parser.prog}: error: {error_line(message)} (see --help)\n")
         raise SystemExit(2)

@@ -27,6 +27,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from invert.common.errors import UsageError
+
 PROG = "granular-dos poles"
 DEFAULT_OUT = "granular-dos-poles"
 ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
@@ -122,10 +124,6 @@ def add_fit_options(p: argparse.ArgumentParser) -> None:
                         "[default: %(default)s]")
 
 
-class UsageError(Exception):
-    """A bad flag value: exit status 2."""
-
-
 def parse_formats(values: Sequence[str] | None) -> tuple[str, ...]:
     """Output formats from ``--format`` values, in canonical order."""
     if not values:
@@ -181,8 +179,8 @@ def read_spectra(paths: Sequence[str], args: argparse.Namespace
     """
     from dataclasses import replace
 
+    from invert.common.files import file_sha256
     from invert.poles.spectrum import read_spectrum
-    from invert.report import file_sha256
 
     spectra, inputs, notes = [], [], []
     seen: set[str] = set()
@@ -240,10 +238,11 @@ def extract_all(spectra: Sequence, kw: dict[str, Any], *, progress: bool) -> lis
 def write_outputs(folder: Path, results: Sequence, report: dict, units: Any,
                   formats: Sequence[str]) -> list[str]:
     """Write poles.csv, report.json, the figures and the reports into ``folder``."""
-    from invert.figures import figure_bytes
+    from invert.common.figure_files import figure_bytes
+    from invert.common.files import write_bytes, write_text
+    from invert.common.jsonio import dumps_json
     from invert.poles.figures import make_figures
     from invert.poles.report import poles_csv, render_html, render_markdown
-    from invert.report import dumps_json, write_bytes, write_text
 
     written: list[str] = []
     if "csv" in formats:
@@ -288,7 +287,8 @@ def settings_of(args: argparse.Namespace, kw: dict[str, Any]) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``granular-dos poles`` on parsed arguments (exceptions map to exit statuses)."""
-    from invert.cli import check_out, publish, software_versions
+    from invert.cli import check_out, publish
+    from invert.common.versions import software_versions
     from invert.poles.report import build_report, display_units, format_summary
 
     formats = parse_formats(args.formats)
@@ -349,9 +349,9 @@ def extract_for_invert(paths: Sequence[str], args: argparse.Namespace, tmpdir: P
     notes : list of str
         The reader's notes.
     """
-    from invert.cli import software_versions
+    from invert.common.files import write_text
+    from invert.common.versions import software_versions
     from invert.poles.report import build_report, display_units, poles_csv
-    from invert.report import write_text
 
     kw = fit_kwargs(args)
     spectra, inputs, notes = read_spectra(paths, args)

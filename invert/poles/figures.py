@@ -20,8 +20,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
+from invert.common.units import DisplayUnits
 from invert.poles.extract import PoleResult
-from invert.report import DisplayUnits
 
 __all__ = ["fit_figure", "stabilisation_figure", "poles_figure", "make_figures", "ELLIPSE_K"]
 

@@ -27,9 +27,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from invert.common.render import CSS as _CSS
+from invert.common.render import fmt
+from invert.common.render import html_table as _html_table
+from invert.common.render import md_table as _md_table
+from invert.common.units import DisplayUnits
 from invert.poles.extract import PoleResult
 from invert.poles.order import stabilisation
-from invert.report import _CSS, DisplayUnits, _html_table, _md_table, fmt
 
 __all__ = ["SCHEMA", "POLES_COLUMNS", "display_units", "poles_frame", "poles_csv", "build_report",
            "render_markdown", "render_html", "format_summary", "FIGURE_CAPTIONS"]
