@@ -4,7 +4,7 @@ Usage: python benchmarks/bench_circle.py [n_modes] [n_boot]
 
 Writes a CSV of n_modes noisy modes (Eq. 9 plus Gaussian noise with given σ) to a
 temporary folder, times pandas.read_csv on it (the baseline of issue 2's speed
-target) and each fit of invert.circle on the same modes, and prints a table of
+target) and each fit of invert.xi on the same modes, and prints a table of
 seconds and ratios to the baseline. The bootstrap is timed on its own.
 """
 
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from invert import circle
+from invert import xi as circle
 
 
 def _modes(n: int, seed: int = 0):
@@ -48,7 +48,7 @@ def get_parser() -> argparse.ArgumentParser:
     """Command-line options."""
     p = argparse.ArgumentParser(
         prog="python benchmarks/bench_circle.py",
-        description="Time the circle fits of invert.circle on n_modes noisy modes against "
+        description="Time the circle fits of invert.xi on n_modes noisy modes against "
                     "pandas.read_csv of the same modes (CPU seconds, best of 3).")
     p.add_argument("n_modes", nargs="?", type=int, default=1_000_000,
                    help="number of modes [default: %(default)s]")

@@ -13,7 +13,7 @@ one run and on the same file:
   WLS + robust ξ, Rayleigh, free circle, trend, branches, ω0, ΔB̃, DOS, table);
 * ``total``      — read_modes + analyze, and ``ratio`` = total / read_csv (target ≤ 3),
   in CPU time and in wall time;
-* ``bootstrap``  — :func:`invert.circle.fit_xi_bootstrap` on its own (``--n-boot``);
+* ``bootstrap``  — :func:`invert.xi.fit_xi_bootstrap` on its own (``--n-boot``);
 * memory        — in a fresh subprocess per size: tracemalloc's peak of the
   Python/numpy allocations of read_modes + analyze (and per mode, to show
   linear growth), and the process's peak resident set size (``ru_maxrss``,
@@ -145,13 +145,14 @@ def peak_memory(path: Path) -> dict:
 
 def breakdown(path: Path, repeat: int) -> pd.DataFrame:
     """Best-of-``repeat`` CPU and wall time of every step of read_modes + analyze, on its own."""
-    from invert import circle
+    from invert import xi as circle
     from invert.analysis import analyze
     from invert.deviation import deviation
     from invert.dos import dos_histogram
     from invert.io import read_modes
     from invert.modes import classify
     from invert.undamped import omega0_underdamped
+    from invert.xi.linfit import _orear
 
     t_csv = best_of(lambda: pd.read_csv(path, comment="#"), repeat)[:2]
     steps = []
@@ -163,9 +164,9 @@ def breakdown(path: Path, repeat: int) -> pd.DataFrame:
     om, sre, sim = modes.omega[ud], modes.sigma_re[ud], modes.sigma_im[ud]
     c, w, d = best_of(lambda: circle.CircleData.from_arrays(om, sre, sim), repeat)
     steps.append(("circle.CircleData.from_arrays", c, w))
-    c, w, _ = best_of(lambda: circle._orear(circle.CircleData.from_arrays(om, sre, sim)), repeat)
+    c, w, _ = best_of(lambda: _orear(circle.CircleData.from_arrays(om, sre, sim)), repeat)
     steps.append(("circle: self-consistent weights (incl. from_arrays)", c, w))
-    circle._orear(d)
+    _orear(d)
     for name in ("fit_xi_wls", "fit_xi_robust", "fit_rayleigh", "fit_free_circle", "xi_trend"):
         fn = getattr(circle, name)
         c, w, _ = best_of(lambda: fn(d), repeat)  # noqa: B023
@@ -208,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         memory_child(args.memory_child)
         return 0
 
-    from invert import circle
+    from invert import xi as circle
     from invert.analysis import analyze
     from invert.io import read_modes
 

@@ -6,14 +6,14 @@ on a :class:`~invert.modes.ModeSet`, for each dataset (damping level) apart:
 1. classify every mode (underdamped / overdamped / zero, :func:`invert.modes.classify`);
    3rd-quadrant mirrors of listed modes (``partner >= 0``) count no mode; other
    underdamped entries are folded to the 4th quadrant (ω → −ω*);
-2. ξ from the circle of Eq. 11 with every estimator of :mod:`invert.circle`
+2. ξ from the circle of Eq. 11 with every estimator of :mod:`invert.xi`
    and the median of ξ_n, ξ of the overdamped roots and of the whole spectrum
-   (:mod:`invert.xi_heavy`, trace identity of Eq. 23), or a fixed ξ; the
+   (:mod:`invert.xi.heavy`, trace identity of Eq. 23), or a fixed ξ; the
    recommended ones, and the diagnostics of the paper's assumption (Rayleigh
    fit, free circle, trend of ξ_n) with a verdict;
 3. branches of overdamped roots (Eq. 24: ``+`` below, ``−`` above; split by
    count when both roots of the pairs are listed, else at 2/ξ,
-   :func:`invert.xi_heavy.split_axis`);
+   :func:`invert.xi.heavy.split_axis`);
 4. undamped frequencies ω0 (Eq. 18 for underdamped modes, Eq. 25 for ``−``
    roots; each undamped mode counted once) with 1σ (:mod:`invert.undamped`),
    the σ of Eq. 25 holding that of its ξ;
@@ -25,10 +25,10 @@ Two ξ per dataset. ``DatasetAnalysis.xi`` is the ξ of the circle of Eq. 11
 (Fig. 1), used for Eq. 17 and the Fig. 6 bounds of the underdamped modes;
 ``DatasetAnalysis.xi_branch`` is the ξ of Eqs. 24-25, used for the branches
 and the undamped frequencies of the overdamped roots. With ``estimator="auto"``
-the first is the circle's recommendation (:func:`invert.circle.recommend`) and
+the first is the circle's recommendation (:func:`invert.xi.recommend`) and
 the second the ``overdamped`` estimator wherever the dataset has enough axis
 roots (the underdamped modes that survive heavy damping are a biased sample,
-see :mod:`invert.xi_heavy`); a named estimator or a fixed ξ sets both.
+see :mod:`invert.xi.heavy`); a named estimator or a fixed ξ sets both.
 
 All numbers are SI: ω and ω0 in rad/s (e^{-iωt}), ξ in s, ΔB̃_nn in (rad/s)²,
 angles in rad.
@@ -66,7 +66,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from invert import circle, xi_heavy
+from invert import xi as circle
 from invert.common.errors import InputError
 from invert.common.jsonio import jsonable
 from invert.deviation import DOUBT_THRESHOLD, _deviation_xyr
@@ -83,24 +83,18 @@ from invert.modes import (
     classify,
 )
 from invert.undamped import _abs_err_xy, _all_finite, omega0_overdamped
+from invert.xi import heavy as xi_heavy
 
 __all__ = [
     "ESTIMATOR_CHOICES",
     "FLAGS",
     "MIN_FIT_MODES",
-    "TABLE_COLUMNS",
     "Analysis",
     "DatasetAnalysis",
     "analyze",
     "fixed_xi",
 ]
 
-TABLE_COLUMNS = ["dataset", "row", "mode_id", "re", "im", "class", "branch", "omega0",
-                 "omega0_err", "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi",
-                 "mode_flags"]
-#: the column of flag words was called ``flags`` before 0.2 (pandas' ``DataFrame.flags``
-#: shadowed it as an attribute); readers of old modes.csv files rename it
-OLD_FLAGS_COLUMN = "flags"
 ESTIMATOR_CHOICES = ("auto", "wls", "robust", "bootstrap", "median", "overdamped", "whole")
 #: flag words in the order they are written (bit i of the internal mask = FLAGS[i])
 FLAGS = ("partner", "folded", "zero", "plus_branch", "no_xi", "no_intersection",
@@ -110,7 +104,7 @@ MIN_FIT_MODES = circle.MIN_MODES["xi"]
 
 
 def fixed_xi(xi: float, xi_err: float = 0.0, n_modes: int = 0) -> circle.XiEstimate:
-    """An :class:`~invert.circle.XiEstimate` for a ξ given by the user (estimator "fixed").
+    """An :class:`~invert.xi.XiEstimate` for a ξ given by the user (estimator "fixed").
 
     Parameters
     ----------
@@ -156,7 +150,7 @@ class DatasetAnalysis:
     xi_estimators : dict
         Estimator name → XiEstimate.
     rayleigh, free_circle, trend
-        Diagnostics of :mod:`invert.circle` (None with too few modes).
+        Diagnostics of :mod:`invert.xi` (None with too few modes).
     proportional : Verdict
         Consistent with proportional damping? and why.
     table : pandas.DataFrame
@@ -250,7 +244,7 @@ class Analysis:
     modes : ModeSet
         The analysed modes.
     table : pandas.DataFrame
-        One row per input row (``modes.csv``), columns :data:`TABLE_COLUMNS`.
+        One row per input row (``modes.csv``), columns :data:`invert.io.columns.MODES_COLUMNS`.
     dos : pandas.DataFrame
         Partial and total DOS of all datasets on common bins (``dos.csv`` plus
         ``cumulative``).
@@ -501,9 +495,9 @@ def analyze(
     estimator : {"auto", "wls", "robust", "bootstrap", "median", "overdamped", "whole"}
         Which estimate of ξ is used downstream; all that can run are computed.
         A name sets the ξ of Eq. 17 and of Eqs. 24-25 alike. "auto": the
-        circle's recommendation (:func:`invert.circle.recommend`) for Eq. 17
+        circle's recommendation (:func:`invert.xi.recommend`) for Eq. 17
         and, where the dataset has ≥ 4 overdamped roots, the ``overdamped``
-        estimator for Eqs. 24-25 (:mod:`invert.xi_heavy`).
+        estimator for Eqs. 24-25 (:mod:`invert.xi.heavy`).
     xi : float, optional
         A known ξ in s: no fit, estimator "fixed" (the diagnostics still run).
     xi_err : float
@@ -521,7 +515,7 @@ def analyze(
         Flag ``first_order_doubt`` where ξ|ω|/2 exceeds it.
     branch_split : {"auto", "count", "threshold"}
         How the overdamped roots are split into the ``+`` and ``−`` branches
-        (:func:`invert.xi_heavy.split_axis`): by count when both roots of most
+        (:func:`invert.xi.heavy.split_axis`): by count when both roots of most
         pairs are listed (``auto``), or at 2/ξ.
     n_band : int
         Draws for the DOS's 68 % uncertainty band (ξ of Eq. 25 and the modes'

@@ -652,9 +652,8 @@ def run(args: argparse.Namespace) -> int:
     from invert.common.files import write_bytes, write_text
     from invert.common.jsonio import dumps_json
     from invert.common.units import DisplayUnits
+    from invert.io.columns import DOS_COLUMNS, MODES_COLUMNS
     from invert.report import (
-        DOS_COLUMNS,
-        MODES_COLUMNS,
         build_report,
         format_summary,
         render_html,

@@ -28,7 +28,7 @@ import pandas as pd
 
 from invert.dos import smeared_weights
 from invert.undamped import omega0_overdamped
-from invert.xi_heavy import split_axis
+from invert.xi.heavy import split_axis
 
 __all__ = ["BAND_COLUMNS", "MAX_BAND_CELLS", "dos_band", "draw_omega0"]
 
@@ -63,7 +63,7 @@ def draw_omega0(absw_ud: np.ndarray, sig_ud: np.ndarray, absw_od: np.ndarray,
     xi_reps : ndarray or None
         Bootstrap replicates of that ξ in s (drawn from when given).
     split : str
-        Branch rule of :func:`invert.xi_heavy.split_axis`.
+        Branch rule of :func:`invert.xi.heavy.split_axis`.
     n : int
         Number of draws.
     rng : numpy.random.Generator

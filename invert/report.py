@@ -29,12 +29,6 @@ from invert.common.units import DisplayUnits
 
 SCHEMA = "granular-dos/report/1"
 
-#: Columns of modes.csv and dos.csv, in order (DESIGN.md).
-MODES_COLUMNS = ("dataset", "row", "mode_id", "re", "im", "class", "branch", "omega0",
-                 "omega0_err", "delta_theta", "dB_nn", "dB_nn_err", "dB_nn_lo", "dB_nn_hi",
-                 "mode_flags")
-DOS_COLUMNS = ("dataset", "part", "omega0_lo", "omega0_hi", "count", "density", "density_err",
-               "density_lo", "density_hi")
 
 def build_report(
     datasets: Sequence[Mapping[str, Any]],

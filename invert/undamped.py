@@ -143,7 +143,7 @@ def omega0_overdamped(
         1σ of ξ in s (≥ 0).
     minus : ndarray of bool, optional
         The ``−`` branch of each root when split otherwise than at 2/ξ (by
-        count, :func:`invert.xi_heavy.split_axis`). A ``−`` root below 2/ξ
+        count, :func:`invert.xi.heavy.split_axis`). A ``−`` root below 2/ξ
         belongs to a mode near critical damping whose own ξ_n exceeds ξ; it
         gets the critical-damping limit of Eq. 25, ω0 = a (Eq. 25 is a at
         ξa = 2 and grows without bound as ξa → 1 on that side).

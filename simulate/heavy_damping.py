@@ -76,7 +76,7 @@ import numpy as np
 import pandas as pd
 
 from invert.undamped import omega0_overdamped
-from invert.xi_heavy import split_axis
+from invert.xi.heavy import split_axis
 
 __all__ = [
     "BASELINE_DEFINITION",

@@ -229,7 +229,7 @@ def first_order_xi(omega0: np.ndarray, b_nn: np.ndarray, xi: float, estimator: s
         ξ in s from the estimator on the first-order roots, and ξ · median(B̃_nn/ω_n0²);
         None with too few usable modes.
     """
-    from invert import circle
+    from invert import xi as circle
 
     w = np.asarray(omega0, dtype=float)
     b = np.asarray(b_nn, dtype=float)
@@ -942,8 +942,8 @@ def _read_inversion(spec_dir: Path, doc: dict):
     """
     from dataclasses import replace
 
-    from invert.circle import MIN_MODES
     from invert.io import read_modes
+    from invert.xi import MIN_MODES
 
     parts, inputs, skipped = [], [], []
     for e in doc["xi"]:
@@ -1053,7 +1053,8 @@ def run(args: argparse.Namespace) -> dict:
         t0 = stage("inversion")
         from invert.analysis import analyze
         from invert.common.files import write_text
-        from invert.report import DOS_COLUMNS, MODES_COLUMNS, table_csv
+        from invert.io.columns import DOS_COLUMNS, MODES_COLUMNS
+        from invert.report import table_csv
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

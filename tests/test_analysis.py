@@ -19,8 +19,9 @@ from networks import (
     undamped_truth,
 )
 
-from invert.analysis import TABLE_COLUMNS, analyze
+from invert.analysis import analyze
 from invert.io import InputError
+from invert.io.columns import MODES_COLUMNS
 from invert.modes import ModeSet
 
 # ξ in units of 2/ω_max; the seed-2 network below keeps every mode more than 1e-3
@@ -61,7 +62,7 @@ def test_proportional_network_recovers_xi_omega0_and_zero_deviation(net, factor)
     assert ds.xi_dos.value == pytest.approx(xi, rel=1e-8)
     assert ds.xi_dos.estimator == ("overdamped" if n_axis >= 4 else ds.xi.estimator)
     t = res.table
-    assert list(t.columns) == TABLE_COLUMNS and len(t) == omega.size
+    assert list(t.columns) == list(MODES_COLUMNS) and len(t) == omega.size
     np.testing.assert_array_equal(t["class"].to_numpy(), kind)
     counted = np.sort(t["omega0"].dropna().to_numpy())
     assert counted.size == truth.omega0.size  # each undamped mode once

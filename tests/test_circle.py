@@ -16,7 +16,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from invert import circle
+from invert import xi as circle
+from invert.xi.diagnostics import _circle_problem
 
 EST = ("wls", "robust", "bootstrap")
 
@@ -241,7 +242,7 @@ def test_free_circle_jacobian_matches_finite_differences():
     rng = np.random.default_rng(9)
     om = eq9(rng.uniform(5, 50, 30), 0.03)
     sx, sy = rng.uniform(0.01, 0.1, 30), rng.uniform(0.01, 0.1, 30)
-    fcn, jac = circle._circle_problem(np.abs(om.real), om.imag, sx, sy, iso=False)[:2]
+    fcn, jac = _circle_problem(np.abs(om.real), om.imag, sx, sy, iso=False)[:2]
     import lmfit
 
     p = lmfit.Parameters()

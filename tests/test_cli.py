@@ -165,20 +165,20 @@ def test_recovers_the_truth_of_an_independent_proportional_system(capsys, tmp_pa
 
 
 def cli_columns():
-    from invert.report import MODES_COLUMNS
+    from invert.io.columns import MODES_COLUMNS
 
     return MODES_COLUMNS
 
 
 def test_fixed_xi_skips_the_fit(capsys, tmp_path, truth_case, monkeypatch):
     path, xi, w0 = truth_case
-    import invert.circle
+    import invert.xi
 
     def boom(*a, **k):
         raise AssertionError("the fit ran although xi was given")
 
     for name in ("fit_xi_wls", "fit_xi_robust", "fit_xi_bootstrap"):
-        monkeypatch.setattr(invert.circle, name, boom)
+        monkeypatch.setattr(invert.xi, name, boom)
     two_pi_xi_s = 2 * math.pi * xi  # input in Hz: the paper's form is 2πξ in s
     out = tmp_path / "o"
     rc, stdout, err = _run(capsys, path, "--out", out, *FAST, "--xi", repr(two_pi_xi_s),

@@ -157,7 +157,7 @@ def test_ks_statistic_is_ks_distances_statistic():
 
 def test_a_recommendation_outside_the_measured_names_gets_its_own_row(proportional_level,
                                                                       monkeypatch):
-    from invert import circle
+    from invert import xi as circle
 
     modes, w0, xi = proportional_level
     monkeypatch.setattr(an, "ESTIMATOR_CHOICES", ("auto", "wls"))

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from invert import circle, cli
+from invert import cli
+from invert import xi as circle
 
 FAST = ["--n-boot", "20", "--format", "json,csv", "--quiet"]
 

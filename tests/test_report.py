@@ -14,9 +14,8 @@ import pytest
 from invert.common.files import write_text
 from invert.common.jsonio import dumps_json, jsonable
 from invert.common.units import DisplayUnits
+from invert.io.columns import DOS_COLUMNS, MODES_COLUMNS
 from invert.report import (
-    DOS_COLUMNS,
-    MODES_COLUMNS,
     SCHEMA,
     build_report,
     format_summary,

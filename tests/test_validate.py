@@ -195,7 +195,7 @@ def test_eq22_underdamped_omega0_second_order(eq22_run, packing_dir):
 
 def test_eq22_xi_is_the_first_order_effective_one(eq22_run, packing_dir):
     """With Eq. 22 the circle's ξ is ξ B̃_nn/ω0² on average (Eq. 6), not the simulated ξ."""
-    from invert import circle
+    from invert import xi as circle
 
     truth = Truth(packing_dir, "eq22")
     doc = json.loads((eq22_run / "validation.json").read_text())
@@ -567,7 +567,7 @@ def test_eq22_recovered_xi_to_the_accuracy_the_report_claims(eq22_run, packing_d
     ξ_n = ξB̃_nn/ω_n0² of the underdamped modes and (ii) where first order holds it
     contains ξ_eff. Both are checked here against the truth built in this file.
     """
-    from invert import circle
+    from invert import xi as circle
 
     truth = Truth(packing_dir, "eq22")
     doc = json.loads((eq22_run / "validation.json").read_text())

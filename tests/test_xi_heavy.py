@@ -16,7 +16,7 @@ from networks import (
 from invert.analysis import analyze
 from invert.dos import ks_distance
 from invert.modes import ModeSet
-from invert.xi_heavy import (
+from invert.xi.heavy import (
     fit_xi_median,
     fit_xi_overdamped,
     fit_xi_whole,

@@ -58,18 +58,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from invert.io import (
-    InputError,
-    _Context,
-    _norm_name,
-    _read_header,
-    _real_column,
-    _separator,
-    frequency_factor,
-    parse_convention,
-    parse_quantity,
-    parse_unit,
-)
+from invert.common.errors import InputError
+from invert.common.units import frequency_factor, parse_quantity, parse_unit
+from invert.io.cells import _real_column
+from invert.io.columns import _norm_name
+from invert.io.headers import _Context, _read_header, _separator, parse_convention
 
 __all__ = ["Spectrum", "SpectrumWarning", "read_spectrum", "spectrum_from_arrays",
            "looks_like_spectrum", "MIN_POINTS"]

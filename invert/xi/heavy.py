@@ -80,7 +80,7 @@ from typing import Literal
 import numpy as np
 from scipy import optimize, stats
 
-from invert.circle import P68, XiEstimate
+from invert.xi.results import P68, XiEstimate
 
 __all__ = [
     "BALANCE",
