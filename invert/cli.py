@@ -557,7 +557,7 @@ def stated_fn_notes(datasets: Sequence[dict[str, Any]], units: Any) -> list[str]
     ----------
     datasets : sequence of dict
         ``report.json`` dataset entries (``stated_natural_frequency``).
-    units : invert.report.DisplayUnits
+    units : invert.common.units.DisplayUnits
         For ξ in the input's units.
 
     Returns

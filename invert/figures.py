@@ -16,7 +16,7 @@ Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015):
 
 Every function takes plain data — the per-mode table (modes.csv columns, SI),
 the DOS table (dos.csv columns, SI) and the report's dataset entries (SI) —
-and a :class:`invert.report.DisplayUnits`, so figures can be redrawn from the
+and a :class:`invert.common.units.DisplayUnits`, so figures can be redrawn from the
 written files alone. With cyclic input in kHz the axes are in kHz and ξ is
 shown as 2πξ in ms, as in the paper.
 """

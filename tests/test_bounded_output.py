@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-import invert.report
+import invert.report.pages
 from invert.cli import main
 
 
@@ -41,7 +41,7 @@ def test_a_file_without_line_breaks_names_the_file(tmp_path, capsys):
 
 
 def test_reports_beyond_the_row_limit_point_to_modes_csv(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(invert.report, "REPORT_MAX_ROWS", 10)
+    monkeypatch.setattr(invert.report.pages, "REPORT_MAX_ROWS", 10)
     src = _good(tmp_path / "m.csv", n=30)
     assert main([str(src), "--out", str(tmp_path / "o"), "--n-boot", "0",
                  "--format", "md,html,csv"]) == 0, capsys.readouterr().err

@@ -402,7 +402,8 @@ def test_sample_html_holds_figures_and_key_numbers(capsys, tmp_path):
                                                     rel=2e-4)  # 2πξ in ms (kHz input)
         word = "consistent" if d["proportional_damping"]["consistent"] else "NOT consistent"
         assert f"Proportional damping: {word}." in page
-        from invert.report import DisplayUnits, localise_reason
+        from invert.common.units import DisplayUnits
+        from invert.report import localise_reason
 
         local = localise_reason(d["proportional_damping"]["reason"],
                                 DisplayUnits("kHz", "f"))

@@ -282,7 +282,8 @@ def test_bench_circle_help_does_not_crash():
 
 def test_verdict_is_written_in_the_input_units():
     """−2 Im ω = α + β|ω|² reads −2 Im f = α/2π + 2πβ|f|²: kHz and ms beside f in kHz."""
-    from invert.report import DisplayUnits, localise_reason
+    from invert.common.units import DisplayUnits
+    from invert.report import localise_reason
 
     si = ("Rayleigh α = 5950 ± 490 1/s (β = 4.874e-05 s) differs from 0 by 12.2σ; "
           "free-circle centre Re c = -2000 ± 100 rad/s is off the imaginary axis by 3.1σ; "
