@@ -2,6 +2,6 @@
 
 import sys
 
-from invert.cli import main
+from invert.cli.invert import main
 
 sys.exit(main())

@@ -33,8 +33,8 @@ see :mod:`invert.xi.heavy`); a named estimator or a fixed ξ sets both.
 All numbers are SI: ω and ω0 in rad/s (e^{-iωt}), ξ in s, ΔB̃_nn in (rad/s)²,
 angles in rad.
 
-``Analysis.table`` has one row per input row, columns as ``modes.csv`` of
-DESIGN.md. ``mode_flags`` (``flags`` in files written before 0.2) holds ``;``-separated
+``Analysis.table`` has one row per input row, columns as ``modes.csv``
+(docs/outputs.md). ``mode_flags`` (``flags`` in files written before 0.2) holds ``;``-separated
 words:
 
 * ``partner``           — 3rd-quadrant mirror of a listed mode (counted through it);

@@ -23,6 +23,7 @@ shown as 2πξ in ms, as in the paper.
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -31,6 +32,7 @@ import matplotlib
 matplotlib.use("Agg")  # no screen; must precede any pyplot import anywhere
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import PathPatch  # noqa: E402
@@ -38,6 +40,7 @@ from matplotlib.path import Path as MplPath  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from invert.common.figure_files import RC, settle_layout  # noqa: E402
+from invert.common.text import plain_text  # noqa: E402
 from invert.common.units import DisplayUnits  # noqa: E402
 
 #: Figure name -> file stem; the order is the report's.
@@ -78,8 +81,6 @@ def _legend_label(name: str, ds: Mapping[str, Any], units: DisplayUnits) -> str:
 
 def _wrap(text: str, width_in: float, fontsize: float = 10.5) -> str:
     """``text`` with each line wrapped to fit ``width_in`` inches at ``fontsize`` points."""
-    import textwrap
-
     chars = max(20, int(width_in * 72.0 / (0.55 * fontsize)))
     return "\n".join(textwrap.fill(line, chars) for line in text.split("\n"))
 
@@ -712,8 +713,6 @@ def clipped_texts(fig: Figure, *, tol: float = 0.5) -> list[str]:
     list of str
         ``"'text' at x0..x1 x y0..y1 px of W x H"`` for each text not wholly inside.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     with matplotlib.rc_context(RC):
         if not isinstance(fig.canvas, FigureCanvasAgg):
             FigureCanvasAgg(fig)
@@ -829,8 +828,6 @@ def make_figures(
     dict of str to Figure
     """
     # user text is plain text in a figure: no mathtext ($), no control characters
-    from invert.common.text import plain_text
-
     table, dos = table.copy(), dos.copy()
     table["dataset"] = [plain_text(x) for x in table["dataset"]]
     dos["dataset"] = [plain_text(x) for x in dos["dataset"]]

@@ -44,7 +44,7 @@ def get_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
         Parser of ``granular-dos simulate effective-mass``.
     """
-    from invert.cli_common import (
+    from invert.cli.common import (
         add_standard_options,
         add_threads_option,
         add_xi_unit_option,
@@ -175,7 +175,7 @@ def run(args: argparse.Namespace) -> dict:
         The content of effective_mass.json.
     """
     import simulate
-    from invert.cli_common import progress_enabled
+    from invert.cli.common import progress_enabled
     from simulate.effective_mass import (
         SCHEMA,
         effective_mass,
@@ -279,7 +279,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
-    from invert.cli_common import limit_threads
+    from invert.cli.common import limit_threads
 
     parser = get_parser()
     try:

@@ -40,7 +40,7 @@ PROG = "granular-dos simulate packing"
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos simulate packing``."""
-    from invert.cli_common import add_standard_options, add_threads_option, exit_status_text
+    from invert.cli.common import add_standard_options, add_threads_option, exit_status_text
 
     p = argparse.ArgumentParser(
         prog=PROG,
@@ -161,7 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         return _fail(str(exc))
 
-    from invert.cli_common import limit_threads, progress_enabled
+    from invert.cli.common import limit_threads, progress_enabled
     from simulate.figures_packing import profile_figure, side_view
     from simulate.settle import NotConvergedError, settle
 

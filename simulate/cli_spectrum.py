@@ -42,7 +42,7 @@ COMMAND = "simulate spectrum"
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos simulate spectrum``."""
-    from invert.cli_common import (
+    from invert.cli.common import (
         add_standard_options,
         add_threads_option,
         add_xi_unit_option,
@@ -156,7 +156,7 @@ def run(args: argparse.Namespace) -> dict:
     from tqdm.auto import tqdm
 
     import simulate
-    from invert.cli_common import critical_damping_warning, progress_enabled
+    from invert.cli.common import critical_damping_warning, progress_enabled
     from simulate.matrices import (
         damping_matrix,
         mass_normalise,
@@ -414,7 +414,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
-    from invert.cli_common import limit_threads
+    from invert.cli.common import limit_threads
 
     prog = "granular-dos simulate spectrum"
     parser = get_parser()

@@ -726,7 +726,7 @@ def compare_dataset(ds: Any, xi_true: float, roots: pd.DataFrame, truth: pd.Data
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos validate``."""
-    from invert.cli_common import (
+    from invert.cli.common import (
         add_standard_options,
         add_threads_option,
         add_xi_unit_option,
@@ -836,7 +836,7 @@ def explicit_dests(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[
 
 def _progress(args: argparse.Namespace) -> bool:
     """Progress bars: not with --quiet, and only on a terminal."""
-    from invert.cli_common import progress_enabled
+    from invert.cli.common import progress_enabled
 
     return progress_enabled(bool(getattr(args, "quiet", False)))
 
@@ -1014,7 +1014,7 @@ def run(args: argparse.Namespace) -> dict:
     if not args.no_figures:
         stages.append("figures")
     timing: dict[str, float] = {}
-    from invert.cli_common import progress_enabled
+    from invert.cli.common import progress_enabled
 
     bar = tqdm(total=len(stages), desc="validate", unit="stage",
                disable=not progress_enabled(args.quiet), leave=False)
@@ -1326,7 +1326,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    from invert.cli_common import limit_threads
+    from invert.cli.common import limit_threads
 
     try:
         with limit_threads(args.threads):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 import invert.report.pages
-from invert.cli import main
+from invert.cli.invert import main
 
 
 def _good(path, n=30):

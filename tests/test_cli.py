@@ -16,8 +16,8 @@ import pandas as pd
 import pytest
 import scipy.linalg
 
-from invert import cli
 from invert.analysis import analyze
+from invert.cli import invert as cli
 from invert.io import read_modes
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "spring_network.csv"
@@ -314,16 +314,14 @@ def test_empty_out_is_used(capsys, tmp_path, truth_case):
 
 def test_failure_midway_leaves_no_dir_and_keeps_the_old_one(capsys, tmp_path, truth_case,
                                                             monkeypatch):
-    import invert.report
-
-    real = invert.report.table_csv
+    real = cli.table_csv
 
     def broken(df, columns):
         if "density_err" in columns:  # modes.csv is written, then dos.csv fails
             raise RuntimeError("disk on fire")
         return real(df, columns)
 
-    monkeypatch.setattr(invert.report, "table_csv", broken)
+    monkeypatch.setattr(cli, "table_csv", broken)  # the name the command calls
     out = tmp_path / "o"
     rc, stdout, err = _run(capsys, truth_case[0], "--out", out, *FAST)
     assert rc == 1 and "disk on fire" in err and "Traceback" not in err

@@ -82,7 +82,7 @@ def _check_stderr(err: str) -> None:
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_case(case, tmp_path, good_packing, capsys, monkeypatch):
-    from invert.dispatcher import main
+    from invert.cli.dispatcher import main
 
     argv = _prepare(case, tmp_path, good_packing)
     before = _snapshot(tmp_path)
@@ -159,7 +159,7 @@ def test_kill(command, sig, moment, tmp_path, good_packing):
     work = tmp_path / "work"
     work.mkdir()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, "-m", "invert.dispatcher",
+    proc = subprocess.Popen([sys.executable, "-m", "invert.cli.dispatcher",
                              *_kill_argv(command, pk, src)], cwd=work, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()

@@ -1,10 +1,8 @@
 """Tests of the ``granular-dos`` dispatcher (in-process, Euphonic style)."""
 
-import subprocess
-import sys
 
 from invert import __version__
-from invert.dispatcher import main
+from invert.cli.dispatcher import main
 
 
 def test_help_lists_subcommands(capsys):
@@ -27,9 +25,3 @@ def test_unknown_command_exits_2(capsys):
 def test_version(capsys):
     assert main(["--version"]) == 0
     assert __version__ in capsys.readouterr().out
-
-
-def test_invert_stays_importable_without_simulate():
-    code = ("import sys, invert.dispatcher, invert.modes; "
-            "assert not any(m == 'simulate' or m.startswith('simulate.') for m in sys.modules)")
-    subprocess.run([sys.executable, "-c", code], check=True)

@@ -56,7 +56,7 @@ def _assert_inside(found: dict[str, list[str]], at_least: int) -> None:
 
 
 def test_invert_figures_keep_their_texts_inside(tmp_path, checked):
-    from invert import cli
+    from invert.cli import invert as cli
 
     few = tmp_path / "few.csv"
     few.write_text(FEW)

@@ -1,4 +1,4 @@
-"""Hertz law (DESIGN.md form) against the paper's Eqs. 19-20, and the material presets."""
+"""Hertz law (docs/conventions.md) against the paper's Eqs. 19-20, and the material presets."""
 
 import math
 

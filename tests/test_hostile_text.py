@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from invert.cli import main
+from invert.cli.invert import main
 from invert.common.text import csv_cell, error_line, md_escape, plain_text
 
 HOSTILE = {

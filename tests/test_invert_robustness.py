@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from invert import cli
 from invert import xi as circle
+from invert.cli import invert as cli
 
 FAST = ["--n-boot", "20", "--format", "json,csv", "--quiet"]
 

@@ -110,7 +110,7 @@ def test_natural_frequency_and_damping_ratio(tmp_path):
     truth = [oscillator_omega(TWO_PI * 1e3 * a, b) for a, b in zip(fn, zeta, strict=True)]
     np.testing.assert_allclose(m.omega, truth, rtol=1e-7, atol=0)  # np.roots: ~1e-8 near ζ=1
     assert m.convention == "zeta" and m.unit == "kHz" and m.quantity == "f"
-    # |ω| = ω_n and Im ω = −ζω_n where ζ ≤ 1 (the convention of DESIGN.md)
+    # |ω| = ω_n and Im ω = −ζω_n where ζ ≤ 1 (the convention of docs/conventions.md)
     under = zeta <= 1
     np.testing.assert_allclose(np.abs(m.omega[under]), TWO_PI * 1e3 * fn[under], rtol=1e-14)
     np.testing.assert_allclose(m.omega.imag[under], -zeta[under] * TWO_PI * 1e3 * fn[under],

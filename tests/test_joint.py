@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from invert import cli
 from invert.analysis import analyze
+from invert.cli import invert as cli
 from invert.modes import ModeSet
 
 

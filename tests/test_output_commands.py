@@ -148,7 +148,7 @@ def test_spectrum_and_effmass_refuse_a_foreign_folder_and_replace_their_own(
 
 def test_the_readme_first_command_can_be_run_twice(modes_csv, tmp_path, monkeypatch, capsys):
     # before: the second run refused "granular-dos-out is not empty"
-    from invert.cli import main
+    from invert.cli.invert import main
 
     monkeypatch.chdir(tmp_path)
     assert main([str(modes_csv), *FAST_INVERT]) == 0
@@ -161,7 +161,7 @@ def test_invert_into_the_folder_of_another_command_needs_force(packing_dir, mode
                                                                tmp_path, capsys):
     import shutil
 
-    from invert.cli import main
+    from invert.cli.invert import main
 
     out = tmp_path / "pk"
     shutil.copytree(packing_dir, out)
@@ -176,7 +176,7 @@ def test_invert_into_the_folder_of_another_command_needs_force(packing_dir, mode
 
 def _spawn(args: list[str], cwd: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONWARNINGS": "default"}
-    return subprocess.Popen([sys.executable, "-m", "invert.dispatcher", *args], cwd=cwd,
+    return subprocess.Popen([sys.executable, "-m", "invert.cli.dispatcher", *args], cwd=cwd,
                             env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -215,7 +215,7 @@ def test_a_signal_while_settling_is_one_line_and_writes_nothing(tmp_path, sig, s
 
 def test_sigterm_inside_the_build_of_invert_leaves_the_old_output(modes_csv, tmp_path):
     # before: `.out.tmp-*` folders were left beside out/
-    from invert.cli import main
+    from invert.cli.invert import main
 
     out = tmp_path / "out"
     assert main([str(modes_csv), "--out", str(out), "-q", "--n-boot", "0",
@@ -273,7 +273,7 @@ def test_ctrl_c_into_an_ensemble_with_workers_ends_at_once(tmp_path):
     # Ctrl-C reaches the whole process group: the workers stay quiet, the parent
     # answers with one line and terminates them instead of waiting for their members
     env = {**os.environ, "PYTHONWARNINGS": "default"}
-    proc = subprocess.Popen([sys.executable, "-m", "invert.dispatcher", "validate",
+    proc = subprocess.Popen([sys.executable, "-m", "invert.cli.dispatcher", "validate",
                              "--packings", "2", "--workers", "2", "--spheres", "200",
                              "--xi", "0.01", "--quiet", "--out", "o"], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -58,7 +58,7 @@ def test_save_load_bit_identical(packing, tmp_path):
     again = back.save(tmp_path / "pk2")
     for name in ("packing.npz", "packing.json"):
         assert (again / name).read_bytes() == (out / name).read_bytes()
-    # DESIGN.md contract: the three arrays with their shapes
+    # docs/outputs.md contract: the three arrays with their shapes
     with np.load(out / "packing.npz") as z:
         assert z["positions"].shape == (30, 3) and z["radii"].shape == (30,)
         assert z["masses"].shape == (30,)

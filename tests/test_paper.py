@@ -291,7 +291,7 @@ def test_paper_extras_on_a_small_packing(tmp_path):
     c = next(v for k, v in claims.items() if k.startswith("near-zero"))
     assert c["data"]["n_near_zero_roots"] == 2 * int(np.sum(np.sqrt(np.abs(w2)) < thr))
     n3 = K.shape[0]
-    # the conventions of DESIGN.md: zero if |w| <= 1e-5 ||Kt||_inf^(1/2), overdamped if
+    # the conventions of docs/conventions.md: zero if |w| <= 1e-5 ||Kt||_inf^(1/2), overdamped if
     # |Re w| <= 1e-6 |w|
     omega_ref = math.sqrt(np.abs(s[:, None] * K * s[None, :]).sum(axis=1).max())
     od = {}

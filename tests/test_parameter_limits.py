@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from invert.dispatcher import main
+from invert.cli.dispatcher import main
 
 PK = ["--quiet"]
 CASES = [

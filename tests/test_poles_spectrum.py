@@ -144,7 +144,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 
 
 def test_invert_spectrum_carries_the_pole_sigma(tmp_path, capsys):
-    from invert.cli import main as invert_main
+    from invert.cli.invert import main as invert_main
 
     w = _grid(600)
     h = TRUTH(w)

@@ -147,7 +147,7 @@ def test_a_crafted_packing_is_refused_by_spectrum(good, tmp_path, capsys, name):
 
 @pytest.mark.parametrize("command", ["effective-mass", "validate"])
 def test_every_reader_refuses_the_same_way(good, tmp_path, capsys, command):
-    from invert.dispatcher import main
+    from invert.cli.dispatcher import main
 
     pk = _copy(good, tmp_path)
     _edit_npz("contact_i", lambda x: x.astype(float))(pk)

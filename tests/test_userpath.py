@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from invert import cli
 from invert.analysis import analyze
+from invert.cli import invert as cli
 from invert.io import InputWarning, read_header, read_modes
 
 FAST = ["--n-boot", "0", "--format", "json,csv,md"]
@@ -196,7 +196,7 @@ def test_old_modes_csv_with_flags_column_reads(tmp_path):
 
 
 COMMANDS = {
-    "invert": ("invert.cli", True),
+    "invert": ("invert.cli.invert", True),
     "simulate packing": ("simulate.cli_packing", False),
     "simulate spectrum": ("simulate.cli_spectrum", True),
     "simulate effective-mass": ("simulate.cli_effective_mass", True),
@@ -246,7 +246,7 @@ def test_invert_default_xi_unit_is_2pi_ms_and_said(tmp_path, capsys):
 
 
 def test_critical_damping_warning_for_one_sided_levels():
-    from invert.cli_common import critical_damping_warning
+    from invert.cli.common import critical_damping_warning
 
     over = [{"underdamped": 0, "overdamped": 60, "zero": 2}]
     assert "every mode is overdamped" in critical_damping_warning(over, [0.4], "s")
@@ -260,7 +260,7 @@ def test_critical_damping_warning_for_one_sided_levels():
 def test_threads_limit_the_blas_pools():
     from threadpoolctl import threadpool_info
 
-    from invert.cli_common import limit_threads, progress_enabled, resolve_threads
+    from invert.cli.common import limit_threads, progress_enabled, resolve_threads
 
     with limit_threads(1) as k:
         assert k == 1
@@ -299,7 +299,7 @@ def test_verdict_is_written_in_the_input_units():
 
 
 def test_top_level_help_shows_version_and_exit_status(capsys):
-    from invert import dispatcher
+    from invert.cli import dispatcher
 
     assert dispatcher.main(["--help"]) == 0
     out = capsys.readouterr().out

@@ -2,7 +2,7 @@
 
 Written apart from ``simulate/`` on purpose: the benchmark judges granular-dos
 and LAMMPS with the same force loop, so neither code grades its own output.
-It implements the frictionless Hertz law of DESIGN.md (the paper's Eq. 19 with
+It implements the frictionless Hertz law of docs/conventions.md (the paper's Eq. 19 with
 x = δ/2, written in the standard form)::
 
     F = (4/3) E* sqrt(R*) δ^{3/2},   δ = R_i + R_j - r  (full overlap)

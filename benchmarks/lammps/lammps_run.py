@@ -8,7 +8,7 @@ by level to the true ones — runs each stage through the wheel's ``lmp``
 executable (under the wheel's ``mpirun`` for several ranks) and reads back the
 final positions and LAMMPS's own loop timings.
 
-Force field (the paper's Eq. 19 in DESIGN.md's standard form,
+Force field (the paper's Eq. 19 in the standard form of docs/conventions.md,
 F = (4/3) E* √R* δ^{3/2}): ``pair_style granular`` with ``hertz/material``
 (LAMMPS mixes E* = E / (2 (1 − ν²)) for identical spheres, R* = R/2) and a
 zero-friction ``linear_nohistory`` tangential model; the rigid flat walls
@@ -448,7 +448,7 @@ def deposition_script(system: System, protocol: Protocol, data: Path, dump: Path
     the free-fall time and KE < ``ke_stop`` Σ m g R. MD runs, so the walls are
     ``fix wall/gran`` (fast; it does not act in ``minimize``): with
     ``hertz/material`` it uses E* = E_w / (2 (1 − ν²)), R* = R (measured), so
-    E_w = 2E gives the rigid-wall law E* = E / (1 − ν²) of DESIGN.md.
+    E_w = 2E gives the rigid-wall law E* = E / (1 − ν²) of docs/conventions.md.
 
     Parameters
     ----------

@@ -20,14 +20,33 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import traceback
+import tempfile
 import warnings
 from collections.abc import Sequence
+from dataclasses import replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from invert.cli.common import check_out, guarded, publish
 from invert.common.errors import UsageError
+from invert.common.figure_files import figure_bytes
+from invert.common.files import file_sha256, write_bytes, write_text
+from invert.common.jsonio import dumps_json
+from invert.common.output import interruptible
+from invert.common.versions import software_versions
+from invert.poles.extract import extract_poles
+from invert.poles.figures import make_figures
+from invert.poles.rational import HAVE_AAA
+from invert.poles.report import (
+    build_report,
+    display_units,
+    format_summary,
+    poles_csv,
+    render_html,
+    render_markdown,
+)
+from invert.poles.spectrum import looks_like_spectrum, read_spectrum
 
 PROG = "granular-dos poles"
 DEFAULT_OUT = "granular-dos-poles"
@@ -152,8 +171,6 @@ def fit_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     if args.max_order is not None and args.max_order < 1:
         raise UsageError(f"--max-order: must be >= 1, got {args.max_order}")
     if args.start == "aaa":
-        from invert.poles.rational import HAVE_AAA
-
         if not HAVE_AAA:
             raise UsageError("--start aaa: needs scipy >= 1.15 (scipy.interpolate.AAA); "
                              "use --start vf")
@@ -177,11 +194,6 @@ def read_spectra(paths: Sequence[str], args: argparse.Namespace
     notes : list of str
         The reader's warnings and notes, one line each.
     """
-    from dataclasses import replace
-
-    from invert.common.files import file_sha256
-    from invert.poles.spectrum import read_spectrum
-
     spectra, inputs, notes = [], [], []
     seen: set[str] = set()
     for path in paths:
@@ -225,8 +237,6 @@ def _slug(name: str) -> str:
 
 def extract_all(spectra: Sequence, kw: dict[str, Any], *, progress: bool) -> list:
     """:func:`~invert.poles.extract.extract_poles` of every spectrum."""
-    from invert.poles.extract import extract_poles
-
     out = []
     for s in spectra:
         with warnings.catch_warnings():
@@ -238,12 +248,6 @@ def extract_all(spectra: Sequence, kw: dict[str, Any], *, progress: bool) -> lis
 def write_outputs(folder: Path, results: Sequence, report: dict, units: Any,
                   formats: Sequence[str]) -> list[str]:
     """Write poles.csv, report.json, the figures and the reports into ``folder``."""
-    from invert.common.figure_files import figure_bytes
-    from invert.common.files import write_bytes, write_text
-    from invert.common.jsonio import dumps_json
-    from invert.poles.figures import make_figures
-    from invert.poles.report import poles_csv, render_html, render_markdown
-
     written: list[str] = []
     if "csv" in formats:
         write_text(folder / "poles.csv", poles_csv(results, units))
@@ -287,10 +291,6 @@ def settings_of(args: argparse.Namespace, kw: dict[str, Any]) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``granular-dos poles`` on parsed arguments (exceptions map to exit statuses)."""
-    from invert.cli import check_out, publish
-    from invert.common.versions import software_versions
-    from invert.poles.report import build_report, display_units, format_summary
-
     formats = parse_formats(args.formats)
     kw = fit_kwargs(args)
     out = Path(args.out)
@@ -349,10 +349,6 @@ def extract_for_invert(paths: Sequence[str], args: argparse.Namespace, tmpdir: P
     notes : list of str
         The reader's notes.
     """
-    from invert.common.files import write_text
-    from invert.common.versions import software_versions
-    from invert.poles.report import build_report, display_units, poles_csv
-
     kw = fit_kwargs(args)
     spectra, inputs, notes = read_spectra(paths, args)
     results = extract_all(spectra, kw, progress=False)
@@ -371,6 +367,7 @@ def extract_for_invert(paths: Sequence[str], args: argparse.Namespace, tmpdir: P
     return files, results, report, units, notes
 
 
+@interruptible(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``granular-dos poles``.
 
@@ -389,25 +386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(None if argv is None else list(argv))
     except SystemExit as exc:
         return int(exc.code or 0) if isinstance(exc.code, int) else 2
-    from invert.io import InputError
-
-    try:
-        return run(args)
-    except UsageError as exc:
-        sys.stderr.write(f"{PROG}: error: {exc}\n")
-        return 2
-    except InputError as exc:
-        sys.stderr.write(f"{PROG}: error: {' '.join(str(exc).split())}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{PROG}: interrupted\n")
-        return 130
-    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
-        if args.verbose:
-            traceback.print_exc(file=sys.stderr)
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {exc}"
-                         + ("" if args.verbose else " (run with --verbose for details)") + "\n")
-        return 1
+    return guarded(PROG, lambda: run(args), verbose=args.verbose)
 
 
 if __name__ == "__main__":  # pragma: no cover
@@ -451,10 +430,6 @@ def spectrum_step(args: argparse.Namespace, read_inputs, usage_error, prog: str)
     step : _PolesStep or None
         The extraction, to write into DIR/poles/ (None without spectra).
     """
-    import tempfile
-
-    from invert.poles.spectrum import looks_like_spectrum
-
     kinds = [bool(args.spectrum) or (Path(f).is_file() and looks_like_spectrum(f))
              for f in args.files]
     if not any(kinds):

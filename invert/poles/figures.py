@@ -22,6 +22,7 @@ from matplotlib.patches import Ellipse
 
 from invert.common.units import DisplayUnits
 from invert.poles.extract import PoleResult
+from invert.poles.order import stabilisation
 
 __all__ = ["fit_figure", "stabilisation_figure", "poles_figure", "make_figures", "ELLIPSE_K"]
 
@@ -92,8 +93,6 @@ def stabilisation_figure(res: PoleResult, units: DisplayUnits) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    from invert.poles.order import stabilisation
-
     spec = res.spectrum
     fig = Figure(figsize=(8.0, 5.4), layout="constrained")
     ax = fig.subplots()

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from tqdm.auto import tqdm
 
 from invert.poles.cleanup import Cleaned, cleanup, n_params
 from invert.poles.rational import vector_fit
@@ -128,8 +129,6 @@ def scan_orders(omega: np.ndarray, data: np.ndarray, weight: np.ndarray, orders:
     -------
     list of OrderFit
     """
-    from tqdm.auto import tqdm
-
     out = []
     best, worse = np.inf, 0
     for n in tqdm(list(orders), disable=not progress, desc=desc, unit="order", leave=False):

@@ -24,6 +24,8 @@ Both work on scaled numbers (ω/ω_ref, M̃/M_ref) and return a
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.linalg as sla
 
@@ -296,8 +298,6 @@ def aaa_poles(omega: np.ndarray, data: np.ndarray, *, rtol: float = 1e-13,
     pos = x > 0
     z = np.concatenate([-x[pos][::-1], x])
     f = np.concatenate([np.conj(h[pos][::-1]), h])
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         r = _AAA(z, f, rtol=rtol, max_terms=int(max_terms))

@@ -5,6 +5,7 @@ the verdict's reason localised, and the terminal summary.
 
 from __future__ import annotations
 
+import re
 import textwrap
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -74,8 +75,6 @@ def localise_reason(text: str, units: DisplayUnits) -> str:
     -------
     str
     """
-    import re
-
     if units.freq_factor == 1.0 and units.xi_factor == 1.0:
         return text
     ff, fx, fu, tu = units.freq_factor, units.xi_factor, units.freq_unit, units.xi_unit

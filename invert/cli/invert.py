@@ -17,9 +17,8 @@ import argparse
 import os
 import re
 import sys
-import traceback
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -27,14 +26,28 @@ from typing import Any
 
 import numpy as np
 
-from invert.common.errors import UsageError
+from invert.analysis import analyze
+from invert.cli.common import (
+    add_standard_options,
+    add_xi_unit_option,
+    check_out,
+    guarded,
+    progress_enabled,
+    publish,
+)
+from invert.common.errors import InputError, UsageError
+from invert.common.figure_files import figure_bytes
+from invert.common.files import file_sha256, write_bytes, write_text
+from invert.common.jsonio import dumps_json
 from invert.common.output import interruptible, one_line_usage_errors
 from invert.common.text import error_line
-
-#: --xi-unit -> seconds per unit of the given value (2π-forms divide by 2π); one table for
-#: every command
-from invert.common.units import XI_UNITS
-from invert.common.versions import __version__, software_versions
+from invert.common.units import XI_UNITS, DisplayUnits
+from invert.common.versions import software_versions
+from invert.figures import make_figures
+from invert.io import read_modes
+from invert.io.columns import DOS_COLUMNS, MODES_COLUMNS
+from invert.poles.cli import add_fit_options, add_reading_options, spectrum_step
+from invert.report import build_report, format_summary, render_html, render_markdown, table_csv
 
 PROG = "granular-dos invert"
 DEFAULT_OUT = "granular-dos-out"
@@ -113,8 +126,6 @@ def get_parser() -> argparse.ArgumentParser:
                         "them with their 1-sigma; detected without the flag for the "
                         "simulator's effective_mass.csv and files with re_kg, abs/phase, "
                         "frequency_hz, omega_rad_s columns")
-    from invert.poles.cli import add_fit_options, add_reading_options
-
     add_reading_options(p, with_common=False)
     add_fit_options(p)
     g = p.add_argument_group("damping parameter xi")
@@ -148,8 +159,6 @@ def get_parser() -> argparse.ArgumentParser:
                         "with a suffix, e.g. 3.2e-5s, 0.2ms, 0.2 2pi-ms)")
     g.add_argument("--xi-err", metavar="VALUE", default="0",
                    help="1-sigma of the fixed xi, same unit [default: 0]")
-    from invert.cli_common import add_standard_options, add_xi_unit_option
-
     add_xi_unit_option(g, what="--xi/--xi-err (the same in every granular-dos command)")
     g.add_argument("--n-boot", type=int, default=1000, metavar="N",
                    help="bootstrap resamples (0: no bootstrap estimate) [default: %(default)s]")
@@ -354,9 +363,6 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
     inputs : list of dict
         Per file: path, sha256, unit, quantity, convention, n_rows, datasets.
     """
-    from invert.common.files import file_sha256
-    from invert.io import read_modes
-
     parts, inputs = [], []
     given: dict[tuple[int, int], str] = {}
     for path in paths:
@@ -396,62 +402,6 @@ def read_inputs(paths: Sequence[str], *, unit: str | None, quantity: str | None,
                           f"people use the first file's ({parts[0].unit}, {parts[0].quantity})",
                           UserWarning, stacklevel=2)
     return _concat(parts), inputs
-
-
-# --------------------------------------------------------------------------- output folder
-
-#: The command name recorded in the output folder's marker (:mod:`invert.common.output`).
-COMMAND = "invert"
-
-
-def check_out(out: Path, force: bool, protect: Sequence[str | os.PathLike] = ()) -> None:
-    """Refuse an output folder :func:`invert.common.output.check_out` does not allow.
-
-    Parameters
-    ----------
-    out : Path
-        The output folder (``--out``).
-    force : bool
-        ``--force`` was given.
-    protect : sequence of path-like
-        The inputs (the current folder is always protected).
-
-    Raises
-    ------
-    invert.common.output.OutputError
-        With the message for stderr (exit status 2).
-    """
-    from invert.common.output import check_out as _check
-
-    _check(out, command=COMMAND, force=force, protect=protect)
-
-
-def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool,
-            protect: Sequence[str | os.PathLike] = ()) -> list[str]:
-    """Build the output in a temporary folder beside ``out`` and move it into place.
-
-    See :func:`invert.common.output.publish` (the rules every command shares).
-
-    Parameters
-    ----------
-    out : Path
-        The output folder.
-    build : callable
-        ``build(tmp) -> written file names``; writes everything into ``tmp``.
-    force : bool
-        ``--force``.
-    protect : sequence of path-like
-        The inputs.
-
-    Returns
-    -------
-    list of str
-        The file names written.
-    """
-    from invert.common.output import publish as _publish
-
-    return _publish(out, build, command=COMMAND, version=__version__, force=force,
-                    protect=protect)
 
 
 # --------------------------------------------------------------------------- the run
@@ -494,8 +444,6 @@ def _settings(kw: dict[str, Any], names: list[str]) -> dict[str, Any]:
 
 def _in_its_file(exc: Any, inputs: list[dict[str, Any]]) -> Any:
     """An analysis error about dataset D of several files, located in D's file."""
-    from invert.io import InputError
-
     if len(inputs) < 2 or exc.dataset is None:
         return exc
     path = next((i["path"] for i in inputs if exc.dataset in i["datasets"]), None)
@@ -647,20 +595,6 @@ def run(args: argparse.Namespace) -> int:
         :class:`invert.io.InputError`, others); :func:`main` maps them to exit
         statuses.
     """
-    from invert.analysis import analyze
-    from invert.common.errors import InputError
-    from invert.common.files import write_bytes, write_text
-    from invert.common.jsonio import dumps_json
-    from invert.common.units import DisplayUnits
-    from invert.io.columns import DOS_COLUMNS, MODES_COLUMNS
-    from invert.report import (
-        build_report,
-        format_summary,
-        render_html,
-        render_markdown,
-        table_csv,
-    )
-
     formats = parse_formats(args.formats)
     _check_args(args)
     out = Path(args.out)
@@ -674,8 +608,6 @@ def run(args: argparse.Namespace) -> int:
                 if text not in user_warnings:
                     user_warnings.append(text)
                     sys.stderr.write(f"{PROG}: warning: {text}\n")
-
-    from invert.poles.cli import spectrum_step
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -695,8 +627,6 @@ def run(args: argparse.Namespace) -> int:
         units = DisplayUnits()
     si_per_unit = 1.0 / units.freq_factor
     kw = _analysis_kwargs(args, si_per_unit)
-    from invert.cli_common import progress_enabled
-
     progress = progress_enabled(args.quiet)
     if kw["xi"] is not None and not args.quiet:
         sys.stderr.write(f"{PROG}: note: --xi {args.xi} (--xi-unit {args.xi_unit}) is "
@@ -749,9 +679,6 @@ def run(args: argparse.Namespace) -> int:
         images = [f for f in IMAGE_FORMATS if f in formats]
         need_png = "html" in formats
         if images or need_png:
-            from invert.common.figure_files import figure_bytes
-            from invert.figures import make_figures
-
             png: dict[str, bytes] = {}
             with warnings.catch_warnings(record=True) as drawn:
                 warnings.simplefilter("always")
@@ -811,23 +738,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(None if argv is None else list(argv))
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2, message printed)
         return int(exc.code or 0) if isinstance(exc.code, int) else 2
-    from invert.common.output import OutputError
-    from invert.io import InputError
-
-    try:
-        return run(args)
-    except (UsageError, OutputError) as exc:
-        sys.stderr.write(f"{PROG}: error: {error_line(exc)}\n")
-        return 2
-    except InputError as exc:
-        sys.stderr.write(f"{PROG}: error: {error_line(exc)}\n")
-        return 2
-    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
-        if args.verbose:
-            traceback.print_exc(file=sys.stderr)
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}"
-                         + ("" if args.verbose else " (run with --verbose for details)") + "\n")
-        return 1
+    return guarded(PROG, lambda: run(args), verbose=args.verbose)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,6 +1,7 @@
 """The ``granular-dos`` console script: a thin dispatcher over subcommands.
 
-``granular-dos invert ...`` runs :mod:`invert.cli`; ``granular-dos simulate ...``
+``granular-dos invert ...`` runs :mod:`invert.cli.invert`, ``granular-dos poles ...``
+:mod:`invert.poles.cli`; ``granular-dos simulate ...``
 and ``granular-dos validate ...`` import :mod:`simulate` only when asked for, so
 that :mod:`invert` stays usable without the simulator.
 """
@@ -11,11 +12,12 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from invert.common.output import interrupt_handlers, interrupted_status, one_line_warnings
 from invert.common.versions import __version__
 
 #: subcommand -> (module with ``main(argv)``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "invert": ("invert.cli", "measured complex frequencies -> xi, undamped DOS, deviation"),
+    "invert": ("invert.cli.invert", "measured complex frequencies -> xi, undamped DOS, deviation"),
     "poles": ("invert.poles.cli", "effective-mass spectrum M~(omega) -> poles with 1-sigma"),
     "simulate": ("simulate.cli", "Hertz packings, their spectra and effective mass"),
     "validate": ("simulate.validate", "simulate -> invert -> compare with the truth"),
@@ -59,8 +61,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if name not in COMMANDS:
         sys.stderr.write(f"granular-dos: error: unknown command {name!r}\n{USAGE}")
         return 2
-    from invert.common.output import interrupt_handlers, interrupted_status, one_line_warnings
-
     prog = "granular-dos " + " ".join(args[:2] if name == "simulate" and len(args) > 1
                                       and not args[1].startswith("-") else args[:1])
     try:        # a signal during the (slow) imports ends the run as cleanly as one later

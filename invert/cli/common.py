@@ -10,7 +10,11 @@ One spelling per thing across ``invert``, ``simulate packing``, ``simulate spect
 * the exit statuses, written in every ``--help``;
 * progress bars only when stderr is a terminal;
 * ``--threads`` for the commands whose work is dense linear algebra, applied with
-  threadpoolctl (BLAS and OpenMP pools of numpy and scipy).
+  threadpoolctl (BLAS and OpenMP pools of numpy and scipy);
+* the one last line of defence (:func:`guarded`): an error becomes one line on stderr and
+  an exit status (2 for bad input, usage or output folder; 1 for anything else);
+* the output folder of ``invert`` and ``poles`` (:func:`check_out`, :func:`publish`, the
+  rules of :mod:`invert.common.output`).
 
 This is a command-line module (it uses argparse); library modules do not import it.
 """
@@ -21,13 +25,23 @@ import argparse
 import contextlib
 import os
 import sys
-from collections.abc import Iterator, Sequence
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
+from threadpoolctl import threadpool_limits
+
+from invert.common import output
+from invert.common.errors import InputError, OutputError, UsageError
+from invert.common.text import error_line
 from invert.common.units import DEFAULT_XI_UNIT, XI_UNIT_CHOICES, XI_UNITS
 from invert.common.versions import __version__
 
 __all__ = [
+    "check_out",
+    "guarded",
+    "publish",
     "EXIT_STATUS",
     "add_standard_options",
     "add_threads_option",
@@ -197,8 +211,6 @@ def limit_threads(n: int) -> Iterator[int]:
     int
         The thread count applied.
     """
-    from threadpoolctl import threadpool_limits
-
     k = resolve_threads(n)
     with threadpool_limits(limits=k):
         yield k
@@ -239,3 +251,98 @@ def critical_damping_warning(counts: Sequence[dict[str, int]], xi_s: Sequence[fl
                 "Eq. 11 has no underdamped mode to fit; did you mean smaller values or "
                 "another --xi-unit?" + hint)
     return None
+
+
+# --------------------------------------------------------------------------- output folder
+
+#: The command recorded in the marker of the folders ``invert`` and ``poles`` write.
+COMMAND = "invert"
+
+
+def check_out(out: Path, force: bool, protect: Sequence[str | os.PathLike] = (), *,
+              command: str = COMMAND) -> None:
+    """Refuse an output folder :func:`invert.common.output.check_out` does not allow.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder (``--out``).
+    force : bool
+        ``--force`` was given.
+    protect : sequence of path-like
+        The inputs (the current folder is always protected).
+    command : str
+        The command recorded in the folder's marker.
+
+    Raises
+    ------
+    invert.common.errors.OutputError
+        With the message for stderr (exit status 2).
+    """
+    output.check_out(out, command=command, force=force, protect=protect)
+
+
+def publish(out: Path, build: Callable[[Path], list[str]], *, force: bool,
+            protect: Sequence[str | os.PathLike] = (), command: str = COMMAND) -> list[str]:
+    """Build the output in a temporary folder beside ``out`` and move it into place.
+
+    See :func:`invert.common.output.publish` (the rules every command shares).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    build : callable
+        ``build(tmp) -> written file names``; writes everything into ``tmp``.
+    force : bool
+        ``--force``.
+    protect : sequence of path-like
+        The inputs.
+    command : str
+        The command recorded in the folder's marker.
+
+    Returns
+    -------
+    list of str
+        The file names written.
+    """
+    return output.publish(out, build, command=command, version=__version__, force=force,
+                          protect=protect)
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def guarded(prog: str, run: Callable[[], int], *, verbose: bool = False) -> int:
+    """Run a command's work behind the one last line of defence of every command.
+
+    Parameters
+    ----------
+    prog : str
+        The command, e.g. ``"granular-dos invert"`` (starts every line on stderr).
+    run : callable
+        The work; returns the exit status.
+    verbose : bool
+        ``--verbose``: a traceback before the line of an unexpected failure.
+
+    Returns
+    -------
+    int
+        ``run()``'s status; 2 after :class:`~invert.common.errors.UsageError`,
+        :class:`~invert.common.errors.OutputError` or
+        :class:`~invert.common.errors.InputError` (``PROG: error: MESSAGE``, one bounded
+        line naming the file, row, column or option); 1 after any other exception
+        (``PROG: failed: TYPE: MESSAGE``). A KeyboardInterrupt is not caught (see
+        :func:`invert.common.output.interruptible`).
+    """
+    try:
+        return run()
+    except (UsageError, OutputError, InputError) as exc:
+        sys.stderr.write(f"{prog}: error: {error_line(exc)}\n")
+        return 2
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        if verbose:
+            traceback.print_exc(file=sys.stderr)
+        sys.stderr.write(f"{prog}: failed: {type(exc).__name__}: {error_line(exc)}"
+                         + ("" if verbose else " (run with --verbose for details)") + "\n")
+        return 1
