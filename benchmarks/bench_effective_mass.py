@@ -1,4 +1,4 @@
-"""Benchmark: the effective mass M̃(ω) at 2000 frequencies (simulate.effective_mass).
+"""Benchmark: the effective mass M̃(ω) at 2000 frequencies (simulate.spectrum.effective_mass).
 
 Baseline: ``effective_mass`` — one complex sparse LU (SuperLU, COLAMD) of
 K − iωξB − ω²M per frequency. Fast route: ``effective_mass_lanczos`` — a
@@ -8,7 +8,7 @@ of the resident memory during the solve (Linux VmHWM after a reset, minus VmRSS
 before); "process peak MB" (ru_maxrss) includes building the network, which
 dominates it at N = 10 000 (random_network's own memory, not the solver's).
 
-The systems are random Hertz-like sphere networks (``simulate.matrices.
+The systems are random Hertz-like sphere networks (``simulate.spectrum.matrices.
 random_network``: jittered fcc lattice between walls, on the floor, periodic
 in y; not settled packings — no settled packing of 10 000 spheres is at hand),
 glass-like spheres of radius 1 mm, k ~ 1e5 N/m, B of Eq. 22, 2πξ = 0.02 ms.
@@ -61,8 +61,8 @@ def _reset_peak() -> None:
 
 def _case(method: str, n_spheres: int, n_freq: int, direct_freqs: int) -> dict:
     """Run one case in this process and return its numbers."""
-    from simulate.effective_mass import effective_mass, effective_mass_lanczos
-    from simulate.matrices import damping_matrix, random_network, stiffness_matrix
+    from simulate.spectrum.effective_mass import effective_mass, effective_mass_lanczos
+    from simulate.spectrum.matrices import damping_matrix, random_network, stiffness_matrix
 
     contacts, masses, _ = random_network(n_spheres, seed=0)
     K = stiffness_matrix(contacts, n_spheres)
@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nmachine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}")
     print(f"M~(omega) at {args.freqs} frequencies, 2 pi xi = 0.02 ms, random Hertz-like "
-          f"networks (simulate.matrices.random_network), B of Eq. 22\n")
+          f"networks (simulate.spectrum.matrices.random_network), B of Eq. 22\n")
     print(f"| N | DOF | direct s/freq | direct, {args.freqs} freq (s) | direct solve MB | "
           "Lanczos (s) | Lanczos steps | Lanczos solve MB | process peak MB | speed-up | "
           "Lanczos error |")

@@ -2,7 +2,7 @@
 
 The same ensemble (``granular-dos validate --packings K``: K independent
 packings × the ξ list, figures off) is run three ways in one session through the
-one executor interface of :mod:`simulate.executor`:
+one executor interface of :mod:`simulate.validation.executor`:
 
 * ``serial``: ``--workers 1`` (every member in this process) — the baseline;
 * ``processes``: ``--workers W`` (a ``ProcessPoolExecutor``);
@@ -72,7 +72,7 @@ def max_rel_diff(a: dict, b: dict, floor: float = 1e-12) -> float:
 
 def run(argv: list[str]) -> tuple[float, float, dict]:
     """Wall s, CPU s of this process and its children, and ensemble.json of one run."""
-    from simulate import validate
+    from simulate.validation import pipeline as validate
 
     c0 = os.times()
     t0 = time.perf_counter()

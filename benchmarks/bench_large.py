@@ -9,7 +9,7 @@ two routes of one N run one after the other in the same invocation, so their
 ratio is taken under the same load; the load average is printed.
 
 Networks: N = 314 is the settled packing of ``sample_data/paper``; other N are
-synthetic contact networks (:func:`simulate.matrices.random_network`: jittered
+synthetic contact networks (:func:`simulate.spectrum.matrices.random_network`: jittered
 fcc, contacts within 1.15 diameters, Hertz-like stiffness, walls and floor)
 with ~12 contacts per sphere, about twice a settled packing's, so the matvec
 and LU costs are upper estimates of a packing's; ``--packing DIR`` uses a
@@ -37,14 +37,14 @@ ROOT = HERE.parent
 
 
 def _network(n: int, packing: str | None):
-    from simulate.matrices import damping_matrix, random_network, stiffness_matrix
+    from simulate.spectrum.matrices import damping_matrix, random_network, stiffness_matrix
 
     dirs = {314: str(ROOT / "sample_data" / "paper")}
     for d in (packing or "").split(","):
         if d.strip():
             dirs[int(json.loads((Path(d) / "packing.json").read_text())["n_spheres"])] = d
     if n in dirs:
-        from simulate.packing import Packing
+        from simulate.packing.result import Packing
 
         pk = Packing.load(dirs[n])
         c, m, src = pk.contacts, pk.masses, f"settled packing {Path(dirs[n]).name}"
@@ -62,7 +62,7 @@ def _synthetic(n: int, seed: int = 1, radius: float = 1e-3, k_scale: float = 1e5
     """random_network's construction in O(N log N) (KD-tree, no periodic image), for N > 3000."""
     from scipy.spatial import cKDTree
 
-    from simulate.contacts import Contacts
+    from simulate.model.contacts import Contacts
 
     rng = np.random.default_rng(seed)
     d = 2 * radius
@@ -100,10 +100,10 @@ def _synthetic(n: int, seed: int = 1, radius: float = 1e-3, k_scale: float = 1e5
 
 def one(kind: str, n: int, args) -> dict:
     """One measurement in this (fresh) process."""
-    from simulate.damped_windows import WindowTask, locus, solve_window
-    from simulate.matrices import mass_normalise
-    from simulate.spectrum import DampedSolver, isolated_dofs, undamped
-    from simulate.stochastic_dos import kpm_dos
+    from simulate.spectrum.damped_windows import WindowTask, locus, solve_window
+    from simulate.spectrum.matrices import mass_normalise
+    from simulate.spectrum.solvers import DampedSolver, isolated_dofs, undamped
+    from simulate.spectrum.stochastic_dos import kpm_dos
 
     c, m, K, B, src = _network(n, args.packing)
     xi = args.xi_2pi_ms * 1e-3 / (2 * np.pi)
@@ -156,7 +156,7 @@ def run_child(kind, n, args) -> dict:
 
 
 def fast_path_table(args) -> list[dict]:
-    from simulate.first_order import fast_path_error
+    from simulate.spectrum.first_order import fast_path_error
 
     c, m, K, B, src = _network(314, None)
     tp = np.array([0.01, 0.02, 0.04, 0.1, 0.2, 0.4, 0.8])             # 2πξ in ms (Fig. 1)

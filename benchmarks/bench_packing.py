@@ -5,7 +5,7 @@ Eq. 19, F = (4/3) E* √R* δ^{3/2}), rigid frictionless walls at x = 0 and L_x,
 rigid floor, periodic y, open top, gravity; glass beads of R = 1 mm by default,
 in a box whose sides grow as N^{1/3} (0.02 m x 0.02 m at N = 314), so the bed
 keeps its shape as N grows. Both start from the same placement (the random
-sequential insertion of ``simulate.placement`` with the seed) and run the same
+sequential insertion of ``simulate.packing.placement`` with the seed) and run the same
 kind of protocol, read from granular-dos's own stage log: damped MD
 deposition with moduli softened by the same factor, the same restitution,
 drag, time step and landing criterion; FIRE 2.0 at the same modulus levels to
@@ -104,12 +104,12 @@ def make_params(n: int, *, seed: int, radius: float, material: str, tol: float,
 
     Returns
     -------
-    simulate.packing_params.PackingParams
+    simulate.packing.params.PackingParams
         The parameters (monodisperse).
     """
-    from simulate.container import Container
-    from simulate.material import get_material
-    from simulate.packing_params import PackingParams
+    from simulate.model.container import Container
+    from simulate.model.material import get_material
+    from simulate.packing.params import PackingParams
 
     side = width_ref * (n / N_REF) ** (1.0 / 3.0)
     return PackingParams(n_spheres=n, radius=radius, container=Container(side, side),
@@ -117,8 +117,9 @@ def make_params(n: int, *, seed: int, radius: float, material: str, tol: float,
 
 
 def placement(params) -> tuple[np.ndarray, np.ndarray]:
-    """Radii (m) and the initial placement (m) ``simulate.settle`` would draw from the seed."""
-    from simulate.placement import insert_spheres, sphere_radii
+    """Radii (m) and the initial placement (m) ``simulate.packing.settle`` would draw from the
+    seed."""
+    from simulate.packing.placement import insert_spheres, sphere_radii
 
     rng = np.random.default_rng(params.seed)
     radii = sphere_radii(params.n_spheres, params.radius, params.polydispersity,
@@ -179,13 +180,13 @@ def lammps_protocol(params, ours: dict, tol: float, walls: str) -> lammps_run.Pr
 def predicted_ours_record(params, radii: np.ndarray, positions: np.ndarray) -> dict:
     """The deposition and FIRE-level entries granular-dos's stage log will hold, in advance.
 
-    Mirrors ``simulate.settle``: softening from ``auto_softening`` (or the
+    Mirrors ``simulate.packing.settle``: softening from ``auto_softening`` (or the
     parameter), time step 1/20 of the Hertz collision time at the free-fall
     speed, drag 0.1 √(g/R), moduli levels s^{1−k/n} up to 1. Used when both
     codes run at the same time (``--concurrent``); checked against the log after.
     """
-    from simulate.hertz import contact_duration
-    from simulate.settle import auto_softening, make_grains
+    from simulate.model.hertz import contact_duration
+    from simulate.packing.settle import auto_softening, make_grains
 
     grains = make_grains(params, radii)
     height = float(positions[:, 2].max())
@@ -219,8 +220,8 @@ def judge(params, positions: np.ndarray) -> float:
 # ----------------------------------------------------------------------------------------------
 
 def _worker(inp: Path, out: Path) -> None:
-    from simulate.packing_params import PackingParams
-    from simulate.settle import NotConvergedError, settle
+    from simulate.packing.params import PackingParams
+    from simulate.packing.settle import NotConvergedError, settle
 
     data = np.load(inp)
     params = PackingParams.from_dict(json.loads(str(data["params"])))
@@ -258,7 +259,7 @@ def time_to_residuals(history: list, seconds: list,
                       tols: tuple[float, ...] = (1e-4, 1e-6, 1e-8, 1e-10)) -> dict:
     """Seconds into the settle at which the true-moduli residual first fell to each tol.
 
-    From the residual history of ``simulate.settle`` (entries (stage, step,
+    From the residual history of ``simulate.packing.settle`` (entries (stage, step,
     residual) with their times): only entries from the first Newton entry on
     count, since earlier residuals are at softened moduli.
 
@@ -289,7 +290,8 @@ def time_to_residuals(history: list, seconds: list,
 
 def run_ours(params, radii: np.ndarray, positions: np.ndarray, tol: float,
              workdir: Path) -> tuple[dict, np.ndarray]:
-    """Time ``simulate.settle`` to ``tol`` in a subprocess; its record and final positions."""
+    """Time ``simulate.packing.settle`` to ``tol`` in a subprocess; its record and final
+    positions."""
     p = replace(params, tol=tol)
     tag = f"ours_{params.n_spheres}_{tol:g}"
     inp, out = workdir / f"{tag}_in.npz", workdir / f"{tag}.json"
@@ -307,7 +309,7 @@ def run_ours(params, radii: np.ndarray, positions: np.ndarray, tol: float,
 # ----------------------------------------------------------------------------------------------
 
 def force_law_check(material: str = "glass", radius: float = 1e-3) -> dict:
-    """LAMMPS vs the independent loop vs ``simulate.forces`` on a few overlapping spheres.
+    """LAMMPS vs the independent loop vs ``simulate.packing.forces`` on a few overlapping spheres.
 
     Returns
     -------
@@ -315,8 +317,8 @@ def force_law_check(material: str = "glass", radius: float = 1e-3) -> dict:
         Largest force difference between each pair of codes relative to the
         largest force (dimensionless), and that force in N.
     """
-    from simulate.forces import Grains, NeighbourList, fast_contacts
-    from simulate.material import get_material
+    from simulate.model.material import get_material
+    from simulate.packing.forces import Grains, NeighbourList, fast_contacts
 
     mat = get_material(material)
     r, lx, ly, g = radius, 10 * radius, 10 * radius, 9.80665

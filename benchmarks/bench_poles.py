@@ -11,7 +11,7 @@ noise of 0.1 %, 1 %, 5 % of |M̃| per point, σ known) go through
   number of complex pole pairs,
 
 and each is scored against the true poles (dense eigenproblem of Eq. 23,
-``simulate.effmass_poles``): the fraction of visible poles recovered (visible:
+``simulate.spectrum.effmass_poles``): the fraction of visible poles recovered (visible:
 |modal mass| ≥ ``--visible`` × grain mass; recovered: within 1 % of |ω_p|), the
 median relative error of the recovered poles, the spurious poles (in the band,
 matching no true pole within 1 %, of any modal mass), and the wall/CPU time.
@@ -37,10 +37,10 @@ import numpy as np  # noqa: E402
 
 
 def truth_and_spectrum(packing: Path, xi_2pi_ms: float, fmin: float, fmax: float, n: int):
-    from simulate.effective_mass import effective_mass
-    from simulate.effmass_poles import effective_mass_poles
-    from simulate.matrices import damping_matrix, stiffness_matrix
-    from simulate.packing import Packing
+    from simulate.packing.result import Packing
+    from simulate.spectrum.effective_mass import effective_mass
+    from simulate.spectrum.effmass_poles import effective_mass_poles
+    from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
 
     pk = Packing.load(packing)
     K = stiffness_matrix(pk.contacts, pk.n)
@@ -57,7 +57,7 @@ def truth_and_spectrum(packing: Path, xi_2pi_ms: float, fmin: float, fmax: float
 
 
 def score(found: np.ndarray, tp, band, visible_frac: float):
-    from simulate.effmass_poles import match_poles
+    from simulate.spectrum.effmass_poles import match_poles
 
     lo, hi = band
     inb = (np.abs(tp.poles) >= lo) & (np.abs(tp.poles) <= hi)
@@ -133,7 +133,7 @@ def main() -> None:
                     help="keep the clean spectrum and the truth in this file (read it when "
                          "it exists: the same --packing/--xi-2pi-ms/--fmin/--fmax/--n-freq)")
     a = ap.parse_args()
-    from simulate.effmass_poles import TruePoles
+    from simulate.spectrum.effmass_poles import TruePoles
 
     if a.cache and Path(a.cache).exists():
         d = np.load(a.cache)

@@ -1,4 +1,5 @@
-"""Benchmark: stage times of ``simulate.settle`` against a previous version, in one run (issue 4).
+"""Benchmark: stage times of ``simulate.packing.settle`` against a previous version, in one run
+(issue 4).
 
 Settles N equal glass spheres (R = 1 mm) in the geometry of
 ``benchmarks/bench_packing.py`` (a box of sides 0.02 m (N/314)^{1/3}, periodic
@@ -62,12 +63,12 @@ def make_params(n: int, seed: int, tol: float, radius: float = 1e-3):
 
     Returns
     -------
-    simulate.packing_params.PackingParams
+    simulate.packing.params.PackingParams
         The parameters.
     """
-    from simulate.container import Container
-    from simulate.material import get_material
-    from simulate.packing_params import PackingParams
+    from simulate.model.container import Container
+    from simulate.model.material import get_material
+    from simulate.packing.params import PackingParams
 
     side = WIDTH_REF * (n / N_REF) ** (1.0 / 3.0)
     return PackingParams(n_spheres=n, radius=radius, container=Container(side, side),
@@ -89,7 +90,7 @@ def time_to(history: list, seconds: list, tol: float) -> float:
 
 def _worker(n: int, seed: int, tol: float, out: Path) -> None:
     """One settle in this process; writes its record as JSON to ``out``."""
-    import simulate.settle as settle_mod
+    import simulate.packing.settle as settle_mod
 
     params = make_params(n, seed, tol)
     t0, c0 = time.perf_counter(), time.process_time()
@@ -185,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     trees = [("after", AFTER)]
     if args.before is not None:
         if not (args.before / "simulate" / "settle.py").exists():
-            ap.error(f"--before {args.before}: no simulate/settle.py there")
+            ap.error(f"--before {args.before}: no simulate/packing/settle.py there")
         trees.insert(0, ("before", args.before.resolve()))
     print(f"# settle to {args.tol:g} m g; load average {os.getloadavg()[0]:.1f} on"
           f" {os.cpu_count()} cores; times in s")

@@ -3,7 +3,7 @@
 For each packing (or, without one, a random Hertz-like contact network of the
 same N) and one ξ, in the same run:
 
-* ``ours``: :class:`simulate.spectrum.DampedSolver` from the sparse K and B to all
+* ``ours``: :class:`simulate.spectrum.solvers.DampedSolver` from the sparse K and B to all
   6N roots (mass normalisation, deflation of exact zero modes, build of A, LAPACK
   eigenvalues-only call, zeros put back, sort, classification) — everything;
 * ``bare``: only ``scipy.linalg.eigvals(A, overwrite_a=True, check_finite=False)``
@@ -37,8 +37,13 @@ import numpy as np
 import scipy
 import scipy.linalg as sla
 
-from simulate.matrices import damping_matrix, mass_diagonal, random_network, stiffness_matrix
-from simulate.spectrum import DampedSolver, xi_to_seconds
+from simulate.spectrum.matrices import (
+    damping_matrix,
+    mass_diagonal,
+    random_network,
+    stiffness_matrix,
+)
+from simulate.spectrum.solvers import DampedSolver, xi_to_seconds
 
 
 def _best(fn, repeat: int) -> tuple[tuple[float, float], object]:
@@ -53,7 +58,7 @@ def _best(fn, repeat: int) -> tuple[tuple[float, float], object]:
 
 def _systems(args):
     for path in args.packing or []:
-        from simulate.packing import Packing
+        from simulate.packing.result import Packing
 
         pk = Packing.load(path)
         yield f"packing {os.path.basename(os.path.normpath(path))}", pk.contacts, pk.masses

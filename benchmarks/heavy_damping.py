@@ -3,7 +3,7 @@
 Runs ``granular-dos validate`` (Eq. 22 damping, the paper's six levels 2πξ =
 0.0008, 0.008, 0.08, 0.4, 0.8, 1.6 ms, seed 1) on two geometries and prints,
 per geometry, one table from ``validation.json`` → ``heavy_damping``
-(:mod:`simulate.heavy_damping`): per level the KS distance of the recovered
+(:mod:`simulate.validation.heavy_damping`): per level the KS distance of the recovered
 total DOS to the truth for every estimator of
 ``invert.analysis.ESTIMATOR_CHOICES``, the recommended one (``auto``), the
 median-ξ_n baseline, the oracle (best single ξ), the oracle gap and the
@@ -65,7 +65,7 @@ def deep_packing(cache: Path, quiet: bool) -> Path:
     """The 1000-sphere packing folder (settled into ``cache`` the first time)."""
     if (cache / "packing.npz").is_file() and (cache / "packing.json").is_file():
         return cache
-    from simulate import cli_packing
+    from simulate.cli import packing as cli_packing
 
     cache.parent.mkdir(parents=True, exist_ok=True)
     argv = [*DEEP_PACKING, "--out", str(cache), "--force"] + (["--quiet"] if quiet else [])
@@ -80,7 +80,7 @@ def deep_packing(cache: Path, quiet: bool) -> Path:
 def run_validate(packing: Path, out: Path, n_boot: int, quiet: bool,
                  damping: str = "eq22") -> tuple[dict, float]:
     """``granular-dos validate PACKING`` (no figures); validation.json and the wall time."""
-    from simulate import validate
+    from simulate.validation import pipeline as validate
 
     argv = [str(packing), "--damping", damping, "--xi", *LEVELS, "--xi-form", "2pi-ms",
             "--seed", "1",
@@ -101,8 +101,8 @@ def reinvert(run: Path, n_boot: int) -> tuple[dict, float]:
     import pandas as pd
 
     from invert.analysis import analyze, jsonable
-    from simulate import validate
-    from simulate.heavy_damping import exact_numbers, heavy_damping_measures
+    from simulate.validation import pipeline as validate
+    from simulate.validation.heavy_damping import exact_numbers, heavy_damping_measures
 
     t0 = time.perf_counter()
     spec = run / "spectrum"
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     from paper_figures import compact_png
 
     from invert.figures import save_figure
-    from simulate.figures_validate import degradation_figure
+    from simulate.plots.validation import degradation_figure
 
     RESULTS.mkdir(parents=True, exist_ok=True)
     report = {"schema": "granular-dos/bench-heavy-damping/1", "label": args.label,

@@ -3,7 +3,7 @@
 Runs ``granular-dos validate --paper --seed 1 --out RUN --force`` (in this
 process, the same code as the command) — the setup of Johnson, Hu & Makse,
 Phys. Rev. E 91, 062208 (2015), Secs. III-IV, with our choices of
-:mod:`simulate.paper` (314 glass spheres of radius 4 mm, Eq. 22 damping, six
+:mod:`simulate.validation.paper` (314 glass spheres of radius 4 mm, Eq. 22 damping, six
 levels 2πξ = 0.0008, 0.008, 0.08, 0.4, 0.8, 1.6 ms, of which 0.8 and 1.6 are
 our reading) — and records its wall time. Then it
 
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--no-copy", action="store_true", help="run and print only")
     args = p.parse_args(argv)
-    from simulate import validate
+    from simulate.validation import pipeline as validate
 
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="paper-validation-"))
     run = out / "run"

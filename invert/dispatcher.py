@@ -15,8 +15,8 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "invert": ("invert.cli", "measured complex frequencies -> xi, undamped DOS, deviation"),
     "poles": ("invert.poles.cli", "effective-mass spectrum M~(omega) -> poles with 1-sigma"),
-    "simulate": ("simulate.cli", "Hertz packings, their spectra and effective mass"),
-    "validate": ("simulate.validate", "simulate -> invert -> compare with the truth"),
+    "simulate": ("simulate.cli.main", "Hertz packings, their spectra and effective mass"),
+    "validate": ("simulate.validation.pipeline", "simulate -> invert -> compare with the truth"),
 }
 
 USAGE = "usage: granular-dos [-h] [--version] {" + ",".join(COMMANDS) + "} ...\n"

@@ -2,6 +2,6 @@
 
 import sys
 
-from simulate.cli import main
+from simulate.cli.main import main
 
 sys.exit(main())

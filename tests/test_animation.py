@@ -1,4 +1,4 @@
-"""Tests of simulate.animation: the GIF of the complex frequencies as ξ grows from zero.
+"""Tests of simulate.plots.animation: the GIF of the complex frequencies as ξ grows from zero.
 
 The truth is built here: a two-sphere system of springs (to the ground along
 x, y, z and one between the spheres), its undamped frequencies from
@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 from scipy import ndimage
 
-from simulate import animation
+from simulate.plots import animation
 
 KHZ = 2.0 * np.pi * 1e3
 

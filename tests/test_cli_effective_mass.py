@@ -1,4 +1,4 @@
-"""Tests of ``granular-dos simulate effective-mass`` (simulate.cli_effective_mass), in-process."""
+"""Tests of ``granular-dos simulate effective-mass`` (simulate.cli.effective_mass), in-process."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from simulate.cli import main as simulate_main
-from simulate.cli_effective_mass import main
-from simulate.container import Container
-from simulate.matrices import damping_matrix, stiffness_matrix
-from simulate.packing import Packing
-from simulate.packing_params import PackingParams
-from simulate.settle import settle
+from simulate.cli.effective_mass import main
+from simulate.cli.main import main as simulate_main
+from simulate.model.container import Container
+from simulate.packing.params import PackingParams
+from simulate.packing.result import Packing
+from simulate.packing.settle import settle
+from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from simulate.cli import main as simulate_main
-from simulate.cli_packing import main
-from simulate.packing import Packing
+from simulate.cli.main import main as simulate_main
+from simulate.cli.packing import main
+from simulate.packing.result import Packing
 
 SMALL = ["--spheres", "12", "--radius", "1e-3", "--width", "0.006", "--length", "0.0065",
          "--seed", "2", "--quiet"]
@@ -91,7 +91,7 @@ def test_unknown_material_is_a_usage_error(tmp_path, capsys):
 
 
 def test_not_converged_exit_1_writes_nothing(tmp_path, capsys, monkeypatch):
-    import simulate.packing_params as pp
+    import simulate.packing.params as pp
 
     orig = pp.PackingParams.__init__
 

@@ -1,4 +1,4 @@
-"""Tests of ``granular-dos simulate spectrum`` (simulate.cli_spectrum), run in-process."""
+"""Tests of ``granular-dos simulate spectrum`` (simulate.cli.spectrum), run in-process."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import pandas as pd
 import pytest
 
 from invert.io import read_modes
-from simulate.cli_spectrum import main
-from simulate.container import Container
-from simulate.matrices import damping_matrix, load_matrix, stiffness_matrix
-from simulate.packing import Packing
-from simulate.packing_params import PackingParams
-from simulate.settle import settle
+from simulate.cli.spectrum import main
+from simulate.model.container import Container
+from simulate.packing.params import PackingParams
+from simulate.packing.result import Packing
+from simulate.packing.settle import settle
+from simulate.spectrum.matrices import damping_matrix, load_matrix, stiffness_matrix
 
 
 @pytest.fixture(scope="module")
@@ -134,7 +134,7 @@ def test_bad_input_exit_2(packing_dir, tmp_path, capsys):
 def test_continuation_xi_nc_is_a_coalescence(run_out, packing_dir):
     # the followed mode's xi_nc: just below it the pair is complex, just above two roots
     # sit on the negative imaginary axis (one more overdamped mode)
-    from simulate.spectrum import DampedSolver
+    from simulate.spectrum.solvers import DampedSolver
 
     doc = json.loads((run_out / "truth.json").read_text())
     pk = Packing.load(packing_dir)

@@ -1,4 +1,4 @@
-"""``simulate spectrum --method kpm|arnoldi`` (simulate.spectrum_large), run in-process.
+"""``simulate spectrum --method kpm|arnoldi`` (simulate.spectrum.large), run in-process.
 
 Truth: exact eigenvalues of K̃ (dense eigh) for the KPM cumulative, the dense
 roots of Eq. 23 for the band's frequencies.
@@ -14,14 +14,14 @@ import pandas as pd
 import pytest
 
 from invert.io import read_modes
-from simulate.cli_spectrum import main
-from simulate.container import Container
-from simulate.matrices import damping_matrix, stiffness_matrix
-from simulate.packing import Packing
-from simulate.packing_params import PackingParams
-from simulate.settle import settle
-from simulate.spectrum import DampedSolver, undamped
-from simulate.spectrum_large import AUTO_DENSE_MAX_SPHERES, choose_method
+from simulate.cli.spectrum import main
+from simulate.model.container import Container
+from simulate.packing.params import PackingParams
+from simulate.packing.result import Packing
+from simulate.packing.settle import settle
+from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES, choose_method
+from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
+from simulate.spectrum.solvers import DampedSolver, undamped
 
 PAPER = Path(__file__).resolve().parents[1] / "sample_data" / "paper"
 

@@ -34,7 +34,7 @@ RAW_WARNING = re.compile(r"\.py:\d+|\b\w*Warning:")
 
 @pytest.fixture(scope="module")
 def good_packing(tmp_path_factory) -> Path:
-    from simulate.cli_packing import main
+    from simulate.cli.packing import main
 
     out = tmp_path_factory.mktemp("corpus") / "packing"
     assert main(["--spheres", "10", "--radius", "1e-3", "--width", "0.005", "--length",

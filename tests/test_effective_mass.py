@@ -1,4 +1,4 @@
-"""Tests of simulate.effective_mass against independent truth.
+"""Tests of simulate.spectrum.effective_mass against independent truth.
 
 Truth: closed forms for one and two stacked spheres, the modal sum for B = K
 (from numpy's eigh), the partial fractions of the resolvent built from the
@@ -13,7 +13,7 @@ import pytest
 import scipy.linalg
 import scipy.sparse as sp
 
-from simulate.effective_mass import (
+from simulate.spectrum.effective_mass import (
     EffectiveMass,
     effective_mass,
     effective_mass_lanczos,

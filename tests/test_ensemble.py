@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from simulate import ensemble, validate
+from simulate.validation import ensemble
+from simulate.validation import pipeline as validate
 
 SEED = 11
 K = 2
@@ -99,10 +100,10 @@ def test_member_seeds_from_seed_sequence(runs):
 
 def test_member_packing_is_the_one_its_seed_settles(runs, tmp_path):
     """Member 1's packing.npz (recorded sha256) equals a packing settled here from its seed."""
-    from simulate.container import Container
-    from simulate.material import get_material
-    from simulate.packing_params import PackingParams
-    from simulate.settle import settle
+    from simulate.model.container import Container
+    from simulate.model.material import get_material
+    from simulate.packing.params import PackingParams
+    from simulate.packing.settle import settle
 
     k = 1
     seed = ensemble.member_seeds(SEED, K)[k]
@@ -308,7 +309,7 @@ def test_add_ensemble_arguments_twice_is_harmless():
 
 def test_member_that_does_not_settle_is_reported_and_excluded(runs, tmp_path, monkeypatch):
     """Member 1's packing "fails to converge": reported with its seed, out of the statistics."""
-    from simulate.settle import NotConvergedError
+    from simulate.packing.settle import NotConvergedError
 
     seeds = ensemble.member_seeds(SEED, K)
     stored = {s: v for s, v in zip(seeds, members(runs["serial"]), strict=True)}
@@ -335,7 +336,7 @@ def test_member_that_does_not_settle_is_reported_and_excluded(runs, tmp_path, mo
 
 
 def test_no_member_settles_exit_1_nothing_written(tmp_path, monkeypatch, capsys):
-    from simulate.settle import NotConvergedError
+    from simulate.packing.settle import NotConvergedError
 
     def never(args):
         raise NotConvergedError(f"seed {args.seed} did not settle")

@@ -1,4 +1,4 @@
-"""Tests of simulate.executor: one map interface, serial / local processes / dask.
+"""Tests of simulate.validation.executor: one map interface, serial / local processes / dask.
 
 The truth for ``map`` is the plain list comprehension ``[f(x) for x in items]``
 computed here; the backends must return exactly that, in input order, whatever
@@ -14,8 +14,8 @@ import time
 
 import pytest
 
-from simulate import executor
-from simulate.executor import DaskExecutor, Executor, LocalExecutor, make_executor
+from simulate.validation import executor
+from simulate.validation.executor import DaskExecutor, Executor, LocalExecutor, make_executor
 
 
 def slow_square(x: int) -> int:

@@ -1,4 +1,5 @@
-"""Tests of :mod:`simulate.heavy_damping` on synthetic modes whose answer is known analytically.
+"""Tests of :mod:`simulate.validation.heavy_damping` on synthetic modes whose answer is known
+analytically.
 
 * B = K (Eq. 8): every root is given exactly by Eq. 9 (underdamped on the
   circle of Eq. 11, overdamped pairs on the −Im axis, Eq. 24), so at the
@@ -18,7 +19,7 @@ import pytest
 from invert import analysis as an
 from invert.dos import ks_distance
 from invert.modes import ModeSet
-from simulate import heavy_damping as hd
+from simulate.validation import heavy_damping as hd
 
 
 def eq9_roots(omega0: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -201,10 +202,10 @@ def test_small_eq22_packing_recommended_not_worse_than_baseline(tmp_path):
     heavy levels; the overdamped-root ξ must not be worse than the baseline)."""
     import json
 
-    from simulate import validate
-    from simulate.container import Container
-    from simulate.packing_params import PackingParams
-    from simulate.settle import settle
+    from simulate.model.container import Container
+    from simulate.packing.params import PackingParams
+    from simulate.packing.settle import settle
+    from simulate.validation import pipeline as validate
 
     pk = tmp_path / "packing"
     pk.mkdir()

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from simulate.hertz import (
+from simulate.model.hertz import (
     contact_duration,
     effective_modulus,
     effective_radius,
@@ -16,7 +16,7 @@ from simulate.hertz import (
     paper_eq19_force,
     paper_eq20_stiffness,
 )
-from simulate.material import PRESETS, Material, get_material
+from simulate.model.material import PRESETS, Material, get_material
 
 
 @pytest.mark.parametrize("name", ["glass", "steel"])

@@ -1,8 +1,8 @@
 """Large-N spectral routes (issue 16) against the dense solvers and exact results.
 
 Truth used here: exact eigenvalues of K̃ (``scipy.linalg.eigh`` on the dense
-matrix, via :func:`simulate.spectrum.undamped`), all damped roots of Eq. 23 from
-the dense ``scipy.linalg.eigvals`` (:class:`simulate.spectrum.DampedSolver`), and
+matrix, via :func:`simulate.spectrum.solvers.undamped`), all damped roots of Eq. 23 from
+the dense ``scipy.linalg.eigvals`` (:class:`simulate.spectrum.solvers.DampedSolver`), and
 Eq. 9, exact under B = K.
 """
 
@@ -13,17 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from simulate.damped_windows import band_roots, solve_window
-from simulate.executor import LocalExecutor
-from simulate.first_order import eq9_roots, fast_path_error, fast_roots, pair_error
-from simulate.matrices import (
+from simulate.spectrum.damped_windows import band_roots, solve_window
+from simulate.spectrum.first_order import eq9_roots, fast_path_error, fast_roots, pair_error
+from simulate.spectrum.matrices import (
     damping_constants,
     damping_matrix,
     random_network,
     stiffness_matrix,
 )
-from simulate.spectrum import DampedSolver, undamped
-from simulate.stochastic_dos import jackson_kernel, kpm_dos, ks_distance, slq_dos
+from simulate.spectrum.solvers import DampedSolver, undamped
+from simulate.spectrum.stochastic_dos import jackson_kernel, kpm_dos, ks_distance, slq_dos
+from simulate.validation.executor import LocalExecutor
 
 PAPER = Path(__file__).resolve().parents[1] / "sample_data" / "paper"
 
@@ -64,7 +64,7 @@ def test_stochastic_dos_of_a_network_within_its_stated_bound(net, method):
 
 
 def test_kpm_of_the_paper_packing_against_eigh():
-    from simulate.packing import Packing
+    from simulate.packing.result import Packing
 
     pk = Packing.load(PAPER)
     K = stiffness_matrix(pk.contacts, pk.n)
@@ -129,9 +129,9 @@ def test_band_windows_in_local_processes(net):
 
 def test_one_window_returns_the_nearest_roots(net):
     masses, K, B, u, _ = net
-    from simulate.damped_windows import WindowTask
-    from simulate.matrices import mass_normalise
-    from simulate.spectrum import isolated_dofs
+    from simulate.spectrum.damped_windows import WindowTask
+    from simulate.spectrum.matrices import mass_normalise
+    from simulate.spectrum.solvers import isolated_dofs
 
     Kt, Bt = mass_normalise(K, masses), mass_normalise(B, masses)
     act = np.flatnonzero(~isolated_dofs(Kt, Bt))

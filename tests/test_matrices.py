@@ -1,12 +1,12 @@
-"""Tests of simulate.matrices: K (Eq. 21), B (Eq. 22), M, the full Hessian, files."""
+"""Tests of simulate.spectrum.matrices: K (Eq. 21), B (Eq. 22), M, the full Hessian, files."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from simulate.contacts import FLOOR, WALL_HI, WALL_LO, Contacts
-from simulate.matrices import (
+from simulate.model.contacts import FLOOR, WALL_HI, WALL_LO, Contacts
+from simulate.spectrum.matrices import (
     damping_matrix,
     load_matrix,
     mass_diagonal,

@@ -197,8 +197,8 @@ def test_stale_temporaries_of_dead_runs_are_removed_others_kept(tmp_path):
 
 def test_outputs_follow_the_umask(tmp_path):
     # before: simulate packing's folders were 0700 and files 0600 (mkdtemp/mkstemp)
-    from simulate.matrices import save_matrix
-    from simulate.packing import write_npz
+    from simulate.packing.result import write_npz
+    from simulate.spectrum.matrices import save_matrix
 
     def build(tmp):
         write_npz(tmp / "p.npz", {"x": np.arange(3)})

@@ -35,7 +35,7 @@ def _tree(folder: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def packing_dir(tmp_path_factory) -> Path:
-    from simulate.cli_packing import main
+    from simulate.cli.packing import main
 
     out = tmp_path_factory.mktemp("pk") / "packing"
     assert main([*PACKING, "--out", str(out)]) == 0
@@ -64,7 +64,7 @@ def _user_folder(path: Path) -> dict[str, bytes]:
 def test_packing_out_dot_force_never_deletes_the_current_folder(tmp_path, monkeypatch,
                                                                 capsys):
     # before: exit 0 and thesis.tex was gone
-    from simulate.cli_packing import main
+    from simulate.cli.packing import main
 
     before = _user_folder(tmp_path / "work")
     monkeypatch.chdir(tmp_path / "work")
@@ -76,7 +76,7 @@ def test_packing_out_dot_force_never_deletes_the_current_folder(tmp_path, monkey
 
 def test_validate_out_dot_force_never_deletes_the_current_folder(tmp_path, monkeypatch,
                                                                  capsys):
-    from simulate.validate import main
+    from simulate.validation.pipeline import main
 
     before = _user_folder(tmp_path / "work")
     monkeypatch.chdir(tmp_path / "work")
@@ -89,7 +89,7 @@ def test_validate_never_replaces_the_folder_of_its_packing(packing_dir, tmp_path
     # before: `validate PK --out DIR --force` with PK inside DIR deleted packing.npz
     import shutil
 
-    from simulate.validate import main
+    from simulate.validation.pipeline import main
 
     top = tmp_path / "top"
     shutil.copytree(packing_dir, top / "pk")
@@ -105,7 +105,7 @@ def test_validate_never_replaces_the_folder_of_its_packing(packing_dir, tmp_path
 
 def test_spectrum_never_writes_into_the_packing_folder(packing_dir, capsys):
     # before: exit 0, K.npz, truth.csv, ... written beside packing.npz
-    from simulate.cli_spectrum import main
+    from simulate.cli.spectrum import main
 
     before = _tree(packing_dir)
     assert main([str(packing_dir), "--xi", "1e-5", "--out", str(packing_dir),
@@ -119,7 +119,7 @@ def test_spectrum_never_writes_into_the_packing_folder(packing_dir, capsys):
 def test_spectrum_and_effmass_refuse_a_foreign_folder_and_replace_their_own(
         packing_dir, tmp_path, capsys, command):
     # before: both wrote into a non-empty --out without a word (exit 0)
-    from simulate.cli import main
+    from simulate.cli.main import main
 
     out = tmp_path / "o"
     before = _user_folder(out)

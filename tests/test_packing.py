@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from simulate.contacts import Contacts
-from simulate.container import Container
-from simulate.packing import Packing, find_rattlers, slab_volumes
-from simulate.packing_params import PackingParams
-from simulate.settle import settle
+from simulate.model.contacts import Contacts
+from simulate.model.container import Container
+from simulate.packing.params import PackingParams
+from simulate.packing.result import Packing, find_rattlers, slab_volumes
+from simulate.packing.settle import settle
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +101,7 @@ def test_isostatic_count_and_coordination(packing):
 
 def test_virial_of_vertical_stress_equals_weight_moment(packing):
     # In static equilibrium Σ_i V_i σ_zz,i = Σ_c ℓ F n_z² = Σ_i m_i g z_i (virial theorem)
-    from simulate.packing import sphere_stress_zz_and_pressure
+    from simulate.packing.result import sphere_stress_zz_and_pressure
 
     szz, _ = sphere_stress_zz_and_pressure(packing.positions, packing.radii, packing.contacts)
     vol = 4 / 3 * np.pi * packing.radii ** 3

@@ -1,4 +1,4 @@
-"""Tests of simulate.paper: the --paper preset, the claims table and paper_extras.
+"""Tests of simulate.validation.paper: the --paper preset, the claims table and paper_extras.
 
 The claims are checked on hand-made spectrum tables whose answers are known by
 construction (counts, distances worked out here by brute force), and once on a
@@ -16,7 +16,8 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from simulate import paper, validate
+from simulate.validation import paper
+from simulate.validation import pipeline as validate
 
 KHZ = 2.0 * np.pi * 1e3
 
@@ -250,11 +251,11 @@ def test_partial_dos_claims_against_brute_force():
 
 
 def test_paper_extras_on_a_small_packing(tmp_path):
-    from simulate import cli_spectrum
-    from simulate.container import Container
-    from simulate.material import get_material
-    from simulate.packing_params import PackingParams
-    from simulate.settle import settle
+    from simulate.cli import spectrum as cli_spectrum
+    from simulate.model.container import Container
+    from simulate.model.material import get_material
+    from simulate.packing.params import PackingParams
+    from simulate.packing.settle import settle
 
     r = 4e-3
     params = PackingParams(n_spheres=12, radius=r, container=Container(8 * r, 8 * r),

@@ -47,7 +47,9 @@ def test_out_of_range_is_refused_naming_the_option(tmp_path, capsys, argv, optio
 
 
 def test_help_states_the_limits(capsys):
-    from simulate import cli_effective_mass, cli_packing, cli_spectrum
+    from simulate.cli import effective_mass as cli_effective_mass
+    from simulate.cli import packing as cli_packing
+    from simulate.cli import spectrum as cli_spectrum
 
     text = cli_packing.get_parser().format_help()
     assert "1 to 100000" in text and "1e-06 to 1" in text

@@ -2,9 +2,9 @@
 
 Truth: an exact rational function built from chosen poles and residues (no
 noise: the poles to 1e-8), the simulator's M̃(ω) of a settled 10-sphere Hertz
-packing (simulate.effective_mass, direct sparse solves) whose true poles,
+packing (simulate.spectrum.effective_mass, direct sparse solves) whose true poles,
 residues and modal masses come from the dense eigenproblem of Eq. 23
-(simulate.effmass_poles, checked here against the direct M̃), and repeated
+(simulate.spectrum.effmass_poles, checked here against the direct M̃), and repeated
 noise realisations for the coverage of the 1σ/2σ intervals.
 """
 
@@ -17,7 +17,7 @@ import scipy.linalg
 from invert.poles import PoleModel, extract_poles, spectrum_from_arrays
 from invert.poles.model import from_laplace, to_laplace
 from invert.poles.rational import HAVE_AAA, aaa_poles, vector_fit
-from simulate.effmass_poles import effective_mass_poles, match_poles
+from simulate.spectrum.effmass_poles import effective_mass_poles, match_poles
 
 
 def rational_truth(seed: int = 0, n: int = 8):
@@ -119,10 +119,10 @@ _PACKING: list = []   # the settled packing of the fixture, for the stage that l
 
 @pytest.fixture(scope="module")
 def packing_matrices():
-    from simulate.container import Container
-    from simulate.matrices import damping_matrix, stiffness_matrix
-    from simulate.packing_params import PackingParams
-    from simulate.settle import settle
+    from simulate.model.container import Container
+    from simulate.packing.params import PackingParams
+    from simulate.packing.settle import settle
+    from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
 
     pk = settle(PackingParams(n_spheres=10, radius=1e-3, container=Container(0.005, 0.005),
                               seed=2), progress=False)
@@ -136,7 +136,7 @@ def packing_matrices():
 
 
 def test_true_poles_reproduce_the_direct_effective_mass(packing_matrices):
-    from simulate.effective_mass import effective_mass
+    from simulate.spectrum.effective_mass import effective_mass
 
     K, B, masses, wmax = packing_matrices
     xi = 0.1 / wmax
@@ -156,7 +156,7 @@ VISIBLE = 0.01
 def test_poles_of_the_simulated_packing_with_noise(packing_matrices, eps, min_recovered):
     from invert.analysis import analyze
     from invert.io import modes_from_array
-    from simulate.effective_mass import effective_mass
+    from simulate.spectrum.effective_mass import effective_mass
 
     K, B, masses, wmax = packing_matrices
     xi = 0.1 / wmax
@@ -201,7 +201,7 @@ def test_poles_of_the_simulated_packing_with_noise(packing_matrices, eps, min_re
 
 def test_validate_pole_path_stage(packing_matrices, tmp_path):
     """The stage ``granular-dos validate --poles-noise`` runs, on a saved packing."""
-    from simulate.validate_poles import check_poles_args, poles_stage
+    from simulate.validation.poles import check_poles_args, poles_stage
 
     K, B, masses, wmax = packing_matrices
     folder = _PACKING[0].save(tmp_path / "packing")

@@ -1,7 +1,7 @@
 """The spectrum reader (invert.poles.spectrum) and the CLIs ``granular-dos poles`` and
 ``granular-dos invert --spectrum``, in-process.
 
-Truth: spectra written by the simulator's own writer (simulate.effective_mass.write_csv)
+Truth: spectra written by the simulator's own writer (simulate.spectrum.effective_mass.write_csv)
 from known poles, and hand-made files in the other forms (kHz, magnitude/phase in degrees,
 e^{+iωt}) holding the same numbers.
 """
@@ -18,7 +18,7 @@ from invert.io import InputError, read_modes
 from invert.poles import PoleModel, read_spectrum
 from invert.poles.cli import main as poles_main
 from invert.poles.spectrum import SpectrumWarning, looks_like_spectrum
-from simulate.effective_mass import EffectiveMass, write_csv
+from simulate.spectrum.effective_mass import EffectiveMass, write_csv
 
 TRUTH = PoleModel([2 * np.pi * 1.2e3 - 40j, 2 * np.pi * 2.5e3 - 90j, -2 * np.pi * 1.5e3j],
                   [-0.02 * 2 * np.pi * 1.2e3 / 2, -0.03 * 2 * np.pi * 2.5e3 / 2,

@@ -7,10 +7,10 @@ from decimal import Decimal, getcontext
 import numpy as np
 import pytest
 
-from simulate.container import Container
-from simulate.material import get_material
-from simulate.packing_params import PackingParams
-from simulate.settle import NotConvergedError, settle
+from simulate.model.container import Container
+from simulate.model.material import get_material
+from simulate.packing.params import PackingParams
+from simulate.packing.settle import NotConvergedError, settle
 
 GLASS = get_material("glass")
 R = 1e-3
@@ -201,7 +201,7 @@ def test_callback_sees_the_residual_fall():
 
 
 def test_stage_times_include_the_fire_runs_between_newton_attempts(monkeypatch):
-    import simulate.settle as settle_mod
+    import simulate.packing.settle as settle_mod
 
     monkeypatch.setattr(settle_mod, "NEWTON_CHUNK", 1)  # one Newton step per attempt
     pk = settle(small_params(n_spheres=12), progress=False, raise_on_failure=False)
@@ -265,7 +265,7 @@ def test_bad_initial_arrays():
 
 def _jammed_random(n=25, seed=0, squeeze=0.97):
     """Random overlapping spheres in a small box (not in equilibrium)."""
-    from simulate.settle import make_grains
+    from simulate.packing.settle import make_grains
 
     rng = np.random.default_rng(seed)
     p = small_params(n_spheres=n, polydispersity=0.1, seed=seed)
@@ -276,7 +276,12 @@ def _jammed_random(n=25, seed=0, squeeze=0.97):
 
 
 def test_force_kernels_agree_with_the_independent_loop():
-    from simulate.forces import DynamicsKernel, NeighbourList, fast_contacts, precise_contacts
+    from simulate.packing.forces import (
+        DynamicsKernel,
+        NeighbourList,
+        fast_contacts,
+        precise_contacts,
+    )
 
     p, grains, pos = _jammed_random()
     nl = NeighbourList(grains, skin=1e-4)
@@ -299,7 +304,7 @@ def test_force_kernels_agree_with_the_independent_loop():
 
 
 def test_hessian_is_the_derivative_of_the_forces():
-    from simulate.forces import NeighbourList, hessian, precise_contacts
+    from simulate.packing.forces import NeighbourList, hessian, precise_contacts
 
     p, grains, pos = _jammed_random(n=12, seed=2)
     nl = NeighbourList(grains, skin=1e-4)
@@ -331,7 +336,7 @@ def test_dynamics_kernel_between_rebuilds_across_the_periodic_boundary():
     spheres that were near a wall: moves that carry spheres across y = 0 / y = L_y
     and into the walls must still give the exact forces.
     """
-    from simulate.forces import DynamicsKernel
+    from simulate.packing.forces import DynamicsKernel
 
     p, grains, pos = _jammed_random(n=25, seed=4)
     skin = 2e-4
@@ -367,7 +372,7 @@ def _newton_from(packing, x, **kw):
     """Run settle.newton from centres x (m); its result and the residuals it recorded."""
     import time
 
-    import simulate.settle as settle_mod
+    import simulate.packing.settle as settle_mod
 
     grains = settle_mod.make_grains(packing.params, packing.radii)
     seen = []

@@ -1,6 +1,6 @@
 """Crafted simulator files (packing.npz, packing.json, K.npz) are refused with one line.
 
-Issue 15 measured on the code before :mod:`simulate.simfiles`: positions of the
+Issue 15 measured on the code before :mod:`simulate.files`: positions of the
 wrong shape, NaN positions, float contact indices and wrong-dtype rattler flags
 were accepted (exit 0); missing keys, a truncated zip, a JSON list, a string
 stiffness and a huge declared array gave exit 1 with a traceback. Each case
@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from simulate.simfiles import SimulatorFileError, npz_headers, read_matrix_npz
+from simulate.files import SimulatorFileError, npz_headers, read_matrix_npz
 
 
 @pytest.fixture(scope="module")
 def good(tmp_path_factory) -> Path:
-    from simulate.cli_packing import main
+    from simulate.cli.packing import main
 
     out = tmp_path_factory.mktemp("good") / "packing"
     assert main(["--spheres", "10", "--radius", "1e-3", "--width", "0.005", "--length",
@@ -127,7 +127,7 @@ CASES = {
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_a_crafted_packing_is_refused_by_spectrum(good, tmp_path, capsys, name):
-    from simulate.cli_spectrum import main
+    from simulate.cli.spectrum import main
 
     edit, key = CASES[name]
     pk = _copy(good, tmp_path)
@@ -169,7 +169,7 @@ class _Evil:
 
 
 def test_object_arrays_are_never_unpickled(good, tmp_path, capsys):
-    from simulate.cli_spectrum import main
+    from simulate.cli.spectrum import main
 
     pk = _copy(good, tmp_path)
     pwned = tmp_path / "pwned"
@@ -213,7 +213,7 @@ def _csr_npz(path: Path, **override) -> None:
     ({"indptr": None}, "indptr"),
 ])
 def test_crafted_matrices_are_refused_naming_the_key(tmp_path, override, key):
-    from simulate.matrices import load_matrix
+    from simulate.spectrum.matrices import load_matrix
 
     p = tmp_path / "K.npz"
     _csr_npz(p, **override)

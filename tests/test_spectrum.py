@@ -1,4 +1,4 @@
-"""Tests of simulate.spectrum and simulate.truth against independent results.
+"""Tests of simulate.spectrum.solvers and simulate.spectrum.truth against independent results.
 
 Truth used here: Eq. 9 (exact under B = K), the first-order Eq. 6, a quartic
 det(K − iωξB − ω²M) = 0 solved with numpy for a two-sphere stack, a dense
@@ -13,16 +13,22 @@ from numpy.polynomial import polynomial as P
 from scipy.optimize import linear_sum_assignment
 
 from invert.modes import OVERDAMPED, UNDERDAMPED, ZERO
-from simulate.contacts import FLOOR, Contacts
-from simulate.matrices import (
+from simulate.model.contacts import FLOOR, Contacts
+from simulate.spectrum.matrices import (
     damping_matrix,
     mass_diagonal,
     mass_normalise,
     random_network,
     stiffness_matrix,
 )
-from simulate.spectrum import DampedSolver, damped, prestress_effect, undamped, xi_to_seconds
-from simulate.truth import match_roots, modal_damping, mode_truth
+from simulate.spectrum.solvers import (
+    DampedSolver,
+    damped,
+    prestress_effect,
+    undamped,
+    xi_to_seconds,
+)
+from simulate.spectrum.truth import match_roots, modal_damping, mode_truth
 
 
 @pytest.fixture(scope="module")

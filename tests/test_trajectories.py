@@ -1,4 +1,4 @@
-"""Tests of simulate.trajectories against independent truth.
+"""Tests of simulate.spectrum.trajectories against independent truth.
 
 Truth: Eq. 9 (proportional damping, analytic), and the dense eigenvalues of the
 companion matrix A of Eq. 23 (scipy.linalg.eigvals), built in the tests from
@@ -12,7 +12,7 @@ import pytest
 import scipy.linalg
 import scipy.sparse as sp
 
-from simulate.trajectories import (
+from simulate.spectrum.trajectories import (
     dofs_masses,
     eq7_roots,
     follow_mode,

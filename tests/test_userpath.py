@@ -167,7 +167,7 @@ def test_na_in_a_sigma_column_is_said(tmp_path):
 
 def test_every_header_the_project_writes_parses(tmp_path):
     from invert.io import write_modes_csv
-    from simulate.effective_mass import EffectiveMass, write_csv
+    from simulate.spectrum.effective_mass import EffectiveMass, write_csv
 
     w = np.linspace(1.0, 10.0, 5)
     em = EffectiveMass(w, (1 + 0.1j) * np.ones(5), 2.0, 1e-4)
@@ -197,10 +197,10 @@ def test_old_modes_csv_with_flags_column_reads(tmp_path):
 
 COMMANDS = {
     "invert": ("invert.cli", True),
-    "simulate packing": ("simulate.cli_packing", False),
-    "simulate spectrum": ("simulate.cli_spectrum", True),
-    "simulate effective-mass": ("simulate.cli_effective_mass", True),
-    "validate": ("simulate.validate", True),
+    "simulate packing": ("simulate.cli.packing", False),
+    "simulate spectrum": ("simulate.cli.spectrum", True),
+    "simulate effective-mass": ("simulate.cli.effective_mass", True),
+    "validate": ("simulate.validation.pipeline", True),
 }
 
 
@@ -225,7 +225,7 @@ def test_every_help_has_version_verbosity_exit_status_and_one_xi_unit(name, caps
 
 
 def test_deprecated_xi_form_still_works_and_says_so(capsys):
-    from simulate import cli_spectrum
+    from simulate.cli import spectrum as cli_spectrum
 
     p = cli_spectrum.get_parser()
     args = p.parse_args(["pk", "--xi", "0.4", "--xi-form", "s", "--out", "o"])

@@ -1,8 +1,8 @@
 """Tests of ``granular-dos validate`` (simulate → CSV → invert → compare with the truth).
 
 The truth the checks use is built here, independently of the simulator's
-``simulate.matrices``, ``simulate.spectrum`` and ``simulate.truth``: K (Eq. 21)
-and B (Eq. 22) are assembled in this file from the packing's contact list, the
+``simulate.spectrum.matrices``, ``simulate.spectrum.solvers`` and ``simulate.spectrum.truth``:
+K (Eq. 21) and B (Eq. 22) are assembled in this file from the packing's contact list, the
 undamped modes come from ``numpy.linalg.eigh`` of M^{-1/2} K M^{-1/2}, the
 true ΔB̃_nn from Eq. 15 on those vectors, and ξ from the numbers given on the
 command line. What the run reads back and inverts is read here from its output
@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from simulate import validate
+from simulate.validation import pipeline as validate
 
 TWO_PI_XI_PROP = (0.0008, 0.08, 0.8)       # ms; the last has overdamped modes
 TWO_PI_XI_EQ22 = (0.0008, 0.008, 0.08)
@@ -89,9 +89,9 @@ def read_modes_table(out: Path) -> pd.DataFrame:
 @pytest.fixture(scope="module")
 def packing_dir(tmp_path_factory) -> Path:
     """A small settled packing: 36 glass spheres in a 3 × 3 diameter box, several layers."""
-    from simulate.container import Container
-    from simulate.packing_params import PackingParams
-    from simulate.settle import settle
+    from simulate.model.container import Container
+    from simulate.packing.params import PackingParams
+    from simulate.packing.settle import settle
 
     folder = tmp_path_factory.mktemp("packing")
     params = PackingParams(n_spheres=36, radius=1e-3, container=Container(0.006, 0.006),
@@ -233,7 +233,7 @@ def test_eq22_deduced_deviation_correlates_with_truth(eq22_run, packing_dir):
 def test_eq22_outputs(eq22_run):
     doc = json.loads((eq22_run / "validation.json").read_text())
     assert doc["schema"] == validate.SCHEMA
-    from simulate.figures_validate import FIGURE_FILES
+    from simulate.plots.validation import FIGURE_FILES
 
     assert doc["files"]["figures"] == list(FIGURE_FILES)
     for name in FIGURE_FILES:
@@ -608,7 +608,7 @@ def test_eq22_recovered_xi_to_the_accuracy_the_report_claims(eq22_run, packing_d
 def test_eq22_html_is_self_contained_with_every_figure(eq22_run):
     import base64
 
-    from simulate.figures_validate import FIGURE_FILES
+    from simulate.plots.validation import FIGURE_FILES
 
     doc = json.loads((eq22_run / "validation.json").read_text())
     page = (eq22_run / "validation.html").read_text(encoding="utf-8")
@@ -698,7 +698,7 @@ def test_paper_flag_is_wired(proportional_run, packing_dir, tmp_path, monkeypatc
     import types
 
     calls = {}
-    fake = types.ModuleType("simulate.paper")
+    fake = types.ModuleType("simulate.validation.paper")
 
     def apply_paper_preset(args, explicit):
         calls["explicit"] = set(explicit)
@@ -717,7 +717,7 @@ def test_paper_flag_is_wired(proportional_run, packing_dir, tmp_path, monkeypatc
 
     fake.apply_paper_preset = apply_paper_preset
     fake.paper_extras = paper_extras
-    monkeypatch.setitem(sys.modules, "simulate.paper", fake)
+    monkeypatch.setitem(sys.modules, "simulate.validation.paper", fake)
     out = tmp_path / "p"
     rc = validate.main([str(packing_dir), "--paper", "--xi", "0.0008", "--n-boot", "0",
                         "--damping", "proportional", "--no-figures", "--quiet",
@@ -745,10 +745,12 @@ def test_paper_flag_is_wired(proportional_run, packing_dir, tmp_path, monkeypatc
 def test_paper_flag_without_the_module_fails_clearly(tmp_path, capsys, monkeypatch):
     import sys
 
-    monkeypatch.setitem(sys.modules, "simulate.paper", None)   # import raises ImportError
+    # import raises ImportError
+    monkeypatch.setitem(sys.modules, "simulate.validation.paper", None)
     rc = validate.main(["--paper", "--out", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err
-    assert rc == 2 and "--paper" in err and "simulate.paper" in err and err.count("\n") == 1
+    assert rc == 2 and "--paper" in err and "simulate.validation.paper" in err
+    assert err.count("\n") == 1
     assert not (tmp_path / "o").exists()
 
 
@@ -757,7 +759,7 @@ def test_ensemble_flags_route_to_run_ensemble(tmp_path, capsys, monkeypatch):
     import types
 
     seen = []
-    fake = types.ModuleType("simulate.ensemble")
+    fake = types.ModuleType("simulate.validation.ensemble")
 
     def add_ensemble_arguments(p):
         p.add_argument("--packings", type=int, default=1)
@@ -772,7 +774,7 @@ def test_ensemble_flags_route_to_run_ensemble(tmp_path, capsys, monkeypatch):
 
     fake.add_ensemble_arguments = add_ensemble_arguments
     fake.run_ensemble = run_ensemble
-    monkeypatch.setitem(sys.modules, "simulate.ensemble", fake)
+    monkeypatch.setitem(sys.modules, "simulate.validation.ensemble", fake)
     o = str(tmp_path / "o")
     assert validate.main(["--packings", "3", "--out", o, "--quiet"]) == 0
     assert validate.main(["--scheduler", "tcp://x:1", "--out", o, "--quiet"]) == 0

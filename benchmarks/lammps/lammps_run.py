@@ -2,7 +2,7 @@
 
 Benchmark-only: nothing in ``invert/`` or ``simulate/`` imports this. Given the
 sphere centres of a placement, it writes LAMMPS data files and input scripts
-for the same protocol as ``simulate.settle`` — damped MD deposition with
+for the same protocol as ``simulate.packing.settle`` — damped MD deposition with
 softened contacts, then conservative FIRE minimisations at moduli raised level
 by level to the true ones — runs each stage through the wheel's ``lmp``
 executable (under the wheel's ``mpirun`` for several ranks) and reads back the
@@ -247,7 +247,8 @@ def read_dump(path: Path, n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Protocol:
-    """The settling protocol given to LAMMPS, stage for stage the one of ``simulate.settle``.
+    """The settling protocol given to LAMMPS, stage for stage the one of
+    ``simulate.packing.settle``.
 
     Attributes
     ----------
@@ -443,7 +444,7 @@ def deposition_script(system: System, protocol: Protocol, data: Path, dump: Path
     """LAMMPS input of the damped deposition (velocity Verlet, ``fix nve``).
 
     Softened Hertz contacts with a restitution dashpot on every contact (walls
-    too, as ``simulate.settle``), the global drag (``fix viscous``) and gravity;
+    too, as ``simulate.packing.settle``), the global drag (``fix viscous``) and gravity;
     stops (``fix halt``, checked every 25 steps) once the simulated time exceeds
     the free-fall time and KE < ``ke_stop`` Σ m g R. MD runs, so the walls are
     ``fix wall/gran`` (fast; it does not act in ``minimize``): with
@@ -595,7 +596,7 @@ def run_settle(system: System, protocol: Protocol, *, nprocs: int = 2,
     with ``processors * * 1``); positions pass between stages at full precision
     (``%.17g``). The FIRE base time step of each level is
     ``dt_fire_factor / ω_max``, ω_max the Gershgorin bound at the level's start
-    positions (:func:`hertz_forces.omega_bound`), as ``simulate.settle`` does.
+    positions (:func:`hertz_forces.omega_bound`), as ``simulate.packing.settle`` does.
 
     Parameters
     ----------

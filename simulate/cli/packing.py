@@ -1,0 +1,211 @@
+"""``granular-dos simulate packing``: settle frictionless Hertz spheres under gravity.
+
+Builds the paper's Sec. III system (Eq. 19 contacts, gravity, rigid floor and
+side walls, periodic y), settles it with :func:`simulate.packing.settle.settle` and
+writes ``packing.npz``, ``packing.json``, ``side_view.png`` and
+``profiles.png`` into ``--out`` (through a temporary folder and a rename).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from invert.common.output import (
+    OutputError,
+    check_out,
+    interruptible,
+    one_line_usage_errors,
+    publish,
+)
+from simulate.limits import (
+    GRAVITY_RANGE,
+    MAX_SIDE_RADII,
+    MAX_SPHERES,
+    RADIUS_RANGE,
+    TOL_RANGE,
+    check_packing_options,
+)
+from simulate.model.container import Container
+from simulate.model.material import PRESETS, get_material
+from simulate.packing.params import STANDARD_GRAVITY, PackingParams
+
+PROG = "granular-dos simulate packing"
+
+
+def get_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``granular-dos simulate packing``."""
+    from invert.cli_common import add_standard_options, add_threads_option, exit_status_text
+
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Settle N frictionless Hertz spheres under gravity in a box with rigid walls"
+                    " at x=0 and x=width, a rigid floor at z=0 and periodic y (length), to"
+                    " max_i |F_net,i| <= tol m_i g. All lengths in metres.",
+        epilog="example: granular-dos simulate packing --spheres 314 --radius 1e-3 --seed 1 "
+               "--out packing314. " + exit_status_text(
+                   {1: "the packing did not settle to --tol (nothing written), or any other "
+                       "failure"}))
+    p.add_argument("--spheres", type=int, default=314,
+                   help=f"number of spheres N, 1 to {MAX_SPHERES} (default 314)")
+    p.add_argument("--material", default="glass", choices=sorted(PRESETS),
+                   help="grain material preset (default glass)")
+    p.add_argument("--radius", type=float, default=1e-3,
+                   help=f"mean radius in m, {RADIUS_RANGE[0]:g} to {RADIUS_RANGE[1]:g} "
+                        "(default 1e-3); --width, --length, --height: 2 to "
+                        f"{MAX_SIDE_RADII} mean radii")
+    p.add_argument("--width", type=float, default=None,
+                   help="distance between the walls in m (default 10 mean diameters)")
+    p.add_argument("--length", type=float, default=None,
+                   help="periodic length along y in m (default 10 mean diameters)")
+    p.add_argument("--height", type=float, default=None,
+                   help="depth of the cup in m, only checked against the spheres' volume")
+    p.add_argument("--polydispersity", type=float, default=0.0,
+                   help="relative standard deviation of the radii, 0 to 0.5 (uniform: < 0.577)"
+                        " (default 0)")
+    p.add_argument("--distribution", default="uniform", choices=["uniform", "lognormal"],
+                   help="radius distribution when polydisperse (default uniform)")
+    p.add_argument("--gravity", type=float, default=STANDARD_GRAVITY,
+                   help=f"g in m/s^2, {GRAVITY_RANGE[0]:g} to {GRAVITY_RANGE[1]:g} "
+                        f"(default {STANDARD_GRAVITY})")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--tol", type=float, default=1e-10,
+                   help=f"force tolerance in units of m_i g, {TOL_RANGE[0]:g} to "
+                        f"{TOL_RANGE[1]:g} (default 1e-10)")
+    p.add_argument("--out", required=True,
+                   help="output folder: new, empty, or an earlier output of this command "
+                        "(replaced); never the current folder or a parent of it")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty folder granular-dos did not write for this "
+                        "command (only once the new output is complete)")
+    add_threads_option(p)
+    add_standard_options(p)
+    return one_line_usage_errors(p)
+
+
+def shallow_bed_note(packing: Any) -> str:
+    """A warning when most spheres are rattlers (a bed about one layer deep), else "".
+
+    Parameters
+    ----------
+    packing : simulate.packing.result.Packing
+        A settled packing.
+
+    Returns
+    -------
+    str
+        The note (rattler count, bed depth in mean diameters, what to change), or
+        "" when at most half of the spheres are rattlers.
+    """
+    n_rat = int(packing.rattlers.sum())
+    if 2 * n_rat <= packing.n:
+        return ""
+    r = packing.radii
+    depth = float(np.max(packing.positions[:, 2] + r)) / (2.0 * float(r.mean()))
+    why = ", too shallow to jam," if depth < 2.0 else ""
+    return (f"{n_rat} of {packing.n} spheres are rattlers (fewer than 3 contacts): the bed is "
+            f"{depth:.1f} mean diameters deep{why} and their modes are near-zero; more "
+            "spheres or a narrower box (--width, --length) give a deeper bed")
+
+
+def _fail(message: str) -> int:
+    from invert.common.text import error_line
+
+    sys.stderr.write(f"{PROG}: error: {error_line(message)}\n")
+    return 2
+
+
+#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "simulate packing"
+
+
+@interruptible(PROG)
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (``sys.argv[1:]`` when None).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad parameters, 1 if the packing did not converge.
+    """
+    parser = get_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed its message
+        return int(exc.code or 0)
+    out = Path(args.out)
+    try:
+        check_packing_options(args)
+        check_out(out, command=COMMAND, force=args.force)
+    except ValueError as exc:       # OutputError included
+        return _fail(str(exc))
+    try:
+        side = 20.0 * args.radius if args.radius > 0 else 1.0
+        container = Container(args.width if args.width is not None else side,
+                              args.length if args.length is not None else side, args.height)
+        params = PackingParams(
+            n_spheres=args.spheres, radius=args.radius, container=container,
+            material=get_material(args.material), polydispersity=args.polydispersity,
+            size_distribution=args.distribution, gravity=args.gravity, seed=args.seed,
+            tol=args.tol)
+    except ValueError as exc:
+        return _fail(str(exc))
+
+    from invert.cli_common import limit_threads, progress_enabled
+    from simulate.packing.settle import NotConvergedError, settle
+    from simulate.plots.packing import profile_figure, side_view
+
+    try:
+        with limit_threads(args.threads):
+            packing = settle(params, progress=progress_enabled(args.quiet))
+    except NotConvergedError as exc:
+        sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
+        return 1
+    except ValueError as exc:
+        return _fail(str(exc))
+    except (ArithmeticError, MemoryError, RuntimeError) as exc:   # one line, no traceback
+        from invert.common.text import error_line
+
+        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}; nothing "
+                         "written\n")
+        return 1
+
+    def build(tmp: Path) -> None:
+        packing.write_files(tmp)
+        side_view(packing, tmp / "side_view.png")
+        profile_figure(packing, tmp / "profiles.png")
+
+    import simulate
+
+    try:
+        publish(out, build, command=COMMAND, version=simulate.__version__, force=args.force)
+    except OutputError as exc:
+        return _fail(str(exc))
+    counts = packing.contact_counts()
+    t = packing.timing["seconds"]
+    note = shallow_bed_note(packing)
+    if note:
+        sys.stderr.write(f"{PROG}: note: {note}\n")
+    if not args.quiet:
+        sys.stdout.write(
+            f"{packing.n} spheres settled: residual {packing.residual:.2e} m g"
+            f" (tol {params.tol:g}), {counts['total']} contacts"
+            f" ({counts['contacts_nonrattler']} among non-rattlers vs 3N = "
+            f"{counts['isostatic_count']}), {counts['rattlers']} rattlers,"
+            f" {t['total']:.1f} s\nwrote {out}/packing.npz, packing.json, side_view.png,"
+            f" profiles.png\n")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,550 @@
+"""Contact forces, energy and the sparse Hessian of frictionless Hertz spheres in the container.
+
+Implements the paper's Eqs. 19-21 for a packing: the Hertz normal force of
+every sphere pair and sphere-wall contact, the constant weight −m g ẑ, the
+total energy U = Σ_c (8/15) E* √R* δ_c^{5/2} + Σ_i m_i g z_i and its Hessian
+
+    H = Σ_c [ k_c n̂n̂ − (F_c/r_c)(I − n̂n̂) ]   (pairs; the second term is the pre-stress)
+      + Σ_walls k_c n̂n̂                         (a flat wall has no pre-stress term),
+
+whose first part alone is the paper's K of Eq. 21.
+
+Two evaluation paths share the neighbour list:
+
+* :func:`fast_contacts` — plain float64, for deposition and FIRE.
+* :func:`precise_contacts` — positions held as ``ref + disp`` (a fixed float64
+  reference plus a small float64 displacement) and overlaps evaluated with
+  error-free transformations (Dekker/Knuth two-sum and two-product). A glass
+  sphere under its own weight overlaps by δ/R ~ 1e-6, so plain float64 (relative
+  resolution 1e-16 of the coordinates) leaves the force with a relative error
+  ~1e-10 — no better than the target tolerance. The precise path resolves δ to
+  ~1e-16 relative, so Newton can reach 1e-10 m g and beyond.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from simulate.model.contacts import FLOOR, WALL_HI, WALL_LO, Contacts
+from simulate.model.hertz import hertz_energy, hertz_force, hertz_stiffness
+
+
+@dataclass(frozen=True)
+class Grains:
+    """Static data of the spheres in the container (SI units).
+
+    Attributes
+    ----------
+    radii, masses : ndarray, shape (N,)
+        Radii in m, masses in kg.
+    e_pair : float
+        Sphere-sphere contact modulus E* in Pa.
+    e_wall : float
+        Sphere-wall contact modulus E* in Pa.
+    width, length : float
+        L_x and the periodic L_y in m.
+    gravity : float
+        g in m/s².
+    """
+
+    radii: np.ndarray
+    masses: np.ndarray
+    e_pair: float
+    e_wall: float
+    width: float
+    length: float
+    gravity: float
+
+    @property
+    def n(self) -> int:
+        """Number of spheres."""
+        return int(self.radii.size)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """m_i g in N."""
+        return self.masses * self.gravity
+
+
+class NeighbourList:
+    """Verlet list of sphere pairs closer than R_i + R_j + skin (periodic in y).
+
+    Rebuilt with :class:`scipy.spatial.cKDTree` when any sphere has moved more
+    than skin/2 since the last build.
+
+    Parameters
+    ----------
+    grains : Grains
+        The spheres.
+    skin : float
+        Verlet skin in m.
+    """
+
+    def __init__(self, grains: Grains, skin: float) -> None:
+        self.grains = grains
+        self.skin = float(skin)
+        self.builds = 0
+        self.i = np.zeros(0, dtype=np.intp)
+        self.j = np.zeros(0, dtype=np.intp)
+        self._anchor: np.ndarray | None = None
+
+    def build(self, positions: np.ndarray) -> None:
+        """Rebuild the list around ``positions`` (N, 3) in m."""
+        g = self.grains
+        pts = np.array(positions, dtype=float)
+        if not np.all(np.isfinite(pts)):
+            raise FloatingPointError("non-finite sphere positions: the integration is unstable")
+        pts[:, 1] = np.mod(pts[:, 1], g.length)
+        pts[:, 1][pts[:, 1] >= g.length] = 0.0
+        pts[:, 0] -= pts[:, 0].min()  # cKDTree wants coordinates >= 0 even where not periodic
+        pts[:, 2] -= pts[:, 2].min()
+        tree = cKDTree(pts, boxsize=[np.inf, g.length, np.inf])
+        cut = 2.0 * float(g.radii.max()) + self.skin
+        pairs = tree.query_pairs(cut, output_type="ndarray")
+        if pairs.size:
+            lo = np.minimum(pairs[:, 0], pairs[:, 1])
+            hi = np.maximum(pairs[:, 0], pairs[:, 1])
+            order = np.lexsort((hi, lo))
+            lo, hi = lo[order], hi[order]
+            if g.radii.min() != g.radii.max():  # drop pairs that cannot come within the skin
+                d = _pair_separation(positions, lo, hi, g.length)
+                keep = np.einsum("ij,ij->i", d, d) < (g.radii[lo] + g.radii[hi] + self.skin) ** 2
+                lo, hi = lo[keep], hi[keep]
+        else:
+            lo = hi = np.zeros(0, dtype=np.intp)
+        self.i, self.j = lo.astype(np.intp), hi.astype(np.intp)
+        self._anchor = np.array(positions, dtype=float)
+        self.builds += 1
+
+    def update(self, positions: np.ndarray) -> bool:
+        """Rebuild if needed; return True if the list was rebuilt."""
+        if self._anchor is None:
+            self.build(positions)
+            return True
+        moved = positions - self._anchor
+        if np.einsum("ij,ij->i", moved, moved).max() > (0.5 * self.skin) ** 2:
+            self.build(positions)
+            return True
+        return False
+
+
+def _pair_separation(pos: np.ndarray, i: np.ndarray, j: np.ndarray, length: float) -> np.ndarray:
+    d = pos[j] - pos[i]
+    d[:, 1] -= length * np.rint(d[:, 1] / length)
+    return d
+
+
+@dataclass
+class ContactState:
+    """Contacts of one configuration and the net force on every sphere.
+
+    Attributes
+    ----------
+    pi, pj : ndarray of int
+        Sphere pairs in contact (pj > pi).
+    pn : ndarray, shape (cp, 3)
+        Unit normals from pi to pj.
+    pr, pdelta : ndarray
+        Centre distance and overlap in m.
+    wi, wcode : ndarray of int
+        Sphere and wall code (FLOOR, WALL_LO, WALL_HI) of wall contacts.
+    wn : ndarray, shape (cw, 3)
+        Unit normals from the centre towards the wall.
+    wdelta : ndarray
+        Overlap with the wall in m.
+    net : ndarray, shape (N, 3)
+        Net force (contacts + weight) on every sphere in N.
+    pf, pk, wf, wk : ndarray
+        Contact force (N) and stiffness dF/dδ (N/m) of pairs and wall contacts.
+    """
+
+    pi: np.ndarray
+    pj: np.ndarray
+    pn: np.ndarray
+    pr: np.ndarray
+    pdelta: np.ndarray
+    pf: np.ndarray
+    pk: np.ndarray
+    wi: np.ndarray
+    wcode: np.ndarray
+    wn: np.ndarray
+    wdelta: np.ndarray
+    wf: np.ndarray
+    wk: np.ndarray
+    net: np.ndarray
+
+    def elastic_energy(self, grains: Grains, e_scale: float = 1.0) -> float:
+        """Σ_c U(δ_c) in J."""
+        ep = hertz_energy(self.pdelta, e_scale * grains.e_pair,
+                          _rstar(grains.radii, self.pi, self.pj))
+        ew = hertz_energy(self.wdelta, e_scale * grains.e_wall, grains.radii[self.wi])
+        return float(ep.sum() + ew.sum())
+
+    def to_contacts(self, grains: Grains) -> Contacts:
+        """The :class:`~simulate.model.contacts.Contacts` list: pairs first, then wall contacts."""
+        wdist = grains.radii[self.wi] - self.wdelta
+        return Contacts(
+            i=np.concatenate([self.pi, self.wi]).astype(np.int64),
+            j=np.concatenate([self.pj, self.wcode]).astype(np.int64),
+            normal=np.concatenate([self.pn, self.wn]),
+            overlap=np.concatenate([self.pdelta, self.wdelta]),
+            force=np.concatenate([self.pf, self.wf]),
+            stiffness=np.concatenate([self.pk, self.wk]),
+            distance=np.concatenate([self.pr, wdist]))
+
+
+def _rstar(radii: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    return radii[i] * radii[j] / (radii[i] + radii[j])
+
+
+_WALL_NORMALS = {FLOOR: (0.0, 0.0, -1.0), WALL_LO: (-1.0, 0.0, 0.0), WALL_HI: (1.0, 0.0, 0.0)}
+
+
+def _assemble(grains: Grains, pi, pj, pn, pr, pdelta, wi, wcode, wdelta,
+              e_scale: float) -> ContactState:
+    radii = grains.radii
+    rs = _rstar(radii, pi, pj)
+    pf = hertz_force(pdelta, e_scale * grains.e_pair, rs)
+    pk = hertz_stiffness(pdelta, e_scale * grains.e_pair, rs)
+    wf = hertz_force(wdelta, e_scale * grains.e_wall, radii[wi])
+    wk = hertz_stiffness(wdelta, e_scale * grains.e_wall, radii[wi])
+    wn = np.array([_WALL_NORMALS[c] for c in (FLOOR, WALL_LO, WALL_HI)])[-1 - wcode] \
+        if wcode.size else np.zeros((0, 3))
+    net = net_force(grains, pi, pj, pn, pf, wi, wn, wf)
+    return ContactState(pi, pj, pn, pr, pdelta, pf, pk, wi, wcode, wn, wdelta, wf, wk, net)
+
+
+def net_force(grains: Grains, pi: np.ndarray, pj: np.ndarray, pn: np.ndarray, pf: np.ndarray,
+              wi: np.ndarray, wn: np.ndarray, wf: np.ndarray) -> np.ndarray:
+    """Net force on every sphere, (N, 3) in N: −F n̂ on i and +F n̂ on j per pair, −F n̂ from walls.
+
+    Parameters
+    ----------
+    grains : Grains
+        The spheres (weights m g along −z).
+    pi, pj, pn, pf : ndarray
+        Pair contacts: spheres, unit normals i→j, force magnitudes (N).
+    wi, wn, wf : ndarray
+        Wall contacts: sphere, unit normal towards the wall, force magnitude (N).
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        Net force in N.
+    """
+    n = grains.n
+    first = np.concatenate([pi, wi])
+    f = np.concatenate([pf[:, None] * pn, wf[:, None] * wn])
+    out = np.empty((n, 3))
+    # the summation order of Packing.net_forces (simulate.packing.result), so that the residual
+    # reported by the settle and the one recomputed from the contact list agree to the bit
+    for c in range(3):
+        out[:, c] = (np.bincount(first, weights=-f[:, c], minlength=n)
+                     + np.bincount(pj, weights=f[:len(pj), c], minlength=n))
+    out[:, 2] -= grains.weights
+    return out
+
+
+def fast_contacts(pos: np.ndarray, grains: Grains, nl: NeighbourList,
+                  e_scale: float = 1.0) -> ContactState:
+    """Contacts and net forces at ``pos`` (N, 3) in m, plain float64.
+
+    Parameters
+    ----------
+    pos : ndarray, shape (N, 3)
+        Sphere centres in m.
+    grains : Grains
+        The spheres.
+    nl : NeighbourList
+        Current Verlet list (``nl.update(pos)`` must have been called).
+    e_scale : float, optional
+        Factor on both contact moduli (deposition with softened grains).
+
+    Returns
+    -------
+    ContactState
+        Contacts with δ > 0 and the net force.
+    """
+    radii = grains.radii
+    d = _pair_separation(pos, nl.i, nl.j, grains.length)
+    r2 = np.einsum("ij,ij->i", d, d)
+    s = radii[nl.i] + radii[nl.j]
+    hit = r2 < s * s
+    pi, pj, d, s = nl.i[hit], nl.j[hit], d[hit], s[hit]
+    pr = np.sqrt(r2[hit])
+    pn = d / pr[:, None]
+    pdelta = s - pr
+    wi, wcode, wdelta = _wall_overlaps(pos[:, 0], pos[:, 2], radii, grains.width)
+    return _assemble(grains, pi, pj, pn, pr, pdelta, wi, wcode, wdelta, e_scale)
+
+
+def _wall_overlaps(x: np.ndarray, z: np.ndarray, radii: np.ndarray, width: float,
+                   dx: np.ndarray | None = None, dz: np.ndarray | None = None):
+    """Overlaps with floor, wall x=0 and wall x=Lx; exact when (x + dx), (z + dz) are given."""
+    if dz is None:
+        floor = radii - z
+        lo = radii - x
+        hi = radii - (width - x)
+    else:
+        a, e = _two_sum(radii, -z)
+        floor = a + (e - dz)
+        a, e = _two_sum(radii, -x)
+        lo = a + (e - dx)
+        a, e = _two_sum(radii, -width)
+        b, e2 = _two_sum(a, x)
+        hi = b + (e + e2 + dx)
+    parts = [(floor, FLOOR), (lo, WALL_LO), (hi, WALL_HI)]
+    wi = np.concatenate([np.flatnonzero(v > 0) for v, _ in parts])
+    wcode = np.concatenate([np.full(np.count_nonzero(v > 0), c) for v, c in parts])
+    wdelta = np.concatenate([v[v > 0] for v, _ in parts])
+    return wi.astype(np.intp), wcode.astype(np.int64), wdelta
+
+
+# --- error-free transformations (Knuth two-sum, Dekker two-product) --------------------------
+
+def _two_sum(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _split(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    c = 134217729.0 * a  # 2**27 + 1
+    hi = c - (c - a)
+    return hi, a - hi
+
+
+def _two_prod(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    p = a * b
+    ah, al = _split(a)
+    bh, bl = _split(b)
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+def precise_contacts(ref: np.ndarray, disp: np.ndarray, grains: Grains, nl: NeighbourList,
+                     e_scale: float = 1.0) -> ContactState:
+    """Contacts and net forces at ``ref + disp`` with overlaps resolved to ~1e-16 relative.
+
+    Parameters
+    ----------
+    ref : ndarray, shape (N, 3)
+        Reference positions in m (float64, fixed during a Newton run).
+    disp : ndarray, shape (N, 3)
+        Displacement from ``ref`` in m (small: the sum ``ref + disp`` is not rounded).
+    grains : Grains
+        The spheres.
+    nl : NeighbourList
+        Verlet list built around (approximately) these positions.
+    e_scale : float, optional
+        Factor on the contact moduli.
+
+    Returns
+    -------
+    ContactState
+        As :func:`fast_contacts`; ``pr`` and ``pn`` are float64-accurate, ``pdelta``
+        and ``wdelta`` carry the exact overlap of the configuration ``ref + disp``.
+    """
+    radii = grains.radii
+    i, j = nl.i, nl.j
+    length = grains.length
+    hs, ls = [], []
+    for c in range(3):
+        h, e = _two_sum(ref[j, c], -ref[i, c])
+        low = e + (disp[j, c] - disp[i, c])
+        if c == 1:
+            shift = np.rint((h + low) / length)
+            p, pe = _two_prod(shift, np.full_like(shift, length))
+            h, e2 = _two_sum(h, -p)
+            low = low + (e2 - pe)
+        hs.append(h)
+        ls.append(low)
+    big_s, se = _two_sum(radii[i], radii[j])
+    total, comp = _two_prod(big_s, big_s)  # s² = total + comp (+ terms below)
+    comp = comp + 2.0 * big_s * se + se * se
+    acc = total
+    for h, low in zip(hs, ls, strict=True):
+        p, pe = _two_prod(h, h)
+        acc, err = _two_sum(acc, -p)
+        comp = comp + err - pe - (2.0 * h * low + low * low)
+    q = acc + comp  # s² − r², exact to ~1e-16 relative
+    hit = q > 0
+    d = np.stack([h[hit] + low[hit] for h, low in zip(hs, ls, strict=True)], axis=1)
+    pi, pj = i[hit], j[hit]
+    s_full = big_s[hit] + se[hit]
+    pr = np.sqrt(np.maximum(s_full * s_full - q[hit], 0.0))
+    pdelta = q[hit] / (s_full + pr)
+    pn = d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+    wi, wcode, wdelta = _wall_overlaps(ref[:, 0], ref[:, 2], radii, grains.width,
+                                       dx=disp[:, 0], dz=disp[:, 2])
+    return _assemble(grains, pi, pj, pn, pr, pdelta, wi, wcode, wdelta, e_scale)
+
+
+def hessian(state: ContactState, n: int, prestress: bool = True) -> sp.csr_matrix:
+    """Sparse Hessian of the energy, 3N × 3N in N/m (order x0, y0, z0, x1, ...).
+
+    Parameters
+    ----------
+    state : ContactState
+        Contacts of the configuration.
+    n : int
+        Number of spheres.
+    prestress : bool, optional
+        Include the pair pre-stress term −(F/r)(I − n̂n̂) (the full Hessian);
+        False gives the paper's stiffness matrix K of Eq. 21.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        The symmetric matrix.
+    """
+    nn = state.pn[:, :, None] * state.pn[:, None, :]
+    blocks = state.pk[:, None, None] * nn
+    if prestress:
+        t = (state.pf / state.pr)[:, None, None]
+        blocks = blocks - t * (np.eye(3)[None] - nn)
+    wblocks = state.wk[:, None, None] * (state.wn[:, :, None] * state.wn[:, None, :])
+    a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+    a, b = a.ravel(), b.ravel()
+
+    def coo(ri, ci, vals):
+        return ((3 * ri[:, None] + a[None]).ravel(), (3 * ci[:, None] + b[None]).ravel(),
+                vals.reshape(len(ri), 9).ravel())
+
+    parts = [coo(state.pi, state.pi, blocks), coo(state.pj, state.pj, blocks),
+             coo(state.pi, state.pj, -blocks), coo(state.pj, state.pi, -blocks),
+             coo(state.wi, state.wi, wblocks)]
+    rows = np.concatenate([p[0] for p in parts])
+    cols = np.concatenate([p[1] for p in parts])
+    vals = np.concatenate([p[2] for p in parts])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
+
+
+class DynamicsKernel:
+    """Net forces for MD and FIRE, vectorised over the whole Verlet list (plain float64).
+
+    Keeps the sparse incidence matrix A (N × P, −1 at the first sphere of a list
+    pair, +1 at the second) so that separations are Aᵀx and pair forces are
+    scattered back with one sparse product; non-touching list pairs give zero
+    force. Optionally adds a normal dashpot 2ζ√(m* k) (approach speed) to every
+    contact, sphere-wall contacts included (deposition).
+
+    Per-step work is kept to the minimum between two rebuilds of the Verlet list
+    (no sphere moves more than skin/2 in between): the periodic image of every
+    list pair is fixed at the rebuild (when L_y ≥ 4 R_max + 3 skin, so no touching
+    pair can change image), and wall forces are evaluated only for the spheres
+    that were within R + skin of a wall at the rebuild.
+
+    Parameters
+    ----------
+    grains : Grains
+        The spheres.
+    skin : float
+        Verlet skin in m.
+    e_scale : float, optional
+        Factor on the contact moduli.
+    zeta : float, optional
+        Damping ratio of the contact dashpot (0: none).
+    """
+
+    def __init__(self, grains: Grains, skin: float, e_scale: float = 1.0,
+                 zeta: float = 0.0) -> None:
+        self.grains = grains
+        self.nl = NeighbourList(grains, skin)
+        self.e_scale = float(e_scale)
+        self.zeta = float(zeta)
+        r = grains.radii
+        self._cw_all = (4.0 / 3.0) * e_scale * grains.e_wall * np.sqrt(r)
+        self._fixed_image = grains.length >= 4.0 * float(r.max()) + 3.0 * self.nl.skin
+
+    def _rebuild(self, x: np.ndarray) -> None:
+        g, nl = self.grains, self.nl
+        p = nl.i.size
+        cols = np.concatenate([np.arange(p), np.arange(p)])
+        rows = np.concatenate([nl.i, nl.j])
+        vals = np.concatenate([-np.ones(p), np.ones(p)])
+        self.a = sp.csr_matrix((vals, (rows, cols)), shape=(g.n, p))
+        self.at = self.a.T.tocsr()
+        r = g.radii
+        self._s = r[nl.i] + r[nl.j]
+        rs = r[nl.i] * r[nl.j] / self._s
+        self._cp = (4.0 / 3.0) * self.e_scale * g.e_pair * np.sqrt(rs)
+        mi, mj = g.masses[nl.i], g.masses[nl.j]
+        self._ms = mi * mj / (mi + mj)
+        # periodic image of each pair, fixed until the next rebuild
+        self._shift = g.length * np.rint((x[nl.j, 1] - x[nl.i, 1]) / g.length)
+        # wall candidates: a sphere farther than R + skin/2 cannot reach a wall before the
+        # next rebuild; R + skin leaves a margin
+        reach = r + self.nl.skin
+        self._walls = []
+        for axis, lo_side in ((2, True), (0, True), (0, False)):
+            gap = x[:, axis] if lo_side else g.width - x[:, axis]
+            idx = np.flatnonzero(gap < reach)
+            sign = 1.0 if lo_side else -1.0
+            self._walls.append((idx, axis, sign, lo_side, r[idx], self._cw_all[idx],
+                                2.0 * self.zeta * np.sqrt(g.masses[idx] * 1.5
+                                                          * self._cw_all[idx])))
+
+    def forces(self, x: np.ndarray, v: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """Net force (N, 3) in N at positions x (m), with the dashpot if ``v`` (m/s) is given.
+
+        Returns
+        -------
+        net : ndarray, shape (N, 3)
+            Net force in N.
+        rebuilt : bool
+            Whether the Verlet list was rebuilt.
+        """
+        g = self.grains
+        rebuilt = self.nl.update(x)
+        if rebuilt:
+            self._rebuild(x)
+        d = self.at @ x
+        if self._fixed_image:
+            d[:, 1] -= self._shift
+        else:
+            d[:, 1] -= g.length * np.rint(d[:, 1] / g.length)
+        r = np.sqrt(np.einsum("ij,ij->i", d, d))
+        dl = self._s - r
+        np.maximum(dl, 0.0, out=dl)
+        sq = np.sqrt(dl)
+        damped = v is not None and self.zeta > 0
+        if damped:
+            # dashpot 2ζ√(m* k), k = 1.5 c √δ, on the approach speed −(Δv·d)/r
+            w = np.einsum("ij,ij->i", self.at @ v, d)
+            w /= r
+            f = self._cp * dl * sq
+            f -= (2.0 * self.zeta) * np.sqrt(self._ms * 1.5 * self._cp * sq) * w
+            np.maximum(f, 0.0, out=f)
+            f /= r
+        else:
+            f = self._cp * sq
+            f *= dl
+            f /= r
+        d *= f[:, None]
+        net = self.a @ d
+        net[:, 2] -= g.weights
+        for idx, axis, sign, lo_side, rad, cw, cd in self._walls:
+            if idx.size == 0:
+                continue
+            xa = x[idx, axis]
+            dw = rad - xa if lo_side else rad - (g.width - xa)
+            np.maximum(dw, 0.0, out=dw)
+            sw = np.sqrt(dw)
+            fw = cw * dw * sw
+            if damped:
+                fw -= sign * cd * np.sqrt(sw) * v[idx, axis]
+                fw = np.where(dw > 0, np.maximum(fw, 0.0), 0.0)
+            net[idx, axis] += sign * fw
+        return net, rebuilt
+
+    def stiffness_bound(self, x: np.ndarray) -> float:
+        """Gershgorin bound (rad/s) on the largest frequency of M⁻¹K at x (m)."""
+        st = fast_contacts(x, self.grains, self.nl, self.e_scale)
+        ksum = np.bincount(np.concatenate([st.pi, st.pj, st.wi]),
+                           weights=np.concatenate([st.pk, st.pk, st.wk]),
+                           minlength=self.grains.n)
+        return float(np.sqrt(max(2.0 * float(np.max(ksum / self.grains.masses)), 1e-300)))

@@ -1,0 +1,782 @@
+"""The paper's figures redrawn from a validation run, plus a comparison with the truth.
+
+Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015), Figs. 1-6, drawn from the
+INVERTED data (the per-mode table of :func:`invert.analysis.analyze` on the
+CSVs read back), with the truth of the simulator beside it where it helps:
+
+* Fig. 1 — complex frequencies f = ω/2π (kHz) at every ξ, both members of each
+  underdamped pair (ω and −ω*), overdamped roots on the −Im axis, the circles
+  of Eq. 11 |f + i/(2πξ)| = 1/(2πξ) with the recovered ξ, and trajectories
+  ωₙ(ξ) of a few modes (dashed, from :mod:`simulate.spectrum.trajectories`);
+* Fig. 2 — DOS of ω0 = |ω| from the underdamped modes (Eq. 18);
+* Fig. 3 — DOS of ω0 from the overdamped ``−`` roots (Eq. 25);
+* Fig. 4 — total DOS, all levels overlaid (they should coincide), truth in grey;
+* Fig. 5 — Δθ_n of one mode at 2πξ ≈ 0.4 ms: the circle |ω| = |ω_n| (Eq. 10,
+  dashed), the circle of Eq. 11 (solid), their intersection (Eq. 26) and the
+  angle to the measured root (Eqs. 16-17);
+* Fig. 6 — ΔB̃ₙₙ (Eq. 17) against ω0 with the bounds of the method (dashed),
+  (a) the three least damped levels, (b) the others;
+* truth figure — deduced against true ΔB̃ₙₙ (Eq. 15), recovered against true
+  ω0, recovered ξ against the simulated one;
+* degradation figure — the comparison metrics against 2πξ (log axis): ξ̂/ξ
+  with the p16–p84 band of the true per-mode ξₙ/ξ (Eq. 6), KS and L1
+  distances of the DOS to the truth, ΔB̃ₙₙ (Eq. 17) correlation and RMS error
+  against the truth re-expressed at ξ̂, fractions inside the Fig. 6 bounds,
+  median |Δω0|/ω0 of Eqs. 18 and 25 — the paper's discussion of Fig. 6; with
+  the heavy-damping measurements (:mod:`simulate.validation.heavy_damping`) also the KS
+  of the total DOS for every ξ estimator, the median-ξ_n baseline and the best
+  single ξ, and the oracle gap.
+
+Units on the axes as the paper: f in kHz, 2πξ in ms, ΔB̃ₙₙ/(2π)² in kHz²
+(the data come in SI: rad/s, s, (rad/s)²). Every function takes plain tables
+and returns a :class:`matplotlib.figure.Figure` (Agg, no screen).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.ticker as mticker  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from invert.deviation import critical_angle, delta_b_bounds  # noqa: E402
+from invert.figures import save_figure  # noqa: E402
+
+KHZ = 2.0 * np.pi * 1e3          # rad/s per kHz of cyclic frequency
+DB_KHZ2 = KHZ ** 2               # (rad/s)² per kHz² of ΔB̃/(2π)²
+FIGURE_FILES = ("fig1_complex_plane.png", "fig2_dos_underdamped.png",
+                "fig3_dos_overdamped.png", "fig4_dos_total.png", "fig5_delta_theta.png",
+                "fig6_deviation.png", "fig_truth.png", "fig_degradation.png")
+_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
+           "#17becf")
+
+
+def _color(i: int) -> str:
+    return _COLORS[i % len(_COLORS)]
+
+
+def _levels(datasets: Sequence[Mapping[str, Any]]) -> list[tuple[str, float, float]]:
+    """(name, true ξ, recovered ξ) in s, in the order given."""
+    return [(str(d["name"]), float(d["xi"]["true"]), float(d["xi"]["recovered"]))
+            for d in datasets]
+
+
+def _label(two_pi_xi_ms: float) -> str:
+    return f"2πξ = {two_pi_xi_ms:.4g} ms"
+
+
+def _circle(cx: float, cy: float, r: float, t0: float = 0.0, t1: float = 2 * np.pi,
+            n: int = 721) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(t0, t1, n)
+    return cx + r * np.cos(t), cy + r * np.sin(t)
+
+
+# --------------------------------------------------------------------------- Fig. 1
+
+
+def complex_plane_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], *,
+                         trajectories: Sequence[Any] = ()) -> Figure:
+    """Fig. 1: complex frequencies, circles of Eq. 11 (recovered ξ), trajectories.
+
+    Two panels: (a) the whole underdamped range, (b) a zoom on the small circles
+    of the three most damped levels.
+
+    Parameters
+    ----------
+    table : DataFrame
+        The inversion's per-mode table (``dataset``, ``re``, ``im`` in rad/s,
+        ``class``).
+    datasets : sequence of dict
+        ``validation.json`` dataset entries (``name``, ``xi.true``,
+        ``xi.recovered`` in s).
+    trajectories : sequence of simulate.spectrum.trajectories.Trajectory
+        Drawn dashed, both quadrants.
+
+    Returns
+    -------
+    Figure
+    """
+    levels = _levels(datasets)
+    lab = table["dataset"].astype(str).to_numpy()
+    cls = table["class"].astype(str).to_numpy()
+    f = (table["re"].to_numpy(float) + 1j * table["im"].to_numpy(float)) / KHZ
+    under = cls == "underdamped"
+    fmax = float(np.max(np.abs(f[under].real), initial=1.0)) * 1.05
+    frames = [(-fmax, fmax, -fmax, 0.04 * fmax)]
+    if len(levels) >= 3:
+        d3 = 2.0 / (KHZ * sorted(x for _, _, x in levels)[-3])   # a diameter, kHz
+        if 1.15 * d3 < 0.3 * fmax:
+            h = 1.15 * d3
+            frames.append((-0.6 * h, 0.6 * h, -h, 0.04 * h))
+    two = len(frames) == 2
+    fig = Figure(figsize=(12.0 if two else 7.6, 5.6 if two else 5.0), layout="constrained")
+    axes = fig.subplots(1, len(frames), squeeze=False,
+                        width_ratios=[2.0, 1.2] if two else None)[0]
+    n_below = 0
+    for k, (name, xi_t, xi_r) in enumerate(levels):
+        c = _color(k)
+        sel = lab == name
+        w = f[sel & under]
+        o = f[sel & (cls == "overdamped")]
+        n_below += int(np.sum(o.imag < -fmax))
+        r = 1.0 / (KHZ * xi_r)                 # 1/(2πξ) in kHz
+        cx, cy = _circle(0.0, -r, r)
+        for a in axes:
+            a.plot(w.real, w.imag, ".", ms=2.4, color=c, mec="none")
+            a.plot(-w.real, w.imag, ".", ms=2.4, color=c, mec="none")
+            a.plot(o.real, o.imag, "_", ms=6, color=c)
+            a.plot(cx, cy, "-", lw=0.9, color=c)
+        axes[0].plot([], [], "o-", ms=3, lw=0.9, color=c,
+                     label=f"{_label(2e3 * np.pi * xi_t)} (circle: {2e3 * np.pi * xi_r:.4g} ms)")
+    for tr in trajectories:
+        for mirror in (False, True):
+            for seg in tr.segments(mirror=mirror):
+                p = np.asarray(seg) / KHZ
+                for a in axes:
+                    a.plot(p.real, p.imag, "--", lw=0.8, color="k")
+    if trajectories:
+        axes[0].plot([], [], "--", lw=0.8, color="k",
+                     label=f"trajectories ωₙ(ξ) of {len(trajectories)} modes")
+    axes[0].plot([], [], "_", ms=6, color="0.3", label="overdamped roots (−Im axis)")
+    for p, (a, (x0, x1, y0, y1)) in enumerate(zip(axes, frames, strict=True)):
+        a.axhline(0, color="0.6", lw=0.6, zorder=0)
+        a.axvline(0, color="0.6", lw=0.6, zorder=0)
+        a.set_xlim(x0, x1)
+        a.set_ylim(y0, y1)
+        a.set_aspect("equal")
+        a.set_xlabel("Re f  (kHz)")
+        a.set_ylabel("Im f  (kHz)")
+        if len(axes) > 1:
+            a.set_title("(a) all underdamped modes" if p == 0 else
+                        "(b) zoom on the most damped levels")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=3,
+               fontsize=7.5, frameon=False)
+    title = "Fig. 1: complex frequencies read back from the CSVs; solid: circles of Eq. 11"
+    if n_below:
+        title += f" ({n_below} overdamped roots lie below the frame of (a))"
+    from invert.figures import _wrap
+
+    fig.suptitle(_wrap(title, fig.get_figwidth() - 0.4, 12))
+    return fig
+
+
+# --------------------------------------------------------------------------- Figs. 2-4
+
+
+def dos_edges(table: pd.DataFrame, n_bins: int = 40) -> np.ndarray:
+    """Common bin edges in kHz: widths from the least damped level's underdamped ω0.
+
+    ``n_bins`` bins from 0 to the largest underdamped ω0 of the least damped
+    level (the first), extended with bins of the same width to cover every
+    counted ω0 up to twice that range (Eq. 25 overshoots at large ξ).
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table (``dataset``, ``class``, ``omega0`` in rad/s), datasets in
+        increasing ξ order.
+    n_bins : int
+        Number of bins.
+
+    Returns
+    -------
+    ndarray
+        Edges in kHz.
+    """
+    first = table["dataset"].astype(str).iloc[0]
+    sel = (table["dataset"].astype(str) == first) & (table["class"] == "underdamped")
+    w = table.loc[sel, "omega0"].to_numpy(float)
+    w = w[np.isfinite(w)]
+    if w.size == 0:
+        w = table["omega0"].to_numpy(float)
+        w = w[np.isfinite(w)]
+    top = 1.02 * float(w.max()) / KHZ if w.size else 1.0
+    width = top / n_bins
+    allw = table["omega0"].to_numpy(float)
+    allw = allw[np.isfinite(allw)] / KHZ
+    reach = min(float(allw.max(initial=0.0)) * 1.02, 2.0 * top)
+    n = max(n_bins, int(np.ceil(reach / width)))
+    return np.arange(n + 1) * width
+
+
+def dos_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], part: str, *,
+               truth_omega0: np.ndarray | None = None, edges: np.ndarray | None = None
+               ) -> Figure:
+    """Figs. 2-4: the undamped DOS (modes per kHz) deduced at each ξ.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table (``dataset``, ``class``, ``omega0`` in rad/s; rows with
+        an ω0 are the counted modes).
+    datasets : sequence of dict
+        ``validation.json`` dataset entries.
+    part : {"underdamped", "overdamped", "total"}
+        Fig. 2 (Eq. 18), Fig. 3 (Eq. 25) or Fig. 4 (their sum).
+    truth_omega0 : ndarray, optional
+        True ω0 in rad/s, drawn as a grey filled histogram.
+    edges : ndarray, optional
+        Bin edges in kHz (default :func:`dos_edges`).
+
+    Returns
+    -------
+    Figure
+    """
+    if part not in ("underdamped", "overdamped", "total"):
+        raise ValueError(f"part must be underdamped, overdamped or total, got {part!r}")
+    edges = dos_edges(table) if edges is None else np.asarray(edges, float)
+    width = np.diff(edges)
+    fig = Figure(figsize=(6.8, 4.4), layout="constrained")
+    ax = fig.add_subplot()
+    if truth_omega0 is not None:
+        h, _ = np.histogram(np.asarray(truth_omega0) / KHZ, edges)
+        ax.stairs(h / width, edges, fill=True, color="0.85", label="truth (eigenvalues of K̃)")
+    lab = table["dataset"].astype(str).to_numpy()
+    cls = table["class"].astype(str).to_numpy()
+    w0 = table["omega0"].to_numpy(float) / KHZ
+    ok = np.isfinite(w0)
+    outside, shown, n_lines = 0, 0, 0
+    for k, (name, xi_t, xi_r) in enumerate(_levels(datasets)):
+        sel = ok & (lab == name)
+        if part != "total":
+            sel &= cls == part
+        if not sel.any():
+            continue
+        v = w0[sel]
+        outside += int(np.sum((v < edges[0]) | (v > edges[-1])))
+        h, _ = np.histogram(v, edges)
+        ax.stairs(h / width, edges, lw=1.3, color=_color(k),
+                  label=f"{_label(2e3 * np.pi * xi_t)} ({v.size} modes)")
+        if part == "underdamped":
+            fc = 1.0 / (np.pi * xi_r) / 1e3    # 2/ξ as cyclic kHz
+            if fc < edges[-1]:
+                ax.axvline(fc, color=_color(k), lw=0.7, ls=":")
+                n_lines += 1
+        shown += 1
+    what = {"underdamped": "Fig. 2: from the underdamped modes, ω0 = |ω| (Eq. 18)",
+            "overdamped": "Fig. 3: from the overdamped − roots, Eq. 25",
+            "total": "Fig. 4: total, underdamped + overdamped"}[part]
+    title = f"Undamped DOS {what}"
+    if outside:
+        title += f"\n({outside} values outside the frame)"
+    if not shown:                     # nothing to draw: a small note, not an empty frame
+        fig.set_size_inches(6.8, 1.2)
+        ax.set_axis_off()
+        ax.text(0.5, 0.5, f"{what}: no {part} modes at these ξ", transform=ax.transAxes,
+                ha="center", va="center", color="0.3")
+        return fig
+    ax.set_title(title)
+    ax.set_xlabel("f0 = ω0/2π  (kHz)")
+    ax.set_ylabel("modes per kHz")
+    ax.set_xlim(edges[0], edges[-1])
+    if part == "underdamped" and n_lines:
+        ax.plot([], [], ":", color="0.3", lw=0.7, label="2/ξ (overdamped above)")
+    if ax.get_legend_handles_labels()[0]:     # an empty panel has nothing to label
+        ax.legend(fontsize=7.5, framealpha=0.9)
+    return fig
+
+
+# --------------------------------------------------------------------------- Fig. 5
+
+
+def pick_fig5_mode(table: pd.DataFrame, dataset: str) -> int | None:
+    """Index (into ``table``) of the mode Fig. 5 isolates, or None.
+
+    Among the dataset's underdamped modes with a finite Δθ and ξ|ω|/2 ≤ 0.8
+    (a clear intersection of the two circles), the one whose |Δθ| is nearest
+    the 75th percentile: a typical, visible deviation.
+    """
+    sel = ((table["dataset"].astype(str) == dataset) & (table["class"] == "underdamped")
+           & np.isfinite(table["delta_theta"].to_numpy(float)))
+    idx = np.flatnonzero(sel.to_numpy())
+    if idx.size == 0:
+        return None
+    dt = np.abs(table["delta_theta"].to_numpy(float)[idx])
+    q = np.quantile(dt, 0.75)
+    return int(idx[np.argmin(np.abs(dt - q))])
+
+
+def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any]) -> Figure:
+    """Fig. 5: Δθ_n of one mode, between the measured root and the circles' intersection.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table (``dataset``, ``re``, ``im`` in rad/s, ``class``,
+        ``delta_theta`` in rad).
+    dataset : dict
+        The ``validation.json`` entry of the level shown (its recovered ξ is used).
+
+    Returns
+    -------
+    Figure
+    """
+    name = str(dataset["name"])
+    xi = float(dataset["xi"]["recovered"])
+    fig = Figure(figsize=(6.2, 5.6), layout="constrained")
+    ax = fig.add_subplot()
+    sel = (table["dataset"].astype(str) == name).to_numpy()
+    cls = table["class"].astype(str).to_numpy()
+    f = (table["re"].to_numpy(float) + 1j * table["im"].to_numpy(float)) / KHZ
+    R = 1.0 / (KHZ * xi)                       # radius of Eq. 11 in kHz
+    ax.plot(f[sel & (cls == "underdamped")].real, f[sel & (cls == "underdamped")].imag, ".",
+            ms=3, color="0.6", label="underdamped modes of this level")
+    cx, cy = _circle(0.0, -R, R, -np.pi / 2, np.pi / 2)
+    ax.plot(cx, cy, "-", color="C0", lw=1.3, label=f"Eq. 11, radius 1/(2πξ) = {R:.3g} kHz")
+    k = pick_fig5_mode(table, name)
+    if k is not None:
+        z = f[k]
+        r = abs(z)
+        th_c = float(critical_angle(np.array([r * KHZ]), xi)[0])
+        dx, dy = _circle(0.0, 0.0, r, -np.pi / 2, 0.0)
+        ax.plot(dx, dy, "--", color="k", lw=1.0, label=f"Eq. 10: |f| = |fₙ| = {r:.3g} kHz")
+        zc = r * np.exp(1j * th_c)
+        ax.plot([0, z.real], [0, z.imag], "-", color="C3", lw=0.8)
+        ax.plot([0, zc.real], [0, zc.imag], "-", color="C0", lw=0.8)
+        ax.plot(z.real, z.imag, "o", ms=8, color="C3", label="the measured mode ωₙ")
+        ax.plot(zc.real, zc.imag, "o", ms=8, mfc="white", color="C0",
+                label="intersection (B = K would put it here)")
+        th = float(np.angle(z))
+        a = np.linspace(th_c, th, 60)
+        dtheta = float(table["delta_theta"].iloc[k])
+        # the angle's value in the legend: a label on the plot would sit on the modes
+        ax.plot(0.45 * r * np.cos(a), 0.45 * r * np.sin(a), "-", color="C3", lw=1.5,
+                label=f"Δθₙ = {np.degrees(dtheta):.2f}° (arc)")
+        lim = 1.1 * max(r, 2 * R * 0.55)
+    else:
+        lim = 2.2 * R
+    ax.set_xlim(-0.05 * lim, lim)
+    ax.set_ylim(-min(2.05 * R, 1.05 * lim) if k is not None else -2.1 * R, 0.05 * lim)
+    ax.set_aspect("equal")
+    ax.axhline(0, color="0.6", lw=0.6)
+    ax.axvline(0, color="0.6", lw=0.6)
+    ax.set_xlabel("Re f  (kHz)")
+    ax.set_ylabel("Im f  (kHz)")
+    ax.set_title(f"Fig. 5: Δθₙ of one mode, {_label(2e3 * np.pi * float(dataset['xi']['true']))}"
+                 f"\n(circle of Eq. 11 from the recovered 2πξ = {2e3 * np.pi * xi:.4g} ms)")
+    ax.legend(fontsize=7.5, loc="lower right", framealpha=0.9)
+    return fig
+
+
+# --------------------------------------------------------------------------- Fig. 6
+
+
+def deviation_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> Figure:
+    """Fig. 6: deduced ΔB̃ₙₙ (Eq. 17) against ω0, bounds dashed; (a) 3 lowest ξ, (b) others.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Per-mode table (``dataset``, ``omega0`` in rad/s, ``dB_nn`` in (rad/s)²).
+    datasets : sequence of dict
+        ``validation.json`` dataset entries, in increasing ξ.
+
+    Returns
+    -------
+    Figure
+        ΔB̃ₙₙ/(2π)² in kHz² against f0 in kHz.
+    """
+    levels = _levels(datasets)
+    order = np.argsort([x for _, x, _ in levels], kind="stable")
+    groups = [order[:3], order[3:]] if len(order) > 3 else [order]
+    fig = Figure(figsize=(6.8, 3.3 * len(groups) + 0.6), layout="constrained")
+    axes = fig.subplots(len(groups), 1, squeeze=False)[:, 0]
+    lab = table["dataset"].astype(str).to_numpy()
+    w0 = table["omega0"].to_numpy(float)
+    db = table["dB_nn"].to_numpy(float)
+    fmax = float(np.nanmax(w0[np.isfinite(db)], initial=KHZ)) / KHZ * 1.03
+    for p, (ax, grp) in enumerate(zip(axes, groups, strict=True)):
+        ys = []
+        for k in grp:
+            name, xi_t, xi_r = levels[k]
+            sel = (lab == name) & np.isfinite(db)
+            ax.plot(w0[sel] / KHZ, db[sel] / DB_KHZ2, ".", ms=3, color=_color(k),
+                    label=f"{_label(2e3 * np.pi * xi_t)} ({int(sel.sum())} modes)")
+            ys.append(db[sel] / DB_KHZ2)
+            top = min(fmax, 1.0 / (np.pi * xi_r) / 1e3)
+            grid = np.linspace(1e-3 * top, top, 300)
+            lo, hi = delta_b_bounds(grid * KHZ, xi_r)
+            ax.plot(grid, lo / DB_KHZ2, "--", lw=0.9, color=_color(k))
+            ax.plot(grid, hi / DB_KHZ2, "--", lw=0.9, color=_color(k))
+        y = np.concatenate(ys) if ys else np.zeros(1)
+        if y.size:
+            a, b = np.quantile(y, [0.005, 0.995]) if y.size > 20 else (y.min(), y.max())
+            pad = 0.15 * max(b - a, 1e-12 * max(abs(a), abs(b), 1.0))
+            ax.set_ylim(min(a, 0) - pad, max(b, 0) + pad)
+        # the more damped levels only reach 2/ξ: their own, smaller scale (as the paper)
+        reach = max(min(fmax, 1.0 / (np.pi * levels[k][2]) / 1e3) for k in grp)
+        ax.set_xlim(0, 1.05 * reach if p else fmax)
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.set_ylabel("ΔB̃ₙₙ/(2π)²  (kHz²)")
+        n_lev = len(grp)
+        first = ("the least damped level" if n_lev == 1 else
+                 f"the {'two' if n_lev == 2 else 'three'} least damped levels")
+        if len(groups) == 1:
+            first = "every level" if n_lev > 1 else "the level"
+        ax.set_title((f"({'ab'[p]}) " if len(groups) > 1 else "")
+                     + (first if p == 0 else "the more damped levels (underdamped modes only)"))
+        ax.legend(fontsize=7.5, framealpha=0.9)
+    axes[-1].set_xlabel("f0 ≈ |fₙ|  (kHz)")
+    fig.suptitle("Fig. 6: ΔB̃ₙₙ deduced with Eq. 17; dashed: bounds of the method")
+    return fig
+
+
+# --------------------------------------------------------------------------- truth
+
+
+def _db_panel(ax: Any, rows: pd.DataFrame, levels: list, column: str, xlabel: str,
+              title: str) -> None:
+    lab = rows["dataset"].astype(str).to_numpy()
+    vals = []
+    for k, (name, xi_t, _) in enumerate(levels):
+        sel = (lab == name) & np.isfinite(rows["dB_nn"].to_numpy(float))
+        w2 = rows["omega0_true"].to_numpy(float)[sel] ** 2
+        t = rows[column].to_numpy(float)[sel] / w2
+        d = rows["dB_nn"].to_numpy(float)[sel] / w2
+        ax.plot(t, d, ".", ms=3, color=_color(k), label=_label(2e3 * np.pi * xi_t))
+        vals.append(np.r_[t, d])
+    v = np.concatenate(vals) if vals else np.zeros(1)
+    v = v[np.isfinite(v)]
+    if v.size:
+        a, b = np.quantile(v, [0.01, 0.99])
+        pad = 0.1 * max(b - a, 1e-12)
+        lim = (min(a, 0) - pad, max(b, 0) + pad)
+        ax.plot(lim, lim, "-", color="0.4", lw=0.8, label="deduced = truth")
+        ax.set_xlim(lim)
+        ax.set_ylim(lim)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("deduced ΔB̃ₙₙ / ω0²  (Eq. 17)")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+
+
+def truth_figure(rows: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> Figure:
+    """Deduced against true ΔB̃ₙₙ, ω0 errors, recovered against simulated ξ.
+
+    Parameters
+    ----------
+    rows : DataFrame
+        ``comparison.csv`` (``dataset``, ``class``, ``counted``, ``omega0_true``,
+        ``omega0_rel_err``, ``dB_nn``, ``dB_nn_true``, ``dB_nn_true_at_xi_rec``).
+    datasets : sequence of dict
+        ``validation.json`` dataset entries.
+
+    Returns
+    -------
+    Figure
+        (a) deduced ΔB̃ₙₙ/ω0² against the truth, (b) against the truth referred
+        to the recovered ξ, (c) |ω0 errors| against f0, (d) ξ/ξ_true.
+    """
+    fig = Figure(figsize=(10.5, 8.6), layout="constrained")
+    (ax1, ax2), (ax3, ax4) = fig.subplots(2, 2)
+    levels = _levels(datasets)
+    _db_panel(ax1, rows, levels, "dB_nn_true", "true ΔB̃ₙₙ / ω0²  (Eq. 15)",
+              "(a) ΔB̃ₙₙ against the truth")
+    _db_panel(ax2, rows, levels, "dB_nn_true_at_xi_rec",
+              "true ((ξ/ξ̂) B̃ₙₙ − ω0²) / ω0²",
+              "(b) against the truth referred to the recovered ξ")
+    lab = rows["dataset"].astype(str).to_numpy()
+    cls = rows["class"].astype(str).to_numpy()
+    floor = 1e-17
+    for k, (name, xi_t, _) in enumerate(levels):
+        for part, mk in (("underdamped", "."), ("overdamped", "x")):
+            sel = (lab == name) & (cls == part) & rows["counted"].to_numpy(bool)
+            e = np.abs(rows["omega0_rel_err"].to_numpy(float)[sel])
+            ax3.plot(rows["omega0_true"].to_numpy(float)[sel] / KHZ, np.maximum(e, floor), mk,
+                     ms=3 if mk == "." else 3.5, color=_color(k))
+        ax3.plot([], [], "s", color=_color(k), label=_label(2e3 * np.pi * xi_t))
+    ax3.plot([], [], ".", color="0.3", label="underdamped (Eq. 18)")
+    ax3.plot([], [], "x", color="0.3", label="overdamped (Eq. 25)")
+    ax3.set_yscale("log")
+    ax3.set_xlabel("true f0  (kHz)")
+    ax3.set_ylabel("|ω0 − ω0_true| / ω0_true  (matched modes)")
+    ax3.set_title(f"(c) undamped frequencies (floor {floor:g})")
+    ax3.legend(fontsize=7, ncol=2)
+
+    tp = np.array([2e3 * np.pi * x for _, x, _ in levels])
+    xt = np.array([d["xi"]["true"] for d in datasets])
+    rec = np.array([d["xi"]["recovered"] for d in datasets]) / xt
+    eff = np.array([np.nan if d["xi"]["first_order_effective"] is None
+                    else d["xi"]["first_order_effective"] for d in datasets]) / xt
+    lo = np.array([d["xi"]["ci95"][0] for d in datasets]) / xt
+    hi = np.array([d["xi"]["ci95"][1] for d in datasets]) / xt
+    ax4.errorbar(tp, rec, yerr=[np.maximum(rec - lo, 0), np.maximum(hi - rec, 0)], fmt="o",
+                 color="C0", capsize=3, label="recovered ξ (95 % interval)")
+    ax4.plot(tp, eff, "s", mfc="none", color="C3",
+             label="first order: same fit on ωₙ₀ − iξB̃ₙₙ/2 (Eq. 6)")
+    ax4.axhline(1.0, color="0.4", lw=0.8)
+    ax4.set_xscale("log")
+    ax4.set_xlabel("simulated 2πξ  (ms)")
+    ax4.set_ylabel("ξ / simulated ξ")
+    ax4.set_title("(d) damping parameter")
+    ax4.legend(fontsize=7)
+    fig.suptitle("Inversion against the truth of the simulator")
+    return fig
+
+
+# --------------------------------------------------------------------------- degradation
+
+
+def _series(datasets: Sequence[Mapping[str, Any]], *keys: str) -> np.ndarray:
+    """One number per dataset from nested keys (NaN where missing or None)."""
+    out = []
+    for d in datasets:
+        v: Any = d
+        for k in keys:
+            v = v.get(k) if isinstance(v, Mapping) else None
+        out.append(np.nan if v is None else float(v))
+    return np.array(out, dtype=float)
+
+
+def _log_minor_label(value: float, _pos: int) -> str:
+    """Label a log-axis minor tick when its mantissa is 2, 3, 5 or 7 (``%g``)."""
+    if value <= 0:
+        return ""
+    mantissa = round(value / 10.0 ** np.floor(np.log10(value)))
+    return f"{value:g}" if mantissa in (2, 3, 5, 7) else ""
+
+
+def heavy_damping_panels(ax_ks: Any, ax_gap: Any, heavy: Mapping[str, Any]) -> None:
+    """KS of the total DOS per ξ estimator, baseline and oracle, and the oracle gap (2πξ axis).
+
+    Parameters
+    ----------
+    ax_ks, ax_gap : matplotlib Axes
+        The two panels.
+    heavy : dict
+        ``validation.json`` → ``heavy_damping`` (:mod:`simulate.validation.heavy_damping`).
+    """
+    levels = sorted(heavy["levels"], key=lambda lv: float(lv["two_pi_xi_ms"]))
+    tp = np.array([float(lv["two_pi_xi_ms"]) for lv in levels])
+
+    def vals(get_entry: Any, key: str) -> np.ndarray:
+        out = []
+        for lv in levels:
+            e = get_entry(lv) or {}
+            v = e.get(key)
+            out.append(np.nan if v is None else float(v))
+        return np.array(out, dtype=float)
+
+    names = list(heavy.get("estimators") or [])
+    markers = "os^vD<>ph"
+    for i, name in enumerate(names):
+        ks = vals(lambda lv, n=name: lv["estimators"].get(n), "ks")
+        gap = vals(lambda lv, n=name: lv["estimators"].get(n), "oracle_gap")
+        m = markers[i % len(markers)]
+        ax_ks.plot(tp, ks, f"{m}-", color=_color(i), ms=5, mfc="none", lw=1.0, label=name)
+        ax_gap.plot(tp, gap, f"{m}-", color=_color(i), ms=5, mfc="none", lw=1.0, label=name)
+    rec = vals(lambda lv: lv.get("recommended"), "ks")
+    chosen = [str((lv.get("recommended") or {}).get("chosen")) for lv in levels]
+    ax_ks.plot(tp, rec, "*", color="k", ms=10, label="recommended (auto)")
+    for x, y, c in zip(tp, rec, chosen, strict=True):
+        if np.isfinite(y):
+            ax_ks.annotate(c, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=6)
+    ax_gap.plot(tp, vals(lambda lv: lv, "oracle_gap"), "*", color="k", ms=10,
+                label="recommended (auto)")
+    ax_ks.plot(tp, vals(lambda lv: lv.get("baseline"), "ks"), "s--", color="0.35", ms=5,
+               label="baseline: median ξ_n")
+    ax_gap.plot(tp, vals(lambda lv: lv.get("baseline"), "oracle_gap"), "s--", color="0.35",
+                ms=5, label="baseline: median ξ_n")
+    ax_ks.plot(tp, vals(lambda lv: lv.get("oracle"), "ks"), "-", color="0.6", lw=3,
+               alpha=0.7, label="oracle: best single ξ")
+    limit = float((heavy.get("targets") or {}).get("limits", {}).get("gap_max", 0.01))
+    ax_gap.axhline(limit, color="C3", ls=":", lw=1.0, label=f"target gap ≤ {limit:g}")
+    ax_gap.axhline(0.0, color="0.6", lw=0.6)
+    ax_ks.set_ylim(bottom=0)
+    ax_ks.set_ylabel("KS, total DOS vs true ω0")
+    ax_ks.set_title("(e) KS of the total DOS for every ξ (Eqs. 18, 24, 25)")
+    ax_ks.legend(fontsize=7)
+    ax_gap.set_ylabel("KS − KS(oracle)")
+    ax_gap.set_title("(f) oracle gap")
+    ax_gap.legend(fontsize=7)
+
+
+def _plot_some(ax: Any, x: np.ndarray, y: np.ndarray, *args: Any, **kw: Any) -> None:
+    """``ax.plot`` when ``y`` has a finite value: a series without data gets no legend entry."""
+    y = np.asarray(y, dtype=float)
+    if np.isfinite(y).any():
+        ax.plot(x, y, *args, **kw)
+
+
+def degradation_figure(datasets: Sequence[Mapping[str, Any]],
+                       heavy: Mapping[str, Any] | None = None) -> Figure:
+    """The comparison metrics of every level against 2πξ (log axis).
+
+    Parameters
+    ----------
+    datasets : sequence of dict
+        ``validation.json`` dataset entries (``xi`` with ``per_mode_true``,
+        ``per_mode_true_underdamped``; ``dos``; ``dB_nn.at_recovered_xi``;
+        ``omega0``), any order.
+
+    Returns
+    -------
+    Figure
+        (a) ξ̂/ξ (95 % interval), ξ_eff/ξ and the p16–p84 bands of ξₙ/ξ (all
+        modes, underdamped modes; log when they span more than a factor 4);
+        (b) KS and L1 distances, total and per class;
+        (c) Pearson r of ΔB̃ at ξ̂ and the fractions inside the Fig. 6 bounds;
+        (d) RMS and median |ΔB̃ error|/ω0² at ξ̂ and median |Δω0|/ω0 per class
+        (log); with ``heavy`` (``validation.json`` → ``heavy_damping``) also
+        (e) KS of the total DOS for every estimator, the baseline and the
+        oracle and (f) the oracle gap (:func:`heavy_damping_panels`).
+    """
+    ds = sorted(datasets, key=lambda d: float(d["two_pi_xi_ms"]))
+    tp = np.array([float(d["two_pi_xi_ms"]) for d in ds])
+    xt = np.array([float(d["xi"]["true"]) for d in ds])
+    if heavy:
+        fig = Figure(figsize=(11.0, 12.0), layout="constrained")
+        (ax1, ax2), (ax3, ax4), (ax5, ax6) = fig.subplots(3, 2, sharex=True)
+        heavy_damping_panels(ax5, ax6, heavy)
+        bottom = (ax5, ax6)
+    else:
+        fig = Figure(figsize=(11.0, 8.4), layout="constrained")
+        (ax1, ax2), (ax3, ax4) = fig.subplots(2, 2, sharex=True)
+        ax5 = ax6 = None
+        bottom = (ax3, ax4)
+
+    rec = _series(ds, "xi", "recovered") / xt
+    lo = np.array([d["xi"]["ci95"][0] for d in ds]) / xt
+    hi = np.array([d["xi"]["ci95"][1] for d in ds]) / xt
+    for key, color, lab in (("per_mode_true", "0.85", "true ξₙ/ξ, all modes"),
+                            ("per_mode_true_underdamped", "C2",
+                             "true ξₙ/ξ, underdamped modes")):
+        b0 = _series(ds, "xi", key, "p16") / xt
+        b1 = _series(ds, "xi", key, "p84") / xt
+        med = _series(ds, "xi", key, "median") / xt
+        if key == "per_mode_true":
+            ax1.fill_between(tp, b0, b1, color=color, label=f"p16–p84 of {lab}")
+        else:
+            _plot_some(ax1, tp, b0, "-", color=color, lw=1.0, label=f"p16–p84 of {lab}")
+            _plot_some(ax1, tp, b1, "-", color=color, lw=1.0)
+            _plot_some(ax1, tp, med, ":", color=color, lw=1.0, label="their median")
+    ax1.errorbar(tp, rec, yerr=[np.maximum(rec - lo, 0), np.maximum(hi - rec, 0)], fmt="o",
+                 color="C0", capsize=3, label="ξ̂/ξ (95 % interval)")
+    _plot_some(ax1, tp, _series(ds, "xi", "first_order_effective") / xt, "s", mfc="none",
+               color="C3", label="ξ_eff/ξ (first order, Eq. 6)")
+    if heavy:
+        hl = {lv["name"]: lv for lv in heavy["levels"]}
+        for key, style, lab in (("oracle", "D", "oracle ξ/ξ (best single ξ for the DOS, "
+                                                 "where ξ matters)"),
+                                ("baseline", "x", "baseline ξ/ξ (median ξ_n)")):
+            ents = [(hl.get(d["name"]) or {}).get(key) or {} for d in ds]
+            # the oracle only where ξ changes the DOS (some root on the axis)
+            y = [e.get("xi_over_true") if key != "oracle" or
+                 (e.get("scan") or {}).get("xi_matters", True) else None for e in ents]
+            _plot_some(ax1, tp, [np.nan if v is None else v for v in y], style, color="0.3", ms=6,
+                     mfc="none", label=lab)
+    ax1.axhline(1.0, color="0.4", lw=0.8)
+    lo_y, hi_y = ax1.get_ylim()
+    if lo_y > 0 and hi_y / lo_y > 4.0:
+        # the few modes left underdamped at large ξ can have ξ_n ≫ ξ
+        ax1.set_yscale("log")
+        ax1.yaxis.set_minor_formatter(mticker.FuncFormatter(_log_minor_label))
+        ax1.yaxis.set_major_formatter(mticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax1.set_ylabel("ξ / simulated ξ")
+    ax1.set_title("(a) damping parameter against the per-mode truth")
+    ax1.legend(fontsize=7)
+
+    for key, color in (("total_vs_truth", "k"), ("underdamped", "C0"),
+                       ("overdamped", "C3")):
+        name = "total" if key == "total_vs_truth" else key
+        _plot_some(ax2, tp, _series(ds, "dos", f"ks_{key}"), "o-", color=color, ms=4,
+                 label=f"KS {name}")
+        _plot_some(ax2, tp, _series(ds, "dos", f"l1_{key}"), "s--", color=color, ms=4, mfc="none",
+                 label=f"L1 {name}")
+    ax2.set_ylim(bottom=0)
+    ax2.set_ylabel("distance to the true ω0 set")
+    ax2.set_title("(b) DOS: KS (0..1) and L1 (0..2)")
+    ax2.legend(fontsize=7, ncol=2)
+
+    at = ("dB_nn", "at_recovered_xi")
+    _plot_some(ax3, tp, _series(ds, *at, "pearson"), "o-", color="C0", label="Pearson r at ξ̂")
+    _plot_some(ax3, tp, _series(ds, *at, "fraction_inside_bounds"), "s-", color="C1",
+             label="deduced inside the bounds")
+    _plot_some(ax3, tp, _series(ds, *at, "fraction_true_inside_bounds"), "^--", color="C2",
+             label="re-expressed truth inside (same modes)")
+    _plot_some(ax3, tp, _series(ds, *at, "fraction_all_true_inside_bounds"), "v:", color="C4",
+             label="re-expressed truth inside (all modes)")
+    ax3.axhline(1.0, color="0.6", lw=0.6)
+    ax3.set_ylabel("r, fraction")
+    ax3.set_title("(c) ΔB̃ₙₙ against the truth at ξ̂; Fig. 6 bounds")
+    ax3.legend(fontsize=7)
+
+    floor = 1e-17
+    for vals, style, lab in (
+            (_series(ds, *at, "rms_err_rel"), "o-C0", "ΔB̃: RMS |error|/ω0² at ξ̂"),
+            (_series(ds, *at, "median_abs_err_rel"), "o--C0", "ΔB̃: median |error|/ω0² at ξ̂"),
+            (_series(ds, "omega0", "underdamped", "matched", "median_abs"), "s-C2",
+             "ω0: median |Δω0|/ω0, underdamped"),
+            (_series(ds, "omega0", "overdamped", "matched", "median_abs"), "^-C3",
+             "ω0: median |Δω0|/ω0, overdamped")):
+        _plot_some(ax4, tp, np.maximum(vals, floor), style[:-2], color=style[-2:], ms=4, label=lab)
+    ax4.set_yscale("log")
+    ax4.set_ylabel("relative error")
+    ax4.set_title(f"(d) errors (floor {floor:g})")
+    ax4.legend(fontsize=7)
+    for a in (ax1, ax2, ax3, ax4, ax5, ax6):
+        if a is not None:
+            a.set_xscale("log")
+    for a in bottom:
+        a.set_xlabel("simulated 2πξ  (ms)")
+    fig.suptitle("How the inversion degrades as ξ grows (every number against the truth)")
+    return fig
+
+
+# --------------------------------------------------------------------------- all
+
+
+def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.DataFrame,
+                            truth: pd.DataFrame, result: Mapping[str, Any], *,
+                            trajectories: Sequence[Any] = ()) -> list[str]:
+    """Draw and save every figure of a validation run into ``folder`` (PNG).
+
+    Parameters
+    ----------
+    folder : path-like
+        Existing output folder.
+    analysis : invert.analysis.Analysis
+        The inversion (its per-mode ``table``).
+    rows : DataFrame
+        ``comparison.csv``.
+    truth : DataFrame
+        ``truth.csv`` (``omega0`` in rad/s).
+    result : dict
+        ``validation.json`` content so far (``datasets``).
+    trajectories : sequence of Trajectory
+        For Fig. 1.
+
+    Returns
+    -------
+    list of str
+        File names written, :data:`FIGURE_FILES` order.
+    """
+    folder = Path(folder)
+    ds = list(result["datasets"])
+    table = analysis.table
+    edges = dos_edges(table)
+    w_true = truth["omega0"].to_numpy(float)
+    target = min(ds, key=lambda d: abs(np.log(d["two_pi_xi_ms"] / 0.4)))
+    figs = {
+        "fig1_complex_plane.png": complex_plane_figure(table, ds, trajectories=trajectories),
+        "fig2_dos_underdamped.png": dos_figure(table, ds, "underdamped", edges=edges,
+                                               truth_omega0=w_true),
+        "fig3_dos_overdamped.png": dos_figure(table, ds, "overdamped", edges=edges),
+        "fig4_dos_total.png": dos_figure(table, ds, "total", edges=edges,
+                                         truth_omega0=w_true),
+        "fig5_delta_theta.png": delta_theta_figure(table, target),
+        "fig6_deviation.png": deviation_figure(table, ds),
+        "fig_truth.png": truth_figure(rows, ds),
+        "fig_degradation.png": degradation_figure(ds, heavy=result.get("heavy_damping")),
+    }
+    for fname, fig in figs.items():
+        save_figure(fig, folder / fname)
+    return list(figs)

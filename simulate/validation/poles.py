@@ -1,0 +1,200 @@
+"""The experimental path in a validation run: M̃(ω) with noise -> poles -> inversion.
+
+An experiment measures the effective mass M̃(ω) of the grains in a shaken cup
+(:mod:`simulate.spectrum.effective_mass`), not the damped frequencies; only the modes
+with a vertical modal mass show in it. For each damping level of a
+``granular-dos validate`` run and each stated noise level this stage
+
+1. computes M̃(ω) of the packing on a linear grid (direct sparse solves) and
+   adds complex Gaussian noise of ``eps``·|M̃| per point (σ given to the fit);
+2. extracts the poles with :func:`invert.poles.extract_poles`;
+3. scores them against the true poles (dense eigenproblem of Eq. 23 of
+   Johnson, Hu & Makse, PRE 91, 062208 (2015), :mod:`simulate.spectrum.effmass_poles`):
+   visible = |modal mass| ≥ :data:`VISIBLE` × grain mass, recovered = within
+   1 % of |ω_p|, spurious = a reported pole of visible size matching no true
+   pole, and the coverage of the 68 %/95 % intervals;
+4. inverts the extracted poles with their σ (:func:`invert.analysis.analyze`)
+   and compares ξ̂ with the simulated ξ and with ξ̂ of the same visible modes'
+   true poles (given the same σ, so that both fits weigh the modes alike), and
+   the undamped frequencies (the DOS of the visible modes) with
+   those of the true poles (Kolmogorov–Smirnov distance).
+
+It writes ``poles_path/summary.json`` and ``poles_path/summary.md`` and one
+``poles.csv`` per level and noise. For small packings: the truth is dense and
+the fit handles tens of poles, so levels with more than :data:`MAX_POLES` true
+poles in the band are skipped with the reason.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["poles_stage", "check_poles_args", "VISIBLE", "MAX_POLES"]
+
+#: A pole is visible when |modal mass| >= VISIBLE x grain mass.
+VISIBLE = 0.01
+#: Levels with more true poles than this in the band are skipped.
+MAX_POLES = 120
+
+
+def check_poles_args(noise: list[float], n_freq: int) -> None:
+    """Raise ValueError naming ``--poles-noise`` or ``--poles-freq`` when out of range."""
+    bad = [x for x in noise if not (np.isfinite(x) and 0 < x < 1)]
+    if bad:
+        raise ValueError(f"--poles-noise values must be fractions of |M~| in (0, 1), "
+                         f"got {bad[0]!r}")
+    if not 50 <= int(n_freq) <= 100_000:
+        raise ValueError(f"--poles-freq must be between 50 and 100000, got {n_freq}")
+
+
+def _ks(a: np.ndarray, b: np.ndarray) -> float | None:
+    if a.size == 0 or b.size == 0:
+        return None
+    import warnings
+
+    from scipy.stats import ks_2samp
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(ks_2samp(a, b).statistic)
+
+
+def poles_stage(out: Path, packing_dir: Path, levels: list[dict], *, damping: str,
+                noise: list[float], n_freq: int, seed: int, progress: bool = False
+                ) -> dict[str, Any]:
+    """Run the pole path for every level and noise (module docstring).
+
+    Parameters
+    ----------
+    out : Path
+        Folder to create (``poles_path`` of the validation folder).
+    packing_dir : Path
+        The settled packing.
+    levels : list of dict
+        ``dataset`` and ``xi`` (s) of each damping level.
+    damping : {"eq22", "proportional"}
+        Damping law of B.
+    noise : list of float
+        Noise levels eps (fractions of |M̃|).
+    n_freq : int
+        Frequencies of the grid (0.02 to 1.1 × the largest undamped frequency).
+    seed : int
+        Seed of the noise.
+    progress : bool
+        Progress bars.
+
+    Returns
+    -------
+    dict
+        The summary (also written as ``summary.json``).
+    """
+    import scipy.linalg
+    from tqdm.auto import tqdm
+
+    from invert.analysis import analyze
+    from invert.io import modes_from_array
+    from invert.poles import extract_poles, spectrum_from_arrays
+    from invert.poles.report import display_units, poles_csv
+    from invert.report import write_text
+    from simulate.packing.result import Packing
+    from simulate.spectrum.effective_mass import effective_mass
+    from simulate.spectrum.effmass_poles import effective_mass_poles, match_poles
+    from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
+
+    out.mkdir(parents=True, exist_ok=True)
+    pk = Packing.load(packing_dir)
+    K = stiffness_matrix(pk.contacts, pk.n)
+    B = damping_matrix(pk.contacts, pk.n, law=damping)
+    m = np.repeat(pk.masses, 3)
+    wmax = float(np.sqrt(abs(scipy.linalg.eigh(K.toarray(), np.diag(m),
+                                               eigvals_only=True)[-1])))
+    w = np.linspace(0.02 * wmax, 1.1 * wmax, int(n_freq))
+    rng = np.random.default_rng(seed)
+    rows = []
+    for lev in tqdm(levels, desc="pole path", disable=not progress, leave=False):
+        xi = float(lev["xi"])
+        tp = effective_mass_poles(K, B, pk.masses, xi)
+        inb = (np.abs(tp.poles) >= w[0]) & (np.abs(tp.poles) <= w[-1])
+        vis = inb & (np.abs(tp.modal_mass) >= VISIBLE * tp.grain_mass)
+        base = {"dataset": lev["dataset"], "xi_s": xi, "n_true_in_band": int(inb.sum()),
+                "n_visible": int(vis.sum()), "n_modes": int(3 * pk.n)}
+        if inb.sum() > MAX_POLES:
+            rows.append({**base, "skipped": f"{int(inb.sum())} true poles in the band "
+                                            f"(more than {MAX_POLES})"})
+            continue
+        clean = effective_mass(K, B, pk.masses, w, xi).mass
+        for eps in noise:
+            s = eps * np.abs(clean) / np.sqrt(2)
+            data = clean + s * (rng.normal(size=w.size) + 1j * rng.normal(size=w.size))
+            spec = spectrum_from_arrays(w, data, sigma=s, name=f"{lev['dataset']}_noise{eps:g}",
+                                        unit="kHz", quantity="f", grain_mass=tp.grain_mass)
+            res = extract_poles(spec)
+            tab = res.table()
+            got = (tab["re"] + 1j * tab["im"]).to_numpy()
+            of_t, of_f = match_poles(got, tp.poles, rtol=0.01)
+            rec = vis & (of_t >= 0)
+            idx = of_t[rec]
+            z = np.abs(np.r_[(got[idx].real - tp.poles[rec].real) / tab["re_err"].to_numpy()[idx],
+                             (got[idx].imag - tp.poles[rec].imag) / tab["im_err"].to_numpy()[idx]])
+            big = np.abs(tab["modal_mass"].to_numpy()) >= VISIBLE * tp.grain_mass
+            row = {**base, "noise": eps, "n_found": int(got.size),
+                   "recovered": int(rec.sum()),
+                   "recovered_fraction": float(rec.sum() / max(vis.sum(), 1)),
+                   "spurious_visible": int(np.count_nonzero(big & (of_f < 0))),
+                   "spurious_any": int(np.count_nonzero(of_f < 0)),
+                   "coverage68": float(np.mean(z < 1)) if z.size else None,
+                   "coverage95": float(np.mean(z < 1.96)) if z.size else None,
+                   "time_s": res.timing.get("total")}
+            file = f"poles_{lev['dataset']}_noise{eps:g}.csv".replace("/", "_")
+            write_text(out / file, poles_csv([res], display_units([spec])))
+            row["file"] = file
+            if idx.size >= 3:
+                fm = modes_from_array(got[idx], sigma_re=tab["re_err"].to_numpy()[idx],
+                                      sigma_im=tab["im_err"].to_numpy()[idx])
+                tm = modes_from_array(tp.poles[rec], sigma_re=tab["re_err"].to_numpy()[idx],
+                                      sigma_im=tab["im_err"].to_numpy()[idx])  # same weights
+                try:
+                    af = analyze(fm, estimator="wls", n_boot=0)
+                    at = analyze(tm, estimator="wls", n_boot=0)
+                    xf, xt = af.datasets["0"].xi, at.datasets["0"].xi
+                    row.update({"xi_hat_s": xf.value, "xi_hat_err_s": xf.stderr,
+                                "xi_hat_true_poles_s": xt.value,
+                                "xi_hat_over_xi": xf.value / xi})
+                    o_f = af.table["omega0"].to_numpy(dtype=float)
+                    o_t = at.table["omega0"].to_numpy(dtype=float)
+                    row["dos_ks_visible"] = _ks(o_f[np.isfinite(o_f)], o_t[np.isfinite(o_t)])
+                except Exception as exc:  # noqa: BLE001 - recorded, the run goes on
+                    row["inversion_error"] = f"{type(exc).__name__}: {exc}"
+            rows.append(row)
+    summary = {"what": "M~(omega) with complex Gaussian noise eps*|M~| -> granular-dos poles "
+                       "-> inversion of the recovered poles",
+               "visible": f"|modal mass| >= {VISIBLE} x grain mass",
+               "recovered": "within 1 % of |omega_p|",
+               "grid_rad_s": [float(w[0]), float(w[-1]), int(w.size)], "rows": rows}
+    write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    lines = ["# The experimental path: M̃(ω) with noise → poles → inversion", "",
+             f"Visible: {summary['visible']}; recovered: {summary['recovered']}.", "",
+             "| level | noise | true in band | visible | recovered | spurious (visible) "
+             "| coverage 68/95 % | ξ̂/ξ | ξ̂ (true poles)/ξ | KS ω0 visible |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if "skipped" in r:
+            lines.append(f"| {r['dataset']} | – | {r['n_true_in_band']} | {r['n_visible']} "
+                         f"| skipped: {r['skipped']} | | | | | |")
+            continue
+
+        def f(v, d=3):
+            return "–" if v is None else f"{v:.{d}g}"
+        xt = r.get("xi_hat_true_poles_s")
+        lines.append(
+            f"| {r['dataset']} | {100 * r['noise']:g} % | {r['n_true_in_band']} | "
+            f"{r['n_visible']} | {r['recovered']} ({100 * r['recovered_fraction']:.0f} %) | "
+            f"{r['spurious_visible']} | {f(r['coverage68'], 2)} / {f(r['coverage95'], 2)} | "
+            f"{f(r.get('xi_hat_over_xi'))} | {f(None if xt is None else xt / r['xi_s'])} | "
+            f"{f(r.get('dos_ks_visible'), 2)} |")
+    write_text(out / "summary.md", "\n".join(lines) + "\n")
+    return summary
