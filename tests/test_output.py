@@ -198,7 +198,7 @@ def test_stale_temporaries_of_dead_runs_are_removed_others_kept(tmp_path):
 def test_outputs_follow_the_umask(tmp_path):
     # before: simulate packing's folders were 0700 and files 0600 (mkdtemp/mkstemp)
     from invert.common.files import write_npz
-    from simulate.matrices import save_matrix
+    from simulate.spectrum.matrices import save_matrix
 
     def build(tmp):
         write_npz(tmp / "p.npz", {"x": np.arange(3)})
