@@ -19,6 +19,10 @@ the DOS table (dos.csv columns, SI) and the report's dataset entries (SI) —
 and a :class:`invert.common.units.DisplayUnits`, so figures can be redrawn from the
 written files alone. With cyclic input in kHz the axes are in kHz and ξ is
 shown as 2πξ in ms, as in the paper.
+
+Length: a little over 800 lines on purpose — the layout (issue 13) keeps the paper's
+figures in one module, because they share their colours, unit conversions, legends and
+layout rules; they are drawn for the inversion here and for the validation from here too.
 """
 
 from __future__ import annotations

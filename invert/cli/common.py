@@ -39,6 +39,10 @@ from invert.common.units import DEFAULT_XI_UNIT, XI_UNIT_CHOICES, XI_UNITS
 from invert.common.versions import __version__
 
 __all__ = [
+    "ALL_FORMATS",
+    "DEFAULT_FORMATS",
+    "IMAGE_FORMATS",
+    "parse_formats",
     "check_out",
     "guarded",
     "publish",
@@ -346,3 +350,35 @@ def guarded(prog: str, run: Callable[[], int], *, verbose: bool = False) -> int:
         sys.stderr.write(f"{prog}: failed: {type(exc).__name__}: {error_line(exc)}"
                          + ("" if verbose else " (run with --verbose for details)") + "\n")
         return 1
+
+
+# --------------------------------------------------------------------------- --format
+
+#: Output formats of ``invert`` and ``poles`` (``--format``), in their canonical order.
+ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
+DEFAULT_FORMATS = ("json", "csv", "md", "html", "png")
+IMAGE_FORMATS = ("png", "svg", "pdf")
+
+
+def parse_formats(values: Sequence[str] | None) -> tuple[str, ...]:
+    """Output formats from ``--format`` values (comma lists, repeatable), in canonical order.
+
+    Parameters
+    ----------
+    values : sequence of str or None
+        Raw flag values; None gives :data:`DEFAULT_FORMATS`.
+
+    Returns
+    -------
+    tuple of str
+    """
+    if not values:
+        return DEFAULT_FORMATS
+    got = [x.strip().lower().lstrip(".") for v in values for x in v.split(",") if x.strip()]
+    bad = [x for x in got if x not in ALL_FORMATS]
+    if bad:
+        raise UsageError(f"--format: unknown format {bad[0]!r} (choose from "
+                         f"{', '.join(ALL_FORMATS)})")
+    if not got:
+        raise UsageError("--format: no format given")
+    return tuple(f for f in ALL_FORMATS if f in got)

@@ -28,10 +28,14 @@ import numpy as np
 
 from invert.analysis import analyze
 from invert.cli.common import (
+    ALL_FORMATS,
+    DEFAULT_FORMATS,
+    IMAGE_FORMATS,
     add_standard_options,
     add_xi_unit_option,
     check_out,
     guarded,
+    parse_formats,
     progress_enabled,
     publish,
 )
@@ -51,9 +55,6 @@ from invert.report import build_report, format_summary, render_html, render_mark
 
 PROG = "granular-dos invert"
 DEFAULT_OUT = "granular-dos-out"
-ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
-DEFAULT_FORMATS = ("json", "csv", "md", "html", "png")
-IMAGE_FORMATS = ("png", "svg", "pdf")
 ESTIMATORS = ("auto", "wls", "robust", "bootstrap", "median", "overdamped", "whole")
 BRANCH_SPLITS = ("auto", "count", "threshold")
 #: Most DOS bins --bins or --bin-width may ask for (a histogram, its CSV and figures).
@@ -198,30 +199,6 @@ def get_parser() -> argparse.ArgumentParser:
 
 
 # --------------------------------------------------------------------------- flag parsing
-
-
-def parse_formats(values: Sequence[str] | None) -> tuple[str, ...]:
-    """Output formats from ``--format`` values (comma lists, repeatable), in canonical order.
-
-    Parameters
-    ----------
-    values : sequence of str or None
-        Raw flag values; None gives :data:`DEFAULT_FORMATS`.
-
-    Returns
-    -------
-    tuple of str
-    """
-    if not values:
-        return DEFAULT_FORMATS
-    got = [x.strip().lower().lstrip(".") for v in values for x in v.split(",") if x.strip()]
-    bad = [x for x in got if x not in ALL_FORMATS]
-    if bad:
-        raise UsageError(f"--format: unknown format {bad[0]!r} (choose from "
-                         f"{', '.join(ALL_FORMATS)})")
-    if not got:
-        raise UsageError("--format: no format given")
-    return tuple(f for f in ALL_FORMATS if f in got)
 
 
 _NUM_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-zµ/\-0-9]*)\s*$")

@@ -28,7 +28,14 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from invert.cli.common import check_out, guarded, publish
+from invert.cli.common import (
+    ALL_FORMATS,
+    DEFAULT_FORMATS,
+    check_out,
+    guarded,
+    parse_formats,
+    publish,
+)
 from invert.common.errors import UsageError
 from invert.common.figure_files import figure_bytes
 from invert.common.files import file_sha256, write_bytes, write_text
@@ -50,8 +57,6 @@ from invert.poles.spectrum import looks_like_spectrum, read_spectrum
 
 PROG = "granular-dos poles"
 DEFAULT_OUT = "granular-dos-poles"
-ALL_FORMATS = ("json", "csv", "md", "html", "png", "svg", "pdf")
-DEFAULT_FORMATS = ("json", "csv", "md", "html", "png")
 
 DESCRIPTION = """\
 Extract the complex resonance frequencies (poles) of a measured effective-mass
@@ -141,20 +146,6 @@ def add_fit_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--snr-min", type=float, default=25.0, metavar="X",
                    help="a pole whose term has sum |t|^2/sigma^2 below X is noise "
                         "[default: %(default)s]")
-
-
-def parse_formats(values: Sequence[str] | None) -> tuple[str, ...]:
-    """Output formats from ``--format`` values, in canonical order."""
-    if not values:
-        return DEFAULT_FORMATS
-    got = [x.strip().lower().lstrip(".") for v in values for x in v.split(",") if x.strip()]
-    bad = [x for x in got if x not in ALL_FORMATS]
-    if bad:
-        raise UsageError(f"--format: unknown format {bad[0]!r} (choose from "
-                         f"{', '.join(ALL_FORMATS)})")
-    if not got:
-        raise UsageError("--format: no format given")
-    return tuple(f for f in ALL_FORMATS if f in got)
 
 
 def fit_kwargs(args: argparse.Namespace) -> dict[str, Any]:
