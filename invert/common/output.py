@@ -1,4 +1,4 @@
-"""Output folders of every command: the guard, all-or-nothing publication, atomic writes.
+"""Output folders of every command: the guard, all-or-nothing publication, the signals.
 
 No paper equation lives here; this is the one implementation of the rules the
 README states for every command that writes a folder (``granular-dos invert``,

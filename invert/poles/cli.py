@@ -287,7 +287,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     try:
         check_out(out, args.force, protect=[*args.files, os.getcwd()])
-    except Exception as exc:  # invert.cli.UsageError
+    except Exception as exc:  # OutputError, UsageError
         raise UsageError(str(exc)) from None
     spectra, inputs, notes = read_spectra(args.files, args)
     for n in notes:
@@ -406,7 +406,7 @@ def spectrum_step(args: argparse.Namespace, read_inputs, usage_error, prog: str)
     args : argparse.Namespace
         ``granular-dos invert``'s arguments.
     read_inputs : callable
-        :func:`invert.cli.read_inputs`.
+        :func:`invert.cli.invert.read_inputs`.
     usage_error : type
         The invert CLI's usage-error class (exit status 2).
     prog : str
