@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import lmfit
 import numpy as np
+import scipy.linalg as sla
 
 from invert.poles.model import PoleModel
 
@@ -144,16 +145,14 @@ def _linear_basis(p: np.ndarray, axis: np.ndarray, x: np.ndarray):
     """Complex basis of the linear parameters (u, v per pair, a per axis pole, M_∞)."""
     d1 = 1.0 / (x[:, None] - p[None, :])
     d2 = 1.0 / (x[:, None] + np.conj(p)[None, :])
-    cols, owner = [], []
-    for j, ax in enumerate(axis):
-        if ax:
-            cols.append(1j * d1[:, j])
-            owner.append(j)
-        else:
-            cols += [d1[:, j] - d2[:, j], 1j * (d1[:, j] + d2[:, j])]
-            owner += [j, j]
-    cols.append(np.ones(x.size, complex))
-    return np.stack(cols, axis=1), d1, d2
+    pos = _nonlinear_positions(axis)           # the same layout: 1 per axis pole, 2 per pair
+    n_lin = int(np.count_nonzero(axis) + 2 * np.count_nonzero(~axis))
+    phi = np.empty((x.size, n_lin + 1), complex)
+    phi[:, pos[axis]] = 1j * d1[:, axis]
+    phi[:, pos[~axis]] = d1[:, ~axis] - d2[:, ~axis]
+    phi[:, pos[~axis] + 1] = 1j * (d1[:, ~axis] + d2[:, ~axis])
+    phi[:, -1] = 1.0
+    return phi, d1, d2
 
 
 def _residues_from_linear(c: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, float]:
@@ -201,29 +200,72 @@ class _VarPro:
         a = np.concatenate([phi.real, phi.imag], axis=0) * self.w[:, None]
         norm = np.linalg.norm(a, axis=0)
         norm[norm == 0] = 1.0
-        q, r = np.linalg.qr(a / norm)
-        c = np.linalg.solve(r, q.T @ self.hw) / norm
+        an = a / norm
+        proj = _Projector(an)
+        c = proj.coefficients(self.hw) / norm
         resid = a @ c - self.hw
-        self._key, self._cache = key, (p, d1, d2, q, c, resid)
+        self._key, self._cache = key, (p, d1, d2, proj, c, resid)
         return self._cache
 
     def residual(self, theta):
         return self._solve(theta)[5]
 
     def jacobian(self, theta):
-        p, d1, d2, q, c, _ = self._solve(theta)
+        p, d1, d2, proj, c, _ = self._solve(theta)
         a, _ = _residues_from_linear(c, self.axis)
-        cols = []
-        for j, ax in enumerate(self.axis):
-            if ax:
-                cols.append(a[j].imag * d1[:, j] ** 2)
-            else:
-                e1, e2 = d1[:, j] ** 2, d2[:, j] ** 2
-                A, Ac = a[j], np.conj(a[j])
-                cols += [A * e1 + Ac * e2, 1j * A * e1 - 1j * Ac * e2]
-        dm = np.stack(cols, axis=1)
+        ax = self.axis
+        e1, e2 = d1 ** 2, d2 ** 2
+        A, Ac = a[None, :], np.conj(a)[None, :]
+        # ∂/∂Re ω_p and ∂/∂Im ω_p of a pair; ∂/∂γ of an axis pole (i a/(ω + iγ))
+        d_re = A * e1 + Ac * e2
+        d_im = 1j * A * e1 - 1j * Ac * e2
+        d_g = a.imag[None, :] * e1
+        n_cols = int(np.count_nonzero(ax) + 2 * np.count_nonzero(~ax))
+        dm = np.empty((self.x.size, n_cols), complex)
+        pos = _nonlinear_positions(ax)
+        dm[:, pos[ax]] = d_g[:, ax]
+        dm[:, pos[~ax]] = d_re[:, ~ax]
+        dm[:, pos[~ax] + 1] = d_im[:, ~ax]
         D = np.concatenate([dm.real, dm.imag], axis=0) * self.w[:, None]
-        return D - q @ (q.T @ D)
+        return D - proj.project(D)
+
+
+def _nonlinear_positions(axis: np.ndarray) -> np.ndarray:
+    """Index of each pole's first non-linear parameter (1 per axis pole, 2 per pair)."""
+    size = np.where(axis, 1, 2)
+    return np.concatenate([[0], np.cumsum(size)[:-1]]).astype(int)
+
+
+class _Projector:
+    """Least squares and the orthogonal projector onto the columns of ``a`` (columns of unit
+    norm) by the normal equations: a Cholesky factor of aᵀa (an m × n product, about 10×
+    cheaper than a Householder QR with its Q for m ≫ n), the coefficients corrected by one
+    step of iterative refinement (the corrected semi-normal equations, Björck 1987). When
+    aᵀa is numerically singular (condition above ~1e13) the QR is used instead."""
+
+    def __init__(self, a: np.ndarray):
+        self.a = a
+        self.q = None
+        g = a.T @ a
+        try:
+            self.c = sla.cho_factor(g, lower=False, check_finite=False)
+            dg = np.abs(np.diag(self.c[0]))
+            if not np.all(np.isfinite(dg)) or dg.min() < 3e-7 * dg.max():
+                raise np.linalg.LinAlgError("ill-conditioned")
+        except np.linalg.LinAlgError:
+            self.c = None
+            self.q, self.r = np.linalg.qr(a)
+
+    def coefficients(self, b: np.ndarray) -> np.ndarray:
+        if self.q is not None:
+            return np.linalg.solve(self.r, self.q.T @ b)
+        x = sla.cho_solve(self.c, self.a.T @ b, check_finite=False)
+        return x + sla.cho_solve(self.c, self.a.T @ (b - self.a @ x), check_finite=False)
+
+    def project(self, d: np.ndarray) -> np.ndarray:
+        if self.q is not None:
+            return self.q @ (self.q.T @ d)
+        return self.a @ sla.cho_solve(self.c, self.a.T @ d, check_finite=False)
 
 
 def refine(model: PoleModel, omega: np.ndarray, data: np.ndarray, *,
