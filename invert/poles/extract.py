@@ -182,7 +182,7 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
     else:
         orders = default_orders(w.size, max_pairs) if orders is None else list(orders)
         fits = scan_orders(w, h, weight, orders, sigma_given=given, snr_min=snr_min,
-                           n_iter=n_iter, criterion=criterion, progress=progress,
+                           n_iter=n_iter, criterion=criterion, progress=progress, fast=True,
                            desc=f"poles {spec.name}")
         score = [f.aicc if criterion == "aicc" else f.bic for f in fits]
         k = int(np.argmin(score))
