@@ -226,7 +226,9 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
                 if (trial.chi2 - fit.chi2) / scale < 2.0 * (2 if m.axis[k] else 4):
                     removed.append({"pole": complex(m.poles[k]), "residue": complex(m.residues[k]),
                                     "reason": "not significant (after refinement)"})
-                    fit = refine(trial.model, w, h, sigma_re=sr, sigma_im=si)
+                    # a trial that converged within its budget is the refit itself
+                    fit = trial if trial.success and trial.info["nfev"] < 40 else refine(
+                        trial.model, w, h, sigma_re=sr, sigma_im=si)
                     continue
         if not bad.any():
             break

@@ -1,0 +1,81 @@
+"""The 1σ of the refined poles against the scatter of repeated noise realisations.
+
+Truth: an exact rational M̃(ω) (two overlapping pairs, neighbours 1.5 half-widths
+apart, and an isolated one) with complex Gaussian noise of known σ (2 % of |M̃|
+per point); 40 seeded replicas, each refined from vector fitting's poles. The
+fraction of |error|/σ below 1 and 1.96 must lie in the binomial band of the
+nominal 68.3 % and 95 % (3 standard deviations for the 6 × 40 = 240 z values,
+counted as 120 independent ones: Re and Im of a pole are correlated). Also the
+projector of the variable projection (Cholesky of the Gram matrix) against an
+independent least-squares solver, on a well- and an ill-conditioned basis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from invert.poles import PoleModel
+from invert.poles.rational import vector_fit
+from invert.poles.refine import _Projector, refine
+
+
+def _truth() -> PoleModel:
+    re = np.array([2.0e3, 2.06e3, 3.0e3])
+    p = re - 1j * 0.02 * re
+    m = np.array([0.3, 0.2, 0.4])
+    return PoleModel(p, -m * p ** 2 / (2 * re) * (1 + 0.1j), 0.1)
+
+
+def _band(p: float, n_eff: int) -> tuple[float, float]:
+    sd = np.sqrt(p * (1 - p) / n_eff)
+    return p - 3 * sd, min(p + 3 * sd, 1.0)
+
+
+@pytest.mark.parametrize("sigma_given", [True, False])
+def test_coverage_of_the_pole_sigma_is_nominal(sigma_given):
+    truth = _truth()
+    w = np.linspace(1.5e3, 3.6e3, 400)
+    h0 = truth(w)
+    s = 0.02 * np.abs(h0) / np.sqrt(2)
+    if not sigma_given:
+        s = np.full(w.size, 0.02 * np.median(np.abs(h0)) / np.sqrt(2))  # one unknown σ
+    rng = np.random.default_rng(2024)
+    z = []
+    for _ in range(40):
+        h = h0 + s * (rng.normal(size=w.size) + 1j * rng.normal(size=w.size))
+        start = vector_fit(w, h, weight=1 / s, n_pairs=3, n_iter=10)
+        kw = {"sigma_re": s, "sigma_im": s} if sigma_given else {}
+        fit = refine(start, w, h, **kw)
+        assert fit.success and len(fit.model) == 3
+        got = fit.model.poles
+        for p in truth.poles:
+            i = int(np.argmin(np.abs(got - p)))
+            z += [(got[i].real - p.real) / fit.sigma_re[i],
+                  (got[i].imag - p.imag) / fit.sigma_im[i]]
+    z = np.abs(np.array(z))
+    lo68, hi68 = _band(0.6827, z.size // 2)
+    lo95, hi95 = _band(0.9545, z.size // 2)
+    assert lo68 <= np.mean(z < 1.0) <= hi68
+    assert lo95 <= np.mean(z < 1.96) <= hi95
+    # rms of z near 1: σ neither too small nor too large (a factor 1.3 either way fails)
+    assert 0.8 <= np.sqrt(np.mean(z ** 2)) <= 1.25
+
+
+def test_projector_against_lstsq():
+    rng = np.random.default_rng(0)
+    x = np.linspace(0.1, 1.0, 500)
+    # well separated / nearly collinear columns (condition ~1e4: the projection by the
+    # normal equations is good to cond² × 1e-16)
+    for close, tol in ((0.3, 1e-10), (1e-6, 1e-7)):
+        a = np.stack([1 / (x - 0.5 + 0.01j), 1 / (x - 0.5 - close + 0.01j), np.ones_like(x)], 1)
+        a = np.concatenate([a.real, a.imag], axis=0)
+        a = a / np.linalg.norm(a, axis=0)
+        b = rng.normal(size=a.shape[0])
+        proj = _Projector(a)
+        ref = np.linalg.lstsq(a, b, rcond=None)[0]
+        r_ref = a @ ref - b
+        np.testing.assert_allclose(a @ proj.coefficients(b) - b, r_ref, atol=1e-9)
+        d = rng.normal(size=(a.shape[0], 4))
+        np.testing.assert_allclose(proj.project(d), a @ np.linalg.lstsq(a, d, rcond=None)[0],
+                                   atol=tol)
