@@ -79,3 +79,35 @@ def test_projector_against_lstsq():
         d = rng.normal(size=(a.shape[0], 4))
         np.testing.assert_allclose(proj.project(d), a @ np.linalg.lstsq(a, d, rcond=None)[0],
                                    atol=tol)
+
+
+@pytest.mark.slow
+def test_with_weak_neighbours_the_true_model_covers():
+    """The σ are right given the model: on a spectrum where each strong pole has weak
+    neighbours (modal mass 1 %, 1–3 half-widths away) the fit of the true model (all 20
+    poles, started at them) covers nominally. The extraction, which does not resolve
+    the weak neighbours, covers less (measured 0.61 / 0.83 on these replicas): the bias
+    of a left-out neighbour, which no covariance of the smaller model contains."""
+    rng = np.random.default_rng(5)
+    re = np.sort(rng.uniform(1e3, 5e3, 20))
+    p = re - 1j * 0.01 * re
+    m = np.where(np.arange(20) % 4 == 0, 0.3, 0.003)
+    truth = PoleModel(p, -m * p ** 2 / (2 * re), 0.1)
+    w = np.linspace(800.0, 5200.0, 2000)
+    h0 = truth(w)
+    s = 0.01 * np.abs(h0) / np.sqrt(2)
+    strong = np.nonzero(m > 0.1)[0]
+    z = []
+    for _ in range(15):
+        h = h0 + s * (rng.normal(size=w.size) + 1j * rng.normal(size=w.size))
+        fit = refine(truth, w, h, sigma_re=s, sigma_im=s)
+        got = fit.model.poles
+        for j in strong:
+            i = int(np.argmin(np.abs(got - p[j])))
+            z += [(got[i].real - p[j].real) / fit.sigma_re[i],
+                  (got[i].imag - p[j].imag) / fit.sigma_im[i]]
+    z = np.abs(np.array(z))
+    lo68, hi68 = _band(0.6827, z.size // 2)
+    lo95, hi95 = _band(0.9545, z.size // 2)
+    assert lo68 <= np.mean(z < 1.0) <= hi68
+    assert lo95 <= np.mean(z < 1.96) <= hi95
