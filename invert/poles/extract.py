@@ -2,7 +2,8 @@
 
 1. weights 1/σ from the spectrum's σ columns (σ² the mean of the Re and Im
    variances), else 1 (σ then estimated from the residuals);
-2. vector fitting at each order of a scan (:mod:`invert.poles.order`), or from
+2. vector fitting at each order of a scan (:mod:`invert.poles.order`; its pole
+   relocations by the normal equations, the refinement polishes the poles), or from
    the AAA approximant's poles (``start="aaa"``, :mod:`invert.poles.rational`);
 3. clean-up of spurious poles (:mod:`invert.poles.cleanup`);
 4. the order with the least AICc (or BIC);

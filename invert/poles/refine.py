@@ -5,7 +5,9 @@ with their conjugate-symmetric partners, overdamped poles on the imaginary
 axis) is fitted to M̃(ω) by weighted least squares (Levenberg–Marquardt,
 ``lmfit.minimize(method="leastsq")``), the real and imaginary parts of
 (model − data)/σ as residuals, by variable projection: the poles are lmfit's
-parameters and the residues, linear, are solved for at each step. The covariance of the
+parameters and the residues, linear, are solved for at each step (by the corrected
+semi-normal equations: a Cholesky factor of the Gram matrix, QR when it is
+ill-conditioned). The covariance of the
 parameters, (JᵀJ)⁻¹ at the optimum — scaled by the reduced χ² when σ is not
 given (lmfit's ``scale_covar``), used as it is when it is — gives 1σ of Re ω_p
 and Im ω_p, their 2 × 2 covariance (the error ellipses), 1σ of Re A_p, Im A_p
