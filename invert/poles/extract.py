@@ -2,7 +2,8 @@
 
 1. weights 1/σ from the spectrum's σ columns (σ² the mean of the Re and Im
    variances), else 1 (σ then estimated from the residuals);
-2. vector fitting at each order of a scan (:mod:`invert.poles.order`), or from
+2. vector fitting at each order of a scan (:mod:`invert.poles.order`; its pole
+   relocations by the normal equations, the refinement polishes the poles), or from
    the AAA approximant's poles (``start="aaa"``, :mod:`invert.poles.rational`);
 3. clean-up of spurious poles (:mod:`invert.poles.cleanup`);
 4. the order with the least AICc (or BIC);
@@ -182,7 +183,7 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
     else:
         orders = default_orders(w.size, max_pairs) if orders is None else list(orders)
         fits = scan_orders(w, h, weight, orders, sigma_given=given, snr_min=snr_min,
-                           n_iter=n_iter, criterion=criterion, progress=progress,
+                           n_iter=n_iter, criterion=criterion, progress=progress, fast=True,
                            desc=f"poles {spec.name}")
         score = [f.aicc if criterion == "aicc" else f.bic for f in fits]
         k = int(np.argmin(score))
@@ -226,7 +227,9 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
                 if (trial.chi2 - fit.chi2) / scale < 2.0 * (2 if m.axis[k] else 4):
                     removed.append({"pole": complex(m.poles[k]), "residue": complex(m.residues[k]),
                                     "reason": "not significant (after refinement)"})
-                    fit = refine(trial.model, w, h, sigma_re=sr, sigma_im=si)
+                    # a trial that converged within its budget is the refit itself
+                    fit = trial if trial.success and trial.info["nfev"] < 40 else refine(
+                        trial.model, w, h, sigma_re=sr, sigma_im=si)
                     continue
         if not bad.any():
             break
