@@ -16,13 +16,14 @@ FIRE step (the step counts are chaotic: a rounding-level change of the force
 sums sends the bed down another path, so the cost per step is the figure a
 kernel change is judged by), the time at which the true-moduli residual
 first reached 1e-6 m g, the final residual, peak resident memory; then the
-ratio before/after (the speed-up) per N, and the growth exponent b of
+ratio of the first version's time to each other's (the speed-up) per N, and the growth exponent b of
 t ∝ N^b (least squares on log t against log N, over the seeds' mean times).
 
 Usage::
 
     python benchmarks/bench_settle.py --sizes 314 1000 --seeds 1 2 --before /tmp/settle-before
     python benchmarks/bench_settle.py --sizes 314 1000 3000 10000 --json out.json
+    python benchmarks/bench_settle.py --sizes 1000 3000 --fire-tols 1e-2 1e-4   # side by side
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ N_REF, WIDTH_REF = 314, 0.02
 STAGES = ("placement", "deposition", "FIRE", "Newton")
 
 
-def make_params(n: int, seed: int, tol: float, radius: float = 1e-3):
+def make_params(n: int, seed: int, tol: float, radius: float = 1e-3,
+                fire_tol: float | None = None):
     """PackingParams of N glass spheres in a box of sides 0.02 m (N/314)^{1/3} (bench_packing's).
 
     Parameters
@@ -59,6 +61,8 @@ def make_params(n: int, seed: int, tol: float, radius: float = 1e-3):
         Force tolerance in units of m g.
     radius : float, optional
         Sphere radius in m.
+    fire_tol : float, optional
+        Tolerance (m g) of every FIRE level (default: PackingParams' own).
 
     Returns
     -------
@@ -70,8 +74,9 @@ def make_params(n: int, seed: int, tol: float, radius: float = 1e-3):
     from simulate.packing_params import PackingParams
 
     side = WIDTH_REF * (n / N_REF) ** (1.0 / 3.0)
+    extra = {} if fire_tol is None else {"fire_tol": fire_tol}
     return PackingParams(n_spheres=n, radius=radius, container=Container(side, side),
-                         material=get_material("glass"), seed=seed, tol=tol)
+                         material=get_material("glass"), seed=seed, tol=tol, **extra)
 
 
 def time_to(history: list, seconds: list, tol: float) -> float:
@@ -87,11 +92,11 @@ def time_to(history: list, seconds: list, tol: float) -> float:
                 math.nan)
 
 
-def _worker(n: int, seed: int, tol: float, out: Path) -> None:
+def _worker(n: int, seed: int, tol: float, out: Path, fire_tol: float | None = None) -> None:
     """One settle in this process; writes its record as JSON to ``out``."""
     import simulate.settle as settle_mod
 
-    params = make_params(n, seed, tol)
+    params = make_params(n, seed, tol, fire_tol=fire_tol)
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         pk = settle_mod.settle(params, progress=False)
@@ -112,13 +117,15 @@ def _worker(n: int, seed: int, tol: float, out: Path) -> None:
     os.replace(tmp, out)
 
 
-def run_one(tree: Path, n: int, seed: int, tol: float, timeout: float, workdir: Path) -> dict:
+def run_one(tree: Path, n: int, seed: int, tol: float, timeout: float, workdir: Path,
+            fire_tol: float | None = None) -> dict:
     """Settle in a fresh subprocess importing ``simulate`` from ``tree``; its record."""
-    out = workdir / f"{tree.name}_{n}_{seed}.json"
+    out = workdir / f"{tree.name}_{n}_{seed}_{fire_tol}.json"
     env = dict(os.environ, PYTHONPATH=str(tree))
     try:
         proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--_worker",
-                               str(n), str(seed), repr(tol), str(out)], env=env,
+                               str(n), str(seed), repr(tol), str(out), repr(fire_tol)],
+                              env=env,
                               capture_output=True, text=True, timeout=timeout, check=False)
     except subprocess.TimeoutExpired:
         return {"n": n, "seed": seed, "error": f"timeout after {timeout:g} s", "wall": math.nan,
@@ -141,10 +148,10 @@ def exponent(ns: list[int], ts: list[float]) -> float:
 
 def _row(label: str, r: dict) -> str:
     if r.get("error") and not r.get("stage_seconds"):
-        return f"{r['n']:>6} {r['seed']:>4} {label:<7} failed: {r['error'].splitlines()[-1]}"
+        return f"{r['n']:>6} {r['seed']:>4} {label:<12} failed: {r['error'].splitlines()[-1]}"
     s = r["stage_seconds"]
     steps = r["steps"]
-    return (f"{r['n']:>6} {r['seed']:>4} {label:<7}"
+    return (f"{r['n']:>6} {r['seed']:>4} {label:<12}"
             + "".join(f"{s.get(k, math.nan):>11.1f}" for k in STAGES)
             + f"{r['wall']:>8.1f}{r['cpu']:>8.1f}{r['t_1e-6']:>8.1f}"
             + f"{steps.get('deposition', 0):>8}{steps.get('FIRE', 0):>8}"
@@ -176,46 +183,58 @@ def main(argv: list[str] | None = None) -> int:
                     help="source tree of the version to compare with (its simulate/ package)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per settle")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--_worker", nargs=4, help=argparse.SUPPRESS)
+    ap.add_argument("--fire-tols", type=float, nargs="+", default=None,
+                    help="FIRE level tolerances (m g) to compare side by side, each a version"
+                         " (default: PackingParams' fire_tol only)")
+    ap.add_argument("--_worker", nargs=5, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args._worker:
-        n, seed, tol, out = args._worker
-        _worker(int(n), int(seed), float(tol), Path(out))
+        n, seed, tol, out, ftol = args._worker
+        _worker(int(n), int(seed), float(tol), Path(out),
+                None if ftol == "None" else float(ftol))
         return 0
-    trees = [("after", AFTER)]
+    if args.fire_tols is not None and not all(0 < t < math.inf for t in args.fire_tols):
+        ap.error("--fire-tols: every tolerance must be a finite number > 0")
+    base = [("after", AFTER)]
     if args.before is not None:
         if not (args.before / "simulate" / "settle.py").exists():
             ap.error(f"--before {args.before}: no simulate/settle.py there")
-        trees.insert(0, ("before", args.before.resolve()))
+        base.insert(0, ("before", args.before.resolve()))
+    # a version is a (tree, FIRE tolerance) pair; without --fire-tols the trees' defaults
+    trees = [(label if args.fire_tols is None else f"{label}@{ft:g}", tree, ft)
+             for label, tree in base for ft in (args.fire_tols or [None])]
     print(f"# settle to {args.tol:g} m g; load average {os.getloadavg()[0]:.1f} on"
           f" {os.cpu_count()} cores; times in s")
-    print(f"{'N':>6} {'seed':>4} {'version':<7}" + "".join(f"{k:>11}" for k in STAGES)
+    print(f"{'N':>6} {'seed':>4} {'version':<12}" + "".join(f"{k:>11}" for k in STAGES)
           + f"{'wall':>8}{'cpu':>8}{'t(1e-6)':>8}{'dep st':>8}{'FIRE st':>8}{'Nwt':>5}"
           + f"{'ms/dep':>7}{'ms/FIRE':>7}{'residual':>9}{'peak MB':>8}", flush=True)
     records: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-settle-") as tmp:
         for n in args.sizes:
             for seed in args.seeds:
-                for label, tree in trees:
-                    r = run_one(tree, n, seed, args.tol, args.timeout, Path(tmp))
+                for label, tree, ftol in trees:
+                    r = run_one(tree, n, seed, args.tol, args.timeout, Path(tmp), ftol)
                     r["version"] = label
                     records.append(r)
                     print(_row(label, r), flush=True)
-    print("\n# mean over seeds; speed-up = before/after")
+    print("\n# mean over seeds; speed-up = the first version's time / each other's")
     summary: dict = {}
-    for label, _ in trees:
+    for label, _, _ in trees:
         rows = [r for r in records if r["version"] == label]
         summary[label] = {n: {k: _mean([r[k] for r in rows if r["n"] == n])
                               for k in ("wall", "cpu")} for n in args.sizes}
     for n in args.sizes:
         line = f"N={n:>6}: " + ", ".join(
             f"{lab} wall {summary[lab][n]['wall']:.1f} s cpu {summary[lab][n]['cpu']:.1f} s"
-            for lab, _ in trees)
-        if "before" in summary:
-            b, a = summary["before"][n], summary["after"][n]
-            line += f"; speed-up wall {b['wall'] / a['wall']:.2f}x cpu {b['cpu'] / a['cpu']:.2f}x"
+            for lab, _, _ in trees)
+        if len(trees) > 1:
+            b = summary[trees[0][0]][n]
+            for lab, _, _ in trees[1:]:
+                a = summary[lab][n]
+                line += (f"; speed-up {trees[0][0]}/{lab} wall {b['wall'] / a['wall']:.2f}x"
+                         f" cpu {b['cpu'] / a['cpu']:.2f}x")
         print(line)
-    for lab, _ in trees:
+    for lab, _, _ in trees:
         if len(set(args.sizes)) < 2:
             print(f"growth exponent ({lab}): needs at least two sizes (--sizes N1 N2 ...)")
             continue
