@@ -72,7 +72,7 @@ def max_rel_diff(a: dict, b: dict, floor: float = 1e-12) -> float:
 
 def run(argv: list[str]) -> tuple[float, float, dict]:
     """Wall s, CPU s of this process and its children, and ensemble.json of one run."""
-    from simulate.validation import pipeline as validate
+    from simulate.cli import validate
 
     c0 = os.times()
     t0 = time.perf_counter()

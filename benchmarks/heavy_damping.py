@@ -80,7 +80,7 @@ def deep_packing(cache: Path, quiet: bool) -> Path:
 def run_validate(packing: Path, out: Path, n_boot: int, quiet: bool,
                  damping: str = "eq22") -> tuple[dict, float]:
     """``granular-dos validate PACKING`` (no figures); validation.json and the wall time."""
-    from simulate.validation import pipeline as validate
+    from simulate.cli import validate
 
     argv = [str(packing), "--damping", damping, "--xi", *LEVELS, "--xi-form", "2pi-ms",
             "--seed", "1",
@@ -101,18 +101,18 @@ def reinvert(run: Path, n_boot: int) -> tuple[dict, float]:
     import pandas as pd
 
     from invert.analysis import analyze, jsonable
-    from simulate.validation import pipeline as validate
+    from simulate.validation import compare, pipeline
     from simulate.validation.heavy_damping import exact_numbers, heavy_damping_measures
 
     t0 = time.perf_counter()
     spec = run / "spectrum"
     old = json.loads((run / "validation.json").read_text())
     doc = json.loads((spec / "truth.json").read_text())
-    modes, _, skipped = validate._read_inversion(spec, doc)
+    modes, _, skipped = pipeline._read_inversion(spec, doc)
     an = analyze(modes, n_boot=n_boot, seed=1)
     truth = pd.read_csv(spec / "truth.csv")
     left = {d["dataset"] for d in skipped}
-    comps = [validate.compare_dataset(an.datasets[e["dataset"]], float(e["xi"]),
+    comps = [compare.compare_dataset(an.datasets[e["dataset"]], float(e["xi"]),
                                       pd.read_csv(spec / e["roots_file"]), truth)
              for e in doc["xi"] if e["dataset"] not in left]
     datasets = jsonable([c.summary for c in comps])

@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--no-copy", action="store_true", help="run and print only")
     args = p.parse_args(argv)
-    from simulate.validation import pipeline as validate
+    from simulate.cli import validate
 
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="paper-validation-"))
     run = out / "run"

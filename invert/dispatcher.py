@@ -16,7 +16,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "invert": ("invert.cli", "measured complex frequencies -> xi, undamped DOS, deviation"),
     "poles": ("invert.poles.cli", "effective-mass spectrum M~(omega) -> poles with 1-sigma"),
     "simulate": ("simulate.cli.main", "Hertz packings, their spectra and effective mass"),
-    "validate": ("simulate.validation.pipeline", "simulate -> invert -> compare with the truth"),
+    "validate": ("simulate.cli.validate", "simulate -> invert -> compare with the truth"),
 }
 
 USAGE = "usage: granular-dos [-h] [--version] {" + ",".join(COMMANDS) + "} ...\n"

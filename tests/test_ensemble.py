@@ -12,13 +12,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from simulate.cli import validate
 from simulate.validation import ensemble
-from simulate.validation import pipeline as validate
 
 SEED = 11
 K = 2
@@ -300,11 +301,18 @@ def test_out_with_a_foreign_file_refused_without_force(runs, capsys, tmp_path):
 
 def test_add_ensemble_arguments_twice_is_harmless():
     p = validate.get_parser()
-    ensemble.add_ensemble_arguments(p)
-    ensemble.add_ensemble_arguments(p)
+    validate.add_ensemble_arguments(p)
+    validate.add_ensemble_arguments(p)
     args = p.parse_args(["--out", "x", "--packings", "3", "--workers", "2"])
     assert (args.packings, args.workers, args.scheduler) == (3, 2, None)
     assert p.parse_args(["--out", "x"]).packings == 1
+
+
+def as_run(fn):
+    """A stand-in for run_validation: ``fn(params)`` gives the member's validation.json dict."""
+    def run_validation(params, out, *, force=False, progress=True):
+        return types.SimpleNamespace(to_json=lambda: fn(params))
+    return run_validation
 
 
 def test_member_that_does_not_settle_is_reported_and_excluded(runs, tmp_path, monkeypatch):
@@ -319,7 +327,7 @@ def test_member_that_does_not_settle_is_reported_and_excluded(runs, tmp_path, mo
             raise NotConvergedError("force residual 3e-3 m g above tol after 2000 steps")
         return stored[args.seed]
 
-    monkeypatch.setattr(validate, "run", fake_run)
+    monkeypatch.setattr(ensemble, "run_validation", as_run(fake_run))
     out = tmp_path / "partial"
     with pytest.warns(UserWarning, match=f"1 of 2 packings did not settle.*seed {seeds[1]}"):
         assert run_main([*ARGV, "--out", out]) == 0
@@ -341,7 +349,7 @@ def test_no_member_settles_exit_1_nothing_written(tmp_path, monkeypatch, capsys)
     def never(args):
         raise NotConvergedError(f"seed {args.seed} did not settle")
 
-    monkeypatch.setattr(validate, "run", never)
+    monkeypatch.setattr(ensemble, "run_validation", as_run(never))
     assert run_main([*ARGV, "--out", tmp_path / "none"]) == 1
     err = capsys.readouterr().err
     assert "none of the 2 packings settled" in err
@@ -357,7 +365,7 @@ def test_member_bad_input_names_the_member(tmp_path, monkeypatch, capsys):
             raise ValueError("spectrum/frequencies_xi0.csv, row 3, column 're': not a number")
         return {"datasets": []}
 
-    monkeypatch.setattr(validate, "run", bad_run)
+    monkeypatch.setattr(ensemble, "run_validation", as_run(bad_run))
     assert run_main([*ARGV, "--out", tmp_path / "o"]) == 2
     err = capsys.readouterr().err
     assert "packings item 1: spectrum/frequencies_xi0.csv, row 3" in err
@@ -374,7 +382,7 @@ def test_members_with_other_software_are_flagged(runs, tmp_path, monkeypatch):
             v["software"]["numpy"] = "1.26.4"
         return v
 
-    monkeypatch.setattr(validate, "run", other_numpy)
+    monkeypatch.setattr(ensemble, "run_validation", as_run(other_numpy))
     with pytest.warns(UserWarning, match=r"members \[1\] ran with other software versions"):
         assert run_main([*ARGV, "--out", tmp_path / "mixed"]) == 0
     doc = load(tmp_path / "mixed" / "ensemble.json")

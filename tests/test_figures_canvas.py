@@ -72,7 +72,7 @@ def test_simulator_and_validation_figures_keep_their_texts_inside(tmp_path, chec
     from simulate.cli import effective_mass as cli_effective_mass
     from simulate.cli import packing as cli_packing
     from simulate.cli import spectrum as cli_spectrum
-    from simulate.validation import pipeline as validate
+    from simulate.cli import validate
 
     pk = tmp_path / "pk"
     assert cli_packing.main(["--spheres", "14", "--radius", "1e-3", "--width", "0.005",

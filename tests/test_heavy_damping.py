@@ -202,10 +202,10 @@ def test_small_eq22_packing_recommended_not_worse_than_baseline(tmp_path):
     heavy levels; the overdamped-root ξ must not be worse than the baseline)."""
     import json
 
+    from simulate.cli import validate
     from simulate.model.container import Container
     from simulate.packing.params import PackingParams
     from simulate.packing.settle import settle
-    from simulate.validation import pipeline as validate
 
     pk = tmp_path / "packing"
     pk.mkdir()

@@ -76,7 +76,7 @@ def test_packing_out_dot_force_never_deletes_the_current_folder(tmp_path, monkey
 
 def test_validate_out_dot_force_never_deletes_the_current_folder(tmp_path, monkeypatch,
                                                                  capsys):
-    from simulate.validation.pipeline import main
+    from simulate.cli.validate import main
 
     before = _user_folder(tmp_path / "work")
     monkeypatch.chdir(tmp_path / "work")
@@ -89,7 +89,7 @@ def test_validate_never_replaces_the_folder_of_its_packing(packing_dir, tmp_path
     # before: `validate PK --out DIR --force` with PK inside DIR deleted packing.npz
     import shutil
 
-    from simulate.validation.pipeline import main
+    from simulate.cli.validate import main
 
     top = tmp_path / "top"
     shutil.copytree(packing_dir, top / "pk")

@@ -8,7 +8,6 @@ assembled in this file.
 
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
@@ -16,8 +15,9 @@ import pandas as pd
 import pytest
 from PIL import Image
 
+from simulate.cli import validate
 from simulate.validation import paper
-from simulate.validation import pipeline as validate
+from simulate.validation.params import ValidationParams
 
 KHZ = 2.0 * np.pi * 1e3
 
@@ -40,33 +40,34 @@ def test_explicit_dests_sees_only_what_was_typed():
 def test_preset_fills_defaults_and_keeps_explicit_values():
     p = validate.get_parser()
     argv = ["--radius", "2e-3", "--xi", "0.01", "0.1", "--out", "x"]
-    args = p.parse_args(argv)
-    choices = paper.apply_paper_preset(args, validate.explicit_dests(p, argv))
-    assert args.radius == 2e-3 and args.xi == [0.01, 0.1]          # explicit: kept
-    assert args.spheres == 314 and args.material == "glass"         # preset
-    assert args.polydispersity == 0.0 and args.damping == "eq22" and args.unit == "kHz"
-    assert args.width == pytest.approx(20 * 2e-3)                   # follows the radius used
-    assert args.length == pytest.approx(20 * 2e-3)
-    assert args.paper_choices is choices
+    given = validate.params_from_args(p.parse_args(argv))
+    params = paper.apply_paper_preset(given, validate.explicit_dests(p, argv))
+    assert params.radius == 2e-3 and params.xi == (0.01, 0.1)       # explicit: kept
+    assert params.spheres == 314 and params.material == "glass"     # preset
+    assert params.polydispersity == 0.0 and params.damping == "eq22" and params.unit == "kHz"
+    assert params.width == pytest.approx(20 * 2e-3)                 # follows the radius used
+    assert params.length == pytest.approx(20 * 2e-3)
+    assert given.spheres == 314 and given.width is None              # the input is not changed
+    choices = params.paper_choices
     assert any("radius = 2 mm given on the command line" in c for c in choices)
     assert any(c.startswith("xi = 0.01 0.1 given") for c in choices)
 
 
 def test_preset_defaults_and_reasons():
-    p = validate.get_parser()
-    args = p.parse_args(["--out", "x"])
-    choices = paper.apply_paper_preset(args, {"out"})
-    assert args.radius == 4e-3 and args.width == pytest.approx(0.08)
-    assert args.xi == list(paper.PAPER_TWO_PI_XI_MS) and args.xi_form == "2pi-ms"
+    params = paper.apply_paper_preset(ValidationParams(), {"out"})
+    assert params.radius == 4e-3 and params.width == pytest.approx(0.08)
+    assert params.xi == paper.PAPER_TWO_PI_XI_MS and params.xi_form == "2pi-ms"
+    choices = params.paper_choices
     assert any("0.8 and 1.6 ms are our reading" in c for c in choices)
     assert any(c.startswith("Radius 4 mm") for c in choices)
     with pytest.raises(TypeError, match="set of dest names"):
-        paper.apply_paper_preset(args, ["out"])
+        paper.apply_paper_preset(params, ["out"])
 
 
 def test_preset_with_loaded_packing_says_so():
-    args = argparse.Namespace(packing="some/packing", out="x")
-    choices = paper.apply_paper_preset(args, {"packing", "out"})
+    params = paper.apply_paper_preset(ValidationParams(packing="some/packing"),
+                                      {"packing", "out"})
+    choices = params.paper_choices
     assert "loaded from some/packing" in choices[0]
     assert not any(c.startswith("Radius 4 mm") for c in choices)
 
@@ -269,8 +270,8 @@ def test_paper_extras_on_a_small_packing(tmp_path):
         [str(pk_dir), "--xi", *map(str, levels), "--xi-unit", "2pi-ms", "--no-figures",
          "--no-progress", "--out", str(spec)])
     cli_spectrum.run(ns)
-    args = argparse.Namespace(animation_frames=9, paper_choices=["a choice"])
-    out = paper.paper_extras(tmp_path, args, spec, pk_dir, {"datasets": [], "collapse": None},
+    params = ValidationParams(animation_frames=9, paper_choices=["a choice"])
+    out = paper.paper_extras(tmp_path, params, spec, pk_dir, {"datasets": [], "collapse": None},
                              progress=False)
     assert out["files"] == ["animation.gif"] and out["choices"] == ["a choice"]
     with Image.open(tmp_path / "animation.gif") as im:

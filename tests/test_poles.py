@@ -201,7 +201,8 @@ def test_poles_of_the_simulated_packing_with_noise(packing_matrices, eps, min_re
 
 def test_validate_pole_path_stage(packing_matrices, tmp_path):
     """The stage ``granular-dos validate --poles-noise`` runs, on a saved packing."""
-    from simulate.validation.poles import check_poles_args, poles_stage
+    from simulate.validation.params import check_poles_args
+    from simulate.validation.poles import poles_stage
 
     K, B, masses, wmax = packing_matrices
     folder = _PACKING[0].save(tmp_path / "packing")

@@ -21,7 +21,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from simulate.validation import pipeline as validate
+from simulate.cli import validate
+from simulate.validation import compare, pipeline
+from simulate.validation.params import PAPER_TWO_PI_XI_MS
 
 TWO_PI_XI_PROP = (0.0008, 0.08, 0.8)       # ms; the last has overdamped modes
 TWO_PI_XI_EQ22 = (0.0008, 0.008, 0.08)
@@ -232,7 +234,7 @@ def test_eq22_deduced_deviation_correlates_with_truth(eq22_run, packing_dir):
 
 def test_eq22_outputs(eq22_run):
     doc = json.loads((eq22_run / "validation.json").read_text())
-    assert doc["schema"] == validate.SCHEMA
+    assert doc["schema"] == pipeline.SCHEMA
     from simulate.plots.validation import FIGURE_FILES
 
     assert doc["files"]["figures"] == list(FIGURE_FILES)
@@ -331,28 +333,28 @@ def test_proportional_heavy_damping_exact(proportional_run, packing_dir):
 
 
 def test_error_and_deviation_stats():
-    e = validate.error_stats(np.array([1e-3, -2e-3, np.nan, 4e-3]))
+    e = compare.error_stats(np.array([1e-3, -2e-3, np.nan, 4e-3]))
     assert e["n"] == 3 and e["median_abs"] == pytest.approx(2e-3) and e["max_abs"] == 4e-3
-    assert validate.error_stats(np.array([]))["median_abs"] is None
-    r = validate.sorted_relative_errors([3.0, 1.0, 2.2], [2.0, 3.0, 1.0])
+    assert compare.error_stats(np.array([]))["median_abs"] is None
+    r = compare.sorted_relative_errors([3.0, 1.0, 2.2], [2.0, 3.0, 1.0])
     np.testing.assert_allclose(r, [0.0, 0.1, 0.0])
     with pytest.raises(ValueError, match="equal sizes"):
-        validate.sorted_relative_errors([1.0], [1.0, 2.0])
+        compare.sorted_relative_errors([1.0], [1.0, 2.0])
     w0 = np.array([1.0, 2.0, 3.0, 4.0])
     t = np.array([0.1, -0.2, 0.5, 1.0])
-    s = validate.deviation_stats(2 * t, t, w0)
+    s = compare.deviation_stats(2 * t, t, w0)
     assert s["pearson"] == pytest.approx(1.0) and s["slope"] == pytest.approx(2.0)
     assert s["median_abs_err_rel"] == pytest.approx(np.median(np.abs(t) / w0 ** 2))
-    z = validate.deviation_stats(np.zeros(4), np.zeros(4), w0)
+    z = compare.deviation_stats(np.zeros(4), np.zeros(4), w0)
     assert z["pearson"] is None and z["max_abs_err_rel"] == 0.0
 
 
 def test_first_order_xi_proportional_is_exact():
     w0 = np.linspace(1e3, 5e4, 40)
     xi = 1e-7
-    same, med = validate.first_order_xi(w0, w0 ** 2, xi, "robust")
+    same, med = compare.first_order_xi(w0, w0 ** 2, xi, "robust")
     assert same == pytest.approx(xi, rel=1e-6) and med == pytest.approx(xi, rel=1e-12)
-    assert validate.first_order_xi(w0[:1], w0[:1] ** 2, xi, "wls") == (None, None)
+    assert compare.first_order_xi(w0[:1], w0[:1] ** 2, xi, "wls") == (None, None)
 
 
 # --------------------------------------------------------------------------- new comparisons
@@ -371,45 +373,45 @@ def direct_bounds(omega0: np.ndarray, xi: float) -> tuple[np.ndarray, np.ndarray
 def test_l1_distance_limits_and_a_hand_case():
     edges = np.array([0.0, 2.0, 4.0, 6.0])
     a = np.array([0.5, 1.0, 3.0, 5.5])
-    assert validate.l1_distance(a, a[::-1].copy(), edges) == 0.0
-    assert validate.l1_distance([0.5, 1.5], [4.5, 5.0, 6.0], edges) == pytest.approx(2.0)
+    assert compare.l1_distance(a, a[::-1].copy(), edges) == 0.0
+    assert compare.l1_distance([0.5, 1.5], [4.5, 5.0, 6.0], edges) == pytest.approx(2.0)
     # bin probabilities (2/3, 1/3, 0) against (1/3, 2/3, 0): L1 = 1/3 + 1/3
-    assert validate.l1_distance([1, 1, 3], [1, 3, 3], edges) == pytest.approx(2 / 3)
+    assert compare.l1_distance([1, 1, 3], [1, 3, 3], edges) == pytest.approx(2 / 3)
     with pytest.raises(ValueError, match="outside the edges"):
-        validate.l1_distance([7.0], [1.0], edges)
+        compare.l1_distance([7.0], [1.0], edges)
     with pytest.raises(ValueError, match="empty"):
-        validate.l1_distance([], [1.0], edges)
+        compare.l1_distance([], [1.0], edges)
     with pytest.raises(ValueError, match="increasing"):
-        validate.l1_distance([1.0], [1.0], [0.0, 0.0])
+        compare.l1_distance([1.0], [1.0], [0.0, 0.0])
 
 
 def test_l1_edges_cover_everything_with_the_truths_width():
     true = np.linspace(1.0, 100.0, 100)              # 10 bins of width 10.2
-    e = validate.l1_edges(true)
+    e = compare.l1_edges(true)
     assert e.size == 11 and e[0] == 0 and e[-1] == pytest.approx(102.0)
     np.testing.assert_allclose(np.diff(e), 10.2)
-    e = validate.l1_edges(true, [150.0, 900.0])     # two more widths up to 2x, one overflow bin
+    e = compare.l1_edges(true, [150.0, 900.0])     # two more widths up to 2x, one overflow bin
     np.testing.assert_allclose(np.diff(e)[:-1], 10.2)
     assert e[-2] == pytest.approx(204.0) and e[-1] >= 900.0
-    assert validate.l1_distance(true, [900.0], e) == pytest.approx(2.0)
-    assert validate.l1_edges(true[:4]).size == 6     # at least 5 bins
+    assert compare.l1_distance(true, [900.0], e) == pytest.approx(2.0)
+    assert compare.l1_edges(true[:4]).size == 6     # at least 5 bins
     with pytest.raises(ValueError, match="positive"):
-        validate.l1_edges([])
+        compare.l1_edges([])
 
 
 def test_per_mode_xi_stats_percentiles_and_proportional_case():
     xi = 2e-7
     w0 = np.linspace(1e3, 5e4, 101)
-    s = validate.per_mode_xi_stats(xi, w0, w0 ** 2)
+    s = compare.per_mode_xi_stats(xi, w0, w0 ** 2)
     for k in ("mean", "median", "p05", "p16", "p84", "p95"):
         assert s[k] == pytest.approx(xi, rel=1e-12)
     # B_nn / ω0² = 1, 2, ..., 101: linear-interpolated percentiles q -> 1 + q
-    s = validate.per_mode_xi_stats(xi, w0, np.arange(1, 102) * w0 ** 2)
+    s = compare.per_mode_xi_stats(xi, w0, np.arange(1, 102) * w0 ** 2)
     assert s["n"] == 101 and s["median"] == pytest.approx(51 * xi)
     assert s["p16"] == pytest.approx(17 * xi) and s["p84"] == pytest.approx(85 * xi)
     assert s["p05"] == pytest.approx(6 * xi) and s["mean"] == pytest.approx(51 * xi)
     assert "B_nn" in s["definition"]
-    assert validate.per_mode_xi_stats(xi, [], [])["p16"] is None
+    assert compare.per_mode_xi_stats(xi, [], [])["p16"] is None
 
 
 def test_true_classes_from_a_roots_table():
@@ -418,19 +420,19 @@ def test_true_classes_from_a_roots_table():
                   "underdamped", "overdamped", "zero"],
         "mode": [-1, 3, 3, 4, 4, 5, 5, 7]})
     roots.loc[7, "mode"] = -1
-    c = validate.true_classes(roots)
+    c = compare.true_classes(roots)
     assert c.to_dict() == {3: "underdamped", 4: "overdamped", 5: "mixed"}
 
 
 def test_xi_claims_hand_cases():
     band = {"p16": 1.5, "p84": 2.0}
-    c = validate.xi_claims({"ci95": [0.5, 1.0], "per_mode_true_underdamped": band,
+    c = compare.xi_claims({"ci95": [0.5, 1.0], "per_mode_true_underdamped": band,
                             "first_order_effective": 0.7})
     assert c == {"ci95_overlaps_band": False, "ci95_contains_first_order": True}
-    c = validate.xi_claims({"ci95": [1.9, 2.5], "per_mode_true_underdamped": band,
+    c = compare.xi_claims({"ci95": [1.9, 2.5], "per_mode_true_underdamped": band,
                             "first_order_effective": 2.6})
     assert c == {"ci95_overlaps_band": True, "ci95_contains_first_order": False}
-    c = validate.xi_claims({"ci95": [np.nan, 1.0], "per_mode_true_underdamped": {},
+    c = compare.xi_claims({"ci95": [np.nan, 1.0], "per_mode_true_underdamped": {},
                             "first_order_effective": None})
     assert c == {"ci95_overlaps_band": None, "ci95_contains_first_order": None}
 
@@ -443,8 +445,8 @@ def test_bounds_fraction_against_the_formula():
     lo, hi = direct_bounds(w0, xi)
     expected = np.mean(np.nan_to_num((db >= lo) & (db <= hi)))
     assert 0.05 < expected < 0.95
-    assert validate.bounds_fraction(db, w0, xi) == pytest.approx(expected, abs=1e-12)
-    assert validate.bounds_fraction([np.nan], [1.0], xi) is None
+    assert compare.bounds_fraction(db, w0, xi) == pytest.approx(expected, abs=1e-12)
+    assert compare.bounds_fraction([np.nan], [1.0], xi) is None
 
 
 def test_proportional_per_mode_xi_and_dos_distances_vanish(proportional_run, packing_dir):
@@ -694,18 +696,15 @@ def test_explicit_dests():
 
 
 def test_paper_flag_is_wired(proportional_run, packing_dir, tmp_path, monkeypatch):
-    import sys
-    import types
+    import dataclasses
 
     calls = {}
-    fake = types.ModuleType("simulate.validation.paper")
 
-    def apply_paper_preset(args, explicit):
+    def apply_paper_preset(params, explicit):
         calls["explicit"] = set(explicit)
-        if "n_boot" not in explicit:
-            args.n_boot = 7
+        return params if "n_boot" in explicit else dataclasses.replace(params, n_boot=7)
 
-    def paper_extras(tmp, args, spec_dir, packing_dir_, result, progress=True):
+    def paper_extras(tmp, params, spec_dir, packing_dir_, result, progress=True):
         calls["extras"] = (Path(tmp).name.startswith(".p."), Path(spec_dir).name,
                            "datasets" in result, progress)
         (Path(tmp) / "animation.gif").write_bytes(b"GIF89a")
@@ -715,9 +714,8 @@ def test_paper_flag_is_wired(proportional_run, packing_dir, tmp_path, monkeypatc
                             "agrees": None, "note": ""}],
                 "choices": ["glass, 1 mm spheres"], "files": ["animation.gif"]}
 
-    fake.apply_paper_preset = apply_paper_preset
-    fake.paper_extras = paper_extras
-    monkeypatch.setitem(sys.modules, "simulate.validation.paper", fake)
+    monkeypatch.setattr(validate, "apply_paper_preset", apply_paper_preset)
+    monkeypatch.setattr(pipeline, "paper_extras", paper_extras)
     out = tmp_path / "p"
     rc = validate.main([str(packing_dir), "--paper", "--xi", "0.0008", "--n-boot", "0",
                         "--damping", "proportional", "--no-figures", "--quiet",
@@ -742,39 +740,16 @@ def test_paper_flag_is_wired(proportional_run, packing_dir, tmp_path, monkeypatc
     assert doc["setup"]["paper"] is True
 
 
-def test_paper_flag_without_the_module_fails_clearly(tmp_path, capsys, monkeypatch):
-    import sys
-
-    # import raises ImportError
-    monkeypatch.setitem(sys.modules, "simulate.validation.paper", None)
-    rc = validate.main(["--paper", "--out", str(tmp_path / "o"), "--quiet"])
-    err = capsys.readouterr().err
-    assert rc == 2 and "--paper" in err and "simulate.validation.paper" in err
-    assert err.count("\n") == 1
-    assert not (tmp_path / "o").exists()
-
-
 def test_ensemble_flags_route_to_run_ensemble(tmp_path, capsys, monkeypatch):
-    import sys
-    import types
-
     seen = []
-    fake = types.ModuleType("simulate.validation.ensemble")
 
-    def add_ensemble_arguments(p):
-        p.add_argument("--packings", type=int, default=1)
-        p.add_argument("--workers", type=int, default=1)
-        p.add_argument("--scheduler", default=None)
-
-    def run_ensemble(args):
-        seen.append((args.packings, args.scheduler))
-        if args.packings > 5:
+    def run_ensemble(params, out, *, force, progress):
+        seen.append((params.packings, params.scheduler))
+        if params.packings > 5:
             raise ValueError("--packings too many\nfor this test")
         return {}
 
-    fake.add_ensemble_arguments = add_ensemble_arguments
-    fake.run_ensemble = run_ensemble
-    monkeypatch.setitem(sys.modules, "simulate.validation.ensemble", fake)
+    monkeypatch.setattr(validate, "run_ensemble", run_ensemble)
     o = str(tmp_path / "o")
     assert validate.main(["--packings", "3", "--out", o, "--quiet"]) == 0
     assert validate.main(["--scheduler", "tcp://x:1", "--out", o, "--quiet"]) == 0
@@ -845,7 +820,7 @@ def test_full_paper_setup(tmp_path):
     out = tmp_path / "v314"
     assert validate.main(["--spheres", "314", "--seed", "1", "--quiet", "--out", str(out)]) == 0
     doc = json.loads((out / "validation.json").read_text())
-    assert doc["setup"]["xi_given"] == list(validate.PAPER_TWO_PI_XI_MS)
+    assert doc["setup"]["xi_given"] == list(PAPER_TWO_PI_XI_MS)
     n = doc["truth"]["n_modes"]
     assert n + doc["truth"]["zero_modes"]["count"] == 3 * 314
     d0 = doc["datasets"][0]

@@ -48,7 +48,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from invert.deviation import critical_angle, delta_b_bounds  # noqa: E402
-from invert.figures import save_figure  # noqa: E402
+from invert.figures import _wrap, save_figure  # noqa: E402
 
 KHZ = 2.0 * np.pi * 1e3          # rad/s per kHz of cyclic frequency
 DB_KHZ2 = KHZ ** 2               # (rad/s)² per kHz² of ΔB̃/(2π)²
@@ -162,8 +162,6 @@ def complex_plane_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, An
     title = "Fig. 1: complex frequencies read back from the CSVs; solid: circles of Eq. 11"
     if n_below:
         title += f" ({n_below} overdamped roots lie below the frame of (a))"
-    from invert.figures import _wrap
-
     fig.suptitle(_wrap(title, fig.get_figwidth() - 0.4, 12))
     return fig
 

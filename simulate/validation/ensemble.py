@@ -1,7 +1,7 @@
 """Validation ensembles: K independent packings × the ξ list, with error bars over packings.
 
 ``granular-dos validate --packings K --seed S`` runs K independent validation
-runs (:func:`simulate.validation.pipeline.run`: settle a packing of frictionless Hertz
+runs (:func:`simulate.validation.pipeline.run_validation`: settle a packing of frictionless Hertz
 spheres, Eqs. 19-20; K of Eq. 21 and B of Eq. 22; damped roots of Eq. 23 at each
 ξ written to CSV; inversion by the circle of Eq. 11, Eqs. 18 and 25 for ω0,
 Eq. 17 for ΔB̃_nn) and reports, per damping level, how the comparison with the
@@ -33,9 +33,12 @@ Output folder (built in a temporary folder beside ``--out``, then renamed)::
 
 from __future__ import annotations
 
-import argparse
+import base64
+import dataclasses
+import html
 import json
 import math
+import os
 import tempfile
 import time
 import warnings
@@ -45,6 +48,15 @@ from typing import Any
 
 import numpy as np
 
+import simulate
+from invert.analysis import jsonable
+from invert.common.output import check_out, publish
+from invert.report import _html_table, _md_table, fmt, write_bytes, write_text
+from simulate.packing.settle import NotConvergedError
+from simulate.plots.ensemble import ensemble_figure
+from simulate.validation.executor import make_executor
+from simulate.validation.params import ValidationParams
+from simulate.validation.pipeline import COMMAND, run_validation
 from simulate.validation.report import get_path
 
 SCHEMA = "granular-dos/ensemble/1"
@@ -213,44 +225,6 @@ def ensemble_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             "levels": levels}
 
 
-# --------------------------------------------------------------------------- arguments
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
-
-
-def add_ensemble_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the "ensembles" group (``--packings``, ``--workers``, ``--scheduler``) to a parser.
-
-    Adding it twice is a no-op (the options are detected).
-
-    Parameters
-    ----------
-    parser : argparse.ArgumentParser
-        The parser of ``granular-dos validate``.
-    """
-    if "--packings" in parser._option_string_actions:
-        return
-    g = parser.add_argument_group(
-        "ensembles", "K independent packings x the xi list, statistics over packings "
-                     "(ensemble.json, ensemble.md, ensemble.html)")
-    g.add_argument("--packings", type=_positive_int, default=1, metavar="K",
-                   help="number of independent packings, member seeds spawned from --seed "
-                        "(default 1: a single run)")
-    g.add_argument("--workers", type=_positive_int, default=1, metavar="W",
-                   help="local processes running the members (default 1: in this process)")
-    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the members on a dask.distributed scheduler, e.g. "
-                        "tcp://host:8786 (needs the optional extra 'dist')")
-
-
 # --------------------------------------------------------------------------- one member
 
 
@@ -280,8 +254,9 @@ def run_member(task: Mapping[str, Any]) -> dict[str, Any]:
     Parameters
     ----------
     task : dict
-        ``k`` (member index), ``seed`` (int), ``args`` (dict of the validate
-        arguments, as ``vars(Namespace)``).
+        ``k`` (member index), ``seed`` (int), ``params`` (the ensemble's
+        :class:`~simulate.validation.params.ValidationParams` as a plain dict,
+        ``dataclasses.asdict``).
 
     Returns
     -------
@@ -296,26 +271,21 @@ def run_member(task: Mapping[str, Any]) -> dict[str, Any]:
     ValueError
         Bad parameters or files (not caught: the same for every member).
     """
-    from simulate.packing.settle import NotConvergedError
-    from simulate.validation import pipeline as validate
-
     k, seed = int(task["k"]), int(task["seed"])
-    args = argparse.Namespace(**dict(task["args"]))
-    args.seed = seed
-    args.no_figures, args.quiet, args.force, args.trajectories = True, True, False, 0
-    args.packings, args.workers, args.scheduler = 1, 1, None
-    if hasattr(args, "paper"):
-        args.paper = False  # the preset's values are in args already; no paper extras per member
+    # one packing, no figures, no paper extras (the preset's values are in params already)
+    params = dataclasses.replace(ValidationParams(**dict(task["params"])), seed=seed,
+                                 no_figures=True, trajectories=0, packings=1, workers=1,
+                                 scheduler=None, paper=False)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"granular-dos-member{k}-") as tmp:
-        args.out = str(Path(tmp) / "validation")
+        out = str(Path(tmp) / "validation")
         try:
-            result = validate.run(args)
+            result = run_validation(params, out, force=False, progress=False).to_json()
         except NotConvergedError as exc:
             return {"k": k, "seed": seed, "status": "failed", "error": type(exc).__name__,
                     "message": " ".join(str(exc).split()),
                     "seconds": time.perf_counter() - t0}
-    result = _replace_strings(result, args.out, member_folder(k))
+    result = _replace_strings(result, out, member_folder(k))
     return {"k": k, "seed": seed, "status": "ok", "validation": result,
             "seconds": time.perf_counter() - t0}
 
@@ -323,31 +293,20 @@ def run_member(task: Mapping[str, Any]) -> dict[str, Any]:
 # --------------------------------------------------------------------------- the driver
 
 
-def check_ensemble_args(args: argparse.Namespace) -> None:
-    """Raise ValueError naming the first bad ensemble parameter (before any work)."""
-    k = getattr(args, "packings", 1)
-    w = getattr(args, "workers", 1)
-    for flag, v in (("--packings", k), ("--workers", w)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{flag} must be an integer >= 1, got {v!r}")
-    if k > 1 and args.packing is not None:
-        raise ValueError(f"--packings {k} settles {k} packings of its own: it cannot be "
-                         f"combined with PACKING_DIR {args.packing} (use --packings 1 to "
-                         "validate one given packing)")
-    if getattr(args, "scheduler", None) is not None and w != 1:
-        raise ValueError(f"--workers {w} and --scheduler exclude each other "
-                         "(the scheduler's workers run the members)")
-    member_seeds(args.seed, k)
-
-
-def run_ensemble(args: argparse.Namespace) -> dict:
-    """Run K independent packings × ``args.xi`` and write the ensemble report into ``args.out``.
+def run_ensemble(params: ValidationParams, out: str | os.PathLike, *, force: bool = False,
+                 progress: bool = True) -> dict:
+    """Run ``params.packings`` independent packings × ``params.xi``; the report into ``out``.
 
     Parameters
     ----------
-    args : argparse.Namespace
-        From :func:`simulate.validation.pipeline.get_parser` with :func:`add_ensemble_arguments`
-        (``packings``, ``workers``, ``scheduler``; missing ones default to 1, 1, None).
+    params : ValidationParams
+        The validation parameters with ``packings``, ``workers`` and ``scheduler``.
+    out : path-like
+        The output folder (the rules of :func:`~simulate.validation.pipeline.run_validation`).
+    force : bool, optional
+        Replace a non-empty folder granular-dos did not write for this command.
+    progress : bool, optional
+        Show a tqdm bar over the members (default True).
 
     Returns
     -------
@@ -370,23 +329,20 @@ def run_ensemble(args: argparse.Namespace) -> dict:
         ``ensemble.json`` under ``failed``), or members ran with other software
         versions (numpy, scipy, granular-dos) than the first (dask workers).
     """
-    from simulate.packing.settle import NotConvergedError
-    from simulate.validation import pipeline as validate
-    from simulate.validation.executor import make_executor
-
-    check_ensemble_args(args)
-    validate.check_args(args)   # --out, --xi, --n-boot, ... exactly as a single run
-    k_members = int(getattr(args, "packings", 1))
-    workers = int(getattr(args, "workers", 1))
-    scheduler = getattr(args, "scheduler", None)
-    seeds = member_seeds(args.seed, k_members)
+    params.check_ensemble()
+    member_seeds(params.seed, params.packings)
+    params.check()          # --xi, --n-boot, ... exactly as a single run
+    check_out(out, command=COMMAND, force=force, protect=params.input_files())
+    k_members = int(params.packings)
+    workers = int(params.workers)
+    scheduler = params.scheduler
+    seeds = member_seeds(params.seed, k_members)
     t_start = time.perf_counter()
-    plain = {key: value for key, value in vars(args).items()
-             if key not in ("packings", "workers", "scheduler")}
-    tasks = [{"k": k, "seed": s, "args": plain} for k, s in enumerate(seeds)]
+    plain = dataclasses.asdict(params)
+    tasks = [{"k": k, "seed": s, "params": plain} for k, s in enumerate(seeds)]
     with make_executor(workers, scheduler) as ex:
         backend = {"kind": ex.backend, "workers": workers, "scheduler": scheduler}
-        outcomes = ex.map(run_member, tasks, desc="packings", progress=validate._progress(args))
+        outcomes = ex.map(run_member, tasks, desc="packings", progress=progress)
     wall = time.perf_counter() - t_start
 
     ok = [o for o in outcomes if o["status"] == "ok"]
@@ -401,8 +357,6 @@ def run_ensemble(args: argparse.Namespace) -> dict:
                       "of the ensemble statistics: " + "; ".join(
                           f"member {f['k']} (seed {f['seed']}): {f['message']}" for f in failed),
                       UserWarning, stacklevel=2)
-    from invert.analysis import jsonable
-
     stats = ensemble_statistics([o["validation"] for o in ok])
     stats["members"] = [o["k"] for o in ok]
     members = []
@@ -428,8 +382,7 @@ def run_ensemble(args: argparse.Namespace) -> dict:
     setup = dict(first.get("setup") or {})
     setup.pop("packing", None)
     setup.pop("inputs", None)
-    setup.update(seed=args.seed, n_spheres=getattr(args, "spheres", None),
-                 paper_preset=bool(getattr(args, "paper", False)))
+    setup.update(seed=params.seed, n_spheres=params.spheres, paper_preset=bool(params.paper))
     result = jsonable({
         "schema": SCHEMA,
         "software": first.get("software"),
@@ -446,18 +399,13 @@ def run_ensemble(args: argparse.Namespace) -> dict:
         "timing_s": {"members": {str(o["k"]): o["seconds"] for o in outcomes},
                      "members_wall": wall},
     })
-    _write(args, result, ok, t_start)
+    _write(params, out, force, result, ok, t_start)
     return result
 
 
-def _write(args: argparse.Namespace, result: dict, ok: list[dict], t_start: float) -> None:
-    """Build the output folder beside ``args.out`` and rename it into place."""
-    import simulate
-    from invert.common.output import publish
-    from invert.report import write_bytes, write_text
-    from simulate.plots.ensemble import ensemble_figure
-    from simulate.validation.pipeline import COMMAND, protected_inputs
-
+def _write(params: ValidationParams, out: str | os.PathLike, force: bool, result: dict,
+           ok: list[dict], t_start: float) -> None:
+    """Build the output folder beside ``out`` and rename it into place."""
     def build(tmp: Path) -> None:
         for o in ok:
             folder = tmp / member_folder(o["k"])
@@ -473,8 +421,8 @@ def _write(args: argparse.Namespace, result: dict, ok: list[dict], t_start: floa
         write_bytes(tmp / "ensemble.html", render_html(result, png).encode("utf-8"))
 
     # checked again (the folder may have appeared while the members ran)
-    publish(args.out, build, command=COMMAND, version=simulate.__version__, force=args.force,
-            protect=protected_inputs(args))
+    publish(out, build, command=COMMAND, version=simulate.__version__, force=force,
+            protect=params.input_files())
 
 
 # --------------------------------------------------------------------------- reports
@@ -486,8 +434,6 @@ SHOWN = ("xi_rel_err", "xi_rel_err_vs_per_mode_median", "xi_rel_err_vs_first_ord
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
-    from invert.report import fmt
-
     return fmt(x, digits)
 
 
@@ -552,8 +498,6 @@ def render_markdown(result: Mapping[str, Any]) -> str:
     str
         Markdown text.
     """
-    from invert.report import _md_table
-
     out = ["# Validation ensemble: K packings × the ξ list", ""]
     for p in _intro(result):
         out += [p, ""]
@@ -586,11 +530,6 @@ def render_html(result: Mapping[str, Any], png: bytes) -> str:
     str
         HTML text.
     """
-    import base64
-    import html
-
-    from invert.report import _html_table
-
     esc = html.escape
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
              "<title>granular-dos validation ensemble</title>", f"<style>{_CSS}</style>",

@@ -27,9 +27,15 @@ must be picklable (a module-level function; plain data), results too.
 
 from __future__ import annotations
 
+import asyncio
+import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from typing import Any, Protocol, runtime_checkable
+
+from tqdm.auto import tqdm
 
 #: environment variables set to "1" in every local worker process
 THREAD_LIMITS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -90,16 +96,12 @@ def _limit_threads() -> None:
     Workers also ignore SIGINT: a Ctrl-C reaches the whole process group, and the
     parent alone answers it (one line, exit 130) and terminates the workers.
     """
-    import signal
-
     for name in THREAD_LIMITS:
         os.environ[name] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _bar(total: int, desc: str, progress: bool):
-    from tqdm.auto import tqdm
-
     return tqdm(total=total, desc=desc or "tasks", unit="task", disable=not progress)
 
 
@@ -157,9 +159,6 @@ class LocalExecutor:
 
     def _get_pool(self):
         if self._pool is None:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
-
             self._pool = ProcessPoolExecutor(max_workers=self.workers,
                                              mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_limit_threads)
@@ -204,8 +203,6 @@ class LocalExecutor:
                         raise task_failed(exc, i, desc) from None
                     bar.update()
                 return out
-            from concurrent.futures import as_completed
-
             pool = self._get_pool()
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
 
@@ -244,9 +241,6 @@ def _probe(address: str, timeout: float) -> None:
 
     Run in a thread of its own so that it works under a running event loop (Jupyter).
     """
-    import asyncio
-    from concurrent.futures import ThreadPoolExecutor
-
     from distributed.comm import connect
 
     async def probe() -> None:

@@ -8,7 +8,7 @@ gives ω0 = |ω|/sqrt(ξ|ω| − 1) (Eq. 25). Where many modes are overdamped th
 total DOS therefore depends on ξ, and a validation run — which knows the true
 ω0 — can say how good a ξ is for it. Per damping level (dataset) of a run this
 module measures, with the KS and L1 distances of the recovered TOTAL ω0 to the
-true ω0 (:func:`invert.dos.ks_distance`, :func:`simulate.validation.pipeline.l1_distance`):
+true ω0 (:func:`invert.dos.ks_distance`, :func:`simulate.validation.compare.l1_distance`):
 
 * every estimator of :data:`invert.analysis.ESTIMATOR_CHOICES` except "auto":
   ``analyze(level, estimator=name)`` (an estimator that raises is recorded with
@@ -74,9 +74,14 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from scipy import stats
+from tqdm.auto import tqdm
 
+from invert.analysis import ESTIMATOR_CHOICES, analyze
+from invert.dos import _snap, collapse, ks_distance
 from invert.undamped import omega0_overdamped
 from invert.xi_heavy import split_axis
+from simulate.validation.compare import get_path, l1_distance, l1_edges
 
 __all__ = [
     "BASELINE_DEFINITION",
@@ -92,7 +97,6 @@ __all__ = [
     "level_rows",
     "measure_level",
     "oracle_xi",
-    "report_blocks",
 ]
 
 #: Range of the oracle's log grid, in units of the simulated ξ.
@@ -126,15 +130,6 @@ ORACLE_DEFINITION = (
 # --------------------------------------------------------------------------- distances
 
 
-def get(d: Mapping[str, Any] | None, *keys: str) -> Any:
-    """``d[k1][k2]...`` or None where a key is missing."""
-    for k in keys:
-        if not isinstance(d, Mapping):
-            return None
-        d = d.get(k)
-    return d
-
-
 def ks_statistic(a: np.ndarray, b: np.ndarray, *, rtol: float = 1e-9) -> float:
     """The statistic of :func:`invert.dos.ks_distance` (values within ``rtol`` equal), no p-value.
 
@@ -153,8 +148,6 @@ def ks_statistic(a: np.ndarray, b: np.ndarray, *, rtol: float = 1e-9) -> float:
     float
         sup |F_a − F_b| of the empirical distribution functions (0..1).
     """
-    from invert.dos import _snap
-
     a = np.asarray(a, dtype=float).ravel()
     b = np.asarray(b, dtype=float).ravel()
     if a.size == 0 or b.size == 0:
@@ -180,12 +173,9 @@ def dos_distance(recovered: np.ndarray, true: np.ndarray) -> dict[str, Any]:
     -------
     dict
         ``ks`` (0..1), ``pvalue`` (scipy.stats.ks_2samp), ``l1`` (0..2, the
-        bins of :func:`simulate.validation.pipeline.l1_edges`), ``n_counted``; ks, pvalue
+        bins of :func:`simulate.validation.compare.l1_edges`), ``n_counted``; ks, pvalue
         and l1 are None when the recovered set is empty.
     """
-    from invert.dos import ks_distance
-    from simulate.validation.pipeline import l1_distance, l1_edges
-
     a = np.asarray(recovered, dtype=float).ravel()
     a = a[np.isfinite(a)]
     t = np.asarray(true, dtype=float).ravel()
@@ -269,8 +259,6 @@ class FixedXiOmega0:
 
 
 def _analyze_quiet(modes: Any, **kw: Any) -> Any:
-    from invert.analysis import analyze
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return analyze(modes, **kw)
@@ -336,8 +324,6 @@ def oracle_xi(omega0_of_xi: Callable[[float], np.ndarray], true: np.ndarray, xi_
         ω0 set size and KS: e.g. no overdamped root), ``grid`` (``xi_over_true``
         and ``ks`` of the grid points, for figures).
     """
-    from scipy import stats
-
     if not (xi_ref > 0 and math.isfinite(xi_ref)):
         raise ValueError(f"xi_ref must be a finite number > 0 (s), got {xi_ref!r}")
     if not (0 < span[0] < span[1]):
@@ -438,8 +424,6 @@ def measure_level(modes: Any, true_omega0: np.ndarray, xi_true: float, *,
         ``recommended``, ``baseline``, ``oracle`` and each estimator that ran →
         the counted total ω0 (rad/s), for the collapse across levels.
     """
-    from invert.analysis import ESTIMATOR_CHOICES
-
     t0 = time.perf_counter()
     true = np.asarray(true_omega0, dtype=float).ravel()
     names = [e for e in (ESTIMATOR_CHOICES if estimators is None else estimators) if e != "auto"]
@@ -509,8 +493,6 @@ def measure_level(modes: Any, true_omega0: np.ndarray, xi_true: float, *,
 
 
 def _collapse(omega0: Mapping[str, np.ndarray]) -> dict[str, Any] | None:
-    from invert.dos import collapse
-
     c = collapse({k: v for k, v in omega0.items() if np.asarray(v).size})
     if c is None:
         return None
@@ -541,8 +523,8 @@ def evaluate_targets(levels: Sequence[Mapping[str, Any]], collapse: Mapping[str,
     """
     per: dict[str, dict[str, Any]] = {}
     for lv in levels:
-        rec = get(lv, "recommended", "ks")
-        base = get(lv, "baseline", "ks")
+        rec = get_path(lv, "recommended", "ks")
+        base = get_path(lv, "baseline", "ks")
         gap = lv.get("oracle_gap")
         per[lv["name"]] = {
             "not_worse_than_baseline": (None if rec is None or base is None
@@ -562,8 +544,8 @@ def evaluate_targets(levels: Sequence[Mapping[str, Any]], collapse: Mapping[str,
     overall = {k: all_of(k) for k in ("not_worse_than_baseline", "gap_ok")}
     if exact is not None:
         overall["exact"] = all_of("exact")
-    rc = get(collapse, "recommended", "ks")
-    oc = get(collapse, "oracle", "ks")
+    rc = get_path(collapse, "recommended", "ks")
+    oc = get_path(collapse, "oracle", "ks")
     limit = TARGETS["collapse_max"]
     if rc is None:
         col = {"pass": None, "criterion": None, "value": None, "oracle_value": oc,
@@ -616,10 +598,6 @@ def heavy_damping_measures(analysis: Any, levels: Mapping[str, float], true_omeg
         ``oracle``, ``estimators`` → largest pairwise KS, p-value, pair),
         ``targets`` (:func:`evaluate_targets`), ``seconds``.
     """
-    from tqdm.auto import tqdm
-
-    from invert.analysis import ESTIMATOR_CHOICES
-
     t0 = time.perf_counter()
     names = [e for e in ESTIMATOR_CHOICES if e != "auto"]
     out_levels: list[dict[str, Any]] = []
@@ -677,10 +655,10 @@ def exact_numbers(datasets: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]
     """
     out = []
     for d in datasets:
-        m = [get(d, "omega0", part, "matched", "max_abs") for part in ("underdamped",
+        m = [get_path(d, "omega0", part, "matched", "max_abs") for part in ("underdamped",
                                                                        "overdamped")]
         m = [v for v in m if v is not None]
-        out.append({"name": d["name"], "xi_rel_err": get(d, "xi", "rel_err"),
+        out.append({"name": d["name"], "xi_rel_err": get_path(d, "xi", "rel_err"),
                     "omega0_max_rel_err": max(m) if m else None})
     return out
 
@@ -698,7 +676,7 @@ def level_rows(heavy: Mapping[str, Any]) -> pd.DataFrame:
     """
     rows = []
     for lv in heavy["levels"]:
-        chosen = get(lv, "recommended", "chosen")
+        chosen = get_path(lv, "recommended", "chosen")
         items = [*lv["estimators"].items(), ("baseline", lv["baseline"]),
                  ("oracle", lv["oracle"])]
         extra = chosen is not None and chosen not in lv["estimators"]
@@ -716,104 +694,3 @@ def level_rows(heavy: Mapping[str, Any]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["dataset", "two_pi_xi_ms", "method", "recommended", "xi",
                                        "xi_over_true", "ks", "pvalue", "l1", "n_counted",
                                        "oracle_gap", "error"])
-
-
-def _pf(x: bool | None) -> str:
-    return "–" if x is None else ("pass" if x else "FAIL")
-
-
-HEAVY_TEXT = (
-    "How good is the ξ each estimator gives for the undamped DOS, measured against the best "
-    "any single ξ can do? At heavy damping the total DOS depends on ξ through the split of "
-    "the axis roots at 2/ξ (Eq. 24) and Eq. 25. Per level: KS and L1 of the recovered total "
-    "ω0 against the true ω0 for every estimator (`analyze(estimator=name)`), the plain "
-    "baseline (ξ = median of the underdamped modes' ξ_n = −2 Im ω/|ω|², the circle of Eq. 11 "
-    "through each root) and the oracle (the single ξ minimising the KS against the truth, "
-    "which only a validation run knows). ξ̂ as 2πξ̂ in ms and as ξ̂/ξ of the simulated ξ; "
-    "oracle gap = KS − KS(oracle); *recommended*: the estimator `auto` chose.")
-
-
-def report_blocks(heavy: Mapping[str, Any]) -> list[tuple]:
-    """The heavy-damping section of ``validation.md``/``.html`` (blocks of report_validate).
-
-    Parameters
-    ----------
-    heavy : dict
-        ``validation.json`` → ``heavy_damping``.
-
-    Returns
-    -------
-    list of tuple
-        ``("h2", text)``, ``("p", text)``, ``("table", header, rows)``, ``("list", items)``.
-    """
-    from invert.report import fmt
-
-    def n(x: Any, d: int = 3) -> str:
-        return "–" if x is None else fmt(x, d)
-
-    ms = 2e3 * math.pi
-    tg = heavy.get("targets") or {}
-    per = tg.get("per_level") or {}
-    out: list[tuple] = [("h2", "Heavy damping: every ξ estimator against the best single ξ"),
-                        ("p", HEAVY_TEXT)]
-    header = ["method", "2πξ̂ (ms)", "ξ̂/ξ", "KS", "L1", "counted", "oracle gap"]
-    summary = []
-    for lv in heavy["levels"]:
-        chosen = get(lv, "recommended", "chosen")
-        rows = []
-        items = list(lv["estimators"].items())
-        if chosen is not None and chosen not in lv["estimators"]:
-            items.insert(0, (f"auto → {chosen}", lv["recommended"]))
-        for name, e in items:
-            label = f"{name} (recommended)" if name == chosen else name
-            if e.get("error"):
-                rows.append([label, "–", "–", "–", "–", "–", f"not run: {e['error']}"])
-                continue
-            rows.append([label, n(e["xi"] * ms, 4), n(e["xi_over_true"]), n(e["ks"]),
-                         n(e["l1"]), str(e["n_counted"]), n(e.get("oracle_gap"))])
-        b, o = lv["baseline"], lv["oracle"]
-        rows.append(["baseline: median ξ_n",
-                     "–" if b.get("xi") is None else n(b["xi"] * ms, 4),
-                     n(b.get("xi_over_true")), n(b.get("ks")), n(b.get("l1")),
-                     str(b.get("n_counted", "–")), n(b.get("oracle_gap"))])
-        note = "" if get(o, "scan", "xi_matters") else " (ξ does not change the DOS here)"
-        rows.append([f"oracle: best single ξ{note}", n(o["xi"] * ms, 4), n(o["xi_over_true"]),
-                     n(o["ks"]), n(o["l1"]), str(o["n_counted"]), "0"])
-        v = per.get(lv["name"], {})
-        out += [("p", f"2πξ = {n(lv['two_pi_xi_ms'], 4)} ms (`{lv['name']}`): oracle gap of "
-                      f"the recommended {n(lv.get('oracle_gap'))}; not worse than the baseline: "
-                      f"{_pf(v.get('not_worse_than_baseline'))}; gap ≤ "
-                      f"{TARGETS['gap_max']:g}: {_pf(v.get('gap_ok'))}"
-                      + (f"; exact (B = K): {_pf(v.get('exact'))}" if "exact" in v else "")
-                      + "."),
-                ("table", header, rows)]
-        rec = lv["recommended"]
-        summary.append([n(lv["two_pi_xi_ms"], 4), f"{n(rec.get('ks'))} ({chosen})",
-                        n(b.get("ks")), n(o["ks"]), n(lv.get("oracle_gap")),
-                        _pf(v.get("not_worse_than_baseline")), _pf(v.get("gap_ok"))])
-    out += [("p", "All levels:"),
-            ("table", ["2πξ (ms)", "KS recommended", "KS baseline", "KS oracle", "gap",
-                       "≤ baseline", f"gap ≤ {TARGETS['gap_max']:g}"], summary)]
-    col = heavy.get("collapse") or {}
-    crow = []
-    for key, label in (("recommended", "recommended"), ("baseline", "baseline"),
-                       ("oracle", "oracle ξ per level")):
-        c = col.get(key)
-        crow.append([label, n(get(c, "ks")), n(get(c, "pvalue"), 2),
-                     " / ".join(get(c, "pair") or [])])
-    for e, c in (col.get("estimators") or {}).items():
-        crow.append([e, n(get(c, "ks")), n(get(c, "pvalue"), 2), " / ".join(get(c, "pair") or [])])
-    out += [("p", "Collapse of the recovered total DOS across the levels (Fig. 4): largest "
-                  "pairwise KS distance and its p-value."),
-            ("table", ["ξ of each level", "largest pairwise KS", "p-value", "pair"], crow)]
-    c = tg.get("collapse") or {}
-    ov = tg.get("overall") or {}
-    items = [f"recommended never worse than the baseline: {_pf(ov.get('not_worse_than_baseline'))}",
-             f"oracle gap ≤ {TARGETS['gap_max']:g} at every level: {_pf(ov.get('gap_ok'))}",
-             f"collapse {n(c.get('value'))} ≤ {n(c.get('limit'))} ({c.get('criterion')}; oracle "
-             f"collapse {n(c.get('oracle_value'))}): {_pf(c.get('pass'))}"]
-    if "exact" in ov:
-        items.append(f"B = K: ξ̂ and every ω0 exact to 1e-8 (relative): "
-                     f"{_pf(ov.get('exact'))}")
-    out += [("p", f"Targets (all: {_pf(tg.get('all_pass'))}):"), ("list", items)]
-    return out

@@ -36,9 +36,10 @@ and 89 % at 1.6 ms ("some").
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
 import math
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -46,13 +47,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from invert.analysis import analyze
+from invert.dos import collapse, ks_distance
+from invert.io import read_modes
+from invert.report import read_modes_table
+from simulate.files import read_packing_npz
+from simulate.plots.animation import damped_frames, paper_xi_grid, render_animation
+from simulate.spectrum.matrices import load_matrix
+from simulate.validation.params import PAPER_TWO_PI_XI_MS, ValidationParams
+
 KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
 
 #: The paper's number of spheres (Sec. III): 1884 = 6N complex frequencies.
 PAPER_SPHERES = 314
-#: 2πξ in ms: 0.0008, 0.008, 0.08 (Fig. 6a) and 0.4 (Fig. 5) are named in the paper;
-#: 0.8 and 1.6 are our reading of "a factor of 2000" over the six levels.
-PAPER_TWO_PI_XI_MS = (0.0008, 0.008, 0.08, 0.4, 0.8, 1.6)
 #: The paper's threshold of "essentially zero frequency modes": |f0| < 3e-7 kHz.
 PAPER_NEAR_ZERO_KHZ = 3e-7
 #: What the paper counts (Sec. III).
@@ -137,51 +144,51 @@ def _same_value(a: Any, b: Any) -> bool:
     return a == b
 
 
-def apply_paper_preset(args: argparse.Namespace, explicit: set[str]) -> list[str]:
-    """Set the paper's case on ``args``, except where the command line was explicit.
+def apply_paper_preset(params: ValidationParams, explicit: set[str]
+                       ) -> ValidationParams:
+    """The paper's case set on ``params``, except where the command line was explicit.
 
     Parameters
     ----------
-    args : argparse.Namespace
-        Parsed arguments of ``granular-dos validate`` (dest names ``spheres``,
-        ``radius`` (m), ``width`` and ``length`` (m), ``material``,
-        ``polydispersity``, ``xi``, ``xi_form``, ``damping``, ``unit``,
-        ``trajectories``; ``packing`` for a loaded packing). Modified in place;
-        ``args.paper_choices`` is set to the returned list.
+    params : ValidationParams
+        The parameters of ``granular-dos validate`` (fields ``spheres``, ``radius``
+        (m), ``width`` and ``length`` (m), ``material``, ``polydispersity``,
+        ``xi``, ``xi_form``, ``damping``, ``unit``, ``trajectories``; ``packing``
+        for a loaded packing).
     explicit : set of str
-        Dest names given on the command line (e.g. from
-        :func:`simulate.validation.pipeline.explicit_dests`);
-        those keep their values.
+        Field names given on the command line (e.g. from
+        :func:`simulate.cli.validate.explicit_dests`); those keep their values.
 
     Returns
     -------
-    list of str
-        Human sentences: what was chosen and why, and what the command line
-        overrode.
+    ValidationParams
+        A copy with the preset applied; its ``paper_choices`` are human
+        sentences: what was chosen and why, and what the command line overrode.
     """
     if not isinstance(explicit, (set, frozenset)):
         raise TypeError(f"explicit must be a set of dest names, got {type(explicit).__name__}")
     choices: list[str] = []
     preset = dict(PAPER_PRESET)
-    radius = getattr(args, "radius", None) if "radius" in explicit else PAPER_RADIUS_M
+    radius = params.radius if "radius" in explicit else PAPER_RADIUS_M
     if radius is not None and radius > 0:     # the container shape follows the radius used
         preset["width"] = PAPER_CONTAINER_RADII * float(radius)
         preset["length"] = PAPER_CONTAINER_RADII * float(radius)
-    loaded = getattr(args, "packing", None) is not None
+    loaded = params.packing is not None
     if loaded:
-        choices.append(f"packing loaded from {args.packing}: the preset's spheres, material, "
+        choices.append(f"packing loaded from {params.packing}: the preset's spheres, material, "
                        "radius and container are not used (the paper's case needs a packing "
                        f"of {PAPER_SPHERES} spheres).")
     packing_keys = {"spheres", "material", "radius", "width", "length", "polydispersity"}
     if "xi" not in explicit and "xi_form" in explicit:
         # the preset's levels are numbers in 2pi-ms: a unit given alone cannot apply to them
-        if getattr(args, "xi_form", "2pi-ms") != "2pi-ms":
-            choices.append(f"--xi-unit {args.xi_form} given without --xi: the paper's levels "
+        if params.xi_form != "2pi-ms":
+            choices.append(f"--xi-unit {params.xi_form} given without --xi: the paper's levels "
                            "are 2πξ in ms, so they are read in 2pi-ms.")
         explicit = set(explicit) - {"xi_form"}
+    changes: dict[str, Any] = {}
     for dest, value in preset.items():
         if dest in explicit:
-            given = getattr(args, dest, None)
+            given = getattr(params, dest)
             if _same_value(given, value):
                 choices.append(f"{dest} = {_fmt_value(dest, given)} given on the command "
                                "line, the paper preset's value.")
@@ -190,12 +197,11 @@ def apply_paper_preset(args: argparse.Namespace, explicit: set[str]) -> list[str
                                f"line instead of the paper preset's "
                                f"{_fmt_value(dest, value)}.")
             continue
-        setattr(args, dest, list(value) if isinstance(value, list) else value)
+        changes[dest] = value
         why = _WHY.get(dest)
         if why and not (loaded and dest in packing_keys):
             choices.append(why[0].upper() + why[1:])
-    args.paper_choices = choices
-    return choices
+    return dataclasses.replace(params, **changes, paper_choices=tuple(choices))
 
 
 # --------------------------------------------------------------------------- claims helpers
@@ -378,11 +384,6 @@ def known_xi_omega0(spec_dir: str | Path, doc: Mapping[str, Any]) -> dict[str, n
     dict of str to ndarray
         Per dataset, the counted ω0 in rad/s (Eqs. 18 and 25).
     """
-    import warnings
-
-    from invert.analysis import analyze
-    from invert.io import read_modes
-
     out = {}
     for e in _levels(doc):
         with warnings.catch_warnings():
@@ -564,8 +565,6 @@ def paper_claims(truth: pd.DataFrame, doc: Mapping[str, Any], roots: Mapping[str
     if known_xi:
         names = [e["dataset"] for e in levels if np.asarray(known_xi.get(e["dataset"],
                                                                           [])).size]
-        from invert.dos import collapse, ks_distance
-
         kx = {n: np.asarray(known_xi[n], dtype=float) for n in names}
         col_k = collapse(kx)
         vs = {n: ks_distance(kx[n], w_true)[0] for n in names} if w_true.size else {}
@@ -690,7 +689,7 @@ def onset_bracket(xi_values: np.ndarray, overdamped_roots: np.ndarray) -> dict:
     return {"two_pi_xi_ms": [2e3 * np.pi * lo, 2e3 * np.pi * float(xi[k])]}
 
 
-def paper_extras(folder: str | Path, args: argparse.Namespace, spec_dir: str | Path,
+def paper_extras(folder: str | Path, params: ValidationParams, spec_dir: str | Path,
                  packing_dir: str | Path, result: Mapping[str, Any], *,
                  progress: bool = True) -> dict:
     """The claims table and the animation of a ``--paper`` validation run.
@@ -700,10 +699,10 @@ def paper_extras(folder: str | Path, args: argparse.Namespace, spec_dir: str | P
     folder : path-like
         The run's output folder (``animation.gif`` is written there; the
         inversion's ``inversion/modes.csv`` is read from there if present).
-    args : argparse.Namespace
-        validate's arguments after :func:`apply_paper_preset` (its
-        ``paper_choices`` are returned; ``animation_frames`` if present sets
-        the number of frames).
+    params : ValidationParams
+        The run's parameters after :func:`apply_paper_preset` (its
+        ``paper_choices`` are returned; ``animation_frames``, when not None,
+        sets the number of frames).
     spec_dir : path-like
         The spectrum folder (``K.npz``, ``B.npz``, ``truth.csv``,
         ``truth.json``, ``roots_xiK.csv``).
@@ -721,20 +720,15 @@ def paper_extras(folder: str | Path, args: argparse.Namespace, spec_dir: str | P
         "animation": {"frames", "two_pi_xi_ms": [first, last], "spacing",
         "fps", "onset_two_pi_xi_ms", "overdamped_roots"}}``.
     """
-    from simulate.plots.animation import damped_frames, paper_xi_grid, render_animation
-    from simulate.spectrum.matrices import load_matrix
-
     folder, spec_dir, packing_dir = Path(folder), Path(spec_dir), Path(packing_dir)
     truth, doc, roots = read_spectrum_folder(spec_dir)
     npz = packing_dir / "packing.npz"
     if not npz.is_file():
         raise ValueError(f"packing folder {packing_dir}: no packing.npz")
-    from simulate.files import read_packing_npz
-
     masses = read_packing_npz(npz)["masses"]
     K = load_matrix(spec_dir / "K.npz", 3 * masses.size)
     B = load_matrix(spec_dir / "B.npz", 3 * masses.size)
-    n_frames = int(getattr(args, "animation_frames", None) or PAPER_ANIMATION_FRAMES)
+    n_frames = int(params.animation_frames or PAPER_ANIMATION_FRAMES)
     levels = [float(e["xi"]) for e in _levels(doc)]
     xi = paper_xi_grid(levels, max(n_frames, len(set(levels)) + 1))
     spectra = damped_frames(K, B, masses, xi, progress=progress)
@@ -743,12 +737,10 @@ def paper_extras(folder: str | Path, args: argparse.Namespace, spec_dir: str | P
     od = np.array([int(np.sum(np.asarray(s.cls) == "overdamped")) for s in spectra])
     onset = onset_bracket(xi, od)
     modes_path = folder / "inversion" / "modes.csv"
-    from invert.report import read_modes_table
-
     modes = read_modes_table(modes_path) if modes_path.is_file() else None
     claims = paper_claims(truth, doc, roots, result, modes=modes, onset=onset,
                           known_xi=known_xi_omega0(spec_dir, doc))
-    choices = list(getattr(args, "paper_choices", None) or [])
+    choices = list(params.paper_choices)
     return {"claims": claims, "choices": choices, "files": ["animation.gif"],
             "animation": {"frames": int(xi.size),
                           "two_pi_xi_ms": [2e3 * np.pi * float(xi[0]),

@@ -28,12 +28,26 @@ poles in the band are skipped with the reason.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.linalg
+from scipy.stats import ks_2samp
+from tqdm.auto import tqdm
 
-__all__ = ["poles_stage", "check_poles_args", "VISIBLE", "MAX_POLES"]
+from invert.analysis import analyze
+from invert.io import modes_from_array
+from invert.poles import extract_poles, spectrum_from_arrays
+from invert.poles.report import display_units, poles_csv
+from invert.report import write_text
+from simulate.packing.result import Packing
+from simulate.spectrum.effective_mass import effective_mass
+from simulate.spectrum.effmass_poles import effective_mass_poles, match_poles
+from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
+
+__all__ = ["poles_stage", "VISIBLE", "MAX_POLES"]
 
 #: A pole is visible when |modal mass| >= VISIBLE x grain mass.
 VISIBLE = 0.01
@@ -41,23 +55,9 @@ VISIBLE = 0.01
 MAX_POLES = 120
 
 
-def check_poles_args(noise: list[float], n_freq: int) -> None:
-    """Raise ValueError naming ``--poles-noise`` or ``--poles-freq`` when out of range."""
-    bad = [x for x in noise if not (np.isfinite(x) and 0 < x < 1)]
-    if bad:
-        raise ValueError(f"--poles-noise values must be fractions of |M~| in (0, 1), "
-                         f"got {bad[0]!r}")
-    if not 50 <= int(n_freq) <= 100_000:
-        raise ValueError(f"--poles-freq must be between 50 and 100000, got {n_freq}")
-
-
 def _ks(a: np.ndarray, b: np.ndarray) -> float | None:
     if a.size == 0 or b.size == 0:
         return None
-    import warnings
-
-    from scipy.stats import ks_2samp
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return float(ks_2samp(a, b).statistic)
@@ -92,19 +92,6 @@ def poles_stage(out: Path, packing_dir: Path, levels: list[dict], *, damping: st
     dict
         The summary (also written as ``summary.json``).
     """
-    import scipy.linalg
-    from tqdm.auto import tqdm
-
-    from invert.analysis import analyze
-    from invert.io import modes_from_array
-    from invert.poles import extract_poles, spectrum_from_arrays
-    from invert.poles.report import display_units, poles_csv
-    from invert.report import write_text
-    from simulate.packing.result import Packing
-    from simulate.spectrum.effective_mass import effective_mass
-    from simulate.spectrum.effmass_poles import effective_mass_poles, match_poles
-    from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
-
     out.mkdir(parents=True, exist_ok=True)
     pk = Packing.load(packing_dir)
     K = stiffness_matrix(pk.contacts, pk.n)

@@ -1,6 +1,6 @@
 """``validation.md`` and ``validation.html``: a validation run's numbers for people.
 
-Renders the content of ``validation.json`` (:func:`simulate.validation.pipeline.run`) —
+Renders the content of ``validation.json`` (:func:`simulate.validation.pipeline.run_validation`) —
 the inversion of Johnson, Hu & Makse, Phys. Rev. E 91, 062208 (2015) set
 against the simulator's truth — as one sequence of blocks (headings,
 paragraphs, tables, lists, figures) that both outputs share, so the Markdown
@@ -12,7 +12,7 @@ file and the self-contained HTML page hold the same tables:
 * the undamped frequencies of Eqs. 18 and 25 and the DOS (Figs. 2-4): KS and
   L1 distances to the truth, in total and per class;
 * every ξ estimator, the median-ξ_n baseline and the best single ξ against the
-  truth, with the targets (:func:`simulate.validation.heavy_damping.report_blocks`);
+  truth, with the targets (:func:`report_blocks`);
 * ΔB̃_nn of Eq. 17 against the truth of Eq. 15 re-expressed at ξ̂, with the
   bounds of Fig. 6;
 * with ``--paper``: the paper's claims beside ours and the choices made.
@@ -26,14 +26,17 @@ from __future__ import annotations
 
 import base64
 import html
+import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from invert.report import fmt
-from simulate.validation.heavy_damping import report_blocks
+from invert.report import _CSS, _html_table, _md_table, fmt
+from simulate.validation.compare import get_path
+from simulate.validation.heavy_damping import TARGETS
 
 KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
 MS = 2e3 * np.pi          # 2πξ in ms per ξ in s
@@ -149,28 +152,6 @@ def _ms(x: Any, digits: int = 4) -> str:
 
 def _yn(x: bool | None) -> str:
     return "–" if x is None else ("yes" if x else "no")
-
-
-def get_path(d: Mapping[str, Any] | None, *keys: str) -> Any:
-    """``d[k1][k2]...`` of a validation.json mapping, or None where a key is missing.
-
-    Parameters
-    ----------
-    d : mapping or None
-        A (part of a) ``validation.json`` document.
-    *keys : str
-        The keys, outermost first.
-
-    Returns
-    -------
-    object or None
-        The value (its unit is the document's: SI or dimensionless).
-    """
-    for k in keys:
-        if not isinstance(d, Mapping):
-            return None
-        d = d.get(k)
-    return d
 
 
 # --------------------------------------------------------------------------- tables
@@ -420,6 +401,109 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
     return out
 
 
+# --------------------------------------------------------------------------- heavy damping
+
+
+def _pf(x: bool | None) -> str:
+    return "–" if x is None else ("pass" if x else "FAIL")
+
+
+HEAVY_TEXT = (
+    "How good is the ξ each estimator gives for the undamped DOS, measured against the best "
+    "any single ξ can do? At heavy damping the total DOS depends on ξ through the split of "
+    "the axis roots at 2/ξ (Eq. 24) and Eq. 25. Per level: KS and L1 of the recovered total "
+    "ω0 against the true ω0 for every estimator (`analyze(estimator=name)`), the plain "
+    "baseline (ξ = median of the underdamped modes' ξ_n = −2 Im ω/|ω|², the circle of Eq. 11 "
+    "through each root) and the oracle (the single ξ minimising the KS against the truth, "
+    "which only a validation run knows). ξ̂ as 2πξ̂ in ms and as ξ̂/ξ of the simulated ξ; "
+    "oracle gap = KS − KS(oracle); *recommended*: the estimator `auto` chose.")
+
+
+def report_blocks(heavy: Mapping[str, Any]) -> list[tuple]:
+    """The heavy-damping section of ``validation.md``/``.html`` (:func:`blocks`).
+
+    Parameters
+    ----------
+    heavy : dict
+        ``validation.json`` → ``heavy_damping``.
+
+    Returns
+    -------
+    list of tuple
+        ``("h2", text)``, ``("p", text)``, ``("table", header, rows)``, ``("list", items)``.
+    """
+    def n(x: Any, d: int = 3) -> str:
+        return "–" if x is None else fmt(x, d)
+
+    ms = 2e3 * math.pi
+    tg = heavy.get("targets") or {}
+    per = tg.get("per_level") or {}
+    out: list[tuple] = [("h2", "Heavy damping: every ξ estimator against the best single ξ"),
+                        ("p", HEAVY_TEXT)]
+    header = ["method", "2πξ̂ (ms)", "ξ̂/ξ", "KS", "L1", "counted", "oracle gap"]
+    summary = []
+    for lv in heavy["levels"]:
+        chosen = get_path(lv, "recommended", "chosen")
+        rows = []
+        items = list(lv["estimators"].items())
+        if chosen is not None and chosen not in lv["estimators"]:
+            items.insert(0, (f"auto → {chosen}", lv["recommended"]))
+        for name, e in items:
+            label = f"{name} (recommended)" if name == chosen else name
+            if e.get("error"):
+                rows.append([label, "–", "–", "–", "–", "–", f"not run: {e['error']}"])
+                continue
+            rows.append([label, n(e["xi"] * ms, 4), n(e["xi_over_true"]), n(e["ks"]),
+                         n(e["l1"]), str(e["n_counted"]), n(e.get("oracle_gap"))])
+        b, o = lv["baseline"], lv["oracle"]
+        rows.append(["baseline: median ξ_n",
+                     "–" if b.get("xi") is None else n(b["xi"] * ms, 4),
+                     n(b.get("xi_over_true")), n(b.get("ks")), n(b.get("l1")),
+                     str(b.get("n_counted", "–")), n(b.get("oracle_gap"))])
+        note = "" if get_path(o, "scan", "xi_matters") else " (ξ does not change the DOS here)"
+        rows.append([f"oracle: best single ξ{note}", n(o["xi"] * ms, 4), n(o["xi_over_true"]),
+                     n(o["ks"]), n(o["l1"]), str(o["n_counted"]), "0"])
+        v = per.get(lv["name"], {})
+        out += [("p", f"2πξ = {n(lv['two_pi_xi_ms'], 4)} ms (`{lv['name']}`): oracle gap of "
+                      f"the recommended {n(lv.get('oracle_gap'))}; not worse than the baseline: "
+                      f"{_pf(v.get('not_worse_than_baseline'))}; gap ≤ "
+                      f"{TARGETS['gap_max']:g}: {_pf(v.get('gap_ok'))}"
+                      + (f"; exact (B = K): {_pf(v.get('exact'))}" if "exact" in v else "")
+                      + "."),
+                ("table", header, rows)]
+        rec = lv["recommended"]
+        summary.append([n(lv["two_pi_xi_ms"], 4), f"{n(rec.get('ks'))} ({chosen})",
+                        n(b.get("ks")), n(o["ks"]), n(lv.get("oracle_gap")),
+                        _pf(v.get("not_worse_than_baseline")), _pf(v.get("gap_ok"))])
+    out += [("p", "All levels:"),
+            ("table", ["2πξ (ms)", "KS recommended", "KS baseline", "KS oracle", "gap",
+                       "≤ baseline", f"gap ≤ {TARGETS['gap_max']:g}"], summary)]
+    col = heavy.get("collapse") or {}
+    crow = []
+    for key, label in (("recommended", "recommended"), ("baseline", "baseline"),
+                       ("oracle", "oracle ξ per level")):
+        c = col.get(key)
+        crow.append([label, n(get_path(c, "ks")), n(get_path(c, "pvalue"), 2),
+                     " / ".join(get_path(c, "pair") or [])])
+    for e, c in (col.get("estimators") or {}).items():
+        crow.append([e, n(get_path(c, "ks")), n(get_path(c, "pvalue"), 2),
+                     " / ".join(get_path(c, "pair") or [])])
+    out += [("p", "Collapse of the recovered total DOS across the levels (Fig. 4): largest "
+                  "pairwise KS distance and its p-value."),
+            ("table", ["ξ of each level", "largest pairwise KS", "p-value", "pair"], crow)]
+    c = tg.get("collapse") or {}
+    ov = tg.get("overall") or {}
+    items = [f"recommended never worse than the baseline: {_pf(ov.get('not_worse_than_baseline'))}",
+             f"oracle gap ≤ {TARGETS['gap_max']:g} at every level: {_pf(ov.get('gap_ok'))}",
+             f"collapse {n(c.get('value'))} ≤ {n(c.get('limit'))} ({c.get('criterion')}; oracle "
+             f"collapse {n(c.get('oracle_value'))}): {_pf(c.get('pass'))}"]
+    if "exact" in ov:
+        items.append(f"B = K: ξ̂ and every ω0 exact to 1e-8 (relative): "
+                     f"{_pf(ov.get('exact'))}")
+    out += [("p", f"Targets (all: {_pf(tg.get('all_pass'))}):"), ("list", items)]
+    return out
+
+
 # --------------------------------------------------------------------------- rendering
 
 
@@ -436,8 +520,6 @@ def render_markdown(result: Mapping[str, Any]) -> str:
     str
         Markdown text.
     """
-    from invert.report import _md_table
-
     out: list[str] = []
     for b in blocks(result):
         kind = b[0]
@@ -481,8 +563,6 @@ def render_html(result: Mapping[str, Any], folder: str | Path | None = None) -> 
     str
         HTML text (UTF-8, no external resources).
     """
-    from invert.report import _CSS, _html_table
-
     esc = html.escape
     sw = result.get("software") or {}
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
@@ -528,8 +608,6 @@ def render_html(result: Mapping[str, Any], folder: str | Path | None = None) -> 
 
 def _inline(text: str) -> str:
     """Escape, then turn Markdown's `code` and *emphasis* into HTML."""
-    import re
-
     t = html.escape(str(text), quote=False)
     t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
     return re.sub(r"\*([^*\s][^*]*)\*", r"<em>\1</em>", t)
