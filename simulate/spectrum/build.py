@@ -1,0 +1,502 @@
+"""The spectrum of a settled packing, as ``granular-dos simulate spectrum`` writes it.
+
+From a packing folder: K (Eq. 21, or the full Hessian with the pre-stress term),
+B (Eq. 22, or B = K), the undamped spectrum of K̃ (Eq. 9), all 6N damped roots of
+Eq. 23 at every ξ, and the truth (ω0, ΔB̃_nn of Eq. 15, ξ_nc) beside the
+measured-frequencies CSVs in invert's format (docs/csv_contract.md). The files
+and their columns are listed in docs/outputs.md; the conventions (e^{-iωt},
+ξ in s, 2πξ in ms as the paper quotes it) in docs/conventions.md.
+
+:class:`SpectrumParams` holds every option of the command (same names, same
+defaults); :func:`build_spectrum` is the one library call the command makes.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from invert import __version__
+from invert.common.output import check_out, publish
+from invert.report import file_sha256
+from invert.xi_units import DEFAULT_XI_UNIT
+from simulate.limits import check_memory, check_xi_seconds
+from simulate.packing.result import Packing, software_versions
+from simulate.spectrum.large import choose_method, damping_ratio, write_large
+from simulate.spectrum.matrices import (
+    damping_matrix,
+    mass_normalise,
+    mean_stiffness,
+    save_matrix,
+    stiffness_matrix,
+)
+from simulate.spectrum.solvers import (
+    AXIS_RTOL,
+    NULL_RTOL,
+    ZERO_OMEGA_RTOL,
+    ZERO_RTOL,
+    DampedSolver,
+    prestress_effect,
+    undamped,
+    xi_to_seconds,
+)
+from simulate.spectrum.trajectories import trajectories
+from simulate.spectrum.truth import match_roots, mode_truth, write_spectrum_files
+from simulate.validation.executor import make_executor
+
+#: Units of the measured-frequencies CSVs (``--unit``).
+KNOWN_UNITS = ("rad/s", "Hz", "kHz", "MHz")
+#: rad/s per unit of ``--unit`` (cyclic units: 2π × the prefix).
+_TO_RAD = {"rad/s": 1.0, "Hz": 2 * np.pi, "kHz": 2e3 * np.pi, "MHz": 2e6 * np.pi}
+#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
+COMMAND = "simulate spectrum"
+
+
+@dataclass(frozen=True)
+class SpectrumParams:
+    """Every option of ``granular-dos simulate spectrum`` (one field per option, same name).
+
+    The values are plain Python values in the units the command takes them; the
+    defaults are the command's. Construction checks the damping levels and
+    ``trajectories`` (a ``ValueError`` naming the option, e.g. ``--xi: ...``);
+    the options of the large-packing routes are checked by :func:`build_spectrum`
+    once the route is known (they are ignored by ``method="dense"``).
+
+    Attributes
+    ----------
+    xi : sequence of float or None
+        Damping parameters in ``xi_form`` (default 2πξ in ms, as the paper); each
+        > 0 and ξ ≤ 1000 s, at most 100 (``--xi``). Required except with
+        ``method="kpm"``.
+    xi_form : str
+        Unit of ``xi`` (``--xi-unit``): ``s``, ``ms``, ``2pi-ms``, ... (a key of
+        :data:`invert.xi_units.XI_UNITS`).
+    damping : {"eq22", "proportional"}
+        B of Eq. 22 or B = K exactly (``--damping``).
+    mean_over : {"all", "pairs"}
+        Contacts in ⟨k^N⟩ of Eq. 22 (``--mean-over``).
+    full_hessian : bool
+        Add the pre-stress term −(F/r)(I − nn) to K (``--full-hessian``).
+    all_roots : bool
+        All 6N roots in the measured CSVs (``--all-roots``).
+    unit : {"rad/s", "Hz", "kHz", "MHz"}
+        Unit of the measured CSVs (``--unit``); also of ``band`` and ``im_floor``.
+    no_match : bool
+        Skip the damped eigenvectors and the root-mode matching (``--no-match``).
+    xi_nc_modes : str
+        Modes whose ξ_nc is found by continuation: ``"all"`` or comma-separated
+        indices (``--xi-nc-modes``; default none).
+    trajectories : int
+        Mode trajectories in the complex-plane figure (``--trajectories``, ≥ 0).
+    no_figures : bool
+        Write no figures (``--no-figures``).
+    no_progress : bool
+        No progress bars (``--no-progress``; recorded, the caller passes ``progress``).
+    force : bool
+        Replace a non-empty ``out`` granular-dos did not write for this command
+        (``--force``).
+    method : {"auto", "dense", "kpm", "arnoldi"}
+        Route (``--method``; :mod:`simulate.spectrum.large`).
+    band : (float, float) or None
+        Arnoldi: roots with LO ≤ |ω| ≤ HI, in ``unit`` (``--band``).
+    im_floor : float or None
+        Arnoldi: cover only Im ω ≥ this (< 0, in ``unit``; ``--im-floor``).
+    moments, vectors, seed : int
+        KPM Chebyshev moments (even, ≥ 8), random vectors (≥ 2) and their seed.
+    windows, window_roots, workers : int
+        Arnoldi: first-round windows (≥ 1), roots per window (≥ 2), local processes (≥ 1).
+    scheduler : str or None
+        Arnoldi: address of a dask.distributed scheduler.
+    threads : int
+        ``--threads`` (recorded; the command limits the BLAS threads).
+    quiet, verbose : bool
+        ``--quiet`` / ``--verbose`` (recorded; the command acts on them).
+    """
+
+    xi: Sequence[float] | None = None
+    xi_form: str = DEFAULT_XI_UNIT
+    damping: str = "eq22"
+    mean_over: str = "all"
+    full_hessian: bool = False
+    all_roots: bool = False
+    unit: str = "rad/s"
+    no_match: bool = False
+    xi_nc_modes: str = ""
+    trajectories: int = 3
+    no_figures: bool = False
+    no_progress: bool = False
+    force: bool = False
+    method: str = "auto"
+    band: tuple[float, float] | None = None
+    im_floor: float | None = None
+    moments: int = 256
+    vectors: int = 16
+    seed: int = 0
+    windows: int = 4
+    window_roots: int = 40
+    workers: int = 1
+    scheduler: str | None = None
+    threads: int = 1
+    quiet: bool = False
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if self.xi is not None:
+            object.__setattr__(self, "xi", tuple(float(x) for x in self.xi))
+        if self.band is not None:
+            object.__setattr__(self, "band", tuple(float(b) for b in self.band))
+        if self.unit not in KNOWN_UNITS:
+            raise ValueError(f"--unit must be one of {KNOWN_UNITS}, got {self.unit!r}")
+        xis = self.xi_seconds()
+        if self.trajectories < 0:
+            raise ValueError(f"--trajectories must be >= 0, got {self.trajectories}")
+        check_xi_seconds(list(xis), allow_zero=True)
+
+    def xi_seconds(self) -> np.ndarray:
+        """ξ of every level in s (empty without ``xi``).
+
+        Raises
+        ------
+        ValueError
+            ``--xi: ...`` for a value or unit that cannot be converted.
+        """
+        try:
+            return xi_to_seconds(list(self.xi) if self.xi is not None else [], self.xi_form)
+        except ValueError as exc:
+            raise ValueError(f"--xi: {exc}") from None
+
+    def arguments(self, packing_dir: str | Path, out: str | Path) -> dict[str, Any]:
+        """The command's arguments as ``truth.json`` records them (option order, lists).
+
+        Parameters
+        ----------
+        packing_dir, out : path-like
+            PACKING_DIR and ``--out``.
+
+        Returns
+        -------
+        dict
+            ``{"packing": ..., "xi": [...], ..., "out": ..., ..., "verbose": ...}``.
+        """
+        doc: dict[str, Any] = {"packing": str(packing_dir)}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            doc[f.name] = list(v) if isinstance(v, tuple) else v
+            if f.name == "no_progress":
+                doc["out"] = str(out)
+        return doc
+
+
+def critical_damping_warning(counts: Sequence[dict[str, int]], xi_s: Sequence[float],
+                             unit: str) -> str | None:
+    """A warning when every level puts every mode on one side of critical damping.
+
+    Parameters
+    ----------
+    counts : sequence of dict
+        Per level, roots by class (``underdamped``, ``overdamped``; zero roots ignored).
+    xi_s : sequence of float
+        ξ of each level in s.
+    unit : str
+        The ``--xi-unit`` the levels were given in (said in the advice).
+
+    Returns
+    -------
+    str or None
+        The warning, or None when some level has modes on both sides (or the levels
+        differ in side).
+    """
+    under = [int(c.get("underdamped", 0)) for c in counts]
+    over = [int(c.get("overdamped", 0)) for c in counts]
+    if not counts:
+        return None
+    shown = ", ".join(f"{x:.3g}" for x in xi_s)
+    hint = (f" (the levels were read in --xi-unit {unit}: "
+            + ("2*pi*xi in ms" if unit == "2pi-ms" else unit) + ")")
+    if all(o == 0 for o in over):
+        return (f"at every level (xi = {shown} s) every mode is underdamped: no level reaches "
+                "critical damping, so the overdamped branch (Eq. 25) is never exercised"
+                + hint)
+    if all(u == 0 for u in under):
+        return (f"at every level (xi = {shown} s) every mode is overdamped: the circle of "
+                "Eq. 11 has no underdamped mode to fit; did you mean smaller values or "
+                "another --xi-unit?" + hint)
+    return None
+
+
+def parse_modes(spec: str, nonzero: np.ndarray) -> np.ndarray:
+    """The modes of ``--xi-nc-modes`` (``""``: none, ``"all"``: every non-zero mode).
+
+    Parameters
+    ----------
+    spec : str
+        ``"all"`` or comma-separated mode indices.
+    nonzero : ndarray of int
+        Indices of the non-zero modes.
+
+    Returns
+    -------
+    ndarray of int
+
+    Raises
+    ------
+    ValueError
+        Naming ``--xi-nc-modes``.
+    """
+    spec = spec.strip()
+    if not spec:
+        return np.zeros(0, dtype=int)
+    if spec == "all":
+        return nonzero.copy()
+    try:
+        modes = np.array([int(s) for s in spec.split(",") if s.strip()], dtype=int)
+    except ValueError:
+        raise ValueError(f"--xi-nc-modes: {spec!r} is not 'all' or a list of integers") from None
+    bad = [int(m) for m in modes if m not in set(nonzero.tolist())]
+    if bad:
+        raise ValueError(f"--xi-nc-modes: modes {bad[:5]} are near-zero or out of range")
+    return modes
+
+
+def build_spectrum(params: SpectrumParams, packing_dir: str | Path, out: str | Path, *,
+                   progress: bool = True) -> dict:
+    """K, B, the undamped and damped spectra and the truth of a packing, written into ``out``.
+
+    The output folder is checked first and built through a temporary folder that
+    replaces ``out`` only when complete (:func:`invert.common.output.publish`,
+    with ``params.force``); the packing's files are never overwritten.
+
+    Parameters
+    ----------
+    params : SpectrumParams
+        The options.
+    packing_dir : path-like
+        Folder with ``packing.npz`` and ``packing.json`` (a converged packing).
+    out : path-like
+        Output folder: new, empty, or an earlier output of ``simulate spectrum``.
+    progress : bool
+        Show tqdm progress bars.
+
+    Returns
+    -------
+    dict
+        The content of ``truth.json`` (dense route; plus ``critical_damping_warning``
+        when every level is on one side of critical damping, and ``elapsed_s`` in s),
+        or the large route's summary (:func:`simulate.spectrum.large.write_large`).
+
+    Raises
+    ------
+    ValueError
+        Bad options, packing or output folder (the message names the option or file).
+    """
+    xis = params.xi_seconds()
+    folder = Path(packing_dir)
+    pk = Packing.load(folder)
+    pk.require_converged()
+    method = choose_method(params.method, pk.n, params.xi is not None, params.band is not None)
+    if method != "dense":
+        _check_large_params(params, method)
+    else:
+        check_memory(pk.n, f"PACKING_DIR {folder}")
+    arguments = params.arguments(packing_dir, out)
+    out = Path(out)
+    protect = [folder / "packing.npz", folder / "packing.json"]
+    check_out(out, command=COMMAND, force=params.force, protect=protect)
+
+    t0 = time.perf_counter()
+    n, masses, contacts = pk.n, pk.masses, pk.contacts
+    K = stiffness_matrix(contacts, n, full_hessian=params.full_hessian)
+    B = damping_matrix(contacts, n, law=params.damping, mean_over=params.mean_over,
+                       full_hessian=params.full_hessian)
+    if method != "dense":
+        def build_large(tmp: Path) -> dict:
+            save_matrix(tmp / "K.npz", K)
+            save_matrix(tmp / "B.npz", B)
+            doc = _run_large(params, arguments, method, tmp, folder, pk, K, B, xis, progress)
+            doc["elapsed_s"] = time.perf_counter() - t0
+            return doc
+
+        return publish(out, build_large, command=COMMAND, version=__version__,
+                       force=params.force, protect=protect)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        und = undamped(K, masses, B=B, vectors=True)
+    Bt = mass_normalise(B, masses)
+    xi_nc_modes = parse_modes(params.xi_nc_modes, und.nonzero)
+    truth = mode_truth(und, Bt, continuation=xi_nc_modes, K=K, B=B, masses=masses,
+                       progress=progress)
+    solver = DampedSolver.from_matrices(K, B, masses)
+    spectra, matches = [], []
+    for xi in tqdm(xis, desc="damped spectra", unit="xi", leave=False, disable=not progress):
+        spec = solver.solve(float(xi), vectors=not params.no_match)
+        matches.append(None if params.no_match else match_roots(und, spec))
+        spectra.append(spec if params.no_match else replace(spec, vectors=None))
+    effect = prestress_effect(contacts, masses).summary()
+    unit = params.unit
+    quantity = "omega" if unit == "rad/s" else "f"
+
+    static = {
+        "packing": {"path": str(folder.resolve()), "n_spheres": n,
+                    "sha256": {p.name: file_sha256(p) for p in protect},
+                    "rattlers_packing_rule": [int(r) for r in np.flatnonzero(pk.rattlers)]},
+        "matrices": {"K": "K.npz", "B": "B.npz", "order": "x0, y0, z0, x1, ...",
+                     "unit": "N/m", "stiffness": "Eq. 21 k n n"
+                     + (" + pre-stress -(F/r)(I - n n) (pairs; none at walls)"
+                        if params.full_hessian else ""),
+                     "full_hessian": bool(params.full_hessian), "damping_law": params.damping,
+                     "mean_over": params.mean_over,
+                     "kbar": mean_stiffness(contacts, mean_over=params.mean_over)
+                     if params.damping == "eq22" else None},
+        "prestress_effect_on_omega0": {**effect, "meaning": "relative change of ranked omega0 "
+                                       "when -(F/r)(I - n n) is added to K of Eq. 21"},
+        "thresholds": {"zero_rtol_omega0_sq": ZERO_RTOL, "zero_omega_rtol": ZERO_OMEGA_RTOL,
+                       "omega_ref": und.omega_ref, "axis_rtol": AXIS_RTOL,
+                       "null_rtol": NULL_RTOL,
+                       "rules": "zero: omega0^2 <= zero_rtol_omega0_sq * ||Kt||_inf, "
+                                "|omega| <= zero_omega_rtol * omega_ref (omega_ref = "
+                                "||Kt||_inf^1/2); overdamped: |Re w| <= axis_rtol |w|"},
+        "warnings": [str(w.message) for w in caught],
+        "method": "dense",
+        "deflated_problem_size": solver.size,
+        "xi_form_given": params.xi_form, "xi_given": [float(x) for x in params.xi],
+        "measured_csv_unit": unit,
+        "software": {**software_versions(), "simulate": __version__},
+        "arguments": arguments,
+    }
+    side = critical_damping_warning([s.counts() for s in spectra], [s.xi for s in spectra],
+                                    params.xi_form)
+    if side:
+        static["warnings"].append(side)
+
+    def meta(trajs: list) -> dict:
+        return {**static, "trajectories": [
+            {"mode": tr.mode, "omega0": tr.omega0, "xi_nc": tr.xi_nc, "lambda_n": tr.lambda_n,
+             "g_n": tr.g_n} for tr in trajs]}
+
+    def build(tmp: Path) -> dict:
+        save_matrix(tmp / "K.npz", K)
+        save_matrix(tmp / "B.npz", B)
+
+        def write(trajs: list) -> dict:
+            return write_spectrum_files(tmp, spectra=spectra, matches=matches, truth=truth,
+                                        undamped=und, meta=meta(trajs),
+                                        all_roots=params.all_roots, unit=unit,
+                                        quantity=quantity)
+
+        doc = write([])
+        if not params.no_figures:
+            _dos_figure(tmp, und)
+            # the trajectories are the slow part: last, once everything else is written
+            trajs = _trajectories(K, B, masses, und, params.trajectories, progress)
+            if trajs:
+                _merge_trajectories(truth, trajs)
+                doc = write(trajs)
+            _complex_plane_figure(tmp, spectra, trajs)
+        if side:
+            doc["critical_damping_warning"] = side
+        doc["elapsed_s"] = time.perf_counter() - t0
+        return doc
+
+    return publish(out, build, command=COMMAND, version=__version__, force=params.force,
+                   protect=protect)
+
+
+def _check_large_params(params: SpectrumParams, method: str) -> None:
+    """Refuse the options the KPM / Arnoldi routes cannot honour (one clear message)."""
+    asked = [name for name, on in (("--xi-nc-modes", bool(params.xi_nc_modes.strip())),
+                                   ("--all-roots", params.all_roots)) if on]
+    if asked:
+        raise ValueError(f"{', '.join(asked)}: needs the per-mode truth, which --method "
+                         f"{method} does not compute (use --method dense)")
+    for name, val, lo in (("--moments", params.moments, 8), ("--vectors", params.vectors, 2),
+                          ("--windows", params.windows, 1),
+                          ("--window-roots", params.window_roots, 2),
+                          ("--workers", params.workers, 1)):
+        if val < lo:
+            raise ValueError(f"{name} must be >= {lo}, got {val}")
+    if params.moments % 2:
+        raise ValueError(f"--moments must be even, got {params.moments}")
+    if params.band is not None and not (0 < params.band[0] < params.band[1] < np.inf):
+        raise ValueError(f"--band {params.band[0]} {params.band[1]}: need 0 < LO < HI")
+
+
+def _run_large(params: SpectrumParams, arguments: dict, method: str, out: Path, folder: Path,
+               pk: Packing, K, B, xis: np.ndarray, progress: bool) -> dict:
+    """The kpm / arnoldi routes (:mod:`simulate.spectrum.large`)."""
+    unit = params.unit
+    quantity = "omega" if unit == "rad/s" else "f"
+    to_rad = _TO_RAD[unit]
+    band = None if params.band is None else (params.band[0] * to_rad, params.band[1] * to_rad)
+    im_floor = None if params.im_floor is None else params.im_floor * to_rad
+    meta = {"packing": {"path": str(folder.resolve()), "n_spheres": pk.n,
+                        "sha256": {f: file_sha256(folder / f)
+                                   for f in ("packing.npz", "packing.json")}},
+            "matrices": {"K": "K.npz", "B": "B.npz", "order": "x0, y0, z0, x1, ...",
+                         "unit": "N/m", "full_hessian": bool(params.full_hessian),
+                         "damping_law": params.damping, "mean_over": params.mean_over},
+            "band_rad_s": None if band is None else list(band),
+            "xi_form_given": params.xi_form,
+            "xi_given": None if params.xi is None else [float(x) for x in params.xi],
+            "measured_csv_unit": unit,
+            "software": {**software_versions(), "simulate": __version__},
+            "arguments": arguments}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        with make_executor(params.workers, params.scheduler) as ex:
+            doc = write_large(out, K, B, pk.masses, method=method, xis=xis, band=band,
+                              unit=unit, quantity=quantity, n_moments=params.moments,
+                              n_vectors=params.vectors, seed=params.seed,
+                              n_windows=params.windows, window_roots=params.window_roots,
+                              im_floor=im_floor,
+                              ratio=damping_ratio(pk.contacts, params.damping, params.mean_over),
+                              executor=ex, figures=not params.no_figures,
+                              progress=progress, meta={**meta, "warnings": []})
+    if caught:
+        doc["warnings"] = doc.get("warnings", []) + [str(w.message) for w in caught]
+    return doc
+
+
+def _trajectories(K, B, masses, und, n_traj: int, progress: bool) -> list:
+    """Trajectories of ``n_traj`` modes spread over the spectrum (Fig. 1's dashed lines)."""
+    if not n_traj:
+        return []
+    nz = und.nonzero
+    pick = nz[np.unique(np.linspace(0, nz.size - 1, n_traj + 2).round().astype(int))[1:-1]]
+    return trajectories(K, B, masses, modes=[int(m) for m in pick], progress=progress)
+
+
+def _merge_trajectories(truth, trajs) -> None:
+    """Put the continuation ξ_nc and λ_n of the followed modes into the truth table."""
+    tab = truth.table
+    for tr in trajs:
+        if tr.mode is None or not tr.critical:
+            continue
+        row = np.flatnonzero(tab["mode"].to_numpy() == tr.mode)
+        if row.size:
+            tab.loc[row[0], ["xi_nc", "lambda_nc"]] = [tr.xi_nc, tr.lambda_n]
+            tab.loc[row[0], "xi_nc_method"] = "continuation"
+
+
+def _dos_figure(out: Path, und) -> None:
+    # matplotlib (Agg backend) only when figures are drawn: importing this module
+    # must not switch a notebook's backend
+    from simulate.plots.spectrum import dos_figure, save_figure
+
+    save_figure(dos_figure(und.omega0[und.nonzero]), out / "fig_dos.png")
+
+
+def _complex_plane_figure(out: Path, spectra, trajs) -> None:
+    # matplotlib (Agg backend) only when figures are drawn (see _dos_figure)
+    from simulate.plots.spectrum import complex_plane_figure, save_figure
+
+    paths = [tr.path() for tr in trajs]
+    shown = [s.omega[s.measured()] for s in spectra]
+    save_figure(complex_plane_figure(shown, [s.xi for s in spectra], trajectories=paths,
+                                     note=None), out / "fig_complex_plane.png")
