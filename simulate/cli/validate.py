@@ -179,7 +179,7 @@ def params_from_args(args: argparse.Namespace) -> ValidationParams:
     Parameters
     ----------
     args : argparse.Namespace
-        From :func:`get_parser` (``out``, ``force``, ``quiet``, ``threads``,
+        From :func:`get_parser` (``out``, ``force``, ``threads``,
         ``verbose`` are not parameters of the run and are left out).
 
     Returns

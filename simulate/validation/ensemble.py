@@ -275,7 +275,7 @@ def run_member(task: Mapping[str, Any]) -> dict[str, Any]:
     # one packing, no figures, no paper extras (the preset's values are in params already)
     params = dataclasses.replace(ValidationParams(**dict(task["params"])), seed=seed,
                                  no_figures=True, trajectories=0, packings=1, workers=1,
-                                 scheduler=None, paper=False)
+                                 scheduler=None, paper=False, quiet=True)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"granular-dos-member{k}-") as tmp:
         out = str(Path(tmp) / "validation")

@@ -69,8 +69,8 @@ class ValidationParams:
     """Every option of ``granular-dos validate``, with the command line's defaults.
 
     The command line's ``--out`` and ``--force`` are arguments of
-    :func:`simulate.validation.pipeline.run_validation`, ``--quiet`` is its
-    ``progress``; ``--threads``, ``--verbose`` and ``--version`` belong to the
+    :func:`simulate.validation.pipeline.run_validation` (its ``progress`` shows
+    the bars); ``--threads``, ``--verbose`` and ``--version`` belong to the
     command alone.
 
     Attributes
@@ -120,6 +120,9 @@ class ValidationParams:
         Ensemble members K and local processes (``--packings``, ``--workers``, 1).
     scheduler : str or None
         Address of a dask.distributed scheduler (``--scheduler``).
+    quiet : bool
+        ``--quiet``: recorded as the spectrum stage's ``no_progress`` (truth.json);
+        the bars follow ``run_validation``'s ``progress``.
     paper_choices : tuple of str
         The preset's sentences (what it chose and why), set by ``apply_paper_preset``.
     animation_frames : int or None
@@ -149,6 +152,7 @@ class ValidationParams:
     packings: int = 1
     workers: int = 1
     scheduler: str | None = None
+    quiet: bool = False
     paper_choices: tuple[str, ...] = ()
     animation_frames: int | None = None
 

@@ -96,6 +96,7 @@ from simulate.packing.params import PackingParams
 from simulate.packing.result import Packing
 from simulate.packing.settle import settle
 from simulate.plots.validation import make_validation_figures
+from simulate.spectrum.build import SpectrumParams, build_spectrum
 from simulate.spectrum.matrices import load_matrix
 from simulate.spectrum.trajectories import trajectories
 from simulate.validation.compare import DatasetComparison, compare_dataset
@@ -180,14 +181,10 @@ def _settle_packing(params: ValidationParams, folder: Path, progress: bool) -> s
 
 
 def _spectrum(params: ValidationParams, packing_dir: Path, out: Path, progress: bool) -> dict:
-    from simulate.cli import spectrum as cli_spectrum
-
-    argv = [str(packing_dir), "--xi", *[repr(float(x)) for x in params.xi],
-            "--xi-unit", params.xi_form, "--damping", params.damping, "--unit", params.unit,
-            "--no-figures", "--out", str(out)]
-    if not progress:
-        argv.append("--no-progress")
-    return cli_spectrum.run(cli_spectrum.get_parser().parse_args(argv))
+    """The spectrum stage: ``granular-dos simulate spectrum``'s library call into ``out``."""
+    sp = SpectrumParams(xi=params.xi, xi_form=params.xi_form, damping=params.damping,
+                        unit=params.unit, no_figures=True, no_progress=params.quiet)
+    return build_spectrum(sp, packing_dir, out, progress=progress)
 
 
 def _usable_underdamped(ms: Any) -> int:
