@@ -7,6 +7,10 @@ number of spheres, frequencies and damping levels whose arrays a run allocates,
 and the dense 6N × 6N damped eigenproblem of Eq. 23). Each check raises a
 ``ValueError`` whose message starts with the option, so that the commands
 print one line and exit 2; the ``--help`` texts quote the same constants.
+The packing options are checked by
+:func:`simulate.packing.params.check_packing_options` (called by
+:meth:`~simulate.packing.params.PackingParams.from_options`), the spectrum
+options by :class:`simulate.spectrum.build.SpectrumParams`.
 """
 
 from __future__ import annotations
@@ -38,7 +42,8 @@ MAX_FREQUENCY_HZ = 1e9
 MAX_SEED = 2 ** 64 - 1
 
 
-def _finite(option: str, value: Any) -> float:
+def check_finite(option: str, value: Any) -> float:
+    """``value`` as a finite float (raises ValueError naming ``option``)."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -48,49 +53,66 @@ def _finite(option: str, value: Any) -> float:
     return v
 
 
-def _in(option: str, value: Any, lo: float, hi: float, unit: str = "") -> float:
-    v = _finite(option, value)
+def check_in(option: str, value: Any, lo: float, hi: float, unit: str = "") -> float:
+    """``value`` as a float in [lo, hi] (raises ValueError naming ``option`` and ``unit``)."""
+    v = check_finite(option, value)
     if not lo <= v <= hi:
         u = f" {unit}" if unit else ""
         raise ValueError(f"{option}: must be between {lo:g} and {hi:g}{u}, got {value!r}")
     return v
 
 
-def check_packing_options(args: Any) -> None:
+def check_packing_ranges(*, spheres: int, radius: float, polydispersity: float, tol: float,
+                         seed: int, width: float | None = None, length: float | None = None,
+                         height: float | None = None, distribution: str = "uniform",
+                         gravity: float | None = None) -> None:
     """Range checks of the packing options of ``simulate packing`` and ``validate``.
 
     Parameters
     ----------
-    args : argparse.Namespace
-        With ``spheres``, ``radius``, ``width``, ``length``, ``polydispersity``,
-        ``seed``, ``tol`` and optionally ``height``, ``gravity``, ``distribution``.
+    spheres, radius, polydispersity, tol, seed, width, length, height, distribution, gravity
+        The options' values (see
+        :meth:`simulate.packing.params.PackingParams.from_options`; None: not given,
+        not checked).
 
     Raises
     ------
     ValueError
-        Naming the first option out of range.
+        Naming the first option out of range (``--spheres: must be between 1 and ...``).
     """
-    n = args.spheres
-    if not 1 <= n <= MAX_SPHERES:
-        raise ValueError(f"--spheres: must be between 1 and {MAX_SPHERES}, got {n}")
-    r = _in("--radius", args.radius, *RADIUS_RANGE, unit="m")
-    for opt in ("width", "length", "height"):
-        v = getattr(args, opt, None)
+    if not 1 <= spheres <= MAX_SPHERES:
+        raise ValueError(f"--spheres: must be between 1 and {MAX_SPHERES}, got {spheres}")
+    r = check_in("--radius", radius, *RADIUS_RANGE, unit="m")
+    for opt, v in (("width", width), ("length", length), ("height", height)):
         if v is not None:
-            _in(f"--{opt}", v, 2 * r, MAX_SIDE_RADII * r,
-                unit=f"m (2 to {MAX_SIDE_RADII} mean radii)")
-    p = _finite("--polydispersity", args.polydispersity)
-    hi = (1 / math.sqrt(3) - 1e-9 if getattr(args, "distribution", "uniform") == "uniform"
-          else MAX_POLYDISPERSITY)
+            check_in(f"--{opt}", v, 2 * r, MAX_SIDE_RADII * r,
+                     unit=f"m (2 to {MAX_SIDE_RADII} mean radii)")
+    p = check_finite("--polydispersity", polydispersity)
+    hi = 1 / math.sqrt(3) - 1e-9 if distribution == "uniform" else MAX_POLYDISPERSITY
     hi = min(hi, MAX_POLYDISPERSITY)
     if not 0 <= p <= hi:
         raise ValueError(f"--polydispersity: must be between 0 and {hi:.3g}, got "
-                         f"{args.polydispersity!r}")
-    if getattr(args, "gravity", None) is not None:
-        _in("--gravity", args.gravity, *GRAVITY_RANGE, unit="m/s^2")
-    _in("--tol", args.tol, *TOL_RANGE, unit="m g")
-    if not 0 <= args.seed <= MAX_SEED:
-        raise ValueError(f"--seed: must be between 0 and {MAX_SEED}, got {args.seed}")
+                         f"{polydispersity!r}")
+    if gravity is not None:
+        check_in("--gravity", gravity, *GRAVITY_RANGE, unit="m/s^2")
+    check_in("--tol", tol, *TOL_RANGE, unit="m g")
+    if not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"--seed: must be between 0 and {MAX_SEED}, got {seed}")
+
+
+def check_packing_options(args: Any) -> None:
+    """:func:`check_packing_ranges` of an object with the options as attributes.
+
+    Transitional: kept for :mod:`simulate.validation.pipeline` until it calls
+    :func:`check_packing_ranges` or
+    :meth:`simulate.packing.params.PackingParams.from_options`; delete then.
+    """
+    check_packing_ranges(spheres=args.spheres, radius=args.radius,
+                         polydispersity=args.polydispersity, tol=args.tol, seed=args.seed,
+                         width=getattr(args, "width", None), length=getattr(args, "length", None),
+                         height=getattr(args, "height", None),
+                         distribution=getattr(args, "distribution", "uniform"),
+                         gravity=getattr(args, "gravity", None))
 
 
 def check_xi_seconds(xis: Sequence[float], option: str = "--xi", *,

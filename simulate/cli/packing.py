@@ -12,10 +12,15 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-
+from invert import __version__
+from invert.cli_common import (
+    add_standard_options,
+    add_threads_option,
+    exit_status_text,
+    limit_threads,
+    progress_enabled,
+)
 from invert.common.output import (
     OutputError,
     check_out,
@@ -23,25 +28,21 @@ from invert.common.output import (
     one_line_usage_errors,
     publish,
 )
-from simulate.limits import (
-    GRAVITY_RANGE,
-    MAX_SIDE_RADII,
-    MAX_SPHERES,
-    RADIUS_RANGE,
-    TOL_RANGE,
-    check_packing_options,
-)
-from simulate.model.container import Container
-from simulate.model.material import PRESETS, get_material
+from simulate.cli.common import CommandFailed, guarded
+from simulate.limits import GRAVITY_RANGE, MAX_SIDE_RADII, MAX_SPHERES, RADIUS_RANGE, TOL_RANGE
+from simulate.model.material import PRESETS
 from simulate.packing.params import STANDARD_GRAVITY, PackingParams
+from simulate.packing.result import Packing, shallow_bed_note
+from simulate.packing.settle import NotConvergedError, settle
+from simulate.plots.packing import profile_figure, side_view
+
+__all__ = ["COMMAND", "PROG", "get_parser", "main", "params_from_args", "shallow_bed_note"]
 
 PROG = "granular-dos simulate packing"
 
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos simulate packing``."""
-    from invert.cli_common import add_standard_options, add_threads_option, exit_status_text
-
     p = argparse.ArgumentParser(
         prog=PROG,
         description="Settle N frictionless Hertz spheres under gravity in a box with rigid walls"
@@ -88,36 +89,12 @@ def get_parser() -> argparse.ArgumentParser:
     return one_line_usage_errors(p)
 
 
-def shallow_bed_note(packing: Any) -> str:
-    """A warning when most spheres are rattlers (a bed about one layer deep), else "".
-
-    Parameters
-    ----------
-    packing : simulate.packing.result.Packing
-        A settled packing.
-
-    Returns
-    -------
-    str
-        The note (rattler count, bed depth in mean diameters, what to change), or
-        "" when at most half of the spheres are rattlers.
-    """
-    n_rat = int(packing.rattlers.sum())
-    if 2 * n_rat <= packing.n:
-        return ""
-    r = packing.radii
-    depth = float(np.max(packing.positions[:, 2] + r)) / (2.0 * float(r.mean()))
-    why = ", too shallow to jam," if depth < 2.0 else ""
-    return (f"{n_rat} of {packing.n} spheres are rattlers (fewer than 3 contacts): the bed is "
-            f"{depth:.1f} mean diameters deep{why} and their modes are near-zero; more "
-            "spheres or a narrower box (--width, --length) give a deeper bed")
-
-
-def _fail(message: str) -> int:
-    from invert.common.text import error_line
-
-    sys.stderr.write(f"{PROG}: error: {error_line(message)}\n")
-    return 2
+def params_from_args(args: argparse.Namespace) -> PackingParams:
+    """The :class:`PackingParams` of parsed arguments (raises ValueError naming an option)."""
+    return PackingParams.from_options(
+        spheres=args.spheres, material=args.material, radius=args.radius, width=args.width,
+        length=args.length, height=args.height, polydispersity=args.polydispersity,
+        distribution=args.distribution, gravity=args.gravity, seed=args.seed, tol=args.tol)
 
 
 #: The command recorded in the output folder's marker (:mod:`invert.common.output`).
@@ -145,52 +122,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     out = Path(args.out)
     try:
-        check_packing_options(args)
-        check_out(out, command=COMMAND, force=args.force)
-    except ValueError as exc:       # OutputError included
-        return _fail(str(exc))
-    try:
-        side = 20.0 * args.radius if args.radius > 0 else 1.0
-        container = Container(args.width if args.width is not None else side,
-                              args.length if args.length is not None else side, args.height)
-        params = PackingParams(
-            n_spheres=args.spheres, radius=args.radius, container=container,
-            material=get_material(args.material), polydispersity=args.polydispersity,
-            size_distribution=args.distribution, gravity=args.gravity, seed=args.seed,
-            tol=args.tol)
-    except ValueError as exc:
-        return _fail(str(exc))
+        params = guarded(PROG, lambda: params_from_args(args), last_resort=False)
+        guarded(PROG, lambda: check_out(out, command=COMMAND, force=args.force),
+                last_resort=False)
 
-    from invert.cli_common import limit_threads, progress_enabled
-    from simulate.packing.settle import NotConvergedError, settle
-    from simulate.plots.packing import profile_figure, side_view
+        def work() -> Packing:
+            with limit_threads(args.threads):
+                try:
+                    return settle(params, progress=progress_enabled(args.quiet))
+                except NotConvergedError as exc:
+                    sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
+                    raise CommandFailed(1) from None
 
-    try:
-        with limit_threads(args.threads):
-            packing = settle(params, progress=progress_enabled(args.quiet))
-    except NotConvergedError as exc:
-        sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
-        return 1
-    except ValueError as exc:
-        return _fail(str(exc))
-    except (ArithmeticError, MemoryError, RuntimeError) as exc:   # one line, no traceback
-        from invert.common.text import error_line
+        packing = guarded(PROG, work, usage=(ValueError,), suffix="; nothing written",
+                          last_resort=False)
 
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}; nothing "
-                         "written\n")
-        return 1
+        def build(tmp: Path) -> None:
+            packing.write_files(tmp)
+            side_view(packing, tmp / "side_view.png")
+            profile_figure(packing, tmp / "profiles.png")
 
-    def build(tmp: Path) -> None:
-        packing.write_files(tmp)
-        side_view(packing, tmp / "side_view.png")
-        profile_figure(packing, tmp / "profiles.png")
-
-    import simulate
-
-    try:
-        publish(out, build, command=COMMAND, version=simulate.__version__, force=args.force)
-    except OutputError as exc:
-        return _fail(str(exc))
+        guarded(PROG, lambda: publish(out, build, command=COMMAND, version=__version__,
+                                      force=args.force),
+                usage=(OutputError,), last_resort=False)
+    except CommandFailed as exc:
+        return exc.status
     counts = packing.contact_counts()
     t = packing.timing["seconds"]
     note = shallow_bed_note(packing)

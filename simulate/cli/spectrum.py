@@ -26,8 +26,6 @@ import sys
 from collections.abc import Sequence
 from dataclasses import fields
 
-import numpy as np
-
 from invert.cli_common import (
     add_standard_options,
     add_threads_option,
@@ -37,7 +35,7 @@ from invert.cli_common import (
     progress_enabled,
 )
 from invert.common.output import interruptible, one_line_usage_errors
-from invert.common.text import error_line
+from simulate.cli.common import USAGE_ERRORS, CommandFailed, guarded
 from simulate.spectrum.build import COMMAND, KNOWN_UNITS, SpectrumParams, build_spectrum
 
 __all__ = ["COMMAND", "KNOWN_UNITS", "PROG", "get_parser", "main", "params_from_args", "run"]
@@ -154,30 +152,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
-    prog = PROG
     parser = get_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    try:
+    def work() -> dict:
         with limit_threads(args.threads):
-            doc = run(args)
-    except (ValueError, OSError, KeyError) as exc:          # KeyError: malformed packing.json
-        msg = error_line(exc)
-        sys.stderr.write(f"{PROG}: error: {msg}\n")
-        return 2
-    except (MemoryError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
-        return 1
-    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
-        if args.verbose:
-            raise
-        sys.stderr.write(f"{prog}: failed: {type(exc).__name__}: {error_line(exc)} (run with "
-                         "--verbose for details)\n")
-        return 1
+            return run(args)
+
+    try:
+        # KeyError: a malformed packing.json
+        doc = guarded(PROG, work, verbose=args.verbose, usage=(*USAGE_ERRORS, KeyError))
+    except CommandFailed as exc:
+        return exc.status
     if doc.get("critical_damping_warning"):
-        sys.stderr.write(f"{prog}: warning: {doc['critical_damping_warning']}\n")
+        sys.stderr.write(f"{PROG}: warning: {doc['critical_damping_warning']}\n")
     if args.quiet:
         return 0
     if not args.no_progress and doc.get("method", "dense") == "dense":

@@ -12,8 +12,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from simulate.limits import check_packing_ranges
 from simulate.model.container import Container
-from simulate.model.material import PRESETS, Material
+from simulate.model.material import PRESETS, Material, get_material
 from simulate.packing.placement import SIZE_DISTRIBUTIONS
 
 #: standard gravity in m/s² (CGPM 1901)
@@ -120,6 +121,60 @@ class PackingParams:
         rmax = self.radius * self.max_radius_factor
         volume = self.n_spheres * 4.0 / 3.0 * math.pi * self.radius ** 3 * self.volume_factor
         self.container.check_spheres(rmax, volume, monodisperse=self.polydispersity == 0)
+
+    @classmethod
+    def from_options(cls, *, spheres: int = 314, material: str = "glass", radius: float = 1e-3,
+                     width: float | None = None, length: float | None = None,
+                     height: float | None = None, polydispersity: float = 0.0,
+                     distribution: str = "uniform", gravity: float = STANDARD_GRAVITY,
+                     seed: int = 1, tol: float = 1e-10) -> PackingParams:
+        """The parameters of ``granular-dos simulate packing``'s options, range-checked first.
+
+        The options' limits (:mod:`simulate.limits`) are checked before the
+        parameters are built, so that a value out of range is named by its option.
+
+        Parameters
+        ----------
+        spheres : int
+            Number of spheres N, 1 to :data:`~simulate.limits.MAX_SPHERES` (``--spheres``).
+        material : str
+            Preset name (``--material``; :data:`simulate.model.material.PRESETS`).
+        radius : float
+            Mean radius in m (``--radius``).
+        width, length : float, optional
+            Wall distance and periodic length in m (default 20 mean radii each).
+        height : float, optional
+            Depth of the cup in m, only checked against the spheres' volume.
+        polydispersity : float
+            Relative standard deviation of the radii (``--polydispersity``).
+        distribution : {"uniform", "lognormal"}
+            Radius distribution (``--distribution``).
+        gravity : float
+            g in m/s² (``--gravity``).
+        seed : int
+            Random seed (``--seed``).
+        tol : float
+            Force tolerance in units of m_i g (``--tol``).
+
+        Returns
+        -------
+        PackingParams
+
+        Raises
+        ------
+        ValueError
+            Starting with the option out of range (``--radius: must be between ...``),
+            or the container/parameter check that failed.
+        """
+        check_packing_ranges(spheres=spheres, radius=radius, width=width, length=length,
+                             height=height, polydispersity=polydispersity,
+                             distribution=distribution, gravity=gravity, tol=tol, seed=seed)
+        side = 20.0 * radius if radius > 0 else 1.0
+        container = Container(width if width is not None else side,
+                              length if length is not None else side, height)
+        return cls(n_spheres=spheres, radius=radius, container=container,
+                   material=get_material(material), polydispersity=polydispersity,
+                   size_distribution=distribution, gravity=gravity, seed=seed, tol=tol)
 
     @property
     def fire_step_limit(self) -> int:

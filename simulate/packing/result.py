@@ -469,6 +469,31 @@ class Packing:
         return pk
 
 
+def shallow_bed_note(packing: Packing) -> str:
+    """A warning when most spheres are rattlers (a bed about one layer deep), else "".
+
+    Parameters
+    ----------
+    packing : Packing
+        A settled packing.
+
+    Returns
+    -------
+    str
+        The note (rattler count, bed depth in mean diameters, what to change), or
+        "" when at most half of the spheres are rattlers.
+    """
+    n_rat = int(packing.rattlers.sum())
+    if 2 * n_rat <= packing.n:
+        return ""
+    r = packing.radii
+    depth = float(np.max(packing.positions[:, 2] + r)) / (2.0 * float(r.mean()))
+    why = ", too shallow to jam," if depth < 2.0 else ""
+    return (f"{n_rat} of {packing.n} spheres are rattlers (fewer than 3 contacts): the bed is "
+            f"{depth:.1f} mean diameters deep{why} and their modes are near-zero; more "
+            "spheres or a narrower box (--width, --length) give a deeper bed")
+
+
 def software_versions() -> dict:
     """Versions of Python, numpy, scipy and granular-dos."""
     import scipy
