@@ -20,6 +20,7 @@ from invert import analysis as an
 from invert.dos import ks_distance
 from invert.modes import ModeSet
 from simulate.validation import heavy_damping as hd
+from simulate.validation.report import report_blocks
 
 
 def eq9_roots(omega0: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -140,7 +141,7 @@ def test_one_row_per_estimator_and_a_failing_estimator_is_recorded(proportional_
     assert h["collapse"]["recommended"]["ks"] == 0.0
     assert h["targets"]["all_pass"] is True
     assert h["targets"]["collapse"]["criterion"] == "absolute"
-    blocks = hd.report_blocks(h)
+    blocks = report_blocks(h)
     tables = [b for b in blocks if b[0] == "table"]
     assert len(tables[0][2]) == len(names) + 2            # estimators, baseline, oracle
 
@@ -170,7 +171,7 @@ def test_a_recommendation_outside_the_measured_names_gets_its_own_row(proportion
     assert list(rows["method"]) == ["auto (robust)", "wls", "baseline", "oracle"]
     assert list(rows["recommended"]) == [True, False, False, False]
     assert rows["oracle_gap"].iloc[0] == h["levels"][0]["oracle_gap"]
-    md_rows = [b for b in hd.report_blocks(h) if b[0] == "table"][0][2]
+    md_rows = [b for b in report_blocks(h) if b[0] == "table"][0][2]
     assert md_rows[0][0] == "auto → robust"
 
 

@@ -11,6 +11,7 @@ files (``inversion/modes.csv``).
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import json
 import math
@@ -23,7 +24,8 @@ import pytest
 
 from simulate.cli import validate
 from simulate.validation import compare, pipeline
-from simulate.validation.params import PAPER_TWO_PI_XI_MS
+from simulate.validation.params import PAPER_TWO_PI_XI_MS, ParameterError, ValidationParams
+from simulate.validation.pipeline import ValidationResult, run_validation
 
 TWO_PI_XI_PROP = (0.0008, 0.08, 0.8)       # ms; the last has overdamped modes
 TWO_PI_XI_EQ22 = (0.0008, 0.008, 0.08)
@@ -154,6 +156,76 @@ def test_proportional_recovers_xi_omega0_and_zero_deviation(proportional_run, pa
     # the most damped level really exercises Eq. 25
     last = doc["datasets"][-1]["counts"]
     assert last["overdamped_minus"] > 0 and last["overdamped_plus"] == last["overdamped_minus"]
+
+
+def without_timings(obj):
+    """``obj`` without its wall times (keys ``timing_s`` and ``seconds``, in s)."""
+    if isinstance(obj, dict):
+        return {k: without_timings(v) for k, v in obj.items()
+                if k not in ("timing_s", "seconds")}
+    if isinstance(obj, list):
+        return [without_timings(v) for v in obj]
+    return obj
+
+
+def test_run_validation_from_python(proportional_run, packing_dir, tmp_path):
+    """The library call: B = K recovers the given ξ and the eigh ω0; the command is a thin layer."""
+    params = ValidationParams(packing=str(packing_dir), damping="proportional",
+                              xi=TWO_PI_XI_PROP, xi_form="2pi-ms", n_boot=0, no_figures=True,
+                              quiet=True)
+    out = tmp_path / "lib"
+    result = run_validation(params, out, progress=False)
+    assert isinstance(result, ValidationResult) and result.out == out
+    truth = Truth(packing_dir, "proportional")
+    assert list(result.datasets) == ["xi0", "xi1", "xi2"]
+    for comp, tp in zip(result.comparisons, TWO_PI_XI_PROP, strict=True):
+        assert comp.xi_true == pytest.approx(xi_s(tp), rel=1e-12)
+        assert comp.summary["xi"]["recovered"] == pytest.approx(xi_s(tp), rel=1e-8)
+        w0 = np.sort(comp.rows.loc[comp.rows["counted"], "omega0"].to_numpy())
+        np.testing.assert_allclose(w0, truth.omega0, rtol=1e-8)
+    np.testing.assert_allclose(np.sort(result.truth["omega0"]), truth.omega0, rtol=1e-8)
+    doc = result.to_json()
+    assert json.loads((out / "validation.json").read_text()) == doc
+    # the same numbers as the command line's run of the same options (timings aside)
+    cli = json.loads((proportional_run / "validation.json").read_text())
+    assert without_timings(doc) == without_timings(cli)
+
+
+def test_validation_params_defaults_are_the_command_lines():
+    p = validate.get_parser()
+    args = p.parse_args(["--out", "o"])
+    defaults = ValidationParams()
+    fields = {f.name for f in dataclasses.fields(ValidationParams)}
+    shared = fields & set(vars(args))
+    assert shared >= {"spheres", "radius", "xi", "xi_form", "damping", "unit", "estimator",
+                      "n_boot", "trajectories", "poles_freq", "packings", "quiet"}
+    for name in shared:
+        got, want = getattr(defaults, name), getattr(args, name)
+        assert (list(got) if isinstance(got, tuple) else got) == want, name
+    assert validate.params_from_args(args) == defaults
+
+
+@pytest.mark.parametrize("kw, option, words", [
+    ({"xi": (-1.0,)}, "--xi", "finite and > 0"),
+    ({"xi": (0.1, 0.1)}, "--xi", "distinct"),
+    ({"spheres": 1}, "--spheres", ">= 2"),
+    ({"radius": 5.0}, "--radius", "between"),
+    ({"n_boot": -1}, "--n-boot", ">= 0"),
+    ({"estimator": "nope"}, "--estimator", "invalid choice"),
+    ({"poles_noise": (2.0,)}, "--poles-noise", "(0, 1)"),
+    ({"packing": "/nonexistent/pk"}, "PACKING_DIR", "no packing.npz"),
+])
+def test_validation_params_check_names_the_option(kw, option, words):
+    with pytest.raises(ParameterError, match=re.escape(words)) as err:
+        ValidationParams(**kw).check()
+    assert err.value.option == option and str(err.value).startswith(option)
+    assert isinstance(err.value, ValueError)
+
+
+def test_run_validation_refuses_an_ensemble(tmp_path):
+    with pytest.raises(ValueError, match="run_ensemble"):
+        run_validation(ValidationParams(packings=2), tmp_path / "o", progress=False)
+    assert not (tmp_path / "o").exists()
 
 
 def test_proportional_csvs_are_what_a_user_reads(proportional_run):

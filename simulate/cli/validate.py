@@ -22,8 +22,6 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
 from invert.analysis import ESTIMATOR_CHOICES
 from invert.cli_common import (
     add_standard_options,
@@ -34,13 +32,13 @@ from invert.cli_common import (
     progress_enabled,
 )
 from invert.common.output import interruptible, one_line_usage_errors
-from invert.common.text import error_line
+from simulate.cli.common import CommandFailed, guarded
 from simulate.model.material import PRESETS
 from simulate.packing.settle import NotConvergedError
 from simulate.validation.ensemble import run_ensemble
 from simulate.validation.paper import apply_paper_preset
 from simulate.validation.params import CSV_UNITS, PAPER_TWO_PI_XI_MS, ValidationParams
-from simulate.validation.pipeline import run_validation
+from simulate.validation.pipeline import ValidationResult, run_validation
 
 PROG = "granular-dos validate"
 _FIELDS = {f.name for f in dataclasses.fields(ValidationParams)}
@@ -240,7 +238,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        0 success, 2 bad input (one-line message), 1 packing not converged.
+        0 success, 2 bad input (one-line message), 1 packing not converged or another
+        failure.
     """
     parser = get_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -248,44 +247,43 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    try:
+    try:        # --threads < 0 is a usage error; anything unexpected: the last line of defence
         with limit_threads(args.threads):
-            return _main(args, parser, argv)
-    except ValueError as exc:            # --threads < 0
-        sys.stderr.write(f"{PROG}: error: {exc}\n")
-        return 2
-    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
-        if args.verbose:
-            raise
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)} (run with "
-                         "--verbose for details)\n")
-        return 1
+            return guarded(PROG, lambda: _main(args, parser, argv), verbose=args.verbose,
+                           usage=(ValueError,))
+    except CommandFailed as exc:
+        return exc.status
 
 
-def _main(args: argparse.Namespace, parser: argparse.ArgumentParser, argv: list[str]) -> int:
-    progress = progress_enabled(bool(args.quiet))
+def _run(args: argparse.Namespace, parser: argparse.ArgumentParser, argv: list[str],
+         progress: bool) -> ValidationResult | None:
+    """Options → parameters → the library call; None for an ensemble (its folder written)."""
     try:
         params = params_from_args(args)
         if params.paper:
             params = apply_paper_preset(params, explicit_dests(parser, argv))
         if params.is_ensemble:
             run_ensemble(params, args.out, force=args.force, progress=progress)
-            if not args.quiet:
-                sys.stdout.write(f"wrote {args.out}\n")
-            return 0
+            return None
         if params.workers > 1 and not args.quiet:
             sys.stderr.write(f"{PROG}: note: --workers {params.workers} has no effect on a "
                              "single packing (--packings 1); it runs in this process\n")
-        run = run_validation(params, args.out, force=args.force, progress=progress)
+        return run_validation(params, args.out, force=args.force, progress=progress)
     except NotConvergedError as exc:
         sys.stderr.write(f"{PROG}: {exc}; nothing written\n")
-        return 1
-    except (ValueError, OSError) as exc:
-        sys.stderr.write(f"{PROG}: error: {error_line(exc)}\n")
-        return 2
-    except (MemoryError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
-        return 1
+        raise CommandFailed(1) from None
+
+
+def _main(args: argparse.Namespace, parser: argparse.ArgumentParser, argv: list[str]) -> int:
+    progress = progress_enabled(bool(args.quiet))
+    try:
+        run = guarded(PROG, lambda: _run(args, parser, argv, progress), last_resort=False)
+    except CommandFailed as exc:
+        return exc.status
+    if run is None:
+        if not args.quiet:
+            sys.stdout.write(f"wrote {args.out}\n")
+        return 0
     result = run.to_json()
     if not args.quiet:
         for note in run.notes:

@@ -18,7 +18,7 @@ import numpy as np
 
 from invert.analysis import ESTIMATOR_CHOICES
 from invert.xi_units import DEFAULT_XI_UNIT, XI_UNITS
-from simulate.limits import check_packing_options, check_xi_seconds
+from simulate.limits import check_packing_ranges, check_xi_seconds
 from simulate.model.material import PRESETS
 from simulate.spectrum.solvers import xi_to_seconds
 
@@ -204,7 +204,9 @@ class ValidationParams:
         if self.spheres < 2:
             raise ParameterError("--spheres", f"--spheres must be >= 2, got {self.spheres}")
         if self.packing is None:
-            _named(check_packing_options, self)
+            _named(check_packing_ranges, spheres=self.spheres, radius=self.radius,
+                   width=self.width, length=self.length, polydispersity=self.polydispersity,
+                   tol=self.tol, seed=self.seed)
         bad = [x for x in self.xi if not (math.isfinite(x) and x > 0)]
         if bad:
             raise ParameterError("--xi", f"--xi values must be finite and > 0, got {bad[0]!r}")
@@ -245,10 +247,10 @@ class ValidationParams:
             raise ParameterError("--seed", f"--seed must be an integer >= 0, got {seed!r}")
 
 
-def _named(check, *args) -> None:
+def _named(check, *args, **kwargs) -> None:
     """Run a check of :mod:`simulate.limits`; its ValueError becomes a ParameterError."""
     try:
-        check(*args)
+        check(*args, **kwargs)
     except ParameterError:
         raise
     except ValueError as exc:

@@ -89,11 +89,8 @@ from invert.common.output import check_out, publish
 from invert.io import read_modes
 from invert.modes import classify
 from invert.report import DOS_COLUMNS, MODES_COLUMNS, file_sha256, table_csv, write_text
-from simulate.cli.packing import shallow_bed_note
-from simulate.model.container import Container
-from simulate.model.material import get_material
 from simulate.packing.params import PackingParams
-from simulate.packing.result import Packing
+from simulate.packing.result import Packing, shallow_bed_note
 from simulate.packing.settle import settle
 from simulate.plots.validation import make_validation_figures
 from simulate.spectrum.build import SpectrumParams, build_spectrum
@@ -168,12 +165,10 @@ class ValidationResult:
 
 def _settle_packing(params: ValidationParams, folder: Path, progress: bool) -> str:
     """Settle the run's packing into ``folder``; the shallow-bed note ('' when none)."""
-    side = 20.0 * params.radius if params.radius > 0 else 1.0
-    container = Container(params.width if params.width is not None else side,
-                          params.length if params.length is not None else side)
-    pp = PackingParams(n_spheres=params.spheres, radius=params.radius, container=container,
-                       material=get_material(params.material),
-                       polydispersity=params.polydispersity, seed=params.seed, tol=params.tol)
+    pp = PackingParams.from_options(spheres=params.spheres, material=params.material,
+                                    radius=params.radius, width=params.width,
+                                    length=params.length, polydispersity=params.polydispersity,
+                                    seed=params.seed, tol=params.tol)
     packing = settle(pp, progress=progress)
     folder.mkdir()
     packing.write_files(folder)
