@@ -617,7 +617,7 @@ def heavy_damping_measures(analysis: Any, levels: Mapping[str, float], true_omeg
     span = o.get("span", ORACLE_SPAN)
     return {
         "definitions": {
-            "distances": "KS and L1 (simulate.validation.pipeline.l1_distance) of the counted "
+            "distances": "KS and L1 (simulate.validation.compare.l1_distance) of the counted "
                          "total omega0 "
                          "of each method against every true nonzero omega0",
             "estimators": "analyze(level, estimator=name) for every name of "
