@@ -21,8 +21,8 @@ from invert.cli_common import (
     limit_threads,
     progress_enabled,
 )
+from invert.common.errors import OutputError
 from invert.common.output import (
-    OutputError,
     check_out,
     interruptible,
     one_line_usage_errors,

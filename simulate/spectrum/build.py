@@ -24,9 +24,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from invert import __version__
+from invert.common.files import file_sha256
 from invert.common.output import check_out, publish
-from invert.report import file_sha256
-from invert.xi_units import DEFAULT_XI_UNIT
+from invert.common.units import DEFAULT_XI_UNIT
 from simulate.limits import check_memory, check_xi_seconds
 from simulate.packing.result import Packing, software_versions
 from simulate.spectrum.large import choose_method, damping_ratio, write_large

@@ -49,9 +49,10 @@ from typing import Any
 import numpy as np
 
 import simulate
-from invert.analysis import jsonable
+from invert.common.files import write_bytes, write_text
+from invert.common.jsonio import jsonable
 from invert.common.output import check_out, publish
-from invert.report import _html_table, _md_table, fmt, write_bytes, write_text
+from invert.common.render import CSS_PLAIN, fmt, html_table, md_table
 from simulate.packing.settle import NotConvergedError
 from simulate.plots.ensemble import ensemble_figure
 from simulate.validation.executor import make_executor
@@ -501,18 +502,13 @@ def render_markdown(result: Mapping[str, Any]) -> str:
     out = ["# Validation ensemble: K packings × the ξ list", ""]
     for p in _intro(result):
         out += [p, ""]
-    out += ["## Members", "", _md_table(*_member_rows(result)), ""]
+    out += ["## Members", "", md_table(*_member_rows(result)), ""]
     defs = result["statistics"]["definitions"]
     for lev in result["statistics"]["levels"]:
         out += [f"## 2πξ = {lev['two_pi_xi_ms']:.4g} ms ({lev['name']}, ξ = "
-                f"{lev['xi_true']:.4g} s)", "", _md_table(*_level_rows(lev, defs)), ""]
+                f"{lev['xi_true']:.4g} s)", "", md_table(*_level_rows(lev, defs)), ""]
     out += ["## Figure", "", f"![fig_ensemble]({result['files']['figure']})", ""]
     return "\n".join(out)
-
-
-_CSS = """body{font-family:sans-serif;max-width:70rem;margin:1rem auto;padding:0 1rem}
-table{border-collapse:collapse;margin:.5rem 0}td,th{border:1px solid #bbb;padding:.2rem .5rem}
-th{background:#eee}img{max-width:100%}.bad{color:#a00}"""
 
 
 def render_html(result: Mapping[str, Any], png: bytes) -> str:
@@ -532,18 +528,18 @@ def render_html(result: Mapping[str, Any], png: bytes) -> str:
     """
     esc = html.escape
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-             "<title>granular-dos validation ensemble</title>", f"<style>{_CSS}</style>",
+             "<title>granular-dos validation ensemble</title>", f"<style>{CSS_PLAIN}</style>",
              "</head><body>", "<h1>Validation ensemble: K packings × the ξ list</h1>"]
     parts += [f"<p>{esc(p)}</p>" for p in _intro(result)]
     if result["failed"]:
         parts.append('<p class="bad">Failed members (left out of the statistics): '
                      + esc("; ".join(f"{f['k']} (seed {f['seed']}): {f['message']}"
                                      for f in result["failed"])) + "</p>")
-    parts += ["<h2>Members</h2>", _html_table(*_member_rows(result))]
+    parts += ["<h2>Members</h2>", html_table(*_member_rows(result))]
     defs = result["statistics"]["definitions"]
     for lev in result["statistics"]["levels"]:
         parts += [f"<h2>2πξ = {lev['two_pi_xi_ms']:.4g} ms ({esc(lev['name'])}, ξ = "
-                  f"{lev['xi_true']:.4g} s)</h2>", _html_table(*_level_rows(lev, defs))]
+                  f"{lev['xi_true']:.4g} s)</h2>", html_table(*_level_rows(lev, defs))]
     b64 = base64.b64encode(png).decode("ascii")
     parts += ["<h2>Figure</h2>",
               f'<figure><img alt="fig_ensemble" src="data:image/png;base64,{b64}">'

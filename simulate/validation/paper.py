@@ -48,6 +48,7 @@ import numpy as np
 import pandas as pd
 
 from invert.analysis import analyze
+from invert.common.units import KHZ
 from invert.dos import collapse, ks_distance
 from invert.io import read_modes
 from invert.report import read_modes_table
@@ -55,8 +56,6 @@ from simulate.files import read_packing_npz
 from simulate.plots.animation import damped_frames, paper_xi_grid, render_animation
 from simulate.spectrum.matrices import load_matrix
 from simulate.validation.params import PAPER_TWO_PI_XI_MS, ValidationParams
-
-KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
 
 #: The paper's number of spheres (Sec. III): 1884 = 6N complex frequencies.
 PAPER_SPHERES = 314

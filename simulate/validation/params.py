@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from invert.analysis import ESTIMATOR_CHOICES
-from invert.xi_units import DEFAULT_XI_UNIT, XI_UNITS
+from invert.common.units import DEFAULT_XI_UNIT, XI_UNITS
 from simulate.limits import check_packing_ranges, check_xi_seconds
 from simulate.model.material import PRESETS
 from simulate.spectrum.solvers import xi_to_seconds
@@ -96,7 +96,7 @@ class ValidationParams:
     xi : tuple of float
         Damping levels in ``xi_form`` (``--xi``; default the paper's 2πξ in ms).
     xi_form : str
-        Unit of ``xi`` (``--xi-unit``, ``2pi-ms``; :data:`invert.xi_units.XI_UNITS`).
+        Unit of ``xi`` (``--xi-unit``, ``2pi-ms``; :data:`invert.common.units.XI_UNITS`).
     damping : str
         ``eq22`` (B of Eq. 22) or ``proportional`` (B = K) (``--damping``).
     unit : str

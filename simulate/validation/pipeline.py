@@ -83,12 +83,14 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 import simulate
-from invert.analysis import Analysis, analyze, jsonable
+from invert.analysis import Analysis, analyze
 from invert.circle import MIN_MODES
+from invert.common.files import file_sha256, write_text
+from invert.common.jsonio import jsonable
 from invert.common.output import check_out, publish
 from invert.io import read_modes
 from invert.modes import classify
-from invert.report import DOS_COLUMNS, MODES_COLUMNS, file_sha256, table_csv, write_text
+from invert.report import DOS_COLUMNS, MODES_COLUMNS, table_csv
 from simulate.packing.params import PackingParams
 from simulate.packing.result import Packing, shallow_bed_note
 from simulate.packing.settle import settle

@@ -19,7 +19,7 @@ file and the self-contained HTML page hold the same tables:
 
 Numbers are shown as the paper does: f in kHz, 2πξ in ms (validation.json
 holds SI). The HTML embeds every PNG figure as a base64 data URI (no external
-resource), reusing :func:`invert.report._html_table` and :func:`invert.report.fmt`.
+resource), reusing :func:`invert.common.render.html_table` and :func:`invert.common.render.fmt`.
 """
 
 from __future__ import annotations
@@ -34,11 +34,11 @@ from typing import Any
 
 import numpy as np
 
-from invert.report import _CSS, _html_table, _md_table, fmt
+from invert.common.render import CSS, fmt, html_table, md_table
+from invert.common.units import KHZ
 from simulate.validation.compare import get_path
 from simulate.validation.heavy_damping import TARGETS
 
-KHZ = 2.0 * np.pi * 1e3  # rad/s per kHz of cyclic frequency
 MS = 2e3 * np.pi          # 2πξ in ms per ξ in s
 
 #: What every figure of a validation run shows (file stem → caption).
@@ -530,7 +530,7 @@ def render_markdown(result: Mapping[str, Any]) -> str:
         elif kind == "p":
             out += [b[1], ""]
         elif kind == "table":
-            out += [_md_table(b[1], b[2]), ""]
+            out += [md_table(b[1], b[2]), ""]
         elif kind == "list":
             out += [f"- {x}" for x in b[1]] + [""]
         elif kind == "figures":
@@ -566,7 +566,7 @@ def render_html(result: Mapping[str, Any], folder: str | Path | None = None) -> 
     esc = html.escape
     sw = result.get("software") or {}
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-             "<title>granular-dos validation</title>", f"<style>{_CSS}{_CSS_EXTRA}</style>",
+             "<title>granular-dos validation</title>", f"<style>{CSS}{_CSS_EXTRA}</style>",
              "</head><body>"]
     first = True
     for b in blocks(result):
@@ -583,7 +583,7 @@ def render_html(result: Mapping[str, Any], folder: str | Path | None = None) -> 
         elif kind == "p":
             parts.append(f"<p>{_inline(b[1])}</p>")
         elif kind == "table":
-            parts.append(_html_table(b[1], b[2]))
+            parts.append(html_table(b[1], b[2]))
         elif kind == "list":
             parts.append("<ul>" + "".join(f"<li>{_inline(x)}</li>" for x in b[1]) + "</ul>")
         elif kind == "figures":
