@@ -122,6 +122,7 @@ def test_one_row_per_estimator_and_a_failing_estimator_is_recorded(proportional_
                                                                    monkeypatch):
     modes, w0, xi = proportional_level
     monkeypatch.setattr(an, "ESTIMATOR_CHOICES", (*an.ESTIMATOR_CHOICES, "nonesuch"))
+    monkeypatch.setattr(hd, "ESTIMATOR_CHOICES", an.ESTIMATOR_CHOICES)   # its own reference
     two = ModeSet.from_omega(np.concatenate([modes.omega, modes.omega]),
                              dataset=np.repeat(["a", "b"], len(modes)))
     result = an.analyze(two, xi=xi, n_boot=0)

@@ -48,11 +48,11 @@ from typing import Any
 
 import numpy as np
 
-import simulate
 from invert.common.files import write_bytes, write_text
 from invert.common.jsonio import jsonable
 from invert.common.output import check_out, publish
 from invert.common.render import CSS_PLAIN, fmt, html_table, md_table
+from invert.common.versions import __version__
 from simulate.packing.settle import NotConvergedError
 from simulate.plots.ensemble import ensemble_figure
 from simulate.validation.executor import make_executor
@@ -422,7 +422,7 @@ def _write(params: ValidationParams, out: str | os.PathLike, force: bool, result
         write_bytes(tmp / "ensemble.html", render_html(result, png).encode("utf-8"))
 
     # checked again (the folder may have appeared while the members ran)
-    publish(out, build, command=COMMAND, version=simulate.__version__, force=force,
+    publish(out, build, command=COMMAND, version=__version__, force=force,
             protect=params.input_files())
 
 

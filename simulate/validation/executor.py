@@ -303,27 +303,10 @@ class DaskExecutor:
             progress: bool = True) -> list:
         """Apply ``fn`` to every item on the cluster (same contract as :meth:`LocalExecutor.map`).
 
-        Parameters
-        ----------
-        fn : callable
-            Module-level function importable on the workers.
-        items : iterable
-            The tasks' arguments (plain, picklable data).
-        desc : str, optional
-            Label of the progress bar and of a failing task's message.
-        progress : bool, optional
-            Show a tqdm bar over completed tasks (default True).
-
-        Returns
-        -------
-        list
-            Results in input order.
-
-        Raises
-        ------
-        Exception
-            The first task exception in completion order, index in its message;
-            the other tasks are cancelled.
+        ``fn`` must be a module-level function importable on the workers and the
+        items plain, picklable data; the results come back in input order, the
+        first task exception (in completion order) is re-raised with its index
+        and the other tasks are cancelled.
         """
         from distributed import as_completed
 

@@ -82,12 +82,12 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-import simulate
 from invert.analysis import Analysis, analyze
 from invert.circle import MIN_MODES
 from invert.common.files import file_sha256, write_text
 from invert.common.jsonio import jsonable
 from invert.common.output import check_out, publish
+from invert.common.versions import __version__
 from invert.io import read_modes
 from invert.modes import classify
 from invert.report import DOS_COLUMNS, MODES_COLUMNS, table_csv
@@ -453,7 +453,7 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
                                 document=result)
 
     try:
-        return publish(out, build, command=COMMAND, version=simulate.__version__,
+        return publish(out, build, command=COMMAND, version=__version__,
                        force=force, protect=params.input_files())
     except BaseException as exc:
         bar.close()
