@@ -164,6 +164,7 @@ def test_a_recommendation_outside_the_measured_names_gets_its_own_row(proportion
 
     modes, w0, xi = proportional_level
     monkeypatch.setattr(an, "ESTIMATOR_CHOICES", ("auto", "wls"))
+    monkeypatch.setattr(hd, "ESTIMATOR_CHOICES", ("auto", "wls"))      # its own reference
     monkeypatch.setattr(circle, "recommend", lambda ests: "robust")
     result = an.analyze(modes, xi=xi, n_boot=0)
     h = hd.heavy_damping_measures(result, {result.modes.names[0]: xi}, w0, n_boot=0)

@@ -200,7 +200,7 @@ COMMANDS = {
     "simulate packing": ("simulate.cli.packing", False),
     "simulate spectrum": ("simulate.cli.spectrum", True),
     "simulate effective-mass": ("simulate.cli.effective_mass", True),
-    "validate": ("simulate.validation.pipeline", True),
+    "validate": ("simulate.cli.validate", True),
 }
 
 
