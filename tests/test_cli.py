@@ -16,8 +16,8 @@ import pandas as pd
 import pytest
 import scipy.linalg
 
-from invert import cli
 from invert.analysis import analyze
+from invert.cli import invert as cli
 from invert.io import read_modes
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "spring_network.csv"
@@ -165,20 +165,20 @@ def test_recovers_the_truth_of_an_independent_proportional_system(capsys, tmp_pa
 
 
 def cli_columns():
-    from invert.report import MODES_COLUMNS
+    from invert.io.columns import MODES_COLUMNS
 
     return MODES_COLUMNS
 
 
 def test_fixed_xi_skips_the_fit(capsys, tmp_path, truth_case, monkeypatch):
     path, xi, w0 = truth_case
-    import invert.circle
+    import invert.xi
 
     def boom(*a, **k):
         raise AssertionError("the fit ran although xi was given")
 
     for name in ("fit_xi_wls", "fit_xi_robust", "fit_xi_bootstrap"):
-        monkeypatch.setattr(invert.circle, name, boom)
+        monkeypatch.setattr(invert.xi, name, boom)
     two_pi_xi_s = 2 * math.pi * xi  # input in Hz: the paper's form is 2πξ in s
     out = tmp_path / "o"
     rc, stdout, err = _run(capsys, path, "--out", out, *FAST, "--xi", repr(two_pi_xi_s),
@@ -314,16 +314,14 @@ def test_empty_out_is_used(capsys, tmp_path, truth_case):
 
 def test_failure_midway_leaves_no_dir_and_keeps_the_old_one(capsys, tmp_path, truth_case,
                                                             monkeypatch):
-    import invert.report
-
-    real = invert.report.table_csv
+    real = cli.table_csv
 
     def broken(df, columns):
         if "density_err" in columns:  # modes.csv is written, then dos.csv fails
             raise RuntimeError("disk on fire")
         return real(df, columns)
 
-    monkeypatch.setattr(invert.report, "table_csv", broken)
+    monkeypatch.setattr(cli, "table_csv", broken)  # the name the command calls
     out = tmp_path / "o"
     rc, stdout, err = _run(capsys, truth_case[0], "--out", out, *FAST)
     assert rc == 1 and "disk on fire" in err and "Traceback" not in err
@@ -402,7 +400,8 @@ def test_sample_html_holds_figures_and_key_numbers(capsys, tmp_path):
                                                     rel=2e-4)  # 2πξ in ms (kHz input)
         word = "consistent" if d["proportional_damping"]["consistent"] else "NOT consistent"
         assert f"Proportional damping: {word}." in page
-        from invert.report import DisplayUnits, localise_reason
+        from invert.common.units import DisplayUnits
+        from invert.report import localise_reason
 
         local = localise_reason(d["proportional_damping"]["reason"],
                                 DisplayUnits("kHz", "f"))

@@ -45,7 +45,7 @@ def get_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
         Parser of ``granular-dos simulate effective-mass``.
     """
-    from invert.cli_common import (
+    from invert.cli.common import (
         add_standard_options,
         add_threads_option,
         add_xi_unit_option,
@@ -176,7 +176,7 @@ def run(args: argparse.Namespace) -> dict:
         The content of effective_mass.json.
     """
     import simulate
-    from invert.cli_common import progress_enabled
+    from invert.cli.common import progress_enabled
     from simulate.limits import check_xi_seconds
     from simulate.packing.result import Packing, software_versions
     from simulate.spectrum.effective_mass import (
@@ -280,7 +280,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
-    from invert.cli_common import limit_threads
+    from invert.cli.common import limit_threads
 
     parser = get_parser()
     try:

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from invert import __version__
-from invert.cli_common import (
+from invert.cli.common import (
     add_standard_options,
     add_threads_option,
     exit_status_text,

@@ -26,7 +26,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import fields
 
-from invert.cli_common import (
+from invert.cli.common import (
     add_standard_options,
     add_threads_option,
     add_xi_unit_option,

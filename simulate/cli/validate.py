@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from invert.analysis import ESTIMATOR_CHOICES
-from invert.cli_common import (
+from invert.cli.common import (
     add_standard_options,
     add_threads_option,
     add_xi_unit_option,

@@ -22,9 +22,9 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from invert import circle
 from invert.deviation import DOUBT_THRESHOLD, delta_b_bounds
 from invert.dos import ks_distance
+from invert.xi import MIN_MODES, fit_xi_robust, fit_xi_wls
 
 #: A root ↔ mode match with a squared eigenvector overlap below this is called unreliable.
 RELIABLE_OVERLAP = 0.5
@@ -180,11 +180,11 @@ def first_order_xi(omega0: np.ndarray, b_nn: np.ndarray, xi: float, estimator: s
     b = np.asarray(b_nn, dtype=float)
     ok = np.isfinite(w) & np.isfinite(b) & (w > 0) & (b > 0)
     w, b = w[ok], b[ok]
-    if w.size < circle.MIN_MODES["xi"]:
+    if w.size < MIN_MODES["xi"]:
         return None, None
     median = float(xi * np.median(b / w ** 2))
     roots = w - 0.5j * xi * b
-    fit = circle.fit_xi_robust if estimator == "robust" else circle.fit_xi_wls
+    fit = fit_xi_robust if estimator == "robust" else fit_xi_wls
     if estimator == "fixed":
         return None, median
     try:

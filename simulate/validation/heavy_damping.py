@@ -80,7 +80,7 @@ from tqdm.auto import tqdm
 from invert.analysis import ESTIMATOR_CHOICES, analyze
 from invert.dos import _snap, collapse, ks_distance
 from invert.undamped import omega0_overdamped
-from invert.xi_heavy import split_axis
+from invert.xi.heavy import split_axis
 from simulate.validation.compare import get_path, l1_distance, l1_edges
 
 __all__ = [
@@ -248,7 +248,7 @@ class FixedXiOmega0:
     def __call__(self, xi: float) -> np.ndarray:
         """Counted ω0 (rad/s) at ξ (s): |ω| of the underdamped, Eq. 25 on the ``−`` roots.
 
-        The branches as analyze splits them (:func:`invert.xi_heavy.split_axis`, rule
+        The branches as analyze splits them (:func:`invert.xi.heavy.split_axis`, rule
         ``auto``: by count when both roots of most pairs are listed, else at 2/ξ).
         """
         if not self.axis.size:

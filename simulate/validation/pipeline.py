@@ -83,14 +83,15 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from invert.analysis import Analysis, analyze
-from invert.circle import MIN_MODES
 from invert.common.files import file_sha256, write_text
 from invert.common.jsonio import jsonable
 from invert.common.output import check_out, publish
 from invert.common.versions import __version__
 from invert.io import read_modes
+from invert.io.columns import DOS_COLUMNS, MODES_COLUMNS
 from invert.modes import classify
-from invert.report import DOS_COLUMNS, MODES_COLUMNS, table_csv
+from invert.report import table_csv
+from invert.xi import MIN_MODES
 from simulate.packing.params import PackingParams
 from simulate.packing.result import Packing, shallow_bed_note
 from simulate.packing.settle import settle
@@ -194,7 +195,7 @@ def _read_inversion(spec_dir: Path, doc: dict):
     """Read every measured-frequencies CSV back with invert.io.read_modes; one ModeSet.
 
     A damping level with fewer underdamped modes than the fit of ξ needs
-    (:data:`invert.circle.MIN_MODES`) cannot be inverted without being told ξ; it
+    (:data:`invert.xi.MIN_MODES`) cannot be inverted without being told ξ; it
     is left out of the inversion and listed in ``skipped`` (never handed the truth).
 
     Returns
