@@ -23,18 +23,25 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from collections.abc import Sequence
-from pathlib import Path
+from dataclasses import fields
 
-import numpy as np
+from invert.cli_common import (
+    add_standard_options,
+    add_threads_option,
+    add_xi_unit_option,
+    exit_status_text,
+    limit_threads,
+    progress_enabled,
+)
+from invert.common.output import interruptible, one_line_usage_errors
+from simulate.cli.common import CommandFailed, guarded
+from simulate.spectrum.build import EFFECTIVE_MASS_COMMAND as COMMAND
+from simulate.spectrum.build import EffectiveMassParams, compute_effective_mass
 
-from invert.common.output import check_out, interruptible, one_line_usage_errors, publish
-from invert.common.text import error_line
+__all__ = ["COMMAND", "PROG", "get_parser", "main", "params_from_args", "run"]
 
 PROG = "granular-dos simulate effective-mass"
-#: The command recorded in the output folder's marker (:mod:`invert.common.output`).
-COMMAND = "simulate effective-mass"
 
 
 def get_parser() -> argparse.ArgumentParser:
@@ -45,13 +52,6 @@ def get_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
         Parser of ``granular-dos simulate effective-mass``.
     """
-    from invert.cli_common import (
-        add_standard_options,
-        add_threads_option,
-        add_xi_unit_option,
-        exit_status_text,
-    )
-
     p = argparse.ArgumentParser(
         prog=PROG, description="Effective mass M~(omega) of the grains in a vertically "
         "driven cup: M~ = M_grains + w^2 1^T M (K - i w xi B - w^2 M)^-1 M 1, "
@@ -98,172 +98,23 @@ def get_parser() -> argparse.ArgumentParser:
     return one_line_usage_errors(p)
 
 
-def parse_freq(spec: str, unit: str) -> np.ndarray:
-    """Parse ``START:STOP:N`` into angular frequencies.
-
-    Parameters
-    ----------
-    spec : str
-        ``START:STOP:N`` with START, STOP in ``unit`` and N an integer ≥ 2.
-    unit : {"Hz", "kHz"}
-        Unit of START and STOP.
-
-    Returns
-    -------
-    ndarray of float, shape (N,)
-        ω in rad/s.
-    """
-    from simulate.spectrum.effective_mass import frequency_grid
-
-    parts = spec.split(":")
-    if len(parts) != 3:
-        raise ValueError(f"--freq {spec!r}: expected START:STOP:N, e.g. 0:5:2000")
-    try:
-        start, stop = float(parts[0]), float(parts[1])
-        num = int(parts[2])
-    except ValueError:
-        raise ValueError(f"--freq {spec!r}: START and STOP must be numbers and N an "
-                         "integer") from None
-    from simulate.limits import MAX_FREQUENCIES, MAX_FREQUENCY_HZ
-
-    if num > MAX_FREQUENCIES:
-        raise ValueError(f"--freq {spec!r}: N must be at most {MAX_FREQUENCIES}")
-    hz = {"Hz": 1.0, "kHz": 1e3}.get(unit, 1.0)
-    if not (np.isfinite(stop) and abs(stop) * hz <= MAX_FREQUENCY_HZ):
-        raise ValueError(f"--freq {spec!r}: STOP must be at most {MAX_FREQUENCY_HZ:g} Hz")
-    try:
-        return frequency_grid(start, stop, num, unit=unit)
-    except ValueError as exc:
-        raise ValueError(f"--freq {spec!r}: {exc}") from None
-
-
-def _write_json(path: Path, doc: dict) -> None:
-    from invert.common.output import write_text
-
-    write_text(path, json.dumps(doc, indent=2) + "\n")
-
-
-def _grid_warnings(xis: np.ndarray, omega: np.ndarray, unit: str) -> list[str]:
-    """Say when every ξ puts the whole grid on one side of critical damping.
-
-    With B ≈ K (Eq. 22 scales B to the mean stiffness) a mode of frequency ω is
-    critically damped near ξω = 2: above 2/ξ the grid sees no resonance peaks.
-    """
-    w_lo = float(omega.min())
-    x = np.asarray(xis, dtype=float)
-    x = x[x > 0]
-    if not x.size:
-        return []
-    read = "2*pi*xi in ms" if unit == "2pi-ms" else unit
-    if np.all(2.0 / x < max(w_lo, 1e-300)):
-        return [f"at every xi ({', '.join(f'{v:.3g}' for v in x)} s) the whole frequency grid "
-                f"lies above 2/xi, where modes with B ~ K are overdamped: M~ shows no "
-                f"resonance peaks (the levels were read in --xi-unit {unit}: {read})"]
-    return []
+def params_from_args(args: argparse.Namespace) -> EffectiveMassParams:
+    """The :class:`EffectiveMassParams` of parsed arguments (raises ValueError naming an option)."""
+    names = [f.name for f in fields(EffectiveMassParams)]
+    return EffectiveMassParams(**{k: getattr(args, k) for k in names})
 
 
 def run(args: argparse.Namespace) -> dict:
-    """Do the work of the command (raises ValueError or OSError on bad input).
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed arguments of :func:`get_parser`.
+    """:func:`~simulate.spectrum.build.compute_effective_mass` of parsed arguments.
 
     Returns
     -------
     dict
         The content of effective_mass.json.
     """
-    import simulate
-    from invert.cli_common import progress_enabled
-    from simulate.limits import check_xi_seconds
-    from simulate.packing.result import Packing, software_versions
-    from simulate.spectrum.effective_mass import (
-        SCHEMA,
-        effective_mass,
-        effective_mass_lanczos,
-        write_csv,
-    )
-    from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
-    from simulate.spectrum.solvers import xi_to_seconds
-
-    try:
-        xis = xi_to_seconds(args.xi, args.xi_form)
-    except ValueError as exc:
-        raise ValueError(f"--xi: {exc}") from None
-    check_xi_seconds(list(xis), allow_zero=True)
-    omega = parse_freq(args.freq, args.freq_unit)
-    progress = progress_enabled(getattr(args, "quiet", False) or args.no_progress)
-    if args.method == "lanczos" and np.any(xis <= 0):
-        raise ValueError("--method lanczos needs every --xi > 0")
-    if not (np.isfinite(args.lanczos_tol) and args.lanczos_tol >= 0):
-        raise ValueError(f"--lanczos-tol must be >= 0, got {args.lanczos_tol}")
-    folder = Path(args.packing)
-    pk = Packing.load(folder)
-    pk.require_converged()
-    out = Path(args.out)
-    protect = [folder / "packing.npz", folder / "packing.json"]
-    check_out(out, command=COMMAND, force=args.force, protect=protect)
-    t0 = time.perf_counter()
-    K = stiffness_matrix(pk.contacts, pk.n, full_hessian=args.full_hessian)
-    B = damping_matrix(pk.contacts, pk.n, law=args.damping, mean_over=args.mean_over,
-                       full_hessian=args.full_hessian)
-    t_matrices = time.perf_counter() - t0
-    results = []
-    for xi in xis:
-        if args.method == "lanczos":
-            results.append(effective_mass_lanczos(K, B, pk.masses, omega, float(xi),
-                                                  tol=args.lanczos_tol,
-                                                  progress=progress))
-        else:
-            results.append(effective_mass(K, B, pk.masses, omega, float(xi),
-                                          progress=progress))
-    t_solve = time.perf_counter() - t0 - t_matrices
-    isolated = np.flatnonzero(np.asarray(abs(K).sum(axis=1)).ravel().reshape(-1, 3).sum(1)
-                              == 0)
-
-    def build(tmp: Path) -> dict:
-        csv = write_csv(results, tmp / "effective_mass.csv",
-                        extra_header={"packing": str(folder.resolve()),
-                                      "damping_law": args.damping})
-        figure = None
-        if not args.no_figure:
-            from simulate.plots.effective_mass import effective_mass_figure, save_figure
-
-            figure = save_figure(effective_mass_figure(results, unit=args.freq_unit,
-                                                       normalise=not args.figure_kg),
-                                 tmp / "fig_effective_mass.png").name
-        doc = {
-            "schema": SCHEMA,
-            "formula": "M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1",
-            "convention": "exp(-iwt); Im M~ >= 0 for passive damping",
-            "packing": {"path": str(folder.resolve()), "n_spheres": pk.n},
-            "grain_mass_kg": results[0].grain_mass,
-            "isolated_spheres": {"count": int(isolated.size),
-                                 "mass_kg": float(pk.masses[isolated].sum()),
-                                 "meaning": "spheres without contacts do not follow the cup: "
-                                            "M~(0+) = M_grains - their mass (M~(0) = M_grains "
-                                            "by definition)"},
-            "matrices": {"stiffness": "Eq. 21" + (" + pre-stress" if args.full_hessian else ""),
-                         "damping_law": args.damping, "mean_over": args.mean_over},
-            "xi_s": [float(x) for x in xis], "xi_given": [float(x) for x in args.xi],
-            "xi_form_given": args.xi_form,
-            "frequency": {"spec": args.freq, "unit": args.freq_unit, "n": int(omega.size),
-                          "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
-            "method": [r.info for r in results],
-            "warnings": _grid_warnings(xis, omega, args.xi_form),
-            "files": {"csv": csv.name, "figure": figure},
-            "timing_s": {"matrices": t_matrices, "solves": t_solve,
-                         "per_frequency": t_solve / max(1, omega.size * len(xis))},
-            "software": {**software_versions(), "simulate": simulate.__version__},
-            "arguments": dict(vars(args)),
-        }
-        _write_json(tmp / "effective_mass.json", doc)
-        return doc
-
-    return publish(out, build, command=COMMAND, version=simulate.__version__,
-                   force=args.force, protect=protect)
+    params = params_from_args(args)
+    return compute_effective_mass(params, args.packing, args.out,
+                                  progress=progress_enabled(args.quiet or args.no_progress))
 
 
 @interruptible(PROG)
@@ -280,29 +131,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
-    from invert.cli_common import limit_threads
-
     parser = get_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    try:
+    def work() -> dict:
         with limit_threads(args.threads):
-            doc = run(args)
-    except (ValueError, OSError) as exc:
-        msg = error_line(exc)
-        sys.stderr.write(f"{PROG}: error: {msg}\n")
-        return 2
-    except (MemoryError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)}\n")
-        return 1
-    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
-        if args.verbose:
-            raise
-        sys.stderr.write(f"{PROG}: failed: {type(exc).__name__}: {error_line(exc)} (run with "
-                         "--verbose for details)\n")
-        return 1
+            return run(args)
+
+    try:
+        doc = guarded(PROG, work, verbose=args.verbose)
+    except CommandFailed as exc:
+        return exc.status
     for text in doc.get("warnings") or []:
         sys.stderr.write(f"{PROG}: warning: {text}\n")
     if args.quiet:

@@ -1,4 +1,4 @@
-"""The spectrum of a settled packing, as ``granular-dos simulate spectrum`` writes it.
+"""The spectrum and the effective mass of a settled packing, as the commands write them.
 
 From a packing folder: K (Eq. 21, or the full Hessian with the pre-stress term),
 B (Eq. 22, or B = K), the undamped spectrum of K̃ (Eq. 9), all 6N damped roots of
@@ -7,12 +7,15 @@ measured-frequencies CSVs in invert's format (docs/csv_contract.md). The files
 and their columns are listed in docs/outputs.md; the conventions (e^{-iωt},
 ξ in s, 2πξ in ms as the paper quotes it) in docs/conventions.md.
 
-:class:`SpectrumParams` holds every option of the command (same names, same
-defaults); :func:`build_spectrum` is the one library call the command makes.
+:class:`SpectrumParams` holds every option of ``simulate spectrum`` (same names,
+same defaults); :func:`build_spectrum` is the one library call the command makes.
+:class:`EffectiveMassParams` and :func:`compute_effective_mass` are the same for
+``simulate effective-mass`` (M̃(ω) of :mod:`simulate.spectrum.effective_mass`).
 """
 
 from __future__ import annotations
 
+import json
 import time
 import warnings
 from collections.abc import Sequence
@@ -24,11 +27,18 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from invert import __version__
-from invert.common.output import check_out, publish
+from invert.common.output import check_out, publish, write_text
 from invert.report import file_sha256
 from invert.xi_units import DEFAULT_XI_UNIT
-from simulate.limits import check_memory, check_xi_seconds
+from simulate.limits import MAX_FREQUENCIES, MAX_FREQUENCY_HZ, check_memory, check_xi_seconds
 from simulate.packing.result import Packing, software_versions
+from simulate.spectrum.effective_mass import SCHEMA as EFFECTIVE_MASS_SCHEMA
+from simulate.spectrum.effective_mass import (
+    effective_mass,
+    effective_mass_lanczos,
+    frequency_grid,
+    write_csv,
+)
 from simulate.spectrum.large import choose_method, damping_ratio, write_large
 from simulate.spectrum.matrices import (
     damping_matrix,
@@ -167,10 +177,7 @@ class SpectrumParams:
         ValueError
             ``--xi: ...`` for a value or unit that cannot be converted.
         """
-        try:
-            return xi_to_seconds(list(self.xi) if self.xi is not None else [], self.xi_form)
-        except ValueError as exc:
-            raise ValueError(f"--xi: {exc}") from None
+        return _xi_seconds(self.xi, self.xi_form)
 
     def arguments(self, packing_dir: str | Path, out: str | Path) -> dict[str, Any]:
         """The command's arguments as ``truth.json`` records them (option order, lists).
@@ -185,13 +192,43 @@ class SpectrumParams:
         dict
             ``{"packing": ..., "xi": [...], ..., "out": ..., ..., "verbose": ...}``.
         """
-        doc: dict[str, Any] = {"packing": str(packing_dir)}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            doc[f.name] = list(v) if isinstance(v, tuple) else v
-            if f.name == "no_progress":
-                doc["out"] = str(out)
-        return doc
+        return _arguments(self, packing_dir, out)
+
+
+def _arguments(params: Any, packing_dir: str | Path, out: str | Path) -> dict[str, Any]:
+    """A params dataclass as the command's parsed arguments (PACKING_DIR first, ``out``
+    after ``no_progress``, where the parsers define it; tuples as lists)."""
+    doc: dict[str, Any] = {"packing": str(packing_dir)}
+    for f in fields(params):
+        v = getattr(params, f.name)
+        doc[f.name] = list(v) if isinstance(v, tuple) else v
+        if f.name == "no_progress":
+            doc["out"] = str(out)
+    return doc
+
+
+def _xi_seconds(xi: Sequence[float] | None, xi_form: str) -> np.ndarray:
+    """ξ in s of the levels given in ``xi_form`` (raises ``--xi: ...``)."""
+    try:
+        return xi_to_seconds(list(xi) if xi is not None else [], xi_form)
+    except ValueError as exc:
+        raise ValueError(f"--xi: {exc}") from None
+
+
+def _open_packing(packing_dir: str | Path) -> tuple[Path, Packing, list[Path]]:
+    """The folder, its converged packing, and its two files (which ``--out`` may not replace)."""
+    folder = Path(packing_dir)
+    pk = Packing.load(folder)
+    pk.require_converged()
+    return folder, pk, [folder / "packing.npz", folder / "packing.json"]
+
+
+def _matrices(pk: Packing, params: Any) -> tuple[Any, Any]:
+    """K of Eq. 21 (+ pre-stress with ``full_hessian``) and B of Eq. 22 or B = K."""
+    K = stiffness_matrix(pk.contacts, pk.n, full_hessian=params.full_hessian)
+    B = damping_matrix(pk.contacts, pk.n, law=params.damping, mean_over=params.mean_over,
+                       full_hessian=params.full_hessian)
+    return K, B
 
 
 def critical_damping_warning(counts: Sequence[dict[str, int]], xi_s: Sequence[float],
@@ -297,9 +334,7 @@ def build_spectrum(params: SpectrumParams, packing_dir: str | Path, out: str | P
         Bad options, packing or output folder (the message names the option or file).
     """
     xis = params.xi_seconds()
-    folder = Path(packing_dir)
-    pk = Packing.load(folder)
-    pk.require_converged()
+    folder, pk, protect = _open_packing(packing_dir)
     method = choose_method(params.method, pk.n, params.xi is not None, params.band is not None)
     if method != "dense":
         _check_large_params(params, method)
@@ -307,14 +342,11 @@ def build_spectrum(params: SpectrumParams, packing_dir: str | Path, out: str | P
         check_memory(pk.n, f"PACKING_DIR {folder}")
     arguments = params.arguments(packing_dir, out)
     out = Path(out)
-    protect = [folder / "packing.npz", folder / "packing.json"]
     check_out(out, command=COMMAND, force=params.force, protect=protect)
 
     t0 = time.perf_counter()
     n, masses, contacts = pk.n, pk.masses, pk.contacts
-    K = stiffness_matrix(contacts, n, full_hessian=params.full_hessian)
-    B = damping_matrix(contacts, n, law=params.damping, mean_over=params.mean_over,
-                       full_hessian=params.full_hessian)
+    K, B = _matrices(pk, params)
     if method != "dense":
         def build_large(tmp: Path) -> dict:
             save_matrix(tmp / "K.npz", K)
@@ -500,3 +532,265 @@ def _complex_plane_figure(out: Path, spectra, trajs) -> None:
     shown = [s.omega[s.measured()] for s in spectra]
     save_figure(complex_plane_figure(shown, [s.xi for s in spectra], trajectories=paths,
                                      note=None), out / "fig_complex_plane.png")
+
+
+# --------------------------------------------------------------------------- effective mass
+
+#: The effective-mass command recorded in its output folder's marker.
+EFFECTIVE_MASS_COMMAND = "simulate effective-mass"
+#: Units of START and STOP of ``--freq`` (Hz per unit).
+FREQ_UNITS = {"Hz": 1.0, "kHz": 1e3}
+
+
+def parse_freq(spec: str, unit: str) -> np.ndarray:
+    """Parse ``START:STOP:N`` into angular frequencies.
+
+    Parameters
+    ----------
+    spec : str
+        ``START:STOP:N`` with START, STOP in ``unit`` and N an integer ≥ 2.
+    unit : {"Hz", "kHz"}
+        Unit of START and STOP.
+
+    Returns
+    -------
+    ndarray of float, shape (N,)
+        ω in rad/s.
+
+    Raises
+    ------
+    ValueError
+        Naming ``--freq``.
+    """
+    parts = spec.split(":")
+    if len(parts) != 3:
+        raise ValueError(f"--freq {spec!r}: expected START:STOP:N, e.g. 0:5:2000")
+    try:
+        start, stop = float(parts[0]), float(parts[1])
+        num = int(parts[2])
+    except ValueError:
+        raise ValueError(f"--freq {spec!r}: START and STOP must be numbers and N an "
+                         "integer") from None
+    if num > MAX_FREQUENCIES:
+        raise ValueError(f"--freq {spec!r}: N must be at most {MAX_FREQUENCIES}")
+    hz = FREQ_UNITS.get(unit, 1.0)
+    if not (np.isfinite(stop) and abs(stop) * hz <= MAX_FREQUENCY_HZ):
+        raise ValueError(f"--freq {spec!r}: STOP must be at most {MAX_FREQUENCY_HZ:g} Hz")
+    try:
+        return frequency_grid(start, stop, num, unit=unit)
+    except ValueError as exc:
+        raise ValueError(f"--freq {spec!r}: {exc}") from None
+
+
+@dataclass(frozen=True, kw_only=True)
+class EffectiveMassParams:
+    """Every option of ``granular-dos simulate effective-mass`` (one field per option).
+
+    Keyword arguments only (``xi`` and ``freq`` are required). Construction
+    checks the options that need no packing, in the command's order
+    (a ``ValueError`` naming the option: ``--xi``, ``--freq``, ``--method``,
+    ``--lanczos-tol``).
+
+    Attributes
+    ----------
+    xi : sequence of float
+        Damping parameters in ``xi_form`` (``--xi``, required).
+    freq : str
+        ``START:STOP:N``, a linear grid of N frequencies in ``freq_unit`` (``--freq``,
+        required; N from 2 to :data:`~simulate.limits.MAX_FREQUENCIES`, STOP at most
+        :data:`~simulate.limits.MAX_FREQUENCY_HZ`).
+    xi_form : str
+        Unit of ``xi`` (``--xi-unit``; default 2πξ in ms).
+    freq_unit : {"Hz", "kHz"}
+        Unit of START and STOP (``--freq-unit``).
+    damping : {"eq22", "proportional"}
+        B of Eq. 22 or B = K (Eq. 8) (``--damping``).
+    mean_over : {"all", "pairs"}
+        Contacts in ⟨k^N⟩ of Eq. 22 (``--mean-over``).
+    full_hessian : bool
+        Add the pre-stress term −(F/r)(I − nn) to K (``--full-hessian``).
+    method : {"direct", "lanczos"}
+        One sparse LU per frequency, or the Lanczos recursion (``--method``; needs ξ > 0).
+    lanczos_tol : float
+        Relative change between Lanczos checkpoints that stops it (``--lanczos-tol``, ≥ 0).
+    figure_kg : bool
+        Plot M̃ in kg instead of normalised by the grain mass (``--figure-kg``).
+    no_figure : bool
+        Write no figure (``--no-figure``).
+    no_progress, force, threads, quiet, verbose
+        As for :class:`SpectrumParams`.
+    """
+
+    xi: Sequence[float]
+    xi_form: str = DEFAULT_XI_UNIT
+    freq: str
+    freq_unit: str = "kHz"
+    damping: str = "eq22"
+    mean_over: str = "all"
+    full_hessian: bool = False
+    method: str = "direct"
+    lanczos_tol: float = 1e-10
+    figure_kg: bool = False
+    no_figure: bool = False
+    no_progress: bool = False
+    force: bool = False
+    threads: int = 1
+    quiet: bool = False
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "xi", tuple(float(x) for x in self.xi))
+        xis = self.xi_seconds()
+        check_xi_seconds(list(xis), allow_zero=True)
+        self.omega()
+        if self.method == "lanczos" and np.any(xis <= 0):
+            raise ValueError("--method lanczos needs every --xi > 0")
+        if not (np.isfinite(self.lanczos_tol) and self.lanczos_tol >= 0):
+            raise ValueError(f"--lanczos-tol must be >= 0, got {self.lanczos_tol}")
+
+    def xi_seconds(self) -> np.ndarray:
+        """ξ of every level in s (raises ``--xi: ...``)."""
+        return _xi_seconds(self.xi, self.xi_form)
+
+    def omega(self) -> np.ndarray:
+        """The frequency grid of ``freq`` as ω in rad/s (raises ``--freq ...``)."""
+        return parse_freq(self.freq, self.freq_unit)
+
+    def arguments(self, packing_dir: str | Path, out: str | Path) -> dict[str, Any]:
+        """The arguments as ``effective_mass.json`` records them.
+
+        See :meth:`SpectrumParams.arguments`.
+        """
+        return _arguments(self, packing_dir, out)
+
+
+def grid_warnings(xis: np.ndarray, omega: np.ndarray, unit: str) -> list[str]:
+    """Say when every ξ puts the whole grid on one side of critical damping.
+
+    With B ≈ K (Eq. 22 scales B to the mean stiffness) a mode of frequency ω is
+    critically damped near ξω = 2: above 2/ξ the grid sees no resonance peaks.
+
+    Parameters
+    ----------
+    xis : ndarray
+        ξ in s.
+    omega : ndarray
+        The grid in rad/s.
+    unit : str
+        The ``--xi-unit`` the levels were given in (said in the warning).
+
+    Returns
+    -------
+    list of str
+        The warning, or nothing.
+    """
+    w_lo = float(omega.min())
+    x = np.asarray(xis, dtype=float)
+    x = x[x > 0]
+    if not x.size:
+        return []
+    read = "2*pi*xi in ms" if unit == "2pi-ms" else unit
+    if np.all(2.0 / x < max(w_lo, 1e-300)):
+        return [f"at every xi ({', '.join(f'{v:.3g}' for v in x)} s) the whole frequency grid "
+                f"lies above 2/xi, where modes with B ~ K are overdamped: M~ shows no "
+                f"resonance peaks (the levels were read in --xi-unit {unit}: {read})"]
+    return []
+
+
+def compute_effective_mass(params: EffectiveMassParams, packing_dir: str | Path,
+                           out: str | Path, *, progress: bool = True) -> dict:
+    """The effective mass M̃(ω) of a packing's grains at every ξ, written into ``out``.
+
+    Writes ``effective_mass.csv``, ``effective_mass.json`` and (unless
+    ``params.no_figure``) ``fig_effective_mass.png`` through a temporary folder
+    (:func:`invert.common.output.publish`, with ``params.force``); see
+    :mod:`simulate.spectrum.effective_mass` for M̃ and docs/outputs.md for the files.
+
+    Parameters
+    ----------
+    params : EffectiveMassParams
+        The options.
+    packing_dir : path-like
+        Folder with ``packing.npz`` and ``packing.json`` (a converged packing).
+    out : path-like
+        Output folder: new, empty, or an earlier output of ``simulate effective-mass``.
+    progress : bool
+        Show tqdm progress bars.
+
+    Returns
+    -------
+    dict
+        The content of ``effective_mass.json``.
+
+    Raises
+    ------
+    ValueError
+        Bad packing or output folder (the message names the file or option).
+    """
+    xis = params.xi_seconds()
+    omega = params.omega()
+    folder, pk, protect = _open_packing(packing_dir)
+    arguments = params.arguments(packing_dir, out)
+    out = Path(out)
+    check_out(out, command=EFFECTIVE_MASS_COMMAND, force=params.force, protect=protect)
+    t0 = time.perf_counter()
+    K, B = _matrices(pk, params)
+    t_matrices = time.perf_counter() - t0
+    results = []
+    for xi in xis:
+        if params.method == "lanczos":
+            results.append(effective_mass_lanczos(K, B, pk.masses, omega, float(xi),
+                                                  tol=params.lanczos_tol, progress=progress))
+        else:
+            results.append(effective_mass(K, B, pk.masses, omega, float(xi),
+                                          progress=progress))
+    t_solve = time.perf_counter() - t0 - t_matrices
+    isolated = np.flatnonzero(np.asarray(abs(K).sum(axis=1)).ravel().reshape(-1, 3).sum(1)
+                              == 0)
+
+    def build(tmp: Path) -> dict:
+        csv = write_csv(results, tmp / "effective_mass.csv",
+                        extra_header={"packing": str(folder.resolve()),
+                                      "damping_law": params.damping})
+        figure = None
+        if not params.no_figure:
+            figure = _effective_mass_figure(results, params, tmp / "fig_effective_mass.png")
+        doc = {
+            "schema": EFFECTIVE_MASS_SCHEMA,
+            "formula": "M~(omega) = M_grains + omega^2 1^T M (K - i omega xi B - omega^2 M)^-1 M 1",
+            "convention": "exp(-iwt); Im M~ >= 0 for passive damping",
+            "packing": {"path": str(folder.resolve()), "n_spheres": pk.n},
+            "grain_mass_kg": results[0].grain_mass,
+            "isolated_spheres": {"count": int(isolated.size),
+                                 "mass_kg": float(pk.masses[isolated].sum()),
+                                 "meaning": "spheres without contacts do not follow the cup: "
+                                            "M~(0+) = M_grains - their mass (M~(0) = M_grains "
+                                            "by definition)"},
+            "matrices": {"stiffness": "Eq. 21" + (" + pre-stress" if params.full_hessian
+                                                   else ""),
+                         "damping_law": params.damping, "mean_over": params.mean_over},
+            "xi_s": [float(x) for x in xis], "xi_given": [float(x) for x in params.xi],
+            "xi_form_given": params.xi_form,
+            "frequency": {"spec": params.freq, "unit": params.freq_unit, "n": int(omega.size),
+                          "omega_min_rad_s": float(omega[0]), "omega_max_rad_s": float(omega[-1])},
+            "method": [r.info for r in results],
+            "warnings": grid_warnings(xis, omega, params.xi_form),
+            "files": {"csv": csv.name, "figure": figure},
+            "timing_s": {"matrices": t_matrices, "solves": t_solve,
+                         "per_frequency": t_solve / max(1, omega.size * len(xis))},
+            "software": {**software_versions(), "simulate": __version__},
+            "arguments": arguments,
+        }
+        write_text(tmp / "effective_mass.json", json.dumps(doc, indent=2) + "\n")
+        return doc
+
+    return publish(out, build, command=EFFECTIVE_MASS_COMMAND, version=__version__,
+                   force=params.force, protect=protect)
+
+
+def _effective_mass_figure(results: list, params: EffectiveMassParams, path: Path) -> str:
+    # matplotlib (Agg backend) only when figures are drawn (see _dos_figure)
+    from simulate.plots.effective_mass import effective_mass_figure, save_figure
+
+    return save_figure(effective_mass_figure(results, unit=params.freq_unit,
+                                             normalise=not params.figure_kg), path).name
