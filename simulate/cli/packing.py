@@ -13,7 +13,6 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from invert import __version__
 from invert.cli_common import (
     add_standard_options,
     add_threads_option,
@@ -21,13 +20,14 @@ from invert.cli_common import (
     limit_threads,
     progress_enabled,
 )
+from invert.common.errors import OutputError
 from invert.common.output import (
-    OutputError,
     check_out,
     interruptible,
     one_line_usage_errors,
     publish,
 )
+from invert.common.versions import __version__
 from simulate.cli.common import CommandFailed, guarded
 from simulate.limits import GRAVITY_RANGE, MAX_SIDE_RADII, MAX_SPHERES, RADIUS_RANGE, TOL_RANGE
 from simulate.model.material import PRESETS

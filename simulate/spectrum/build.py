@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from invert import __version__
-from invert.common.output import check_out, publish, write_text
-from invert.report import file_sha256
-from invert.xi_units import DEFAULT_XI_UNIT
+from invert.common.files import file_sha256, write_text
+from invert.common.output import check_out, publish
+from invert.common.units import DEFAULT_XI_UNIT
+from invert.common.versions import __version__
 from simulate.limits import MAX_FREQUENCIES, MAX_FREQUENCY_HZ, check_memory, check_xi_seconds
 from simulate.packing.result import Packing, software_versions
 from simulate.spectrum.effective_mass import SCHEMA as EFFECTIVE_MASS_SCHEMA
@@ -87,7 +87,7 @@ class SpectrumParams:
         ``method="kpm"``.
     xi_form : str
         Unit of ``xi`` (``--xi-unit``): ``s``, ``ms``, ``2pi-ms``, ... (a key of
-        :data:`invert.xi_units.XI_UNITS`).
+        :data:`invert.common.units.XI_UNITS`).
     damping : {"eq22", "proportional"}
         B of Eq. 22 or B = K exactly (``--damping``).
     mean_over : {"all", "pairs"}
