@@ -414,15 +414,23 @@ class Packing:
                 version=simulate.__version__, force=True)
         return out
 
-    def write_files(self, folder: Path) -> None:
-        """Write packing.npz and packing.json into an existing ``folder`` (each atomically)."""
+    def write_files(self, folder: str | os.PathLike) -> None:
+        """Write packing.npz and packing.json into ``folder`` (made if missing; each atomically).
+
+        Parameters
+        ----------
+        folder : path-like
+            Where (files of the same names are replaced).
+        """
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
         write_npz(folder / "packing.npz", self._npz_arrays())
         write_text(folder / "packing.json",
                    json.dumps(self.to_json_dict(), indent=1, allow_nan=False) + "\n")
 
     @classmethod
     def load(cls, directory: str | os.PathLike) -> Packing:
-        """Read a packing written by :meth:`save`.
+        """Read a packing written by :meth:`write_files`.
 
         Parameters
         ----------
@@ -465,6 +473,26 @@ class Packing:
                  initial=meta["initial"], software=meta["software"], message=meta["message"])
         pk.__dict__["rattlers"] = arr["rattler"]
         return pk
+
+
+def load_packing(directory: str | os.PathLike) -> Packing:
+    """Read a packing folder (``packing.npz`` + ``packing.json``), both checked as untrusted.
+
+    Parameters
+    ----------
+    directory : path-like
+        The folder ``simulate packing --out`` (or :meth:`Packing.write_files`) wrote.
+
+    Returns
+    -------
+    Packing
+
+    Raises
+    ------
+    simulate.files.SimulatorFileError
+        A ``ValueError`` naming the file and the key (see :meth:`Packing.load`).
+    """
+    return Packing.load(directory)
 
 
 def shallow_bed_note(packing: Packing) -> str:
