@@ -12,12 +12,15 @@ The inversion's commands have the same rule in :func:`invert.cli.common.guarded`
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import sys
-from collections.abc import Callable
-from typing import TypeVar
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 
+from invert.cli_common import limit_threads
 from invert.common.text import error_line
 
 T = TypeVar("T")
@@ -82,3 +85,89 @@ def guarded(prog: str, work: Callable[[], T], *, verbose: bool = False,
         sys.stderr.write(f"{prog}: failed: {type(exc).__name__}: {error_line(exc)} (run with "
                          "--verbose for details)\n")
         raise CommandFailed(1) from None
+
+
+def run_command(prog: str, parser: argparse.ArgumentParser, argv: Sequence[str] | None,
+                run: Callable[[argparse.Namespace], Any],
+                report: Callable[[argparse.Namespace, Any], int], *,
+                usage: tuple[type[BaseException], ...] = USAGE_ERRORS) -> int:
+    """A command's ``main``: parse, ``run(args)`` behind :func:`guarded`, ``report``.
+
+    Parameters
+    ----------
+    prog : str
+        The command, first word of every line on stderr.
+    parser : argparse.ArgumentParser
+        The command's parser (with ``--threads`` and ``--verbose``).
+    argv : sequence of str or None
+        The arguments (None: the process's).
+    run : callable
+        ``run(args)``: the one library call, inside ``--threads`` BLAS threads.
+    report : callable
+        ``report(args, result)``: what is printed on success; returns the status.
+    usage : tuple of exception types
+        What counts as bad input (see :func:`guarded`).
+
+    Returns
+    -------
+    int
+        The exit status: argparse's (0 for ``--help``, 2 for bad usage), 2 after bad
+        input, 1 after a failure, else ``report``'s.
+    """
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+    def work() -> Any:
+        with limit_threads(args.threads):
+            return run(args)
+
+    try:
+        result = guarded(prog, work, verbose=args.verbose, usage=usage)
+    except CommandFailed as exc:
+        return exc.status
+    return report(args, result)
+
+
+def add_matrix_options(p: argparse.ArgumentParser, *, damping_help: str,
+                       mean_over_help: str) -> None:
+    """Add ``--damping``, ``--mean-over`` and ``--full-hessian`` (K of Eq. 21, B of Eq. 22)."""
+    p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
+                   help=damping_help)
+    p.add_argument("--mean-over", choices=("all", "pairs"), default="all", help=mean_over_help)
+    p.add_argument("--full-hessian", action="store_true",
+                   help="add the pre-stress term -(F/r)(I - n n) to K")
+
+
+def add_out_options(p: argparse.ArgumentParser, *, reads_packing: bool = True) -> None:
+    """Add ``--out`` and ``--force`` (the output-folder rules of :mod:`invert.common.output`).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+    reads_packing : bool
+        The command reads PACKING_DIR, which ``--out`` may never be.
+    """
+    never = ("never PACKING_DIR, the current folder or a parent of either" if reads_packing
+             else "never the current folder or a parent of it")
+    p.add_argument("--out", required=True,
+                   help="output folder: new, empty, or an earlier output of this command "
+                        f"(replaced); {never}")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty folder granular-dos did not write for this "
+                        "command (only once the new output is complete)")
+
+
+P = TypeVar("P")
+
+
+def params_of(cls: type[P], args: argparse.Namespace) -> P:
+    """The parameters dataclass ``cls`` of parsed arguments (one field per option, same name).
+
+    Raises
+    ------
+    ValueError
+        From the dataclass's checks, naming the option.
+    """
+    return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})

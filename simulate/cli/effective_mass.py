@@ -24,18 +24,16 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import fields
 
 from invert.cli_common import (
     add_standard_options,
     add_threads_option,
     add_xi_unit_option,
     exit_status_text,
-    limit_threads,
     progress_enabled,
 )
 from invert.common.output import interruptible, one_line_usage_errors
-from simulate.cli.common import CommandFailed, guarded
+from simulate.cli.common import add_matrix_options, add_out_options, params_of, run_command
 from simulate.spectrum.build import EFFECTIVE_MASS_COMMAND as COMMAND
 from simulate.spectrum.build import EffectiveMassParams, compute_effective_mass
 
@@ -70,12 +68,9 @@ def get_parser() -> argparse.ArgumentParser:
                         "(in --freq-unit, at most 1e9 Hz)")
     p.add_argument("--freq-unit", choices=("Hz", "kHz"), default="kHz",
                    help="unit of START and STOP (default kHz)")
-    p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
-                   help="B of Eq. 22 (default) or B = K (Eq. 8)")
-    p.add_argument("--mean-over", choices=("all", "pairs"), default="all",
-                   help="contacts entering <k^N> of Eq. 22 (default all, walls included)")
-    p.add_argument("--full-hessian", action="store_true",
-                   help="add the pre-stress term -(F/r)(I - n n) to K")
+    add_matrix_options(p, damping_help="B of Eq. 22 (default) or B = K (Eq. 8)",
+                       mean_over_help="contacts entering <k^N> of Eq. 22 (default all, walls "
+                                      "included)")
     p.add_argument("--method", choices=("direct", "lanczos"), default="direct",
                    help="direct: one sparse LU per frequency (exact, default); lanczos: a "
                         "recursion for all frequencies at once (no factorisation, for large "
@@ -86,13 +81,7 @@ def get_parser() -> argparse.ArgumentParser:
                    help="plot M~ in kg instead of normalised by the grain mass")
     p.add_argument("--no-figure", action="store_true", help="write no figure")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--out", required=True,
-                   help="output folder: new, empty, or an earlier output of this command "
-                        "(replaced); never PACKING_DIR, the current folder or a parent of "
-                        "either")
-    p.add_argument("--force", action="store_true",
-                   help="replace a non-empty folder granular-dos did not write for this "
-                        "command (only once the new output is complete)")
+    add_out_options(p)
     add_threads_option(p)
     add_standard_options(p)
     return one_line_usage_errors(p)
@@ -100,8 +89,7 @@ def get_parser() -> argparse.ArgumentParser:
 
 def params_from_args(args: argparse.Namespace) -> EffectiveMassParams:
     """The :class:`EffectiveMassParams` of parsed arguments (raises ValueError naming an option)."""
-    names = [f.name for f in fields(EffectiveMassParams)]
-    return EffectiveMassParams(**{k: getattr(args, k) for k in names})
+    return params_of(EffectiveMassParams, args)
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -131,19 +119,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
-    parser = get_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    def work() -> dict:
-        with limit_threads(args.threads):
-            return run(args)
+    return run_command(PROG, get_parser(), argv, run, _report)
 
-    try:
-        doc = guarded(PROG, work, verbose=args.verbose)
-    except CommandFailed as exc:
-        return exc.status
+
+def _report(args: argparse.Namespace, doc: dict) -> int:
+    """The warnings and the summary line of a finished run."""
     for text in doc.get("warnings") or []:
         sys.stderr.write(f"{PROG}: warning: {text}\n")
     if args.quiet:

@@ -28,7 +28,7 @@ from invert.common.output import (
     publish,
 )
 from invert.common.versions import __version__
-from simulate.cli.common import CommandFailed, guarded
+from simulate.cli.common import CommandFailed, add_out_options, guarded
 from simulate.limits import GRAVITY_RANGE, MAX_SIDE_RADII, MAX_SPHERES, RADIUS_RANGE, TOL_RANGE
 from simulate.model.material import PRESETS
 from simulate.packing.params import STANDARD_GRAVITY, PackingParams
@@ -78,12 +78,7 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--tol", type=float, default=1e-10,
                    help=f"force tolerance in units of m_i g, {TOL_RANGE[0]:g} to "
                         f"{TOL_RANGE[1]:g} (default 1e-10)")
-    p.add_argument("--out", required=True,
-                   help="output folder: new, empty, or an earlier output of this command "
-                        "(replaced); never the current folder or a parent of it")
-    p.add_argument("--force", action="store_true",
-                   help="replace a non-empty folder granular-dos did not write for this "
-                        "command (only once the new output is complete)")
+    add_out_options(p, reads_packing=False)
     add_threads_option(p)
     add_standard_options(p)
     return one_line_usage_errors(p)

@@ -24,18 +24,22 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import fields
 
 from invert.cli_common import (
     add_standard_options,
     add_threads_option,
     add_xi_unit_option,
     exit_status_text,
-    limit_threads,
     progress_enabled,
 )
 from invert.common.output import interruptible, one_line_usage_errors
-from simulate.cli.common import USAGE_ERRORS, CommandFailed, guarded
+from simulate.cli.common import (
+    USAGE_ERRORS,
+    add_matrix_options,
+    add_out_options,
+    params_of,
+    run_command,
+)
 from simulate.spectrum.build import COMMAND, KNOWN_UNITS, SpectrumParams, build_spectrum
 
 __all__ = ["COMMAND", "KNOWN_UNITS", "PROG", "get_parser", "main", "params_from_args", "run"]
@@ -61,12 +65,9 @@ def get_parser() -> argparse.ArgumentParser:
                         "each > 0 and xi at most 1000 s, at most 100 of them; required except "
                         "with --method kpm")
     add_xi_unit_option(p, dest="xi_form")
-    p.add_argument("--damping", choices=("eq22", "proportional"), default="eq22",
-                   help="B of Eq. 22 (default) or B = K exactly")
-    p.add_argument("--mean-over", choices=("all", "pairs"), default="all",
-                   help="contacts in <k^N> of Eq. 22: all incl. walls (default) or pairs")
-    p.add_argument("--full-hessian", action="store_true",
-                   help="add the pre-stress term -(F/r)(I - nn) to K")
+    add_matrix_options(p, damping_help="B of Eq. 22 (default) or B = K exactly",
+                       mean_over_help="contacts in <k^N> of Eq. 22: all incl. walls (default) "
+                                      "or pairs")
     p.add_argument("--all-roots", action="store_true",
                    help="write all 6N roots to the measured CSVs (default: 4th-quadrant "
                         "member of each pair and every overdamped root, zero roots left out)")
@@ -82,13 +83,7 @@ def get_parser() -> argparse.ArgumentParser:
                         "following them is the slow part of a run, done last (0 skips it)")
     p.add_argument("--no-figures", action="store_true", help="write no figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--out", required=True,
-                   help="output folder: new, empty, or an earlier output of this command "
-                        "(replaced); never PACKING_DIR, the current folder or a parent of "
-                        "either")
-    p.add_argument("--force", action="store_true",
-                   help="replace a non-empty folder granular-dos did not write for this "
-                        "command (only once the new output is complete)")
+    add_out_options(p)
     g = p.add_argument_group("large packings (simulate.spectrum.large)")
     g.add_argument("--method", choices=("auto", "dense", "kpm", "arnoldi"), default="auto",
                    help="dense: all roots and the per-mode truth; kpm: undamped DOS by the "
@@ -122,8 +117,7 @@ def get_parser() -> argparse.ArgumentParser:
 
 def params_from_args(args: argparse.Namespace) -> SpectrumParams:
     """The :class:`SpectrumParams` of parsed arguments (raises ValueError naming an option)."""
-    names = [f.name for f in fields(SpectrumParams)]
-    return SpectrumParams(**{k: getattr(args, k) for k in names})
+    return params_of(SpectrumParams, args)
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -152,20 +146,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success, 2 bad input.
     """
-    parser = get_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    def work() -> dict:
-        with limit_threads(args.threads):
-            return run(args)
+    # KeyError: a malformed packing.json
+    return run_command(PROG, get_parser(), argv, run, _report, usage=(*USAGE_ERRORS, KeyError))
 
-    try:
-        # KeyError: a malformed packing.json
-        doc = guarded(PROG, work, verbose=args.verbose, usage=(*USAGE_ERRORS, KeyError))
-    except CommandFailed as exc:
-        return exc.status
+
+def _report(args: argparse.Namespace, doc: dict) -> int:
+    """The warning and the summary lines of a finished run."""
     if doc.get("critical_damping_warning"):
         sys.stderr.write(f"{PROG}: warning: {doc['critical_damping_warning']}\n")
     if args.quiet:
