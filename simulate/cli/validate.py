@@ -32,7 +32,7 @@ from invert.cli.common import (
     progress_enabled,
 )
 from invert.common.output import interruptible, one_line_usage_errors
-from simulate.cli.common import CommandFailed, guarded
+from simulate.cli.common import CommandFailed, add_out_options, guarded
 from simulate.model.material import PRESETS
 from simulate.packing.settle import NotConvergedError
 from simulate.validation.ensemble import run_ensemble
@@ -129,13 +129,7 @@ def get_parser() -> argparse.ArgumentParser:
                         "granular-dos poles, their inversion (poles_path/; small packings)")
     p.add_argument("--poles-freq", type=int, default=1000, metavar="N",
                    help="frequencies of the pole path's M~ grid [default: %(default)s]")
-    p.add_argument("--out", required=True,
-                   help="output folder: new, empty, or an earlier output of this command "
-                        "(replaced); never PACKING_DIR, the current folder or a parent of "
-                        "either")
-    p.add_argument("--force", action="store_true",
-                   help="replace a non-empty folder granular-dos did not write for this "
-                        "command (only once the new output is complete)")
+    add_out_options(p)
     add_threads_option(p)
     add_standard_options(p, quiet_help="no progress bars or summary (warnings and errors still "
                                        "go to stderr)")
