@@ -8,8 +8,9 @@ and the dense 6N × 6N damped eigenproblem of Eq. 23). Each check raises a
 ``ValueError`` whose message starts with the option, so that the commands
 print one line and exit 2; the ``--help`` texts quote the same constants.
 The packing options are checked by
-:func:`simulate.packing.params.check_packing_options` (called by
-:meth:`~simulate.packing.params.PackingParams.from_options`), the spectrum
+:func:`check_packing_ranges` (called by
+:meth:`~simulate.packing.params.PackingParams.from_options` and
+:meth:`~simulate.validation.params.ValidationParams.check`), the spectrum
 options by :class:`simulate.spectrum.build.SpectrumParams`.
 """
 
@@ -98,21 +99,6 @@ def check_packing_ranges(*, spheres: int, radius: float, polydispersity: float, 
     check_in("--tol", tol, *TOL_RANGE, unit="m g")
     if not 0 <= seed <= MAX_SEED:
         raise ValueError(f"--seed: must be between 0 and {MAX_SEED}, got {seed}")
-
-
-def check_packing_options(args: Any) -> None:
-    """:func:`check_packing_ranges` of an object with the options as attributes.
-
-    Transitional: kept for :mod:`simulate.validation.pipeline` until it calls
-    :func:`check_packing_ranges` or
-    :meth:`simulate.packing.params.PackingParams.from_options`; delete then.
-    """
-    check_packing_ranges(spheres=args.spheres, radius=args.radius,
-                         polydispersity=args.polydispersity, tol=args.tol, seed=args.seed,
-                         width=getattr(args, "width", None), length=getattr(args, "length", None),
-                         height=getattr(args, "height", None),
-                         distribution=getattr(args, "distribution", "uniform"),
-                         gravity=getattr(args, "gravity", None))
 
 
 def check_xi_seconds(xis: Sequence[float], option: str = "--xi", *,
