@@ -20,6 +20,7 @@ from invert import analysis as an
 from invert.dos import ks_distance
 from invert.modes import ModeSet
 from simulate.validation import heavy_damping as hd
+from simulate.validation.report import report_blocks
 
 
 def eq9_roots(omega0: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -121,6 +122,7 @@ def test_one_row_per_estimator_and_a_failing_estimator_is_recorded(proportional_
                                                                    monkeypatch):
     modes, w0, xi = proportional_level
     monkeypatch.setattr(an, "ESTIMATOR_CHOICES", (*an.ESTIMATOR_CHOICES, "nonesuch"))
+    monkeypatch.setattr(hd, "ESTIMATOR_CHOICES", an.ESTIMATOR_CHOICES)   # its own reference
     two = ModeSet.from_omega(np.concatenate([modes.omega, modes.omega]),
                              dataset=np.repeat(["a", "b"], len(modes)))
     result = an.analyze(two, xi=xi, n_boot=0)
@@ -140,7 +142,7 @@ def test_one_row_per_estimator_and_a_failing_estimator_is_recorded(proportional_
     assert h["collapse"]["recommended"]["ks"] == 0.0
     assert h["targets"]["all_pass"] is True
     assert h["targets"]["collapse"]["criterion"] == "absolute"
-    blocks = hd.report_blocks(h)
+    blocks = report_blocks(h)
     tables = [b for b in blocks if b[0] == "table"]
     assert len(tables[0][2]) == len(names) + 2            # estimators, baseline, oracle
 
@@ -162,6 +164,7 @@ def test_a_recommendation_outside_the_measured_names_gets_its_own_row(proportion
 
     modes, w0, xi = proportional_level
     monkeypatch.setattr(an, "ESTIMATOR_CHOICES", ("auto", "wls"))
+    monkeypatch.setattr(hd, "ESTIMATOR_CHOICES", ("auto", "wls"))      # its own reference
     monkeypatch.setattr(circle, "recommend", lambda ests: "robust")
     result = an.analyze(modes, xi=xi, n_boot=0)
     h = hd.heavy_damping_measures(result, {result.modes.names[0]: xi}, w0, n_boot=0)
@@ -170,7 +173,7 @@ def test_a_recommendation_outside_the_measured_names_gets_its_own_row(proportion
     assert list(rows["method"]) == ["auto (robust)", "wls", "baseline", "oracle"]
     assert list(rows["recommended"]) == [True, False, False, False]
     assert rows["oracle_gap"].iloc[0] == h["levels"][0]["oracle_gap"]
-    md_rows = [b for b in hd.report_blocks(h) if b[0] == "table"][0][2]
+    md_rows = [b for b in report_blocks(h) if b[0] == "table"][0][2]
     assert md_rows[0][0] == "auto → robust"
 
 
@@ -202,10 +205,10 @@ def test_small_eq22_packing_recommended_not_worse_than_baseline(tmp_path):
     heavy levels; the overdamped-root ξ must not be worse than the baseline)."""
     import json
 
+    from simulate.cli import validate
     from simulate.model.container import Container
     from simulate.packing.params import PackingParams
     from simulate.packing.settle import settle
-    from simulate.validation import pipeline as validate
 
     pk = tmp_path / "packing"
     pk.mkdir()

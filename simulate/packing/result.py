@@ -414,15 +414,23 @@ class Packing:
                 version=simulate.__version__, force=True)
         return out
 
-    def write_files(self, folder: Path) -> None:
-        """Write packing.npz and packing.json into an existing ``folder`` (each atomically)."""
+    def write_files(self, folder: str | os.PathLike) -> None:
+        """Write packing.npz and packing.json into ``folder`` (made if missing; each atomically).
+
+        Parameters
+        ----------
+        folder : path-like
+            Where (files of the same names are replaced).
+        """
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
         write_npz(folder / "packing.npz", self._npz_arrays())
         write_text(folder / "packing.json",
                    json.dumps(self.to_json_dict(), indent=1, allow_nan=False) + "\n")
 
     @classmethod
     def load(cls, directory: str | os.PathLike) -> Packing:
-        """Read a packing written by :meth:`save`.
+        """Read a packing written by :meth:`write_files`.
 
         Parameters
         ----------
@@ -465,6 +473,51 @@ class Packing:
                  initial=meta["initial"], software=meta["software"], message=meta["message"])
         pk.__dict__["rattlers"] = arr["rattler"]
         return pk
+
+
+def load_packing(directory: str | os.PathLike) -> Packing:
+    """Read a packing folder (``packing.npz`` + ``packing.json``), both checked as untrusted.
+
+    Parameters
+    ----------
+    directory : path-like
+        The folder ``simulate packing --out`` (or :meth:`Packing.write_files`) wrote.
+
+    Returns
+    -------
+    Packing
+
+    Raises
+    ------
+    simulate.files.SimulatorFileError
+        A ``ValueError`` naming the file and the key (see :meth:`Packing.load`).
+    """
+    return Packing.load(directory)
+
+
+def shallow_bed_note(packing: Packing) -> str:
+    """A warning when most spheres are rattlers (a bed about one layer deep), else "".
+
+    Parameters
+    ----------
+    packing : Packing
+        A settled packing.
+
+    Returns
+    -------
+    str
+        The note (rattler count, bed depth in mean diameters, what to change), or
+        "" when at most half of the spheres are rattlers.
+    """
+    n_rat = int(packing.rattlers.sum())
+    if 2 * n_rat <= packing.n:
+        return ""
+    r = packing.radii
+    depth = float(np.max(packing.positions[:, 2] + r)) / (2.0 * float(r.mean()))
+    why = ", too shallow to jam," if depth < 2.0 else ""
+    return (f"{n_rat} of {packing.n} spheres are rattlers (fewer than 3 contacts): the bed is "
+            f"{depth:.1f} mean diameters deep{why} and their modes are near-zero; more "
+            "spheres or a narrower box (--width, --length) give a deeper bed")
 
 
 def software_versions() -> dict:

@@ -50,6 +50,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from invert.common.figure_files import save_figure  # noqa: E402
 from invert.common.units import KHZ  # noqa: E402
 from invert.deviation import critical_angle, delta_b_bounds  # noqa: E402
+from invert.figures import _wrap  # noqa: E402
 
 DB_KHZ2 = KHZ ** 2               # (rad/s)² per kHz² of ΔB̃/(2π)²
 FIGURE_FILES = ("fig1_complex_plane.png", "fig2_dos_underdamped.png",
@@ -162,8 +163,6 @@ def complex_plane_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, An
     title = "Fig. 1: complex frequencies read back from the CSVs; solid: circles of Eq. 11"
     if n_below:
         title += f" ({n_below} overdamped roots lie below the frame of (a))"
-    from invert.figures import _wrap
-
     fig.suptitle(_wrap(title, fig.get_figwidth() - 0.4, 12))
     return fig
 
