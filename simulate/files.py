@@ -27,6 +27,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
+
+from simulate.packing.params import PackingParams
 
 #: Largest total uncompressed size of an .npz the commands read (bytes).
 MAX_NPZ_BYTES = 4 * 1024 ** 3
@@ -310,8 +313,6 @@ def read_packing_json(path: PathLike, schema: str) -> dict[str, Any]:
 
 def packing_params(path: PathLike, doc: dict[str, Any]) -> Any:
     """``PackingParams`` from packing.json's ``params``, any error naming the file and key."""
-    from simulate.packing.params import PackingParams
-
     try:
         return PackingParams.from_dict(doc["params"])
     except KeyError as exc:
@@ -343,8 +344,6 @@ def read_matrix_npz(path: PathLike, n_dof: int | None = None) -> Any:
         Not a CSR/CSC npz, not square 3N × 3N, indices out of range, a pointer
         array that is not monotone, non-finite or complex entries.
     """
-    import scipy.sparse as sp
-
     path = Path(path)
     heads = npz_headers(path)
     dims: dict[str, int] = {}

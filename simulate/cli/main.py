@@ -10,6 +10,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from invert.common.output import interrupt_handlers, interrupted_status, one_line_warnings
+
 #: subcommand -> (module with ``main(argv)``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "packing": ("simulate.cli.packing", "settle frictionless Hertz spheres under gravity"),
@@ -44,7 +46,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args[0] not in COMMANDS:
         sys.stderr.write(f"granular-dos simulate: error: unknown command {args[0]!r}\n{USAGE}")
         return 2
-    from invert.common.output import interrupt_handlers, interrupted_status, one_line_warnings
 
     prog = f"granular-dos simulate {args[0]}"
     try:        # a signal during the (slow) imports ends the run as cleanly as one later

@@ -36,8 +36,17 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import scipy
 
 from invert.common.files import write_npz, write_text
+from invert.common.output import publish
+from invert.common.versions import __version__
+from simulate.files import (
+    SimulatorFileError,
+    packing_params,
+    read_packing_json,
+    read_packing_npz,
+)
 from simulate.model.contacts import Contacts
 from simulate.packing.params import PackingParams
 
@@ -406,12 +415,9 @@ class Packing:
         Path
             The folder.
         """
-        import simulate
-        from invert.common.output import publish
-
         out = Path(directory)
         publish(out, self.write_files, command="simulate packing",
-                version=simulate.__version__, force=True)
+                version=__version__, force=True)
         return out
 
     def write_files(self, folder: str | os.PathLike) -> None:
@@ -449,13 +455,6 @@ class Packing:
             another schema, or failing the checks of :mod:`simulate.files`
             (both files are untrusted input; nothing is unpickled).
         """
-        from simulate.files import (
-            SimulatorFileError,
-            packing_params,
-            read_packing_json,
-            read_packing_npz,
-        )
-
         folder = Path(directory)
         for name in ("packing.npz", "packing.json"):
             if not (folder / name).is_file():
@@ -522,9 +521,5 @@ def shallow_bed_note(packing: Packing) -> str:
 
 def software_versions() -> dict:
     """Versions of Python, numpy, scipy and granular-dos."""
-    import scipy
-
-    import simulate
-
-    return {"granular-dos": simulate.__version__, "python": platform.python_version(),
+    return {"granular-dos": __version__, "python": platform.python_version(),
             "numpy": np.__version__, "scipy": scipy.__version__}

@@ -46,7 +46,6 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -65,10 +64,8 @@ from simulate.packing.forces import (
     precise_contacts,
 )
 from simulate.packing.params import PackingParams
-
-if TYPE_CHECKING:
-    from simulate.packing.result import Packing
 from simulate.packing.placement import insert_spheres, sphere_radii
+from simulate.packing.result import Packing, software_versions
 
 #: FIRE 2.0 parameters, Guénolé et al. (2020) Table 1
 FIRE2 = {"n_delay": 20, "f_inc": 1.1, "f_dec": 0.5, "alpha_start": 0.25, "f_alpha": 0.99,
@@ -679,8 +676,6 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
     NotConvergedError
         If a limit is reached before max_i |F_net,i| ≤ tol m_i g.
     """
-    from simulate.packing.result import Packing, software_versions
-
     positions, radii = _check_initial(params, initial_positions, radii)
     t_start = time.perf_counter()
     rng = np.random.default_rng(params.seed)

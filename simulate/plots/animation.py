@@ -27,6 +27,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
+from tqdm.auto import tqdm
+
+from simulate.spectrum.solvers import DampedSolver
 
 matplotlib.use("Agg")
 import numpy as np  # noqa: E402
@@ -112,10 +115,6 @@ def damped_frames(K: sp.sparray | np.ndarray, B: sp.sparray | np.ndarray, masses
     list of simulate.spectrum.solvers.DampedSpectrum
         One per ξ; ω in rad/s, classes ``underdamped``/``overdamped``/``zero``.
     """
-    from tqdm.auto import tqdm
-
-    from simulate.spectrum.solvers import DampedSolver
-
     xi = check_inputs(K, B, masses, xi_values)
     solver = DampedSolver.from_matrices(sp.csr_array(K), sp.csr_array(B),
                                         np.asarray(masses, dtype=float))
@@ -179,8 +178,8 @@ def render_animation(spectra: Sequence, path: str | os.PathLike, *, fps: float =
     Path
         ``path``.
     """
+    # optional dependency: the GIF writer needs Pillow, only here
     from matplotlib.animation import PillowWriter
-    from tqdm.auto import tqdm
 
     if not (np.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a finite number > 0, got {fps!r}")

@@ -47,6 +47,7 @@ import scipy.sparse.linalg as spla
 from invert.modes import OVERDAMPED, UNDERDAMPED
 from simulate.spectrum.matrices import mass_normalise
 from simulate.spectrum.solvers import AXIS_RTOL, _inf_norm, isolated_dofs, null_translations
+from simulate.validation.executor import LocalExecutor
 
 #: default roots per window
 WINDOW_K = 40
@@ -308,8 +309,6 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
     -------
     BandSpectrum
     """
-    from simulate.validation.executor import LocalExecutor
-
     lo, hi = (float(b) for b in band)
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
         raise ValueError(f"--band {lo} {hi}: need 0 < lo < hi (rad/s)")

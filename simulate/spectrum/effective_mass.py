@@ -45,7 +45,9 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from tqdm.auto import tqdm
 
+from invert.common.files import write_text
 from simulate.spectrum.trajectories import dofs_masses
 
 __all__ = [
@@ -201,8 +203,6 @@ def effective_mass(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray,
         On mismatched shapes, negative or non-finite ξ or ω, or a singular
         dynamic matrix (an undamped resonance hit exactly, or ξ = 0 on a pole).
     """
-    from tqdm.auto import tqdm
-
     n, m, w = _check_inputs(K, B, masses, omega, xi)
     one = vertical_unit(n)
     rhs = m * one
@@ -304,8 +304,6 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
         On bad input or ξ ≤ 0, or if B does not act on the vertical translation
         (1ᵀB1 = 0).
     """
-    from tqdm.auto import tqdm
-
     n, m, w = _check_inputs(K, B, masses, omega, xi)
     if xi <= 0:
         raise ValueError("effective_mass_lanczos needs xi > 0 s (use effective_mass for xi = 0)")
@@ -427,6 +425,5 @@ def write_csv(results: EffectiveMass | Sequence[EffectiveMass], path: str | os.P
                 mk.real / r.grain_mass, mk.imag / r.grain_mass)))
     text = "\n".join(lines) + "\n"
     path.parent.mkdir(parents=True, exist_ok=True)
-    from invert.common.files import write_text
 
     return write_text(path, text)

@@ -24,8 +24,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 import scipy.sparse as sp
 from scipy.optimize import linear_sum_assignment
+
+from simulate.spectrum.matrices import mass_normalise
+from simulate.spectrum.solvers import ZERO, DampedSolver, undamped
+from simulate.spectrum.truth import modal_damping
 
 FORMS = ("eq14", "modal")
 
@@ -119,8 +124,6 @@ class FastPathError:
 
     def table(self):
         """The errors as a pandas DataFrame (one row per ξ)."""
-        import pandas as pd
-
         return pd.DataFrame({"xi_s": self.xi, "two_pi_xi_ms": 2e3 * np.pi * self.xi,
                              "xi_max_omega0": self.max_xi_omega0,
                              "max_rel_error": self.max_rel, "median_rel_error": self.median_rel})
@@ -154,10 +157,6 @@ def fast_path_error(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xis, *,
     -------
     FastPathError
     """
-    from simulate.spectrum.matrices import mass_normalise
-    from simulate.spectrum.solvers import ZERO, DampedSolver, undamped
-    from simulate.spectrum.truth import modal_damping
-
     u = undamped(K, masses, B=B, vectors=True)
     nz = u.nonzero
     w0 = u.omega0[nz]

@@ -16,6 +16,7 @@ measured-frequencies CSVs hold only the roots of the band.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -24,6 +25,11 @@ import pandas as pd
 import scipy.sparse as sp
 
 from invert.common.files import write_text
+from invert.io import write_modes_csv
+from simulate.spectrum.damped_windows import band_roots
+from simulate.spectrum.matrices import damping_constants
+from simulate.spectrum.stochastic_dos import kpm_dos
+from simulate.spectrum.truth import TRUTH_SCHEMA, _json_default
 
 #: ``--method auto``: dense up to this many spheres (the dense damped spectrum at
 #: N = 2000 takes ~500 s and 6N × 6N doubles = 1.2 GB).
@@ -98,6 +104,8 @@ def dos_table(est) -> pd.DataFrame:
 
 def dos_curve_figure(est):
     """KPM/SLQ density in modes per kHz against f0 (kHz), ±2σ band of the cumulative slope."""
+    # matplotlib only when figures are drawn (it would also set the Agg backend on import
+    # through simulate.plots): the large routes run without figures on cluster workers
     import matplotlib.pyplot as plt
 
     f = est.omega / (2e3 * np.pi)
@@ -123,8 +131,6 @@ def dos_curve_figure(est):
 
 def damping_ratio(contacts, law: str, mean_over: str) -> float | None:
     """c = max over contacts of b_c / k_c, so that B ≤ c K (same n̂n̂ blocks); None if k_c = 0."""
-    from simulate.spectrum.matrices import damping_constants
-
     if law == "proportional":
         return 1.0
     b = np.asarray(damping_constants(contacts, law, mean_over=mean_over), dtype=float)
@@ -177,13 +183,6 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
     -------
     dict
     """
-    import json
-
-    from invert.io import write_modes_csv
-    from simulate.spectrum.damped_windows import band_roots
-    from simulate.spectrum.stochastic_dos import kpm_dos
-    from simulate.spectrum.truth import TRUTH_SCHEMA, _json_default
-
     out = Path(out)
     est = kpm_dos(K, masses, B=B, n_moments=n_moments, n_vectors=n_vectors, seed=seed,
                   progress=progress)
@@ -222,6 +221,7 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
            "xi": entries, **meta}
     write_text(out / "truth.json", json.dumps(doc, indent=1, default=_json_default) + "\n")
     if figures:
+        # matplotlib (Agg) only behind the figures flag, see dos_curve_figure
         from simulate.plots.spectrum import complex_plane_figure, save_figure
 
         save_figure(dos_curve_figure(est), out / "fig_dos.png")

@@ -39,6 +39,8 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from invert.common.files import atomic_path
+from simulate.files import read_matrix_npz
 from simulate.model.contacts import WALL_NAMES, Contacts
 
 #: Largest allowed deviation of |n̂| from 1 before a contact list is refused.
@@ -389,7 +391,6 @@ def save_matrix(path: str | os.PathLike, matrix: sp.sparray) -> Path:
     if path.suffix != ".npz":
         raise ValueError(f"{path}: sparse matrices are written as .npz")
     path.parent.mkdir(parents=True, exist_ok=True)
-    from invert.common.files import atomic_path
 
     with atomic_path(path) as tmp:
         sp.save_npz(tmp, sp.csr_array(matrix), compressed=True)
@@ -417,8 +418,6 @@ def load_matrix(path: str | os.PathLike, n_dof: int | None = None) -> sp.csr_arr
         A ``ValueError`` naming the file and the key (see
         :func:`simulate.files.read_matrix_npz`).
     """
-    from simulate.files import read_matrix_npz
-
     return read_matrix_npz(path, n_dof)
 
 

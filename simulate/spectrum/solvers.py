@@ -47,7 +47,9 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
+from tqdm.auto import tqdm
 
+from invert.common.units import XI_UNITS
 from invert.modes import AXIS_RTOL, OVERDAMPED, UNDERDAMPED, ZERO
 from simulate.model.contacts import Contacts
 from simulate.spectrum.matrices import mass_diagonal, mass_normalise, stiffness_matrix
@@ -79,8 +81,6 @@ def xi_to_seconds(xi: float | Sequence[float] | np.ndarray, xi_form: str = "s") 
     ndarray of float
         ξ in s (finite, >= 0).
     """
-    from invert.common.units import XI_UNITS
-
     arr = np.atleast_1d(np.asarray(xi, dtype=float))
     if xi_form == "s":
         out = arr.copy()
@@ -609,8 +609,6 @@ def damped(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float | Sequenc
     list of DampedSpectrum
         One per ξ, ω in rad/s.
     """
-    from tqdm.auto import tqdm
-
     xis = xi_to_seconds(xi, xi_form)
     solver = DampedSolver.from_matrices(K, B, masses, deflate=deflate)
     return [solver.solve(x, vectors=vectors)

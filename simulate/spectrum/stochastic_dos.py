@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from tqdm.auto import tqdm
 
 from simulate.spectrum.matrices import mass_normalise
 from simulate.spectrum.solvers import (
@@ -329,8 +330,6 @@ def kpm_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
     StochasticDOS
         ω in rad/s.
     """
-    from tqdm.auto import tqdm
-
     if n_moments < 8 or n_moments % 2:
         raise ValueError(f"n_moments must be even and >= 8, got {n_moments}")
     if n_vectors < 2:
@@ -409,8 +408,6 @@ def slq_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
         ω in rad/s; ``truncation_error`` is the Chebyshev–Markov–Stieltjes bound
         (largest Gauss weight next to a grid point, mean over vectors, × n_modes).
     """
-    from tqdm.auto import tqdm
-
     if n_steps < 2:
         raise ValueError(f"n_steps must be >= 2, got {n_steps}")
     if n_vectors < 2:

@@ -57,6 +57,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from tqdm.auto import tqdm
 
 __all__ = [
     "Branch",
@@ -850,8 +851,6 @@ def trajectories(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masse
     list of Trajectory
         One per mode, in the order asked.
     """
-    from tqdm.auto import tqdm
-
     if omega0 is not None or vectors is not None:
         if omega0 is None or vectors is None or modes is None or near is not None:
             raise ValueError("trajectories: omega0 and vectors go together, with modes=")

@@ -40,8 +40,10 @@ from scipy.optimize import linear_sum_assignment
 from tqdm.auto import tqdm
 
 from invert.common.files import write_text
+from invert.io import write_modes_csv
 from invert.modes import OVERDAMPED, UNDERDAMPED, ZERO
 from simulate.spectrum.solvers import DampedSpectrum, UndampedSpectrum
+from simulate.spectrum.trajectories import follow_mode
 
 #: Largest number of roots matched by the Hungarian algorithm (else greedy).
 HUNGARIAN_MAX = 4000
@@ -127,7 +129,6 @@ def mode_truth(undamped: UndampedSpectrum, Bt: sp.sparray, *,
         if missing:
             raise ValueError(f"xi_nc continuation: modes {missing[:5]} are near-zero or not "
                              f"in 0..{undamped.omega0.size - 1}")
-        from simulate.spectrum.trajectories import follow_mode
 
         inv_sqrt_m = 1.0 / np.sqrt(np.repeat(np.asarray(masses, dtype=float), 3))
         for mode in tqdm(todo, desc="xi_nc by continuation", leave=False, unit="mode",
@@ -305,8 +306,6 @@ def write_spectrum_files(out: str | os.PathLike, *, spectra: list[DampedSpectrum
     dict
         The content of truth.json.
     """
-    from invert.io import write_modes_csv
-
     out = Path(out)
     entries = []
     for k, (spec, match) in enumerate(zip(spectra, matches, strict=True)):
