@@ -1,4 +1,5 @@
-"""The container of DESIGN.md: two rigid frictionless side walls, a rigid floor, periodic y.
+"""The container (docs/conventions.md): two rigid frictionless side walls, a rigid floor,
+periodic y.
 
 Walls at x = 0 and x = L_x, the floor at z = 0, periodic in y with length L_y,
 an open top; gravity along −z. A sphere touches a wall where its centre is

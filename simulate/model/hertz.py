@@ -1,4 +1,5 @@
-"""The Hertz normal contact law (the paper's Eqs. 19-20) in DESIGN.md's standard form.
+"""The Hertz normal contact law (the paper's Eqs. 19-20) in the standard form of
+docs/conventions.md.
 
 Convention. δ is the FULL overlap: for two spheres δ = R_i + R_j − r (r the
 centre distance), for a sphere on a wall δ = R − d (d the centre-to-wall

@@ -5,7 +5,7 @@ A :class:`Packing` is the static equilibrium the paper's Sec. III starts from
 contact list (a :class:`~simulate.model.contacts.Contacts`) is what the stiffness and
 damping matrices of Eqs. 21-22 are built from.
 
-Files (DESIGN.md): ``packing.npz`` — ``positions`` (N, 3) m, ``radii`` (N,) m,
+Files (docs/outputs.md): ``packing.npz`` — ``positions`` (N, 3) m, ``radii`` (N,) m,
 ``masses`` (N,) kg, ``positions_lo`` (N, 3) m (the exact configuration is
 ``positions + positions_lo``: Newton carries the positions beyond float64, see
 :mod:`simulate.packing.forces`), ``rattler`` (N,) bool and the contact arrays
