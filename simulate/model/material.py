@@ -3,8 +3,7 @@
 The Hertz law of the paper's Eq. 19 needs the grains' elastic constants: the
 paper writes it with k_n = 4G/(1 − ν) (G the shear modulus, ν the Poisson
 ratio); the standard form F = (4/3) E* √R* δ^{3/2} of docs/conventions.md needs the
-Young modulus
-E = 2G(1 + ν). Both come from a :class:`Material`.
+Young modulus E = 2G(1 + ν). Both come from a :class:`Material`.
 """
 
 from __future__ import annotations
