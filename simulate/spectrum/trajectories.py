@@ -41,6 +41,9 @@ subspace nearest the given vector (degenerate first-order perturbation theory).
 Under proportional damping (B = K, Eq. 8) this gives Eq. 9 exactly:
 ξ_nc = 2/ω_n0, λ_n = ω_n0 and g_n = ω_n0^{3/2}.
 
+The result types (:class:`Branch`, :class:`Trajectory`, Eq. 7's
+:func:`eq7_roots`) are in :mod:`simulate.spectrum.trajectory_result`.
+
 Units: K and B in N/m, masses in kg, ω in rad/s, ξ in s, g_n in rad s^{-3/2}.
 Internally every trajectory is solved in units where ω_n0 = 1 and the mean
 mass is 1.
@@ -50,7 +53,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -58,6 +61,8 @@ import scipy.optimize
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from tqdm.auto import tqdm
+
+from simulate.spectrum.trajectory_result import Branch, Trajectory, empty_branch, eq7_roots
 
 __all__ = [
     "Branch",
@@ -73,159 +78,6 @@ __all__ = [
 #: Largest number of degrees of freedom solved with a dense eigensolver in
 #: :func:`undamped_modes`; above it a shift-invert Lanczos is used.
 DENSE_MAX = 3000
-
-
-@dataclass(frozen=True)
-class Branch:
-    """One sampled branch of a trajectory.
-
-    Attributes
-    ----------
-    xi : ndarray of float, shape (k,)
-        Damping parameter ξ in s, ascending.
-    omega : ndarray of complex, shape (k,)
-        The root ω(ξ) in rad/s, convention e^{-iωt}.
-    """
-
-    xi: np.ndarray
-    omega: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.xi.size)
-
-
-def _empty_branch() -> Branch:
-    return Branch(np.zeros(0), np.zeros(0, complex))
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """The trajectory of one undamped mode as ξ grows (Fig. 1's dashed lines).
-
-    Attributes
-    ----------
-    omega0 : float
-        Undamped frequency ω_n0 in rad/s.
-    mode : int or None
-        Index of the mode in the ascending undamped spectrum, if known.
-    under : Branch
-        The underdamped root ω⁺ (4th quadrant) from ξ = 0 up to just below
-        ξ_nc (or up to ``xi_max``). Its partner is ω⁻ = −(ω⁺)*.
-    over_plus : Branch
-        The overdamped root ω⁺ = −iμ, μ < λ_n, from ξ_nc to ``xi_max``.
-    over_minus : Branch
-        The overdamped root ω⁻ = −iμ, μ > λ_n, from ξ_nc to ``xi_max``.
-    xi_nc : float
-        Critical damping ξ_nc in s (NaN if not reached below ``xi_max``).
-    lambda_n : float
-        λ_n of Eq. 7 in rad/s: the roots coalesce at −iλ_n (NaN if not reached).
-    g_n : float
-        g_n of Eq. 7 in rad s^{-3/2}, from the curvature of ξ(μ) at λ_n.
-    xi_max : float
-        Last ξ followed, in s.
-    notes : tuple of str
-        Anything unusual met on the way (re-entrance into the complex plane,
-        steps that hit their lower bound).
-    """
-
-    omega0: float
-    mode: int | None
-    under: Branch
-    over_plus: Branch
-    over_minus: Branch
-    xi_nc: float
-    lambda_n: float
-    g_n: float
-    xi_max: float
-    notes: tuple[str, ...] = field(default=())
-
-    @property
-    def critical(self) -> bool:
-        """True if the mode reached critical damping below ``xi_max``."""
-        return bool(np.isfinite(self.xi_nc))
-
-    def path(self, mirror: bool = False) -> np.ndarray:
-        """The trajectory as one polyline in the complex plane, for plots.
-
-        Parameters
-        ----------
-        mirror : bool
-            If True, the underdamped part is the 3rd-quadrant mirror −ω*.
-
-        Returns
-        -------
-        ndarray of complex
-            In rad/s: ω⁺ from ω_n0 to −iλ_n, then down the axis along ω⁺'s
-            overdamped branch and back up (retracing it) along ω⁻'s. See
-            :meth:`segments` for the pieces without retracing.
-        """
-        segs = self.segments(mirror=mirror)
-        if len(segs) == 1:
-            return segs[0]
-        return np.concatenate([segs[0], segs[1][1:], segs[1][::-1][1:], segs[2][1:]])
-
-    def segments(self, mirror: bool = False) -> list[np.ndarray]:
-        """The trajectory as polylines in the complex plane, for plots.
-
-        Parameters
-        ----------
-        mirror : bool
-            If True, the underdamped part is the 3rd-quadrant mirror −ω*.
-
-        Returns
-        -------
-        list of ndarray of complex
-            In rad/s: the underdamped root from ω_n0 (or −ω_n0) to −iλ_n, then, if
-            the mode reached critical damping, the overdamped roots ω⁺ and ω⁻, each
-            from −iλ_n on.
-        """
-        under = -np.conj(self.under.omega) if mirror else self.under.omega
-        if not self.critical:
-            return [under.copy()]
-        nc = np.array([-1j * self.lambda_n])
-        return [np.concatenate([under, nc]), np.concatenate([nc, self.over_plus.omega]),
-                np.concatenate([nc, self.over_minus.omega])]
-
-    def eq7(self, xi: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-        """The leading-order roots of Eq. 7 with this trajectory's λ_n, g_n, ξ_nc.
-
-        Parameters
-        ----------
-        xi : float or array of float
-            Damping parameter in s.
-
-        Returns
-        -------
-        (ndarray, ndarray) of complex
-            ω⁺ and ω⁻ in rad/s, see :func:`eq7_roots`.
-        """
-        return eq7_roots(xi, self.xi_nc, self.lambda_n, self.g_n)
-
-
-def eq7_roots(xi: np.ndarray | float, xi_nc: float, lambda_n: float,
-              g_n: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 7 without its O(ξ − ξ_nc) term: ω± = −iλ_n ± g_n (ξ_nc − ξ)^{1/2}.
-
-    Parameters
-    ----------
-    xi : float or array of float
-        Damping parameter in s.
-    xi_nc : float
-        Critical damping in s.
-    lambda_n : float
-        Coalescence point −iλ_n, λ_n in rad/s.
-    g_n : float
-        Branch-point coefficient in rad s^{-3/2}.
-
-    Returns
-    -------
-    (ndarray, ndarray) of complex
-        ω⁺ and ω⁻ in rad/s. Below ξ_nc ω⁺ lies in the 4th quadrant; above it
-        both are on the negative imaginary axis, ω⁺ = −i(λ_n − g_n(ξ − ξ_nc)^{1/2})
-        the one nearer the origin.
-    """
-    root = np.sqrt(np.asarray(xi_nc - np.asarray(xi, float), complex))
-    return -1j * lambda_n + g_n * root, -1j * lambda_n - g_n * root
 
 
 def dofs_masses(masses: np.ndarray, n: int) -> np.ndarray:
@@ -712,7 +564,7 @@ def follow_mode(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masses
     e0 = _degenerate_start(S, e0, notes)
     st = _start_state(S, e0, step)
     nan = float("nan")
-    empty = _empty_branch()
+    empty = empty_branch()
     for _attempt in range(6):
         at_axis = _underdamped(S, st, xi_end, step=step, switch=switch, tol=tol,
                                max_steps=max_steps, notes=notes)
