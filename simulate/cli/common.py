@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from invert.cli_common import limit_threads
+from invert.cli.common import limit_threads
 from invert.common.text import error_line
 
 T = TypeVar("T")

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from invert.cli_common import (
+from invert.cli.common import (
     add_standard_options,
     add_threads_option,
     exit_status_text,

@@ -25,7 +25,7 @@ import json
 import sys
 from collections.abc import Sequence
 
-from invert.cli_common import (
+from invert.cli.common import (
     add_standard_options,
     add_threads_option,
     add_xi_unit_option,

@@ -34,6 +34,7 @@ from simulate.spectrum.solvers import DampedSolver
 matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
+from matplotlib.animation import PillowWriter  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from invert.common.files import atomic_path  # noqa: E402
@@ -178,9 +179,6 @@ def render_animation(spectra: Sequence, path: str | os.PathLike, *, fps: float =
     Path
         ``path``.
     """
-    # optional dependency: the GIF writer needs Pillow, only here
-    from matplotlib.animation import PillowWriter
-
     if not (np.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
     if len(spectra) == 0:

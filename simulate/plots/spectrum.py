@@ -101,3 +101,36 @@ def dos_figure(omega0: np.ndarray, *, bins: int = 40) -> plt.Figure:
 
 #: Save a figure atomically and close it (the format follows the suffix, 130 dpi).
 save_figure = functools.partial(_save_figure, reproducible=False, dpi=130, close=True)
+
+
+def dos_curve_figure(est) -> plt.Figure:
+    """KPM/SLQ density in modes per kHz against f0 (kHz), ±2σ band of the cumulative slope.
+
+    Parameters
+    ----------
+    est : simulate.spectrum.stochastic_dos.StochasticDOS
+        The estimate of :func:`simulate.spectrum.stochastic_dos.kpm_dos` (rad/s inside).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    f = est.omega / (2e3 * np.pi)
+    dens = est.density * 2e3 * np.pi                      # per rad/s -> per kHz
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10.0, 4.0))
+    ax.plot(f, dens, color="C0", lw=1.2, label=f"{est.method.upper()} ({est.n_moments} "
+            f"{'moments' if est.method == 'kpm' else 'steps'}, {est.n_vectors} vectors)")
+    ax.set_xlabel("f0 = ω0/2π (kHz)")
+    ax.set_ylabel("modes per kHz")
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"Undamped DOS, {est.n_modes} nonzero modes")
+    ax.legend(loc="upper left", fontsize=8)
+    ax2.plot(f, est.cumulative, color="C0", lw=1.2, label="estimate")
+    ax2.fill_between(f, est.cumulative - 2 * est.stderr, est.cumulative + 2 * est.stderr,
+                     color="C0", alpha=0.25, lw=0, label="± 2 standard errors")
+    ax2.set_xlabel("f0 = ω0/2π (kHz)")
+    ax2.set_ylabel("modes with f_n0 ≤ f0")
+    ax2.set_title(f"Cumulative (stated error ≤ {est.error_bound():.3g} modes)")
+    ax2.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    return fig

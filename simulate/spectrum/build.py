@@ -32,6 +32,10 @@ from invert.common.units import DEFAULT_XI_UNIT
 from invert.common.versions import __version__
 from simulate.limits import MAX_FREQUENCIES, MAX_FREQUENCY_HZ, check_memory, check_xi_seconds
 from simulate.packing.result import Packing, software_versions
+from simulate.plots.effective_mass import effective_mass_figure
+from simulate.plots.effective_mass import save_figure as save_effmass_figure
+from simulate.plots.spectrum import complex_plane_figure, dos_figure
+from simulate.plots.spectrum import save_figure as save_spectrum_figure
 from simulate.spectrum.effective_mass import SCHEMA as EFFECTIVE_MASS_SCHEMA
 from simulate.spectrum.effective_mass import (
     effective_mass,
@@ -517,20 +521,13 @@ def _merge_trajectories(truth, trajs) -> None:
 
 
 def _dos_figure(out: Path, und) -> None:
-    # matplotlib (Agg backend) only when figures are drawn: importing this module
-    # must not switch a notebook's backend
-    from simulate.plots.spectrum import dos_figure, save_figure
-
-    save_figure(dos_figure(und.omega0[und.nonzero]), out / "fig_dos.png")
+    save_spectrum_figure(dos_figure(und.omega0[und.nonzero]), out / "fig_dos.png")
 
 
 def _complex_plane_figure(out: Path, spectra, trajs) -> None:
-    # matplotlib (Agg backend) only when figures are drawn (see _dos_figure)
-    from simulate.plots.spectrum import complex_plane_figure, save_figure
-
     paths = [tr.path() for tr in trajs]
     shown = [s.omega[s.measured()] for s in spectra]
-    save_figure(complex_plane_figure(shown, [s.xi for s in spectra], trajectories=paths,
+    save_spectrum_figure(complex_plane_figure(shown, [s.xi for s in spectra], trajectories=paths,
                                      note=None), out / "fig_complex_plane.png")
 
 
@@ -789,8 +786,5 @@ def compute_effective_mass(params: EffectiveMassParams, packing_dir: str | Path,
 
 
 def _effective_mass_figure(results: list, params: EffectiveMassParams, path: Path) -> str:
-    # matplotlib (Agg backend) only when figures are drawn (see _dos_figure)
-    from simulate.plots.effective_mass import effective_mass_figure, save_figure
-
-    return save_figure(effective_mass_figure(results, unit=params.freq_unit,
+    return save_effmass_figure(effective_mass_figure(results, unit=params.freq_unit,
                                              normalise=not params.figure_kg), path).name

@@ -26,6 +26,7 @@ import scipy.sparse as sp
 
 from invert.common.files import write_text
 from invert.io import write_modes_csv
+from simulate.plots.spectrum import complex_plane_figure, dos_curve_figure, save_figure
 from simulate.spectrum.damped_windows import band_roots
 from simulate.spectrum.matrices import damping_constants
 from simulate.spectrum.stochastic_dos import kpm_dos
@@ -100,33 +101,6 @@ def dos_table(est) -> pd.DataFrame:
                          "cumulative": est.cumulative, "cumulative_stderr": est.stderr,
                          "density_per_rad_s": est.density,
                          "resolution_rad_s": est.resolution_omega})
-
-
-def dos_curve_figure(est):
-    """KPM/SLQ density in modes per kHz against f0 (kHz), ±2σ band of the cumulative slope."""
-    # matplotlib only when figures are drawn (it would also set the Agg backend on import
-    # through simulate.plots): the large routes run without figures on cluster workers
-    import matplotlib.pyplot as plt
-
-    f = est.omega / (2e3 * np.pi)
-    dens = est.density * 2e3 * np.pi                      # per rad/s -> per kHz
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10.0, 4.0))
-    ax.plot(f, dens, color="C0", lw=1.2, label=f"{est.method.upper()} ({est.n_moments} "
-            f"{'moments' if est.method == 'kpm' else 'steps'}, {est.n_vectors} vectors)")
-    ax.set_xlabel("f0 = ω0/2π (kHz)")
-    ax.set_ylabel("modes per kHz")
-    ax.set_ylim(bottom=0)
-    ax.set_title(f"Undamped DOS, {est.n_modes} nonzero modes")
-    ax.legend(loc="upper left", fontsize=8)
-    ax2.plot(f, est.cumulative, color="C0", lw=1.2, label="estimate")
-    ax2.fill_between(f, est.cumulative - 2 * est.stderr, est.cumulative + 2 * est.stderr,
-                     color="C0", alpha=0.25, lw=0, label="± 2 standard errors")
-    ax2.set_xlabel("f0 = ω0/2π (kHz)")
-    ax2.set_ylabel("modes with f_n0 ≤ f0")
-    ax2.set_title(f"Cumulative (stated error ≤ {est.error_bound():.3g} modes)")
-    ax2.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    return fig
 
 
 def damping_ratio(contacts, law: str, mean_over: str) -> float | None:
@@ -221,9 +195,6 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
            "xi": entries, **meta}
     write_text(out / "truth.json", json.dumps(doc, indent=1, default=_json_default) + "\n")
     if figures:
-        # matplotlib (Agg) only behind the figures flag, see dos_curve_figure
-        from simulate.plots.spectrum import complex_plane_figure, save_figure
-
         save_figure(dos_curve_figure(est), out / "fig_dos.png")
         if shown:
             save_figure(complex_plane_figure(shown, [float(x) for x in xis],

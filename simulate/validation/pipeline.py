@@ -229,7 +229,7 @@ def first_order_xi(omega0: np.ndarray, b_nn: np.ndarray, xi: float, estimator: s
         ξ in s from the estimator on the first-order roots, and ξ · median(B̃_nn/ω_n0²);
         None with too few usable modes.
     """
-    from invert import circle
+    from invert import xi as circle
 
     w = np.asarray(omega0, dtype=float)
     b = np.asarray(b_nn, dtype=float)
@@ -726,7 +726,7 @@ def compare_dataset(ds: Any, xi_true: float, roots: pd.DataFrame, truth: pd.Data
 
 def get_parser() -> argparse.ArgumentParser:
     """The argument parser of ``granular-dos validate``."""
-    from invert.cli_common import (
+    from invert.cli.common import (
         add_standard_options,
         add_threads_option,
         add_xi_unit_option,
@@ -836,7 +836,7 @@ def explicit_dests(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[
 
 def _progress(args: argparse.Namespace) -> bool:
     """Progress bars: not with --quiet, and only on a terminal."""
-    from invert.cli_common import progress_enabled
+    from invert.cli.common import progress_enabled
 
     return progress_enabled(bool(getattr(args, "quiet", False)))
 
@@ -942,8 +942,8 @@ def _read_inversion(spec_dir: Path, doc: dict):
     """
     from dataclasses import replace
 
-    from invert.circle import MIN_MODES
     from invert.io import read_modes
+    from invert.xi import MIN_MODES
 
     parts, inputs, skipped = [], [], []
     for e in doc["xi"]:
@@ -1014,7 +1014,7 @@ def run(args: argparse.Namespace) -> dict:
     if not args.no_figures:
         stages.append("figures")
     timing: dict[str, float] = {}
-    from invert.cli_common import progress_enabled
+    from invert.cli.common import progress_enabled
 
     bar = tqdm(total=len(stages), desc="validate", unit="stage",
                disable=not progress_enabled(args.quiet), leave=False)
@@ -1053,7 +1053,8 @@ def run(args: argparse.Namespace) -> dict:
         t0 = stage("inversion")
         from invert.analysis import analyze
         from invert.common.files import write_text
-        from invert.report import DOS_COLUMNS, MODES_COLUMNS, table_csv
+        from invert.io.columns import DOS_COLUMNS, MODES_COLUMNS
+        from invert.report import table_csv
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -1326,7 +1327,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    from invert.cli_common import limit_threads
+    from invert.cli.common import limit_threads
 
     try:
         with limit_threads(args.threads):
