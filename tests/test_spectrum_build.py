@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 import scipy.sparse
 
+from simulate.cli import effective_mass as cli_effective_mass
 from simulate.cli import spectrum as cli_spectrum
 from simulate.model.container import Container
 from simulate.model.material import get_material
@@ -72,8 +73,6 @@ def test_build_spectrum_from_python(tmp_path):
 
 
 def test_effective_mass_params_mirror_the_command():
-    from simulate.cli import effective_mass as cli_effective_mass
-
     ns = cli_effective_mass.get_parser().parse_args(
         ["pk", "--xi", "0.008", "--freq", "0.1:5:10", "--out", "o"])
     params = EffectiveMassParams(xi=(0.008,), freq="0.1:5:10")
