@@ -246,7 +246,7 @@ def test_invert_default_xi_unit_is_2pi_ms_and_said(tmp_path, capsys):
 
 
 def test_critical_damping_warning_for_one_sided_levels():
-    from invert.cli.common import critical_damping_warning
+    from simulate.spectrum.build import critical_damping_warning
 
     over = [{"underdamped": 0, "overdamped": 60, "zero": 2}]
     assert "every mode is overdamped" in critical_damping_warning(over, [0.4], "s")

@@ -50,7 +50,6 @@ __all__ = [
     "add_standard_options",
     "add_threads_option",
     "add_xi_unit_option",
-    "critical_damping_warning",
     "exit_status_text",
     "limit_threads",
     "progress_enabled",
@@ -218,43 +217,6 @@ def limit_threads(n: int) -> Iterator[int]:
     k = resolve_threads(n)
     with threadpool_limits(limits=k):
         yield k
-
-
-def critical_damping_warning(counts: Sequence[dict[str, int]], xi_s: Sequence[float],
-                             unit: str) -> str | None:
-    """A warning when every level puts every mode on one side of critical damping.
-
-    Parameters
-    ----------
-    counts : sequence of dict
-        Per level, roots by class (``underdamped``, ``overdamped``; zero roots ignored).
-    xi_s : sequence of float
-        ξ of each level in s.
-    unit : str
-        The ``--xi-unit`` the levels were given in (said in the advice).
-
-    Returns
-    -------
-    str or None
-        The warning, or None when some level has modes on both sides (or the levels
-        differ in side).
-    """
-    under = [int(c.get("underdamped", 0)) for c in counts]
-    over = [int(c.get("overdamped", 0)) for c in counts]
-    if not counts:
-        return None
-    shown = ", ".join(f"{x:.3g}" for x in xi_s)
-    hint = (f" (the levels were read in --xi-unit {unit}: "
-            + ("2*pi*xi in ms" if unit == "2pi-ms" else unit) + ")")
-    if all(o == 0 for o in over):
-        return (f"at every level (xi = {shown} s) every mode is underdamped: no level reaches "
-                "critical damping, so the overdamped branch (Eq. 25) is never exercised"
-                + hint)
-    if all(u == 0 for u in under):
-        return (f"at every level (xi = {shown} s) every mode is overdamped: the circle of "
-                "Eq. 11 has no underdamped mode to fit; did you mean smaller values or "
-                "another --xi-unit?" + hint)
-    return None
 
 
 # --------------------------------------------------------------------------- output folder

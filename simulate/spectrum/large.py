@@ -16,6 +16,7 @@ measured-frequencies CSVs hold only the roots of the band.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -24,6 +25,12 @@ import pandas as pd
 import scipy.sparse as sp
 
 from invert.common.files import write_text
+from invert.io import write_modes_csv
+from simulate.plots.spectrum import complex_plane_figure, dos_curve_figure, save_figure
+from simulate.spectrum.damped_windows import band_roots
+from simulate.spectrum.matrices import damping_constants
+from simulate.spectrum.stochastic_dos import kpm_dos
+from simulate.spectrum.truth import TRUTH_SCHEMA, _json_default
 
 #: ``--method auto``: dense up to this many spheres (the dense damped spectrum at
 #: N = 2000 takes ~500 s and 6N × 6N doubles = 1.2 GB).
@@ -96,35 +103,8 @@ def dos_table(est) -> pd.DataFrame:
                          "resolution_rad_s": est.resolution_omega})
 
 
-def dos_curve_figure(est):
-    """KPM/SLQ density in modes per kHz against f0 (kHz), ±2σ band of the cumulative slope."""
-    import matplotlib.pyplot as plt
-
-    f = est.omega / (2e3 * np.pi)
-    dens = est.density * 2e3 * np.pi                      # per rad/s -> per kHz
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10.0, 4.0))
-    ax.plot(f, dens, color="C0", lw=1.2, label=f"{est.method.upper()} ({est.n_moments} "
-            f"{'moments' if est.method == 'kpm' else 'steps'}, {est.n_vectors} vectors)")
-    ax.set_xlabel("f0 = ω0/2π (kHz)")
-    ax.set_ylabel("modes per kHz")
-    ax.set_ylim(bottom=0)
-    ax.set_title(f"Undamped DOS, {est.n_modes} nonzero modes")
-    ax.legend(loc="upper left", fontsize=8)
-    ax2.plot(f, est.cumulative, color="C0", lw=1.2, label="estimate")
-    ax2.fill_between(f, est.cumulative - 2 * est.stderr, est.cumulative + 2 * est.stderr,
-                     color="C0", alpha=0.25, lw=0, label="± 2 standard errors")
-    ax2.set_xlabel("f0 = ω0/2π (kHz)")
-    ax2.set_ylabel("modes with f_n0 ≤ f0")
-    ax2.set_title(f"Cumulative (stated error ≤ {est.error_bound():.3g} modes)")
-    ax2.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
 def damping_ratio(contacts, law: str, mean_over: str) -> float | None:
     """c = max over contacts of b_c / k_c, so that B ≤ c K (same n̂n̂ blocks); None if k_c = 0."""
-    from simulate.spectrum.matrices import damping_constants
-
     if law == "proportional":
         return 1.0
     b = np.asarray(damping_constants(contacts, law, mean_over=mean_over), dtype=float)
@@ -177,13 +157,6 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
     -------
     dict
     """
-    import json
-
-    from invert.io import write_modes_csv
-    from simulate.spectrum.damped_windows import band_roots
-    from simulate.spectrum.stochastic_dos import kpm_dos
-    from simulate.spectrum.truth import TRUTH_SCHEMA, _json_default
-
     out = Path(out)
     est = kpm_dos(K, masses, B=B, n_moments=n_moments, n_vectors=n_vectors, seed=seed,
                   progress=progress)
@@ -222,8 +195,6 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
            "xi": entries, **meta}
     write_text(out / "truth.json", json.dumps(doc, indent=1, default=_json_default) + "\n")
     if figures:
-        from simulate.plots.spectrum import complex_plane_figure, save_figure
-
         save_figure(dos_curve_figure(est), out / "fig_dos.png")
         if shown:
             save_figure(complex_plane_figure(shown, [float(x) for x in xis],
