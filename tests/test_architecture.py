@@ -3,8 +3,6 @@
 (a) no library module imports argparse or a command-line module; (b) ``invert.common``
 imports nothing else of the project; (c) no import cycle; (d) no import inside a
 function except optional dependencies; (e) ``invert`` never imports ``simulate``.
-The rules of (a), (c) and (d) for ``simulate`` are marked xfail while the simulator is
-being reorganised (issue 13); the coordinator removes the marks when it is done.
 """
 
 from __future__ import annotations
@@ -20,7 +18,6 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("invert", "simulate")
 #: Imports allowed inside a function: optional dependencies only.
 OPTIONAL = ("dask", "distributed", "PIL")
-SIMULATE_XFAIL = pytest.mark.xfail(reason="simulate reorganisation in progress", strict=False)
 
 
 def _module_name(path: Path) -> str:
@@ -91,7 +88,7 @@ def _of(package: str) -> list[str]:
 
 
 def _by_package(test):
-    packages = ["invert", pytest.param("simulate", marks=SIMULATE_XFAIL)]
+    packages = ["invert", "simulate"]
     return pytest.mark.parametrize("package", packages)(test)
 
 
@@ -99,7 +96,8 @@ def test_the_module_list_is_complete():
     """The checks below see every module (a renamed package would otherwise pass them)."""
     assert {"invert.common.units", "invert.analysis", "invert.cli.invert", "invert.xi",
             "invert.io.reader"} <= set(MODULES)
-    assert len(_of("simulate")) > 10
+    assert {"simulate.packing.settle", "simulate.spectrum.build", "simulate.validation.pipeline",
+            "simulate.cli.validate", "simulate.model.hertz"} <= set(MODULES)
 
 
 @_by_package
@@ -198,3 +196,10 @@ def test_the_public_api_of_invert_resolves():
     missing = [n for n in invert.__all__ if getattr(invert, n, None) is None]
     assert not missing
     assert invert.__version__ == __import__("simulate").__version__
+
+
+def test_the_public_api_of_simulate_resolves():
+    import simulate
+
+    missing = [n for n in simulate.__all__ if getattr(simulate, n, None) is None]
+    assert not missing
