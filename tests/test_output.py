@@ -187,6 +187,13 @@ def test_stale_temporaries_of_dead_runs_are_removed_others_kept(tmp_path):
     (alive / MARKER).write_text("{}")
     unmarked = tmp_path / f".o.tmp-{dead.pid}-fedcba98"      # not provably ours
     unmarked.mkdir()
+    (unmarked / "data.csv").write_text("x")
+    # killed between mkdir and the marker's rename: empty, or a half-written marker only
+    empty = tmp_path / f".o.tmp-{dead.pid}-11111111"
+    empty.mkdir()
+    half = tmp_path / f".o.tmp-{dead.pid}-22222222"
+    half.mkdir()
+    (half / f".{MARKER}.tmp-{dead.pid}-33333333").write_text('{"sch')
     other = tmp_path / f".p.tmp-{dead.pid}-0123abcd"          # another output's
     other.mkdir()
     (other / MARKER).write_text("{}")

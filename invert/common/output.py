@@ -206,7 +206,8 @@ def stale_temporaries(target: PathLike) -> list[Path]:
     (NAME the name of ``target``) whose process PID is not alive, and that holds
     the :data:`MARKER` (every temporary folder gets it when created; an ``.old``
     one is a previous output, marked when it was published, or any folder the
-    user replaced with ``--force``).
+    user replaced with ``--force``) or, a ``.tmp`` one, nothing but a half-written
+    marker (a run killed between creating the folder and marking it).
 
     Parameters
     ----------
@@ -229,10 +230,24 @@ def stale_temporaries(target: PathLike) -> list[Path]:
             continue
         if _pid_alive(int(m["pid"])):
             continue
-        if ".tmp-" in e.name and not (Path(e.path) / MARKER).is_file():
+        if ".tmp-" in e.name and not (Path(e.path) / MARKER).is_file() \
+                and not _only_a_half_marker(Path(e.path)):
             continue
         out.append(Path(e.path))
     return sorted(out)
+
+
+def _only_a_half_marker(folder: Path) -> bool:
+    """True if ``folder`` holds nothing, or only a half-written :data:`MARKER`.
+
+    A run killed between creating its temporary folder and renaming the marker into
+    it leaves exactly that: such a folder holds no data and is removed as stale.
+    """
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return False
+    return all(n.startswith(f".{MARKER}.tmp-") for n in names)
 
 
 def remove_stale_temporaries(target: PathLike) -> list[Path]:
