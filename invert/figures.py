@@ -27,7 +27,6 @@ layout rules; they are drawn for the inversion here and for the validation from 
 
 from __future__ import annotations
 
-import textwrap
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -43,7 +42,7 @@ from matplotlib.patches import PathPatch  # noqa: E402
 from matplotlib.path import Path as MplPath  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
-from invert.common.figure_files import RC, settle_layout  # noqa: E402
+from invert.common.figure_files import RC, settle_layout, wrap_to_width  # noqa: E402
 from invert.common.text import plain_text  # noqa: E402
 from invert.common.units import DisplayUnits  # noqa: E402
 
@@ -81,12 +80,6 @@ def _legend_label(name: str, ds: Mapping[str, Any], units: DisplayUnits) -> str:
         return name
     f = units.xi_factor
     return f"{name}: {units.xi_symbol} = {v * f:.4g} {units.xi_unit}"
-
-
-def _wrap(text: str, width_in: float, fontsize: float = 10.5) -> str:
-    """``text`` with each line wrapped to fit ``width_in`` inches at ``fontsize`` points."""
-    chars = max(20, int(width_in * 72.0 / (0.55 * fontsize)))
-    return "\n".join(textwrap.fill(line, chars) for line in text.split("\n"))
 
 
 #: At most this many counted modes per dataset get the few-modes DOS view (sticks with σ
@@ -427,7 +420,7 @@ def dos_figure(
         title += (f"\ncollapse: largest Kolmogorov–Smirnov distance of ω0 between datasets "
                   f"D = {collapse['ks']:.3f}" + (f" ({' vs '.join(map(str, pair))})"
                                                  if pair else ""))
-    fig.suptitle(_wrap(title, 7.0), fontsize=10.5)
+    fig.suptitle(wrap_to_width(title, 7.0), fontsize=10.5)
     return fig
 
 
@@ -467,7 +460,7 @@ def _few_modes_dos(counted: pd.DataFrame, names: Sequence[str], units: DisplayUn
     axc.set_xlabel(f"undamped frequency {units.freq_symbol}0  ({units.freq_unit})")
     axc.grid(alpha=0.25)
     axc.legend(loc="upper left", fontsize=8.5)
-    axc.text(0.99, 0.03, _wrap(FEW_MODES_NOTE, 3.6, 8), transform=axc.transAxes, ha="right",
+    axc.text(0.99, 0.03, wrap_to_width(FEW_MODES_NOTE, 3.6, 8), transform=axc.transAxes, ha="right",
              va="bottom", fontsize=8, color="0.25",
              bbox={"fc": "white", "ec": "0.8", "alpha": 0.9})
     fig.suptitle("Undamped modes deduced from a few damped poles (a histogram would say "
@@ -559,7 +552,7 @@ def deviation_figure(
         ax.set_xlabel(f"{units.freq_symbol}0  ({units.freq_unit})")
         ax.set_ylabel(units.db_label)
         ax.grid(alpha=0.25)
-    fig.suptitle(_wrap("Deviation from proportional damping ΔB̃ₙₙ = ẽᵀΔB̃ẽ per mode, deduced "
+    fig.suptitle(wrap_to_width("Deviation from proportional damping ΔB̃ₙₙ = ẽᵀΔB̃ẽ per mode, deduced "
                        "from Δθₙ (Eq. 17)", fig.get_figwidth() - 0.3), fontsize=10.5)
     return fig
 
@@ -654,7 +647,7 @@ def xi_figure(
     if handles:
         fig.legend(handles, labels, loc="outside lower center", ncol=min(len(handles), 2),
                    fontsize=8)
-    fig.suptitle(_wrap("Per-mode damping ξₙ = −2 Im ωₙ/|ωₙ|² (Eq. 11 solved for ξ) against "
+    fig.suptitle(wrap_to_width("Per-mode damping ξₙ = −2 Im ωₙ/|ωₙ|² (Eq. 11 solved for ξ) against "
                        "|ω|:\nflat at the fitted ξ under proportional damping; a slope, or a "
                        "Rayleigh α ≠ 0, means it is not", fig.get_figwidth() - 0.3),
                  fontsize=10.5)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import os
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -27,7 +28,8 @@ from matplotlib.figure import Figure
 
 from invert.common.files import atomic_path, write_bytes
 
-__all__ = ["FORMATS", "METADATA", "RC", "figure_bytes", "save_figure", "settle_layout"]
+__all__ = ["FORMATS", "METADATA", "RC", "figure_bytes", "save_figure", "settle_layout",
+           "wrap_to_width"]
 
 #: Formats of the reproducible figures.
 FORMATS = ("png", "svg", "pdf")
@@ -48,6 +50,26 @@ METADATA = {
     "svg": {"Date": None, "Creator": None},
     "pdf": {"CreationDate": None, "ModDate": None, "Creator": None, "Producer": None},
 }
+
+
+def wrap_to_width(text: str, width_in: float, fontsize: float = 10.5) -> str:
+    """``text`` with each line wrapped to fit ``width_in`` inches at ``fontsize`` points.
+
+    Parameters
+    ----------
+    text : str
+        The text; its own line breaks are kept.
+    width_in : float
+        Width available, in inches.
+    fontsize : float
+        Font size in points (a character is taken as 0.55 of it wide).
+
+    Returns
+    -------
+    str
+    """
+    chars = max(20, int(width_in * 72.0 / (0.55 * fontsize)))
+    return "\n".join(textwrap.fill(line, chars) for line in text.split("\n"))
 
 
 def settle_layout(fig: Figure) -> None:

@@ -47,10 +47,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from invert.common.figure_files import save_figure  # noqa: E402
+from invert.common.figure_files import save_figure, wrap_to_width  # noqa: E402
 from invert.common.units import KHZ  # noqa: E402
 from invert.deviation import critical_angle, delta_b_bounds  # noqa: E402
-from invert.figures import _wrap  # noqa: E402
 
 DB_KHZ2 = KHZ ** 2               # (rad/s)² per kHz² of ΔB̃/(2π)²
 FIGURE_FILES = ("fig1_complex_plane.png", "fig2_dos_underdamped.png",
@@ -163,7 +162,7 @@ def complex_plane_figure(table: pd.DataFrame, datasets: Sequence[Mapping[str, An
     title = "Fig. 1: complex frequencies read back from the CSVs; solid: circles of Eq. 11"
     if n_below:
         title += f" ({n_below} overdamped roots lie below the frame of (a))"
-    fig.suptitle(_wrap(title, fig.get_figwidth() - 0.4, 12))
+    fig.suptitle(wrap_to_width(title, fig.get_figwidth() - 0.4, 12))
     return fig
 
 
