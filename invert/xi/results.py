@@ -1,5 +1,6 @@
 """Results of the ξ fits: :class:`XiEstimate`, :class:`RayleighFit`, :class:`FreeCircleFit`,
-:class:`TrendFit`, :class:`Verdict`, and the constants they share.
+:class:`TrendFit` (the last three share :class:`FitResult`), :class:`Verdict`, and the
+constants they share.
 
 ξ is the damping parameter of Johnson, Hu & Makse, PRE 91, 062208 (2015) (Eqs. 8-11), in s
 for ω in rad/s; the theory of every fit is in :mod:`invert.xi`.
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from scipy import special, stats
@@ -27,6 +29,58 @@ MIN_MODES = {"xi": 2, "rayleigh": 3, "trend": 3, "free_circle": 4}
 #: Relative floor below which a deviation (α, centre offset, trend) counts as zero.
 EXACT_RTOL = 1e-9
 # --------------------------------------------------------------------------- results
+
+
+def _with_details(out: dict, details: dict) -> dict:
+    """``out`` with the ``details`` it lacks appended, made JSON-ready (non-finite -> None)."""
+    for k, v in details.items():
+        out.setdefault(k, v)
+    return jsonable(out)
+
+
+@dataclass
+class FitResult:
+    """What the lmfit diagnostics' results share (keyword-only fields after the class's own).
+
+    Attributes
+    ----------
+    n_modes : int
+        Number of modes that entered.
+    weighted : bool
+        Whether measured σ were used (else errors scaled from the scatter).
+    details : dict
+        χ², reduced χ², AIC, BIC, correlations, ... (merged into :meth:`to_dict`).
+    fit_report : str
+        lmfit's fit report (not in :meth:`to_dict`).
+    result : object
+        lmfit's ``MinimizerResult`` (not in :meth:`to_dict`).
+    """
+
+    n_modes: int = field(kw_only=True)
+    weighted: bool = field(kw_only=True)
+    details: dict = field(default_factory=dict, kw_only=True)
+    fit_report: str = field(default="", repr=False, kw_only=True)
+    result: object = field(default=None, repr=False, kw_only=True)
+
+    #: The class's own attributes in :meth:`to_dict` order (then n_modes, weighted) ...
+    _KEYS: ClassVar[tuple[str, ...]] = ()
+    #: ... and the unit entries that follow them.
+    _UNITS: ClassVar[dict[str, str]] = {}
+
+    def _numbers(self) -> dict:
+        """The fit's own numbers, n_modes, weighted, then the units."""
+        out = {k: getattr(self, k) for k in (*self._KEYS, "n_modes", "weighted")}
+        return {**out, **self._UNITS}
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict: the fit's numbers with their units (see the class), then ``details``.
+
+        Returns
+        -------
+        dict
+        """
+        return _with_details(self._numbers(), self.details)
+
 
 
 @dataclass
@@ -89,13 +143,11 @@ class XiEstimate:
             "unit": "s",
             "n_modes": self.n_modes,
         }
-        for k, v in self.details.items():
-            out.setdefault(k, v)
-        return jsonable(out)
+        return _with_details(out, self.details)
 
 
 @dataclass
-class RayleighFit:
+class RayleighFit(FitResult):
     """Fit of −2 Im ω = α + β |ω|² (classical damping C = αM + βK).
 
     Attributes
@@ -106,14 +158,9 @@ class RayleighFit:
         β and its 1σ in s.
     significance : float
         |α|/σ_α (0 when |α| is below the relative floor, inf when σ_α = 0 and α is not).
-    n_modes : int
-        Number of modes.
-    weighted : bool
-        Whether measured σ were used (else errors scaled from the scatter).
-    details : dict
-        χ², reduced χ², AIC, BIC, correlation of α and β, Birge factor.
-    result, fit_report
-        lmfit's result and report (not in :meth:`to_dict`).
+    n_modes, weighted, details, fit_report, result
+        As in :class:`FitResult` (details: χ², reduced χ², AIC, BIC, correlation of α and β,
+        Birge factor).
     """
 
     alpha: float
@@ -121,30 +168,17 @@ class RayleighFit:
     beta: float
     beta_err: float
     significance: float
-    n_modes: int
-    weighted: bool
-    details: dict = field(default_factory=dict)
-    fit_report: str = field(default="", repr=False)
-    result: object = field(default=None, repr=False)
 
-    def to_dict(self) -> dict:
-        """JSON-ready dict (alpha in 1/s, beta in s, significance in σ).
-
-        Returns
-        -------
-        dict
-        """
-        out = {"alpha": self.alpha, "alpha_err": self.alpha_err, "beta": self.beta,
-               "beta_err": self.beta_err, "alpha_significance": self.significance,
-               "unit_alpha": "1/s", "unit_beta": "s", "n_modes": self.n_modes,
-               "weighted": self.weighted}
-        for k, v in self.details.items():
-            out.setdefault(k, v)
-        return jsonable(out)
+    def _numbers(self) -> dict:
+        """alpha in 1/s, beta in s, significance in σ (units before n_modes; a renamed key)."""
+        return {"alpha": self.alpha, "alpha_err": self.alpha_err, "beta": self.beta,
+                "beta_err": self.beta_err, "alpha_significance": self.significance,
+                "unit_alpha": "1/s", "unit_beta": "s", "n_modes": self.n_modes,
+                "weighted": self.weighted}
 
 
 @dataclass
-class FreeCircleFit:
+class FreeCircleFit(FitResult):
     """Circle with free centre c = a + ib and radius r fitted to the modes.
 
     Under Eq. 11 the centre is (0, −1/ξ) and r = 1/ξ, so the origin lies on it.
@@ -161,12 +195,8 @@ class FreeCircleFit:
         |a|/σ_a (0 below the relative floor, inf for zero error).
     origin_offset_sigma : float
         |g|/σ_g (same conventions).
-    n_modes : int
-    weighted : bool
-    details : dict
-        χ², reduced χ², AIC, BIC, correlations, ξ = 1/r.
-    result, fit_report
-        lmfit's result and report (not in :meth:`to_dict`).
+    n_modes, weighted, details, fit_report, result
+        As in :class:`FitResult` (details: χ², reduced χ², AIC, BIC, correlations, ξ = 1/r).
     """
 
     centre_re: float
@@ -179,31 +209,14 @@ class FreeCircleFit:
     origin_offset_err: float
     centre_offaxis_sigma: float
     origin_offset_sigma: float
-    n_modes: int
-    weighted: bool
-    details: dict = field(default_factory=dict)
-    fit_report: str = field(default="", repr=False)
-    result: object = field(default=None, repr=False)
 
-    def to_dict(self) -> dict:
-        """JSON-ready dict (lengths in rad/s, offsets in σ).
-
-        Returns
-        -------
-        dict
-        """
-        out = {k: getattr(self, k) for k in (
-            "centre_re", "centre_re_err", "centre_im", "centre_im_err", "radius",
-            "radius_err", "origin_offset", "origin_offset_err", "centre_offaxis_sigma",
-            "origin_offset_sigma", "n_modes", "weighted")}
-        out["unit"] = "rad/s"
-        for k, v in self.details.items():
-            out.setdefault(k, v)
-        return jsonable(out)
+    _KEYS = ("centre_re", "centre_re_err", "centre_im", "centre_im_err", "radius", "radius_err",
+             "origin_offset", "origin_offset_err", "centre_offaxis_sigma", "origin_offset_sigma")
+    _UNITS = {"unit": "rad/s"}
 
 
 @dataclass
-class TrendFit:
+class TrendFit(FitResult):
     """Weighted linear fit ξ_n = intercept + slope · (|ω_n| − omega_ref).
 
     Attributes
@@ -218,11 +231,8 @@ class TrendFit:
         slope · (max|ω| − min|ω|) / intercept: fractional change of ξ_n across the data.
     significance : float
         |slope|/σ_slope (0 below the relative floor, inf for zero error).
-    n_modes : int
-    weighted : bool
-    details : dict
-    result, fit_report
-        lmfit's result and report (not in :meth:`to_dict`).
+    n_modes, weighted, details, fit_report, result
+        As in :class:`FitResult`.
     """
 
     slope: float
@@ -232,26 +242,10 @@ class TrendFit:
     omega_ref: float
     relative_change: float
     significance: float
-    n_modes: int
-    weighted: bool
-    details: dict = field(default_factory=dict)
-    fit_report: str = field(default="", repr=False)
-    result: object = field(default=None, repr=False)
 
-    def to_dict(self) -> dict:
-        """JSON-ready dict (slope in s², intercept in s, omega_ref in rad/s).
-
-        Returns
-        -------
-        dict
-        """
-        out = {k: getattr(self, k) for k in (
-            "slope", "slope_err", "intercept", "intercept_err", "omega_ref",
-            "relative_change", "significance", "n_modes", "weighted")}
-        out.update(unit_slope="s^2", unit_intercept="s")
-        for k, v in self.details.items():
-            out.setdefault(k, v)
-        return jsonable(out)
+    _KEYS = ("slope", "slope_err", "intercept", "intercept_err", "omega_ref", "relative_change",
+             "significance")
+    _UNITS = {"unit_slope": "s^2", "unit_intercept": "s"}
 
 
 @dataclass(frozen=True)
