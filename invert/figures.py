@@ -64,6 +64,13 @@ def _names(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]) -> list[s
     return names
 
 
+def _by_dataset(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]
+                ) -> tuple[list[str], dict[str, Mapping[str, Any]], np.ndarray]:
+    """(dataset names in panel order, name -> report entry, each table row's dataset name)."""
+    return (_names(table, datasets), {str(d.get("name")): d for d in datasets},
+            table["dataset"].astype(str).to_numpy())
+
+
 def _xi_of(ds: Mapping[str, Any]) -> tuple[float, float, float]:
     """(ξ, lo68, hi68) in s; NaN where missing."""
     est = ds.get("xi") or {}
@@ -145,10 +152,8 @@ def complex_plane_figure(
     s, u = units.freq_symbol, units.freq_unit
     fig = Figure(figsize=(12.0, 6.6), layout="constrained")
     ax, axl = fig.subplots(1, 2)
-    names = _names(table, datasets)
-    by_name = {str(d.get("name")): d for d in datasets}
+    names, by_name, lab = _by_dataset(table, datasets)
     cls = table["class"].astype(str).to_numpy()
-    lab = table["dataset"].astype(str).to_numpy()
     re = table["re"].to_numpy(float) * f
     im = table["im"].to_numpy(float) * f
     branch = table["branch"].fillna("").astype(str).to_numpy() if "branch" in table else \
@@ -500,10 +505,7 @@ def deviation_figure(
     matplotlib.figure.Figure
     """
     f, g = units.freq_factor, units.db_factor
-    names = _names(table, datasets)
-    by_name = {str(d.get("name")): d for d in datasets}
-    fig, axes = _panels(len(names))
-    lab = table["dataset"].astype(str).to_numpy()
+    fig, axes, (names, by_name, lab) = _dataset_panels(table, datasets)
     for k, ax in enumerate(axes):
         if k >= len(names):
             ax.set_visible(False)
@@ -594,10 +596,7 @@ def xi_figure(
     matplotlib.figure.Figure
     """
     f, fx = units.freq_factor, units.xi_factor
-    names = _names(table, datasets)
-    by_name = {str(d.get("name")): d for d in datasets}
-    fig, axes = _panels(len(names))
-    lab = table["dataset"].astype(str).to_numpy()
+    fig, axes, (names, by_name, lab) = _dataset_panels(table, datasets)
     under = table["class"].astype(str).to_numpy() == "underdamped"
     w = table["re"].to_numpy(float) + 1j * table["im"].to_numpy(float)
     absw = np.abs(w)
@@ -659,6 +658,13 @@ def xi_figure(
                        "Rayleigh α ≠ 0, means it is not", fig.get_figwidth() - 0.3),
                  fontsize=10.5)
     return fig
+
+
+def _dataset_panels(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]]
+                    ) -> tuple[Figure, list[Any], tuple[list[str], dict, np.ndarray]]:
+    """(figure, its panels, :func:`_by_dataset`'s triple): one panel per dataset."""
+    named = _by_dataset(table, datasets)
+    return (*_panels(len(named[0])), named)
 
 
 def _panels(n: int) -> tuple[Figure, list[Any]]:
