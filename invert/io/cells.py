@@ -10,6 +10,7 @@ import re
 import numpy as np
 import pandas as pd
 
+from invert.common.errors import InputError
 from invert.io.headers import _Context
 
 _NA_TEXT = frozenset({"", "nan", "na", "n/a", "none", "null"})
@@ -37,6 +38,14 @@ def _cplx(re_part: np.ndarray, im_part: np.ndarray) -> np.ndarray:
     out.real = re_part
     out.imag = im_part
     return out
+
+
+def _complex_argument(values: object, source: str, parameter: str, message: str) -> np.ndarray:
+    """``values`` as a flat complex array, else an InputError naming the file and parameter."""
+    try:
+        return np.asarray(values, dtype=complex).ravel()
+    except (TypeError, ValueError):
+        raise InputError(message, file=source, parameter=parameter) from None
 
 
 def _filled(n: int, value: object) -> np.ndarray:

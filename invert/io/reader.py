@@ -18,7 +18,7 @@ import pandas as pd
 
 from invert.common.errors import InputError, InputWarning, MirroredModeWarning
 from invert.common.units import parse_quantity, parse_unit
-from invert.io.cells import _NA_TEXT, _filled, _first
+from invert.io.cells import _NA_TEXT, _complex_argument, _filled, _first
 from invert.io.columns import _ERR_ROLES, _FORMS, ERR_SUFFIXES, _resolve_columns
 from invert.io.forms import _convert
 from invert.io.headers import (
@@ -365,11 +365,7 @@ def modes_from_array(
         ω in rad/s (e^{-iωt}) and σ in rad/s; ``row`` numbers the values from 1.
     """
     ctx = _Context(source)
-    try:
-        z = np.asarray(values, dtype=complex).ravel()
-    except (TypeError, ValueError):
-        raise InputError("values must be an array of complex numbers", file=source,
-                         parameter="values") from None
+    z = _complex_argument(values, source, "values", "values must be an array of complex numbers")
     n = z.size
     frame = {"re": z.real, "im": z.imag}
     for name, sig in (("re_err", sigma_re), ("im_err", sigma_im)):

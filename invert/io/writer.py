@@ -14,7 +14,7 @@ import pandas as pd
 from invert.common.errors import InputError
 from invert.common.files import write_csv
 from invert.common.units import frequency_factor, parse_quantity, parse_unit
-from invert.io.cells import _first
+from invert.io.cells import _complex_argument, _first
 from invert.io.headers import _KEY
 
 
@@ -73,11 +73,7 @@ def write_modes_csv(
     """
     path = Path(path)
     src = str(path)
-    try:
-        w = np.asarray(omega, dtype=complex).ravel()
-    except (TypeError, ValueError):
-        raise InputError("must be an array of complex numbers", file=src,
-                         parameter="omega") from None
+    w = _complex_argument(omega, src, "omega", "must be an array of complex numbers")
     if not np.isfinite(w).all():
         raise InputError(f"entry {_first(~np.isfinite(w))} is not finite", file=src,
                          parameter="omega")
