@@ -54,6 +54,11 @@ def clean(text: Any) -> str:
     return _CONTROL.sub("\ufffd", s)
 
 
+def _cut(s: str, limit: int) -> str:
+    """``s`` cut to ``limit`` characters with "…" when longer."""
+    return s if len(s) <= limit else s[:limit] + "…"
+
+
 def bounded(text: Any, limit: int = ECHO_MAX) -> str:
     """:func:`clean` text cut to ``limit`` characters with "…" when longer.
 
@@ -68,13 +73,13 @@ def bounded(text: Any, limit: int = ECHO_MAX) -> str:
     str
     """
     s = clean(text)
-    return s if len(s) <= limit else s[:limit] + "…"
+    return _cut(s, limit)
 
 
 def bounded_repr(value: Any, limit: int = ECHO_MAX) -> str:
     """``repr`` of a value for an error line, cut like :func:`bounded`."""
     s = repr(value)
-    return s if len(s) <= limit else s[:limit] + "…"
+    return _cut(s, limit)
 
 
 def md_escape(text: Any) -> str:
@@ -157,4 +162,4 @@ def error_line(message: Any, limit: int = LINE_MAX) -> str:
     """
     s = " ".join(clean(message).split())
     s = _LONG_QUOTED.sub(lambda m: f"{m[1]}{m[2]}…{m[1]}", s)
-    return s if len(s) <= limit else s[:limit] + "…"
+    return _cut(s, limit)
