@@ -20,9 +20,10 @@ and a :class:`invert.common.units.DisplayUnits`, so figures can be redrawn from 
 written files alone. With cyclic input in kHz the axes are in kHz and ξ is
 shown as 2πξ in ms, as in the paper.
 
-Length: a little over 800 lines on purpose — the layout (issue 13) keeps the paper's
-figures in one module, because they share their colours, unit conversions, legends and
-layout rules; they are drawn for the inversion here and for the validation from here too.
+Length: a little over 800 lines on purpose — the paper's figures of an inversion stay in
+one module, because they share their colours, unit conversions, legends and layout rules.
+The validation draws its own versions with the truth overlaid
+(:mod:`simulate.plots.validation`); drawing both from one module is still to do.
 """
 
 from __future__ import annotations
