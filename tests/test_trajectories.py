@@ -221,6 +221,39 @@ def test_degenerate_undamped_frequency():
     assert tr.xi_nc == pytest.approx(2.0 * np.sqrt(k * mass) / b, rel=1e-10)
 
 
+def test_degeneracy_that_damping_does_not_split():
+    # regression (100 spheres, seed 1: "no overdamped root found at mu/w0 = -0"): a sphere
+    # held AND damped isotropically (K = k I, B = b I) keeps its triple frequency for every
+    # xi, so the bordered Newton is singular at every step. Truth: the dense roots of Eq. 23
+    # and the one-sphere oscillator m w^2 + i xi b w - k = 0 (the triple root).
+    K1, B1, m1 = spring_network(6, seed=9)
+    k, b, mass = 2.3e5, 1.7e5, 1.1e-3
+    K = sp.block_diag([K1, sp.csr_matrix(k * np.eye(3))], format="csr")
+    B = sp.block_diag([B1, sp.csr_matrix(b * np.eye(3))], format="csr")
+    m = np.concatenate([m1, np.full(3, mass)])
+    w0 = np.sqrt(k / mass)
+    w_all = undamped_modes(K, m, index=range(m.size))[0]
+    top = np.flatnonzero(np.abs(w_all - w0) <= 1e-9 * w0)
+    assert top.size == 3
+    tr = trajectories(K, B, m, modes=[int(top[1])])[0]
+    assert tr.omega0 == pytest.approx(w0, rel=1e-12)
+    assert tr.xi_nc == pytest.approx(2.0 * np.sqrt(k * mass) / b, rel=1e-12)
+    assert tr.lambda_n == pytest.approx(w0, rel=1e-12)
+    assert tr.g_n == pytest.approx(np.sqrt(b * w0 / mass), rel=1e-10)  # 1-DOF Eq. 7
+    assert len(tr.under) > 5 and len(tr.over_plus) > 5 and len(tr.over_minus) > 5
+    for br in (tr.under, tr.over_plus, tr.over_minus):
+        for xi, w in list(zip(br.xi, br.omega, strict=True))[::3]:
+            roots = dense_roots(K, B, m, xi)
+            exact = np.roots([mass, 1j * xi * b, -k])
+            assert np.min(np.abs(exact - w)) <= 1e-10 * abs(w)
+            close = np.abs(roots - w) <= 1e-7 * abs(w)
+            assert np.count_nonzero(close) == 3  # a triple root of the dense problem
+    assert np.all(tr.under.omega.real > 0) and np.all(np.diff(tr.under.xi) > 0)
+    assert np.all(np.abs(tr.over_plus.omega) < w0) and np.all(np.abs(tr.over_minus.omega) > w0)
+    assert tr.over_minus.xi[-1] == pytest.approx(1.5 * tr.xi_nc, rel=1e-12)
+    assert any("closed form" in n for n in tr.notes)
+
+
 def test_xi_max_below_critical_and_masses_per_sphere():
     K, B, m = spring_network(8, seed=7)
     w0s, vecs = undamped_modes(K, m[::3], index=[3])

@@ -465,32 +465,81 @@ def _branch_point(S: _Pencil, st: _State, tol: float):
     return lam, x_nc, xi_nc, curv, walk
 
 
-def _degenerate_start(S: _Pencil, e0: np.ndarray, notes: list[str]) -> np.ndarray:
+def _degenerate_start(S: _Pencil, e0: np.ndarray, notes: list[str]) -> tuple[np.ndarray, int]:
     """The starting vector at ξ = 0, made right for a degenerate ω_n0 (scaled, ω_n0 = 1).
 
     For a multiple undamped frequency first-order perturbation theory (Eq. 6)
     needs the eigenvectors of B restricted to the degenerate subspace; the one
-    nearest to ``e0`` (in the M inner product) is returned.
+    nearest to ``e0`` (in the M inner product) is returned, with the
+    multiplicity of its eigenvalue of B there (1: B splits the degeneracy).
     """
     n = e0.size
     Mm = sp.diags(S.m, format="csc")
     if n <= 12:
         lam, V = scipy.linalg.eigh(S.K.toarray(), Mm.toarray())
     else:
-        lam, V = spla.eigsh(S.K.tocsc(), k=min(6, n - 2), M=Mm, sigma=1.0 - 3.1e-7, which="LM")
+        k = min(6, n - 2)
+        while True:
+            lam, V = spla.eigsh(S.K.tocsc(), k=k, M=Mm, sigma=1.0 - 3.1e-7, which="LM")
+            if k >= n - 2 or np.count_nonzero(np.abs(lam - 1.0) <= 1e-8) < k:
+                break
+            k = min(2 * k, n - 2)  # every vector found is degenerate: there may be more
     close = np.abs(lam - 1.0) <= 1e-8
     if np.count_nonzero(close) <= 1:
-        return e0
+        return e0, 1
     V = V[:, close]
     V = V / np.sqrt(np.einsum("ij,i,ij->j", V, S.m, V))
     V, _ = np.linalg.qr(V * np.sqrt(S.m)[:, None])  # M-orthonormal basis via M^{1/2}
     V = V / np.sqrt(S.m)[:, None]
     bc = V.T @ (S.B @ V)
-    _, Y = np.linalg.eigh(0.5 * (bc + bc.T))
+    beta, Y = np.linalg.eigh(0.5 * (bc + bc.T))
     pick = int(np.argmax(np.abs(Y.T @ (V.T @ (S.m * e0)))))
     notes.append(f"degenerate undamped frequency (multiplicity {V.shape[1]}): started along "
                  "the eigenvector of B in the degenerate subspace nearest e0")
-    return V @ Y[:, pick]
+    same = np.abs(beta - beta[pick]) <= 1e-8 * max(float(np.max(np.abs(beta))), 1e-300)
+    return V @ Y[:, pick], int(np.count_nonzero(same))
+
+
+def _common_eigenvector(S: _Pencil, e: np.ndarray) -> float | None:
+    """β if B e = β M e as well as K e = M e (scaled, to rounding), else None."""
+    e = np.asarray(e, float)
+    me, be = S.m * e, S.B @ e
+    beta = float(e @ be) / float(e @ me)
+    if not beta > 0.0:
+        return None
+    return beta if np.linalg.norm(be - beta * me) <= 1e-10 * np.linalg.norm(be) else None
+
+
+def _closed_form(beta: float, xi_end: float, beyond: float, step: float, switch: float):
+    """The trajectory of a root ω² + iξβω − 1 = 0 (scaled units, ω_n0 = 1).
+
+    A mode whose vector is an eigenvector of B as well (B e = βMe) solves Eq. 4
+    with this e for every ξ: ω± = −iξβ/2 ± (1 − ξ²β²/4)^{1/2} (Eq. 9 with β in
+    place of ω_n0²), ξ_nc = 2/β, λ_n = 1, g_n = β^{1/2}. Sampled like the
+    continuation: ω on the unit circle in angle steps ≤ ``step`` down to
+    Re ω = ``switch``·|ω|, then μ = e^{∓t} in steps of ``step`` in t.
+
+    Returns (xs, ws, xi_over, mu_plus, mu_minus, xi_nc, g, xi_end); xi_nc is
+    NaN (and the overdamped parts empty) when ``xi_end`` lies below the switch.
+    """
+    xi_nc = 2.0 / beta
+    th_sw = np.arccos(switch)
+    th_end = th_sw if xi_end * beta / 2.0 >= np.sin(th_sw) else np.arcsin(xi_end * beta / 2.0)
+    th = np.linspace(0.0, th_end, int(np.ceil(th_end / step)) + 1)
+    xs = 2.0 * np.sin(th) / beta
+    if th_end < th_sw:
+        xs[-1] = xi_end
+    ws = -0.5j * xs * beta + np.sqrt(1.0 - (0.5 * xs * beta) ** 2)
+    if th_end < th_sw:
+        return xs, ws, np.zeros(0), np.zeros(0), np.zeros(0), float("nan"), float("nan"), xi_end
+    if not np.isfinite(xi_end):
+        xi_end = beyond * xi_nc
+    t_end = float(np.arccosh(max(xi_end * beta / 2.0, 1.0)))
+    t = np.linspace(0.0, t_end, int(np.ceil(t_end / step)) + 1)[1:]
+    xi_over = 2.0 * np.cosh(t) / beta
+    if xi_over.size:
+        xi_over[-1] = xi_end
+    return xs, ws, xi_over, np.exp(-t), np.exp(t), xi_nc, float(np.sqrt(beta)), xi_end
 
 
 def follow_mode(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masses: np.ndarray,
@@ -561,10 +610,24 @@ def follow_mode(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masses
                          f"{resid:.2e})")
     xi_end = np.inf if xi_max is None else xi_max * omega0
     notes: list[str] = []
-    e0 = _degenerate_start(S, e0, notes)
-    st = _start_state(S, e0, step)
+    e0, split = _degenerate_start(S, e0, notes)
     nan = float("nan")
     empty = empty_branch()
+    beta = _common_eigenvector(S, e0) if split > 1 else None
+    if beta is not None:
+        # the root keeps its multiplicity for every ξ (the bordered Newton below is
+        # singular there): it is the one-degree-of-freedom oscillator, exactly
+        xs, ws, xo, mu_p, mu_m, xi_nc, g, xi_end = _closed_form(beta, xi_end, beyond, step,
+                                                                 switch)
+        notes.append(f"the root keeps multiplicity {split} for every xi (B e = beta M e, "
+                     f"beta = {beta * omega0 ** 2:.6g} s^-2): closed form of "
+                     "omega^2 + i xi beta omega - omega0^2 = 0")
+        return Trajectory(omega0, mode, Branch(xs / omega0, ws * omega0),
+                          Branch(xo / omega0, -1j * mu_p * omega0) if xo.size else empty,
+                          Branch(xo / omega0, -1j * mu_m * omega0) if xo.size else empty,
+                          float(xi_nc / omega0), nan if np.isnan(xi_nc) else float(omega0),
+                          float(g * omega0 ** 1.5), float(xi_end / omega0), tuple(notes))
+    st = _start_state(S, e0, step)
     for _attempt in range(6):
         at_axis = _underdamped(S, st, xi_end, step=step, switch=switch, tol=tol,
                                max_steps=max_steps, notes=notes)
@@ -589,6 +652,11 @@ def follow_mode(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray, masses
             found = None
         switch /= 4.0
     else:
+        w_l = st.ws[-1]
+        if w_l.real > 4.0 * switch * abs(w_l):  # never came near the imaginary axis
+            reason = (f"the underdamped continuation stalled at xi*w0 = {st.xs[-1]:.6g}, "
+                      f"Re w/|w| = {w_l.real / abs(w_l):.3g}, far from critical damping "
+                      f"(a multiple root that damping does not split?); then: {reason}")
         raise RuntimeError(f"mode at omega0 = {omega0:.6g} rad/s: {reason}")
     xs, ws = np.array(st.xs), np.array(st.ws)
     g = np.sqrt(2.0 / curv) if curv > 0 else nan
