@@ -37,6 +37,11 @@ again; that point is located (Brent on dξ/dμ = 0), kept as the branch's last
 sample, reported in ``notes``, and the branch is followed no further. A
 degenerate ω_n0 is started along the eigenvector of B in the degenerate
 subspace nearest the given vector (degenerate first-order perturbation theory).
+If B does not split the degeneracy and that vector is an eigenvector of B as
+well (B e = βMe, e.g. identical spheres each bouncing on the floor), the root
+keeps its multiplicity for every ξ, the bordered systems are singular, and the
+trajectory is taken in closed form: ω² + iξβω − ω_n0² = 0 (Eq. 9 with β for
+ω_n0²), ξ_nc = 2/β, λ_n = ω_n0, g_n = (βω_n0)^{1/2}.
 
 Under proportional damping (B = K, Eq. 8) this gives Eq. 9 exactly:
 ξ_nc = 2/ω_n0, λ_n = ω_n0 and g_n = ω_n0^{3/2}.
