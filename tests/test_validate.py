@@ -908,3 +908,27 @@ def test_full_paper_setup(tmp_path):
     assert all(d["xi"]["ci95_overlaps_band"] for d in doc["datasets"][:2])
     assert d0["dos"]["l1_total_vs_truth"] < 0.02
     assert (out / "validation.html").stat().st_size > 100_000
+
+
+def test_the_experimental_path_is_in_the_validation_report(eq22_run):
+    """With ``--poles-noise`` the report shows the path's table, each number from its row."""
+    from simulate.validation.report import render_html, render_markdown
+
+    doc = json.loads((eq22_run / "validation.json").read_text())
+    assert "poles_path" not in doc                      # no --poles-noise: no section
+    assert "experimental path" not in render_markdown(doc)
+    row = {"dataset": "xi0", "noise": 0.01, "n_true_in_band": 41, "n_visible": 13,
+           "recovered": 12, "recovered_fraction": 12 / 13, "spurious_visible": 1,
+           "coverage68": 0.5, "coverage95": 0.875, "xi_s": 2e-6, "xi_hat_over_xi": 0.93,
+           "xi_hat_true_poles_s": 1.9e-6, "dos_ks_visible": 0.125}
+    skipped = {"dataset": "xi5", "n_true_in_band": 3, "n_visible": 0, "skipped": "no pole"}
+    doc["poles_path"] = {"visible": "|modal mass| >= 0.01 x grain mass",
+                         "recovered": "within 1 % of |omega_p|",
+                         "grid_rad_s": [100.0, 5000.0, 400], "rows": [row, skipped]}
+    md = render_markdown(doc)
+    assert "## The experimental path" in md
+    # 12/13 = 92 %; 1.9e-6 / 2e-6 = 0.95; the skipped level says why
+    assert "| xi0 | 1 % | 41 | 13 | 12 (92 %) | 1 | 0.5 / 0.88 | 0.93 | 0.95 | 0.12 |" in md
+    assert "skipped: no pole" in md
+    page = render_html(doc, eq22_run)
+    assert "The experimental path" in page and "12 (92 %)" in page

@@ -63,6 +63,44 @@ def _ks(a: np.ndarray, b: np.ndarray) -> float | None:
         return float(ks_2samp(a, b).statistic)
 
 
+#: Columns of the experimental path's table (poles_path/summary.md and the validation report).
+SUMMARY_HEADER = ("level", "noise", "true in band", "visible", "recovered", "spurious (visible)",
+                  "coverage 68/95 %", "ξ̂/ξ", "ξ̂ (true poles)/ξ", "KS ω0 visible")
+
+
+def _g(v: float | None, digits: int = 3) -> str:
+    return "–" if v is None else f"{v:.{digits}g}"
+
+
+def summary_rows(rows: list[dict]) -> list[list[str]]:
+    """The cells of the experimental path's table, one row per level and noise.
+
+    Parameters
+    ----------
+    rows : list of dict
+        ``summary["rows"]`` of :func:`poles_stage` (SI: ξ in s).
+
+    Returns
+    -------
+    list of list of str
+        One list of :data:`SUMMARY_HEADER`'s length per row (ratios are dimensionless).
+    """
+    out = []
+    for r in rows:
+        if "skipped" in r:
+            out.append([str(r["dataset"]), "–", str(r["n_true_in_band"]), str(r["n_visible"]),
+                        f"skipped: {r['skipped']}", "", "", "", "", ""])
+            continue
+        xt = r.get("xi_hat_true_poles_s")
+        out.append([
+            str(r["dataset"]), f"{100 * r['noise']:g} %", str(r["n_true_in_band"]),
+            str(r["n_visible"]), f"{r['recovered']} ({100 * r['recovered_fraction']:.0f} %)",
+            str(r["spurious_visible"]), f"{_g(r['coverage68'], 2)} / {_g(r['coverage95'], 2)}",
+            _g(r.get("xi_hat_over_xi")), _g(None if xt is None else xt / r["xi_s"]),
+            _g(r.get("dos_ks_visible"), 2)])
+    return out
+
+
 def poles_stage(out: Path, packing_dir: Path, levels: list[dict], *, damping: str,
                 noise: list[float], n_freq: int, seed: int, progress: bool = False
                 ) -> dict[str, Any]:
@@ -165,23 +203,9 @@ def poles_stage(out: Path, packing_dir: Path, levels: list[dict], *, damping: st
     write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     lines = ["# The experimental path: M̃(ω) with noise → poles → inversion", "",
              f"Visible: {summary['visible']}; recovered: {summary['recovered']}.", "",
-             "| level | noise | true in band | visible | recovered | spurious (visible) "
-             "| coverage 68/95 % | ξ̂/ξ | ξ̂ (true poles)/ξ | KS ω0 visible |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if "skipped" in r:
-            lines.append(f"| {r['dataset']} | – | {r['n_true_in_band']} | {r['n_visible']} "
-                         f"| skipped: {r['skipped']} | | | | | |")
-            continue
-
-        def f(v, d=3):
-            return "–" if v is None else f"{v:.{d}g}"
-        xt = r.get("xi_hat_true_poles_s")
-        lines.append(
-            f"| {r['dataset']} | {100 * r['noise']:g} % | {r['n_true_in_band']} | "
-            f"{r['n_visible']} | {r['recovered']} ({100 * r['recovered_fraction']:.0f} %) | "
-            f"{r['spurious_visible']} | {f(r['coverage68'], 2)} / {f(r['coverage95'], 2)} | "
-            f"{f(r.get('xi_hat_over_xi'))} | {f(None if xt is None else xt / r['xi_s'])} | "
-            f"{f(r.get('dos_ks_visible'), 2)} |")
+             "| " + " | ".join(SUMMARY_HEADER) + " |",
+             "|" + "---|" * len(SUMMARY_HEADER)]
+    lines += ["|" + "".join(f" {c} |" if c else " |" for c in cells)
+              for cells in summary_rows(rows)]
     write_text(out / "summary.md", "\n".join(lines) + "\n")
     return summary

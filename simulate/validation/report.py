@@ -38,6 +38,7 @@ from invert.common.render import CSS, fmt, html_table, md_table
 from invert.common.units import KHZ
 from simulate.validation.compare import get_path
 from simulate.validation.heavy_damping import TARGETS
+from simulate.validation.poles import SUMMARY_HEADER, summary_rows
 
 MS = 2e3 * np.pi          # 2πξ in ms per ξ in s
 
@@ -379,6 +380,19 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
         out += report_blocks(result["heavy_damping"])
     out += [("h2", "Deviation ΔB̃ₙₙ (Eq. 17)"), ("p", DB_TEXT),
             ("table", *_deviation_table(ds))]
+    path = result.get("poles_path")
+    if path:
+        out += [("h2", "The experimental path: M̃(ω) with noise → poles → inversion"),
+                ("p", f"At each level the effective mass M̃(ω) of the packing "
+                      f"({path['grid_rad_s'][2]} frequencies, {num(path['grid_rad_s'][0])} to "
+                      f"{num(path['grid_rad_s'][1])} rad/s) with complex Gaussian noise of the "
+                      f"stated fraction of |M̃|, its poles by `granular-dos poles`, and their "
+                      f"inversion. Visible: {path['visible']}; recovered: {path['recovered']}; "
+                      f"coverage: the fraction of recovered poles whose error lies inside "
+                      f"their 68 % / 95 % intervals; ξ̂ (true poles): the same fit on the true "
+                      f"poles of the recovered ones; KS ω0 visible: the recovered poles' ω0 "
+                      f"against the true ones' (details: `poles_path/summary.md`)."),
+                ("table", list(SUMMARY_HEADER), summary_rows(path["rows"]))]
     paper = result.get("paper")
     if paper:
         out.append(("h2", "The paper's claims beside ours"))
