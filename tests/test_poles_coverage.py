@@ -8,6 +8,11 @@ nominal 68.3 % and 95 % (3 standard deviations for the 6 × 40 = 240 z values,
 counted as 120 independent ones: Re and Im of a pole are correlated). Also the
 projector of the variable projection (Cholesky of the Gram matrix) against an
 independent least-squares solver, on a well- and an ill-conditioned basis.
+
+Through the whole extraction, the total σ (fit covariance and the model-order
+spread of :mod:`invert.poles.systematic` in quadrature) on a spectrum whose
+strong poles have unresolved weak neighbours (σ_fit alone fails its band) and
+on the clean one (still nominal, not inflated).
 """
 
 from __future__ import annotations
@@ -15,9 +20,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from invert.poles import PoleModel
+from invert.poles import PoleModel, extract_poles, spectrum_from_arrays
 from invert.poles.rational import vector_fit
 from invert.poles.refine import _Projector, refine
+from invert.poles.systematic import match_spread
 
 
 def _truth() -> PoleModel:
@@ -111,3 +117,70 @@ def test_with_weak_neighbours_the_true_model_covers():
     lo95, hi95 = _band(0.9545, z.size // 2)
     assert lo68 <= np.mean(z < 1.0) <= hi68
     assert lo95 <= np.mean(z < 1.96) <= hi95
+
+
+def _extract_z(truth: PoleModel, w: np.ndarray, eps: float, strong, replicas: int, seed: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """|error|/σ of the strong poles through the whole extraction: σ_fit and σ_total."""
+    h0 = truth(w)
+    s = eps * np.abs(h0) / np.sqrt(2)
+    rng = np.random.default_rng(seed)
+    zf, zt = [], []
+    for _ in range(replicas):
+        h = h0 + s * (rng.normal(size=w.size) + 1j * rng.normal(size=w.size))
+        tab = extract_poles(spectrum_from_arrays(w, h, sigma=s)).table()
+        got = (tab["re"] + 1j * tab["im"]).to_numpy()
+        for j in strong:
+            p = truth.poles[j]
+            i = int(np.argmin(np.abs(got - p)))
+            assert abs(got[i] - p) < 0.01 * abs(p)          # recovered
+            d = got[i] - p
+            zf += [d.real / tab["re_err_fit"][i], d.imag / tab["im_err_fit"][i]]
+            zt += [d.real / tab["re_err"][i], d.imag / tab["im_err"][i]]
+    return np.abs(np.array(zf)), np.abs(np.array(zt))
+
+
+def test_model_order_sigma_covers_an_unresolved_weak_neighbour():
+    """Two strong pairs (modal mass 0.3) each with a weak neighbour (2 % of it) one
+    half-width above, 1 % noise: the extraction leaves the neighbours out in most
+    replicas, σ_fit alone undercovers (95 % interval below its binomial band), the
+    total σ with the spread over the higher orders is inside the band at 68 % and 95 %."""
+    zeta = 0.01
+    rs = np.array([2000.0, 3000.0])
+    re = np.r_[rs, rs * (1 + zeta)]
+    p = re - 1j * zeta * re
+    m = np.r_[0.3, 0.3, 0.006, 0.006]
+    truth = PoleModel(p, -m * p ** 2 / (2 * re), 0.1)
+    zf, zt = _extract_z(truth, np.linspace(1.6e3, 3.4e3, 400), 0.01, [0, 1], 20, 7)
+    lo68, hi68 = _band(0.6827, zf.size // 2)
+    lo95, hi95 = _band(0.9545, zf.size // 2)
+    assert np.mean(zf < 1.96) < lo95                       # the old σ fails
+    assert lo68 <= np.mean(zt < 1.0) <= hi68
+    assert lo95 <= np.mean(zt < 1.96) <= hi95
+
+
+def test_model_order_sigma_keeps_the_clean_case_nominal():
+    """The clean spectrum of the first test through the whole extraction: the total σ
+    still covers nominally and does not inflate the σ (rms |z| within 0.8–1.25)."""
+    truth = _truth()
+    zf, zt = _extract_z(truth, np.linspace(1.5e3, 3.6e3, 400), 0.02, [0, 1, 2], 20, 11)
+    lo68, hi68 = _band(0.6827, zt.size // 2)
+    lo95, hi95 = _band(0.9545, zt.size // 2)
+    assert lo68 <= np.mean(zt < 1.0) <= hi68
+    assert lo95 <= np.mean(zt < 1.96) <= hi95
+    assert 0.8 <= np.sqrt(np.mean(zt ** 2)) <= 1.25
+    assert np.all(zt <= zf + 1e-12)                        # σ_total ≥ σ_fit
+
+
+def test_match_spread_by_hand():
+    """RMS over the matched fits only, within `match` half-widths, Re and Im apart."""
+    p = np.array([100.0 - 1.0j, 200.0 - 2.0j])
+    others = [np.array([100.3 - 1.4j, 250.0 - 2.0j]),     # 2nd: 25 half-widths off
+              np.array([99.9 - 1.0j, 201.0 - 3.0j, 150.0 - 1j])]
+    s_re, s_im, n = match_spread(p, others, match=3.0)
+    np.testing.assert_array_equal(n, [2, 1])
+    np.testing.assert_allclose(s_re, [np.sqrt((0.09 + 0.01) / 2), 1.0])
+    np.testing.assert_allclose(s_im, [np.sqrt(0.16 / 2), 1.0])
+    s_re, s_im, n = match_spread(p, [np.array([], complex)])
+    np.testing.assert_array_equal(n, [0, 0])
+    np.testing.assert_array_equal(s_re, [0.0, 0.0])

@@ -35,6 +35,7 @@ from invert.poles.order import OrderFit, default_orders, scan_orders
 from invert.poles.rational import aaa_poles, vector_fit
 from invert.poles.refine import PoleFit, refine
 from invert.poles.spectrum import Spectrum
+from invert.poles.systematic import order_spread
 
 __all__ = ["PoleResult", "extract_poles", "CRITERIA", "STARTS"]
 
@@ -66,6 +67,12 @@ class PoleResult:
         RMS residual per real number (mass unit) of the refined fit.
     timing : dict
         Seconds spent per stage.
+    start : str
+        ``vf`` or ``aaa``.
+    sigma_model : ndarray of float, shape (poles, 2), optional
+        σ_model of Re and Im of each pole of ``fit.model`` (rad/s): its spread over
+        the refits at the neighbouring orders (:mod:`invert.poles.systematic`);
+        None when not computed (then zero).
     """
 
     spectrum: Spectrum
@@ -78,6 +85,8 @@ class PoleResult:
     noise: float
     timing: dict = field(default_factory=dict)
     start: str = "vf"
+    sigma_model: np.ndarray | None = None
+    spread: object = None
 
     @property
     def model(self) -> PoleModel:
@@ -92,22 +101,31 @@ class PoleResult:
     def table(self) -> pd.DataFrame:
         """The in-band poles, SI units (rad/s; residues in (mass unit)·rad/s).
 
-        Columns ``dataset, mode_id, re, im, re_err, im_err, cov_re_im, abs, zeta,
-        modal_mass, modal_mass_err, residue_re, residue_im, residue_re_err,
-        residue_im_err, class`` (class ``underdamped`` or ``overdamped``), and
-        ``modal_mass_fraction`` (m_p/M_grains) when the grain mass is known.
+        Columns ``dataset, mode_id, re, im, re_err, im_err, re_err_fit, im_err_fit,
+        re_err_model, im_err_model, cov_re_im, abs, zeta, modal_mass, modal_mass_err,
+        residue_re, residue_im, residue_re_err, residue_im_err, class`` (class
+        ``underdamped`` or ``overdamped``), and ``modal_mass_fraction`` (m_p/M_grains)
+        when the grain mass is known. ``re_err``/``im_err`` are the total 1σ
+        √(σ_fit² + σ_model²); ``*_err_fit`` the covariance's (statistical, given the
+        model), ``*_err_model`` the spread over the neighbouring orders; ``cov_re_im``
+        is the covariance's.
         """
         f, m = self.fit, self.fit.model
         keep = self.physical
         p, a = m.poles[keep], m.residues[keep]
         cov = f.cov_pole[keep]
         mm = m.modal_mass[keep]
+        fre = np.sqrt(np.maximum(cov[:, 0, 0], 0.0))
+        fim = np.sqrt(np.maximum(cov[:, 1, 1], 0.0))
+        sm = (np.zeros((p.size, 2)) if self.sigma_model is None
+              else np.asarray(self.sigma_model)[keep])
         df = pd.DataFrame({
             "dataset": self.spectrum.name,
             "mode_id": np.arange(1, p.size + 1),
             "re": p.real, "im": p.imag,
-            "re_err": np.sqrt(np.maximum(cov[:, 0, 0], 0.0)),
-            "im_err": np.sqrt(np.maximum(cov[:, 1, 1], 0.0)),
+            "re_err": np.hypot(fre, sm[:, 0]), "im_err": np.hypot(fim, sm[:, 1]),
+            "re_err_fit": fre, "im_err_fit": fim,
+            "re_err_model": sm[:, 0], "im_err_model": sm[:, 1],
             "cov_re_im": cov[:, 0, 1],
             "abs": np.abs(p), "zeta": -p.imag / np.abs(p),
             "modal_mass": mm, "modal_mass_err": f.sigma_modal_mass[keep],
@@ -131,7 +149,7 @@ def _weights(spec: Spectrum) -> tuple[np.ndarray, bool]:
 
 def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
                   max_pairs: int | None = None, criterion: str = "aicc", start: str = "vf",
-                  snr_min: float = SNR_MIN, n_iter: int = 8,
+                  snr_min: float = SNR_MIN, n_iter: int = 8, model_sigma: bool = True,
                   progress: bool = False) -> PoleResult:
     """Poles, residues and modal masses of a spectrum with 1σ (module docstring).
 
@@ -152,6 +170,10 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
         Threshold of the clean-up's "below noise" test.
     n_iter : int
         Most vector-fitting iterations per order.
+    model_sigma : bool
+        Also the model-order σ of each pole (refits at the chosen order ± 1, ± 2
+        pairs, :mod:`invert.poles.systematic`), added in quadrature in
+        :meth:`PoleResult.table`'s ``re_err``/``im_err``.
     progress : bool
         tqdm progress bar over the orders.
 
@@ -242,10 +264,20 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
     background = (f < band[0]) | (f > band[1])
     resid = fit.model(w) - h
     noise = float(np.sqrt(np.mean(0.5 * (resid.real ** 2 + resid.imag ** 2))))
+    sigma_model = spread = None
+    if model_sigma and len(fit.model):
+        t2 = time.perf_counter()
+        n0 = chosen if start == "vf" else max(1, int(np.ceil(len(fit.model) / 2)))
+        sp = order_spread(fit.model, n0, w, h, weight, sigma_given=given, band=band,
+                          sigma_re=sr, sigma_im=si, snr_min=snr_min, n_iter=n_iter)
+        sigma_model = np.stack([sp.sigma_re, sp.sigma_im], axis=1)
+        spread = sp
+        timing["model_sigma"] = time.perf_counter() - t2
     timing["total"] = time.perf_counter() - t0
     return PoleResult(spectrum=spec, fit=fit, background=background, removed=removed,
                       orders=fits, chosen_order=chosen, criterion=criterion, noise=noise,
-                      timing=timing, start=start)
+                      timing=timing, start=start, sigma_model=sigma_model,
+                      spread=spread)
 
 
 def _reorder(fit: PoleFit, order: np.ndarray) -> PoleFit:

@@ -39,7 +39,8 @@ __all__ = ["SCHEMA", "POLES_COLUMNS", "display_units", "poles_frame", "poles_csv
            "render_markdown", "render_html", "format_summary", "FIGURE_CAPTIONS"]
 
 SCHEMA = "granular-dos/poles/1"
-POLES_COLUMNS = ("dataset", "mode_id", "re", "im", "re_err", "im_err", "modal_mass",
+POLES_COLUMNS = ("dataset", "mode_id", "re", "im", "re_err", "im_err", "re_err_fit",
+                 "im_err_fit", "re_err_model", "im_err_model", "modal_mass",
                  "modal_mass_err", "residue_re", "residue_im", "residue_re_err",
                  "residue_im_err", "damping_ratio", "class")
 
@@ -100,6 +101,8 @@ def poles_frame(results: Sequence[PoleResult], units: DisplayUnits) -> pd.DataFr
             "dataset": t["dataset"], "mode_id": t["mode_id"],
             "re": t["re"] * c, "im": t["im"] * c,
             "re_err": t["re_err"] * c, "im_err": t["im_err"] * c,
+            "re_err_fit": t["re_err_fit"] * c, "im_err_fit": t["im_err_fit"] * c,
+            "re_err_model": t["re_err_model"] * c, "im_err_model": t["im_err_model"] * c,
             "modal_mass": t["modal_mass"], "modal_mass_err": t["modal_mass_err"],
             "residue_re": t["residue_re"], "residue_im": t["residue_im"],
             "residue_re_err": t["residue_re_err"], "residue_im_err": t["residue_im_err"],
@@ -145,8 +148,12 @@ def poles_csv(results: Sequence[PoleResult], units: DisplayUnits) -> str:
 def _pole_dict(res: PoleResult, j: int) -> dict[str, Any]:
     m, f = res.model, res.fit
     p, a = m.poles[j], m.residues[j]
-    d = {"re": p.real, "im": p.imag, "re_err": float(np.sqrt(max(f.cov_pole[j, 0, 0], 0))),
-         "im_err": float(np.sqrt(max(f.cov_pole[j, 1, 1], 0))),
+    fre = float(np.sqrt(max(f.cov_pole[j, 0, 0], 0)))
+    fim = float(np.sqrt(max(f.cov_pole[j, 1, 1], 0)))
+    sm = (0.0, 0.0) if res.sigma_model is None else tuple(map(float, res.sigma_model[j]))
+    d = {"re": p.real, "im": p.imag,
+         "re_err": float(np.hypot(fre, sm[0])), "im_err": float(np.hypot(fim, sm[1])),
+         "re_err_fit": fre, "im_err_fit": fim, "re_err_model": sm[0], "im_err_model": sm[1],
          "cov_re_im": float(f.cov_pole[j, 0, 1]),
          "class": "overdamped" if m.axis[j] else "underdamped",
          "damping_ratio": float(-p.imag / abs(p)),
@@ -189,6 +196,15 @@ def dataset_report(res: PoleResult) -> dict[str, Any]:
                 "m_inf": res.model.constant, "m_inf_err": fit.sigma_constant,
                 "covariance": "absolute (sigma given)" if fit.info.get("sigma_given")
                 else "scaled by the reduced chi2 (sigma not given)"},
+        "uncertainty": {
+            "re_err, im_err": "total 1 sigma = sqrt(fit^2 + model^2): the intervals to use",
+            "re_err_fit, im_err_fit": "statistical 1 sigma from the fit covariance, given the "
+                                      "chosen model",
+            "re_err_model, im_err_model": (
+                "model-order 1 sigma: RMS shift of the pole in refits at the orders "
+                f"{res.spread.orders} trial pairs" if res.spread is not None
+                else "not computed (0)"),
+        },
         "n_poles": int(keep.size),
         "n_underdamped": int(np.count_nonzero(~res.model.axis[keep])),
         "n_overdamped": int(np.count_nonzero(res.model.axis[keep])),
@@ -276,6 +292,11 @@ def _summary_rows(ds: Mapping[str, Any], units: DisplayUnits) -> list[list[str]]
         ["M_∞", f"{fmt(fit['m_inf'], 5)} ± {fmt(fit['m_inf_err'], 2)} {ds['mass_unit']}"],
         ["refinement", f"{'converged' if fit['success'] else 'NOT converged'} "
                        f"({fit['nfev']} evaluations; {fit['message']})"],
+        ["uncertainty of the poles",
+         "± is the total 1σ √(σ_fit² + σ_model²): σ_fit from the fit covariance (given the "
+         "model), σ_model the pole's RMS shift in refits at higher orders "
+         "(poles.csv: re_err/im_err total, *_err_fit, *_err_model)"
+         if "uncertainty" in ds else "1σ from the fit covariance"],
         ["time", f"{fmt(ds['timing_s'].get('total'), 3)} s"],
     ]
 
@@ -285,7 +306,9 @@ def _intro() -> str:
             "(decay: Im < 0), the damped frequencies that granular-dos invert reads; "
             "model M̃ = M_∞ + Σ [A_p/(ω − ω_p) − A_p*/(ω + ω_p*)] (+ overdamped poles on "
             "the imaginary axis); modal mass m_p = −2 Re(A_p/ω_p), each pole's share of "
-            "M̃(0). Uncertainties are 1σ from the fit covariance.")
+            "M̃(0). Uncertainties are 1σ: the poles' the fit covariance's and the "
+            "model order's in quadrature, the residues' and modal masses' the fit "
+            "covariance's.")
 
 
 def render_markdown(report: Mapping[str, Any], units: DisplayUnits,
