@@ -15,7 +15,8 @@ and each is scored against the true poles (dense eigenproblem of Eq. 23,
 |modal mass| ≥ ``--visible`` × grain mass; recovered: within 1 % of |ω_p|), the
 median relative error of the recovered poles, the spurious poles (in the band,
 matching no true pole within 1 %, of any modal mass), and the wall/CPU time.
-Only ours gives σ; its 68 %/95 % coverage is reported too.
+Only ours gives σ; its 68 %/95 % coverage is reported too, of the total σ
+(fit covariance and model order) and, in brackets, of the covariance's alone.
 
 Benchmark-only dependencies: ``pip install "granular-dos[bench]"`` (sdypy-ema,
 scikit-rf). Run: ``python benchmarks/bench_poles.py`` (paper packing) or
@@ -172,12 +173,15 @@ def main() -> None:
         order = res.chosen_order
         # coverage of ours on the recovered visible poles
         keep = (np.abs(p) >= band[0]) & (np.abs(p) <= band[1])
-        re_err, im_err = tab["re_err"].to_numpy()[keep], tab["im_err"].to_numpy()[keep]
         idx = sc["of_t"][sc["rec"]]
-        z = np.abs(np.r_[(sc["f"][idx].real - tp.poles[sc["rec"]].real) / re_err[idx],
-                         (sc["f"][idx].imag - tp.poles[sc["rec"]].imag) / im_err[idx]])
-        rows = [("granular-dos poles", sc, tw, tc,
-                 f"{np.mean(z < 1):.2f} / {np.mean(z < 1.96):.2f}")]
+        cov = []
+        for suffix in ("", "_fit"):   # total σ, and the fit covariance's alone
+            re_err = tab["re_err" + suffix].to_numpy()[keep]
+            im_err = tab["im_err" + suffix].to_numpy()[keep]
+            z = np.abs(np.r_[(sc["f"][idx].real - tp.poles[sc["rec"]].real) / re_err[idx],
+                             (sc["f"][idx].imag - tp.poles[sc["rec"]].imag) / im_err[idx]])
+            cov.append(f"{np.mean(z < 1):.2f} / {np.mean(z < 1.96):.2f}")
+        rows = [("granular-dos poles", sc, tw, tc, f"{cov[0]} (σ_fit {cov[1]})")]
         for name, fn in (("sdypy-EMA LSCF", lscf), ("scikit-rf VectorFitting", skrf_vf)):
             try:
                 pp, tw2, tc2 = fn(w, data, order)
