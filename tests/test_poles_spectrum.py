@@ -176,3 +176,21 @@ def test_invert_spectrum_carries_the_pole_sigma(tmp_path, capsys):
     assert invert_main([str(sim), "--out", str(tmp_path / "d2"), "--max-order", "6", "-q",
                         "--n-boot", "0", "--format", "json"]) == 0
     assert "effective-mass spectrum M~(omega) detected" in capsys.readouterr().err
+
+
+def test_cli_no_model_sigma_gives_the_fit_sigma_alone(tmp_path):
+    """``--no-model-sigma``: re_err/im_err are the fit covariance's; by default they are
+    the total √(σ_fit² + σ_model²), never smaller."""
+    path = write_simulator_csv(tmp_path / "effective_mass.csv")
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert poles_main([str(path), "--out", str(a), "--max-order", "6", "-q",
+                       "--format", "csv"]) == 0
+    assert poles_main([str(path), "--out", str(b), "--max-order", "6", "-q",
+                       "--no-model-sigma"]) == 0
+    da, db = (pd.read_csv(d / "poles.csv", comment="#") for d in (a, b))
+    for c in ("re", "im"):
+        np.testing.assert_allclose(db[f"{c}_err"], db[f"{c}_err_fit"], rtol=1e-12)
+        np.testing.assert_allclose(da[f"{c}_err_fit"], db[f"{c}_err_fit"], rtol=1e-9)
+        total = np.hypot(da[f"{c}_err_fit"], da[f"{c}_err_model"].fillna(0.0))
+        np.testing.assert_allclose(da[f"{c}_err"], total, rtol=1e-9)
+    assert json.loads((b / "report.json").read_text())["settings"]["model_sigma"] is False

@@ -146,6 +146,9 @@ def add_fit_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--snr-min", type=float, default=25.0, metavar="X",
                    help="a pole whose term has sum |t|^2/sigma^2 below X is noise "
                         "[default: %(default)s]")
+    g.add_argument("--no-model-sigma", dest="model_sigma", action="store_false",
+                   help="re_err/im_err from the fit covariance alone, without the model-order "
+                        "term (the refits at 1-4 more pole pairs; about 2-3x faster)")
 
 
 def fit_kwargs(args: argparse.Namespace) -> dict[str, Any]:
@@ -168,7 +171,8 @@ def fit_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     if not (args.snr_min >= 0 and args.snr_min < float("inf")):
         raise UsageError(f"--snr-min: must be a finite number >= 0, got {args.snr_min}")
     return {"orders": orders, "max_pairs": args.max_order, "criterion": args.criterion,
-            "start": args.start, "snr_min": float(args.snr_min)}
+            "start": args.start, "snr_min": float(args.snr_min),
+            "model_sigma": bool(args.model_sigma)}
 
 
 def read_spectra(paths: Sequence[str], args: argparse.Namespace
