@@ -1,4 +1,4 @@
-"""Tests of invert/circle.py: ξ from the circle of Eq. 11 and the diagnostics.
+"""Tests of invert/xi: ξ from the circle of Eq. 11 and the diagnostics.
 
 Truth is built here, independently of the code under test: Eq. 9 for
 proportional damping, the roots of λ² + (α + βω0²)λ + ω0² = 0 (numpy.roots)
@@ -53,7 +53,7 @@ def noisy(rng, w0, xi, rel_lo=0.002, rel_hi=0.02):
 
 
 def chi2_circle_free(omega, sx, sy, a, b, g):
-    """Geometric circle χ² written out independently of invert.circle."""
+    """Geometric circle χ² written out independently of invert.xi."""
     du, dv = omega.real - a, omega.imag - b
     D = np.sqrt(du**2 + dv**2)
     sd = np.sqrt((du * sx) ** 2 + (dv * sy) ** 2) / D

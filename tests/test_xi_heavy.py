@@ -1,4 +1,4 @@
-"""ξ at heavy damping (invert.xi_heavy) against exact roots of damped networks."""
+"""ξ at heavy damping (invert.xi.heavy) against exact roots of damped networks."""
 
 from __future__ import annotations
 

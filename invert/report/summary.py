@@ -57,7 +57,7 @@ _NUM = r"([-+]?(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?)"
 
 
 def localise_reason(text: str, units: DisplayUnits) -> str:
-    """A verdict's reason (written in SI by :mod:`invert.circle`) in the input's units.
+    """A verdict's reason (written in SI by :mod:`invert.xi`) in the input's units.
 
     With cyclic input in kHz: the Rayleigh fit −2 Im ω = α + β|ω|² reads
     −2 Im f = α/2π + 2πβ|f|², so α is shown as α/2π in kHz and β as 2πβ in ms (as ξ);

@@ -445,7 +445,7 @@ def fit_xi_median(xi_n) -> XiEstimate:
     Parameters
     ----------
     xi_n : array_like of float
-        Per-mode ξ_n in s (:attr:`invert.circle.CircleData.xi_n`).
+        Per-mode ξ_n in s (:attr:`invert.xi.data.CircleData.xi_n`).
 
     Returns
     -------

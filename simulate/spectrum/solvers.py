@@ -72,9 +72,9 @@ def xi_to_seconds(xi: float | Sequence[float] | np.ndarray, xi_form: str = "s") 
     xi : float or array_like
         ξ in s (``xi_form="s"``) or 2πξ in ms (``xi_form="2pi-ms"``, as the
         paper's Fig. 1 legend quotes it beside f in kHz), or in any other unit of
-        :data:`invert.xi_units.XI_UNITS` (``ms``, ``2pi-us``, ...).
+        :data:`invert.common.units.XI_UNITS` (``ms``, ``2pi-us``, ...).
     xi_form : str
-        How ``xi`` is given (a key of :data:`invert.xi_units.XI_UNITS`).
+        How ``xi`` is given (a key of :data:`invert.common.units.XI_UNITS`).
 
     Returns
     -------
@@ -90,7 +90,7 @@ def xi_to_seconds(xi: float | Sequence[float] | np.ndarray, xi_form: str = "s") 
         out = arr * XI_UNITS[xi_form]
     else:
         raise ValueError(f"xi_form must be one of {XI_FORMS} or another unit of "
-                         f"invert.xi_units.XI_UNITS, got {xi_form!r}")
+                         f"invert.common.units.XI_UNITS, got {xi_form!r}")
     bad = np.flatnonzero(~np.isfinite(out) | (out < 0))
     if bad.size:
         raise ValueError(f"xi[{bad[0]}] = {arr[bad[0]]} ({xi_form}) must be finite and >= 0")
