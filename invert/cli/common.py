@@ -314,6 +314,34 @@ def guarded(prog: str, run: Callable[[], int], *, verbose: bool = False) -> int:
         return 1
 
 
+def parse_and_run(prog: str, parser: Any, argv: Sequence[str] | None,
+                  run: Callable[[Any], int]) -> int:
+    """A command's ``main``: parse ``argv``, then ``run(args)`` behind :func:`guarded`.
+
+    Parameters
+    ----------
+    prog : str
+        The command, e.g. ``"granular-dos invert"``.
+    parser : argparse.ArgumentParser
+        The command's parser (with ``--verbose``).
+    argv : sequence of str or None
+        The arguments after the command; ``sys.argv[1:]`` when None.
+    run : callable
+        ``run(args)``: the command's work; returns the exit status.
+
+    Returns
+    -------
+    int
+        argparse's status for ``--help`` (0) or a usage error (2, its message printed),
+        else :func:`guarded`'s.
+    """
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, message printed)
+        return int(exc.code or 0) if isinstance(exc.code, int) else 2
+    return guarded(prog, lambda: run(args), verbose=args.verbose)
+
+
 # --------------------------------------------------------------------------- --format
 
 #: Output formats of ``invert`` and ``poles`` (``--format``), in their canonical order.

@@ -34,7 +34,7 @@ from invert.cli.common import (
     add_standard_options,
     add_xi_unit_option,
     check_out,
-    guarded,
+    parse_and_run,
     parse_formats,
     progress_enabled,
     publish,
@@ -710,12 +710,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit status: 0 success; 2 bad input or usage (one line on stderr naming
         the file, row, column or flag); 1 any other failure.
     """
-    parser = get_parser()
-    try:
-        args = parser.parse_args(None if argv is None else list(argv))
-    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, message printed)
-        return int(exc.code or 0) if isinstance(exc.code, int) else 2
-    return guarded(PROG, lambda: run(args), verbose=args.verbose)
+    return parse_and_run(PROG, get_parser(), argv, run)
 
 
 if __name__ == "__main__":  # pragma: no cover

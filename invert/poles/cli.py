@@ -32,7 +32,7 @@ from invert.cli.common import (
     ALL_FORMATS,
     DEFAULT_FORMATS,
     check_out,
-    guarded,
+    parse_and_run,
     parse_formats,
     publish,
 )
@@ -376,12 +376,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 success; 2 bad input or usage; 1 any other failure.
     """
-    parser = get_parser()
-    try:
-        args = parser.parse_args(None if argv is None else list(argv))
-    except SystemExit as exc:
-        return int(exc.code or 0) if isinstance(exc.code, int) else 2
-    return guarded(PROG, lambda: run(args), verbose=args.verbose)
+    return parse_and_run(PROG, get_parser(), argv, run)
 
 
 if __name__ == "__main__":  # pragma: no cover
