@@ -139,6 +139,24 @@ def test_every_unused_column_is_listed_with_a_hint(tmp_path):
     assert "looks like an uncertainty" in text and "re_err" in text
 
 
+def test_a_poles_csv_gets_no_advice_to_rename_its_own_columns(tmp_path):
+    """poles.csv (``# schema: granular-dos/poles/1``): its extra columns are named as the
+    extraction's, without the hint that they look like misspelt uncertainties."""
+    body = "re,im,re_err,im_err,re_err_fit,im_err_fit,modal_mass\n1,-0.1,0.01,0.01,0.01,0.01,2\n" \
+           "2,-0.2,0.01,0.01,0.01,0.01,3\n"
+    src = _write(tmp_path / "poles.csv", "# unit: Hz\n# schema: granular-dos/poles/1\n" + body)
+    with pytest.warns(InputWarning) as rec:
+        ms = read_modes(src)
+    text = " ".join(str(w.message) for w in rec)
+    assert "the pole extraction's columns 're_err_fit', 'im_err_fit', 'modal_mass' not used" \
+        in text and "looks like an uncertainty" not in text
+    np.testing.assert_allclose(ms.sigma_re, 2 * np.pi * 0.01, rtol=1e-12)   # Hz -> rad/s
+    # the same columns without the schema line: the hint is given
+    with pytest.warns(InputWarning) as rec:
+        read_modes(_write(tmp_path / "other.csv", "# unit: Hz\n" + body))
+    assert "looks like an uncertainty" in " ".join(str(w.message) for w in rec)
+
+
 def test_assumed_unit_is_said_in_terminal_and_report(tmp_path, capsys):
     src = _write(tmp_path / "nounit.csv", "re,im\n1000,-1\n2000,-4\n3000,-9\n4000,-16\n")
     out = tmp_path / "o"

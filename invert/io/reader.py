@@ -116,6 +116,8 @@ def _build(df: pd.DataFrame, ctx: _Context, *, unit: _Setting, quantity: _Settin
     return modes
 
 
+#: ``# schema:`` of the files ``granular-dos poles`` writes (poles.csv, docs/outputs.md).
+POLES_SCHEMA_PREFIX = "granular-dos/poles/"
 _LOOKS_LIKE_SIGMA = re.compile(r"(err|sigma|unc|std|dev|error)", re.IGNORECASE)
 
 
@@ -133,12 +135,15 @@ def _input_warnings(df: pd.DataFrame, names: list, roles: dict, form: str, unit:
     if unused:
         _, keys, errs = next(f for f in _FORMS if f[0] == form)
         hints = []
+        # a poles.csv of `granular-dos poles`: its extra columns are the extraction's own
+        ours = str(meta.get("schema", "")).startswith(POLES_SCHEMA_PREFIX)
+        whose = "the pole extraction's " if ours else ""
         for c in unused:
-            if _LOOKS_LIKE_SIGMA.search(c):
+            if not ours and _LOOKS_LIKE_SIGMA.search(c):
                 hints.append(f"{c!r} looks like an uncertainty: name it one of "
                              f"{', '.join(errs)} (suffixes {', '.join(ERR_SUFFIXES)} are read)")
         warnings.warn(InputWarning(
-            f"{ctx.source}: column{'s' if len(unused) > 1 else ''} "
+            f"{ctx.source}: {whose}column{'s' if len(unused) > 1 else ''} "
             f"{', '.join(repr(c) for c in unused)} not used (the modes are read from "
             f"{', '.join(str(roles[k]) for k in keys)}"
             + (f"; σ from {', '.join(str(roles[e]) for e in errs if e in roles)}"
