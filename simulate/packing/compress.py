@@ -10,7 +10,7 @@ virial pressure p = (1/(3V)) Σ_c F_c r_c is the target one.
 Stages of every rescaling
 -------------------------
 1. FIRE 2.0 (Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020); the
-   parameters :data:`simulate.packing.settle.FIRE2`) at fixed cell, down to
+   settler's loop :func:`simulate.packing.fire.fire2`) at fixed cell, down to
    ``fire_tol`` (max_i |F_net,i| in units of the mean contact force F̄).
 2. Newton on the full Hessian (K of Eq. 21 plus the pre-stress −(F/r)(I − n̂n̂)),
    with a small Levenberg-Marquardt shift for the three translations and the
@@ -45,8 +45,9 @@ from simulate.model.periodic import (
     virial_pressure,
 )
 from simulate.packing.compress_params import CompressionParams
+from simulate.packing.fire import fire2
 from simulate.packing.result import Packing, software_versions
-from simulate.packing.settle import FIRE2, NotConvergedError
+from simulate.packing.settle import NotConvergedError
 from simulate.spectrum.matrices import stiffness_matrix
 
 Callback = Callable[[str, int, float], None]
@@ -153,7 +154,7 @@ def _residual(net: np.ndarray, fbar: float, f_floor: float) -> float:
 
 def fire_periodic(x: np.ndarray, masses: np.ndarray, kernel: _Kernel, tol: float,
                   f_floor: float, max_steps: int) -> tuple[np.ndarray, float, int, str]:
-    """FIRE 2.0 minimisation of the Hertz energy at fixed cell (parameters :data:`FIRE2`).
+    """FIRE 2.0 minimisation of the Hertz energy at fixed cell (:func:`.fire.fire2`).
 
     Δt_MD = 0.2/ω_max (Gershgorin bound of M⁻¹K, recomputed at every neighbour
     rebuild); Δt_max = min(10 Δt_MD, 1.9/ω_max), Δt_min = 0.02 Δt_MD.
@@ -184,60 +185,16 @@ def fire_periodic(x: np.ndarray, masses: np.ndarray, kernel: _Kernel, tol: float
     stopped_by : str
         "tolerance", "unjammed", "step limit" or "no progress".
     """
-    p = FIRE2
-    x = np.array(x, dtype=float)
-    inv_m = (1.0 / masses)[:, None]
-    f, fbar, _ = kernel.forces(x)
-    omega = kernel.omega_max(x, masses)
-    dt_md = 0.2 / omega
-    dt = dt_md
-    dt_max = min(p["dt_max_factor"] * dt_md, 1.9 / omega)
-    dt_min = p["dt_min_factor"] * dt_md
-    alpha = p["alpha_start"]
-    v = np.zeros_like(x)
-    n_pos = n_neg = 0
-    res = _residual(f, fbar, f_floor)
-    step = 0
-    stop = "tolerance"
-    while res > tol:
-        if step >= max_steps:
-            stop = "step limit"
-            break
-        step += 1
-        if float(np.einsum("ij,ij->", f, v)) > 0:
-            n_pos += 1
-            n_neg = 0
-            if n_pos > p["n_delay"]:
-                dt = min(dt * p["f_inc"], dt_max)
-                alpha *= p["f_alpha"]
-        else:
-            n_pos = 0
-            n_neg += 1
-            if n_neg > p["n_negative_max"]:
-                stop = "no progress"
-                break
-            if not (p["initial_delay"] and step < p["n_delay"]):
-                if dt * p["f_dec"] >= dt_min:
-                    dt *= p["f_dec"]
-                alpha = p["alpha_start"]
-            x -= 0.5 * dt * v  # half step back
-            v[:] = 0.0
-        v += dt * f * inv_m
-        vn = math.sqrt(float(np.einsum("ij,ij->", v, v)))
-        fn = math.sqrt(float(np.einsum("ij,ij->", f, f)))
-        if fn > 0:
-            v *= 1.0 - alpha
-            v += (alpha * vn / fn) * f
-        x += dt * v
-        f, fbar, rebuilt = kernel.forces(x)
-        if rebuilt:
-            omega = kernel.omega_max(x, masses)
-            dt_max = min(p["dt_max_factor"] * dt_md, 1.9 / omega)
-            dt = min(dt, dt_max)
-        res = _residual(f, fbar, f_floor)
-    if res == 0.0 and stop == "tolerance":
+    def forces(y: np.ndarray) -> tuple[np.ndarray, float, bool]:
+        f, fbar, rebuilt = kernel.forces(y)
+        return f, _residual(f, fbar, f_floor), rebuilt
+
+    run = fire2(x, forces, lambda y: kernel.omega_max(y, masses), (1.0 / masses)[:, None],
+                tol, max_steps, dt_first=True)
+    stop = run.stopped_by
+    if run.residual == 0.0 and stop == "tolerance":
         stop = "unjammed"
-    return x, res, step, stop
+    return run.positions, run.residual, run.steps, stop
 
 
 def newton_periodic(x: np.ndarray, radii: np.ndarray, cell: PeriodicCell, e_star: float,

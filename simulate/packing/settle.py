@@ -19,7 +19,8 @@ Stages
 3. FIRE 2.0 (Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020)), with the
    parameters of their Table 1 (N_delay = 20, f_inc = 1.1, f_dec = 0.5,
    α_start = 0.25, f_α = 0.99, Δt_max = 10 Δt, Δt_min = 0.02 Δt, N_P<0,max = 2000,
-   initial delay, the half-step-back correction, semi-implicit Euler), first at
+   initial delay, the half-step-back correction, semi-implicit Euler; the loop of
+   :mod:`simulate.packing.fire`, shared with the periodic compression), first at
    the softened moduli and then with the moduli raised geometrically (≤ ×10 a
    level) to the true ones, each level down to ``fire_tol``. Frictionless spheres
    rearrange (roll off saddles) as contacts stiffen; FIRE does that robustly.
@@ -57,6 +58,7 @@ from tqdm.auto import tqdm
 
 from simulate.model.hertz import contact_duration
 from simulate.packing.deposition import deposit_spheres
+from simulate.packing.fire import _dot, fire2
 from simulate.packing.forces import (
     ContactState,
     DynamicsKernel,
@@ -70,11 +72,6 @@ from simulate.packing.forces import (
 from simulate.packing.params import DEPOSITION_BED_SOFTENING, PackingParams
 from simulate.packing.placement import insert_spheres, sphere_radii
 from simulate.packing.result import Packing, software_versions
-
-#: FIRE 2.0 parameters, Guénolé et al. (2020) Table 1
-FIRE2 = {"n_delay": 20, "f_inc": 1.1, "f_dec": 0.5, "alpha_start": 0.25, "f_alpha": 0.99,
-         "dt_max_factor": 10.0, "dt_min_factor": 0.02, "n_negative_max": 2000,
-         "initial_delay": True}
 
 #: Newton iterations per attempt, and attempts (FIRE to a 10x tighter tolerance between)
 NEWTON_CHUNK = 40
@@ -206,11 +203,6 @@ def residual(net: np.ndarray, grains: Grains) -> np.ndarray:
 def _per_sphere(values: np.ndarray) -> np.ndarray | float:
     """A per-sphere factor as a broadcastable (N, 1) column, or one float if all are equal."""
     return float(values[0]) if np.all(values == values[0]) else values[:, None]
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> float:
-    """Σ a·b over all elements, without BLAS (threaded BLAS dots stall on a shared machine)."""
-    return float(np.einsum("i,i->", a.ravel(), b.ravel()))
 
 
 def _max_residual(net: np.ndarray, inv_w2: np.ndarray | float) -> float:
@@ -351,79 +343,30 @@ def fire(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_scale: f
     residual : float
         Final max_i |F_net,i| / (m_i g).
     """
-    p = FIRE2
     rmin = float(grains.radii.min())
     kernel = DynamicsKernel(grains, skin=0.1 * rmin, e_scale=e_scale)
-    x = np.array(pos, dtype=float)
-    inv_m = _per_sphere(1.0 / grains.masses)
     inv_w2 = _per_sphere(1.0 / grains.weights ** 2)
-    f, _ = kernel.forces(x)
-    omega = kernel.stiffness_bound(x)
-    dt_md = 0.2 / omega
-    dt = dt_md
-    dt_max = min(p["dt_max_factor"] * dt_md, 1.9 / omega)
-    dt_min = p["dt_min_factor"] * dt_md
-    alpha = p["alpha_start"]
-    v = np.zeros_like(x)
-    acc = np.empty_like(x)
-    n_pos = n_neg = 0
-    res = _max_residual(f, inv_w2)
-    log.residual_start = res
-    monitor.open("FIRE", res, tol)
-    monitor.record("FIRE", 0, res)
-    step = 0
-    stop = "tolerance"
-    n_delay, f_inc, f_dec, f_alpha = p["n_delay"], p["f_inc"], p["f_dec"], p["f_alpha"]
-    alpha_start, n_neg_max = p["alpha_start"], p["n_negative_max"]
-    while res > tol:
-        if step >= max_steps:
-            stop = "step limit"
-            break
-        step += 1
-        if _dot(f, v) > 0:
-            n_pos += 1
-            n_neg = 0
-            if n_pos > n_delay:
-                dt = min(dt * f_inc, dt_max)
-                alpha *= f_alpha
-        else:
-            n_pos = 0
-            n_neg += 1
-            if n_neg > n_neg_max:
-                stop = "no progress (P <= 0 for N_P<0,max steps)"
-                break
-            if not (p["initial_delay"] and step < n_delay):
-                if dt * f_dec >= dt_min:
-                    dt *= f_dec
-                alpha = alpha_start
-            v *= 0.5 * dt
-            x -= v  # half step back
-            v[:] = 0.0
-        np.multiply(f, inv_m, out=acc)
-        acc *= dt
-        v += acc
-        vn, fn = math.sqrt(_dot(v, v)), math.sqrt(_dot(f, f))
-        if fn > 0:
-            v *= 1.0 - alpha
-            acc[:] = f
-            acc *= alpha * vn / fn
-            v += acc
-        np.multiply(v, dt, out=acc)
-        x += acc
+
+    def forces(x: np.ndarray) -> tuple[np.ndarray, float, bool]:
         f, rebuilt = kernel.forces(x)
-        if rebuilt:
-            omega = kernel.stiffness_bound(x)
-            dt_max = min(p["dt_max_factor"] * dt_md, 1.9 / omega)
-            dt = min(dt, dt_max)
-        res = _max_residual(f, inv_w2)
-        if step % 50 == 0:
-            monitor.record("FIRE", step, res)
-    monitor.record("FIRE", step, res, force=True)
-    log.steps = step
-    log.residual_end = res
-    log.extra = {"stopped_by": stop, "dt_md_s": dt_md, "neighbour_builds": kernel.nl.builds,
+        return f, _max_residual(f, inv_w2), rebuilt
+
+    def record(step: int, res: float) -> None:
+        if step == 0:
+            log.residual_start = res
+            monitor.open("FIRE", res, tol)
+        monitor.record("FIRE", step, res)
+
+    run = fire2(pos, forces, kernel.stiffness_bound, _per_sphere(1.0 / grains.masses), tol,
+                max_steps, record=record)
+    monitor.record("FIRE", run.steps, run.residual, force=True)
+    log.steps = run.steps
+    log.residual_end = run.residual
+    stop = ("no progress (P <= 0 for N_P<0,max steps)" if run.stopped_by == "no progress"
+            else run.stopped_by)
+    log.extra = {"stopped_by": stop, "dt_md_s": run.dt_md, "neighbour_builds": kernel.nl.builds,
                  "e_scale": e_scale}
-    return x, res
+    return run.positions, run.residual
 
 
 # --- Newton --------------------------------------------------------------------------------
