@@ -15,7 +15,12 @@ import numpy as np
 import pytest
 
 from simulate.cli.main import main as simulate_main
-from simulate.model.periodic import PeriodicCell, pair_contacts, virial_pressure
+from simulate.model.periodic import (
+    PeriodicCell,
+    normalised_aspect,
+    pair_contacts,
+    virial_pressure,
+)
 from simulate.packing.compress import compress
 from simulate.packing.compress_params import CompressionParams
 from simulate.packing.result import Packing
@@ -26,9 +31,12 @@ IMAGES = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=float)
 
 
 def _brute(x, radii, side):
-    """Every touching pair through any of the 27 images: i, j and branch vectors j - i (m)."""
+    """Every touching pair through any of the 27 images: i, j and branch vectors j - i (m).
+
+    ``side``: the cube's side, or the three lengths (L_x, L_y, L_z) of a box.
+    """
     i, j = np.triu_indices(len(radii), 1)
-    d = (x[j] - x[i])[:, None, :] + IMAGES[None] * side          # (pairs, 27, 3)
+    d = (x[j] - x[i])[:, None, :] + IMAGES[None] * np.asarray(side)  # (pairs, 27, 3)
     r = np.linalg.norm(d, axis=2)
     hit = r < (radii[i] + radii[j])[:, None]
     p, k = np.nonzero(hit)
@@ -176,8 +184,9 @@ def test_cli_writes_a_periodic_packing_that_spectrum_reads(tmp_path, capsys):
     assert simulate_main(args) == 0
     said = capsys.readouterr().out
     assert "periodic cell" in said and "rattlers" in said
-    assert sorted(p.name for p in out.iterdir()) == [".granular-dos", "packing.json",
-                                                     "packing.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [".granular-dos", "cell_view.png",
+                                                     "packing.json", "packing.npz",
+                                                     "structure.png"]
     meta = json.loads((out / "packing.json").read_text())
     assert abs(meta["periodic"]["pressure_virial"] / 1e7 - 1) <= 1e-3
     assert simulate_main(["spectrum", str(out), "--xi", "1e-7", "--no-figures",
@@ -196,6 +205,21 @@ def test_cli_writes_a_periodic_packing_that_spectrum_reads(tmp_path, capsys):
     (["--container", "periodic", "--pressure", "-5"], "--pressure: must be between"),
     (["--container", "periodic", "--size-ratio", "5"], "--size-ratio: must be between"),
     (["--container", "periodic", "--spheres", "8"], "--spheres: must be between 16"),
+    (["--small-fraction", "0.3"], "--small-fraction: only with --container periodic"),
+    (["--cell-aspect", "1", "1", "2"], "--cell-aspect: only with --container periodic"),
+    (["--container", "periodic", "--small-fraction", "1.2"],
+     "--small-fraction: must be between 0 and 1"),
+    (["--container", "periodic", "--small-fraction", "nan"], "--small-fraction: must be finite"),
+    (["--container", "periodic", "--cell-aspect", "1", "0", "1"],
+     "--cell-aspect: must be three finite numbers > 0"),
+    (["--container", "periodic", "--cell-aspect", "1", "1", "inf"],
+     "--cell-aspect: must be three finite numbers > 0"),
+    (["--container", "periodic", "--cell-aspect", "1", "1", "30"],
+     "--cell-aspect: the longest length may be at most 20 times the shortest"),
+    (["--container", "periodic", "--spheres", "40", "--cell-aspect", "1", "1", "8"],
+     "--cell-aspect: the start cell's shortest length"),
+    (["--container", "periodic", "--spheres", "16", "--small-fraction", "0.9"],
+     "--spheres: the start cell's shortest length"),
 ])
 def test_bad_periodic_options_exit_2_with_one_line(tmp_path, capsys, extra, message):
     assert simulate_main(["packing", *extra, "--out", str(tmp_path / "x"), "--quiet"]) == 2
@@ -221,3 +245,83 @@ def test_a_periodic_packing_json_without_its_cell_side_is_named(packing, tmp_pat
     path.write_text(json.dumps(doc))
     with pytest.raises(ValueError, match=r"packing.json.*container.side"):
         Packing.load(tmp_path / "pk")
+
+
+# --- the cell's proportions and the mixture (--cell-aspect, --small-fraction) ---------------
+
+def test_minimum_image_contacts_in_a_box_match_a_search_over_all_images():
+    rng = np.random.default_rng(1)
+    lengths = np.array([0.0075, 0.009, 0.012])
+    cell = PeriodicCell(float(np.prod(lengths)) ** (1 / 3), normalised_aspect(lengths))
+    np.testing.assert_allclose(cell.lengths, lengths, rtol=1e-14)
+    assert cell.volume == pytest.approx(float(np.prod(lengths)), rel=1e-14)
+    radii = rng.uniform(0.8e-3, 1.2e-3, 50)
+    x0 = rng.uniform(0, 1, (50, 3)) * lengths
+    x = x0 + rng.integers(-2, 3, (50, 3)) * lengths
+    c = pair_contacts(x, radii, cell, 3e10)
+    bi, bj, bd = _brute(x0, radii, lengths)
+    assert len(bi) > 20
+    assert sorted(zip(c.i.tolist(), c.j.tolist(), strict=True)) == sorted(
+        zip(bi.tolist(), bj.tolist(), strict=True))
+    d = {(i, j): v for i, j, v in zip(bi, bj, bd, strict=True)}
+    for i, j, n, r in zip(c.i, c.j, c.normal, c.distance, strict=True):
+        np.testing.assert_allclose(n * r, d[(i, j)], rtol=0, atol=1e-15)
+    w = cell.wrap(x)
+    assert np.all((w >= 0) & (w < lengths)) and np.allclose(w, x0, atol=1e-15)
+
+
+@pytest.fixture(scope="module")
+def elongated():
+    """100 spheres, 30 % small, in a 1 : 1.5 : 2 cell at 1e6 Pa."""
+    params = CompressionParams.from_options(spheres=100, pressure=1e6, seed=4,
+                                            small_fraction=0.3, cell_aspect=(1, 1.5, 2))
+    return compress(params, progress=False)
+
+
+def test_an_elongated_mixed_packing_is_in_force_balance_in_its_box(elongated, tmp_path):
+    pk = elongated
+    p = pk.params
+    lengths = pk.cell.lengths
+    np.testing.assert_allclose(lengths / lengths[0], [1.0, 1.5, 2.0], rtol=1e-12)
+    # 30 of the 100 are small (radius 1 mm), 70 large (1.4 mm)
+    assert np.sum(pk.radii == 1e-3) == 30 and np.sum(np.isclose(pk.radii, 1.4e-3)) == 70
+    e_star = p.material.plane_strain_modulus / 2.0
+    f = _forces(pk.positions, pk.radii, lengths, e_star)
+    _, _, _, r, mag = _pair_forces(pk.positions, pk.radii, lengths, e_star)
+    keep = ~pk.rattlers
+    assert pk.converged
+    assert np.linalg.norm(f[keep], axis=1).max() <= p.tol * mag.mean() * 1.01
+    pressure = float(np.sum(mag * r)) / (3.0 * float(np.prod(lengths)))
+    assert abs(pressure / p.pressure - 1.0) <= p.pressure_rtol
+    assert np.all((pk.positions >= 0) & (pk.positions < lengths))
+    # the files record both options, and read back to the same cell
+    pk.save(tmp_path / "pk")
+    meta = json.loads((tmp_path / "pk" / "packing.json").read_text())
+    assert meta["params"]["small_fraction"] == 0.3
+    assert meta["params"]["cell_aspect"] == [1.0, 1.5, 2.0]
+    assert meta["periodic"]["spheres_small"] == 30 and meta["periodic"]["spheres_large"] == 70
+    np.testing.assert_allclose(meta["container"]["lengths"], lengths, rtol=1e-15)
+    back = Packing.load(tmp_path / "pk")
+    assert back.cell == pk.cell and back.params == pk.params
+
+
+@pytest.mark.parametrize("n, fraction, small", [(33, 0.5, 17), (32, 0.5, 16), (40, 0.3, 12),
+                                                (20, 0.0, 0), (20, 1.0, 20), (22, 0.25, 6)])
+def test_small_fraction_gives_the_nearest_count_halves_up(n, fraction, small):
+    radii = CompressionParams(n_spheres=n, small_fraction=fraction).radii()
+    assert radii.size == n and int(np.sum(radii == 1e-3)) == small
+    assert int(np.sum(np.isclose(radii, 1.4e-3))) == n - small
+
+
+def test_an_old_periodic_packing_json_reads_as_a_cube(packing, tmp_path):
+    packing.save(tmp_path / "pk")
+    path = tmp_path / "pk" / "packing.json"
+    doc = json.loads(path.read_text())
+    for key in ("lengths", "aspect", "side_meaning"):
+        del doc["container"][key]
+    for key in ("small_fraction", "cell_aspect"):
+        del doc["params"][key]
+    path.write_text(json.dumps(doc))
+    back = Packing.load(tmp_path / "pk")
+    assert back.cell.cubic and back.cell.side == packing.cell.side
+    assert back.params.small_fraction == 0.5 and back.params.cell_aspect == (1.0, 1.0, 1.0)

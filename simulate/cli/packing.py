@@ -4,9 +4,11 @@ Builds the paper's Sec. III system (Eq. 19 contacts, gravity, rigid floor and
 side walls, periodic y), settles it with :func:`simulate.packing.settle.settle` and
 writes ``packing.npz``, ``packing.json``, ``side_view.png`` and
 ``profiles.png`` into ``--out`` (through a temporary folder and a rename).
-With ``--container periodic``: a cubic periodic cell without walls or gravity,
-compressed to ``--pressure`` by :func:`simulate.packing.compress.compress`
-(docs/jamming.md); ``packing.npz`` and ``packing.json`` only.
+With ``--container periodic``: a periodic cell (a cube unless ``--cell-aspect``)
+without walls or gravity, compressed to ``--pressure`` by
+:func:`simulate.packing.compress.compress` (docs/jamming.md); ``packing.npz``,
+``packing.json``, ``cell_view.png`` (the contact network) and ``structure.png``
+(g(r), P(z)).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from simulate.limits import GRAVITY_RANGE, MAX_SIDE_RADII, MAX_SPHERES, RADIUS_R
 from simulate.model.material import PRESETS
 from simulate.packing.compress import compress
 from simulate.packing.compress_params import (
+    MAX_CELL_ASPECT_RATIO,
     PRESSURE_RANGE,
     SIZE_RATIO_RANGE,
     CompressionParams,
@@ -33,6 +36,7 @@ from simulate.packing.params import STANDARD_GRAVITY, PackingParams
 from simulate.packing.result import Packing, shallow_bed_note
 from simulate.packing.settle import NotConvergedError, settle
 from simulate.plots.packing import profile_figure, side_view
+from simulate.plots.periodic import periodic_figures
 
 __all__ = ["COMMAND", "PROG", "get_parser", "main", "params_from_args", "run",
            "shallow_bed_note"]
@@ -52,8 +56,10 @@ def get_parser() -> argparse.ArgumentParser:
         {1: "the packing did not settle to --tol (nothing written), or any other failure"})
     p.add_argument("--container", default="walls", choices=["walls", "periodic"],
                    help="walls: the box with rigid walls and floor under gravity (default);"
-                        " periodic: a cubic cell periodic in x, y and z, no walls, no gravity,"
-                        " compressed isotropically to --pressure (bidisperse 50:50)")
+                        " periodic: a cell periodic in x, y and z (a cube unless --cell-aspect),"
+                        " no walls, no gravity,"
+                        " compressed isotropically to --pressure (bidisperse, 50:50 by"
+                        " default)")
     p.add_argument("--pressure", type=float, default=None,
                    help=f"periodic only: target virial pressure in Pa, {PRESSURE_RANGE[0]:g}"
                         f" to {PRESSURE_RANGE[1]:g} (default 1e6)")
@@ -61,6 +67,14 @@ def get_parser() -> argparse.ArgumentParser:
                    help="periodic only: diameter ratio of the large to the small spheres,"
                         f" {SIZE_RATIO_RANGE[0]:g} to {SIZE_RATIO_RANGE[1]:g} (default 1.4;"
                         " --radius is then the small radius)")
+    p.add_argument("--small-fraction", type=float, default=None, metavar="F",
+                   help="periodic only: number fraction of small spheres, 0 to 1 (default"
+                        " 0.5: a 50:50 mix; round(F N) small, halves up)")
+    p.add_argument("--cell-aspect", type=float, nargs=3, default=None,
+                   metavar=("AX", "AY", "AZ"),
+                   help="periodic only: proportions of the cell lengths L_x:L_y:L_z (default"
+                        " 1 1 1, a cube; the volume is set by the compression; longest at"
+                        f" most {MAX_CELL_ASPECT_RATIO:g} x the shortest)")
     p.add_argument("--spheres", type=int, default=314,
                    help=f"number of spheres N, 1 to {MAX_SPHERES} (default 314)")
     p.add_argument("--material", default="glass", choices=sorted(PRESETS),
@@ -101,7 +115,8 @@ def get_parser() -> argparse.ArgumentParser:
 _WALLS_ONLY = (("--width", "width"), ("--length", "length"), ("--height", "height"),
                ("--polydispersity", "polydispersity"), ("--distribution", "distribution"),
                ("--gravity", "gravity"), ("--placement", "placement"))
-_PERIODIC_ONLY = (("--pressure", "pressure"), ("--size-ratio", "size_ratio"))
+_PERIODIC_ONLY = (("--pressure", "pressure"), ("--size-ratio", "size_ratio"),
+                  ("--small-fraction", "small_fraction"), ("--cell-aspect", "cell_aspect"))
 
 
 def params_from_args(args: argparse.Namespace) -> PackingParams | CompressionParams:
@@ -163,12 +178,21 @@ def run(args: argparse.Namespace) -> Packing:
     def build(tmp: Path) -> None:
         packing.write_files(tmp)
         if periodic:
+            periodic_figures(packing, tmp)
             return
         side_view(packing, tmp / "side_view.png")
         profile_figure(packing, tmp / "profiles.png")
 
     publish(out, build, command=COMMAND, version=__version__, force=args.force)
     return packing
+
+
+def _cell_text(per: dict) -> str:
+    """'side L m' for a cube, 'L_x x L_y x L_z m' otherwise (packing.json's ``periodic``)."""
+    lengths = per.get("lengths") or [per["side"]] * 3
+    if len(set(lengths)) == 1:
+        return f"side {lengths[0]:.6g} m"
+    return " x ".join(f"{v:.6g}" for v in lengths) + " m"
 
 
 def _report(args: argparse.Namespace, packing: Packing) -> int:
@@ -179,14 +203,14 @@ def _report(args: argparse.Namespace, packing: Packing) -> int:
         if not args.quiet:
             per = packing.to_json_dict()["periodic"]
             sys.stdout.write(
-                f"{packing.n} spheres compressed in a periodic cell of side {per['side']:.6g} m:"
+                f"{packing.n} spheres compressed in a periodic cell of {_cell_text(per)}:"
                 f" pressure {per['pressure_virial']:.6g} Pa (target {packing.params.pressure:g}),"
                 f" packing fraction {per['packing_fraction']:.5f}, residual"
                 f" {packing.residual:.2e} mean contact forces (tol {packing.params.tol:g}),"
                 f" {counts['pairs']} contacts, Z = {counts['z_mean_nonrattler']:.4f} among"
                 f" {packing.n - counts['rattlers']} non-rattlers, {counts['rattlers']} rattlers"
                 f" (< 4 contacts), {t['total']:.1f} s\nwrote {args.out}/packing.npz,"
-                " packing.json\n")
+                " packing.json, cell_view.png, structure.png\n")
         return 0
     note = shallow_bed_note(packing)
     if note:

@@ -1,16 +1,17 @@
 """The periodic cell: a second container kind, with no walls and no gravity.
 
-A cube of side L, periodic in x, y and z (docs/jamming.md). Two spheres
-interact through the nearest periodic image of their separation (the
-minimum-image convention, valid while L > 4 R_max, so that no pair touches
-through two images); the Hertz law is that of :mod:`simulate.model.hertz`
-(the paper's Eqs. 19-20 in the full-overlap form). A contact's ``normal`` and
-``distance`` are those of the minimum-image branch vector, so the stiffness and
-damping matrices of Eqs. 21-22 built from the contact list
-(:mod:`simulate.spectrum.matrices`) are the periodic ones unchanged.
+A box of lengths L_x, L_y, L_z (a cube by default), periodic in x, y and z
+(docs/jamming.md). Two spheres interact through the nearest periodic image of
+their separation (the minimum-image convention, valid while every length
+exceeds 4 R_max, so that no pair touches through two images); the Hertz law is
+that of :mod:`simulate.model.hertz` (the paper's Eqs. 19-20 in the full-overlap
+form). A contact's ``normal`` and ``distance`` are those of the minimum-image
+branch vector, so the stiffness and damping matrices of Eqs. 21-22 built from
+the contact list (:mod:`simulate.spectrum.matrices`) are the periodic ones
+unchanged.
 
 The pressure is the virial one, p = (1/(3V)) Σ_c F_c r_c (compression
-positive, V = L³), with r_c the minimum-image centre distance.
+positive, V = L_x L_y L_z), with r_c the minimum-image centre distance.
 """
 
 from __future__ import annotations
@@ -28,60 +29,106 @@ from simulate.model.hertz import hertz_force, hertz_stiffness
 PERIODIC_KIND = "periodic"
 
 
+def normalised_aspect(aspect: tuple[float, float, float] | np.ndarray) -> tuple[float, ...]:
+    """Cell proportions a_x : a_y : a_z scaled to a product of 1 (a cube: (1.0, 1.0, 1.0)).
+
+    Parameters
+    ----------
+    aspect : sequence of three floats
+        Proportions of the cell lengths (any positive scale).
+
+    Returns
+    -------
+    tuple of float
+        a_k / (a_x a_y a_z)^{1/3}, so that L_k = V^{1/3} a_k.
+    """
+    a = [float(v) for v in aspect]
+    if len(a) != 3 or not all(math.isfinite(v) and v > 0 for v in a):
+        raise ValueError(f"cell aspect must be three finite numbers > 0, got {aspect!r}")
+    if a[0] == a[1] == a[2]:
+        return (1.0, 1.0, 1.0)
+    scale = (a[0] * a[1] * a[2]) ** (1.0 / 3.0)
+    return tuple(v / scale for v in a)
+
+
 @dataclass(frozen=True)
 class PeriodicCell:
-    """A cubic cell of side ``side`` (m), periodic in x, y and z.
+    """A box periodic in x, y and z, of volume ``side``³ and proportions ``aspect``.
 
     Attributes
     ----------
     side : float
-        L in m (finite, > 0).
+        V^{1/3} in m (finite, > 0): the cube's side when ``aspect`` is (1, 1, 1).
+    aspect : tuple of float
+        L_k / V^{1/3}, k = x, y, z (product 1; :func:`normalised_aspect`).
     """
 
     side: float
+    aspect: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.side, (int, float)) and self.side > 0
                 and math.isfinite(self.side)):
             raise ValueError(f"periodic cell side must be a finite length > 0 m, got {self.side!r}")
+        a = tuple(float(v) for v in self.aspect)
+        if len(a) != 3 or not all(math.isfinite(v) and v > 0 for v in a) \
+                or abs(a[0] * a[1] * a[2] - 1.0) > 1e-9:
+            raise ValueError(f"periodic cell aspect must be three numbers > 0 with product 1,"
+                             f" got {self.aspect!r}")
+        object.__setattr__(self, "aspect", a)
 
     kind = PERIODIC_KIND
 
     @property
+    def lengths(self) -> np.ndarray:
+        """(L_x, L_y, L_z) in m (a new array)."""
+        return float(self.side) * np.array(self.aspect)
+
+    @property
+    def cubic(self) -> bool:
+        """Whether the three lengths are equal."""
+        return self.aspect == (1.0, 1.0, 1.0)
+
+    @property
     def volume(self) -> float:
-        """V = L³ in m³."""
+        """V = side³ = L_x L_y L_z in m³."""
         return float(self.side) ** 3
 
     def minimum_image(self, d: np.ndarray) -> np.ndarray:
         """The nearest periodic image of separations ``d`` (..., 3) in m (a new array)."""
         d = np.array(d, dtype=float)
-        d -= self.side * np.rint(d / self.side)
+        lengths = self.lengths
+        d -= lengths * np.rint(d / lengths)
         return d
 
     def wrap(self, x: np.ndarray) -> np.ndarray:
-        """Positions (N, 3) in m folded into [0, L)³ (a new array)."""
-        x = np.mod(np.asarray(x, dtype=float), self.side)
-        x[x >= self.side] = 0.0
+        """Positions (N, 3) in m folded into [0, L_x) × [0, L_y) × [0, L_z) (a new array)."""
+        lengths = self.lengths
+        x = np.mod(np.asarray(x, dtype=float), lengths)
+        x[x >= lengths] = 0.0
         return x
 
     def check_spheres(self, radii_max: float) -> None:
-        """Raise ValueError unless L > 4 R_max (one image per touching pair).
+        """Raise ValueError unless every length exceeds 4 R_max (one image per touching pair).
 
         Parameters
         ----------
         radii_max : float
             Largest radius in m.
         """
-        if not self.side > 4.0 * radii_max:
-            raise ValueError(f"periodic cell side {self.side:g} m must exceed four radii of the"
+        shortest = float(self.lengths.min())
+        if not shortest > 4.0 * radii_max:
+            raise ValueError(f"periodic cell length {shortest:g} m must exceed four radii of the"
                              f" largest sphere ({4 * radii_max:g} m) for the minimum-image"
                              " convention: use more spheres")
 
     def to_dict(self) -> dict:
         """Json-ready description (SI units)."""
-        return {"kind": PERIODIC_KIND, "side": float(self.side), "periodic": "xyz",
-                "walls": {}, "gravity": None, "unit": "m",
-                "image_convention": "minimum image (side > 4 R_max)"}
+        return {"kind": PERIODIC_KIND, "side": float(self.side),
+                "lengths": [float(v) for v in self.lengths], "aspect": list(self.aspect),
+                "side_meaning": "V^(1/3); the cube's side when the aspect is 1:1:1",
+                "periodic": "xyz", "walls": {}, "gravity": None, "unit": "m",
+                "image_convention": "minimum image (every length > 4 R_max)"}
 
 
 def pair_candidates(positions: np.ndarray, cell: PeriodicCell,
@@ -95,7 +142,7 @@ def pair_candidates(positions: np.ndarray, cell: PeriodicCell,
     cell : PeriodicCell
         The cell.
     cutoff : float
-        Search radius in m (< L/2).
+        Search radius in m (< min L/2).
 
     Returns
     -------
@@ -103,7 +150,7 @@ def pair_candidates(positions: np.ndarray, cell: PeriodicCell,
         The pairs, lexicographically sorted.
     """
     pts = cell.wrap(positions)
-    tree = cKDTree(pts, boxsize=cell.side)
+    tree = cKDTree(pts, boxsize=cell.lengths)
     pairs = tree.query_pairs(cutoff, output_type="ndarray")
     if pairs.size == 0:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
@@ -184,7 +231,7 @@ def virial_pressure(contacts: Contacts, cell: PeriodicCell) -> float:
     contacts : Contacts
         Pair contacts (force in N, minimum-image distance in m).
     cell : PeriodicCell
-        The cell (V = L³).
+        The cell (V = L_x L_y L_z).
 
     Returns
     -------

@@ -40,6 +40,7 @@ from tqdm.auto import tqdm
 from simulate.model.periodic import (
     PeriodicCell,
     contact_net_forces,
+    normalised_aspect,
     pair_candidates,
     pair_contacts,
     virial_pressure,
@@ -53,14 +54,14 @@ from simulate.spectrum.matrices import stiffness_matrix
 Callback = Callable[[str, int, float], None]
 
 def packing_fraction(radii: np.ndarray, side: float) -> float:
-    """φ = Σ (4/3)πR_i³ / L³.
+    """φ = Σ (4/3)πR_i³ / V, V = side³.
 
     Parameters
     ----------
     radii : ndarray
         Radii in m.
     side : float
-        Cell side in m.
+        Cube root of the cell's volume in m (the side of a cubic cell).
 
     Returns
     -------
@@ -71,7 +72,7 @@ def packing_fraction(radii: np.ndarray, side: float) -> float:
 
 
 def side_for_fraction(radii: np.ndarray, phi: float) -> float:
-    """The cell side L (m) at which the spheres fill the fraction ``phi``."""
+    """V^{1/3} (m) of the cell in which the spheres fill the fraction ``phi``."""
     return float((np.sum(4.0 / 3.0 * np.pi * radii ** 3) / phi) ** (1.0 / 3.0))
 
 
@@ -92,6 +93,7 @@ class _Kernel:
         self.radii = radii
         self.e_star = float(e_star)
         self.cell = cell
+        self.lengths = cell.lengths
         self.skin = 0.2 * float(radii.min())
         self.builds = 0
         self._anchor: np.ndarray | None = None
@@ -125,7 +127,7 @@ class _Kernel:
                 self._build(x)
                 rebuilt = True
         d = x[self.j] - x[self.i]
-        d -= self.cell.side * np.rint(d / self.cell.side)
+        d -= self.lengths * np.rint(d / self.lengths)
         r = np.sqrt(np.einsum("ij,ij->i", d, d))
         dl = np.maximum(self.s - r, 0.0)
         f = self.c * dl * np.sqrt(dl)
@@ -349,9 +351,10 @@ def compress(params: CompressionParams, *, progress: bool = True,
     e_star = mat.plane_strain_modulus / 2.0
     masses = mat.density * 4.0 / 3.0 * np.pi * radii ** 3
     n = radii.size
-    cell = PeriodicCell(side_for_fraction(radii, params.phi_start))
+    cell = PeriodicCell(side_for_fraction(radii, params.phi_start),
+                        normalised_aspect(params.cell_aspect))
     cell.check_spheres(float(radii.max()))
-    x = rng.uniform(0.0, cell.side, size=(n, 3))
+    x = rng.uniform(0.0, cell.lengths, size=(n, 3))
     target = params.pressure
     f_floor = 1e-12 * target * (2.0 * float(radii.min())) ** 2
     points: list[tuple[float, float]] = []
@@ -398,7 +401,7 @@ def compress(params: CompressionParams, *, progress: bool = True,
             new = _next_fraction(points, target)
             scale = (phi / new) ** (1.0 / 3.0)
             x *= scale
-            cell = PeriodicCell(cell.side * scale)
+            cell = PeriodicCell(cell.side * scale, cell.aspect)
             cell.check_spheres(float(radii.max()))
     finally:
         bar.close()

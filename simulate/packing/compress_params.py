@@ -1,14 +1,17 @@
 """Parameters of an isotropically compressed periodic packing, checked before any work.
 
 The jamming system of docs/jamming.md: N frictionless Hertz spheres (Eqs.
-19-20) in a cubic periodic cell (:mod:`simulate.model.periodic`), no gravity,
-no walls, bidisperse 50:50 with diameter ratio 1.4 by default (the mixture of
-O'Hern, Silbert, Liu & Nagel, PRE 68, 011306 (2003), chosen there to avoid
-crystallisation), compressed until the virial pressure is the target one.
+19-20) in a periodic cell (:mod:`simulate.model.periodic`; a cube by default,
+lengths in given proportions otherwise), no gravity, no walls, bidisperse 50:50
+by number with diameter ratio 1.4 by default (the mixture of O'Hern, Silbert,
+Liu & Nagel, PRE 68, 011306 (2003), chosen there to avoid crystallisation; the
+number fraction of small spheres is a parameter), compressed until the virial
+pressure is the target one.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -16,7 +19,7 @@ import numpy as np
 from invert.common.errors import ParameterError
 from simulate.limits import MAX_SEED, MAX_SPHERES, RADIUS_RANGE, check_in
 from simulate.model.material import PRESETS, Material, get_material
-from simulate.model.periodic import PERIODIC_KIND
+from simulate.model.periodic import PERIODIC_KIND, normalised_aspect
 
 #: the pressure range of ``--pressure`` (Pa)
 PRESSURE_RANGE = (1e-3, 1e10)
@@ -26,6 +29,8 @@ PERIODIC_TOL_RANGE = (1e-13, 1e-2)
 SIZE_RATIO_RANGE = (1.0, 3.0)
 #: fewest spheres of a periodic cell (the cell must exceed four radii)
 MIN_PERIODIC_SPHERES = 16
+#: the largest ratio of the longest to the shortest cell length of ``--cell-aspect``
+MAX_CELL_ASPECT_RATIO = 20.0
 
 
 @dataclass(frozen=True)
@@ -39,8 +44,13 @@ class CompressionParams:
     radius : float
         Radius of the small spheres in m; the large ones have ``size_ratio`` × it.
     size_ratio : float
-        Diameter ratio large/small (1: monodisperse). Half of the spheres
-        (⌊N/2⌋) are large.
+        Diameter ratio large/small (1: monodisperse).
+    small_fraction : float
+        Number fraction of small spheres, 0 to 1: ⌊F N + 1/2⌋ are small (default
+        0.5: ⌈N/2⌉ small, ⌊N/2⌋ large).
+    cell_aspect : tuple of float
+        Proportions L_x : L_y : L_z of the cell (default 1:1:1, a cube); the volume
+        is set by the compression.
     pressure : float
         Target virial pressure in Pa.
     material : Material
@@ -66,6 +76,8 @@ class CompressionParams:
     n_spheres: int
     radius: float = 1e-3
     size_ratio: float = 1.4
+    small_fraction: float = 0.5
+    cell_aspect: tuple[float, float, float] = (1.0, 1.0, 1.0)
     pressure: float = 1e6
     material: Material = field(default_factory=lambda: PRESETS["glass"])
     seed: int = 1
@@ -101,6 +113,29 @@ class CompressionParams:
                 raise ParameterError(f"{label} must be an integer >= 0, got {value!r}")
         if not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed <= MAX_SEED:
             raise ParameterError(f"seed must be an integer in 0..{MAX_SEED}, got {self.seed!r}")
+        f = self.small_fraction
+        if isinstance(f, bool) or not isinstance(f, (int, float, np.floating)) \
+                or not 0.0 <= f <= 1.0:
+            raise ParameterError(f"small_fraction must be a number between 0 and 1, got {f!r}")
+        try:
+            aspect = tuple(float(v) for v in self.cell_aspect)
+            normalised_aspect(aspect)
+        except (TypeError, ValueError):
+            raise ParameterError(f"cell_aspect must be three finite numbers > 0, got"
+                                 f" {self.cell_aspect!r}") from None
+        if max(aspect) > MAX_CELL_ASPECT_RATIO * min(aspect):
+            raise ParameterError(f"cell_aspect: the longest length may be at most"
+                                 f" {MAX_CELL_ASPECT_RATIO:g} times the shortest, got"
+                                 f" {':'.join(f'{v:g}' for v in aspect)}")
+        object.__setattr__(self, "cell_aspect", aspect)
+        short = self.start_shortest_length()
+        r_max = float(self.radii().max())
+        if not short > 4.0 * r_max:
+            raise ParameterError(
+                f"the start cell's shortest length, {short:.4g} m at packing fraction"
+                f" {self.phi_start:g}, must exceed four radii of the largest sphere"
+                f" ({4 * r_max:.4g} m, the minimum-image convention): more spheres, more"
+                " large spheres or a less elongated cell")
 
     #: the container kind (packing.json ``params.kind`` and ``container.kind``)
     kind = PERIODIC_KIND
@@ -109,7 +144,9 @@ class CompressionParams:
 
     @classmethod
     def from_options(cls, *, spheres: int = 512, material: str = "glass", radius: float = 1e-3,
-                     size_ratio: float = 1.4, pressure: float = 1e6, seed: int = 1,
+                     size_ratio: float = 1.4, small_fraction: float = 0.5,
+                     cell_aspect: tuple[float, float, float] | list[float] = (1.0, 1.0, 1.0),
+                     pressure: float = 1e6, seed: int = 1,
                      tol: float = 1e-9) -> CompressionParams:
         """The parameters of ``simulate packing --container periodic``, each option range-checked.
 
@@ -123,6 +160,11 @@ class CompressionParams:
             Small-sphere radius in m (``--radius``).
         size_ratio : float
             Diameter ratio large/small (``--size-ratio``), 1 to 3.
+        small_fraction : float
+            Number fraction of small spheres (``--small-fraction``), 0 to 1.
+        cell_aspect : sequence of three floats
+            Proportions of the cell lengths (``--cell-aspect AX AY AZ``), each > 0, the
+            longest at most :data:`MAX_CELL_ASPECT_RATIO` times the shortest.
         pressure : float
             Target pressure in Pa (``--pressure``).
         seed : int
@@ -148,24 +190,57 @@ class CompressionParams:
         check_in("--tol", tol, *PERIODIC_TOL_RANGE, unit="mean contact forces")
         if not 0 <= seed <= MAX_SEED:
             raise ParameterError(f"--seed: must be between 0 and {MAX_SEED}, got {seed}")
-        return cls(n_spheres=spheres, radius=radius, size_ratio=size_ratio, pressure=pressure,
-                   material=get_material(material), seed=seed, tol=tol)
+        check_in("--small-fraction", small_fraction, 0.0, 1.0)
+        aspect = tuple(cell_aspect)
+        if len(aspect) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                       and math.isfinite(v) and v > 0 for v in aspect):
+            raise ParameterError(f"--cell-aspect: must be three finite numbers > 0 (AX AY AZ),"
+                                 f" got {' '.join(str(v) for v in aspect)}")
+        if max(aspect) > MAX_CELL_ASPECT_RATIO * min(aspect):
+            raise ParameterError(f"--cell-aspect: the longest length may be at most"
+                                 f" {MAX_CELL_ASPECT_RATIO:g} times the shortest, got"
+                                 f" {' '.join(f'{v:g}' for v in aspect)}")
+        try:
+            return cls(n_spheres=spheres, radius=radius, size_ratio=size_ratio,
+                       small_fraction=small_fraction, cell_aspect=aspect, pressure=pressure,
+                       material=get_material(material), seed=seed, tol=tol)
+        except ParameterError as exc:
+            if str(exc).startswith("the start cell"):
+                option = "--spheres" if len(set(aspect)) == 1 else "--cell-aspect"
+                raise ParameterError(f"{option}: {exc} (--spheres {spheres},"
+                                     f" --small-fraction {small_fraction:g},"
+                                     f" --cell-aspect {' '.join(f'{v:g}' for v in aspect)})"
+                                     ) from None
+            raise
 
     @property
     def fire_step_limit(self) -> int:
         """FIRE steps allowed in all (``max_fire_steps``, or max(2·10⁵, 400 N) when 0)."""
         return int(self.max_fire_steps) or max(200_000, 400 * int(self.n_spheres))
 
+    @property
+    def n_small(self) -> int:
+        """Number of small spheres, ⌊F N + 1/2⌋ (F = ``small_fraction``; ⌈N/2⌉ at F = 0.5)."""
+        return int(math.floor(float(self.small_fraction) * int(self.n_spheres) + 0.5))
+
     def radii(self) -> np.ndarray:
-        """The radii in m: ⌈N/2⌉ small (``radius``) then ⌊N/2⌋ large (``size_ratio`` × it)."""
-        n_large = self.n_spheres // 2
-        return np.concatenate([np.full(self.n_spheres - n_large, float(self.radius)),
-                               np.full(n_large, float(self.radius) * self.size_ratio)])
+        """The radii in m: :attr:`n_small` small (``radius``) then the large ones
+        (``size_ratio`` × it)."""
+        n_small = self.n_small
+        return np.concatenate([np.full(n_small, float(self.radius)),
+                               np.full(self.n_spheres - n_small,
+                                       float(self.radius) * self.size_ratio)])
+
+    def start_shortest_length(self) -> float:
+        """The shortest cell length (m) at the start fraction ``phi_start``."""
+        volume = float(np.sum(4.0 / 3.0 * np.pi * self.radii() ** 3)) / float(self.phi_start)
+        return volume ** (1.0 / 3.0) * min(normalised_aspect(self.cell_aspect))
 
     def to_dict(self) -> dict:
         """Json-ready dict (SI units); ``kind`` tells it from the gravity packing's."""
         out = asdict(self)
         out["material"] = self.material.to_dict()
+        out["cell_aspect"] = [float(v) for v in self.cell_aspect]
         out["kind"] = PERIODIC_KIND
         return out
 
@@ -176,6 +251,8 @@ class CompressionParams:
         if d.pop("kind", None) != PERIODIC_KIND:
             raise ValueError(f"kind must be {PERIODIC_KIND!r}")
         m = d.pop("material")
+        if "cell_aspect" in d:
+            d["cell_aspect"] = tuple(d["cell_aspect"])
         return cls(material=Material(m["name"], m["density"], m["shear_modulus"], m["poisson"]),
                    **d)
 

@@ -437,7 +437,10 @@ class Packing:
         if self.periodic:
             vol = float(np.sum(4.0 / 3.0 * np.pi * self.radii ** 3))
             doc["periodic"] = {
-                "side": self.cell.side, "volume": self.cell.volume,
+                "side": self.cell.side, "lengths": [float(v) for v in self.cell.lengths],
+                "volume": self.cell.volume,
+                "spheres_small": self.params.n_small,
+                "spheres_large": self.n - self.params.n_small,
                 "packing_fraction": vol / self.cell.volume,
                 "pressure_virial": virial_pressure(self.contacts, self.cell),
                 "pressure_target": self.params.pressure,
@@ -519,13 +522,18 @@ class Packing:
         params = packing_params(folder / "packing.json", meta)
         cell = None
         if isinstance(params, CompressionParams):
-            side = meta.get("container", {}).get("side") \
-                if isinstance(meta.get("container"), dict) else None
+            box = meta.get("container") if isinstance(meta.get("container"), dict) else {}
             try:
-                cell = PeriodicCell(side)
+                cell = PeriodicCell(box.get("side"))
             except ValueError as exc:
                 raise SimulatorFileError(folder / "packing.json", str(exc),
                                          key="container.side") from None
+            if "aspect" in box:  # written before the aspect option: a cube
+                try:
+                    cell = PeriodicCell(cell.side, tuple(box["aspect"]))
+                except (TypeError, ValueError) as exc:
+                    raise SimulatorFileError(folder / "packing.json", str(exc),
+                                             key="container.aspect") from None
         contacts = Contacts(*(arr[f"contact_{f}"] for f in _CONTACT_FIELDS))
         pk = cls(params=params, positions=arr["positions"],
                  positions_lo=arr["positions_lo"], radii=arr["radii"], masses=arr["masses"],
