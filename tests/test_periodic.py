@@ -11,9 +11,12 @@ of the periodic cell plus 3 per rattler.
 import itertools
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 import pytest
 
+from invert.figures import clipped_texts
 from simulate.cli.main import main as simulate_main
 from simulate.model.periodic import (
     PeriodicCell,
@@ -25,6 +28,12 @@ from simulate.packing.compress import compress
 from simulate.packing.compress_params import CompressionParams
 from simulate.packing.result import Packing
 from simulate.packing.settle import NotConvergedError
+from simulate.packing.structure import (
+    contact_number_distribution,
+    contact_numbers,
+    radial_distribution,
+)
+from simulate.plots.periodic import cell_view_figure, periodic_figures, structure_figure
 from simulate.spectrum.matrices import mass_normalise, stiffness_matrix
 
 IMAGES = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=float)
@@ -325,3 +334,108 @@ def test_an_old_periodic_packing_json_reads_as_a_cube(packing, tmp_path):
     back = Packing.load(tmp_path / "pk")
     assert back.cell.cubic and back.cell.side == packing.cell.side
     assert back.params.small_fraction == 0.5 and back.params.cell_aspect == (1.0, 1.0, 1.0)
+
+
+# --- structure: g(r), P(z) and the figures ---------------------------------------------------
+
+def test_partial_rdf_of_a_rock_salt_lattice_counts_its_neighbour_shells():
+    """A simple cubic lattice, spacing a, species alternating (rock salt): each small sphere
+    has 6 large neighbours at a, 12 small at a√2, 8 large at a√3, 6 small at 2a, 24 large
+    at a√5; ρ_b ∫ g_ab 4πr² dr over a shell is that count (ρ_a = (N_a − 1)/V for a = b,
+    g_aa being normalised by the N_a (N_a − 1)/2 pairs)."""
+    m, a = 6, 2.0e-3
+    grid = np.stack(np.meshgrid(*[np.arange(m)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    large = grid.sum(axis=1) % 2 == 1
+    radii = np.where(large, 0.6e-3, 0.4e-3)
+    cell = PeriodicCell(m * a)
+    rdf = radial_distribution(grid * a + 1e-4, radii, cell, r_max=3 * a, bins=300)
+    n_small, n_large = int((~large).sum()), int(large.sum())
+    assert rdf.counts == {"small": n_small, "large": n_large}
+    rho = {"small-large": n_large / cell.volume, "small-small": (n_small - 1) / cell.volume,
+           "large-large": (n_large - 1) / cell.volume}
+    shell_vol = 4 / 3 * np.pi * (rdf.edges[1:] ** 3 - rdf.edges[:-1] ** 3)
+
+    def shell(name, r):
+        near = np.abs(rdf.centres - r) < 0.03 * a
+        return float(rho[name] * np.sum(rdf.partials[name][near] * shell_vol[near]))
+
+    for r, sl, ss in ((a, 6, 0), (a * 2 ** 0.5, 0, 12), (a * 3 ** 0.5, 8, 0), (2 * a, 0, 6),
+                      (a * 5 ** 0.5, 24, 0)):
+        assert shell("small-large", r) == pytest.approx(sl, abs=1e-9)
+        assert shell("small-small", r) == pytest.approx(ss, abs=1e-9)
+        assert shell("large-large", r) == pytest.approx(ss, abs=1e-9)
+    # nothing between the shells: the small-large pairs below 2.9 a are those of the three
+    assert rdf.pair_counts["small-large"][rdf.centres < 2.9 * a].sum() == n_small * (6 + 8 + 24)
+
+
+def test_contact_number_distribution_of_a_small_network():
+    z = contact_numbers(np.array([0, 0, 0, 1]), np.array([1, 2, 3, 2]), 5)
+    np.testing.assert_array_equal(z, [3, 2, 2, 1, 0])
+    values, nr, rat = contact_number_distribution(z, np.array([0, 0, 1, 1, 1], bool))
+    np.testing.assert_array_equal(values, [0, 1, 2, 3])
+    np.testing.assert_allclose(nr, [0, 0, 0.2, 0.2])
+    np.testing.assert_allclose(rat, [0.2, 0.2, 0.2, 0])
+
+
+@pytest.mark.parametrize("which", ["packing", "elongated"])
+def test_periodic_figures_keep_their_texts_inside(which, request, tmp_path):
+    pk = request.getfixturevalue(which)
+    view = cell_view_figure(pk)
+    # the 64-sphere cube is drawn whole, the 1:1.5:2 cell (16 mm deep) as a slab
+    assert ("whole cell" in view.axes[0].get_title()) == (which == "packing")
+    for fig in (view, structure_figure(pk)):
+        assert clipped_texts(fig) == []
+        plt.close(fig)
+    written = periodic_figures(pk, tmp_path)
+    assert [p.name for p in written] == ["cell_view.png", "structure.png"]
+    assert all(p.stat().st_size > 10_000 for p in written)
+
+
+# --- simulate spectrum on a periodic packing of a few hundred spheres ------------------------
+
+def test_spectrum_of_240_periodic_spheres_matches_a_dense_solve_of_its_contacts(tmp_path):
+    """truth.csv's ω0 against eigvalsh of M^-1/2 K M^-1/2 built here from a brute-force
+    contact search (k = 2E*√(R*δ), Eq. 20, along the minimum-image normals); the zero modes:
+    3 translations plus the rattlers' (3 each once their contacts are removed)."""
+    out = tmp_path / "pk"
+    compress(CompressionParams(n_spheres=240, pressure=1e6, seed=2), progress=False).save(out)
+    assert simulate_main(["spectrum", str(out), "--xi", "1e-7", "--xi-unit", "s",
+                          "--no-figures", "--no-match", "--no-progress", "--out",
+                          str(tmp_path / "sp"), "-q"]) == 0
+    pk = Packing.load(out)
+    mat = pk.params.material
+    e_star = mat.plane_strain_modulus / 2.0
+    x, radii, n = pk.positions, pk.radii, pk.n
+    i, j, d = _brute(x, radii, pk.cell.lengths)
+    r = np.linalg.norm(d, axis=1)
+    rs = radii[i] * radii[j] / (radii[i] + radii[j])
+    k = 2.0 * e_star * np.sqrt(rs * (radii[i] + radii[j] - r))
+    nn = (d / r[:, None])[:, :, None] * (d / r[:, None])[:, None, :]
+
+    def stiffness(keep):
+        K = np.zeros((3 * n, 3 * n))
+        for a, b, kk, block in zip(i[keep], j[keep], k[keep], nn[keep], strict=True):
+            for p, q, sign in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
+                K[3 * p:3 * p + 3, 3 * q:3 * q + 3] += sign * kk * block
+        return K
+
+    m = np.repeat(mat.density * 4 / 3 * np.pi * radii ** 3, 3)
+    K = stiffness(np.ones(i.size, bool))
+    w = np.linalg.eigvalsh(K / np.sqrt(np.outer(m, m)))
+    zero = int(np.sum(w < 1e-9 * w.max()))
+    truth = json.loads((tmp_path / "sp" / "truth.json").read_text())
+    assert truth["zero_modes"]["count"] == zero
+    # the rattlers' zero modes: the null space of K on the rattlers' own coordinates
+    rat = pk.rattlers
+    dofs = np.repeat(rat, 3)
+    k_rr = K[np.ix_(dofs, dofs)]
+    s_rr = np.linalg.svd(k_rr, compute_uv=False) if k_rr.size else np.zeros(0)
+    assert zero == 3 + int(np.sum(s_rr < 1e-9 * np.abs(K).max()))
+    # without the rattlers' contacts: 3 translations + 3 per rattler
+    w_nr = np.linalg.eigvalsh(stiffness(~rat[i] & ~rat[j]) / np.sqrt(np.outer(m, m)))
+    assert rat.sum() >= 1 and int(np.sum(w_nr < 1e-9 * w_nr.max())) == 3 + 3 * int(rat.sum())
+    table = pd.read_csv(tmp_path / "sp" / "truth.csv", comment="#")
+    omega0 = np.sort(table["omega0"].to_numpy())
+    assert omega0.size == 3 * n - zero
+    np.testing.assert_allclose(omega0, np.sqrt(w[zero:]), rtol=1e-7,
+                               atol=1e-7 * float(np.sqrt(w.max())))
