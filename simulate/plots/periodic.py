@@ -84,7 +84,7 @@ def cell_view_figure(packing: Packing) -> plt.Figure:
     else:
         z0, z1 = 0.5 * (lz - t), 0.5 * (lz + t)
         where = (f"slab {z0 * 1e3:.3g} < z < {z1 * 1e3:.3g} mm ({SLAB_DIAMETERS:g} large"
-                 " diameters) seen along z")
+                 " diameters), seen along z")
     in_slab = (pos[:, 2] >= z0) & (pos[:, 2] <= z1)
     branch = c.normal * c.distance[:, None]
     fbar = float(c.force.mean()) if len(c) else 1.0
@@ -120,8 +120,8 @@ def cell_view_figure(packing: Packing) -> plt.Figure:
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"{_title(packing)}\n{where}; red: rattlers; blue, orange: small, large",
-                 fontsize=8.5)
+    ax.set_title(f"{_title(packing)}\n{where}\nred circles: rattlers; blue, orange: small,"
+                 " large spheres", fontsize=8.5)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(sm, ax=ax, label="contact force F / mean F", shrink=0.8)
     fig.tight_layout()
