@@ -393,12 +393,18 @@ def test_periodic_figures_keep_their_texts_inside(which, request, tmp_path):
 
 # --- simulate spectrum on a periodic packing of a few hundred spheres ------------------------
 
-def test_spectrum_of_240_periodic_spheres_matches_a_dense_solve_of_its_contacts(tmp_path):
+@pytest.mark.parametrize("n, pressure, held", [
+    (240, 1e6, 0),                                         # 5 rattlers, none touching
+    pytest.param(250, 1e5, 6, marks=pytest.mark.slow),     # 11 rattlers, 6 touching
+])
+def test_spectrum_of_a_few_hundred_periodic_spheres_matches_a_dense_solve(tmp_path, n, pressure,
+                                                                         held):
     """truth.csv's ω0 against eigvalsh of M^-1/2 K M^-1/2 built here from a brute-force
     contact search (k = 2E*√(R*δ), Eq. 20, along the minimum-image normals); the zero modes:
-    3 translations plus the rattlers' (3 each once their contacts are removed)."""
+    3 translations plus the rattlers' (3 each once their contacts are removed; with them,
+    the null space of K on the rattlers' coordinates). Seed 2."""
     out = tmp_path / "pk"
-    compress(CompressionParams(n_spheres=240, pressure=1e6, seed=2), progress=False).save(out)
+    compress(CompressionParams(n_spheres=n, pressure=pressure, seed=2), progress=False).save(out)
     assert simulate_main(["spectrum", str(out), "--xi", "1e-7", "--xi-unit", "s",
                           "--no-figures", "--no-match", "--no-progress", "--out",
                           str(tmp_path / "sp"), "-q"]) == 0
@@ -431,6 +437,9 @@ def test_spectrum_of_240_periodic_spheres_matches_a_dense_solve_of_its_contacts(
     k_rr = K[np.ix_(dofs, dofs)]
     s_rr = np.linalg.svd(k_rr, compute_uv=False) if k_rr.size else np.zeros(0)
     assert zero == 3 + int(np.sum(s_rr < 1e-9 * np.abs(K).max()))
+    touching = np.bincount(np.concatenate([i, j]), minlength=n)[rat] > 0
+    assert int(touching.sum()) == held
+    assert (zero < 3 + 3 * int(rat.sum())) == (held > 0)  # a touching rattler is held
     # without the rattlers' contacts: 3 translations + 3 per rattler
     w_nr = np.linalg.eigvalsh(stiffness(~rat[i] & ~rat[j]) / np.sqrt(np.outer(m, m)))
     assert rat.sum() >= 1 and int(np.sum(w_nr < 1e-9 * w_nr.max())) == 3 + 3 * int(rat.sum())
