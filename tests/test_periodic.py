@@ -11,24 +11,41 @@ of the periodic cell plus 3 per rattler.
 import itertools
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 import pytest
 
+from invert.figures import clipped_texts
 from simulate.cli.main import main as simulate_main
-from simulate.model.periodic import PeriodicCell, pair_contacts, virial_pressure
+from simulate.model.periodic import (
+    PeriodicCell,
+    normalised_aspect,
+    pair_contacts,
+    virial_pressure,
+)
 from simulate.packing.compress import compress
 from simulate.packing.compress_params import CompressionParams
 from simulate.packing.result import Packing
 from simulate.packing.settle import NotConvergedError
+from simulate.packing.structure import (
+    contact_number_distribution,
+    contact_numbers,
+    radial_distribution,
+)
+from simulate.plots.periodic import cell_view_figure, periodic_figures, structure_figure
 from simulate.spectrum.matrices import mass_normalise, stiffness_matrix
 
 IMAGES = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=float)
 
 
 def _brute(x, radii, side):
-    """Every touching pair through any of the 27 images: i, j and branch vectors j - i (m)."""
+    """Every touching pair through any of the 27 images: i, j and branch vectors j - i (m).
+
+    ``side``: the cube's side, or the three lengths (L_x, L_y, L_z) of a box.
+    """
     i, j = np.triu_indices(len(radii), 1)
-    d = (x[j] - x[i])[:, None, :] + IMAGES[None] * side          # (pairs, 27, 3)
+    d = (x[j] - x[i])[:, None, :] + IMAGES[None] * np.asarray(side)  # (pairs, 27, 3)
     r = np.linalg.norm(d, axis=2)
     hit = r < (radii[i] + radii[j])[:, None]
     p, k = np.nonzero(hit)
@@ -176,8 +193,9 @@ def test_cli_writes_a_periodic_packing_that_spectrum_reads(tmp_path, capsys):
     assert simulate_main(args) == 0
     said = capsys.readouterr().out
     assert "periodic cell" in said and "rattlers" in said
-    assert sorted(p.name for p in out.iterdir()) == [".granular-dos", "packing.json",
-                                                     "packing.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [".granular-dos", "cell_view.png",
+                                                     "packing.json", "packing.npz",
+                                                     "structure.png"]
     meta = json.loads((out / "packing.json").read_text())
     assert abs(meta["periodic"]["pressure_virial"] / 1e7 - 1) <= 1e-3
     assert simulate_main(["spectrum", str(out), "--xi", "1e-7", "--no-figures",
@@ -196,6 +214,21 @@ def test_cli_writes_a_periodic_packing_that_spectrum_reads(tmp_path, capsys):
     (["--container", "periodic", "--pressure", "-5"], "--pressure: must be between"),
     (["--container", "periodic", "--size-ratio", "5"], "--size-ratio: must be between"),
     (["--container", "periodic", "--spheres", "8"], "--spheres: must be between 16"),
+    (["--small-fraction", "0.3"], "--small-fraction: only with --container periodic"),
+    (["--cell-aspect", "1", "1", "2"], "--cell-aspect: only with --container periodic"),
+    (["--container", "periodic", "--small-fraction", "1.2"],
+     "--small-fraction: must be between 0 and 1"),
+    (["--container", "periodic", "--small-fraction", "nan"], "--small-fraction: must be finite"),
+    (["--container", "periodic", "--cell-aspect", "1", "0", "1"],
+     "--cell-aspect: must be three finite numbers > 0"),
+    (["--container", "periodic", "--cell-aspect", "1", "1", "inf"],
+     "--cell-aspect: must be three finite numbers > 0"),
+    (["--container", "periodic", "--cell-aspect", "1", "1", "30"],
+     "--cell-aspect: the longest length may be at most 20 times the shortest"),
+    (["--container", "periodic", "--spheres", "40", "--cell-aspect", "1", "1", "8"],
+     "--cell-aspect: the start cell's shortest length"),
+    (["--container", "periodic", "--spheres", "16", "--small-fraction", "0.9"],
+     "--spheres: the start cell's shortest length"),
 ])
 def test_bad_periodic_options_exit_2_with_one_line(tmp_path, capsys, extra, message):
     assert simulate_main(["packing", *extra, "--out", str(tmp_path / "x"), "--quiet"]) == 2
@@ -221,3 +254,197 @@ def test_a_periodic_packing_json_without_its_cell_side_is_named(packing, tmp_pat
     path.write_text(json.dumps(doc))
     with pytest.raises(ValueError, match=r"packing.json.*container.side"):
         Packing.load(tmp_path / "pk")
+
+
+# --- the cell's proportions and the mixture (--cell-aspect, --small-fraction) ---------------
+
+def test_minimum_image_contacts_in_a_box_match_a_search_over_all_images():
+    rng = np.random.default_rng(1)
+    lengths = np.array([0.0075, 0.009, 0.012])
+    cell = PeriodicCell(float(np.prod(lengths)) ** (1 / 3), normalised_aspect(lengths))
+    np.testing.assert_allclose(cell.lengths, lengths, rtol=1e-14)
+    assert cell.volume == pytest.approx(float(np.prod(lengths)), rel=1e-14)
+    radii = rng.uniform(0.8e-3, 1.2e-3, 50)
+    x0 = rng.uniform(0, 1, (50, 3)) * lengths
+    x = x0 + rng.integers(-2, 3, (50, 3)) * lengths
+    c = pair_contacts(x, radii, cell, 3e10)
+    bi, bj, bd = _brute(x0, radii, lengths)
+    assert len(bi) > 20
+    assert sorted(zip(c.i.tolist(), c.j.tolist(), strict=True)) == sorted(
+        zip(bi.tolist(), bj.tolist(), strict=True))
+    d = {(i, j): v for i, j, v in zip(bi, bj, bd, strict=True)}
+    for i, j, n, r in zip(c.i, c.j, c.normal, c.distance, strict=True):
+        np.testing.assert_allclose(n * r, d[(i, j)], rtol=0, atol=1e-15)
+    w = cell.wrap(x)
+    assert np.all((w >= 0) & (w < lengths)) and np.allclose(w, x0, atol=1e-15)
+
+
+@pytest.fixture(scope="module")
+def elongated():
+    """100 spheres, 30 % small, in a 1 : 1.5 : 2 cell at 1e6 Pa."""
+    params = CompressionParams.from_options(spheres=100, pressure=1e6, seed=4,
+                                            small_fraction=0.3, cell_aspect=(1, 1.5, 2))
+    return compress(params, progress=False)
+
+
+def test_an_elongated_mixed_packing_is_in_force_balance_in_its_box(elongated, tmp_path):
+    pk = elongated
+    p = pk.params
+    lengths = pk.cell.lengths
+    np.testing.assert_allclose(lengths / lengths[0], [1.0, 1.5, 2.0], rtol=1e-12)
+    # 30 of the 100 are small (radius 1 mm), 70 large (1.4 mm)
+    assert np.sum(pk.radii == 1e-3) == 30 and np.sum(np.isclose(pk.radii, 1.4e-3)) == 70
+    e_star = p.material.plane_strain_modulus / 2.0
+    f = _forces(pk.positions, pk.radii, lengths, e_star)
+    _, _, _, r, mag = _pair_forces(pk.positions, pk.radii, lengths, e_star)
+    keep = ~pk.rattlers
+    assert pk.converged
+    assert np.linalg.norm(f[keep], axis=1).max() <= p.tol * mag.mean() * 1.01
+    pressure = float(np.sum(mag * r)) / (3.0 * float(np.prod(lengths)))
+    assert abs(pressure / p.pressure - 1.0) <= p.pressure_rtol
+    assert np.all((pk.positions >= 0) & (pk.positions < lengths))
+    # the files record both options, and read back to the same cell
+    pk.save(tmp_path / "pk")
+    meta = json.loads((tmp_path / "pk" / "packing.json").read_text())
+    assert meta["params"]["small_fraction"] == 0.3
+    assert meta["params"]["cell_aspect"] == [1.0, 1.5, 2.0]
+    assert meta["periodic"]["spheres_small"] == 30 and meta["periodic"]["spheres_large"] == 70
+    np.testing.assert_allclose(meta["container"]["lengths"], lengths, rtol=1e-15)
+    back = Packing.load(tmp_path / "pk")
+    assert back.cell == pk.cell and back.params == pk.params
+
+
+@pytest.mark.parametrize("n, fraction, small", [(33, 0.5, 17), (32, 0.5, 16), (40, 0.3, 12),
+                                                (20, 0.0, 0), (20, 1.0, 20), (22, 0.25, 6)])
+def test_small_fraction_gives_the_nearest_count_halves_up(n, fraction, small):
+    radii = CompressionParams(n_spheres=n, small_fraction=fraction).radii()
+    assert radii.size == n and int(np.sum(radii == 1e-3)) == small
+    assert int(np.sum(np.isclose(radii, 1.4e-3))) == n - small
+
+
+def test_an_old_periodic_packing_json_reads_as_a_cube(packing, tmp_path):
+    packing.save(tmp_path / "pk")
+    path = tmp_path / "pk" / "packing.json"
+    doc = json.loads(path.read_text())
+    for key in ("lengths", "aspect", "side_meaning"):
+        del doc["container"][key]
+    for key in ("small_fraction", "cell_aspect"):
+        del doc["params"][key]
+    path.write_text(json.dumps(doc))
+    back = Packing.load(tmp_path / "pk")
+    assert back.cell.cubic and back.cell.side == packing.cell.side
+    assert back.params.small_fraction == 0.5 and back.params.cell_aspect == (1.0, 1.0, 1.0)
+
+
+# --- structure: g(r), P(z) and the figures ---------------------------------------------------
+
+def test_partial_rdf_of_a_rock_salt_lattice_counts_its_neighbour_shells():
+    """A simple cubic lattice, spacing a, species alternating (rock salt): each small sphere
+    has 6 large neighbours at a, 12 small at a√2, 8 large at a√3, 6 small at 2a, 24 large
+    at a√5; ρ_b ∫ g_ab 4πr² dr over a shell is that count (ρ_a = (N_a − 1)/V for a = b,
+    g_aa being normalised by the N_a (N_a − 1)/2 pairs)."""
+    m, a = 6, 2.0e-3
+    grid = np.stack(np.meshgrid(*[np.arange(m)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    large = grid.sum(axis=1) % 2 == 1
+    radii = np.where(large, 0.6e-3, 0.4e-3)
+    cell = PeriodicCell(m * a)
+    rdf = radial_distribution(grid * a + 1e-4, radii, cell, r_max=3 * a, bins=300)
+    n_small, n_large = int((~large).sum()), int(large.sum())
+    assert rdf.counts == {"small": n_small, "large": n_large}
+    rho = {"small-large": n_large / cell.volume, "small-small": (n_small - 1) / cell.volume,
+           "large-large": (n_large - 1) / cell.volume}
+    shell_vol = 4 / 3 * np.pi * (rdf.edges[1:] ** 3 - rdf.edges[:-1] ** 3)
+
+    def shell(name, r):
+        near = np.abs(rdf.centres - r) < 0.03 * a
+        return float(rho[name] * np.sum(rdf.partials[name][near] * shell_vol[near]))
+
+    for r, sl, ss in ((a, 6, 0), (a * 2 ** 0.5, 0, 12), (a * 3 ** 0.5, 8, 0), (2 * a, 0, 6),
+                      (a * 5 ** 0.5, 24, 0)):
+        assert shell("small-large", r) == pytest.approx(sl, abs=1e-9)
+        assert shell("small-small", r) == pytest.approx(ss, abs=1e-9)
+        assert shell("large-large", r) == pytest.approx(ss, abs=1e-9)
+    # nothing between the shells: the small-large pairs below 2.9 a are those of the three
+    assert rdf.pair_counts["small-large"][rdf.centres < 2.9 * a].sum() == n_small * (6 + 8 + 24)
+
+
+def test_contact_number_distribution_of_a_small_network():
+    z = contact_numbers(np.array([0, 0, 0, 1]), np.array([1, 2, 3, 2]), 5)
+    np.testing.assert_array_equal(z, [3, 2, 2, 1, 0])
+    values, nr, rat = contact_number_distribution(z, np.array([0, 0, 1, 1, 1], bool))
+    np.testing.assert_array_equal(values, [0, 1, 2, 3])
+    np.testing.assert_allclose(nr, [0, 0, 0.2, 0.2])
+    np.testing.assert_allclose(rat, [0.2, 0.2, 0.2, 0])
+
+
+@pytest.mark.parametrize("which", ["packing", "elongated"])
+def test_periodic_figures_keep_their_texts_inside(which, request, tmp_path):
+    pk = request.getfixturevalue(which)
+    view = cell_view_figure(pk)
+    # the 64-sphere cube is drawn whole, the 1:1.5:2 cell (16 mm deep) as a slab
+    assert ("whole cell" in view.axes[0].get_title()) == (which == "packing")
+    for fig in (view, structure_figure(pk)):
+        assert clipped_texts(fig) == []
+        plt.close(fig)
+    written = periodic_figures(pk, tmp_path)
+    assert [p.name for p in written] == ["cell_view.png", "structure.png"]
+    assert all(p.stat().st_size > 10_000 for p in written)
+
+
+# --- simulate spectrum on a periodic packing of a few hundred spheres ------------------------
+
+@pytest.mark.parametrize("n, pressure, held", [
+    (240, 1e6, 0),                                         # 5 rattlers, none touching
+    pytest.param(250, 1e5, 6, marks=pytest.mark.slow),     # 11 rattlers, 6 touching
+])
+def test_spectrum_of_a_few_hundred_periodic_spheres_matches_a_dense_solve(tmp_path, n, pressure,
+                                                                         held):
+    """truth.csv's ω0 against eigvalsh of M^-1/2 K M^-1/2 built here from a brute-force
+    contact search (k = 2E*√(R*δ), Eq. 20, along the minimum-image normals); the zero modes:
+    3 translations plus the rattlers' (3 each once their contacts are removed; with them,
+    the null space of K on the rattlers' coordinates). Seed 2."""
+    out = tmp_path / "pk"
+    compress(CompressionParams(n_spheres=n, pressure=pressure, seed=2), progress=False).save(out)
+    assert simulate_main(["spectrum", str(out), "--xi", "1e-7", "--xi-unit", "s",
+                          "--no-figures", "--no-match", "--no-progress", "--out",
+                          str(tmp_path / "sp"), "-q"]) == 0
+    pk = Packing.load(out)
+    mat = pk.params.material
+    e_star = mat.plane_strain_modulus / 2.0
+    x, radii, n = pk.positions, pk.radii, pk.n
+    i, j, d = _brute(x, radii, pk.cell.lengths)
+    r = np.linalg.norm(d, axis=1)
+    rs = radii[i] * radii[j] / (radii[i] + radii[j])
+    k = 2.0 * e_star * np.sqrt(rs * (radii[i] + radii[j] - r))
+    nn = (d / r[:, None])[:, :, None] * (d / r[:, None])[:, None, :]
+
+    def stiffness(keep):
+        K = np.zeros((3 * n, 3 * n))
+        for a, b, kk, block in zip(i[keep], j[keep], k[keep], nn[keep], strict=True):
+            for p, q, sign in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
+                K[3 * p:3 * p + 3, 3 * q:3 * q + 3] += sign * kk * block
+        return K
+
+    m = np.repeat(mat.density * 4 / 3 * np.pi * radii ** 3, 3)
+    K = stiffness(np.ones(i.size, bool))
+    w = np.linalg.eigvalsh(K / np.sqrt(np.outer(m, m)))
+    zero = int(np.sum(w < 1e-9 * w.max()))
+    truth = json.loads((tmp_path / "sp" / "truth.json").read_text())
+    assert truth["zero_modes"]["count"] == zero
+    # the rattlers' zero modes: the null space of K on the rattlers' own coordinates
+    rat = pk.rattlers
+    dofs = np.repeat(rat, 3)
+    k_rr = K[np.ix_(dofs, dofs)]
+    s_rr = np.linalg.svd(k_rr, compute_uv=False) if k_rr.size else np.zeros(0)
+    assert zero == 3 + int(np.sum(s_rr < 1e-9 * np.abs(K).max()))
+    touching = np.bincount(np.concatenate([i, j]), minlength=n)[rat] > 0
+    assert int(touching.sum()) == held
+    assert (zero < 3 + 3 * int(rat.sum())) == (held > 0)  # a touching rattler is held
+    # without the rattlers' contacts: 3 translations + 3 per rattler
+    w_nr = np.linalg.eigvalsh(stiffness(~rat[i] & ~rat[j]) / np.sqrt(np.outer(m, m)))
+    assert rat.sum() >= 1 and int(np.sum(w_nr < 1e-9 * w_nr.max())) == 3 + 3 * int(rat.sum())
+    table = pd.read_csv(tmp_path / "sp" / "truth.csv", comment="#")
+    omega0 = np.sort(table["omega0"].to_numpy())
+    assert omega0.size == 3 * n - zero
+    np.testing.assert_allclose(omega0, np.sqrt(w[zero:]), rtol=1e-7,
+                               atol=1e-7 * float(np.sqrt(w.max())))
