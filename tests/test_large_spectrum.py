@@ -18,11 +18,18 @@ from simulate.spectrum.first_order import eq9_roots, fast_path_error, fast_roots
 from simulate.spectrum.matrices import (
     damping_constants,
     damping_matrix,
+    mass_normalise,
     random_network,
     stiffness_matrix,
 )
 from simulate.spectrum.solvers import DampedSolver, undamped
-from simulate.spectrum.stochastic_dos import jackson_kernel, kpm_dos, ks_distance, slq_dos
+from simulate.spectrum.stochastic_dos import (
+    jackson_kernel,
+    kpm_dos,
+    ks_distance,
+    slq_dos,
+    zero_subspace,
+)
 from simulate.validation.executor import LocalExecutor
 
 PAPER = Path(__file__).resolve().parents[1] / "sample_data" / "paper"
@@ -87,6 +94,61 @@ def test_kpm_refuses_bad_parameters(net):
         kpm_dos(K, masses, n_moments=7)
     with pytest.raises(ValueError, match="n_vectors"):
         kpm_dos(K, masses, n_vectors=1)
+
+
+@pytest.fixture(scope="module")
+def floppy():
+    """200 spheres (600 DOFs, above the dense zero search): 3 rattlers, the y-slide, and six
+    spheres left with 1, 1, 2, 2, 3, 2 contacts (2 + 2 + 1 + 1 + 0 + 1 floppy modes)."""
+    contacts, masses, _ = random_network(200, seed=1, n_rattlers=3)
+    rng = np.random.default_rng(1)
+    keep = np.ones(len(contacts), dtype=bool)
+    for s, nk in zip(rng.choice(200, 6, replace=False), [1, 1, 2, 2, 3, 2], strict=True):
+        idx = np.flatnonzero((contacts.i == s) | (contacts.j == s))
+        keep[idx[nk:]] = False
+    c = contacts.take(np.flatnonzero(keep))
+    K, B = stiffness_matrix(c, 200), damping_matrix(c, 200)
+    return masses, K, B, undamped(K, masses, B=B)
+
+
+@pytest.mark.parametrize("zero_method", ["lu", "amg"])
+def test_sparse_zero_searches_count_as_dense_eigh(floppy, zero_method):
+    if zero_method == "amg":
+        pytest.importorskip("pyamg")
+    masses, K, B, u = floppy
+    zs = zero_subspace(K, masses, B=B, zero_method=zero_method)
+    assert zs.method == zero_method
+    # dense eigh: 9 isolated DOFs + the y-slide + 7 floppy modes
+    assert zs.zero_modes.count == u.zero_modes.count == 17
+    assert zs.zero_modes.isolated_dofs == u.zero_modes.isolated_dofs == 9
+    assert zs.zero_modes.other == u.zero_modes.other == 7
+    # the same subspace as dense eigh's null vectors (principal angles ~ 0)
+    Kt = mass_normalise(K, masses)
+    A = Kt[zs.active][:, zs.active].toarray()
+    w, v = np.linalg.eigh(A)
+    null = v[:, np.abs(w) <= u.zero_modes.threshold]
+    assert zs.basis.shape == null.shape
+    cosines = np.linalg.svd(null.T @ zs.basis, compute_uv=False)
+    assert cosines.min() > 1 - 1e-8
+    assert np.linalg.norm(A @ zs.basis, axis=0).max() <= 1e-8 * zs.norm
+
+
+def test_kpm_with_the_amg_zero_search_against_eigh(floppy):
+    pytest.importorskip("pyamg")
+    masses, K, B, u = floppy
+    w = u.omega0[u.nonzero]
+    est = kpm_dos(K, masses, B=B, n_moments=256, n_vectors=16, seed=2, zero_method="amg")
+    assert est.summary()["zero_method"] == "amg"
+    assert est.n_modes == w.size
+    ks = ks_distance(est, w)
+    assert ks <= est.error_bound()
+    assert ks / w.size < 0.06
+
+
+def test_zero_search_refuses_an_unknown_method(floppy):
+    masses, K, B, _ = floppy
+    with pytest.raises(ValueError, match="zero_method"):
+        zero_subspace(K, masses, B=B, zero_method="cholesky")
 
 
 def _dense_band(K, B, masses, xi, lo, hi):

@@ -9,10 +9,10 @@ for (A − σI)(x, y) = (a, b),
 
     Q(σ) x = −b − (ξB̃ + σI) a,    y = a + σx,    Q(σ) = K̃ + σξB̃ + σ²I,
 
-one sparse LU of the 3N × 3N complex Q(σ) (``scipy.sparse.linalg.splu``) per
-window. Since |λ − σ| = |ω − ω_s|, a window that returns the k nearest roots
-certifies that it holds *every* root within the disk |ω − ω_s| < r, r the
-distance of the farthest one it returned.
+one sparse LU of the 3N × 3N complex Q(σ) (``scipy.sparse.linalg.splu``, symmetric
+minimum-degree ordering, ``LU_OPTIONS``) per window. Since |λ − σ| = |ω − ω_s|, a
+window that returns the k nearest roots certifies that it holds *every* root
+within the disk |ω − ω_s| < r, r the distance of the farthest one it returned.
 
 A band lo ≤ |ω| ≤ hi (rad/s; |ω| = ω0 under Eq. 10) in the 4th quadrant and
 on the negative imaginary axis is covered by such disks. Where the roots can
@@ -51,6 +51,11 @@ from simulate.validation.executor import LocalExecutor
 
 #: default roots per window
 WINDOW_K = 40
+#: SuperLU options of Q(σ): Q is complex symmetric, so a symmetric fill-reducing ordering
+#: (minimum degree on Qᵀ + Q) with pivots preferred on the diagonal; fill-in 18 × nnz(Q)
+#: instead of COLAMD's 26 ×, 2.2 × less time at N = 3000 (benchmarks/README.md).
+LU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.01,
+              "options": {"SymmetricMode": True}}
 
 
 @dataclass(frozen=True)
@@ -131,7 +136,7 @@ def solve_window(task: WindowTask) -> WindowResult:
     xi = float(task.xi)
     sigma = -1j * complex(task.shift)
     eye = sp.eye_array(m, dtype=complex, format="csc")
-    lu = spla.splu(sp.csc_array(Kt + (sigma * xi) * Bt + sigma ** 2 * eye))
+    lu = spla.splu(sp.csc_array(Kt + (sigma * xi) * Bt + sigma ** 2 * eye), **LU_OPTIONS)
     xiB = xi * Bt
     S = task.nulls if task.nulls is not None and task.nulls.size else None
     gamma = float(task.null_shift) ** 2

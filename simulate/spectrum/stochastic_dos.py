@@ -27,9 +27,24 @@ truncation error of the coarser one and bounds the finer one's).
 Zero modes are counted separately, as in :func:`simulate.spectrum.solvers.undamped`:
 DOFs with zero rows in K (and B) are dropped; the remaining near-zero
 eigenvalues (ω0² ≤ ``ZERO_RTOL`` · ‖K̃‖_∞: free translations, floppy modes) are
-found by shift-invert Lanczos at σ = −threshold (one sparse LU) and their
-eigenvectors projected out of the operator, so the estimated DOS holds the
-nonzero modes only and its normalisation n is known exactly.
+found and their eigenvectors projected out of the operator, so the estimated DOS
+holds the nonzero modes only and its normalisation n is known exactly. Two
+searches (``zero_method``), both for the eigenvalues of K̃ at or below the
+threshold and both counting them as the dense route does:
+
+* ``lu``: shift-invert Lanczos at σ = −threshold, one sparse LU of K̃ + threshold·I
+  (SuperLU). Exact to rounding, but the LU's fill-in in a 3-D contact network
+  grows like n^{4/3} and its work like n²: above ~3·10⁴ DOFs it dominates.
+* ``amg``: LOBPCG for the smallest eigenvalues with a smoothed-aggregation
+  algebraic-multigrid preconditioner (optional dependency ``pyamg``; its
+  near-null space the three rigid translations), the null rigid translations of
+  connected clusters (:func:`simulate.spectrum.solvers.null_translations`) put in
+  as exact constraints. Cost O(n) per iteration at a number of iterations that
+  does not grow with n. A converged Ritz value θ with residual r holds an
+  eigenvalue within r of θ; blocks are deflated and repeated until one returns
+  an eigenvalue above the threshold, so every eigenvalue at or below it is
+  found (the same stopping rule as the ``lu`` search). ``auto`` takes ``amg``
+  when pyamg is installed and K̃ is larger than ``AMG_MIN_DOFS``, else ``lu``.
 """
 
 from __future__ import annotations
@@ -54,6 +69,16 @@ from simulate.spectrum.solvers import (
 #: Below this many active DOFs the zero subspace is found with a dense eigh.
 DENSE_ZERO_MAX = 400
 DOS_METHODS = ("kpm", "slq")
+#: Searches of the zero subspace (module docstring).
+ZERO_METHODS = ("auto", "lu", "amg")
+#: ``zero_method="auto"``: the AMG-LOBPCG search from this many active DOFs on (when pyamg
+#: is installed); below, the sparse LU is as fast (N = 5000 spheres: LU 2.2 s, AMG 1.8 s).
+AMG_MIN_DOFS = 3000
+#: LOBPCG residual tolerance, relative to ‖K̃‖_∞: a true zero eigenvalue's Ritz value is
+#: then ≤ r²/gap ≈ 1e-16/gap, far below the 1e-10 threshold for any gap above 1e-6.
+AMG_TOL = 1e-8
+#: LOBPCG block size of the first round (doubled while every value found is ≤ the threshold).
+AMG_BLOCK = 8
 
 
 @dataclass(frozen=True)
@@ -76,6 +101,8 @@ class ZeroSubspace:
     lower : float
         Lower bound of the spectrum in (rad/s)²: 0, or below the most negative
         eigenvalue when K is not positive semi-definite (full Hessian).
+    method : str
+        The search that ran: ``dense``, ``lu`` or ``amg``.
     """
 
     active: np.ndarray
@@ -84,6 +111,7 @@ class ZeroSubspace:
     upper: float
     norm: float
     lower: float = 0.0
+    method: str = "dense"
 
 
 def _lambda_max(A: sp.sparray, norm: float, seed: int) -> float:
@@ -97,9 +125,99 @@ def _lambda_max(A: sp.sparray, norm: float, seed: int) -> float:
     return float(min(norm, w[0] + res + 1e-6 * w[0]))
 
 
+def _zero_lu(A: sp.csc_array, thr: float, rng: np.random.Generator
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenpairs of A nearest σ = −thr (shift-invert Lanczos, one SuperLU), k doubled
+    until one eigenvalue above ``thr`` is among them."""
+    m = A.shape[0]
+    k = min(m - 2, 24)
+    while True:
+        w, v = spla.eigsh(A, k=k, sigma=-thr, which="LM", v0=rng.standard_normal(m),
+                          tol=1e-12)
+        order = np.argsort(w)
+        w, v = w[order], v[:, order]
+        if np.any(np.abs(w) > thr) or k >= m - 2:
+            return w, v
+        k = min(m - 2, 2 * k)
+
+
+def _translation_space(active: np.ndarray, masses: np.ndarray) -> np.ndarray:
+    """Mass-weighted rigid translations M^{1/2} t along x, y, z on the active DOFs
+    (the near-null space of K̃ that the AMG aggregates carry)."""
+    out = np.zeros((active.size, 3))
+    out[np.arange(active.size), active % 3] = np.sqrt(masses[active // 3])
+    return out[:, np.any(out != 0, axis=0)]
+
+
+def _zero_amg(A: sp.csr_array, thr: float, norm: float, known: np.ndarray,
+              near_null: np.ndarray, rng: np.random.Generator, *, tol: float = AMG_TOL,
+              block: int = AMG_BLOCK, maxiter: int = 400
+              ) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Eigenpairs of A at or below ``thr`` by AMG-preconditioned LOBPCG (module docstring).
+
+    Parameters
+    ----------
+    A : sparse, shape (m, m)
+        K̃ on the active DOFs, (rad/s)².
+    thr : float
+        Zero threshold in (rad/s)².
+    norm : float
+        ‖K̃‖_∞ in (rad/s)² (A is scaled by it).
+    known : ndarray, shape (m, t)
+        Orthonormal exact null vectors (rigid translations), kept as constraints.
+    near_null : ndarray, shape (m, 3)
+        Near-null space of the smoothed-aggregation hierarchy.
+    rng : numpy Generator
+        Start blocks.
+    tol, block, maxiter
+        LOBPCG residual tolerance (relative to ``norm``), first block size, iterations.
+
+    Returns
+    -------
+    (w, v, wmin) or None
+        Every eigenvalue ≤ ``thr`` found (w in (rad/s)², besides ``known``), their
+        eigenvectors, and a lower bound of the smallest eigenvalue (θ_min − r) in
+        (rad/s)²; None when LOBPCG did not converge (the caller falls back to LU).
+    """
+    import pyamg  # optional dependency (the ``large`` extra)
+
+    m = A.shape[0]
+    As = sp.csr_matrix(A / norm)                      # spectrum inside [-1, 1]
+    t = thr / norm
+    ml = pyamg.smoothed_aggregation_solver(As + 1e-8 * sp.identity(m, format="csr"),
+                                           B=near_null, max_coarse=500)
+    prec = ml.aspreconditioner(cycle="V")
+    defl = [known] if known.shape[1] else []
+    ws, vs, wmin = [], [], np.inf
+    k = block
+    while True:
+        Y = np.hstack(defl) if defl else None
+        n_free = m - (0 if Y is None else Y.shape[1])
+        k = min(k, max(1, n_free // 5))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)    # "not reaching the tolerance"
+            w, v = spla.lobpcg(As, rng.standard_normal((m, k)), M=prec, Y=Y, tol=tol,
+                               largest=False, maxiter=maxiter)
+        res = np.linalg.norm(As @ v - v * w, axis=0)
+        if not np.all(res <= 10.0 * tol):
+            return None
+        wmin = min(wmin, float(np.min(w - res)))
+        low = w <= t
+        ws.append(w[low])
+        vs.append(v[:, low])
+        if not low.all():
+            break
+        if k >= n_free // 5:                          # cannot look further: let LU do it
+            return None
+        defl.append(v)                                # all ≤ thr: deflate, look further
+        k *= 2
+    return (np.concatenate(ws) * norm, np.hstack(vs), wmin * norm)
+
+
 def zero_subspace(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
-                  zero_rtol: float = ZERO_RTOL, seed: int = 0) -> ZeroSubspace:
-    """Near-zero modes of K̃ by shift-invert Lanczos (isolated DOFs dropped first).
+                  zero_rtol: float = ZERO_RTOL, seed: int = 0,
+                  zero_method: str = "auto") -> ZeroSubspace:
+    """Near-zero modes of K̃ (isolated DOFs dropped first) without a full diagonalisation.
 
     Parameters
     ----------
@@ -112,12 +230,19 @@ def zero_subspace(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = N
     zero_rtol : float
         Zero modes: ω0² ≤ zero_rtol · ‖K̃‖_∞.
     seed : int
-        Seed of the Lanczos start vectors.
+        Seed of the Lanczos/LOBPCG start vectors.
+    zero_method : {"auto", "lu", "amg"}
+        Search (module docstring): shift-invert Lanczos on a sparse LU, or LOBPCG
+        with an algebraic-multigrid preconditioner (needs pyamg); ``auto``: ``amg``
+        from ``AMG_MIN_DOFS`` active DOFs on when pyamg is installed. Below
+        ``DENSE_ZERO_MAX`` active DOFs a dense eigh is used whatever the choice.
 
     Returns
     -------
     ZeroSubspace
     """
+    if zero_method not in ZERO_METHODS:
+        raise ValueError(f"zero_method must be one of {ZERO_METHODS}, got {zero_method!r}")
     Kt = mass_normalise(K, masses)
     Bt = None if B is None else mass_normalise(B, masses)
     iso = isolated_dofs(Kt) if Bt is None else isolated_dofs(Kt, Bt)
@@ -127,30 +252,39 @@ def zero_subspace(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = N
     thr = zero_rtol * norm
     m = A.shape[0]
     rng = np.random.default_rng(seed)
-    if m <= DENSE_ZERO_MAX:
+    method = _zero_method(zero_method, m)
+    wmin = None
+    if method == "dense":
         w, v = np.linalg.eigh(A.toarray())
         keep = np.abs(w) <= thr
         basis, n_neg = v[:, keep], int(np.sum(w < -thr))
+        wmin = float(w.min())
     else:
-        # eigenvalues nearest σ = −thr; K̃ + thr·I is SPD (K̃ PSD) and factorised once
-        k = min(m - 2, 24)
-        while True:
-            w, v = spla.eigsh(A, k=k, sigma=-thr, which="LM", v0=rng.standard_normal(m),
-                              tol=1e-12)
-            order = np.argsort(w)
-            w, v = w[order], v[:, order]
-            if np.any(np.abs(w) > thr) or k >= m - 2:
-                break
-            k = min(m - 2, 2 * k)
-        keep = np.abs(w) <= thr
-        basis, n_neg = v[:, keep], int(np.sum(w < -thr))
-        if keep.any():
+        got = None
+        if method == "amg":
+            known = [s[active] for s, _, _ in null_translations(Kt, None, masses)]
+            known = (np.linalg.qr(np.column_stack(known))[0] if known
+                     else np.zeros((m, 0)))
+            got = _zero_amg(sp.csr_array(A), thr, norm, known,
+                            _translation_space(active, masses), rng)
+            if got is None:
+                warnings.warn("the AMG-LOBPCG zero-mode search did not converge; "
+                              "falling back to the sparse LU", RuntimeWarning, stacklevel=2)
+                method = "lu"
+            else:
+                w, v, wmin = got
+                keep = np.abs(w) <= thr
+                basis = np.hstack([known, v[:, keep]])
+                n_neg = int(np.sum(w < -thr))
+        if method == "lu":
+            w, v = _zero_lu(A, thr, rng)
+            keep = np.abs(w) <= thr
+            basis, n_neg = v[:, keep], int(np.sum(w < -thr))
+        if basis.shape[1]:
             basis, _ = np.linalg.qr(basis)
     lower = 0.0
     if n_neg:
-        if m <= DENSE_ZERO_MAX:
-            wmin = float(w.min())
-        else:
+        if wmin is None:
             wl, vl = spla.eigsh(A, k=1, which="SA", v0=rng.standard_normal(m), tol=1e-6)
             wmin = float(wl[0]) - float(np.linalg.norm(A @ vl[:, 0] - wl[0] * vl[:, 0]))
         lower = min(0.0, 1.05 * wmin)
@@ -166,7 +300,23 @@ def zero_subspace(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = N
                    translations=trans, other=count - int(iso.sum()) - len(trans),
                    threshold=float(thr))
     return ZeroSubspace(active=active, basis=basis, zero_modes=zm,
-                        upper=_lambda_max(A, norm, seed), norm=norm, lower=lower)
+                        upper=_lambda_max(A, norm, seed), norm=norm, lower=lower,
+                        method=method)
+
+
+def _zero_method(zero_method: str, m: int) -> str:
+    """The search that runs: ``dense`` below DENSE_ZERO_MAX, else ``lu`` or ``amg``."""
+    if m <= DENSE_ZERO_MAX:
+        return "dense"
+    if zero_method == "auto":
+        if m < AMG_MIN_DOFS:
+            return "lu"
+        try:
+            import pyamg  # noqa: F401  (optional dependency)
+        except ImportError:
+            return "lu"
+        return "amg"
+    return zero_method
 
 
 def jackson_kernel(n_moments: int) -> np.ndarray:
@@ -280,8 +430,8 @@ class _Operator:
         return self.project(self.A @ self.project(X))
 
 
-def _setup(K, masses, B, zero_rtol, seed):
-    zs = zero_subspace(K, masses, B=B, zero_rtol=zero_rtol, seed=seed)
+def _setup(K, masses, B, zero_rtol, seed, zero_method):
+    zs = zero_subspace(K, masses, B=B, zero_rtol=zero_rtol, seed=seed, zero_method=zero_method)
     Kt = mass_normalise(K, masses)
     A = Kt[zs.active][:, zs.active]
     op = _Operator(A, zs.basis)
@@ -301,7 +451,8 @@ def _grid(upper: float, n_grid: int) -> np.ndarray:
 
 def kpm_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
             n_moments: int = 256, n_vectors: int = 16, n_grid: int = 2001, seed: int = 0,
-            zero_rtol: float = ZERO_RTOL, progress: bool = False) -> StochasticDOS:
+            zero_rtol: float = ZERO_RTOL, progress: bool = False,
+            zero_method: str = "auto") -> StochasticDOS:
     """Undamped DOS by the kernel polynomial method (Jackson kernel, Rademacher trace).
 
     Parameters
@@ -324,6 +475,8 @@ def kpm_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
         Zero-mode threshold (see :mod:`simulate.spectrum.solvers`).
     progress : bool
         tqdm bar over the Chebyshev recursion.
+    zero_method : {"auto", "lu", "amg"}
+        Search of the zero modes (:func:`zero_subspace`).
 
     Returns
     -------
@@ -334,9 +487,9 @@ def kpm_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
         raise ValueError(f"n_moments must be even and >= 8, got {n_moments}")
     if n_vectors < 2:
         raise ValueError(f"n_vectors must be >= 2, got {n_vectors}")
-    zs, op, n_modes = _setup(K, masses, B, zero_rtol, seed)
+    zs, op, n_modes = _setup(K, masses, B, zero_rtol, seed, zero_method)
     a, b = zs.lower, zs.upper
-    lo = -0.01 * (b - a)                      # margin: the rescaled spectrum stays in (-1, 1)
+    lo = a - 0.01 * (b - a)                   # margin: the rescaled spectrum stays in (-1, 1)
     hi = b + 0.01 * (b - a)
     c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
     rng = np.random.default_rng(seed)
@@ -385,17 +538,19 @@ def kpm_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
                          stderr=se, n_modes=n_modes, zero_modes=zs.zero_modes,
                          n_moments=n_moments, n_vectors=n_vectors, bounds=(lo, hi),
                          truncation_error=float(np.max(np.abs(cum - coarse))),
-                         resolution_omega=res, matvecs=half, seed=seed)
+                         resolution_omega=res, matvecs=half, seed=seed,
+                         extra={"zero_method": zs.method})
 
 
 def slq_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
             n_steps: int = 100, n_vectors: int = 16, n_grid: int = 2001, seed: int = 0,
-            zero_rtol: float = ZERO_RTOL, progress: bool = False) -> StochasticDOS:
+            zero_rtol: float = ZERO_RTOL, progress: bool = False,
+            zero_method: str = "auto") -> StochasticDOS:
     """Undamped DOS by stochastic Lanczos quadrature (block of R Rademacher vectors).
 
     Parameters
     ----------
-    K, masses, B, n_grid, seed, zero_rtol, progress
+    K, masses, B, n_grid, seed, zero_rtol, progress, zero_method
         As :func:`kpm_dos`.
     n_steps : int
         Lanczos steps per vector m (Gauss nodes), ≥ 2 (capped at the problem size).
@@ -412,7 +567,7 @@ def slq_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
         raise ValueError(f"n_steps must be >= 2, got {n_steps}")
     if n_vectors < 2:
         raise ValueError(f"n_vectors must be >= 2, got {n_vectors}")
-    zs, op, n_modes = _setup(K, masses, B, zero_rtol, seed)
+    zs, op, n_modes = _setup(K, masses, B, zero_rtol, seed, zero_method)
     rng = np.random.default_rng(seed)
     m = op.A.shape[0]
     steps = min(n_steps, n_modes)
@@ -454,7 +609,8 @@ def slq_dos(K: sp.sparray, masses: np.ndarray, *, B: sp.sparray | None = None,
                          stderr=se, n_modes=n_modes, zero_modes=zs.zero_modes,
                          n_moments=steps, n_vectors=n_vectors, bounds=(0.0, zs.upper),
                          truncation_error=float(n_modes * cmsb.mean()),
-                         resolution_omega=np.full(om.size, np.nan), matvecs=steps, seed=seed)
+                         resolution_omega=np.full(om.size, np.nan), matvecs=steps, seed=seed,
+                         extra={"zero_method": zs.method})
 
 
 def undamped_dos(K: sp.sparray, masses: np.ndarray, *, method: str = "kpm",
