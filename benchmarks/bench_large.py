@@ -16,6 +16,11 @@ and LU costs are upper estimates of a packing's; ``--packing DIR`` uses a
 settled packing instead.
 
     python benchmarks/bench_large.py --sizes 314,1000,3000 --kpm-sizes 10000,30000
+
+``--lu-sizes`` repeats the KPM at those N with the zero-mode search forced to the
+sparse LU (``zero_method="lu"``) for the side-by-side ratio with the default
+(AMG-preconditioned LOBPCG above ``AMG_MIN_DOFS``); ``--colamd-sizes`` repeats the
+window with SuperLU's default COLAMD ordering instead of ``LU_OPTIONS``.
 """
 
 from __future__ import annotations
@@ -100,6 +105,7 @@ def _synthetic(n: int, seed: int = 1, radius: float = 1e-3, k_scale: float = 1e5
 
 def one(kind: str, n: int, args) -> dict:
     """One measurement in this (fresh) process."""
+    from simulate.spectrum import damped_windows
     from simulate.spectrum.damped_windows import WindowTask, locus, solve_window
     from simulate.spectrum.matrices import mass_normalise
     from simulate.spectrum.solvers import DampedSolver, isolated_dofs, undamped
@@ -111,24 +117,28 @@ def one(kind: str, n: int, args) -> dict:
            "nnz_K": int(K.nnz)}
     tracemalloc.start()
     t0, c0 = time.perf_counter(), time.process_time()
-    if kind == "kpm":
-        est = kpm_dos(K, m, B=B, n_moments=args.moments, n_vectors=args.vectors, seed=0)
+    if kind in ("kpm", "kpmlu"):
+        est = kpm_dos(K, m, B=B, n_moments=args.moments, n_vectors=args.vectors, seed=0,
+                      zero_method="lu" if kind == "kpmlu" else "auto")
         out.update(zero=est.zero_modes.count, bound=est.error_bound(), n_modes=est.n_modes,
-                   trunc=est.truncation_error, stderr=float(est.stderr.max()))
-        np.savez(args.tmp / f"kpm_{n}.npz", omega=est.omega, cum=est.cumulative)
+                   trunc=est.truncation_error, stderr=float(est.stderr.max()),
+                   zero_method=est.summary()["zero_method"])
+        np.savez(args.tmp / f"{kind}_{n}.npz", omega=est.omega, cum=est.cumulative)
     elif kind == "eigh":
         u = undamped(K, m, B=B)
         np.save(args.tmp / f"eigh_{n}.npy", u.omega0[u.nonzero])
         out.update(zero=u.zero_modes.count)
-    elif kind in ("window", "eig"):
+    elif kind in ("window", "windowcolamd", "eig"):
         Kt, Bt = mass_normalise(K, m), mass_normalise(B, m)
         act = np.flatnonzero(~isolated_dofs(Kt, Bt))
         w_mid = float(np.sqrt(0.25 * np.abs(Kt).sum(axis=1).max()))      # ≈ mid-spectrum
         shift = complex(locus(np.array([w_mid]), xi)[0])
-        if kind == "window":
+        if kind in ("window", "windowcolamd"):
+            if kind == "windowcolamd":
+                damped_windows.LU_OPTIONS = {"permc_spec": "COLAMD"}
             r = solve_window(WindowTask(Kt=Kt[act][:, act], Bt=Bt[act][:, act], xi=xi,
                                         shift=shift, k=args.window_k))
-            np.save(args.tmp / f"window_{n}.npy", r.omega)
+            np.save(args.tmp / f"{kind}_{n}.npy", r.omega)
             out.update(k=args.window_k, radius=r.radius, berr=float(r.backward_error.max()))
         else:
             spec = DampedSolver.from_matrices(K, B, m).solve(xi)
@@ -148,7 +158,11 @@ def run_child(kind, n, args) -> dict:
     if args.packing:
         cmd += ["--packing", args.packing]
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": str(args.threads)}
-    res = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False,
+                             timeout=args.child_timeout)
+    except subprocess.TimeoutExpired:
+        return {"kind": kind, "N": n, "failed": True, "timeout_s": args.child_timeout}
     if res.returncode:
         sys.stderr.write(res.stderr[-2000:])
         return {"kind": kind, "N": n, "failed": True}
@@ -175,6 +189,10 @@ def main() -> int:
     p.add_argument("--kpm-sizes", default="", help="N with KPM only")
     p.add_argument("--window-sizes", default="314,1000", help="N with window and dense eig")
     p.add_argument("--window-only-sizes", default="", help="N with the window only")
+    p.add_argument("--lu-sizes", default="",
+                   help="N where the KPM also runs with the zero-mode search forced to the LU")
+    p.add_argument("--colamd-sizes", default="",
+                   help="N where the window also runs with SuperLU's COLAMD ordering")
     p.add_argument("--moments", type=int, default=256)
     p.add_argument("--vectors", type=int, default=16)
     p.add_argument("--window-k", type=int, default=40)
@@ -183,6 +201,9 @@ def main() -> int:
     p.add_argument("--packing", default=None,
                    help="comma-separated settled packing folders, used for their own N")
     p.add_argument("--no-fast-path", action="store_true")
+    p.add_argument("--child-timeout", type=float, default=1800.0,
+                   help="wall seconds after which one measurement is stopped (reported failed)")
+    p.add_argument("--json", type=Path, default=HERE / "results" / "bench_large.json")
     p.add_argument("--tmp", type=Path, default=Path("/tmp/bench_large"))
     p.add_argument("--one", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -206,6 +227,8 @@ def main() -> int:
         k = run_child("kpm", n, args)
         e = run_child("eigh", n, args) if n in ints(args.sizes) else None
         row = {"kpm": k, "eigh": e}
+        if n in ints(args.lu_sizes):
+            row["kpmlu"] = run_child("kpmlu", n, args)
         if e and not e.get("failed") and not k.get("failed"):
             d = np.load(args.tmp / f"kpm_{n}.npz")
             w = np.sort(np.load(args.tmp / f"eigh_{n}.npy"))
@@ -223,6 +246,7 @@ def main() -> int:
                   f"{k['cpu_s']:.2f} | {k['traced_peak_MB']:.0f} | {k['maxrss_MB']:.0f} | — | — "
                   f"| — | — | — | — | {k['bound']:.1f} | — |", flush=True)
         results["undamped"].append(row)
+        _save(args, results)
     print("\n| N | DOF | window wall s | window CPU s | window traced MB | window maxrss MB | "
           "eig wall s | eig CPU s | eig traced MB | eig maxrss MB | CPU ratio eig/window | "
           "max rel. diff of the k roots | backward error |")
@@ -231,6 +255,8 @@ def main() -> int:
         wv = run_child("window", n, args)
         e = run_child("eig", n, args) if n in ints(args.window_sizes) else None
         row = {"window": wv, "eig": e}
+        if n in ints(args.colamd_sizes):
+            row["windowcolamd"] = run_child("windowcolamd", n, args)
         if e and not e.get("failed") and not wv.get("failed"):
             ro = np.load(args.tmp / f"window_{n}.npy")
             ref = np.load(args.tmp / f"eig_{n}.npy")
@@ -246,6 +272,7 @@ def main() -> int:
                   f"{wv['traced_peak_MB']:.0f} | {wv['maxrss_MB']:.0f} | — | — | — | — | — | — "
                   f"| {wv['berr']:.1e} |", flush=True)
         results["damped"].append(row)
+        _save(args, results)
     if not args.no_fast_path:
         rows = fast_path_table(args)
         results["fast_path"] = rows
@@ -255,10 +282,51 @@ def main() -> int:
         for r in rows:
             print(f"| {r['form']} | {r['two_pi_xi_ms']:.3g} | {r['xi_max_omega0']:.3g} | "
                   f"{r['max_rel_error']:.2e} | {r['median_rel_error']:.2e} |")
-    (HERE / "results").mkdir(exist_ok=True)
-    (HERE / "results" / "bench_large.json").write_text(json.dumps(results, indent=1,
-                                                                   default=float) + "\n")
+    _comparisons(results)
+    _save(args, results)
     return 0
+
+
+def _save(args, results) -> None:
+    from invert.common.files import write_text
+
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    write_text(args.json, json.dumps(results, indent=1, default=float) + "\n")
+
+
+def growth_exponent(ns, ts) -> float:
+    """Least-squares slope of log t against log N."""
+    return float(np.polyfit(np.log(np.asarray(ns, float)), np.log(np.asarray(ts, float)), 1)[0])
+
+
+def _row(label, r) -> str:
+    if not r or r.get("failed"):
+        why = f"stopped after {r['timeout_s']:.0f} s" if r and "timeout_s" in r else "failed"
+        return f"{label} {why}"
+    extra = f", {r['zero_method']}, {r['zero']} zero modes" if "zero_method" in r else ""
+    return (f"{label} CPU {r['cpu_s']:.1f} s, wall {r['wall_s']:.1f} s, traced "
+            f"{r['traced_peak_MB']:.0f} MB, maxrss {r['maxrss_MB']:.0f} MB{extra}")
+
+
+def _comparisons(results) -> None:
+    """Side-by-side pairs (LU vs AMG zero search, COLAMD vs symmetric window LU), exponents."""
+    for key, base, alt in (("undamped", "kpm", "kpmlu"), ("damped", "window", "windowcolamd")):
+        for row in results[key]:
+            if alt in row:
+                b, a = row[base], row[alt]
+                line = f"N = {b.get('N')}: {_row(base, b)} | {_row(alt, a)}"
+                if not b.get("failed") and not a.get("failed"):
+                    line += f" | CPU ratio {alt}/{base} {a['cpu_s'] / b['cpu_s']:.1f}"
+                print(line)
+        ok = [row[base] for row in results[key] if not row[base].get("failed")]
+        if len(ok) >= 2:
+            ns = [r["N"] for r in ok]
+            ex = {q: growth_exponent(ns, [r[q] for r in ok])
+                  for q in ("cpu_s", "wall_s", "maxrss_MB", "traced_peak_MB")}
+            results.setdefault("exponents", {})[base] = {"N": ns, **ex}
+            print(f"{base}: growth exponents over N = {ns}: CPU {ex['cpu_s']:.2f}, wall "
+                  f"{ex['wall_s']:.2f}, maxrss {ex['maxrss_MB']:.2f}, traced "
+                  f"{ex['traced_peak_MB']:.2f}")
 
 
 if __name__ == "__main__":

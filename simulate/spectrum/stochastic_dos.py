@@ -72,8 +72,10 @@ DOS_METHODS = ("kpm", "slq")
 #: Searches of the zero subspace (module docstring).
 ZERO_METHODS = ("auto", "lu", "amg")
 #: ``zero_method="auto"``: the AMG-LOBPCG search from this many active DOFs on (when pyamg
-#: is installed); below, the sparse LU is as fast (N = 5000 spheres: LU 2.2 s, AMG 1.8 s).
-AMG_MIN_DOFS = 3000
+#: is installed); below, the sparse LU is as fast or faster (synthetic network, N = 5000
+#: spheres: LU 2.2 s, AMG 1.8 s; the settled 1000-sphere packing, whose soft bottom of the
+#: spectrum slows LOBPCG: LU 0.3 s, AMG 4.1 s), above it the LU's n² work dominates.
+AMG_MIN_DOFS = 20000
 #: LOBPCG residual tolerance, relative to ‖K̃‖_∞: a true zero eigenvalue's Ritz value is
 #: then ≤ r²/gap ≈ 1e-16/gap, far below the 1e-10 threshold for any gap above 1e-6.
 AMG_TOL = 1e-8
