@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from simulate.spectrum.damped_windows import band_roots, solve_window
 from simulate.spectrum.first_order import eq9_roots, fast_path_error, fast_roots, pair_error
@@ -149,6 +150,26 @@ def test_zero_search_refuses_an_unknown_method(floppy):
     masses, K, B, _ = floppy
     with pytest.raises(ValueError, match="zero_method"):
         zero_subspace(K, masses, B=B, zero_method="cholesky")
+
+
+def test_kpm_of_an_unstable_stiffness_counts_its_negative_eigenvalue():
+    """K with one negative eigenvalue (a diagonal entry flipped): the Chebyshev interval must
+    start below it (it started at a small negative margin: moments overflowed, error 178 of
+    179 modes); truth: dense eigvalsh of K̃."""
+    contacts, masses, _ = random_network(60, seed=3)
+    K = sp.lil_array(stiffness_matrix(contacts, 60))
+    K[30, 30] = -2.0 * K[30, 30]
+    K = sp.csr_array(K)
+    Kt = mass_normalise(K, masses).toarray()
+    w = np.linalg.eigvalsh(Kt)
+    nz = np.sort(w[np.abs(w) > 1e-10 * np.abs(Kt).sum(axis=1).max()])
+    assert np.sum(nz < 0) == 1
+    with pytest.warns(RuntimeWarning, match="1 negative eigenvalues"):
+        est = kpm_dos(K, masses, n_moments=256, n_vectors=16, seed=1)
+    assert est.bounds[0] < nz[0]
+    exact = np.searchsorted(nz, est.omega ** 2, side="right")
+    assert est.cumulative[0] == pytest.approx(1.0, abs=1.0)
+    assert np.abs(est.cumulative - exact).max() <= est.error_bound() < 0.1 * nz.size
 
 
 def _dense_band(K, B, masses, xi, lo, hi):
