@@ -146,6 +146,16 @@ def test_kpm_with_the_amg_zero_search_against_eigh(floppy):
     assert ks / w.size < 0.06
 
 
+def test_auto_zero_search_by_size_and_without_pyamg(monkeypatch):
+    from simulate.spectrum import stochastic_dos as sd
+
+    assert sd._zero_method("auto", sd.DENSE_ZERO_MAX) == "dense"
+    assert sd._zero_method("amg", sd.DENSE_ZERO_MAX + 1) == "amg"
+    assert sd._zero_method("auto", sd.AMG_MIN_DOFS - 1) == "lu"
+    monkeypatch.setitem(__import__("sys").modules, "pyamg", None)     # import fails
+    assert sd._zero_method("auto", sd.AMG_MIN_DOFS) == "lu"
+
+
 def test_zero_search_refuses_an_unknown_method(floppy):
     masses, K, B, _ = floppy
     with pytest.raises(ValueError, match="zero_method"):
