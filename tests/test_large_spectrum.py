@@ -12,17 +12,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from simulate.spectrum.damped_windows import band_roots, solve_window
 from simulate.spectrum.first_order import eq9_roots, fast_path_error, fast_roots, pair_error
 from simulate.spectrum.matrices import (
     damping_constants,
     damping_matrix,
+    mass_normalise,
     random_network,
     stiffness_matrix,
 )
 from simulate.spectrum.solvers import DampedSolver, undamped
-from simulate.spectrum.stochastic_dos import jackson_kernel, kpm_dos, ks_distance, slq_dos
+from simulate.spectrum.stochastic_dos import (
+    jackson_kernel,
+    kpm_dos,
+    ks_distance,
+    slq_dos,
+    zero_subspace,
+)
 from simulate.validation.executor import LocalExecutor
 
 PAPER = Path(__file__).resolve().parents[1] / "sample_data" / "paper"
@@ -87,6 +95,91 @@ def test_kpm_refuses_bad_parameters(net):
         kpm_dos(K, masses, n_moments=7)
     with pytest.raises(ValueError, match="n_vectors"):
         kpm_dos(K, masses, n_vectors=1)
+
+
+@pytest.fixture(scope="module")
+def floppy():
+    """200 spheres (600 DOFs, above the dense zero search): 3 rattlers, the y-slide, and six
+    spheres left with 1, 1, 2, 2, 3, 2 contacts (2 + 2 + 1 + 1 + 0 + 1 floppy modes)."""
+    contacts, masses, _ = random_network(200, seed=1, n_rattlers=3)
+    rng = np.random.default_rng(1)
+    keep = np.ones(len(contacts), dtype=bool)
+    for s, nk in zip(rng.choice(200, 6, replace=False), [1, 1, 2, 2, 3, 2], strict=True):
+        idx = np.flatnonzero((contacts.i == s) | (contacts.j == s))
+        keep[idx[nk:]] = False
+    c = contacts.take(np.flatnonzero(keep))
+    K, B = stiffness_matrix(c, 200), damping_matrix(c, 200)
+    return masses, K, B, undamped(K, masses, B=B)
+
+
+@pytest.mark.parametrize("zero_method", ["lu", "amg"])
+def test_sparse_zero_searches_count_as_dense_eigh(floppy, zero_method):
+    if zero_method == "amg":
+        pytest.importorskip("pyamg")
+    masses, K, B, u = floppy
+    zs = zero_subspace(K, masses, B=B, zero_method=zero_method)
+    assert zs.method == zero_method
+    # dense eigh: 9 isolated DOFs + the y-slide + 7 floppy modes
+    assert zs.zero_modes.count == u.zero_modes.count == 17
+    assert zs.zero_modes.isolated_dofs == u.zero_modes.isolated_dofs == 9
+    assert zs.zero_modes.other == u.zero_modes.other == 7
+    # the same subspace as dense eigh's null vectors (principal angles ~ 0)
+    Kt = mass_normalise(K, masses)
+    A = Kt[zs.active][:, zs.active].toarray()
+    w, v = np.linalg.eigh(A)
+    null = v[:, np.abs(w) <= u.zero_modes.threshold]
+    assert zs.basis.shape == null.shape
+    cosines = np.linalg.svd(null.T @ zs.basis, compute_uv=False)
+    assert cosines.min() > 1 - 1e-8
+    assert np.linalg.norm(A @ zs.basis, axis=0).max() <= 1e-8 * zs.norm
+
+
+def test_kpm_with_the_amg_zero_search_against_eigh(floppy):
+    pytest.importorskip("pyamg")
+    masses, K, B, u = floppy
+    w = u.omega0[u.nonzero]
+    est = kpm_dos(K, masses, B=B, n_moments=256, n_vectors=16, seed=2, zero_method="amg")
+    assert est.summary()["zero_method"] == "amg"
+    assert est.n_modes == w.size
+    ks = ks_distance(est, w)
+    assert ks <= est.error_bound()
+    assert ks / w.size < 0.06
+
+
+def test_auto_zero_search_by_size_and_without_pyamg(monkeypatch):
+    from simulate.spectrum import stochastic_dos as sd
+
+    assert sd._zero_method("auto", sd.DENSE_ZERO_MAX) == "dense"
+    assert sd._zero_method("amg", sd.DENSE_ZERO_MAX + 1) == "amg"
+    assert sd._zero_method("auto", sd.AMG_MIN_DOFS - 1) == "lu"
+    monkeypatch.setitem(__import__("sys").modules, "pyamg", None)     # import fails
+    assert sd._zero_method("auto", sd.AMG_MIN_DOFS) == "lu"
+
+
+def test_zero_search_refuses_an_unknown_method(floppy):
+    masses, K, B, _ = floppy
+    with pytest.raises(ValueError, match="zero_method"):
+        zero_subspace(K, masses, B=B, zero_method="cholesky")
+
+
+def test_kpm_of_an_unstable_stiffness_counts_its_negative_eigenvalue():
+    """K with one negative eigenvalue (a diagonal entry flipped): the Chebyshev interval must
+    start below it (it started at a small negative margin: moments overflowed, error 178 of
+    179 modes); truth: dense eigvalsh of K̃."""
+    contacts, masses, _ = random_network(60, seed=3)
+    K = sp.lil_array(stiffness_matrix(contacts, 60))
+    K[30, 30] = -2.0 * K[30, 30]
+    K = sp.csr_array(K)
+    Kt = mass_normalise(K, masses).toarray()
+    w = np.linalg.eigvalsh(Kt)
+    nz = np.sort(w[np.abs(w) > 1e-10 * np.abs(Kt).sum(axis=1).max()])
+    assert np.sum(nz < 0) == 1
+    with pytest.warns(RuntimeWarning, match="1 negative eigenvalues"):
+        est = kpm_dos(K, masses, n_moments=256, n_vectors=16, seed=1)
+    assert est.bounds[0] < nz[0]
+    exact = np.searchsorted(nz, est.omega ** 2, side="right")
+    assert est.cumulative[0] == pytest.approx(1.0, abs=1.0)
+    assert np.abs(est.cumulative - exact).max() <= est.error_bound() < 0.1 * nz.size
 
 
 def _dense_band(K, B, masses, xi, lo, hi):
