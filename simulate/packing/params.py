@@ -20,6 +20,9 @@ from simulate.packing.placement import SIZE_DISTRIBUTIONS
 
 #: initial placements of :func:`simulate.packing.settle.settle`
 PLACEMENTS = ("insertion", "deposition")
+#: relaxations before Newton: the FIRE stiffening ladder, or (experimental) the hard-sphere
+#: sequential linear programming of :mod:`simulate.packing.slp`
+RELAXATIONS = ("fire", "slp")
 
 #: softening of the first FIRE level from a ballistic-deposition bed (benchmarks/README.md):
 #: the true moduli (1) took 20-30 x more FIRE steps at N = 60-120; at N = 314 and 1000,
@@ -66,6 +69,13 @@ class PackingParams:
         a hard-sphere bed already stable against gravity, so the MD stage is
         skipped and the FIRE ladder starts at the moduli × ``deposition_softening``
         (automatic: :data:`DEPOSITION_BED_SOFTENING`).
+    relaxation : {"fire", "slp"}
+        How the bed is brought near its equilibrium before Newton: ``"fire"``
+        (default) the MD deposition (after an insertion) and the FIRE stiffening
+        ladder; ``"slp"`` (experimental) the hard-sphere relaxation by sequential
+        linear programming from the placement, then the Hertz overlaps of its
+        contact forces (:mod:`simulate.packing.slp`); FIRE at the true moduli only
+        runs if that start is above ``fire_tol``.
     deposition_softening : float
         Factor (≤ 1) on the contact moduli for the deposition and the first FIRE
         run (softer grains allow a longer time step); FIRE then raises the moduli
@@ -96,6 +106,7 @@ class PackingParams:
     fire_tol: float = 1e-2
     insertion_fraction: float = 0.3
     placement: str = "insertion"
+    relaxation: str = "fire"
     deposition_softening: float = 0.0
     restitution: float = 0.2
     max_deposition_time: float = 0.0
@@ -125,6 +136,9 @@ class PackingParams:
         if self.placement not in PLACEMENTS:
             raise ParameterError(f"placement must be one of {PLACEMENTS},"
                                  f" got {self.placement!r}")
+        if self.relaxation not in RELAXATIONS:
+            raise ParameterError(f"relaxation must be one of {RELAXATIONS},"
+                                 f" got {self.relaxation!r}")
         if not 0.0 <= self.deposition_softening <= 1.0:
             raise ParameterError("deposition_softening must be in [0, 1] (0: automatic), got"
                                  f" {self.deposition_softening!r}")

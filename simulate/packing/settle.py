@@ -70,6 +70,7 @@ from simulate.packing.forces import (
 from simulate.packing.params import DEPOSITION_BED_SOFTENING, PackingParams
 from simulate.packing.placement import insert_spheres, sphere_radii
 from simulate.packing.result import Packing, software_versions
+from simulate.packing.slp import slp_stage
 
 #: FIRE 2.0 parameters, Guénolé et al. (2020) Table 1
 FIRE2 = {"n_delay": 20, "f_inc": 1.1, "f_dec": 0.5, "alpha_start": 0.25, "f_alpha": 0.99,
@@ -709,7 +710,10 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
 
         log = StageLog("deposition")
         t0 = time.perf_counter()
-        if ballistic is not None:
+        if params.relaxation == "slp":  # hard-sphere SLP, then Hertz overlaps (experimental)
+            log.name, es = "SLP", 1.0
+            x = slp_stage(positions, grains, monitor, log)
+        elif ballistic is not None:
             # a hard-sphere bed at rest already: no MD; FIRE builds the Hertz overlaps
             es = params.deposition_softening or DEPOSITION_BED_SOFTENING
             x = np.array(positions, dtype=float)
@@ -720,7 +724,7 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
             es = params.deposition_softening or auto_softening(grains,
                                                                float(positions[:, 2].max()))
             x = deposit(positions, grains, params, es, monitor, log)
-        timing["deposition"] = log.seconds = time.perf_counter() - t0
+        timing[log.name] = log.seconds = time.perf_counter() - t0
         logs.append(log)
 
         # FIRE at the softened moduli, then ×10 at a time up to the true ones
