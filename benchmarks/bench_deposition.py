@@ -93,9 +93,15 @@ def rearrangement(params, packing) -> dict:
 def _params(n: int, seed: int, tol: float, spec: str):
     """PackingParams of a variant: ``insertion``, ``deposition`` (FIRE at the true moduli),
     ``deposition@S`` (FIRE ladder from the moduli × S), ``deposition+md`` (the deposited bed
-    as given positions: damped MD deposition at the automatic softening, then the ladder)."""
+    as given positions: damped MD deposition at the automatic softening, then the ladder),
+    ``slp`` (the deposited bed relaxed by the hard-sphere SLP, ``relaxation="slp"``),
+    ``slp+insertion`` (the SLP from the insertion gas)."""
     import dataclasses
 
+    if spec in ("slp", "slp+insertion"):
+        place = "insertion" if spec == "slp+insertion" else "deposition"
+        return dataclasses.replace(make_params(n, seed, tol, placement=place),
+                                   relaxation="slp")
     if spec == "insertion":
         return make_params(n, seed, tol, placement="insertion")
     if spec == "deposition+md":
@@ -133,7 +139,13 @@ def _worker(n: int, seed: int, tol: float, placement: str, out: Path) -> None:
            "t_1e-6": time_to(pk.history, pk.timing.get("history_seconds", []), 1e-6),
            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
            "load_start": os.getloadavg()[0]}
-    if placement.startswith("deposition"):
+    slp = next((s for s in pk.stages if s["name"] == "SLP"), None)
+    if slp is not None:
+        rec["slp"] = {"lps": slp["steps"], "cycles": len(slp["cycles"]),
+                      "stable": slp["stable"],
+                      "unstable_modes": sum(len(c["unstable_eigenvalues_N_per_m"])
+                                            for c in slp["cycles"])}
+    if placement.startswith("deposition") or placement == "slp":
         import dataclasses
 
         rec["rearrangement"] = rearrangement(dataclasses.replace(params, placement="deposition"),
@@ -171,10 +183,15 @@ def _row(r: dict) -> str:
     if "stage_seconds" not in r:
         return head + f" failed: {r['error'].strip().splitlines()[-1] if r['error'] else '?'}"
     s, st = r["stage_seconds"], r["steps"]
+    second = "SLP" if "SLP" in s else "deposition"  # the MD deposition column holds the SLP
     line = (head + "".join(f"{s.get(k, math.nan):>8.1f}"
-                           for k in ("placement", "deposition", "FIRE", "Newton"))
+                           for k in ("placement", second, "FIRE", "Newton"))
             + f"{r['wall']:>8.1f}{r['cpu']:>8.1f}{st.get('FIRE', 0):>9}{st.get('Newton', 0):>5}"
             + f"{r['residual']:>9.1e}" + ("" if r["converged"] else "  NOT CONVERGED"))
+    if r.get("slp"):
+        q = r["slp"]
+        line += (f"  SLP: {q['lps']} LPs in {q['cycles']} cycles, {q['unstable_modes']}"
+                 f" unstable modes kicked, stable {q['stable']}")
     g = r.get("rearrangement")
     if g:
         line += (f"  moved max {g['disp_max_R']:.2e} R median {g['disp_median_R']:.2e} R;"
@@ -192,7 +209,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tol", type=float, default=1e-10, help="force tolerance in m g")
     ap.add_argument("--placements", nargs="+", default=list(PLACEMENTS),
                     help="variants: insertion, deposition, deposition@S (FIRE ladder from the"
-                         " moduli x S), deposition+md (the bed through the MD deposition)")
+                         " moduli x S), deposition+md (the bed through the MD deposition),"
+                         " slp (the bed relaxed by the hard-sphere SLP), slp+insertion")
     ap.add_argument("--concurrent", action="store_true",
                     help="run the placements of one (N, seed) at the same time")
     ap.add_argument("--timeout", type=float, default=3600.0, help="seconds per settle")
@@ -206,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# settle to {args.tol:g} m g; load average {os.getloadavg()[0]:.1f} on"
           f" {os.cpu_count()} cores; OPENBLAS_NUM_THREADS=1; times in s"
           + ("; placements run concurrently" if args.concurrent else ""))
-    print(f"{'N':>6} {'seed':>4} {'placement':<11}{'place':>8}{'MD dep':>8}{'FIRE':>8}"
+    print(f"{'N':>6} {'seed':>4} {'placement':<11}{'place':>8}{'dep/SLP':>8}{'FIRE':>8}"
           f"{'Newton':>8}{'wall':>8}{'cpu':>8}{'FIRE st':>9}{'Nwt':>5}{'residual':>9}",
           flush=True)
     records: list[dict] = []

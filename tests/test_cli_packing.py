@@ -117,3 +117,21 @@ def test_placement_option_reaches_the_parameters_and_bad_values_exit_2(tmp_path,
     err = capsys.readouterr().err.strip()
     assert "--placement" in err and "invalid choice" in err and len(err.splitlines()) == 1
     assert "Traceback" not in err and not (tmp_path / "x").exists()
+
+
+def test_relaxation_option_reaches_the_parameters_and_bad_values_exit_2(tmp_path, capsys):
+    from simulate.cli.packing import get_parser, params_from_args
+
+    args = get_parser().parse_args([*SMALL, "--relaxation", "slp", "--out", "x"])
+    assert params_from_args(args).relaxation == "slp"
+    args = get_parser().parse_args([*SMALL, "--out", "x"])
+    assert params_from_args(args).relaxation == "fire"
+    out = tmp_path / "slp"
+    assert main([*SMALL, "--relaxation", "slp", "-q", "--out", str(out)]) == 0
+    doc = json.loads((out / "packing.json").read_text())
+    assert doc["converged"] is True and doc["stages"][0]["name"] == "SLP"
+    assert doc["params"]["relaxation"] == "slp"
+    assert main([*SMALL, "--relaxation", "cg", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--relaxation" in err and "invalid choice" in err and len(err.splitlines()) == 1
+    assert "Traceback" not in err and not (tmp_path / "x").exists()

@@ -145,8 +145,10 @@ def test_settle_with_slp_balances_every_sphere_by_the_independent_loop():
     p = small_params(n_spheres=40, seed=3, relaxation="slp")
     pk = settle(p, progress=False)
     assert pk.converged
-    stage = pk.stages[1]
+    stage = pk.stages[0]
     assert stage["name"] == "SLP" and stage["stable"] is True and stage["steps"] > 0
+    # the Hertz start is within FIRE's hand-over tolerance: no FIRE step before Newton
+    assert pk.stages[1]["name"] == "FIRE" and pk.stages[1]["levels"][0]["steps"] == 0
     c = p.container
     net = independent_net_forces(pk.positions, pk.positions_lo, pk.radii, c.width, c.length,
                                  p.gravity, GLASS)

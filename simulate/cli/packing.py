@@ -89,6 +89,11 @@ def get_parser() -> argparse.ArgumentParser:
                         " insertion gas, deposited by damped MD; default) or deposition (a"
                         " hard-sphere bed from ballistic deposition with rolling, then FIRE;"
                         " experimental, no faster on average: benchmarks/README.md)")
+    p.add_argument("--relaxation", default=None, choices=["fire", "slp"],
+                   help="walls only: how the bed reaches its equilibrium before Newton: fire"
+                        " (MD deposition and the FIRE stiffening ladder; default) or slp"
+                        " (hard-sphere sequential linear programming, then Hertz overlaps"
+                        " from its contact forces; experimental: benchmarks/README.md)")
     p.add_argument("--tol", type=float, default=None,
                    help=f"force tolerance in units of m_i g, {TOL_RANGE[0]:g} to "
                         f"{TOL_RANGE[1]:g} (default 1e-10); periodic: in units of the mean"
@@ -100,7 +105,8 @@ def get_parser() -> argparse.ArgumentParser:
 #: options of one container kind only (option, attribute)
 _WALLS_ONLY = (("--width", "width"), ("--length", "length"), ("--height", "height"),
                ("--polydispersity", "polydispersity"), ("--distribution", "distribution"),
-               ("--gravity", "gravity"), ("--placement", "placement"))
+               ("--gravity", "gravity"), ("--placement", "placement"),
+               ("--relaxation", "relaxation"))
 _PERIODIC_ONLY = (("--pressure", "pressure"), ("--size-ratio", "size_ratio"))
 
 

@@ -164,7 +164,7 @@ class PackingParams:
                      height: float | None = None, polydispersity: float = 0.0,
                      distribution: str = "uniform", gravity: float = STANDARD_GRAVITY,
                      seed: int = 1, tol: float = 1e-10,
-                     placement: str = "insertion") -> PackingParams:
+                     placement: str = "insertion", relaxation: str = "fire") -> PackingParams:
         """The parameters of ``granular-dos simulate packing``'s options, range-checked first.
 
         The options' limits (:mod:`simulate.limits`) are checked before the
@@ -194,6 +194,8 @@ class PackingParams:
             Force tolerance in units of m_i g (``--tol``).
         placement : {"insertion", "deposition"}
             Start of the settling (``--placement``).
+        relaxation : {"fire", "slp"}
+            The relaxation before Newton (``--relaxation``).
 
         Returns
         -------
@@ -214,7 +216,7 @@ class PackingParams:
         return cls(n_spheres=spheres, radius=radius, container=container,
                    material=get_material(material), polydispersity=polydispersity,
                    size_distribution=distribution, gravity=gravity, seed=seed, tol=tol,
-                   placement=placement)
+                   placement=placement, relaxation=relaxation)
 
     @property
     def fire_step_limit(self) -> int:

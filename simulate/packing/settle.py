@@ -738,7 +738,8 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
         for e in levels:
             x[:, 1] = np.mod(x[:, 1], params.container.length)
             sub = StageLog("FIRE")
-            level_tol = params.fire_tol
+            # from the SLP's Hertz start Newton goes first (FIRE only after a failed attempt)
+            level_tol = math.inf if params.relaxation == "slp" else params.fire_tol
             x, res = fire(x, grains, level_tol, params.fire_step_limit - fire_steps, e,
                           monitor, sub)
             fire_steps += sub.steps

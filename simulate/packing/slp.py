@@ -53,6 +53,8 @@ from simulate.packing.forces import Grains, NeighbourList, hessian, precise_cont
 SLP_STEP = 0.25
 #: smallest box half-width (mean radii) before the iteration stops
 SLP_MIN_STEP = 1e-9
+#: the LP duals must balance every weight to this (in m_i g) before the iteration stops
+BALANCE_TOL = 1e-6
 #: HiGHS tolerances (variables in mean radii, objective in mean weights × mean radius)
 HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
 
@@ -225,7 +227,9 @@ def relax_hard_spheres(pos: np.ndarray, grains: Grains, *, energy_tol: float = 1
     grains : Grains
         The spheres and the container.
     energy_tol : float, optional
-        Stop when one LP lowers the energy by less than this times Σ m_i g R_i.
+        Stop when one LP lowers the energy by less than this times Σ m_i g R_i (and by
+        no less than 0: a step that opens overlaps may raise it) and its duals balance
+        every weight to :data:`BALANCE_TOL`.
     max_iterations : int, optional
         Limit on LP solves.
     step : float, optional
@@ -280,10 +284,10 @@ def relax_hard_spheres(pos: np.ndarray, grains: Grains, *, energy_tol: float = 1
                                 refresh=False)
             if callback is not None:
                 callback(it, imb)
-            if drop < energy_tol * e_unit:
-                message = "converged (energy decrease below tolerance)"
+            if 0.0 <= drop < energy_tol * e_unit and imb < BALANCE_TOL:
+                message = "converged (energy decrease below tolerance, duals balanced)"
                 break
-            if drop < 0.25 * prev:
+            if 0.0 <= drop < 0.25 * prev:
                 s *= 0.5
             elif drop > 0.75 * prev:
                 s = min(2.0 * s, s_max)
@@ -435,7 +439,8 @@ def unstable_modes(pos: np.ndarray, grains: Grains, k: int = 6) -> tuple[np.ndar
     h = hessian(state, n, prestress=True).tocsc()
     scale = float(grains.weights.mean() / grains.radii.mean())
     k = min(k, 3 * n - 2)
-    vals, vecs = spla.eigsh(h, k=k, sigma=-scale, which="LM")
+    v0 = np.random.default_rng(0).standard_normal(3 * n)  # ARPACK's own start is random
+    vals, vecs = spla.eigsh(h, k=k, sigma=-scale, which="LM", v0=v0)
     neg = vals < -1e-3 * scale
     return vals[neg], vecs[:, neg]
 
