@@ -163,3 +163,15 @@ def test_settle_with_slp_balances_every_sphere_by_the_independent_loop():
 def test_relaxation_must_be_known():
     with pytest.raises(ValueError, match="relaxation must be one of"):
         PackingParams(n_spheres=10, relaxation="cg")
+
+
+def test_slp_settle_that_runs_out_of_newton_steps_raises_not_converged():
+    from simulate.packing.settle import NotConvergedError
+
+    p = small_params(n_spheres=40, seed=3, relaxation="slp", max_newton_steps=1,
+                     max_fire_steps=10)
+    with pytest.raises(NotConvergedError, match="did not converge") as info:
+        settle(p, progress=False)
+    pk = info.value.packing
+    assert pk is not None and not pk.converged and pk.residual > p.tol
+    assert pk.stages[0]["name"] == "SLP"

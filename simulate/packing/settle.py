@@ -39,6 +39,11 @@ Stages
    model), FIRE runs from Newton's best configuration to a 10× tighter tolerance and
    Newton starts again (up to ``NEWTON_ATTEMPTS``).
 
+Experimental (``relaxation="slp"``): stages 2 and 3 are replaced by the hard-sphere
+relaxation of :mod:`simulate.packing.slp` (sequential linear programming, then the
+Hertz overlaps of its contact forces); Newton starts from there, FIRE only after a
+failed Newton attempt.
+
 If a limit is reached first, :class:`NotConvergedError` is raised (it carries the
 unconverged :class:`~simulate.packing.result.Packing`, marked ``converged=False``).
 """

@@ -21,7 +21,14 @@ energy is linear, so each step lowers it by exactly the LP's optimum; the box s
 is halved when a step lowers the energy by less than a quarter of the previous
 one (the tangent planes' curvature error, second order in s, is then what limits
 the step) and the iteration stops when the decrease per step is below
-``energy_tol`` · Σ m_i g R_i.
+``energy_tol`` · Σ m_i g R_i and the duals (below) balance every weight.
+
+The LP only sees first-order motions, so it can stop on a saddle: a sphere balanced
+on a floppy mode of the contact network, along which the energy falls at second
+order through the pre-stress −(F/r)(I − n̂n̂) of Eq. 21's Hessian. Each relaxed bed
+is therefore tested at its Hertz start (below) by the lowest eigenpairs of the
+Hertz Hessian (shift-invert Lanczos); a negative mode is followed by a kick of
+10⁻² R and the relaxation resumes, until the bed is stable.
 
 At the end the LP's dual variables are the contact forces of the hard-sphere bed
 (λ_c ≥ 0, in N; ``-ineqlin.marginals`` for pairs, the bound marginals for the
