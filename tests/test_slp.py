@@ -147,8 +147,9 @@ def test_settle_with_slp_balances_every_sphere_by_the_independent_loop():
     assert pk.converged
     stage = pk.stages[0]
     assert stage["name"] == "SLP" and stage["stable"] is True and stage["steps"] > 0
-    # the Hertz start is within FIRE's hand-over tolerance: no FIRE step before Newton
-    assert pk.stages[1]["name"] == "FIRE" and pk.stages[1]["levels"][0]["steps"] == 0
+    # Newton first (no FIRE step), from a Hertz start within FIRE's hand-over tolerance
+    assert pk.stages[1]["name"] == "FIRE" and pk.stages[1]["steps"] == 0
+    assert pk.stages[2]["name"] == "Newton" and pk.stages[2]["residual_start"] < p.fire_tol
     c = p.container
     net = independent_net_forces(pk.positions, pk.positions_lo, pk.radii, c.width, c.length,
                                  p.gravity, GLASS)

@@ -74,8 +74,9 @@ class PackingParams:
         (default) the MD deposition (after an insertion) and the FIRE stiffening
         ladder; ``"slp"`` (experimental) the hard-sphere relaxation by sequential
         linear programming from the placement, then the Hertz overlaps of its
-        contact forces (:mod:`simulate.packing.slp`); FIRE at the true moduli only
-        runs if that start is above ``fire_tol``.
+        contact forces (:mod:`simulate.packing.slp`); Newton starts from there and
+        FIRE (true moduli) only runs after a failed Newton attempt. Not faster than
+        ``"fire"`` at N = 1000 (benchmarks/README.md).
     deposition_softening : float
         Factor (≤ 1) on the contact moduli for the deposition and the first FIRE
         run (softer grains allow a longer time step); FIRE then raises the moduli
