@@ -58,7 +58,7 @@ def test_sphere_in_the_pocket_of_two_rows_has_the_analytic_position_and_force_su
     assert np.count_nonzero(on_top) <= 4
     assert hs.pair_force[on_top].sum() / mg == pytest.approx(2 * R / h, rel=1e-7)
     walls = {}
-    for i, nvec, f in zip(hs.wall_sphere, hs.wall_normal, hs.wall_force, strict=True):
+    for nvec, f in zip(hs.wall_normal, hs.wall_force, strict=True):
         walls[tuple(nvec)] = walls.get(tuple(nvec), 0.0) + f / mg
     assert walls[(0.0, 0.0, -1.0)] == pytest.approx(7.0, rel=1e-7)
     assert walls[(-1.0, 0.0, 0.0)] == pytest.approx(0.55 * R / h, rel=1e-7)
