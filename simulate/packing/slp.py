@@ -35,10 +35,16 @@ At the end the LP's dual variables are the contact forces of the hard-sphere bed
 floor and the walls): Σ_c λ_c (±n̂_c) − m_i g ẑ = 0 per sphere is the KKT
 stationarity of the LP (its residual is reported). The Hertz stage turns each
 force into the overlap of Eq. 19, δ_c = (3 λ_c / (4 E* √R*))^{2/3}, and moves the
-spheres so that the contacts of the network overlap by δ_c (a sparse least-squares
-problem for the displacements, min-norm, LSQR): a start within the linear
-response of the Hertz equilibrium, with its contact network known, which the
-settler's Newton stage finishes.
+spheres so that the contacts of the network overlap by δ_c, the force-free pairs in
+reach of an overlap held at contact (a sparse least-squares problem for the
+displacements, normal equations and a sparse LU): a start near the Hertz equilibrium
+with its contact network known, which the settler's Newton stage finishes (40
+spheres: from 3 × 10⁻⁴ m g in 2 iterations; 314: a few near-mechanisms of the
+network leave ~10³ m g on some spheres, about 20 iterations).
+
+Measured against the default relaxation in benchmarks/README.md ("Settling that
+scales", the SLP subsection): on par at N = 314, slower at N = 1000, where the
+saddle cycles do not end (the LP's vertex solutions keep placing spheres on saddles).
 """
 
 from __future__ import annotations
