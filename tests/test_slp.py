@@ -176,3 +176,27 @@ def test_slp_settle_that_runs_out_of_newton_steps_raises_not_converged():
     pk = info.value.packing
     assert pk is not None and not pk.converged and pk.residual > p.tol
     assert pk.stages[0]["name"] == "SLP"
+
+
+def test_free_motion_penalty_keeps_spheres_that_gain_nothing_in_place():
+    """A sphere falling onto the floor gains nothing by moving sideways: with the cost
+    ε Σ|Δx| it lands straight below its start; its floor force is its weight."""
+    g = _grains(2, 8 * R, 8 * R)
+    start = np.array([[2.5 * R, 3.3 * R, 1.7 * R], [6.1 * R, 1.9 * R, R]])
+    hs = relax_hard_spheres(start, g, penalty=1e-7)
+    assert hs.message.startswith("converged")
+    assert hs.positions[:, :2] == pytest.approx(start[:, :2], abs=1e-12 * R)
+    assert hs.positions[:, 2] == pytest.approx([R, R], abs=1e-12 * R)
+    assert sorted(hs.wall_force / g.weights[0]) == pytest.approx([1.0, 1.0], rel=1e-6)
+    assert hs.pair_force.size == 0
+
+
+def test_lp_bed_with_the_penalty_has_no_overlap_and_balanced_duals(bed):
+    g, start, _ = bed
+    hs = relax_hard_spheres(start, g, penalty=1e-7)
+    assert hs.message.startswith("converged") and hs.max_overlap <= 1e-9 * R
+    assert np.all(hs.pair_force >= 0) and np.all(hs.wall_force >= 0)
+    net = _independent_balance(hs.positions, g.radii, g.weights, g.length, hs.pair_i,
+                               hs.pair_j, hs.pair_force, hs.wall_sphere, hs.wall_normal,
+                               hs.wall_force)
+    assert (np.linalg.norm(net, axis=1) / g.weights).max() < 1e-6

@@ -52,6 +52,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.sparse as sp
@@ -66,6 +67,8 @@ from simulate.packing.forces import Grains, NeighbourList, hessian, precise_cont
 SLP_STEP = 0.25
 #: smallest box half-width (mean radii) before the iteration stops
 SLP_MIN_STEP = 1e-9
+#: ε of the free-motion cost ε Σ|Δx| (mean weights; 0: none) used by :func:`slp_stage`
+SLP_PENALTY = 0.0
 #: the LP duals must balance every weight to this (in m_i g) before the iteration stops
 BALANCE_TOL = 1e-6
 #: HiGHS tolerances (variables in mean radii, objective in mean weights × mean radius)
@@ -198,8 +201,11 @@ def max_overlap(pos: np.ndarray, grains: Grains) -> float:
     return float(max(-gap.min() if gap.size else -np.inf, walls.max()))
 
 
-def _lp(pos: np.ndarray, grains: Grains, s: float, unit: float, m_unit: float):
-    """One linear program at ``pos`` with box half-width ``s`` (m); (result, pairs)."""
+def _lp(pos: np.ndarray, grains: Grains, s: float, unit: float, m_unit: float,
+        penalty: float = 0.0):
+    """One linear program at ``pos`` with box half-width ``s`` (m); (result, pairs, bounds).
+
+    ``penalty`` > 0 adds ε Σ|Δx| (ε in mean weights; split variables)."""
     n = grains.n
     r = grains.radii
     i, j, shift, nrm, gap = near_pairs(pos, grains, 2.0 * math.sqrt(3.0) * s * 1.001)
@@ -221,15 +227,37 @@ def _lp(pos: np.ndarray, grains: Grains, s: float, unit: float, m_unit: float):
     c[:, 2] = grains.masses / m_unit
     a_eq = sp.csr_matrix((np.ones(n), (np.zeros(n, dtype=np.intp), 3 * np.arange(n) + 1)),
                          shape=(1, 3 * n))
-    res = linprog(c.ravel(), A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[0.0],
-                  bounds=np.column_stack([lo.ravel(), hi.ravel()]), method="highs-ipm",
-                  options=HIGHS_OPTIONS)
-    return res, (i, j, shift, nrm, gap), (lo, hi)
+    if penalty <= 0:
+        res = linprog(c.ravel(), A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[0.0],
+                      bounds=np.column_stack([lo.ravel(), hi.ravel()]), method="highs-ipm",
+                      options=HIGHS_OPTIONS)
+        return res, (i, j, shift, nrm, gap), (lo, hi)
+    # u = p − q with p, q ≥ 0 and the cost ε Σ (p + q) = ε |u|₁: of the motions that gain the
+    # same energy the LP takes the shortest, so free (floppy) motions stay zero
+    lo_f, hi_f = lo.ravel(), hi.ravel()
+    bounds = np.column_stack([np.concatenate([np.maximum(lo_f, 0.0), np.maximum(-hi_f, 0.0)]),
+                              np.concatenate([np.maximum(hi_f, 0.0), np.maximum(-lo_f, 0.0)])])
+    cf = c.ravel()
+    res = linprog(np.concatenate([cf + penalty, -cf + penalty]), A_ub=sp.hstack([a_ub, -a_ub]),
+                  b_ub=b_ub, A_eq=sp.hstack([a_eq, -a_eq]), b_eq=[0.0], bounds=bounds,
+                  method="highs-ipm", options=HIGHS_OPTIONS)
+    if res.status != 0:
+        return res, (i, j, shift, nrm, gap), (lo, hi)
+    m = 3 * n
+    lp_, lq = np.asarray(res.lower.marginals[:m]), np.asarray(res.lower.marginals[m:])
+    up, uq = np.asarray(res.upper.marginals[:m]), np.asarray(res.upper.marginals[m:])
+    out = SimpleNamespace(
+        status=res.status, message=res.message, x=res.x[:m] - res.x[m:], ineqlin=res.ineqlin,
+        # the marginal of u's bound is that of the split variable that carries it
+        lower=SimpleNamespace(marginals=np.where(lo_f > 0, lp_, -uq)),
+        upper=SimpleNamespace(marginals=np.where(hi_f >= 0, up, -lq)))
+    return out, (i, j, shift, nrm, gap), (lo, hi)
 
 
 def relax_hard_spheres(pos: np.ndarray, grains: Grains, *, energy_tol: float = 1e-13,
                        max_iterations: int = 2000, step: float = SLP_STEP,
-                       progress: bool = False, callback=None) -> HardSphereResult:
+                       penalty: float = 0.0, progress: bool = False,
+                       callback=None) -> HardSphereResult:
     """Sequential linear programming of the hard-sphere bed under gravity (module docstring).
 
     Parameters
@@ -247,6 +275,10 @@ def relax_hard_spheres(pos: np.ndarray, grains: Grains, *, energy_tol: float = 1
         Limit on LP solves.
     step : float, optional
         First (and largest) box half-width s in mean radii.
+    penalty : float, optional
+        ε of a cost ε Σ_i |Δx_i|₁ (ε in mean weights m̄g, > 0 switches it on): of the
+        steps that gain the same energy the LP then takes the shortest, so motions
+        that gain nothing (floppy spheres) are zero instead of anywhere in the box.
     progress : bool, optional
         tqdm bar of the LP solves.
     callback : callable, optional
@@ -280,7 +312,7 @@ def relax_hard_spheres(pos: np.ndarray, grains: Grains, *, energy_tol: float = 1
     try:
         while it < max_iterations:
             t0 = time.perf_counter()
-            res, pairs, (lo, hi) = _lp(x, grains, s, unit, m_unit)
+            res, pairs, (lo, hi) = _lp(x, grains, s, unit, m_unit, penalty)
             it += 1
             if res.status != 0:
                 raise RuntimeError(f"SLP: HiGHS failed at iteration {it}: {res.message}")
@@ -502,7 +534,7 @@ def slp_stage(pos: np.ndarray, grains: Grains, monitor, log, max_cycles: int = 3
         def record(it: int, imb: float, done: int = lps) -> None:
             monitor.record("SLP", done + it, imb)
 
-        hs = relax_hard_spheres(x, grains, callback=record)
+        hs = relax_hard_spheres(x, grains, callback=record, penalty=SLP_PENALTY)
         lps += hs.iterations
         xh, info = hertz_start(hs, grains)
         vals, vecs = unstable_modes(xh, grains, k=8 + grains.n // 100)
