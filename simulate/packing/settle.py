@@ -40,6 +40,11 @@ Stages
    model), FIRE runs from Newton's best configuration to a 10× tighter tolerance and
    Newton starts again (up to ``NEWTON_ATTEMPTS``).
 
+Experimental (``relaxation="slp"``): stages 2 and 3 are replaced by the hard-sphere
+relaxation of :mod:`simulate.packing.slp` (sequential linear programming, then the
+Hertz overlaps of its contact forces); Newton starts from there, FIRE only after a
+failed Newton attempt.
+
 If a limit is reached first, :class:`NotConvergedError` is raised (it carries the
 unconverged :class:`~simulate.packing.result.Packing`, marked ``converged=False``).
 """
@@ -72,6 +77,7 @@ from simulate.packing.forces import (
 from simulate.packing.params import DEPOSITION_BED_SOFTENING, PackingParams
 from simulate.packing.placement import insert_spheres, sphere_radii
 from simulate.packing.result import Packing, software_versions
+from simulate.packing.slp import slp_stage
 
 #: Newton iterations per attempt, and attempts (FIRE to a 10x tighter tolerance between)
 NEWTON_CHUNK = 40
@@ -652,7 +658,10 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
 
         log = StageLog("deposition")
         t0 = time.perf_counter()
-        if ballistic is not None:
+        if params.relaxation == "slp":  # hard-sphere SLP, then Hertz overlaps (experimental)
+            log.name, es = "SLP", 1.0
+            x = slp_stage(positions, grains, monitor, log)
+        elif ballistic is not None:
             # a hard-sphere bed at rest already: no MD; FIRE builds the Hertz overlaps
             es = params.deposition_softening or DEPOSITION_BED_SOFTENING
             x = np.array(positions, dtype=float)
@@ -663,7 +672,7 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
             es = params.deposition_softening or auto_softening(grains,
                                                                float(positions[:, 2].max()))
             x = deposit(positions, grains, params, es, monitor, log)
-        timing["deposition"] = log.seconds = time.perf_counter() - t0
+        timing[log.name] = log.seconds = time.perf_counter() - t0
         logs.append(log)
 
         # FIRE at the softened moduli, then ×10 at a time up to the true ones
@@ -677,7 +686,8 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
         for e in levels:
             x[:, 1] = np.mod(x[:, 1], params.container.length)
             sub = StageLog("FIRE")
-            level_tol = params.fire_tol
+            # from the SLP's Hertz start Newton goes first (FIRE only after a failed attempt)
+            level_tol = math.inf if params.relaxation == "slp" else params.fire_tol
             x, res = fire(x, grains, level_tol, params.fire_step_limit - fire_steps, e,
                           monitor, sub)
             fire_steps += sub.steps
