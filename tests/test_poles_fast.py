@@ -19,6 +19,7 @@ from pole_cases import weak_neighbour_case
 from scipy.optimize import least_squares
 
 from invert.poles import PoleModel, extract_poles, spectrum_from_arrays, systematic
+from invert.poles import refine as refine_mod
 from invert.poles.extract import _weights
 from invert.poles.rational import vector_fit
 from invert.poles.refine import _r_factor, _r_from_gram, _VarPro, refine
@@ -202,3 +203,44 @@ def test_model_order_spread_reusing_the_scans_vector_fits_is_the_same():
     np.testing.assert_allclose(b.sigma_re, a.sigma_re, rtol=1e-9, atol=0)
     np.testing.assert_allclose(b.sigma_im, a.sigma_im, rtol=1e-9, atol=0)
     assert np.any(a.sigma_re > 0)
+
+
+
+def test_basis_and_derivatives_with_axis_poles_against_the_index_array_constructions():
+    """With overdamped (axis) poles first, last and in a row, the real basis and the
+    derivative columns written by runs of slices (``_fill_columns``) against the
+    constructions by index arrays they replace: the complex basis of ``_linear_basis``
+    stacked [Re; Im] (bit for bit), and the pole columns of the full model's Jacobian
+    (``_model_and_jac``, weighted), to 1e-13 of each column's norm."""
+    x = np.linspace(0.5, 1.0, 300)
+    p = np.array([-0.3j, 0.6 - 0.01j, 0.7 - 0.012j, -0.5j, -0.6j, 0.9 - 0.015j, -0.8j])
+    axis = p.real == 0
+    a, _, _ = refine_mod._real_basis(p, axis, x)
+    phi, _, _ = refine_mod._linear_basis(p, axis, x)
+    np.testing.assert_array_equal(a, np.vstack([phi.real, phi.imag]))
+    rng = np.random.default_rng(4)
+    h = rng.normal(size=x.size) + 1j * rng.normal(size=x.size)
+    wr, wi = rng.uniform(1, 2, x.size), rng.uniform(1, 2, x.size)
+    vp = refine_mod._VarPro(axis, x, h, wr, wi)
+    theta = np.concatenate([[-q.imag] if ax else [q.real, q.imag]
+                            for q, ax in zip(p, axis, strict=True)])
+    d = vp._derivatives(theta)
+    c = vp._solve(theta)[4]
+    res, minf = refine_mod._residues_from_linear(c, axis)
+    model = PoleModel(p, res, minf)
+    lay = refine_mod._Layout(model)
+    v, cols, i = [], [], 0
+    for q, r, ax in zip(p, res, axis, strict=True):
+        if ax:
+            v += [-q.imag, r.imag]
+            cols.append(i)
+            i += 2
+        else:
+            v += [q.real, q.imag, r.real, r.imag]
+            cols += [i, i + 1]
+            i += 4
+    _, jac = refine_mod._model_and_jac(np.array(v + [minf]), lay, x, True)
+    ref = np.vstack([jac.real * wr[:, None], jac.imag * wi[:, None]])[:, cols]
+    assert d.shape == ref.shape
+    assert np.max(np.abs(d - ref) / np.linalg.norm(ref, axis=0)) < 1e-13
+
