@@ -20,7 +20,10 @@ Only ours gives σ; its 68 %/95 % coverage is reported too, of the total σ
 
 Benchmark-only dependencies: ``pip install "granular-dos[bench]"`` (sdypy-ema,
 scikit-rf). Run: ``python benchmarks/bench_poles.py`` (paper packing) or
-``--packing DIR`` for another ``packing.npz``.
+``--packing DIR`` for another ``packing.npz``. ``--repeat R`` runs every method R times
+on each noisy spectrum (ours and the peers in turn, side by side) and reports the median
+wall/CPU times with their range, and the median and range of the per-repetition CPU ratio
+ours / scikit-rf (the results themselves do not change between repetitions).
 """
 
 from __future__ import annotations
@@ -130,10 +133,14 @@ def main() -> None:
     ap.add_argument("--visible", type=float, default=0.005)
     ap.add_argument("--max-pairs", type=int, default=None)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=1, metavar="R",
+                    help="run each method R times per level; median times and their range")
     ap.add_argument("--cache", metavar="NPZ",
                     help="keep the clean spectrum and the truth in this file (read it when "
                          "it exists: the same --packing/--xi-2pi-ms/--fmin/--fmax/--n-freq)")
     a = ap.parse_args()
+    if a.repeat < 1:
+        ap.error("--repeat must be >= 1")
     from simulate.spectrum.effmass_poles import TruePoles
 
     if a.cache and Path(a.cache).exists():
@@ -166,11 +173,22 @@ def main() -> None:
     for eps in (float(x) for x in a.noise.split(",")):
         s = eps * np.abs(clean) / np.sqrt(2)
         data = clean + s * (rng.normal(size=w.size) + 1j * rng.normal(size=w.size))
-        res, tw, tc = ours(w, data, s, tp.grain_mass, a.max_pairs)
+        times: dict[str, list] = {}
+        peers: dict[str, tuple] = {}
+        for _ in range(a.repeat):
+            res, tw, tc = ours(w, data, s, tp.grain_mass, a.max_pairs)
+            times.setdefault("ours", []).append((tw, tc))
+            order = res.chosen_order
+            for name, fn in (("sdypy-EMA LSCF", lscf), ("scikit-rf VectorFitting", skrf_vf)):
+                try:
+                    pp, tw2, tc2 = fn(w, data, order)
+                    peers[name] = pp
+                    times.setdefault(name, []).append((tw2, tc2))
+                except Exception as exc:  # noqa: BLE001 - a peer failing is a result
+                    print(f"{name} failed: {type(exc).__name__}: {exc}")
         tab = res.table()
         p = (tab["re"] + 1j * tab["im"]).to_numpy()
         sc = score(p, tp, band, a.visible)
-        order = res.chosen_order
         # coverage of ours on the recovered visible poles
         keep = (np.abs(p) >= band[0]) & (np.abs(p) <= band[1])
         idx = sc["of_t"][sc["rec"]]
@@ -181,18 +199,27 @@ def main() -> None:
             z = np.abs(np.r_[(sc["f"][idx].real - tp.poles[sc["rec"]].real) / re_err[idx],
                              (sc["f"][idx].imag - tp.poles[sc["rec"]].imag) / im_err[idx]])
             cov.append(f"{np.mean(z < 1):.2f} / {np.mean(z < 1.96):.2f}")
-        rows = [("granular-dos poles", sc, tw, tc, f"{cov[0]} (σ_fit {cov[1]})")]
-        for name, fn in (("sdypy-EMA LSCF", lscf), ("scikit-rf VectorFitting", skrf_vf)):
-            try:
-                pp, tw2, tc2 = fn(w, data, order)
-                rows.append((name, score(pp, tp, band, a.visible), tw2, tc2, "–"))
-            except Exception as exc:  # noqa: BLE001 - a peer failing is a result
-                print(f"{name} failed: {type(exc).__name__}: {exc}")
-        for name, r, t1, t2, cov in rows:
+        rows = [("granular-dos poles", sc, times["ours"], f"{cov[0]} (σ_fit {cov[1]})")]
+        for name, pp in peers.items():
+            rows.append((name, score(pp, tp, band, a.visible), times[name], "–"))
+        for name, r, tt, cov in rows:
             print(f"| {100 * eps:g} % | {name} | {order} | {r['recovered']}/{r['visible']} "
                   f"({100 * r['fraction']:.0f} %) | {r['median_err']:.2g} | {r['max_err']:.2g} "
-                  f"| {r['spurious']} | {r['found']} | {t1:.2f} | {t2:.2f} | {cov} |", flush=True)
+                  f"| {r['spurious']} | {r['found']} | {_median_range([t[0] for t in tt])} "
+                  f"| {_median_range([t[1] for t in tt])} | {cov} |", flush=True)
+        sk = times.get("scikit-rf VectorFitting", [])
+        if len(sk) == len(times["ours"]):
+            ratio = [o[1] / k[1] for o, k in zip(times["ours"], sk, strict=True)]
+            print(f"CPU ours / scikit-rf at {100 * eps:g} %: {_median_range(ratio)} "
+                  f"({len(ratio)} repetitions, load {os.getloadavg()[0]:.1f})", flush=True)
 
+
+def _median_range(v) -> str:
+    """``median`` of the values, with ``(min–max)`` when there are several."""
+    v = np.asarray(v, dtype=float)
+    if v.size == 1:
+        return f"{v[0]:.2f}"
+    return f"{np.median(v):.2f} ({v.min():.2f}–{v.max():.2f})"
 
 if __name__ == "__main__":
     main()
