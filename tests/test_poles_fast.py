@@ -199,7 +199,7 @@ def test_model_order_spread_reusing_the_scans_vector_fits_is_the_same():
               sigma_im=spec.sigma_im)
     a = order_spread(fit.model, n0, w, h, weight, **kw)
     b = order_spread(fit.model, n0, w, h, weight, fitted=fitted, **kw)
-    assert a.orders == b.orders == [3, 4, 5, 6]
+    assert a.orders == b.orders == [4, 5, 6]
     np.testing.assert_allclose(b.sigma_re, a.sigma_re, rtol=1e-9, atol=0)
     np.testing.assert_allclose(b.sigma_im, a.sigma_im, rtol=1e-9, atol=0)
     assert np.any(a.sigma_re > 0)

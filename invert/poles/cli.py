@@ -148,7 +148,7 @@ def add_fit_options(p: argparse.ArgumentParser) -> None:
                         "[default: %(default)s]")
     g.add_argument("--no-model-sigma", dest="model_sigma", action="store_false",
                    help="re_err/im_err from the fit covariance alone, without the model-order "
-                        "term (the refits at 1-4 more pole pairs; about 2-3x faster)")
+                        "term (the refits at 2-4 more pole pairs; about 2-3x faster)")
 
 
 def fit_kwargs(args: argparse.Namespace) -> dict[str, Any]:

@@ -171,7 +171,7 @@ def extract_poles(spec: Spectrum, *, orders: list[int] | None = None,
     n_iter : int
         Most vector-fitting iterations per order.
     model_sigma : bool
-        Also the model-order σ of each pole (refits at the chosen order + 1 … + 4
+        Also the model-order σ of each pole (refits at the chosen order + 2 … + 4
         pairs, :mod:`invert.poles.systematic`), added in quadrature in
         :meth:`PoleResult.table`'s ``re_err``/``im_err``.
     progress : bool

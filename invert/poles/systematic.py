@@ -5,7 +5,7 @@ of the poles *given the model*. When weak neighbour poles that the data cannot
 resolve are left out of the chosen model, they bias the strong poles by more
 than that σ. The standard remedy of modal analysis is to read the scatter of a
 pole across the orders of the stabilisation chart: here the spectrum is fitted
-again at the orders n + 1 … n + 4 trial pairs above the chosen order n (vector
+again at the orders n + 2 … n + 4 trial pairs above the chosen order n (vector
 fitting, clean-up, lmfit refinement, as for the chosen one), each reported pole
 is matched to the nearest pole of each of these fits (within ``match``
 half-widths |Im ω_p|), and
@@ -23,6 +23,15 @@ n + 1 … n + 4). The higher orders may take up the weak neighbours the chosen
 model leaves out, and their shift of the strong pole is the bias sought. It is
 an estimate, not a bound: where no higher order resolves the neighbour either,
 σ_model misses its bias.
+
+Not n + 1: the fit one pair above the chosen one moves the poles least, and it
+added nothing to the coverage but a fifth of the time (issue 12, fifth round of
+``benchmarks/README.md``). With n + 2 … n + 4 instead of n + 1 … n + 4 the total σ
+covers 0.73 / 0.95 instead of 0.71 / 0.93 on the clean three-pair spectrum (30
+replicas of ``benchmarks/poles_order_spread.py``), 0.65 / 0.91 instead of 0.64 /
+0.91 with 15 weak neighbours (15 replicas), and 0.62 / 0.96, 0.75 / 0.92, 0.67 / 0.83
+instead of 0.62 / 0.92, 0.75 / 0.96, 0.71 / 0.83 at 0.1 / 1 / 5 % noise on the
+benchmark packing's visible poles (24 z values per level, one z = 0.04).
 
 Each refit's Levenberg–Marquardt is stopped after ``REFIT_NFEV`` = 30 evaluations
 (the chosen model's own refinement runs to convergence): the fits run to
@@ -54,7 +63,7 @@ from invert.poles.refine import refine
 
 __all__ = ["OrderSpread", "order_spread", "DELTAS", "MATCH", "REFIT_NFEV"]
 
-DELTAS = (1, 2, 3, 4)
+DELTAS = (2, 3, 4)
 MATCH = 3.0
 REFIT_NFEV = 30
 
