@@ -29,6 +29,8 @@ from invert.poles.extract import _weights  # noqa: E402
 from invert.poles.systematic import order_spread  # noqa: E402
 
 CONFIGS = {"+1+2 snr25": ((1, 2), 25.0), "+1..+4 snr25": ((1, 2, 3, 4), 25.0),
+           "+2..+4 snr25": ((2, 3, 4), 25.0), "+1..+3 snr25": ((1, 2, 3), 25.0),
+           "+2+3 snr25": ((2, 3), 25.0),
            "+1+2 snr4": ((1, 2), 4.0), "+1..+4 snr4": ((1, 2, 3, 4), 4.0),
            "+1+2 snr1": ((1, 2), 1.0)}
 

@@ -25,9 +25,9 @@ an estimate, not a bound: where no higher order resolves the neighbour either,
 σ_model misses its bias.
 
 Not n + 1: the fit one pair above the chosen one moves the poles least, and it
-added nothing to the coverage but a fifth of the time (issue 12, fifth round of
-``benchmarks/README.md``). With n + 2 … n + 4 instead of n + 1 … n + 4 the total σ
-covers 0.73 / 0.95 instead of 0.71 / 0.93 on the clean three-pair spectrum (30
+added nothing to the coverage but a quarter of the refits' time (issue 12, fifth
+round in ``benchmarks/README.md``). With n + 2 … n + 4 instead of n + 1 … n + 4
+the total σ covers 0.73 / 0.95 instead of 0.71 / 0.93 on the clean three-pair spectrum (30
 replicas of ``benchmarks/poles_order_spread.py``), 0.65 / 0.91 instead of 0.64 /
 0.91 with 15 weak neighbours (15 replicas), and 0.62 / 0.96, 0.75 / 0.92, 0.67 / 0.83
 instead of 0.62 / 0.92, 0.75 / 0.96, 0.71 / 0.83 at 0.1 / 1 / 5 % noise on the
