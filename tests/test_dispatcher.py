@@ -1,13 +1,16 @@
 """Tests of the ``granular-dos`` dispatcher (in-process, Euphonic style)."""
 
 import signal
+import subprocess
+import sys
 
 import pytest
 
 import invert.cli.dispatcher as dispatcher
 from invert import __version__
 from invert.cli.dispatcher import main
-from invert.common.output import Interrupted, interrupt_of
+from invert.common.errors import interrupt_of
+from invert.common.output import Interrupted
 
 
 def test_help_lists_subcommands(capsys):
@@ -73,3 +76,26 @@ def test_interrupt_of_walks_cause_and_context():
     outer.__context__.__context__ = ki
     assert interrupt_of(outer) is ki
     assert interrupt_of(ValueError("plain")) is None
+
+
+def test_an_interrupt_while_the_signal_handling_itself_is_imported_is_one_line(capsys,
+                                                                               monkeypatch):
+    # the default SIGINT handler raises a bare KeyboardInterrupt while numpy is imported
+    # for invert.common.output, before any handler of ours is installed
+    real = dispatcher.importlib.import_module
+
+    def interrupted_output(name):
+        if name == "invert.common.output":
+            raise KeyboardInterrupt
+        return real(name)
+    monkeypatch.setattr(dispatcher.importlib, "import_module", interrupted_output)
+    assert main(["invert", "x.csv"]) == 130
+    assert capsys.readouterr().err == "granular-dos invert: interrupted by SIGINT\n"
+
+
+def test_the_dispatcher_imports_only_the_standard_library_before_the_guard():
+    code = ("import sys, invert.cli.dispatcher; "
+            "print(sorted(m for m in ('numpy', 'scipy', 'pandas') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"

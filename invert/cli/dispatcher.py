@@ -1,5 +1,8 @@
 """The ``granular-dos`` console script: a thin dispatcher over subcommands.
 
+Only the standard library is imported before the command is chosen (the
+output handling, which pulls numpy, is imported behind an interrupt guard).
+
 ``granular-dos invert ...`` runs :mod:`invert.cli.invert`, ``granular-dos poles ...``
 :mod:`invert.poles.cli`; ``granular-dos simulate ...``
 and ``granular-dos validate ...`` import :mod:`simulate` only when asked for, so
@@ -12,7 +15,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from invert.common.output import interruptible
+from invert.common.errors import interrupt_of
 from invert.common.versions import __version__
 
 #: subcommand -> (module with ``main(argv)``, one-line help)
@@ -70,7 +73,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         module = importlib.import_module(COMMANDS[name][0])
         return int(module.main(args[1:]) or 0)
 
-    return interruptible(prog)(run)()
+    # the signal handling itself imports numpy (invert.common.files): an interrupt in
+    # that import comes before any handler is installed, so it is caught here
+    try:
+        output = importlib.import_module("invert.common.output")
+    except BaseException as exc:
+        if interrupt_of(exc) is None:
+            raise
+        sys.stderr.write(f"{prog}: interrupted by SIGINT\n")
+        return 130
+    return output.interruptible(prog)(run)()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 
 __all__ = ["InputError", "InputWarning", "MirroredModeWarning", "OutputError", "ParameterError",
-           "UsageError"]
+           "UsageError", "interrupt_of"]
 
 
 class InputError(ValueError):
@@ -110,3 +110,34 @@ class ParameterError(UsageError, ValueError):
         super().__init__(message)
         head = str(message).split(":", 1)[0].split()
         self.option = option if option is not None else (head[0] if head else "")
+
+
+def interrupt_of(exc: BaseException) -> KeyboardInterrupt | None:
+    """The interrupt behind an exception, if any.
+
+    A signal that arrives while a C extension initialises (numpy, scipy during a
+    command's imports) surfaces as ``ImportError: initialization failed`` whose
+    cause or context is the interrupt (:class:`KeyboardInterrupt`, or
+    :class:`invert.common.output.Interrupted`); that run was interrupted all the same.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception caught.
+
+    Returns
+    -------
+    KeyboardInterrupt or None
+        ``exc`` itself when it is one, else the first one in its ``__cause__`` /
+        ``__context__`` chain (a context suppressed by ``raise ... from None`` is
+        not followed); None when there is none.
+    """
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return cur
+        seen.add(id(cur))
+        cur = (cur.__cause__ if cur.__cause__ is not None
+               else None if cur.__suppress_context__ else cur.__context__)
+    return None

@@ -47,7 +47,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, TypeVar
 
-from invert.common.errors import OutputError
+from invert.common.errors import OutputError, interrupt_of
 from invert.common.files import PathLike, write_text
 from invert.common.text import error_line
 
@@ -457,37 +457,6 @@ def interrupt_handlers() -> Iterator[None]:
     finally:
         for s, h in old.items():
             signal.signal(s, h if h is not None else signal.SIG_DFL)
-
-
-def interrupt_of(exc: BaseException) -> KeyboardInterrupt | None:
-    """The interrupt behind an exception, if any.
-
-    A signal that arrives while a C extension initialises (numpy, scipy during a
-    command's imports) surfaces as ``ImportError: initialization failed`` whose
-    cause or context is the :class:`Interrupted`; that run was interrupted all the
-    same.
-
-    Parameters
-    ----------
-    exc : BaseException
-        The exception caught.
-
-    Returns
-    -------
-    KeyboardInterrupt or None
-        ``exc`` itself when it is one, else the first one in its ``__cause__`` /
-        ``__context__`` chain (a context suppressed by ``raise ... from None`` is
-        not followed); None when there is none.
-    """
-    seen: set[int] = set()
-    cur: BaseException | None = exc
-    while cur is not None and id(cur) not in seen:
-        if isinstance(cur, KeyboardInterrupt):
-            return cur
-        seen.add(id(cur))
-        cur = (cur.__cause__ if cur.__cause__ is not None
-               else None if cur.__suppress_context__ else cur.__context__)
-    return None
 
 
 def interrupted_status(prog: str, exc: BaseException) -> int:
