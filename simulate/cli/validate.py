@@ -34,6 +34,7 @@ from invert.common.output import interruptible, one_line_usage_errors
 from simulate.cli.common import add_out_options, command_parser, progress_of
 from simulate.model.material import PRESETS
 from simulate.packing.settle import NotConvergedError
+from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES, VALIDATE_METHODS
 from simulate.validation.ensemble import run_ensemble
 from simulate.validation.paper import apply_paper_preset
 from simulate.validation.params import CSV_UNITS, PAPER_TWO_PI_XI_MS, ValidationParams
@@ -136,6 +137,21 @@ def get_parser() -> argparse.ArgumentParser:
                    help="the paper's case (314 spheres, its six damping levels, kHz material), "
                         "its claims beside ours and the animation; flags given explicitly win")
     add_ensemble_arguments(p)
+    g = p.add_argument_group(
+        "large packings (a band validation: simulate.spectrum.band_truth)")
+    g.add_argument("--method", choices=VALIDATE_METHODS, default="auto",
+                   help="dense: every mode, the full truth; arnoldi: validate the band "
+                        "--band only (its undamped modes by inertia-checked shift-invert "
+                        "Lanczos, its damped roots by shift-invert Arnoldi windows); auto "
+                        f"(default): dense up to {AUTO_DENSE_MAX_SPHERES} spheres, else "
+                        "arnoldi (then --band is required)")
+    g.add_argument("--band", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="arnoldi: the band LO <= omega0, |omega| <= HI validated, in the "
+                        "unit of --unit")
+    g.add_argument("--windows", type=int, default=4,
+                   help="arnoldi: windows of the first round (default 4)")
+    g.add_argument("--window-roots", type=int, default=40,
+                   help="arnoldi: roots per window (default 40)")
     return one_line_usage_errors(p)
 
 
@@ -202,9 +218,15 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
         return "–" if x is None else format(float(x), f)
 
     n_true = (result.get("truth") or {}).get("n_modes")
-    lines = [f"{PROG}: {len(result.get('datasets', []))} damping level(s), {n_true} true modes;"
-             " per level: 2πξ, ξ̂/ξ−1, median |ω0 error| under/over, KS(total DOS, truth), "
-             "r(ΔB̃)"]
+    band = result.get("band")
+    where = ""
+    if band:
+        lo, hi = band["range_rad_s"]
+        where = (f" in the band {lo:.6g}-{hi:.6g} rad/s (a BAND validation, --method "
+                 "arnoldi: nothing outside the band is compared)")
+    lines = [f"{PROG}: {len(result.get('datasets', []))} damping level(s), {n_true} true modes"
+             f"{where}; per level: 2πξ, ξ̂/ξ−1, median |ω0 error| under/over, KS(total DOS, "
+             "truth), r(ΔB̃)"]
     for d in result.get("datasets", []):
         xi = d.get("xi") or {}
         om = d.get("omega0") or {}

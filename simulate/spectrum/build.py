@@ -37,6 +37,7 @@ from simulate.plots.effective_mass import effective_mass_figure
 from simulate.plots.effective_mass import save_figure as save_effmass_figure
 from simulate.plots.spectrum import complex_plane_figure, dos_figure
 from simulate.plots.spectrum import save_figure as save_spectrum_figure
+from simulate.spectrum.band_truth import write_band_spectrum
 from simulate.spectrum.effective_mass import SCHEMA as EFFECTIVE_MASS_SCHEMA
 from simulate.spectrum.effective_mass import (
     effective_mass,
@@ -500,6 +501,87 @@ def _run_large(params: SpectrumParams, arguments: dict, method: str, out: Path, 
     if caught:
         doc["warnings"] = doc.get("warnings", []) + [str(w.message) for w in caught]
     return doc
+
+
+def band_truth_spectrum(packing_dir: str | Path, out: str | Path, *, xi: Sequence[float],
+                        xi_form: str, damping: str, unit: str, band: tuple[float, float],
+                        windows: int = 4, window_roots: int = 40, seed: int = 0,
+                        workers: int = 1, progress: bool = True,
+                        arguments: dict | None = None) -> tuple[dict, Any]:
+    """The band's per-mode truth and damped roots, written into the existing folder ``out``.
+
+    The files of the dense route restricted to one band
+    (:func:`simulate.spectrum.band_truth.write_band_spectrum`), plus K.npz and B.npz:
+    what ``granular-dos validate --method arnoldi --band LO HI`` inverts.
+
+    Parameters
+    ----------
+    packing_dir : path-like
+        A converged packing.
+    out : path-like
+        Existing, empty folder.
+    xi : sequence of float
+        Damping levels in ``xi_form``.
+    xi_form : str
+        Unit of ``xi`` (``--xi-unit``).
+    damping : {"eq22", "proportional"}
+        B of Eq. 22 or B = K.
+    unit : str
+        Unit of the measured CSVs and of ``band`` (:data:`KNOWN_UNITS`).
+    band : (float, float)
+        LO, HI in ``unit``.
+    windows, window_roots : int
+        First-round Arnoldi windows and roots per window.
+    seed : int
+        Seed of the Lanczos and Arnoldi start vectors.
+    workers : int
+        Local processes running the windows.
+    progress : bool
+        tqdm bars.
+    arguments : dict, optional
+        The command's arguments, recorded in truth.json.
+
+    Returns
+    -------
+    doc : dict
+        truth.json's content.
+    modes : simulate.spectrum.band_truth.BandModes
+    """
+    xis = _xi_seconds(xi, xi_form)
+    folder, pk, _ = _open_packing(packing_dir)
+    params = SpectrumParams(xi=xi, xi_form=xi_form, damping=damping, unit=unit)
+    K, B = _matrices(pk, params)
+    out = Path(out)
+    save_matrix(out / "K.npz", K)
+    save_matrix(out / "B.npz", B)
+    to_rad = _TO_RAD[unit]
+    band_rad = (float(band[0]) * to_rad, float(band[1]) * to_rad)
+    meta = {"packing": {"path": str(folder.resolve()), "n_spheres": pk.n,
+                        "sha256": {f: file_sha256(folder / f)
+                                   for f in ("packing.npz", "packing.json")}},
+            "matrices": {"K": "K.npz", "B": "B.npz", "order": "x0, y0, z0, x1, ...",
+                         "unit": "N/m", "full_hessian": False, "damping_law": damping,
+                         "mean_over": "all"},
+            "band_rad_s": list(band_rad), "band_given": [float(b) for b in band],
+            "band_unit": unit, "xi_form_given": xi_form,
+            "xi_given": [float(x) for x in xi], "measured_csv_unit": unit,
+            "software": {**software_versions(), "simulate": __version__},
+            "arguments": arguments or {}}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        with make_executor(workers, None) as ex:
+            doc, modes = write_band_spectrum(
+                out, K, B, pk.masses, xis, band_rad, unit=unit,
+                quantity="omega" if unit == "rad/s" else "f", n_windows=windows,
+                window_roots=window_roots,
+                damping_ratio=damping_ratio(pk.contacts, damping, "all"), executor=ex,
+                seed=seed, meta={**meta, "warnings": []}, progress=progress)
+    if caught:
+        doc["warnings"] = doc.get("warnings", []) + [str(w.message) for w in caught]
+    side = critical_damping_warning([e["counts"] for e in doc["xi"]], list(xis), xi_form)
+    if side:
+        doc["critical_damping_warning"] = side
+    return doc, modes
 
 
 def _trajectories(K, B, masses, und, n_traj: int, progress: bool) -> list:

@@ -76,6 +76,8 @@ class WindowTask:
         (Woodbury in the solve, no fill-in) and left out of the results.
     null_shift : float
         rad/s, far above every band asked for.
+    vectors : bool
+        Also return each root's displacement vector (for the root ↔ mode map).
     """
 
     Kt: sp.sparray
@@ -86,6 +88,7 @@ class WindowTask:
     seed: int = 0
     nulls: np.ndarray | None = None
     null_shift: float = 0.0
+    vectors: bool = False
 
 
 @dataclass(frozen=True)
@@ -104,6 +107,10 @@ class WindowResult:
         ‖Q(λ)x‖ / ((‖K̃‖ + ξ|λ|‖B̃‖ + |λ|²)‖x‖) of each root.
     seconds : float
         Wall time of the window (LU + Arnoldi).
+    vectors : ndarray of complex, shape (m, k), or None
+        With ``task.vectors``: the displacement part x of each root's eigenvector
+        (mass-normalised coordinates of the active DOFs, unit norm), column by column
+        as ``omega``.
     """
 
     shift: complex
@@ -111,6 +118,7 @@ class WindowResult:
     radius: float
     backward_error: np.ndarray
     seconds: float
+    vectors: np.ndarray | None = None
 
 
 def solve_window(task: WindowTask) -> WindowResult:
@@ -185,9 +193,12 @@ def solve_window(task: WindowTask) -> WindowResult:
         radius = float(dist[-1]) * (1.0 - 1e-9) if k < n2 - 2 else np.inf
     if S is not None:                        # the moved null roots are not roots of Eq. 5
         moved = np.abs(np.abs(omega) - task.null_shift) <= 1e-6 * task.null_shift
-        omega, berr = omega[~moved], berr[~moved]
+        omega, berr, x = omega[~moved], berr[~moved], x[:, ~moved]
+    vecs = None
+    if task.vectors:
+        vecs = x / np.maximum(np.linalg.norm(x, axis=0), np.finfo(float).tiny)[None, :]
     return WindowResult(shift=complex(task.shift), omega=omega, radius=radius,
-                        backward_error=berr, seconds=time.perf_counter() - t0)
+                        backward_error=berr, seconds=time.perf_counter() - t0, vectors=vecs)
 
 
 def locus(omega0: np.ndarray, xi: float) -> np.ndarray:
@@ -221,6 +232,10 @@ class BandSpectrum:
         Every sample of the possible region lies in a certified disk.
     region : dict
         The region covered (bounds of Im ω used).
+    vectors : ndarray of complex, shape (3N, len(omega)), or None
+        With ``band_roots(..., vectors=True)``: the displacement part of each
+        root's eigenvector in mass-normalised coordinates (zero on isolated DOFs),
+        unit norm, column by column as ``omega``.
     """
 
     xi: float
@@ -232,6 +247,7 @@ class BandSpectrum:
     max_duplicate_distance: float
     covered: bool
     region: dict = field(default_factory=dict)
+    vectors: np.ndarray | None = None
 
     def summary(self) -> dict:
         """JSON-ready account of the windows."""
@@ -270,7 +286,7 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
                band: tuple[float, float], *, n_windows: int = 4, k: int = WINDOW_K,
                damping_ratio: float | None = None, im_floor: float | None = None,
                executor=None, max_rounds: int = 8,
-               seed: int = 0, progress: bool = False) -> BandSpectrum:
+               seed: int = 0, progress: bool = False, vectors: bool = False) -> BandSpectrum:
     """Every damped root with lo ≤ |ω| ≤ hi and Re ω ≥ 0, by shift-invert windows.
 
     Parameters
@@ -304,6 +320,8 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
         Seed of the start vectors.
     progress : bool
         tqdm bar over the windows of each round.
+    vectors : bool
+        Also return the roots' displacement vectors (``BandSpectrum.vectors``).
 
     Returns
     -------
@@ -336,7 +354,8 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
     covered = False
     for rnd in range(max_rounds):
         tasks = [WindowTask(Kt=Kt, Bt=Bt, xi=float(xi), shift=complex(s), k=k,
-                            seed=seed + len(windows) + q, nulls=nulls, null_shift=null_shift)
+                            seed=seed + len(windows) + q, nulls=nulls, null_shift=null_shift,
+                            vectors=vectors)
                  for q, s in enumerate(shifts)]
         windows += ex.map(solve_window, tasks, desc=f"damped windows (round {rnd + 1})",
                           progress=progress)
@@ -359,21 +378,29 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
     kept, dup_d = [], []
     tol = AXIS_RTOL
     for j, w in enumerate(windows):
-        for om in w.omega:
+        for q, om in enumerate(w.omega):
             if not (np.abs(om - w.shift) < w.radius):
                 continue
             a = abs(om)
             if a < lo or a > hi or om.real < -tol * a:
                 continue
-            earlier = [q for q in range(j) if abs(om - windows[q].shift) < windows[q].radius]
+            earlier = [p for p in range(j) if abs(om - windows[p].shift) < windows[p].radius]
             if earlier:
-                prev = np.array([x for x, _ in kept]) if kept else np.zeros(0, complex)
+                prev = np.array([x for x, _, _ in kept]) if kept else np.zeros(0, complex)
                 if prev.size:
                     dup_d.append(float(np.min(np.abs(prev - om)) / a))
                 continue
-            kept.append((om, j))
-    omega = np.array([x for x, _ in kept], dtype=complex)
-    omega = omega[np.lexsort((-omega.real, np.abs(omega)))] if omega.size else omega
+            kept.append((om, j, q))
+    omega = np.array([x for x, _, _ in kept], dtype=complex)
+    order = np.lexsort((-omega.real, np.abs(omega))) if omega.size else np.zeros(0, int)
+    omega = omega[order]
+    vecs = None
+    if vectors:
+        n_full = K.shape[0]
+        vecs = np.zeros((n_full, omega.size), dtype=complex)
+        for c, p in enumerate(order):
+            _, j, q = kept[p]
+            vecs[active, c] = windows[j].vectors[:, q]
     cls = np.where(np.abs(omega.real) <= AXIS_RTOL * np.abs(omega), OVERDAMPED,
                    UNDERDAMPED).astype(object)
     return BandSpectrum(xi=float(xi), band=(lo, hi), omega=omega, cls=cls, windows=windows,
@@ -382,4 +409,5 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
                         region={"im_floor_rad_s": -depth,
                                 "im_floor_source": "bound" if im_floor is None else "user",
                         "lambda_max_B_bound": beta,
-                                "damping_ratio": damping_ratio, "n_samples": int(pts.size)})
+                                "damping_ratio": damping_ratio, "n_samples": int(pts.size)},
+                        vectors=vecs)

@@ -37,13 +37,16 @@ from simulate.spectrum.truth import TRUTH_SCHEMA, _json_default
 #: N = 2000 takes ~500 s and 6N × 6N doubles = 1.2 GB).
 AUTO_DENSE_MAX_SPHERES = 2000
 METHODS = ("auto", "dense", "kpm", "arnoldi")
+#: The routes of ``granular-dos validate`` (it needs damped roots: no ``kpm``).
+VALIDATE_METHODS = ("auto", "dense", "arnoldi")
 PER_MODE_REASON = ("not computed: the per-mode truth (omega0 per mode, dB_nn of Eq. 15, "
                    "xi_nc, root-mode matching) needs every undamped eigenvector, which the "
                    "large-N routes do not compute (use --method dense for N <= a few thousand)")
 
 
-def choose_method(method: str, n_spheres: int, has_xi: bool, has_band: bool) -> str:
-    """The route of ``simulate spectrum`` (raises ParameterError with the reason when impossible).
+def choose_method(method: str, n_spheres: int, has_xi: bool, has_band: bool, *,
+                  kpm: bool = True) -> str:
+    """The route of ``simulate spectrum`` or ``validate`` (ParameterError with the reason).
 
     Parameters
     ----------
@@ -51,18 +54,21 @@ def choose_method(method: str, n_spheres: int, has_xi: bool, has_band: bool) -> 
     n_spheres : int
     has_xi, has_band : bool
         Whether --xi and --band were given.
+    kpm : bool
+        Whether the command offers ``kpm`` (``validate`` does not: it needs damped roots).
 
     Returns
     -------
     str
         ``dense``, ``kpm`` or ``arnoldi``.
     """
-    if method not in METHODS:
-        raise ParameterError(f"--method must be one of {METHODS}, got {method!r}")
+    allowed = METHODS if kpm else VALIDATE_METHODS
+    if method not in allowed:
+        raise ParameterError(f"--method must be one of {allowed}, got {method!r}")
     if method == "auto":
         if n_spheres <= AUTO_DENSE_MAX_SPHERES:
             method = "dense"
-        elif not has_xi:
+        elif not has_xi and kpm:
             method = "kpm"
         elif has_band:
             method = "arnoldi"
@@ -70,8 +76,9 @@ def choose_method(method: str, n_spheres: int, has_xi: bool, has_band: bool) -> 
             raise ParameterError(
                 f"{n_spheres} spheres > {AUTO_DENSE_MAX_SPHERES}: all 6N damped roots are too "
                 "costly (dense, memory (6N)^2, time (6N)^3); give --band LO HI for the roots "
-                "of one band (shift-invert windows), drop --xi for the KPM DOS alone, or force "
-                "--method dense")
+                "of one band (shift-invert windows), "
+                + ("drop --xi for the KPM DOS alone, " if kpm else "")
+                + "or force --method dense")
     if method == "dense" and not has_xi:
         raise ParameterError("--method dense needs --xi")
     if method == "kpm" and has_xi:

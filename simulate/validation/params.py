@@ -21,6 +21,7 @@ from invert.common.errors import ParameterError
 from invert.common.units import DEFAULT_XI_UNIT, XI_UNITS
 from simulate.limits import check_packing_ranges, check_xi_seconds
 from simulate.model.material import PRESETS
+from simulate.spectrum.large import VALIDATE_METHODS, choose_method
 from simulate.spectrum.solvers import xi_to_seconds
 
 #: The paper's damping levels 2πξ in ms: 0.0008, 0.008, 0.08 (Fig. 6a) and 0.4 (Fig. 5)
@@ -113,6 +114,16 @@ class ValidationParams:
         The preset's sentences (what it chose and why), set by ``apply_paper_preset``.
     animation_frames : int or None
         Frames of the ``--paper`` animation (None: 64). Not a command-line option.
+    method : {"auto", "dense", "arnoldi"}
+        Route of the spectrum stage (``--method``): ``dense`` (all modes, the full
+        truth), ``arnoldi`` (a band validation: :mod:`simulate.spectrum.band_truth`),
+        ``auto`` dense up to :data:`simulate.spectrum.large.AUTO_DENSE_MAX_SPHERES`
+        spheres, else arnoldi (then ``band`` is required).
+    band : (float, float) or None
+        ``--band LO HI`` in ``unit``: the band of ω0 and |ω| validated by ``arnoldi``.
+    windows, window_roots : int
+        Arnoldi: first-round windows (``--windows``, 4) and roots per window
+        (``--window-roots``, 40).
     """
 
     packing: str | None = None
@@ -141,6 +152,10 @@ class ValidationParams:
     quiet: bool = False
     paper_choices: tuple[str, ...] = ()
     animation_frames: int | None = None
+    method: str = "auto"
+    band: tuple[float, float] | None = None
+    windows: int = 4
+    window_roots: int = 40
 
     def __post_init__(self) -> None:
         # lists from a command line or a dict become tuples (the dataclass is frozen)
@@ -148,6 +163,8 @@ class ValidationParams:
         if self.poles_noise is not None:
             object.__setattr__(self, "poles_noise", tuple(self.poles_noise))
         object.__setattr__(self, "paper_choices", tuple(self.paper_choices))
+        if self.band is not None:
+            object.__setattr__(self, "band", tuple(self.band))
 
     @property
     def xi_seconds(self) -> np.ndarray:
@@ -207,6 +224,50 @@ class ValidationParams:
             raise ParameterError(f"--trajectories must be >= 0, got {self.trajectories}")
         if self.poles_noise is not None:
             check_poles_args(list(self.poles_noise), self.poles_freq)
+        if self.method not in VALIDATE_METHODS:
+            raise ParameterError(f"--method must be one of {VALIDATE_METHODS}, got "
+                                 f"{self.method!r}")
+        if self.band is not None:
+            lo, hi = (float(b) for b in self.band)
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+                raise ParameterError(f"--band {lo:g} {hi:g}: need 0 < LO < HI (in --unit "
+                                     f"{self.unit})")
+        for option, value, least in (("--windows", self.windows, 1),
+                                     ("--window-roots", self.window_roots, 2)):
+            if value < least:
+                raise ParameterError(f"{option} must be >= {least}, got {value}")
+
+    def resolved_method(self, n_spheres: int) -> str:
+        """The route this run takes for a packing of ``n_spheres`` (``dense`` or ``arnoldi``).
+
+        Parameters
+        ----------
+        n_spheres : int
+
+        Returns
+        -------
+        str
+
+        Raises
+        ------
+        ParameterError
+            The one-line messages of ``simulate spectrum --method`` (``--band`` missing
+            above :data:`simulate.spectrum.large.AUTO_DENSE_MAX_SPHERES` spheres or for
+            ``--method arnoldi``, ``--band`` with dense), and ``--paper`` /
+            ``--poles-noise``, which need the dense route.
+        """
+        if self.method == "arnoldi" and self.band is None:
+            raise ParameterError("--method arnoldi needs --band LO HI (the band of omega0 "
+                                 "and |omega| it validates)")
+        method = choose_method(self.method, int(n_spheres), True, self.band is not None,
+                               kpm=False)
+        if method == "arnoldi":
+            for option, on in (("--paper", self.paper),
+                               ("--poles-noise", self.poles_noise is not None)):
+                if on:
+                    raise ParameterError(f"{option} needs the dense route (every mode); "
+                                         "a band validation (--method arnoldi) cannot do it")
+        return method
 
     def check_ensemble(self) -> None:
         """Check the ensemble parameters (``packings``, ``workers``, ``scheduler``).

@@ -97,7 +97,8 @@ from simulate.packing.params import PackingParams
 from simulate.packing.result import Packing, shallow_bed_note
 from simulate.packing.settle import settle
 from simulate.plots.validation import make_validation_figures
-from simulate.spectrum.build import SpectrumParams, build_spectrum
+from simulate.spectrum.band_truth import BandModes
+from simulate.spectrum.build import SpectrumParams, band_truth_spectrum, build_spectrum
 from simulate.spectrum.matrices import load_matrix
 from simulate.spectrum.trajectories import trajectories
 from simulate.validation.compare import DatasetComparison, compare_dataset
@@ -179,11 +180,48 @@ def _settle_packing(params: ValidationParams, folder: Path, progress: bool) -> s
     return shallow_bed_note(packing)
 
 
-def _spectrum(params: ValidationParams, packing_dir: Path, out: Path, progress: bool) -> dict:
-    """The spectrum stage: ``granular-dos simulate spectrum``'s library call into ``out``."""
+def _spectrum(params: ValidationParams, method: str, packing_dir: Path, out: Path,
+              progress: bool) -> tuple[dict, BandModes | None]:
+    """The spectrum stage into ``out``: ``granular-dos simulate spectrum``'s library call
+    (dense), or the band's truth and roots (arnoldi, :mod:`simulate.spectrum.band_truth`)."""
+    if method == "arnoldi":
+        arguments = {"method": "arnoldi", "band": list(params.band), "unit": params.unit,
+                     "xi": list(params.xi), "xi_form": params.xi_form,
+                     "damping": params.damping, "windows": params.windows,
+                     "window_roots": params.window_roots, "seed": params.seed}
+        return band_truth_spectrum(packing_dir, out, xi=params.xi, xi_form=params.xi_form,
+                                   damping=params.damping, unit=params.unit, band=params.band,
+                                   windows=params.windows, window_roots=params.window_roots,
+                                   seed=params.seed, progress=progress, arguments=arguments)
     sp = SpectrumParams(xi=params.xi, xi_form=params.xi_form, damping=params.damping,
-                        unit=params.unit, no_figures=True, no_progress=params.quiet)
-    return build_spectrum(sp, packing_dir, out, progress=progress)
+                        unit=params.unit, no_figures=True, no_progress=params.quiet,
+                        method="dense")
+    return build_spectrum(sp, packing_dir, out, progress=progress), None
+
+
+def _band_entry(doc: dict, truth: pd.DataFrame) -> dict:
+    """validation.json's ``band``: what a band validation compared, and what it did not."""
+    b = doc["band"]
+    return {
+        "range_rad_s": b["band_rad_s"], "given": doc.get("band_given"),
+        "unit": doc.get("band_unit"), "n_modes": int(len(truth)),
+        "first_mode_index": b["first_mode_index"],
+        "n_modes_below_band": b["n_modes_below_band"],
+        "count_check": {"inertia_count": b["inertia_count"], "found": b["n_modes"],
+                        "how": b["count_check"]},
+        "truth_route": b["truth_route"],
+        "levels": [{k: lev[k] for k in ("xi", "n_roots", "modes_without_root",
+                                        "overdamped_modes_one_root", "roots_from_outside",
+                                        "im_floor_rad_s")}
+                   | {"covered": lev["windows"]["covered"],
+                      "n_windows": lev["windows"]["n_windows"]}
+                   for lev in doc["band_levels"]],
+        "compared": "within the band only: xi (circle fit of the band's roots), omega0 and "
+                    "dB_nn per mode through the root-mode map, the DOS of the band's roots "
+                    "against the true omega0 of the band's modes",
+        "not_compared": "modes outside the band; the DOS outside the band; roots of the "
+                        "band's modes that left it (counted in levels, modes_without_root)",
+    }
 
 
 def _usable_underdamped(ms: Any) -> int:
@@ -275,6 +313,8 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
         raise ParameterError(f"--packings {params.packings} / --scheduler: an ensemble is run by "
                              "simulate.validation.ensemble.run_ensemble, not run_validation")
     params.check()
+    n_spheres = params.spheres if params.packing is None else Packing.load(params.packing).n
+    method = params.resolved_method(n_spheres)
     check_out(out, command=COMMAND, force=force, protect=params.input_files())
     t_start = time.perf_counter()
     out = Path(out)
@@ -317,7 +357,7 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
         spec_dir.mkdir()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            doc = _spectrum(params, packing_dir, spec_dir, progress)
+            doc, band = _spectrum(params, method, packing_dir, spec_dir, progress)
         doc = _relocate_truth_json(spec_dir, doc, tmp, out, settled=packing_src == "settled")
         timing["spectrum"] = time.perf_counter() - t0
         bar.update()
@@ -376,6 +416,7 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
                 "damping": params.damping, "xi_given": [float(x) for x in params.xi],
                 "xi_form": params.xi_form, "csv_unit": params.unit,
                 "estimator": params.estimator,
+                "method": method,
                 "paper": paper,
                 "n_boot": params.n_boot, "seed": params.seed,
                 "inputs": inputs,
@@ -391,11 +432,15 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
             "collapse": analysis.collapse,
             "inversion_warnings": messages,
             "spectrum_warnings": ([doc["critical_damping_warning"]]
-                                  if doc.get("critical_damping_warning") else []),
+                                  if doc.get("critical_damping_warning") else [])
+                                 + (list(doc.get("warnings") or []) if band is not None
+                                    else []),
             "units": {"xi": "s", "omega0": "rad/s", "dB_nn": "(rad/s)^2",
                       "errors": "relative (dimensionless); dB_nn errors relative to omega0^2"},
             "files": {},
         }
+        if band is not None:
+            result["band"] = _band_entry(doc, truth)
         if poles_path is not None:
             result["poles_path"] = poles_path
             result["files"]["poles_path"] = "poles_path/summary.md"
@@ -419,7 +464,8 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
             bar.update()
         if not params.no_figures:
             t0 = stage("figures")
-            traj = _trajectories(params, spec_dir, packing_dir, truth, result, progress)
+            traj = _trajectories(params, spec_dir, packing_dir, truth, result, progress,
+                                 band=band)
             written = make_validation_figures(tmp, analysis, rows, truth, result,
                                               trajectories=traj)
             result["files"]["figures"] = written
@@ -495,8 +541,12 @@ def _relocate_truth_json(spec_dir: Path, doc: dict, tmp: Path, out: Path, *,
 
 
 def _trajectories(params: ValidationParams, spec_dir: Path, packing_dir: Path,
-                  truth: pd.DataFrame, result: dict, progress: bool) -> list:
-    """Paths ω_n(ξ) (rad/s) of ``params.trajectories`` modes for Fig. 1, or [] with a note."""
+                  truth: pd.DataFrame, result: dict, progress: bool,
+                  band: BandModes | None = None) -> list:
+    """Paths ω_n(ξ) (rad/s) of ``params.trajectories`` modes for Fig. 1, or [] with a note.
+
+    A band validation follows modes of the band, from their eigenvectors (no
+    diagonalisation)."""
     if params.trajectories == 0:
         return []
     masses = Packing.load(packing_dir).masses
@@ -507,11 +557,19 @@ def _trajectories(params: ValidationParams, spec_dir: Path, packing_dir: Path,
     # inside the xi range and stay in the frame of Fig. 1
     pick = [int(w["mode"].iloc[int(q * (len(w) - 1))]) for q in
             np.linspace(0.1, 0.5, params.trajectories)]
+    extra: dict = {}
+    if band is not None:
+        pos = {int(m): k for k, m in enumerate(band.mode)}
+        pick = list(dict.fromkeys(pick))
+        inv_sqrt_m = 1.0 / np.sqrt(np.repeat(masses, 3))
+        extra = {"omega0": band.omega0, "vectors": inv_sqrt_m[:, None] * band.vectors}
+        local = [pos[m] for m in pick]
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             # each followed through its own critical damping to 1.5 ξ_nc (Fig. 1's dashes)
-            trs = trajectories(K, B, masses, modes=pick, progress=progress)
+            trs = trajectories(K, B, masses, modes=local if band is not None else pick,
+                               progress=progress, **extra)
     except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
         result["trajectories"] = {"note": f"trajectories failed: {exc}"}
         return []

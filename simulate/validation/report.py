@@ -294,6 +294,30 @@ def _skipped_blocks(result: Mapping[str, Any]) -> list[Block]:
                   "below):"), ("list", items)]
 
 
+def _band_blocks(result: Mapping[str, Any]) -> list[Block]:
+    """What a band validation (``--method arnoldi``) compared and did not (none: no block)."""
+    b = result.get("band")
+    if not b:
+        return []
+    lo, hi = b["range_rad_s"]
+    cc = b["count_check"]
+    text = (f"**This is a BAND validation** (`--method arnoldi`): only the band "
+            f"{lo / KHZ:.4g}–{hi / KHZ:.4g} kHz ({lo:.6g}–{hi:.6g} rad/s) of ω0 and |ω| is "
+            f"simulated, inverted and compared. Truth route: {b['truth_route']}. The band "
+            f"holds {b['n_modes']} undamped modes (mode indices from "
+            f"{b['first_mode_index']}, {b['n_modes_below_band']} modes below it); the "
+            f"eigensolver found {cc['found']}, the inertia count says {cc['inertia_count']} "
+            f"({cc['how']}). Compared: {b['compared']}. Not compared: {b['not_compared']}.")
+    rows = [[num(2e3 * math.pi * lev["xi"], 4), str(lev["n_roots"]),
+             str(lev["modes_without_root"]), str(lev["overdamped_modes_one_root"]),
+             str(lev["roots_from_outside"]), _yn(lev["covered"]), str(lev["n_windows"])]
+            for lev in b["levels"]]
+    header = ["2πξ (ms)", "roots in band", "band modes without root (left)",
+              "overdamped modes, one root in band", "roots of modes outside", "covered",
+              "windows"]
+    return [("h2", "Band validation"), ("p", text), ("table", header, rows)]
+
+
 def summary_items(result: Mapping[str, Any]) -> list[str]:
     """The verdict of each damping level in one sentence (the top of the report).
 
@@ -313,6 +337,12 @@ def summary_items(result: Mapping[str, Any]) -> list[str]:
         return "–" if x is None else f"{100 * float(x):+.1f} %"
 
     out = []
+    b = result.get("band")
+    if b:
+        lo, hi = b["range_rad_s"]
+        out.append(f"A BAND validation (`--method arnoldi`): {b['n_modes']} modes with "
+                   f"{lo / KHZ:.4g} ≤ f0 < {hi / KHZ:.4g} kHz; everything below is about "
+                   "that band alone (see 'Band validation')")
     for d in sorted(result.get("datasets", []), key=lambda d: float(d["two_pi_xi_ms"])):
         x = d.get("xi") or {}
         med = [get_path(d, "omega0", p, "matched", "median_abs")
@@ -355,6 +385,7 @@ def blocks(result: Mapping[str, Any]) -> list[Block]:
         ("h2", "Summary"),
         ("list", summary_items(result)),
         ("p", _intro(result)),
+        *_band_blocks(result),
         *_skipped_blocks(result),
         ("h2", "Damping parameter ξ"),
         ("p", TRUE_XI_TEXT), ("table", *_xi_table(ds)), ("p", ACCURACY_TEXT),
