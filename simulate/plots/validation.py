@@ -681,6 +681,12 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
         "fig_truth.png": truth_figure(rows, ds),
         "fig_degradation.png": degradation_figure(ds, heavy=result.get("heavy_damping")),
     }
+    band = result.get("band")
     for fname, fig in figs.items():
+        if band:                          # a band validation says so on every figure
+            lo, hi = (v / KHZ for v in band["range_rad_s"])
+            fig.text(0.995, 0.003, f"BAND validation (--method arnoldi): only "
+                     f"{lo:.4g} <= f0, |f| <= {hi:.4g} kHz, {band['n_modes']} modes",
+                     ha="right", va="bottom", fontsize=8, color="darkred")
         save_figure(fig, folder / fname)
     return list(figs)

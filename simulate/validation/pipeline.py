@@ -63,6 +63,14 @@ Output folder (built in a temporary folder beside ``--out``, then renamed)::
     spectrum/   K.npz, B.npz, frequencies_xiK.csv, roots_xiK.csv, truth.csv, truth.json
     inversion/  modes.csv, dos.csv (the inversion's per-mode table and DOS)
 
+``method="arnoldi"`` (``--method arnoldi --band LO HI``, and ``auto`` above
+:data:`simulate.spectrum.large.AUTO_DENSE_MAX_SPHERES` spheres) is a band validation:
+step 2 computes the truth of the band only (:mod:`simulate.spectrum.band_truth`: the
+band's undamped modes by inertia-checked shift-invert Lanczos, ΔB̃_nn of Eq. 15, the
+band's damped roots by shift-invert Arnoldi windows with eigenvectors and the root ↔
+mode map) and writes the same files restricted to the band; steps 3-5 are unchanged and
+compare the band alone (``band`` in validation.json says what was and was not compared).
+
 The library call is :func:`run_validation` (``granular-dos validate`` is
 :mod:`simulate.cli.validate`: its options → :class:`ValidationParams` → this
 call); the files are described in docs/outputs.md.

@@ -1,0 +1,252 @@
+"""``granular-dos validate --method arnoldi --band LO HI``: a band validation (issue 16).
+
+Truth: the dense route of the same packing (``numpy.linalg.eigh`` of K̃ for the undamped
+modes, the dense validation's files for the roots, the root ↔ mode map and ξ̂ of the
+band's roots), and with B = K the analytic facts of Eq. 9 (every underdamped root has
+|ω| = ω0, ξ is recovered to rounding).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from invert.analysis import analyze
+from invert.common.errors import ParameterError
+from invert.io import read_modes, write_modes_csv
+from simulate.cli import validate
+from simulate.model.container import Container
+from simulate.packing.params import PackingParams
+from simulate.packing.result import Packing
+from simulate.packing.settle import settle
+from simulate.spectrum.band_truth import band_modes, inertia_below
+from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES
+from simulate.spectrum.matrices import damping_matrix, mass_normalise, stiffness_matrix
+
+KHZ = 2e3 * np.pi
+XI = ("0.0008", "0.008")            # 2πξ in ms: every mode underdamped
+
+
+@pytest.fixture(scope="module")
+def packing_dir(tmp_path_factory) -> Path:
+    """60 glass spheres in a 3.5 × 3.5 diameter box (179 nonzero modes)."""
+    folder = tmp_path_factory.mktemp("packing")
+    pk = settle(PackingParams(n_spheres=60, radius=1e-3, container=Container(0.007, 0.007),
+                              seed=3), progress=False)
+    pk.write_files(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def dense(packing_dir):
+    """K, B, M and the eigen-decomposition of K̃ by numpy (the independent truth)."""
+    pk = Packing.load(packing_dir)
+    K, B = stiffness_matrix(pk.contacts, pk.n), damping_matrix(pk.contacts, pk.n)
+    Kt = mass_normalise(K, pk.masses).toarray()
+    w, v = np.linalg.eigh(Kt)
+    return {"pk": pk, "K": K, "B": B, "w": w, "v": v,
+            "Bt": mass_normalise(B, pk.masses).toarray()}
+
+
+@pytest.fixture(scope="module")
+def band(dense):
+    """A band from between the 20 % and the 50 % mode to between their neighbours, rad/s."""
+    w0 = np.sqrt(np.maximum(dense["w"], 0.0))
+    nz = np.flatnonzero(dense["w"] > 1e-6 * dense["w"].max())
+    i, j = nz[int(0.2 * nz.size)], nz[int(0.5 * nz.size)]
+    return float(0.5 * (w0[i - 1] + w0[i])), float(0.5 * (w0[j - 1] + w0[j]))
+
+
+@pytest.fixture(scope="module")
+def runs(packing_dir, band, tmp_path_factory):
+    """The dense validation and the band validation of the same packing, Eq. 22 damping."""
+    root = tmp_path_factory.mktemp("runs")
+    lo, hi = (repr(b / KHZ) for b in band)
+    assert validate.main([str(packing_dir), "--xi", *XI, "--n-boot", "0", "--no-figures",
+                          "--quiet", "--out", str(root / "dense")]) == 0
+    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                          "--xi", *XI, "--n-boot", "0", "--trajectories", "1", "--quiet",
+                          "--out", str(root / "band")]) == 0
+    return root / "dense", root / "band"
+
+
+def test_band_modes_against_eigh(dense, band):
+    lo, hi = band
+    pk = dense["pk"]
+    bm = band_modes(dense["K"], pk.masses, band, B=dense["B"], max_per_slice=15)
+    sel = np.flatnonzero((dense["w"] >= lo ** 2) & (dense["w"] < hi ** 2))
+    assert len(bm.slices) >= 3                      # several shifts were needed
+    assert bm.inertia_count == sel.size == bm.omega0.size > 20
+    np.testing.assert_array_equal(bm.mode, sel)     # the dense route's mode indices
+    np.testing.assert_allclose(bm.omega0_sq, dense["w"][sel], rtol=1e-11)
+    dots = np.abs(np.einsum("ij,ij->j", bm.vectors, dense["v"][:, sel]))
+    assert dots.min() > 1 - 1e-8
+    bnn = np.einsum("ij,ij->j", bm.vectors, dense["Bt"] @ bm.vectors)
+    ref = np.einsum("ij,ij->j", dense["v"][:, sel], dense["Bt"] @ dense["v"][:, sel])
+    np.testing.assert_allclose(bnn, ref, rtol=1e-9)
+    # the guard modes are the eigenvalues just outside, none inside
+    g = bm.guard_omega0
+    assert g.size and not np.any((g >= lo) & (g < hi))
+
+
+def test_inertia_count_is_the_eigenvalue_count(dense):
+    pk = dense["pk"]
+    A = mass_normalise(dense["K"], pk.masses)
+    act = np.flatnonzero(np.abs(A).sum(axis=1) > 0)
+    A = A[act][:, act]
+    w = np.linalg.eigvalsh(A.toarray())
+    for q in (0.05, 0.37, 0.81):
+        s = float(np.quantile(w, q))
+        s = 0.5 * (w[np.searchsorted(w, s) - 1] + w[np.searchsorted(w, s)])
+        assert inertia_below(A, s) == int(np.sum(w < s))
+
+
+def test_band_without_modes_is_refused(dense):
+    w0 = np.sqrt(np.maximum(dense["w"], 0.0))
+    k = int(np.argmax(np.diff(w0[w0 > 0]))) + int(np.sum(w0 <= 0))
+    gap = (w0[k] + 0.25 * (w0[k + 1] - w0[k]), w0[k] + 0.75 * (w0[k + 1] - w0[k]))
+    with pytest.raises(ParameterError, match="--band: no undamped mode"):
+        band_modes(dense["K"], dense["pk"].masses, gap)
+
+
+def test_band_truth_equals_the_dense_truth_in_the_band(runs, band):
+    d, b = runs
+    lo, hi = band
+    td = pd.read_csv(d / "spectrum" / "truth.csv")
+    tb = pd.read_csv(b / "spectrum" / "truth.csv")
+    sel = td[(td["omega0"] >= lo) & (td["omega0"] < hi)]
+    np.testing.assert_array_equal(tb["mode"], sel["mode"])
+    np.testing.assert_allclose(tb["omega0"], sel["omega0"], rtol=1e-11)
+    np.testing.assert_allclose(tb["dB_nn"] / tb["omega0"] ** 2,
+                               sel["dB_nn"].to_numpy() / sel["omega0"].to_numpy() ** 2,
+                               atol=1e-10)
+    v = json.loads((b / "validation.json").read_text())
+    assert v["setup"]["method"] == "arnoldi"
+    assert v["band"]["n_modes"] == len(sel) == v["band"]["count_check"]["inertia_count"]
+    assert v["band"]["range_rad_s"] == pytest.approx([lo, hi], rel=1e-12)
+    vd = json.loads((d / "validation.json").read_text())
+    assert vd["setup"]["method"] == "dense" and "band" not in vd
+
+
+def _dense_band_rows(d: Path, k: int, lo: float, hi: float) -> pd.DataFrame:
+    r = pd.read_csv(d / "spectrum" / f"roots_xi{k}.csv")
+    r = r[r["row"] > 0].copy()
+    r["w"] = r["re"] + 1j * r["im"]
+    r = r[(np.abs(r["w"]) >= lo) & (np.abs(r["w"]) <= hi)]
+    return r.iloc[np.argsort(np.abs(r["w"].to_numpy()))]
+
+
+def test_band_roots_map_and_xi_equal_the_dense_route_in_the_band(runs, band, tmp_path):
+    """Same roots (to solver precision), the same root ↔ mode map, and ξ̂ / ω0 of the band's
+    roots equal to an inversion of the dense route's roots of the band."""
+    d, b = runs
+    lo, hi = band
+    vb = json.loads((b / "validation.json").read_text())
+    cmp_b = pd.read_csv(b / "comparison.csv")
+    for k, _ in enumerate(XI):
+        rd = _dense_band_rows(d, k, lo, hi)
+        rb = pd.read_csv(b / "spectrum" / f"roots_xi{k}.csv")
+        wb = (rb["re"] + 1j * rb["im"]).to_numpy()
+        assert len(rb) == len(rd) == vb["band"]["n_modes"]      # all underdamped, B ~ K
+        np.testing.assert_allclose(wb, rd["w"].to_numpy(), rtol=1e-10)
+        np.testing.assert_array_equal(rb["mode"], rd["mode"])
+        lev = vb["band"]["levels"][k]
+        assert lev["modes_without_root"] == lev["roots_from_outside"] == 0 and lev["covered"]
+        # invert the dense route's roots of the band, independently of the band route
+        path = write_modes_csv(tmp_path / f"dense_band_{k}.csv", rd["w"].to_numpy(),
+                               unit="kHz", quantity="f", dataset=f"xi{k}")
+        an = analyze(read_modes(path), estimator="auto", n_boot=0, seed=1, progress=False)
+        xi_dense = float(an.datasets[f"xi{k}"].xi.value)
+        assert vb["datasets"][k]["xi"]["recovered"] == pytest.approx(xi_dense, rel=1e-8)
+        w0_dense = np.sort(an.table["omega0"].to_numpy(float))
+        w0_band = np.sort(cmp_b.loc[cmp_b["dataset"] == f"xi{k}", "omega0"].to_numpy(float))
+        np.testing.assert_allclose(w0_band, w0_dense, rtol=1e-8)
+
+
+def test_band_report_figures_and_truth_json(runs):
+    _, b = runs
+    md = (b / "validation.md").read_text()
+    assert "BAND validation" in md and "## Band validation" in md
+    assert "inertia count" in md and "Not compared" in md
+    assert "BAND validation" in (b / "validation.html").read_text()
+    assert (b / "fig4_dos_total.png").stat().st_size > 0
+    assert (b / "fig1_complex_plane.png").stat().st_size > 0
+    doc = json.loads((b / "spectrum" / "truth.json").read_text())
+    assert doc["method"] == "arnoldi" and doc["band"]["n_modes"] == doc["n_modes"]
+    assert {"K.npz", "B.npz", "truth.csv", "roots_xi0.csv", "frequencies_xi0.csv"} <= {
+        p.name for p in (b / "spectrum").iterdir()}
+
+
+def test_proportional_band_recovers_xi_and_omega0_to_rounding(packing_dir, band, tmp_path):
+    """B = K: |ω| = ω0 for every underdamped root (Eq. 9), ξ̂ = ξ and ω0 exact."""
+    lo, hi = (repr(x / KHZ) for x in band)
+    out = tmp_path / "prop"
+    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                          "--damping", "proportional", "--xi", "0.0008", "0.08",
+                          "--n-boot", "0", "--no-figures", "--quiet", "--out", str(out)]) == 0
+    v = json.loads((out / "validation.json").read_text())
+    for d in v["datasets"]:
+        assert abs(d["xi"]["rel_err"]) < 1e-8
+        assert d["omega0"]["underdamped"]["matched"]["max_abs"] < 1e-8
+        assert d["counts"]["counted"] == d["counts"]["true_modes"] == v["band"]["n_modes"]
+    assert all(lev["modes_without_root"] == 0 for lev in v["band"]["levels"])
+
+
+def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, tmp_path,
+                                                            capsys):
+    """At a ξ where modes go overdamped their roots leave the band: counted, warned."""
+    lo, hi = band
+    xi_ms = float(2e3 * np.pi * 3.0 / lo)          # ξ lo = 3: every band mode overdamped
+    out = tmp_path / "heavy"
+    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", repr(lo / KHZ),
+                          repr(hi / KHZ), "--damping", "proportional", "--xi", "0.0008",
+                          repr(xi_ms), "--n-boot", "0", "--no-figures", "--trajectories", "0",
+                          "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    v = json.loads((out / "validation.json").read_text())
+    lev = v["band"]["levels"][1]
+    # B = K, ξω0 > 2: the pair -i(ξω0²/2 ± ω0 sqrt((ξω0/2)² - 1)) has one root below ω0
+    # and one above; count the band's modes with neither root in [lo, hi]
+    w0 = pd.read_csv(out / "spectrum" / "truth.csv")["omega0"].to_numpy()
+    xi = xi_ms / (2e3 * np.pi)
+    a = xi * w0 ** 2 / 2
+    s = w0 * np.sqrt((xi * w0 / 2) ** 2 - 1)
+    inside = [((r >= lo) & (r <= hi)) for r in (a - s, a + s)]
+    assert lev["modes_without_root"] == int(np.sum(~inside[0] & ~inside[1])) > 0
+    assert "band validation" in err and "left it" in err
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--method", "arnoldi"], "--band"),
+    (["--method", "dense", "--band", "1", "2"], "--band"),
+    (["--band", "5", "2"], "--band"),
+    (["--method", "kpm"], "--method"),
+    (["--method", "arnoldi", "--band", "1", "2", "--paper"], "--paper"),
+    (["--method", "arnoldi", "--band", "1", "2", "--poles-noise", "0.01"], "--poles-noise"),
+    (["--method", "arnoldi", "--band", "1", "2", "--window-roots", "1"], "--window-roots"),
+    (["--spheres", str(AUTO_DENSE_MAX_SPHERES + 1)], "--band LO HI"),
+])
+def test_bad_band_options_exit_2_one_line(tmp_path, capsys, args, words):
+    rc = validate.main([*args, "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.startswith("granular-dos validate: error:") and words in err
+    assert err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_band_with_no_modes_exits_2_naming_band(packing_dir, dense, tmp_path, capsys):
+    w0 = np.sqrt(np.maximum(dense["w"], 0.0))
+    k = int(np.argmax(np.diff(w0[w0 > 0]))) + int(np.sum(w0 <= 0))
+    lo, hi = (float(w0[k] + f * (w0[k + 1] - w0[k])) for f in (0.25, 0.75))
+    rc = validate.main([str(packing_dir), "--method", "arnoldi", "--band", repr(lo / KHZ),
+                        repr(hi / KHZ), "--xi", "0.0008", "--n-boot", "0", "--no-figures",
+                        "--quiet", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--band" in err and "no undamped mode" in err
+    assert err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
