@@ -9,6 +9,7 @@ band's roots), and with B = K the analytic facts of Eq. 9 (every underdamped roo
 from __future__ import annotations
 
 import json
+import types
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +19,21 @@ import pytest
 from invert.analysis import analyze
 from invert.common.errors import ParameterError
 from invert.io import read_modes, write_modes_csv
+from invert.modes import OVERDAMPED, UNDERDAMPED
 from simulate.cli import validate
 from simulate.model.container import Container
 from simulate.packing.params import PackingParams
 from simulate.packing.result import Packing
 from simulate.packing.settle import settle
-from simulate.spectrum.band_truth import band_modes, inertia_below
+from simulate.spectrum.band_truth import (
+    BandModes,
+    band_counts,
+    band_modes,
+    band_warning,
+    inertia_below,
+    match_band_roots,
+)
+from simulate.spectrum.damped_windows import BandSpectrum
 from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES
 from simulate.spectrum.matrices import damping_matrix, mass_normalise, stiffness_matrix
 
@@ -196,6 +206,36 @@ def test_proportional_band_recovers_xi_and_omega0_to_rounding(packing_dir, band,
     assert all(lev["modes_without_root"] == 0 for lev in v["band"]["levels"])
 
 
+def test_map_and_counts_of_a_hand_made_band():
+    """Three band modes e0, e1, e2 and a guard mode e3 of R^5: an underdamped root along e0
+    (its pair), two overdamped roots along e1, one root along e3 (a guard mode) and one
+    along e4 (no mode found): e2 keeps no root."""
+    eye = np.eye(5)
+    und = types.SimpleNamespace()
+    modes = BandModes(band=(1.0, 2.0), omega0=np.array([1.1, 1.5, 1.9]),
+                      omega0_sq=np.array([1.1, 1.5, 1.9]) ** 2, vectors=eye[:, :3],
+                      mode=np.array([7, 8, 9]), n_below=7, inertia_count=3, slices=[],
+                      max_residual=0.0, zero_threshold=0.0, undamped=und,
+                      guard_vectors=eye[:, 3:4], guard_omega0=np.array([2.1]))
+    omega = np.array([1.1 - 0.01j, -1.2j, -1.4j, 1.95 - 0.1j, 1.99 - 0.1j])
+    cls = np.array([UNDERDAMPED, OVERDAMPED, OVERDAMPED, UNDERDAMPED, UNDERDAMPED],
+                   dtype=object)
+    vec = np.stack([eye[:, 0], eye[:, 1], eye[:, 1], eye[:, 3], eye[:, 4]], axis=1)
+    roots = BandSpectrum(xi=1e-3, band=(1.0, 2.0), omega=omega, cls=cls, windows=[],
+                         n_duplicates=0, max_duplicate_distance=0.0, covered=True,
+                         vectors=vec.astype(complex))
+    m = match_band_roots(modes, roots)
+    np.testing.assert_array_equal(m.mode, [7, 8, 8, -1, -1])
+    assert m.n_inconsistent == 0
+    c = band_counts(modes, roots, m)
+    assert c["modes_without_root"] == 1 and c["modes_without_root_first"] == [9]
+    assert c["roots_from_outside"] == 2 and c["overdamped_modes_one_root"] == 0
+    text = band_warning(1e-3, c)
+    assert "1 of the band's 3 modes have no damped root" in text and "2 roots" in text
+    assert band_warning(1e-3, {**c, "modes_without_root": 0, "roots_from_outside": 0}) is None
+
+
+@pytest.mark.slow
 def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, tmp_path,
                                                             capsys):
     """At a ξ where modes go overdamped their roots leave the band: counted, warned."""

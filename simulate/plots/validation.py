@@ -685,8 +685,9 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
     for fname, fig in figs.items():
         if band:                          # a band validation says so on every figure
             lo, hi = (v / KHZ for v in band["range_rad_s"])
-            fig.text(0.995, 0.003, f"BAND validation (--method arnoldi): only "
-                     f"{lo:.4g} <= f0, |f| <= {hi:.4g} kHz, {band['n_modes']} modes",
-                     ha="right", va="bottom", fontsize=8, color="darkred")
+            note = (f"BAND validation (--method arnoldi): only {lo:.4g} ≤ f0, |f| ≤ "
+                    f"{hi:.4g} kHz, {band['n_modes']} modes")
+            title = fig.get_suptitle()
+            fig.suptitle(f"{title}\n{note}" if title else note)
         save_figure(fig, folder / fname)
     return list(figs)
