@@ -266,7 +266,14 @@ class BandSpectrum:
 def _samples(lo, hi, xi, beta, ratio, im_floor=None, n_r=48, n_a=96):
     """Polar samples (and their cell half-diagonals) of the region where band roots can be."""
     r = np.linspace(lo, hi, n_r)
-    a = np.linspace(-np.pi / 2, 0.0, n_a)
+    # with a floor the region is the sliver -Im w <= -im_floor: its angles are all at most
+    # asin(-im_floor / lo) below the real axis, so the angular grid spans that range only
+    # (fine cells, hence small certificates, for a narrow band at high frequency)
+    span = np.pi / 2
+    if im_floor is not None:
+        span = float(np.arcsin(min(1.0, 1.05 * -float(im_floor) / lo)))
+        span = min(np.pi / 2, span + 2 * (np.pi / 2) / n_a)
+    a = np.linspace(-span, 0.0, n_a)
     R, T = np.meshgrid(r, a, indexing="ij")
     p = R * np.exp(1j * T)
     depth = 0.5 * xi * beta * np.ones_like(R)
@@ -274,11 +281,11 @@ def _samples(lo, hi, xi, beta, ratio, im_floor=None, n_r=48, n_a=96):
         depth = np.minimum(depth, 0.5 * xi * ratio * R ** 2)
     if im_floor is not None:
         depth = np.minimum(depth, -float(im_floor))
-    keep = -p.imag <= depth + (hi - lo) / n_r + R * (np.pi / 2) / n_a
+    keep = -p.imag <= depth + (hi - lo) / n_r + R * span / n_a
     if im_floor is None:
         keep[:, 0] = True                               # the overdamped axis
     dr = (hi - lo) / max(n_r - 1, 1)
-    half = 0.5 * np.sqrt(dr ** 2 + (R * (np.pi / 2) / max(n_a - 1, 1)) ** 2)
+    half = 0.5 * np.sqrt(dr ** 2 + (R * span / max(n_a - 1, 1)) ** 2)
     return p[keep], half[keep], float(depth.max())
 
 
