@@ -376,12 +376,16 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
         step = max(float(np.median(r[r > 0])) if np.any(r > 0) else hi - lo, 1e-300)
         shifts = []
         while todo.size and len(shifts) < 4 * max(n_windows, 1):
-            c = todo[np.argmin(np.abs(todo))]
+            c0 = todo[np.argmin(np.abs(todo))]
             # off the imaginary axis: a shift on it is equidistant from each mirror pair
-            # ω, −ω* (conjugate λ), which stalls ARPACK when k splits a pair
-            c = c + (0.02 * (rnd + 1)) * abs(c)
+            # ω, −ω* (conjugate λ), which stalls ARPACK when k splits a pair; a sample
+            # away from the axis is taken as it is
+            off = (0.02 * (rnd + 1)) * abs(c0)
+            c = c0 + off if c0.real < off else c0
             shifts.append(c)
-            todo = todo[np.abs(todo - c) > 0.7 * step]
+            # the samples near the uncovered one go too (else, with c moved off a sample
+            # by more than 0.7 step, the same sample would be picked again and again)
+            todo = todo[(np.abs(todo - c) > 0.7 * step) & (np.abs(todo - c0) > 0.7 * step)]
     kept, dup_d = [], []
     tol = AXIS_RTOL
     for j, w in enumerate(windows):
