@@ -681,6 +681,13 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
         "fig_truth.png": truth_figure(rows, ds),
         "fig_degradation.png": degradation_figure(ds, heavy=result.get("heavy_damping")),
     }
+    band = result.get("band")
     for fname, fig in figs.items():
+        if band:                          # a band validation says so on every figure
+            lo, hi = (v / KHZ for v in band["range_rad_s"])
+            note = (f"BAND validation (--method arnoldi): only {lo:.4g} ≤ f0, |f| ≤ "
+                    f"{hi:.4g} kHz, {band['n_modes']} modes")
+            title = fig.get_suptitle()
+            fig.suptitle(f"{title}\n{note}" if title else note)
         save_figure(fig, folder / fname)
     return list(figs)
