@@ -62,8 +62,19 @@ class FireRun:
     dt_md: float
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> float:
-    """Σ a·b over all elements, without BLAS (threaded BLAS dots stall on a shared machine)."""
+def flat_dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Σ a·b over all elements, without BLAS (threaded BLAS dots stall on a shared machine).
+
+    Parameters
+    ----------
+    a, b : ndarray
+        Arrays of the same size (any shape; e.g. forces in N and velocities in m/s).
+
+    Returns
+    -------
+    float
+        The sum of the elementwise products, in the product of their units.
+    """
     return float(np.einsum("i,i->", a.ravel(), b.ravel()))
 
 
@@ -127,7 +138,7 @@ def fire2(x: np.ndarray, forces: ForceCallback, omega_bound: Callable[[np.ndarra
             stop = "step limit"
             break
         step += 1
-        if _dot(f, v) > 0:
+        if flat_dot(f, v) > 0:
             n_pos += 1
             n_neg = 0
             if n_pos > n_delay:
@@ -153,7 +164,7 @@ def fire2(x: np.ndarray, forces: ForceCallback, omega_bound: Callable[[np.ndarra
             np.multiply(f, inv_m, out=acc)
             acc *= dt
         v += acc
-        vn, fn = math.sqrt(_dot(v, v)), math.sqrt(_dot(f, f))
+        vn, fn = math.sqrt(flat_dot(v, v)), math.sqrt(flat_dot(f, f))
         if fn > 0:
             v *= 1.0 - alpha
             acc[:] = f

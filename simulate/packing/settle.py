@@ -63,7 +63,7 @@ from tqdm.auto import tqdm
 
 from simulate.model.hertz import contact_duration
 from simulate.packing.deposition import deposit_spheres
-from simulate.packing.fire import _dot, fire2
+from simulate.packing.fire import fire2, flat_dot
 from simulate.packing.forces import (
     ContactState,
     DynamicsKernel,
@@ -475,7 +475,7 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
         rhs[:, 1] -= rhs[:, 1].mean()
         rhs = rhs.ravel()
         scaled = state.net / wts[:, None]
-        f_norm = math.sqrt(_dot(scaled, scaled))
+        f_norm = math.sqrt(flat_dot(scaled, scaled))
         e_el = state.elastic_energy(grains)
         accepted = False
         for prestress in (True, False):
@@ -494,7 +494,7 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
                     continue
                 delta = delta.reshape(n, 3)
                 delta[:, 1] -= delta[:, 1].mean()
-                slope = _dot(rhs, delta)  # = −∇E·Δ
+                slope = flat_dot(rhs, delta)  # = −∇E·Δ
                 if slope <= 0:
                     if prestress:
                         break  # not a descent direction: fall back to K of Eq. 21
@@ -507,13 +507,13 @@ def newton(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, monitor:
                     trial = disp + alpha * delta
                     nl.update(ref + trial)
                     st_t = precise_contacts(ref, trial, grains, nl)
-                    d_grav = grains.gravity * _dot(grains.masses, alpha * delta[:, 2])
+                    d_grav = grains.gravity * flat_dot(grains.masses, alpha * delta[:, 2])
                     d_e = st_t.elastic_energy(grains) - e_el + d_grav
                     if alpha * slope > 1e-11 * max(e_el, 1e-300):
                         ok = d_e <= -1e-4 * alpha * slope
                     else:
                         scaled = st_t.net / wts[:, None]
-                        ok = math.sqrt(_dot(scaled, scaled)) < f_norm
+                        ok = math.sqrt(flat_dot(scaled, scaled)) < f_norm
                     if ok:
                         break
                     alpha *= 0.5
