@@ -99,3 +99,51 @@ def test_auto_method_by_size():
     assert choose_method("auto", n + 1, True, True) == "arnoldi"
     with pytest.raises(ValueError, match="--band"):
         choose_method("auto", n + 1, True, False)
+
+
+def _dense_zero_count(K_npz: Path, masses: np.ndarray) -> int:
+    """Zero modes of K̃ from the written K.npz by dense eigvalsh (the dense route's rule:
+    ω0² ≤ ZERO_RTOL ‖K̃‖_∞), independent of the KPM zero-mode searches."""
+    from scipy import sparse
+
+    from simulate.spectrum.solvers import ZERO_RTOL
+
+    K = sparse.load_npz(K_npz).toarray()
+    s = 1.0 / np.sqrt(np.repeat(masses, 3))
+    Kt = s[:, None] * K * s[None, :]
+    w = np.linalg.eigvalsh(Kt)
+    return int(np.sum(np.abs(w) <= ZERO_RTOL * np.abs(Kt).sum(axis=1).max()))
+
+
+@pytest.mark.parametrize("zero_method", ["lu", "amg"])
+def test_zero_method_counts_as_dense_eigvalsh(tmp_path, zero_method):
+    # the paper packing: 942 DOFs, above DENSE_ZERO_MAX, so the chosen search really runs
+    out = tmp_path / zero_method
+    assert main([str(PAPER), "--method", "kpm", "--moments", "32", "--vectors", "2",
+                 "--zero-method", zero_method, "--out", str(out), "--no-progress",
+                 "--no-figures"]) == 0
+    doc = json.loads((out / "truth.json").read_text())
+    assert doc["undamped_dos"]["zero_method"] == zero_method
+    assert doc["arguments"]["zero_method"] == zero_method
+    ref = _dense_zero_count(out / "K.npz", Packing.load(PAPER).masses)
+    assert ref > 0 and doc["zero_modes"]["count"] == ref
+
+
+def test_zero_method_amg_without_pyamg_exit_2(small_dir, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "pyamg", None)     # import fails
+    out = tmp_path / "o"
+    assert main([str(small_dir), "--method", "kpm", "--zero-method", "amg", "--out", str(out),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "--zero-method amg" in err and 'pip install ".[large]"' in err
+    assert not out.exists()
+
+
+def test_zero_method_refused_by_dense(small_dir, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main([str(small_dir), "--method", "dense", "--xi", "1", "--zero-method", "lu",
+                 "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--zero-method lu" in err
+    assert not out.exists()

@@ -37,6 +37,7 @@ from simulate.cli.common import (
     params_of,
 )
 from simulate.spectrum.build import COMMAND, KNOWN_UNITS, SpectrumParams, build_spectrum
+from simulate.spectrum.stochastic_dos import AMG_MIN_DOFS, DENSE_ZERO_MAX, ZERO_METHODS
 
 __all__ = ["COMMAND", "KNOWN_UNITS", "PROG", "get_parser", "main", "params_from_args", "run"]
 
@@ -97,6 +98,15 @@ def get_parser() -> argparse.ArgumentParser:
     g.add_argument("--vectors", type=int, default=16,
                    help="KPM random vectors (statistical error ~ vectors^-1/2; default 16)")
     g.add_argument("--seed", type=int, default=0, help="seed of the random vectors (default 0)")
+    g.add_argument("--zero-method", choices=ZERO_METHODS, default="auto",
+                   help="kpm/arnoldi: search of the zero modes projected out of the KPM DOS. "
+                        "lu: shift-invert Lanczos on one sparse LU (exact, cost ~n^2 in the "
+                        "DOFs n); amg: LOBPCG with an algebraic-multigrid preconditioner "
+                        "(~n per iteration, for very large packings; needs the optional "
+                        "pyamg: pip install \".[large]\"); auto (default): amg from "
+                        f"{AMG_MIN_DOFS} DOFs on when pyamg is installed, else lu. Below "
+                        f"{DENSE_ZERO_MAX} DOFs a dense eigh runs whatever the choice; "
+                        "truth.json records the one that ran (undamped_dos.zero_method)")
     g.add_argument("--windows", type=int, default=4,
                    help="arnoldi: windows of the first round (more are added until the band "
                         "is covered; default 4)")

@@ -63,6 +63,7 @@ from simulate.spectrum.solvers import (
     undamped,
     xi_to_seconds,
 )
+from simulate.spectrum.stochastic_dos import ZERO_METHODS, have_pyamg
 from simulate.spectrum.trajectories import trajectories
 from simulate.spectrum.truth import match_roots, mode_truth, write_spectrum_files
 from simulate.validation.executor import make_executor
@@ -126,6 +127,11 @@ class SpectrumParams:
         Arnoldi: cover only Im ω ≥ this (< 0, in ``unit``; ``--im-floor``).
     moments, vectors, seed : int
         KPM Chebyshev moments (even, ≥ 8), random vectors (≥ 2) and their seed.
+    zero_method : {"auto", "lu", "amg"}
+        KPM zero-mode search (``--zero-method``; ``zero_method`` of
+        :func:`simulate.spectrum.stochastic_dos.kpm_dos`): sparse-LU shift-invert
+        Lanczos, or AMG-preconditioned LOBPCG (needs the optional pyamg). Routes
+        ``kpm`` and ``arnoldi`` only; ``dense`` refuses anything but ``auto``.
     windows, window_roots, workers : int
         Arnoldi: first-round windows (≥ 1), roots per window (≥ 2), local processes (≥ 1).
     scheduler : str or None
@@ -155,6 +161,7 @@ class SpectrumParams:
     moments: int = 256
     vectors: int = 16
     seed: int = 0
+    zero_method: str = "auto"
     windows: int = 4
     window_roots: int = 40
     workers: int = 1
@@ -347,6 +354,10 @@ def build_spectrum(params: SpectrumParams, packing_dir: str | Path, out: str | P
     if method != "dense":
         _check_large_params(params, method)
     else:
+        if params.zero_method != "auto":
+            raise ParameterError(f"--zero-method {params.zero_method}: only used by --method "
+                                 "kpm and arnoldi (the KPM DOS); --method dense finds the zero "
+                                 "modes in its full diagonalisation")
         check_memory(pk.n, f"PACKING_DIR {folder}")
     arguments = params.arguments(packing_dir, out)
     out = Path(out)
@@ -463,6 +474,12 @@ def _check_large_params(params: SpectrumParams, method: str) -> None:
             raise ParameterError(f"{name} must be >= {lo}, got {val}")
     if params.moments % 2:
         raise ParameterError(f"--moments must be even, got {params.moments}")
+    if params.zero_method not in ZERO_METHODS:
+        raise ParameterError(f"--zero-method must be one of {ZERO_METHODS}, "
+                             f"got {params.zero_method!r}")
+    if params.zero_method == "amg" and not have_pyamg():
+        raise ParameterError('--zero-method amg needs the optional pyamg, which is not '
+                             'installed: pip install ".[large]" (or use --zero-method lu)')
     if params.band is not None and not (0 < params.band[0] < params.band[1] < np.inf):
         raise ParameterError(f"--band {params.band[0]} {params.band[1]}: need 0 < LO < HI")
 
@@ -494,7 +511,7 @@ def _run_large(params: SpectrumParams, arguments: dict, method: str, out: Path, 
                               unit=unit, quantity=quantity, n_moments=params.moments,
                               n_vectors=params.vectors, seed=params.seed,
                               n_windows=params.windows, window_roots=params.window_roots,
-                              im_floor=im_floor,
+                              im_floor=im_floor, zero_method=params.zero_method,
                               ratio=damping_ratio(pk.contacts, params.damping, params.mean_over),
                               executor=ex, figures=not params.no_figures,
                               progress=progress, meta={**meta, "warnings": []})

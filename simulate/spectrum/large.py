@@ -127,7 +127,7 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
                 method: str, xis: np.ndarray, band: tuple[float, float] | None,
                 unit: str, quantity: str, n_moments: int, n_vectors: int, seed: int,
                 n_windows: int, window_roots: int, ratio: float | None, executor,
-                im_floor: float | None = None,
+                im_floor: float | None = None, zero_method: str = "auto",
                 figures: bool, progress: bool, meta: dict) -> dict:
     """Write the files of the ``kpm`` and ``arnoldi`` routes; return truth.json's content.
 
@@ -154,6 +154,8 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
         B ≤ ratio · K (bounds the region the windows must cover).
     im_floor : float, optional
         rad/s: cover only Im ω ≥ im_floor (:func:`simulate.spectrum.damped_windows.band_roots`).
+    zero_method : {"auto", "lu", "amg"}
+        Zero-mode search of the KPM DOS (:func:`simulate.spectrum.stochastic_dos.kpm_dos`).
     executor : Executor
         Runs the windows.
     figures, progress : bool
@@ -167,7 +169,7 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
     """
     out = Path(out)
     est = kpm_dos(K, masses, B=B, n_moments=n_moments, n_vectors=n_vectors, seed=seed,
-                  progress=progress)
+                  progress=progress, zero_method=zero_method)
     write_text(out / "dos_undamped.csv", dos_table(est).to_csv(index=False,
                                                                lineterminator="\n"))
     entries, shown = [], []

@@ -311,14 +311,22 @@ def _zero_method(zero_method: str, m: int) -> str:
     if m <= DENSE_ZERO_MAX:
         return "dense"
     if zero_method == "auto":
-        if m < AMG_MIN_DOFS:
-            return "lu"
-        try:
-            import pyamg  # noqa: F401  (optional dependency)
-        except ImportError:
-            return "lu"
-        return "amg"
+        return "amg" if m >= AMG_MIN_DOFS and have_pyamg() else "lu"
     return zero_method
+
+
+def have_pyamg() -> bool:
+    """Whether the optional pyamg (``zero_method="amg"``; ``pip install ".[large]"``) imports.
+
+    Returns
+    -------
+    bool
+    """
+    try:
+        import pyamg  # noqa: F401  (optional dependency)
+    except ImportError:
+        return False
+    return True
 
 
 def jackson_kernel(n_moments: int) -> np.ndarray:
