@@ -18,6 +18,7 @@ import pytest
 
 from invert.figures import clipped_texts
 from simulate.cli.main import main as simulate_main
+from simulate.cli.validate import main as validate_main
 from simulate.model.periodic import (
     PeriodicCell,
     normalised_aspect,
@@ -448,3 +449,33 @@ def test_spectrum_of_a_few_hundred_periodic_spheres_matches_a_dense_solve(tmp_pa
     assert omega0.size == 3 * n - zero
     np.testing.assert_allclose(omega0, np.sqrt(w[zero:]), rtol=1e-7,
                                atol=1e-7 * float(np.sqrt(w.max())))
+
+
+def test_validate_runs_end_to_end_on_a_periodic_packing(tmp_path, capsys):
+    """``granular-dos validate PACKING_DIR`` of a periodic packing: the same pipeline, the
+    report saying it is a periodic cell; truth from a dense eigvalsh of K̃ done here."""
+    pk_dir = tmp_path / "pk"
+    assert simulate_main(["packing", "--container", "periodic", "--spheres", "32",
+                          "--pressure", "1e6", "--seed", "1", "--out", str(pk_dir)]) == 0
+    out = tmp_path / "v"
+    assert validate_main([str(pk_dir), "--xi", "0.0008", "--n-boot", "0",
+                          "--trajectories", "0", "--no-figures", "--out", str(out)]) == 0
+    capsys.readouterr()
+    doc = json.loads((out / "validation.json").read_text())
+    assert doc["setup"]["packing"]["container"] == "periodic"
+    assert "periodic cell: no walls, no gravity" in (out / "validation.md").read_text()
+    pk = Packing.load(pk_dir)
+    w = np.linalg.eigvalsh(mass_normalise(stiffness_matrix(pk.contacts, pk.n),
+                                          pk.masses).toarray())
+    zero = w < 1e-9 * w.max()
+    # no walls: the 3 free translations of the cell plus 3 per rattler, no other zero mode
+    assert int(zero.sum()) == 3 + 3 * int(pk.rattlers.sum())
+    assert doc["truth"]["zero_modes"]["count"] == int(zero.sum())
+    assert doc["truth"]["n_modes"] == int((~zero).sum())
+    # at 2*pi*xi = 0.0008 ms every mode is underdamped and the inversion (Eq. 18) recovers
+    # the undamped frequencies sqrt(eigenvalues of K~) to first order in xi
+    modes = pd.read_csv(out / "inversion" / "modes.csv")
+    rec = np.sort(modes.loc[modes["class"] == "underdamped", "omega0"].to_numpy())
+    true = np.sort(np.sqrt(w[~zero]))
+    assert rec.size == true.size
+    assert np.max(np.abs(rec / true - 1)) < 0.01

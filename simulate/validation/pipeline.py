@@ -321,7 +321,11 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
         raise ParameterError(f"--packings {params.packings} / --scheduler: an ensemble is run by "
                              "simulate.validation.ensemble.run_ensemble, not run_validation")
     params.check()
-    n_spheres = params.spheres if params.packing is None else Packing.load(params.packing).n
+    loaded = None if params.packing is None else Packing.load(params.packing)
+    n_spheres = params.spheres if loaded is None else loaded.n
+    # a periodic cell (simulate packing --container periodic) has no walls and no gravity:
+    # the same pipeline, its zero modes the three free translations (and the rattlers)
+    container = "periodic" if loaded is not None and loaded.periodic else "box"
     method = params.resolved_method(n_spheres)
     check_out(out, command=COMMAND, force=force, protect=params.input_files())
     t_start = time.perf_counter()
@@ -353,7 +357,7 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
             packing_dir, packing_src = tmp / "packing", "settled"
         else:
             packing_dir, packing_src = Path(params.packing), "loaded"
-        packing_info = {"source": packing_src,
+        packing_info = {"source": packing_src, "container": container,
                         "path": "packing" if packing_src == "settled" else str(packing_dir),
                         "sha256": {f: file_sha256(packing_dir / f)
                                    for f in ("packing.npz", "packing.json")}}

@@ -275,8 +275,10 @@ def _intro(result: Mapping[str, Any]) -> str:
     lo, hi = (v / KHZ for v in tr["omega0_range"])
     damping = ("Eq. 22 (every contact damped with the mean stiffness)"
                if s["damping"] == "eq22" else "proportional, B = K (Eq. 8)")
+    cell = (", periodic cell: no walls, no gravity"
+            if s["packing"].get("container") == "periodic" else "")
     return (f"Packing: {s['packing']['n_spheres']} spheres ({s['packing']['source']}, seed "
-            f"{s['seed']}); damping {damping}; {tr['n_modes']} nonzero undamped modes, f0 = "
+            f"{s['seed']}{cell}); damping {damping}; {tr['n_modes']} nonzero undamped modes, f0 = "
             f"{lo:.3g}–{hi:.3g} kHz; {tr['zero_modes']['count']} near-zero modes left out; "
             f"median |ΔB̃_nn|/ω0² = {tr['dB_nn_over_omega0_sq_median_abs']:.3g}. "
             f"CSVs written in {s['csv_unit']} and read back with `invert.io.read_modes`; "
