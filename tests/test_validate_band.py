@@ -269,6 +269,9 @@ def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, t
     (["--method", "arnoldi", "--band", "1", "2", "--poles-noise", "0.01"], "--poles-noise"),
     (["--method", "arnoldi", "--band", "1", "2", "--window-roots", "1"], "--window-roots"),
     (["--spheres", str(AUTO_DENSE_MAX_SPHERES + 1)], "--band LO HI"),
+    (["--im-floor", "-1"], "--im-floor is only used by --method arnoldi"),
+    (["--method", "dense", "--im-floor", "-1"], "--im-floor is only used by --method arnoldi"),
+    (["--method", "arnoldi", "--band", "1", "2", "--im-floor", "0.5"], "--im-floor 0.5"),
 ])
 def test_bad_band_options_exit_2_one_line(tmp_path, capsys, args, words):
     rc = validate.main([*args, "--out", str(tmp_path / "o"), "--quiet"])
@@ -290,3 +293,24 @@ def test_band_with_no_modes_exits_2_naming_band(packing_dir, dense, tmp_path, ca
     assert rc == 2 and "--band" in err and "no undamped mode" in err
     assert err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_im_floor_is_passed_to_the_windows_and_recorded(packing_dir, band, runs, tmp_path):
+    """--im-floor -HI (in kHz): every level's windows use Im ω ≥ -HI rad/s, recorded as the
+    user's; the floor is below the default one, so the band's roots are those of the default
+    run (same count per level)."""
+    lo, hi = (repr(b / KHZ) for b in band)
+    out = tmp_path / "floor"
+    floor = -float(hi)
+    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                          "--im-floor", repr(floor), "--xi", *XI, "--n-boot", "0",
+                          "--no-figures", "--quiet", "--out", str(out)]) == 0
+    v = json.loads((out / "validation.json").read_text())
+    assert v["band"]["im_floor_given"] == floor
+    ref = json.loads((runs[1] / "validation.json").read_text())["band"]["levels"]
+    assert len(v["band"]["levels"]) == len(XI)
+    for lev, r in zip(v["band"]["levels"], ref, strict=True):
+        assert lev["im_floor_rad_s"] == pytest.approx(-band[1], rel=1e-12)
+        assert lev["im_floor_rule"] == "user (--im-floor)"
+        assert r["im_floor_rad_s"] >= -band[1] and r["im_floor_rule"] != lev["im_floor_rule"]
+        assert lev["n_roots"] == r["n_roots"] and lev["covered"]

@@ -152,6 +152,10 @@ def get_parser() -> argparse.ArgumentParser:
                    help="arnoldi: windows of the first round (default 4)")
     g.add_argument("--window-roots", type=int, default=40,
                    help="arnoldi: roots per window (default 40)")
+    g.add_argument("--im-floor", type=float, default=None,
+                   help="arnoldi: cover only Im omega >= this (< 0, unit of --unit); default: "
+                        "-min(HI, xi max B~_nn) over the band's modes (twice their first-order "
+                        "depth)")
     return one_line_usage_errors(p)
 
 

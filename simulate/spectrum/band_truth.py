@@ -465,7 +465,8 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
                         xis: np.ndarray, band: tuple[float, float], *, unit: str,
                         quantity: str, n_windows: int, window_roots: int,
                         damping_ratio: float | None, executor, seed: int, meta: dict,
-                        progress: bool) -> tuple[dict, BandModes]:
+                        progress: bool,
+                        im_floor: float | None = None) -> tuple[dict, BandModes]:
     """The band's truth and roots, written as the dense route's files (module docstring).
 
     Parameters
@@ -494,6 +495,9 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
         Extra entries of truth.json.
     progress : bool
         tqdm bars.
+    im_floor : float, optional
+        rad/s (< 0): the user's floor (``--im-floor``), the windows cover only
+        Im ω ≥ it at every ξ; default ``-min(hi, ξ max B̃_nn)`` (below).
 
     Returns
     -------
@@ -516,7 +520,8 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
     bnn_max = float(np.max(np.einsum("ij,ij->j", W, Bt @ W), initial=0.0))
     spectra, matches, levels, warns = [], [], [], []
     for xi in xis:
-        depth = min(float(band[1]), float(xi) * bnn_max)
+        depth = (min(float(band[1]), float(xi) * bnn_max) if im_floor is None
+                 else -float(im_floor))
         bs = band_roots(K, B, masses, float(xi), band, n_windows=n_windows, k=window_roots,
                         damping_ratio=damping_ratio, executor=executor, seed=seed,
                         im_floor=-depth if depth > 0 else None,
@@ -528,7 +533,8 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
         matches.append(match)
         levels.append({"xi": float(xi), **counts, "im_floor_rad_s": -depth,
                        "im_floor_rule": "-min(hi, xi max B~_nn) over the band's and guard "
-                                        "modes (twice the first-order depth)",
+                                        "modes (twice the first-order depth)"
+                                        if im_floor is None else "user (--im-floor)",
                        "windows": bs.summary()})
         w = band_warning(float(xi), counts)
         if w:

@@ -45,7 +45,7 @@ from simulate.spectrum.effective_mass import (
     frequency_grid,
     write_csv,
 )
-from simulate.spectrum.large import choose_method, damping_ratio, write_large
+from simulate.spectrum.large import check_im_floor, choose_method, damping_ratio, write_large
 from simulate.spectrum.matrices import (
     damping_matrix,
     mass_normalise,
@@ -344,6 +344,7 @@ def build_spectrum(params: SpectrumParams, packing_dir: str | Path, out: str | P
     xis = params.xi_seconds()
     folder, pk, protect = _open_packing(packing_dir)
     method = choose_method(params.method, pk.n, params.xi is not None, params.band is not None)
+    check_im_floor(params.im_floor, method, params.unit)
     if method != "dense":
         _check_large_params(params, method)
     else:
@@ -507,7 +508,8 @@ def band_truth_spectrum(packing_dir: str | Path, out: str | Path, *, xi: Sequenc
                         xi_form: str, damping: str, unit: str, band: tuple[float, float],
                         windows: int = 4, window_roots: int = 40, seed: int = 0,
                         workers: int = 1, progress: bool = True,
-                        arguments: dict | None = None) -> tuple[dict, Any]:
+                        arguments: dict | None = None,
+                        im_floor: float | None = None) -> tuple[dict, Any]:
     """The band's per-mode truth and damped roots, written into the existing folder ``out``.
 
     The files of the dense route restricted to one band
@@ -540,6 +542,10 @@ def band_truth_spectrum(packing_dir: str | Path, out: str | Path, *, xi: Sequenc
         tqdm bars.
     arguments : dict, optional
         The command's arguments, recorded in truth.json.
+    im_floor : float, optional
+        ``--im-floor`` in ``unit`` (< 0): the windows cover only Im ω ≥ it at every ξ
+        instead of the default depth of
+        :func:`simulate.spectrum.band_truth.write_band_spectrum`.
 
     Returns
     -------
@@ -575,7 +581,8 @@ def band_truth_spectrum(packing_dir: str | Path, out: str | Path, *, xi: Sequenc
                 quantity="omega" if unit == "rad/s" else "f", n_windows=windows,
                 window_roots=window_roots,
                 damping_ratio=damping_ratio(pk.contacts, damping, "all"), executor=ex,
-                seed=seed, meta={**meta, "warnings": []}, progress=progress)
+                seed=seed, meta={**meta, "warnings": []}, progress=progress,
+                im_floor=None if im_floor is None else float(im_floor) * to_rad)
     if caught:
         doc["warnings"] = doc.get("warnings", []) + [str(w.message) for w in caught]
     side = critical_damping_warning([e["counts"] for e in doc["xi"]], list(xis), xi_form)

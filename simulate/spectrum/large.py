@@ -92,6 +92,32 @@ def choose_method(method: str, n_spheres: int, has_xi: bool, has_band: bool, *,
     return method
 
 
+def check_im_floor(im_floor: float | None, method: str, unit: str) -> None:
+    """Refuse a bad ``--im-floor`` (the one message of ``simulate spectrum`` and ``validate``).
+
+    Parameters
+    ----------
+    im_floor : float or None
+        ``--im-floor`` in ``unit`` (Arnoldi windows cover only Im ω ≥ it; < 0).
+    method : str
+        The resolved route (``dense``, ``kpm`` or ``arnoldi``).
+    unit : str
+        ``--unit``, named in the message.
+
+    Raises
+    ------
+    ParameterError
+        ``--im-floor`` with a route other than arnoldi, or not finite and < 0.
+    """
+    if im_floor is None:
+        return
+    if method != "arnoldi":
+        raise ParameterError(f"--im-floor is only used by --method arnoldi (method {method})")
+    if not (np.isfinite(im_floor) and im_floor < 0):
+        raise ParameterError(f"--im-floor {im_floor:g}: must be finite and < 0 (Im omega, "
+                             f"in --unit {unit})")
+
+
 def dos_table(est) -> pd.DataFrame:
     """The KPM/SLQ cumulative DOS as a table (one row per grid ω0).
 

@@ -21,7 +21,7 @@ from invert.common.errors import ParameterError
 from invert.common.units import DEFAULT_XI_UNIT, XI_UNITS
 from simulate.limits import check_packing_ranges, check_xi_seconds
 from simulate.model.material import PRESETS
-from simulate.spectrum.large import VALIDATE_METHODS, choose_method
+from simulate.spectrum.large import VALIDATE_METHODS, check_im_floor, choose_method
 from simulate.spectrum.solvers import xi_to_seconds
 
 #: The paper's damping levels 2πξ in ms: 0.0008, 0.008, 0.08 (Fig. 6a) and 0.4 (Fig. 5)
@@ -124,6 +124,9 @@ class ValidationParams:
     windows, window_roots : int
         Arnoldi: first-round windows (``--windows``, 4) and roots per window
         (``--window-roots``, 40).
+    im_floor : float or None
+        Arnoldi: ``--im-floor`` in ``unit`` (< 0), the windows cover only Im ω ≥ it
+        (default: the depth rule of :func:`simulate.spectrum.band_truth.write_band_spectrum`).
     """
 
     packing: str | None = None
@@ -156,6 +159,7 @@ class ValidationParams:
     band: tuple[float, float] | None = None
     windows: int = 4
     window_roots: int = 40
+    im_floor: float | None = None
 
     def __post_init__(self) -> None:
         # lists from a command line or a dict become tuples (the dataclass is frozen)
@@ -232,6 +236,9 @@ class ValidationParams:
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
                 raise ParameterError(f"--band {lo:g} {hi:g}: need 0 < LO < HI (in --unit "
                                      f"{self.unit})")
+        if self.im_floor is not None and not (math.isfinite(self.im_floor)
+                                              and self.im_floor < 0):
+            check_im_floor(self.im_floor, "arnoldi", self.unit)
         for option, value, least in (("--windows", self.windows, 1),
                                      ("--window-roots", self.window_roots, 2)):
             if value < least:
@@ -261,6 +268,7 @@ class ValidationParams:
                                  "and |omega| it validates)")
         method = choose_method(self.method, int(n_spheres), True, self.band is not None,
                                kpm=False)
+        check_im_floor(self.im_floor, method, self.unit)
         if method == "arnoldi":
             for option, on in (("--paper", self.paper),
                                ("--poles-noise", self.poles_noise is not None)):

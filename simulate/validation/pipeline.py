@@ -196,11 +196,13 @@ def _spectrum(params: ValidationParams, method: str, packing_dir: Path, out: Pat
         arguments = {"method": "arnoldi", "band": list(params.band), "unit": params.unit,
                      "xi": list(params.xi), "xi_form": params.xi_form,
                      "damping": params.damping, "windows": params.windows,
-                     "window_roots": params.window_roots, "seed": params.seed}
+                     "window_roots": params.window_roots, "seed": params.seed,
+                     "im_floor": params.im_floor}
         return band_truth_spectrum(packing_dir, out, xi=params.xi, xi_form=params.xi_form,
                                    damping=params.damping, unit=params.unit, band=params.band,
                                    windows=params.windows, window_roots=params.window_roots,
-                                   seed=params.seed, progress=progress, arguments=arguments)
+                                   seed=params.seed, progress=progress, arguments=arguments,
+                                   im_floor=params.im_floor)
     sp = SpectrumParams(xi=params.xi, xi_form=params.xi_form, damping=params.damping,
                         unit=params.unit, no_figures=True, no_progress=params.quiet,
                         method="dense")
@@ -218,9 +220,10 @@ def _band_entry(doc: dict, truth: pd.DataFrame) -> dict:
         "count_check": {"inertia_count": b["inertia_count"], "found": b["n_modes"],
                         "how": b["count_check"]},
         "truth_route": b["truth_route"],
+        "im_floor_given": (doc.get("arguments") or {}).get("im_floor"),
         "levels": [{k: lev[k] for k in ("xi", "n_roots", "modes_without_root",
                                         "overdamped_modes_one_root", "roots_from_outside",
-                                        "im_floor_rad_s")}
+                                        "im_floor_rad_s", "im_floor_rule")}
                    | {"covered": lev["windows"]["covered"],
                       "n_windows": lev["windows"]["n_windows"]}
                    for lev in doc["band_levels"]],
