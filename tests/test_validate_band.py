@@ -18,6 +18,8 @@ import pytest
 
 from invert.analysis import analyze
 from invert.common.errors import ParameterError
+from invert.common.figure_files import save_figure
+from invert.figures import clipped_texts
 from invert.io import read_modes, write_modes_csv
 from invert.modes import OVERDAMPED, UNDERDAMPED
 from simulate.cli import validate
@@ -25,6 +27,7 @@ from simulate.model.container import Container
 from simulate.packing.params import PackingParams
 from simulate.packing.result import Packing
 from simulate.packing.settle import settle
+from simulate.plots import validation as validation_plots
 from simulate.spectrum.band_truth import (
     BandModes,
     band_counts,
@@ -78,10 +81,25 @@ def runs(packing_dir, band, tmp_path_factory):
     lo, hi = (repr(b / KHZ) for b in band)
     assert validate.main([str(packing_dir), "--xi", *XI, "--n-boot", "0", "--no-figures",
                           "--quiet", "--out", str(root / "dense")]) == 0
-    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
-                          "--xi", *XI, "--n-boot", "0", "--trajectories", "1", "--quiet",
-                          "--out", str(root / "band")]) == 0
+    seen = {}
+
+    def record(fig, path, *args, **kw):
+        """Save as the run does, and keep what the figure tests read back."""
+        seen[Path(path).name] = {"xlim": [ax.get_xlim() for ax in fig.axes],
+                                 "xlabel": [ax.get_xlabel() for ax in fig.axes],
+                                 "clipped": clipped_texts(fig)}
+        return save_figure(fig, path, *args, **kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(validation_plots, "save_figure", record)
+        assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                              "--xi", *XI, "--n-boot", "0", "--trajectories", "1", "--quiet",
+                              "--out", str(root / "band")]) == 0
+    BAND_FIGURES.update(seen)
     return root / "dense", root / "band"
+
+
+BAND_FIGURES: dict[str, dict] = {}     # the band run's figures, as the runs fixture saw them
 
 
 def test_band_modes_against_eigh(dense, band):
@@ -189,6 +207,30 @@ def test_band_report_figures_and_truth_json(runs):
     assert doc["method"] == "arnoldi" and doc["band"]["n_modes"] == doc["n_modes"]
     assert {"K.npz", "B.npz", "truth.csv", "roots_xi0.csv", "frequencies_xi0.csv"} <= {
         p.name for p in (b / "spectrum").iterdir()}
+
+
+def test_band_figures_zoom_every_frequency_axis_to_the_band(runs, band):
+    """Every axis whose x is a frequency (f0 or Re f, kHz) spans the band given on the
+    command line, ± 5 % of its width (Re f of the complex planes: ±HI); nothing clipped."""
+    lo, hi = (b / KHZ for b in band)
+    m = 0.05 * (hi - lo)
+    names = {"fig1_complex_plane.png", "fig2_dos_underdamped.png", "fig3_dos_overdamped.png",
+             "fig4_dos_total.png", "fig5_delta_theta.png", "fig6_deviation.png",
+             "fig_truth.png"}
+    assert names <= set(BAND_FIGURES)
+    zoomed = 0
+    for name, fig in BAND_FIGURES.items():
+        assert fig["clipped"] == [], name
+        for (x0, x1), label in zip(fig["xlim"], fig["xlabel"], strict=True):
+            if label.startswith("Re f") and name != "fig5_delta_theta.png":
+                assert (x0, x1) == pytest.approx((-(hi + m), hi + m), rel=1e-9), name
+            elif label.startswith("Re f") or "f0" in label.split():
+                assert lo - m - 1e-9 <= x0 < lo and hi < x1 <= hi + m + 1e-9, (name, label)
+            else:
+                continue
+            zoomed += 1
+    # Fig. 1: 2 planes, Figs. 2-5: 1 each, Fig. 6: one panel per level, truth: panel (c)
+    assert zoomed == 2 + 4 + len(XI) + 1
 
 
 def test_proportional_band_recovers_xi_and_omega0_to_rounding(packing_dir, band, tmp_path):

@@ -34,6 +34,11 @@ What only a validation draws lives here:
   of the total DOS for every ξ estimator, the median-ξ_n baseline and the best
   single ξ, and the oracle gap.
 
+A band validation (``validate --method arnoldi --band LO HI``) draws the same
+figures with every frequency axis zoomed to the band (:func:`zoom_to_band`: f0 axes
+to LO..HI, the complex planes' Re f to ±HI, with a margin of :data:`BAND_MARGIN` of
+the band's width) and a second title line saying what was validated.
+
 Units on the axes as the paper: f in kHz, 2πξ in ms, ΔB̃ₙₙ/(2π)² in kHz²
 (the data come in SI: rad/s, s, (rad/s)²). Every function takes plain tables
 and returns a :class:`matplotlib.figure.Figure` (Agg, no screen).
@@ -72,6 +77,57 @@ UNITS = DisplayUnits.from_input("kHz", "f")
 FIGURE_FILES = ("fig1_complex_plane.png", "fig2_dos_underdamped.png",
                 "fig3_dos_overdamped.png", "fig4_dos_total.png", "fig5_delta_theta.png",
                 "fig6_deviation.png", "fig_truth.png", "fig_degradation.png")
+#: A band validation's frequency axes extend this fraction of the band's width beyond it.
+BAND_MARGIN = 0.05
+
+
+def band_limits(lo: float, hi: float, *, symmetric: bool = False) -> tuple[float, float]:
+    """Axis limits of a band validation: the band LO..HI and :data:`BAND_MARGIN` of its width.
+
+    Parameters
+    ----------
+    lo, hi : float
+        The band, in the axis's unit (kHz on the figures).
+    symmetric : bool
+        A complex plane's Re f axis with both members ω, −ω*: ±(HI + margin).
+
+    Returns
+    -------
+    (float, float)
+        The limits, in the unit of ``lo`` and ``hi``.
+    """
+    m = BAND_MARGIN * (hi - lo)
+    return (-(hi + m), hi + m) if symmetric else (lo - m, hi + m)
+
+
+def zoom_to_band(fig: Figure, lo: float, hi: float) -> int:
+    """Zoom every frequency axis of ``fig`` to the band (:func:`band_limits`).
+
+    The frequency axes are told by their labels: an x label naming ``f0`` gets
+    LO..HI, one starting with ``Re f`` (a complex plane with both members) ±HI.
+
+    Parameters
+    ----------
+    fig : Figure
+    lo, hi : float
+        The band in kHz (the figures' unit).
+
+    Returns
+    -------
+    int
+        The number of axes zoomed.
+    """
+    n = 0
+    for ax in fig.axes:
+        label = ax.get_xlabel()
+        if label.startswith("Re f"):
+            ax.set_xlim(*band_limits(lo, hi, symmetric=True))
+        elif "f0" in label.split():
+            ax.set_xlim(*band_limits(lo, hi))
+        else:
+            continue
+        n += 1
+    return n
 
 
 def _levels(datasets: Sequence[Mapping[str, Any]]) -> list[tuple[str, float, float]]:
@@ -241,7 +297,8 @@ def pick_fig5_mode(table: pd.DataFrame, dataset: str) -> int | None:
     return int(idx[np.argmin(np.abs(dt - q))])
 
 
-def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any]) -> Figure:
+def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any], *,
+                       band_khz: tuple[float, float] | None = None) -> Figure:
     """Fig. 5: Δθ_n of one mode, between the measured root and the circles' intersection.
 
     Parameters
@@ -251,6 +308,9 @@ def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any]) -> Figur
         ``delta_theta`` in rad).
     dataset : dict
         The ``validation.json`` entry of the level shown (its recovered ξ is used).
+    band_khz : (float, float), optional
+        A band validation's band in kHz: Re f spans it (:func:`band_limits`), Im f
+        from the mode down to the same scale, the Δθ arc drawn inside the band.
 
     Returns
     -------
@@ -285,13 +345,20 @@ def delta_theta_figure(table: pd.DataFrame, dataset: Mapping[str, Any]) -> Figur
         a = np.linspace(th_c, th, 60)
         dtheta = float(table["delta_theta"].iloc[k])
         # the angle's value in the legend: a label on the plot would sit on the modes
-        ax.plot(0.45 * r * np.cos(a), 0.45 * r * np.sin(a), "-", color="C3", lw=1.5,
+        ra = 0.45 * r if band_khz is None else 0.5 * (max(band_khz[0], 0.0) + r)
+        ax.plot(ra * np.cos(a), ra * np.sin(a), "-", color="C3", lw=1.5,
                 label=f"Δθₙ = {np.degrees(dtheta):.2f}° (arc)")
         lim = 1.1 * max(r, 2 * R * 0.55)
     else:
         lim = 2.2 * R
-    ax.set_xlim(-0.05 * lim, lim)
-    ax.set_ylim(-min(2.05 * R, 1.05 * lim) if k is not None else -2.1 * R, 0.05 * lim)
+    if band_khz is None:
+        ax.set_xlim(-0.05 * lim, lim)
+        ax.set_ylim(-min(2.05 * R, 1.05 * lim) if k is not None else -2.1 * R, 0.05 * lim)
+    else:                           # the band, and as much Im f as its width (equal axes)
+        x0, x1 = band_limits(*band_khz)
+        low = min(float(np.min(f[sel].imag, initial=0.0)), -0.05 * (x1 - x0))
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(min(low * 1.05, -0.8 * (x1 - x0)), 0.05 * (x1 - x0))
     ax.set_aspect("equal")
     ax.axhline(0, color="0.6", lw=0.6)
     ax.axvline(0, color="0.6", lw=0.6)
@@ -663,6 +730,8 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
         File names written, :data:`FIGURE_FILES` order.
     """
     folder = Path(folder)
+    band = result.get("band")
+    band_khz = None if not band else tuple(v / KHZ for v in band["range_rad_s"])
     ds = list(result["datasets"])
     table = analysis.table
     edges = dos_edges(table)
@@ -676,16 +745,18 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
         "fig3_dos_overdamped.png": validation_dos(table, ds, "overdamped", edges=edges),
         "fig4_dos_total.png": validation_dos(table, ds, "total", edges=edges,
                                              truth_omega0=w_true),
-        "fig5_delta_theta.png": delta_theta_figure(table, target),
+        "fig5_delta_theta.png": delta_theta_figure(table, target, band_khz=band_khz),
         "fig6_deviation.png": validation_deviation(table, ds, rows),
         "fig_truth.png": truth_figure(rows, ds),
         "fig_degradation.png": degradation_figure(ds, heavy=result.get("heavy_damping")),
     }
-    band = result.get("band")
     for fname, fig in figs.items():
-        if band:                          # a band validation says so on every figure
-            lo, hi = (v / KHZ for v in band["range_rad_s"])
-            note = (f"BAND validation (--method arnoldi): only {lo:.4g} ≤ f0, |f| ≤ "
+        if band_khz:                      # a band validation says so on every figure
+            lo, hi = band_khz
+            if fname != "fig5_delta_theta.png":      # Fig. 5 zooms itself (equal axes)
+                zoom_to_band(fig, lo, hi)
+            sep = "\n" if fig.get_figwidth() < 6.5 else " "   # narrow: two lines
+            note = (f"BAND validation (--method arnoldi):{sep}only {lo:.4g} ≤ f0, |f| ≤ "
                     f"{hi:.4g} kHz, {band['n_modes']} modes")
             title = fig.get_suptitle()
             fig.suptitle(f"{title}\n{note}" if title else note)
