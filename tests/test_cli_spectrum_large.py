@@ -84,6 +84,10 @@ def test_arnoldi_band_equals_dense_roots(small_dir, tmp_path):
     (["--method", "dense"], "--xi"),
     (["--method", "kpm", "--moments", "7"], "--moments"),
     (["--method", "arnoldi", "--xi", "1e-6", "--band", "5", "1"], "--band"),
+    (["--method", "dense", "--xi", "1e-6", "--im-floor", "-1"],
+     "--im-floor is only used by --method arnoldi (method dense)"),
+    (["--method", "arnoldi", "--xi", "1e-6", "--band", "1", "5", "--im-floor", "0.5"],
+     "--im-floor 0.5: must be finite and < 0"),
 ])
 def test_refusals_exit_2(small_dir, tmp_path, capsys, argv, msg):
     out = tmp_path / "o"

@@ -313,7 +313,8 @@ def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, t
     (["--spheres", str(AUTO_DENSE_MAX_SPHERES + 1)], "--band LO HI"),
     (["--im-floor", "-1"], "--im-floor is only used by --method arnoldi"),
     (["--method", "dense", "--im-floor", "-1"], "--im-floor is only used by --method arnoldi"),
-    (["--method", "arnoldi", "--band", "1", "2", "--im-floor", "0.5"], "--im-floor 0.5"),
+    (["--method", "arnoldi", "--band", "1", "2", "--im-floor", "0.5"],
+     "--im-floor 0.5: must be finite and < 0"),
 ])
 def test_bad_band_options_exit_2_one_line(tmp_path, capsys, args, words):
     rc = validate.main([*args, "--out", str(tmp_path / "o"), "--quiet"])
