@@ -18,6 +18,8 @@ import pytest
 
 from invert.analysis import analyze
 from invert.common.errors import ParameterError
+from invert.common.figure_files import save_figure
+from invert.figures import clipped_texts
 from invert.io import read_modes, write_modes_csv
 from invert.modes import OVERDAMPED, UNDERDAMPED
 from simulate.cli import validate
@@ -25,6 +27,7 @@ from simulate.model.container import Container
 from simulate.packing.params import PackingParams
 from simulate.packing.result import Packing
 from simulate.packing.settle import settle
+from simulate.plots import validation as validation_plots
 from simulate.spectrum.band_truth import (
     BandModes,
     band_counts,
@@ -78,10 +81,25 @@ def runs(packing_dir, band, tmp_path_factory):
     lo, hi = (repr(b / KHZ) for b in band)
     assert validate.main([str(packing_dir), "--xi", *XI, "--n-boot", "0", "--no-figures",
                           "--quiet", "--out", str(root / "dense")]) == 0
-    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
-                          "--xi", *XI, "--n-boot", "0", "--trajectories", "1", "--quiet",
-                          "--out", str(root / "band")]) == 0
+    seen = {}
+
+    def record(fig, path, *args, **kw):
+        """Save as the run does, and keep what the figure tests read back."""
+        seen[Path(path).name] = {"xlim": [ax.get_xlim() for ax in fig.axes],
+                                 "xlabel": [ax.get_xlabel() for ax in fig.axes],
+                                 "clipped": clipped_texts(fig)}
+        return save_figure(fig, path, *args, **kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(validation_plots, "save_figure", record)
+        assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                              "--xi", *XI, "--n-boot", "0", "--trajectories", "1", "--quiet",
+                              "--out", str(root / "band")]) == 0
+    BAND_FIGURES.update(seen)
     return root / "dense", root / "band"
+
+
+BAND_FIGURES: dict[str, dict] = {}     # the band run's figures, as the runs fixture saw them
 
 
 def test_band_modes_against_eigh(dense, band):
@@ -191,6 +209,30 @@ def test_band_report_figures_and_truth_json(runs):
         p.name for p in (b / "spectrum").iterdir()}
 
 
+def test_band_figures_zoom_every_frequency_axis_to_the_band(runs, band):
+    """Every axis whose x is a frequency (f0 or Re f, kHz) spans the band given on the
+    command line, ± 5 % of its width (Re f of the complex planes: ±HI); nothing clipped."""
+    lo, hi = (b / KHZ for b in band)
+    m = 0.05 * (hi - lo)
+    names = {"fig1_complex_plane.png", "fig2_dos_underdamped.png", "fig3_dos_overdamped.png",
+             "fig4_dos_total.png", "fig5_delta_theta.png", "fig6_deviation.png",
+             "fig_truth.png"}
+    assert names <= set(BAND_FIGURES)
+    zoomed = 0
+    for name, fig in BAND_FIGURES.items():
+        assert fig["clipped"] == [], name
+        for (x0, x1), label in zip(fig["xlim"], fig["xlabel"], strict=True):
+            if label.startswith("Re f") and name != "fig5_delta_theta.png":
+                assert (x0, x1) == pytest.approx((-(hi + m), hi + m), rel=1e-9), name
+            elif label.startswith("Re f") or "f0" in label.split():
+                assert lo - m - 1e-9 <= x0 < lo and hi < x1 <= hi + m + 1e-9, (name, label)
+            else:
+                continue
+            zoomed += 1
+    # Fig. 1: 2 planes, Figs. 2-5: 1 each, Fig. 6: one panel per level, truth: panel (c)
+    assert zoomed == 2 + 4 + len(XI) + 1
+
+
 def test_proportional_band_recovers_xi_and_omega0_to_rounding(packing_dir, band, tmp_path):
     """B = K: |ω| = ω0 for every underdamped root (Eq. 9), ξ̂ = ξ and ω0 exact."""
     lo, hi = (repr(x / KHZ) for x in band)
@@ -269,6 +311,10 @@ def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, t
     (["--method", "arnoldi", "--band", "1", "2", "--poles-noise", "0.01"], "--poles-noise"),
     (["--method", "arnoldi", "--band", "1", "2", "--window-roots", "1"], "--window-roots"),
     (["--spheres", str(AUTO_DENSE_MAX_SPHERES + 1)], "--band LO HI"),
+    (["--im-floor", "-1"], "--im-floor is only used by --method arnoldi"),
+    (["--method", "dense", "--im-floor", "-1"], "--im-floor is only used by --method arnoldi"),
+    (["--method", "arnoldi", "--band", "1", "2", "--im-floor", "0.5"],
+     "--im-floor 0.5: must be finite and < 0"),
 ])
 def test_bad_band_options_exit_2_one_line(tmp_path, capsys, args, words):
     rc = validate.main([*args, "--out", str(tmp_path / "o"), "--quiet"])
@@ -290,3 +336,24 @@ def test_band_with_no_modes_exits_2_naming_band(packing_dir, dense, tmp_path, ca
     assert rc == 2 and "--band" in err and "no undamped mode" in err
     assert err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_im_floor_is_passed_to_the_windows_and_recorded(packing_dir, band, runs, tmp_path):
+    """--im-floor -HI (in kHz): every level's windows use Im ω ≥ -HI rad/s, recorded as the
+    user's; the floor is below the default one, so the band's roots are those of the default
+    run (same count per level)."""
+    lo, hi = (repr(b / KHZ) for b in band)
+    out = tmp_path / "floor"
+    floor = -float(hi)
+    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                          "--im-floor", repr(floor), "--xi", *XI, "--n-boot", "0",
+                          "--no-figures", "--quiet", "--out", str(out)]) == 0
+    v = json.loads((out / "validation.json").read_text())
+    assert v["band"]["im_floor_given"] == floor
+    ref = json.loads((runs[1] / "validation.json").read_text())["band"]["levels"]
+    assert len(v["band"]["levels"]) == len(XI)
+    for lev, r in zip(v["band"]["levels"], ref, strict=True):
+        assert lev["im_floor_rad_s"] == pytest.approx(-band[1], rel=1e-12)
+        assert lev["im_floor_rule"] == "user (--im-floor)"
+        assert r["im_floor_rad_s"] >= -band[1] and r["im_floor_rule"] != lev["im_floor_rule"]
+        assert lev["n_roots"] == r["n_roots"] and lev["covered"]
