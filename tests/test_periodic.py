@@ -458,12 +458,17 @@ def test_validate_runs_end_to_end_on_a_periodic_packing(tmp_path, capsys):
     assert simulate_main(["packing", "--container", "periodic", "--spheres", "32",
                           "--pressure", "1e6", "--seed", "1", "--out", str(pk_dir)]) == 0
     out = tmp_path / "v"
-    assert validate_main([str(pk_dir), "--xi", "0.0008", "--n-boot", "0",
+    assert validate_main([str(pk_dir), "--xi", "0.0008", "--n-boot", "0", "--seed", "5",
                           "--trajectories", "0", "--no-figures", "--out", str(out)]) == 0
     capsys.readouterr()
     doc = json.loads((out / "validation.json").read_text())
     assert doc["setup"]["packing"]["container"] == "periodic"
-    assert "periodic cell: no walls, no gravity" in (out / "validation.md").read_text()
+    md = (out / "validation.md").read_text()
+    assert "periodic cell: no walls, no gravity" in md
+    # the loaded packing's own seed (its packing.json), not validate's --seed
+    pk_seed = json.loads((pk_dir / "packing.json").read_text())["seed"]
+    assert pk_seed == 1 and doc["setup"]["packing"]["seed"] == 1 and doc["setup"]["seed"] == 5
+    assert "its seed 1; validate's --seed 5" in md
     pk = Packing.load(pk_dir)
     w = np.linalg.eigvalsh(mass_normalise(stiffness_matrix(pk.contacts, pk.n),
                                           pk.masses).toarray())

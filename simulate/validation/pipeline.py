@@ -360,7 +360,9 @@ def run_validation(params: ValidationParams, out: str | os.PathLike, *, force: b
             packing_dir, packing_src = tmp / "packing", "settled"
         else:
             packing_dir, packing_src = Path(params.packing), "loaded"
+        # the packing's own seed (placement, radii): a loaded packing's is not --seed
         packing_info = {"source": packing_src, "container": container,
+                        "seed": params.seed if loaded is None else int(loaded.params.seed),
                         "path": "packing" if packing_src == "settled" else str(packing_dir),
                         "sha256": {f: file_sha256(packing_dir / f)
                                    for f in ("packing.npz", "packing.json")}}

@@ -277,8 +277,11 @@ def _intro(result: Mapping[str, Any]) -> str:
                if s["damping"] == "eq22" else "proportional, B = K (Eq. 8)")
     cell = (", periodic cell: no walls, no gravity"
             if s["packing"].get("container") == "periodic" else "")
-    return (f"Packing: {s['packing']['n_spheres']} spheres ({s['packing']['source']}, seed "
-            f"{s['seed']}{cell}); damping {damping}; {tr['n_modes']} nonzero undamped modes, f0 = "
+    pk_seed = s["packing"].get("seed", s["seed"])
+    seeds = (f"seed {pk_seed}" if pk_seed == s["seed"]
+             else f"its seed {pk_seed}; validate's --seed {s['seed']}")
+    return (f"Packing: {s['packing']['n_spheres']} spheres ({s['packing']['source']}, {seeds}"
+            f"{cell}); damping {damping}; {tr['n_modes']} nonzero undamped modes, f0 = "
             f"{lo:.3g}–{hi:.3g} kHz; {tr['zero_modes']['count']} near-zero modes left out; "
             f"median |ΔB̃_nn|/ω0² = {tr['dB_nn_over_omega0_sq_median_abs']:.3g}. "
             f"CSVs written in {s['csv_unit']} and read back with `invert.io.read_modes`; "
