@@ -51,6 +51,7 @@ from invert.common.errors import ParameterError
 from invert.common.files import write_text
 from invert.modes import OVERDAMPED, UNDERDAMPED
 from simulate.spectrum.damped_windows import BandSpectrum, band_roots
+from simulate.spectrum.large import check_band
 from simulate.spectrum.matrices import mass_normalise
 from simulate.spectrum.solvers import (
     ZERO_RTOL,
@@ -271,9 +272,8 @@ def band_modes(K: sp.sparray, masses: np.ndarray, band: tuple[float, float], *,
     RuntimeError
         When the modes found in a slice differ from its inertia count.
     """
+    check_band(band)
     lo, hi = (float(b) for b in band)
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
-        raise ParameterError(f"--band {lo:g} {hi:g}: need 0 < LO < HI")
     Kt = mass_normalise(K, masses)
     Bt = None if B is None else mass_normalise(B, masses)
     iso = isolated_dofs(Kt) if Bt is None else isolated_dofs(Kt, Bt)

@@ -45,7 +45,13 @@ from simulate.spectrum.effective_mass import (
     frequency_grid,
     write_csv,
 )
-from simulate.spectrum.large import check_im_floor, choose_method, damping_ratio, write_large
+from simulate.spectrum.large import (
+    check_band,
+    check_im_floor,
+    choose_method,
+    damping_ratio,
+    write_large,
+)
 from simulate.spectrum.matrices import (
     damping_matrix,
     mass_normalise,
@@ -481,8 +487,7 @@ def _check_large_params(params: SpectrumParams, method: str) -> None:
     if params.zero_method == "amg" and not have_pyamg():
         raise ParameterError('--zero-method amg needs the optional pyamg, which is not '
                              'installed: pip install ".[large]" (or use --zero-method lu)')
-    if params.band is not None and not (0 < params.band[0] < params.band[1] < np.inf):
-        raise ParameterError(f"--band {params.band[0]} {params.band[1]}: need 0 < LO < HI")
+    check_band(params.band, params.unit)
 
 
 def _run_large(params: SpectrumParams, arguments: dict, method: str, out: Path, folder: Path,

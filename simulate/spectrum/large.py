@@ -92,6 +92,30 @@ def choose_method(method: str, n_spheres: int, has_xi: bool, has_band: bool, *,
     return method
 
 
+def check_band(band: tuple[float, float] | None, unit: str | None = None) -> None:
+    """Refuse a bad ``--band LO HI`` (the one message of ``simulate spectrum``, ``validate``
+    and :func:`simulate.spectrum.band_truth.band_modes`).
+
+    Parameters
+    ----------
+    band : (float, float) or None
+        LO, HI in ``unit`` (None: no band given, nothing to check).
+    unit : str, optional
+        ``--unit``, named in the message (None: not named).
+
+    Raises
+    ------
+    ParameterError
+        Unless LO and HI are finite and 0 < LO < HI.
+    """
+    if band is None:
+        return
+    lo, hi = (float(b) for b in band)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        where = "" if unit is None else f" (in --unit {unit})"
+        raise ParameterError(f"--band {lo:g} {hi:g}: need 0 < LO < HI{where}")
+
+
 def check_im_floor(im_floor: float | None, method: str, unit: str) -> None:
     """Refuse a bad ``--im-floor`` (the one message of ``simulate spectrum`` and ``validate``).
 

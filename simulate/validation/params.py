@@ -21,7 +21,7 @@ from invert.common.errors import ParameterError
 from invert.common.units import DEFAULT_XI_UNIT, XI_UNITS
 from simulate.limits import check_packing_ranges, check_xi_seconds
 from simulate.model.material import PRESETS
-from simulate.spectrum.large import VALIDATE_METHODS, check_im_floor, choose_method
+from simulate.spectrum.large import VALIDATE_METHODS, check_band, check_im_floor, choose_method
 from simulate.spectrum.solvers import xi_to_seconds
 
 #: The paper's damping levels 2πξ in ms: 0.0008, 0.008, 0.08 (Fig. 6a) and 0.4 (Fig. 5)
@@ -231,14 +231,8 @@ class ValidationParams:
         if self.method not in VALIDATE_METHODS:
             raise ParameterError(f"--method must be one of {VALIDATE_METHODS}, got "
                                  f"{self.method!r}")
-        if self.band is not None:
-            lo, hi = (float(b) for b in self.band)
-            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-                raise ParameterError(f"--band {lo:g} {hi:g}: need 0 < LO < HI (in --unit "
-                                     f"{self.unit})")
-        if self.im_floor is not None and not (math.isfinite(self.im_floor)
-                                              and self.im_floor < 0):
-            check_im_floor(self.im_floor, "arnoldi", self.unit)
+        check_band(self.band, self.unit)
+        check_im_floor(self.im_floor, "arnoldi", self.unit)  # the route is checked later
         for option, value, least in (("--windows", self.windows, 1),
                                      ("--window-roots", self.window_roots, 2)):
             if value < least:
