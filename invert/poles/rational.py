@@ -29,9 +29,15 @@ import warnings
 import numpy as np
 import scipy.linalg as sla
 
+from invert.poles.fractions import combine, flagged_rows, fraction_sums, gram_from_sums
 from invert.poles.model import PoleModel, from_laplace, to_laplace
 
-__all__ = ["initial_poles", "vector_fit", "aaa_poles", "linear_residues", "HAVE_AAA"]
+__all__ = ["initial_poles", "vector_fit", "aaa_poles", "linear_residues", "HAVE_AAA",
+           "FRACTION_SUMS"]
+
+#: ``fast`` vector fitting forms its normal equations from partial-fraction sums in O(m n)
+#: (:mod:`invert.poles.fractions`) instead of the O(m n²) product; False: the product.
+FRACTION_SUMS = True
 
 try:  # scipy >= 1.15
     from scipy.interpolate import AAA as _AAA
@@ -109,6 +115,97 @@ def _normal_lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(x)):
         return _lstsq(a, b)
     return x / norm
+
+
+def _relaxed_normal_solve(x: np.ndarray, wt: np.ndarray, h: np.ndarray, q_real: np.ndarray,
+                          q_pair: np.ndarray, phi: np.ndarray, row: np.ndarray,
+                          rhs: float) -> np.ndarray | None:
+    """The relaxed pole-relocation problem of :func:`vector_fit` by its normal equations, the
+    Gram matrix from partial-fraction sums (:mod:`invert.poles.fractions`), O(m n).
+
+    The columns are [w φ, w, −w h φ, −w h] (real rows [Re; Im]) and the relaxation ``row``;
+    in x (s = −ix) each basis column is a combination of 1/(x − iq) over the poles q and
+    their conjugates, so with the weights c₁ = w², c₂ = w² h*, c₃ = w² |h|² every block of
+    the Gram matrix is Re Σ c φ_i φ_j* or Re Σ c φ_i of those fractions. The diagonal
+    (the column norms) is summed directly; rows whose entries lose more than 4 digits are
+    recomputed from the explicit columns. The right-hand side is 0 but for the
+    relaxation row (``rhs``). Returns None when the Gram matrix is not numerically
+    positive definite (the caller then solves the explicit problem).
+    """
+    nr, npr = q_real.size, q_pair.size
+    nb = phi.shape[1]
+    f = 1j * np.concatenate([q_real, q_pair, np.conj(q_pair)])
+    d = 1.0 / (x[:, None] - f[None, :])
+    # basis columns as fractions 1/(x − f): 1/(s − q) = i/(x − iq)
+    rows = np.zeros((2, nb), int)
+    coef = np.zeros((2, nb), complex)
+    rows[:, :nr] = np.arange(nr)
+    coef[0, :nr] = 1j
+    j = np.arange(npr)
+    rows[0, nr::2] = rows[0, nr + 1::2] = nr + j
+    rows[1, nr::2] = rows[1, nr + 1::2] = nr + npr + j
+    coef[0, nr::2] = coef[1, nr::2] = 1j                      # d1 + d2
+    coef[0, nr + 1::2], coef[1, nr + 1::2] = -1.0, 1.0        # i (d1 − d2)
+    w2 = wt * wt
+    c2 = w2 * np.conj(h)
+    c3 = w2 * (h.real * h.real + h.imag * h.imag)
+    s1, t1 = fraction_sums(w2, d, power=1, poles=f)
+    s3, t3 = fraction_sums(c3, d, power=1, poles=f)
+    s2, t2 = fraction_sums(c2, d, power=1)
+    s2c, _ = fraction_sums(np.conj(c2), d, power=1)        # S of c₂ at f* is conj of this
+    fc = np.conj(f)
+
+    def block(sa, ta, sb, tb):
+        g, e = gram_from_sums(f, sa, ta, fc, sb, tb, 1, 1)
+        return combine(g, e, rows, coef, rows, coef)
+
+    def col(sv):
+        return np.einsum("lj,lj->j", coef, sv[0][rows])
+
+    n = 2 * nb + 2
+    P, one, HP, hc = slice(0, nb), nb, slice(nb + 1, 2 * nb + 1), 2 * nb + 1
+    g = np.zeros((n, n))
+    err = np.zeros((n, n))
+    gpp, epp = block(s1, t1, np.conj(s1), t1)
+    ghh, ehh = block(s3, t3, np.conj(s3), t3)
+    gph, eph = block(s2, t2, np.conj(s2c), t2)
+    g[P, P], err[P, P] = gpp.real, epp
+    g[HP, HP], err[HP, HP] = ghh.real, ehh
+    g[P, HP], err[P, HP] = -gph.real, eph
+    g[P, one] = col(s1).real
+    g[P, hc] = -col(s2).real
+    g[one, HP] = -col(s2c).real
+    g[HP, hc] = col(s3).real
+    g[one, one] = np.sum(w2)
+    g[one, hc] = -np.sum(c2).real
+    g[hc, hc] = np.sum(c3)
+    iu = np.triu_indices(n, 1)
+    g.T[iu] = g[iu]
+    err.T[iu] = err[iu]
+    ap = phi.real * phi.real + phi.imag * phi.imag
+    diag = np.empty(n)
+    diag[P], diag[HP] = w2 @ ap, c3 @ ap
+    diag[one], diag[hc] = g[one, one], g[hc, hc]
+    g += np.outer(row, row)
+    diag += row * row
+    norm = np.sqrt(diag)
+    norm[norm == 0] = 1.0
+    bad = flagged_rows(err, norm, norm)
+    if bad.size:
+        lhs = np.concatenate([wt[:, None] * phi, wt[:, None],
+                              -(wt * h)[:, None] * phi, -(wt * h)[:, None]], axis=1)
+        g[bad, :] = (lhs[:, bad].T @ np.conj(lhs)).real + np.outer(row[bad], row)
+        g[:, bad] = g[bad, :].T
+    np.fill_diagonal(g, diag)
+    g /= np.outer(norm, norm)
+    try:
+        c = sla.cho_factor(g, check_finite=False)
+        sol = sla.cho_solve(c, row / norm * rhs, check_finite=False)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(sol)):
+        return None
+    return sol / norm
 
 
 def _coefficients_to_residues(x: np.ndarray, n_real: int, n_pair: int):
@@ -227,18 +324,21 @@ def vector_fit(omega: np.ndarray, data: np.ndarray, *, weight: np.ndarray | None
         phi = _basis(s, q_real, q_pair)
         nb = phi.shape[1]
         ones = np.ones((k, 1))
-        lhs = np.concatenate([wt[:, None] * phi, wt[:, None] * ones,
-                              -(wt * h)[:, None] * phi, -(wt * h)[:, None]], axis=1)
-        a = _real_stack(lhs)
         # relaxation: Re Σ_k σ(s_k) = k, weighted like the data
         scale = np.linalg.norm(wt * h) / k
         row = np.zeros(2 * nb + 2)
         row[nb + 1:2 * nb + 1] = np.sum(phi, axis=0).real
         row[-1] = k
-        a = np.vstack([a, scale * row])
-        b = np.zeros(a.shape[0])
-        b[-1] = scale * k
-        sol = _normal_lstsq(a, b) if fast else _lstsq(a, b)
+        sol = None
+        if fast and FRACTION_SUMS:
+            sol = _relaxed_normal_solve(x, wt, h, q_real, q_pair, phi, scale * row, scale * k)
+        if sol is None:
+            lhs = np.concatenate([wt[:, None] * phi, wt[:, None] * ones,
+                                  -(wt * h)[:, None] * phi, -(wt * h)[:, None]], axis=1)
+            a = np.vstack([_real_stack(lhs), scale * row])
+            b = np.zeros(a.shape[0])
+            b[-1] = scale * k
+            sol = _normal_lstsq(a, b) if fast else _lstsq(a, b)
         c_sigma, d_sigma = sol[nb + 1:2 * nb + 1], sol[-1]
         if abs(d_sigma) < 1e-8:
             d_sigma = 1e-8 if d_sigma >= 0 else -1e-8

@@ -30,9 +30,16 @@ import lmfit
 import numpy as np
 import scipy.linalg as sla
 
+from invert.poles.fractions import combine, flagged_rows, fraction_sums, gram_from_sums
 from invert.poles.model import PoleModel
 
-__all__ = ["PoleFit", "refine"]
+__all__ = ["PoleFit", "refine", "FRACTION_SUMS"]
+
+#: Form the Gram matrices of the variable projection (AᵀA, AᵀD, DᵀD) from partial-fraction
+#: sums in O(m n) (:mod:`invert.poles.fractions`) instead of O(m n²) products, when the Re and
+#: Im rows have the same weights; False: the direct products everywhere.
+FRACTION_SUMS = True
+_EPS = float(np.finfo(float).eps)
 
 
 @dataclass
@@ -235,11 +242,35 @@ class _VarPro:
     """Variable projection (Golub & Pereyra 1973; Kaufman's Jacobian): the residues and
     M_∞ enter linearly and are solved for at every step, only the poles are iterated."""
 
-    def __init__(self, axis, x, h, wr, wi):
+    def __init__(self, axis, x, h, wr, wi, sums: bool = True):
         self.axis, self.x, self.h = axis, x, h
         self.w = np.concatenate([wr, wi])
         self.hw = np.concatenate([h.real, h.imag]) * self.w
         self._key = None
+        # Gram matrices from partial-fraction sums (invert.poles.fractions) when the Re and
+        # Im rows have the same weights (then Σ w² (Re φ Re ψ + Im φ Im ψ) = Re Σ w² φ ψ*)
+        self.sums = bool(sums) and bool(np.array_equal(wr, wi))
+        self.u = wr * wr
+        n = axis.size
+        pairs = np.nonzero(~axis)[0]
+        pos = _nonlinear_positions(axis)
+        # fractions: 1/(x − p_j) (all poles), then 1/(x + p_j*) (the pairs' partners)
+        self._rows_pair = (pairs, n + np.arange(pairs.size))
+        self._pos_pair, self._pos_axis = pos[pairs], pos[axis]
+        self._axis_idx = np.nonzero(axis)[0]
+        n_cols = int(np.count_nonzero(axis) + 2 * pairs.size)
+        # each column of the basis as (fraction, coefficient) × 2: u = d1 − d2, v = i(d1 + d2)
+        # of a pair, i d1 (and a 0) of an axis pole
+        rows = np.zeros((2, n_cols), int)
+        coef = np.zeros((2, n_cols), complex)
+        r1, r2 = self._rows_pair
+        rows[0, self._pos_pair] = rows[0, self._pos_pair + 1] = r1
+        rows[1, self._pos_pair] = rows[1, self._pos_pair + 1] = r2
+        coef[0, self._pos_pair], coef[1, self._pos_pair] = 1.0, -1.0
+        coef[0, self._pos_pair + 1] = coef[1, self._pos_pair + 1] = 1j
+        rows[:, self._pos_axis] = self._axis_idx
+        coef[0, self._pos_axis] = 1j
+        self._rows, self._ea = rows, coef
 
     def _solve(self, theta):
         key = theta.tobytes()
@@ -250,12 +281,47 @@ class _VarPro:
         a *= self.w[:, None]
         norm = np.sqrt(np.einsum("ij,ij->j", a, a))
         norm[norm == 0] = 1.0
+        sums = self._fraction_sums(p, d1, d2) if self.sums else None
+        g, self._gerr = (None, None) if sums is None else self._gram_basis(sums, a, norm)
         an = a / norm
-        proj = _Projector(an)
+        proj = _Projector(an, g)
         c = proj.coefficients(self.hw) / norm
         resid = a @ c - self.hw
         self._key, self._cache = key, (p, d1, d2, proj, c, resid)
+        self._sums, self._norm = sums, norm
         return self._cache
+
+    def _fraction_sums(self, p, d1, d2):
+        """The fractions' poles, their weighted sums S₁, S₂ and bounds (w_re² weights),
+        and d1², d2² (kept for the derivative columns)."""
+        pr = self._rows_pair[0]
+        d1s, d2s = d1 * d1, d2 * d2
+        s1, t1 = fraction_sums(self.u, d1, d1s, poles=p)
+        s2, t2 = fraction_sums(self.u, d2, d2s, poles=-np.conj(p))
+        f = np.concatenate([p, -np.conj(p[pr])])
+        s = np.concatenate([s1, s2[:, pr]], axis=1)
+        t = np.concatenate([t1, t2[:, pr]], axis=1)
+        return f, s, t, d1s, d2s
+
+    def _gram_basis(self, sums, a, norm):
+        """(A/‖A‖)ᵀ(A/‖A‖) of the weighted real basis from the fraction sums; rows whose
+        partial-fraction entries lose more than 4 digits taken from ``a`` itself."""
+        f, s, t = sums[:3]
+        m11, e11 = gram_from_sums(f, s, t, np.conj(f), np.conj(s), t, 1, 1)
+        gc, ec = combine(m11, e11, self._rows, self._ea, self._rows, self._ea)
+        k = norm.size
+        g = np.empty((k, k))
+        g[:-1, :-1] = gc.real
+        # Re Σ w² φ_i: the M_∞ column
+        g[:-1, -1] = g[-1, :-1] = np.einsum("lj,lj->j", self._ea, s[0][self._rows]).real
+        g[-1, -1] = norm[-1] ** 2
+        err = np.zeros((k, k))
+        err[:-1, :-1] = ec
+        _fix_rows(g, err, a, a, norm, norm, symmetric=True)
+        scale = np.outer(norm, norm)
+        g /= scale
+        np.fill_diagonal(g, 1.0)
+        return g, err / scale
 
     def residual(self, theta):
         return self._solve(theta)[5]
@@ -270,10 +336,15 @@ class _VarPro:
         m = self.x.size
         # ∂/∂Re ω_p = A d1² + A* d2², ∂/∂Im ω_p = i (A d1² − A* d2²) of a pair;
         # ∂/∂γ of an axis pole (i a/(ω + iγ)) = a d1²; real rows [Re; Im], 1 or 2 columns
-        t1 = d1 * d1
-        t1 *= a[None, :]
-        t2 = d2 * d2
-        t2 *= np.conj(a)[None, :]
+        if self._sums is not None:
+            d1s, d2s = self._sums[3:5]
+            t1 = d1s * a[None, :]
+            t2 = d2s * np.conj(a)[None, :]
+        else:
+            t1 = d1 * d1
+            t1 *= a[None, :]
+            t2 = d2 * d2
+            t2 *= np.conj(a)[None, :]
         s_ = t1 + t2
         t1 -= t2                                  # i × this is ∂/∂Im ω_p
         n_cols = int(np.count_nonzero(ax) + 2 * np.count_nonzero(~ax))
@@ -296,28 +367,71 @@ class _VarPro:
             return D - self._solve(theta)[3].a @ self._xcache
         return D - self._solve(theta)[3].project(D)
 
+    def _derivative_coefficients(self, res):
+        """Coefficients of the derivative columns on the fractions 1/(x − f)²: A d1² + A* d2²
+        and i(A d1² − A* d2²) per pair, a d1² per axis pole (the layout of the basis)."""
+        ed = np.zeros(self._ea.shape, complex)
+        pos = self._pos_pair
+        ap = res[self._rows_pair[0]]
+        ed[0, pos], ed[1, pos] = ap, np.conj(ap)
+        ed[0, pos + 1], ed[1, pos + 1] = 1j * ap, -1j * np.conj(ap)
+        ed[0, self._pos_axis] = res[self._axis_idx].imag
+        return ed
+
     def gram(self, theta):
         """CᵀC for C = [f, J] (residual and Kaufman Jacobian), without forming J: with D the
         weighted derivative columns and P the projector on the basis, fᵀJ = fᵀD and
-        JᵀJ = DᵀD − (AᵀD)ᵀ(AᵀA)⁻¹(AᵀD) (one m × n product fewer than J itself). None when
-        the projector is the QR one or the subtraction loses more than ~1e-6 of a
-        diagonal element (the estimate ε κ(AᵀA) ‖D_j‖²/(JᵀJ)_jj); the test needs only
-        the diagonals, so DᵀD is formed only when it passes, and X = (AᵀA)⁻¹AᵀD is kept
-        for :meth:`jacobian` at the same θ (the fall-back then costs no second AᵀD)."""
-        _, _, _, proj, _, f = self._solve(theta)
+        JᵀJ = DᵀD − (AᵀD)ᵀ(AᵀA)⁻¹(AᵀD) (one m × n product fewer than J itself; AᵀD and DᵀD
+        from the fraction sums when they are used). None when the projector is the QR one
+        or the subtraction may lose more than 10⁻⁴ of a diagonal element: with
+        X = (AᵀA)⁻¹AᵀD (columns of unit norm in A), the rounding of the Cholesky solve and
+        of the products and the error bounds E of the sums' entries change the diagonal
+        by at most ε (n ‖X_j‖₁² + 2 √(2m) ‖D_j‖ ‖X_j‖₁) + |X_j|ᵀ E_AA |X_j| + 2 |X_j|ᵀ E_AD,j
+        (first order). The test needs only the diagonals, so DᵀD is formed only when it
+        passes, and X is kept for :meth:`jacobian` at the same θ (the fall-back then costs
+        no second AᵀD)."""
+        _, _, _, proj, c, f = self._solve(theta)
         if proj.c is None:
             return None
         D = self._derivatives(theta)
-        b = proj.a.T @ D
+        dd_diag = np.einsum("ij,ij->j", D, D)
+        dnorm = np.sqrt(dd_diag)
+        sums = self._sums
+        if sums is not None:
+            # AᵀD from the fraction sums (rows losing > 4 digits directly)
+            fr, s, t = sums[:3]
+            ed = self._derivative_coefficients(_residues_from_linear(c, self.axis)[0])
+            m12, e12 = gram_from_sums(fr, s, t, np.conj(fr), np.conj(s), t, 1, 2)
+            gc, ec = combine(m12, e12, self._rows, self._ea, self._rows, ed)
+            b = np.empty((gc.shape[0] + 1, gc.shape[1]))
+            err = np.zeros(b.shape)
+            b[:-1], err[:-1] = gc.real, ec
+            b[-1] = np.einsum("lj,lj->j", ed, s[1][self._rows]).real  # Re Σ w² ψ_j (M_∞)
+            b /= self._norm[:, None]
+            err /= self._norm[:, None]
+            _fix_rows(b, err, proj.a, D, np.ones(b.shape[0]), dnorm, symmetric=False)
+        else:
+            b = proj.a.T @ D
         x = sla.cho_solve(proj.c, b, check_finite=False)
         self._xkey, self._xcache = theta.tobytes(), x
-        dd_diag = np.einsum("ij,ij->j", D, D)
         diag = dd_diag - np.einsum("ij,ij->j", b, x)
-        dr = np.abs(np.diag(proj.c[0]))
-        kappa = (dr.max() / dr.min()) ** 2
-        if np.any(diag <= 0) or np.any(2.2e-16 * kappa * dd_diag > 1e-4 * diag):
+        ax = np.abs(x)
+        x1 = ax.sum(axis=0)
+        lost = _EPS * (x.shape[0] * x1 * x1 + 2.0 * np.sqrt(D.shape[0]) * dnorm * x1)
+        if sums is not None:
+            lost += np.einsum("ij,ij->j", ax, self._gerr @ ax) + 2.0 * np.einsum(
+                "ij,ij->j", ax, err)
+        if np.any(diag <= 0) or np.any(lost > 1e-4 * diag):
             return None
-        jj = D.T @ D - b.T @ x
+        if sums is not None:
+            m22, e22 = gram_from_sums(fr, s, t, np.conj(fr), np.conj(s), t, 2, 2)
+            gc, ec = combine(m22, e22, self._rows, ed, self._rows, ed)
+            dtd = gc.real
+            _fix_rows(dtd, ec, D, D, dnorm, dnorm, symmetric=True)
+            np.fill_diagonal(dtd, dd_diag)
+        else:
+            dtd = D.T @ D
+        jj = dtd - b.T @ x
         fd = f @ D
         g = np.empty((D.shape[1] + 1, D.shape[1] + 1))
         g[0, 0] = f @ f
@@ -355,6 +469,22 @@ class _Reduced:
             r = _r_factor(np.column_stack([self.vp.residual(theta), self.vp.jacobian(theta)]))
         sgn = np.where(np.diag(r) < 0, -1.0, 1.0)
         return (r * sgn[:, None])[:, 1:]
+
+
+def _fix_rows(g: np.ndarray, err: np.ndarray, ar: np.ndarray, ac: np.ndarray,
+              scale_r: np.ndarray, scale_c: np.ndarray, symmetric: bool) -> int:
+    """Recompute in place, as ``ar[:, rows]ᵀ ac``, the rows of a Gram matrix from fraction
+    sums whose error bound ``err`` exceeds 10⁴ ε × ``scale_r`` ⊗ ``scale_c`` (and the same
+    columns when ``symmetric``), their bounds set to 0 (a direct product's rounding is
+    counted apart); returns how many rows."""
+    rows = flagged_rows(err, scale_r, scale_c)
+    if rows.size:
+        g[rows, :] = ar[:, rows].T @ ac
+        err[rows, :] = 0.0
+        if symmetric:
+            g[:, rows] = g[rows, :].T
+            err[:, rows] = 0.0
+    return int(rows.size)
 
 
 def _r_from_gram(g: np.ndarray) -> np.ndarray | None:
@@ -411,10 +541,11 @@ class _Projector:
     step of iterative refinement (the corrected semi-normal equations, Björck 1987). When
     aᵀa is numerically singular (condition above ~1e13) the QR is used instead."""
 
-    def __init__(self, a: np.ndarray):
+    def __init__(self, a: np.ndarray, g: np.ndarray | None = None):
         self.a = a
         self.q = None
-        g = a.T @ a
+        if g is None:
+            g = a.T @ a
         try:
             self.c = sla.cho_factor(g, lower=False, check_finite=False)
             dg = np.abs(np.diag(self.c[0]))
@@ -485,7 +616,7 @@ def refine(model: PoleModel, omega: np.ndarray, data: np.ndarray, *,
     wr, wi = 1.0 / sr, 1.0 / si
     axis = model.axis.copy()
     lay = _Layout(model)
-    vp = _VarPro(axis, x, h, wr, wi)
+    vp = _VarPro(axis, x, h, wr, wi, sums=FRACTION_SUMS)
     params = lmfit.Parameters()
     names = []
     for j, (p, ax) in enumerate(zip(model.poles / w_ref, axis, strict=True)):
