@@ -39,8 +39,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LOST_DIGITS", "fraction_sums", "gram_from_sums", "direct_gram", "fraction_gram",
-           "combine", "flagged_rows"]
+__all__ = ["LOST_DIGITS", "fraction_sums", "sum_bounds", "gram_from_sums", "direct_gram",
+           "fraction_gram", "combine", "flagged_rows"]
 
 _EPS = float(np.finfo(float).eps)
 #: Digits an entry may lose against the direct sum before it is summed directly.
@@ -78,22 +78,49 @@ def fraction_sums(c: np.ndarray, d: np.ndarray, d2: np.ndarray | None = None,
     ca = np.abs(c)
     s1 = _matvec(c, d)
     if poles is not None and np.isrealobj(c) and np.all(c >= 0):
-        # Im 1/(x − a) = Im a |1/(x − a)|², so Σ c |d|² = Im S₁/Im a without a pass over d
-        # (directly for the poles within 10⁻⁸ of the real axis)
-        t2 = np.empty(s1.shape)
-        ok = np.abs(poles.imag) > 1e-8 * np.abs(poles)
-        t2[ok] = s1.imag[ok] / poles.imag[ok]
-        if not ok.all():
-            dk = d[:, ~ok]
-            t2[~ok] = ca @ (dk.real * dk.real + dk.imag * dk.imag)
+        t1, t2 = sum_bounds(s1, np.sum(ca), poles, d, ca)
     else:
         t2 = ca @ (d.real * d.real + d.imag * d.imag)
-    t1 = np.sqrt(np.sum(ca) * t2)
+        t1 = np.sqrt(np.sum(ca) * t2)
     if power == 1:
         return s1[None, :], t1[None, :]
     if d2 is None:
         d2 = d * d
     return np.stack([s1, _matvec(c, d2)]), np.stack([t1, t2])
+
+
+def sum_bounds(s_abs: np.ndarray, abs_total: float, poles: np.ndarray, d: np.ndarray,
+               c_abs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds t of :func:`fraction_sums` from S₁ of the weights' moduli.
+
+    Im 1/(x − a) = Im a |1/(x − a)|², so Σ |c| |d|² = Im S_|c|/Im a without a pass over d
+    (summed directly for the poles within 10⁻⁸ of the real axis), and Σ |c||d| ≤
+    √(Σ|c| Σ|c||d|²).
+
+    Parameters
+    ----------
+    s_abs : array of complex, shape (n,)
+        Σ_k |c_k| d_kr.
+    abs_total : float
+        Σ_k |c_k|.
+    poles : array of complex, shape (n,)
+        The a_r.
+    d : array of complex, shape (m, n)
+        1/(x_k − a_r) (read only for poles near the real axis).
+    c_abs : array of float, shape (m,)
+        |c_k|.
+
+    Returns
+    -------
+    t1, t2 : ndarray of float, shape (n,)
+    """
+    t2 = np.empty(s_abs.shape)
+    ok = np.abs(poles.imag) > 1e-8 * np.abs(poles)
+    t2[ok] = s_abs.imag[ok] / poles.imag[ok]
+    if not ok.all():
+        dk = d[:, ~ok]
+        t2[~ok] = c_abs @ (dk.real * dk.real + dk.imag * dk.imag)
+    return np.sqrt(abs_total * t2), t2
 
 
 def _matvec(c: np.ndarray, d: np.ndarray) -> np.ndarray:

@@ -29,15 +29,18 @@ import warnings
 import numpy as np
 import scipy.linalg as sla
 
-from invert.poles.fractions import combine, flagged_rows, fraction_sums, gram_from_sums
+from invert.poles.fractions import combine, flagged_rows, gram_from_sums, sum_bounds
 from invert.poles.model import PoleModel, from_laplace, to_laplace
 
 __all__ = ["initial_poles", "vector_fit", "aaa_poles", "linear_residues", "HAVE_AAA",
-           "FRACTION_SUMS"]
+           "FRACTION_SUMS", "SEMINORMAL_RESIDUES"]
 
 #: ``fast`` vector fitting forms its normal equations from partial-fraction sums in O(m n)
 #: (:mod:`invert.poles.fractions`) instead of the O(m n²) product; False: the product.
 FRACTION_SUMS = True
+#: :func:`linear_residues` by the corrected semi-normal equations (QR when ill-conditioned);
+#: False: QR always.
+SEMINORMAL_RESIDUES = True
 
 try:  # scipy >= 1.15
     from scipy.interpolate import AAA as _AAA
@@ -117,26 +120,14 @@ def _normal_lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x / norm
 
 
-def _relaxed_normal_solve(x: np.ndarray, wt: np.ndarray, h: np.ndarray, q_real: np.ndarray,
-                          q_pair: np.ndarray, phi: np.ndarray, row: np.ndarray,
-                          rhs: float) -> np.ndarray | None:
-    """The relaxed pole-relocation problem of :func:`vector_fit` by its normal equations, the
-    Gram matrix from partial-fraction sums (:mod:`invert.poles.fractions`), O(m n).
-
-    The columns are [w φ, w, −w h φ, −w h] (real rows [Re; Im]) and the relaxation ``row``;
-    in x (s = −ix) each basis column is a combination of 1/(x − iq) over the poles q and
-    their conjugates, so with the weights c₁ = w², c₂ = w² h*, c₃ = w² |h|² every block of
-    the Gram matrix is Re Σ c φ_i φ_j* or Re Σ c φ_i of those fractions. The diagonal
-    (the column norms) is summed directly; rows whose entries lose more than 4 digits are
-    recomputed from the explicit columns. The right-hand side is 0 but for the
-    relaxation row (``rhs``). Returns None when the Gram matrix is not numerically
-    positive definite (the caller then solves the explicit problem).
-    """
+def _fraction_basis(x: np.ndarray, q_real: np.ndarray, q_pair: np.ndarray):
+    """:func:`_basis` at s = −ix written through the fractions 1/(x − f), f = iq over the real
+    poles, the pair poles and their conjugates (1/(s − q) = i/(x − iq)): the basis, the
+    fractions' poles and values, and each column as (fraction, coefficient) × 2."""
     nr, npr = q_real.size, q_pair.size
-    nb = phi.shape[1]
     f = 1j * np.concatenate([q_real, q_pair, np.conj(q_pair)])
     d = 1.0 / (x[:, None] - f[None, :])
-    # basis columns as fractions 1/(x − f): 1/(s − q) = i/(x − iq)
+    nb = nr + 2 * npr
     rows = np.zeros((2, nb), int)
     coef = np.zeros((2, nb), complex)
     rows[:, :nr] = np.arange(nr)
@@ -146,13 +137,45 @@ def _relaxed_normal_solve(x: np.ndarray, wt: np.ndarray, h: np.ndarray, q_real: 
     rows[1, nr::2] = rows[1, nr + 1::2] = nr + npr + j
     coef[0, nr::2] = coef[1, nr::2] = 1j                      # d1 + d2
     coef[0, nr + 1::2], coef[1, nr + 1::2] = -1.0, 1.0        # i (d1 − d2)
+    phi = np.empty((x.size, nb), complex)
+    phi[:, :nr] = 1j * d[:, :nr]
+    d1, d2 = d[:, nr:nr + npr], d[:, nr + npr:]
+    phi[:, nr::2] = 1j * (d1 + d2)
+    phi[:, nr + 1::2] = d2 - d1
+    return phi, f, d, rows, coef
+
+
+def _relaxed_normal_solve(x: np.ndarray, wt: np.ndarray, h: np.ndarray, phi: np.ndarray,
+                          f: np.ndarray, d: np.ndarray, rows: np.ndarray, coef: np.ndarray,
+                          row: np.ndarray, rhs: float) -> np.ndarray | None:
+    """The relaxed pole-relocation problem of :func:`vector_fit` by its normal equations, the
+    Gram matrix from partial-fraction sums (:mod:`invert.poles.fractions`), O(m n).
+
+    The columns are [w φ, w, −w h φ, −w h] (real rows [Re; Im]) and the relaxation ``row``;
+    in x (s = −ix) each basis column is a combination of fractions 1/(x − f)
+    (:func:`_fraction_basis`: ``phi``, ``f``, ``d``, ``rows``, ``coef``), so with the
+    weights c₁ = w², c₂ = w² h*, c₃ = w² |h|² every block of the Gram matrix is
+    Re Σ c φ_i φ_j* or Re Σ c φ_i. The diagonal (the column norms) is summed directly;
+    rows whose entries lose more than 4 digits are recomputed from the explicit columns.
+    The right-hand side is 0 but for the relaxation row (``rhs``). Returns None when the
+    Gram matrix is not numerically positive definite (the caller then solves the
+    explicit problem).
+    """
+    nb = phi.shape[1]
     w2 = wt * wt
     c2 = w2 * np.conj(h)
+    ac2 = np.abs(c2)
     c3 = w2 * (h.real * h.real + h.imag * h.imag)
-    s1, t1 = fraction_sums(w2, d, power=1, poles=f)
-    s3, t3 = fraction_sums(c3, d, power=1, poles=f)
-    s2, t2 = fraction_sums(c2, d, power=1)
-    s2c, _ = fraction_sums(np.conj(c2), d, power=1)        # S of c₂ at f* is conj of this
+    # the five weighted sums Σ c/(x − f) in one product over the fractions
+    m, nf = d.shape
+    wts = np.stack([w2, c3, c2.real, c2.imag, ac2])
+    sums = (wts @ d.view(float).reshape(m, 2 * nf)).view(complex)
+    s1, s3 = sums[0:1], sums[1:2]
+    s2 = (sums[2] + 1j * sums[3])[None, :]
+    s2c = (sums[2] - 1j * sums[3])[None, :]               # S of c₂* (c₂ at f* is its conj)
+    t1 = np.stack(sum_bounds(sums[0], float(np.sum(w2)), f, d, w2))
+    t3 = np.stack(sum_bounds(sums[1], float(np.sum(c3)), f, d, c3))
+    t2 = np.stack(sum_bounds(sums[4], float(np.sum(ac2)), f, d, ac2))
     fc = np.conj(f)
 
     def block(sa, ta, sb, tb):
@@ -208,6 +231,29 @@ def _relaxed_normal_solve(x: np.ndarray, wt: np.ndarray, h: np.ndarray, q_real: 
     return sol / norm
 
 
+def _seminormal_lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least squares by the corrected semi-normal equations (Björck 1987): a Cholesky factor
+    of the Gram matrix of the unit columns, the solution corrected by one step of
+    iterative refinement on the residual — close to QR's accuracy at a fraction of its
+    cost while the Gram matrix's condition stays below ~10¹³ (its factor's diagonal
+    spanning more than 3 × 10⁻⁷, the criterion of the refinement's projector); else QR."""
+    norm = np.linalg.norm(a, axis=0)
+    norm[norm == 0] = 1.0
+    an = a / norm
+    try:
+        c = sla.cho_factor(an.T @ an, check_finite=False)
+        dg = np.abs(np.diag(c[0]))
+        if not np.all(np.isfinite(dg)) or dg.min() < 3e-7 * dg.max():
+            raise np.linalg.LinAlgError("ill-conditioned")
+        x = sla.cho_solve(c, an.T @ b, check_finite=False)
+        x = x + sla.cho_solve(c, an.T @ (b - an @ x), check_finite=False)
+    except np.linalg.LinAlgError:
+        return _lstsq(a, b)
+    if not np.all(np.isfinite(x)):
+        return _lstsq(a, b)
+    return x / norm
+
+
 def _coefficients_to_residues(x: np.ndarray, n_real: int, n_pair: int):
     r_real = x[:n_real]
     c = x[n_real:n_real + 2 * n_pair]
@@ -239,7 +285,8 @@ def _relocate(q_real, q_pair, c_sigma, d_sigma):
 
 def linear_residues(omega: np.ndarray, data: np.ndarray, weight: np.ndarray,
                     poles: np.ndarray, *, constant: bool = True) -> tuple[PoleModel, float]:
-    """Residues and M_∞ for fixed poles by weighted linear least squares.
+    """Residues and M_∞ for fixed poles by weighted linear least squares (the corrected
+    semi-normal equations, QR when they are ill-conditioned: ``SEMINORMAL_RESIDUES``).
 
     Parameters
     ----------
@@ -270,7 +317,7 @@ def linear_residues(omega: np.ndarray, data: np.ndarray, weight: np.ndarray,
         phi = np.concatenate([phi, np.ones((s.size, 1))], axis=1)
     a = _real_stack(w[:, None] * phi)
     b = _real_stack(w * data)
-    x = _lstsq(a, b)
+    x = _seminormal_lstsq(a, b) if SEMINORMAL_RESIDUES else _lstsq(a, b)
     r_real, r_pair = _coefficients_to_residues(x, q_real.size, q_pair.size)
     model = from_laplace(q_real, r_real, q_pair, r_pair, x[-1] if constant else 0.0)
     rss = float(np.sum((a @ x - b) ** 2))
@@ -301,7 +348,8 @@ def vector_fit(omega: np.ndarray, data: np.ndarray, *, weight: np.ndarray | None
     fast : bool
         Solve the pole-relocation problems by the normal equations (about 4x
         faster, condition number squared; for the order scan, whose poles the
-        refinement polishes); the final residues always by QR.
+        refinement polishes), with the Gram matrix from partial-fraction sums
+        (``FRACTION_SUMS``); the final residues by :func:`linear_residues`.
 
     Returns
     -------
@@ -321,7 +369,11 @@ def vector_fit(omega: np.ndarray, data: np.ndarray, *, weight: np.ndarray | None
     k = s.size
     it = 0
     for it in range(1, int(n_iter) + 1):  # noqa: B007 - reported below
-        phi = _basis(s, q_real, q_pair)
+        sums = fast and FRACTION_SUMS
+        if sums:
+            phi, fr, dfr, rows, coef = _fraction_basis(x, q_real, q_pair)
+        else:
+            phi = _basis(s, q_real, q_pair)
         nb = phi.shape[1]
         ones = np.ones((k, 1))
         # relaxation: Re Σ_k σ(s_k) = k, weighted like the data
@@ -330,8 +382,9 @@ def vector_fit(omega: np.ndarray, data: np.ndarray, *, weight: np.ndarray | None
         row[nb + 1:2 * nb + 1] = np.sum(phi, axis=0).real
         row[-1] = k
         sol = None
-        if fast and FRACTION_SUMS:
-            sol = _relaxed_normal_solve(x, wt, h, q_real, q_pair, phi, scale * row, scale * k)
+        if sums:
+            sol = _relaxed_normal_solve(x, wt, h, phi, fr, dfr, rows, coef, scale * row,
+                                        scale * k)
         if sol is None:
             lhs = np.concatenate([wt[:, None] * phi, wt[:, None] * ones,
                                   -(wt * h)[:, None] * phi, -(wt * h)[:, None]], axis=1)
