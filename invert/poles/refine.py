@@ -176,14 +176,19 @@ def _real_basis(p: np.ndarray, axis: np.ndarray, x: np.ndarray):
     d2 = 1.0 / (x[:, None] + np.conj(p)[None, :])
     n_lin = int(np.count_nonzero(axis) + 2 * np.count_nonzero(~axis))
     a = np.empty((2 * m, n_lin + 1))
-    dm, dp = d1 - d2, d1 + d2
     if axis.any():
+        dm, dp = d1 - d2, d1 + d2
         # u, v of a pair: [Re; Im] of d1 − d2 and of i(d1 + d2); a of an axis pole: of i d1
         _fill_columns(a, axis, dm.real, dm.imag, -dp.imag, dp.real,
                       -d1.imag[:, axis], d1.real[:, axis])
     else:
-        a[:m, 0:-1:2], a[m:, 0:-1:2] = dm.real, dm.imag
-        a[:m, 1:-1:2], a[m:, 1:-1:2] = -dp.imag, dp.real
+        # the same numbers written straight into the columns (no temporaries)
+        np.subtract(d1.real, d2.real, out=a[:m, 0:-1:2])
+        np.subtract(d1.imag, d2.imag, out=a[m:, 0:-1:2])
+        vr = a[:m, 1:-1:2]
+        np.add(d1.imag, d2.imag, out=vr)
+        np.negative(vr, out=vr)
+        np.add(d1.real, d2.real, out=a[m:, 1:-1:2])
     a[:m, -1], a[m:, -1] = 1.0, 0.0
     return a, d1, d2
 
@@ -283,10 +288,11 @@ class _VarPro:
         norm[norm == 0] = 1.0
         sums = self._fraction_sums(p, d1, d2) if self.sums else None
         g, self._gerr = (None, None) if sums is None else self._gram_basis(sums, a, norm)
-        an = a / norm
-        proj = _Projector(an, g)
-        c = proj.coefficients(self.hw) / norm
-        resid = a @ c - self.hw
+        a /= norm                                   # unit columns, in place
+        proj = _Projector(a, g)
+        cn = proj.coefficients(self.hw)
+        c = cn / norm
+        resid = a @ cn - self.hw
         self._key, self._cache = key, (p, d1, d2, proj, c, resid)
         self._sums, self._norm = sums, norm
         return self._cache
