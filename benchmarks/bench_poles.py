@@ -135,6 +135,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=1, metavar="R",
                     help="run each method R times per level; median times and their range")
+    ap.add_argument("--perturb", type=float, default=0.0, metavar="EPS",
+                    help="multiply each noisy spectrum by (1 + EPS N(0, 1)) (e.g. 1e-15: how "
+                         "far rounding alone moves the results)")
+    ap.add_argument("--perturb-seed", type=int, default=1, metavar="S",
+                    help="seed of the --perturb factors (one draw, the same at every level)")
     ap.add_argument("--cache", metavar="NPZ",
                     help="keep the clean spectrum and the truth in this file (read it when "
                          "it exists: the same --packing/--xi-2pi-ms/--fmin/--fmax/--n-freq)")
@@ -173,6 +178,9 @@ def main() -> None:
     for eps in (float(x) for x in a.noise.split(",")):
         s = eps * np.abs(clean) / np.sqrt(2)
         data = clean + s * (rng.normal(size=w.size) + 1j * rng.normal(size=w.size))
+        if a.perturb:
+            data = data * (1 + a.perturb * np.random.default_rng(a.perturb_seed).normal(
+                size=w.size))
         times: dict[str, list] = {}
         peers: dict[str, tuple] = {}
         for _ in range(a.repeat):

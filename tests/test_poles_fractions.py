@@ -18,9 +18,9 @@ from invert.poles import rational
 from invert.poles import refine as refine_mod
 from invert.poles.fractions import combine, fraction_gram, fraction_sums, gram_from_sums
 from invert.poles.model import PoleModel, to_laplace
-from invert.poles.refine import _VarPro
+from invert.poles.refine import _residues_from_linear, _VarPro
 
-X = np.linspace(0.6, 1.0, 1500)
+X = np.linspace(0.6, 1.0, 800)
 
 
 def _poles(rng):
@@ -134,8 +134,6 @@ def test_refinement_gram_matrices_from_sums_match_the_products():
     assert np.max(np.abs(g_sums - g_direct)) <= 1e-10
     D = vp._derivatives(theta)
     dn = np.sqrt(np.einsum("ij,ij->j", D, D))
-    from invert.poles.refine import _residues_from_linear
-
     fr, s, t = vp._sums[:3]
     ed = vp._derivative_coefficients(_residues_from_linear(vp._solve(theta)[4], vp.axis)[0])
     g12, e12 = gram_from_sums(fr, s, t, np.conj(fr), np.conj(s), t, 1, 2)

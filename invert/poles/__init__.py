@@ -8,6 +8,7 @@ reader), :mod:`~invert.poles.model` (the pole–residue model),
 :mod:`~invert.poles.rational` (vector fitting, AAA), :mod:`~invert.poles.cleanup`
 (spurious poles), :mod:`~invert.poles.order` (information criterion,
 stabilisation chart), :mod:`~invert.poles.refine` (lmfit and covariance),
+:mod:`~invert.poles.fractions` (Gram matrices of partial fractions in O(m n)),
 :mod:`~invert.poles.extract` (the pipeline), :mod:`~invert.poles.report`,
 :mod:`~invert.poles.figures`, :mod:`~invert.poles.cli`.
 """

@@ -14,6 +14,12 @@ and Im ω_p, their 2 × 2 covariance (the error ellipses), 1σ of Re A_p, Im A_p
 and of the modal mass m_p = −2 Re(A_p/ω_p) (pair) or a_p/γ_p (axis) by
 first-order propagation.
 
+With the same weights on the real and imaginary rows (σ of Re M̃ = σ of Im M̃), the
+Gram matrices of the basis and of the derivative columns (AᵀA, AᵀD, DᵀD) come from
+partial-fraction sums in O(m n) (:mod:`invert.poles.fractions`; ``FRACTION_SUMS``)
+instead of O(m n²) products, the entries that would lose more than four digits summed
+directly.
+
 MINPACK is handed the problem reduced to n + 1 rows (n = pole parameters; the
 2 × frequencies rows of residual and Jacobian rotated onto the span of [f, J],
 ``_Reduced``): the same Levenberg–Marquardt iterates, without MINPACK's unblocked QR
