@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.image import imread
 
 from invert.figures import clipped_texts
 from simulate.cli.main import main as simulate_main
@@ -217,6 +218,8 @@ def test_cli_writes_a_periodic_packing_that_spectrum_reads(tmp_path, capsys):
     (["--container", "periodic", "--spheres", "8"], "--spheres: must be between 16"),
     (["--small-fraction", "0.3"], "--small-fraction: only with --container periodic"),
     (["--cell-aspect", "1", "1", "2"], "--cell-aspect: only with --container periodic"),
+    (["--view-axis", "x"], "--view-axis: only with --container periodic"),
+    (["--container", "periodic", "--view-axis", "w"], "--view-axis: invalid choice"),
     (["--container", "periodic", "--small-fraction", "1.2"],
      "--small-fraction: must be between 0 and 1"),
     (["--container", "periodic", "--small-fraction", "nan"], "--small-fraction: must be finite"),
@@ -390,6 +393,48 @@ def test_periodic_figures_keep_their_texts_inside(which, request, tmp_path):
     written = periodic_figures(pk, tmp_path)
     assert [p.name for p in written] == ["cell_view.png", "structure.png"]
     assert all(p.stat().st_size > 10_000 for p in written)
+
+
+@pytest.mark.parametrize("axis, plane", [("x", (1, 2)), ("y", (0, 2)), ("z", (0, 1))])
+def test_cell_view_projects_along_the_chosen_axis(elongated, axis, plane):
+    """Every drawn sphere sits at its own wrapped coordinates of the plane normal to the axis,
+    the frame is the cell's side lengths there, and the axes are named; a cell thin along the
+    axis (x of the 1 : 1.5 : 2 cell) is drawn whole."""
+    pk = elongated
+    lengths = np.asarray(pk.cell.lengths, float)
+    wrapped = np.mod(pk.positions, lengths)
+    fig = cell_view_figure(pk, axis)
+    ax = fig.axes[0]
+    h, v = plane
+    assert ax.get_xlabel() == f"{'xyz'[h]} (m)" and ax.get_ylabel() == f"{'xyz'[v]} (m)"
+    np.testing.assert_allclose(ax.get_xlim(), (0, lengths[h]), rtol=1e-12)
+    np.testing.assert_allclose(ax.get_ylim(), (0, lengths[v]), rtol=1e-12)
+    assert f"seen along {axis}" in ax.get_title()
+    spheres = ax.collections[0]                 # the first collection: the spheres' discs
+    centres = np.array([0.5 * (p.vertices.min(axis=0) + p.vertices.max(axis=0))
+                        for p in spheres.get_paths()])
+    radii = np.array([0.5 * np.ptp(p.vertices[:, 0]) for p in spheres.get_paths()])
+    dist = np.linalg.norm(centres[:, None, :] - wrapped[None, :, [h, v]], axis=2)
+    who = dist.argmin(axis=1)
+    assert dist.min(axis=1).max() < 1e-9 * lengths.max()
+    np.testing.assert_allclose(radii, pk.radii[who], rtol=1e-6)
+    assert np.unique(who).size == who.size
+    if axis == "x":
+        assert "whole cell" in ax.get_title() and who.size == pk.n
+    else:
+        assert who.size < pk.n                  # a slab through the middle
+    assert clipped_texts(fig) == []
+    plt.close(fig)
+
+
+def test_cli_view_axis_draws_the_cell_along_it(tmp_path, capsys):
+    out = tmp_path / "pk"
+    assert simulate_main(["packing", "--container", "periodic", "--spheres", "32",
+                          "--pressure", "1e7", "--seed", "2", "--view-axis", "y",
+                          "--cell-aspect", "1", "1", "2", "--out", str(out), "--quiet"]) == 0
+    png = imread(out / "cell_view.png")
+    # the x-z plane of a 1 : 1 : 2 cell is taller than wide (the default x-y view is not)
+    assert png.shape[0] > png.shape[1]
 
 
 # --- simulate spectrum on a periodic packing of a few hundred spheres ------------------------

@@ -7,8 +7,8 @@ writes ``packing.npz``, ``packing.json``, ``side_view.png`` and
 With ``--container periodic``: a periodic cell (a cube unless ``--cell-aspect``)
 without walls or gravity, compressed to ``--pressure`` by
 :func:`simulate.packing.compress.compress` (docs/jamming.md); ``packing.npz``,
-``packing.json``, ``cell_view.png`` (the contact network) and ``structure.png``
-(g(r), P(z)).
+``packing.json``, ``cell_view.png`` (the contact network, seen along ``--view-axis``,
+default z) and ``structure.png`` (g(r), P(z)).
 """
 
 from __future__ import annotations
@@ -75,6 +75,9 @@ def get_parser() -> argparse.ArgumentParser:
                    help="periodic only: proportions of the cell lengths L_x:L_y:L_z (default"
                         " 1 1 1, a cube; the volume is set by the compression; longest at"
                         f" most {MAX_CELL_ASPECT_RATIO:g} x the shortest)")
+    p.add_argument("--view-axis", default=None, choices=["x", "y", "z"],
+                   help="periodic only: the axis cell_view.png looks along (default z; the"
+                        " plane is y-z seen along x, x-z along y, x-y along z)")
     p.add_argument("--spheres", type=int, default=314,
                    help=f"number of spheres N, 1 to {MAX_SPHERES} (default 314)")
     p.add_argument("--material", default="glass", choices=sorted(PRESETS),
@@ -123,6 +126,8 @@ _WALLS_ONLY = (("--width", "width"), ("--length", "length"), ("--height", "heigh
                ("--relaxation", "relaxation"))
 _PERIODIC_ONLY = (("--pressure", "pressure"), ("--size-ratio", "size_ratio"),
                   ("--small-fraction", "small_fraction"), ("--cell-aspect", "cell_aspect"))
+#: options of the periodic kind's figures (not parameters of the packing)
+_PERIODIC_FIGURE_ONLY = (("--view-axis", "view_axis"),)
 
 
 def params_from_args(args: argparse.Namespace) -> PackingParams | CompressionParams:
@@ -134,7 +139,8 @@ def params_from_args(args: argparse.Namespace) -> PackingParams | CompressionPar
     """
     periodic = getattr(args, "container", "walls") == "periodic"
     other = _WALLS_ONLY if periodic else _PERIODIC_ONLY
-    for option, attr in other:
+    figure_only = () if periodic else _PERIODIC_FIGURE_ONLY
+    for option, attr in other + figure_only:
         if getattr(args, attr, None) is not None:
             kind = "walls" if periodic else "periodic"
             raise ParameterError(f"{option}: only with --container {kind}")
@@ -184,7 +190,7 @@ def run(args: argparse.Namespace) -> Packing:
     def build(tmp: Path) -> None:
         packing.write_files(tmp)
         if periodic:
-            periodic_figures(packing, tmp)
+            periodic_figures(packing, tmp, view_axis=getattr(args, "view_axis", None) or "z")
             return
         side_view(packing, tmp / "side_view.png")
         profile_figure(packing, tmp / "profiles.png")

@@ -1,8 +1,10 @@
 """Figures of a periodic compressed packing: the cell with its contact network, g(r) and P(z).
 
-``cell_view.png``: the spheres and the contact network projected along z
-(the whole cell when it is less than twice :data:`SLAB_DIAMETERS` large
-diameters deep, else a slab that thick through the middle of the cell), each
+``cell_view.png``: the spheres and the contact network projected along one axis
+of the cell (z by default; ``simulate packing --view-axis x|y|z``; the plane's axes
+are (y, z) seen along x, (x, z) along y, (x, y) along z) — the whole cell when it
+is less than twice :data:`SLAB_DIAMETERS` large diameters deep along that axis,
+else a slab that thick through the middle of the cell — each
 contact a segment along its minimum-image branch vector drawn from both ends
 (so a contact through a face shows on both sides), its width and colour the
 contact force over the mean; rattlers outlined in red.
@@ -38,6 +40,9 @@ from simulate.packing.structure import (  # noqa: E402
 
 #: thickness of the slab drawn of a deeper cell, in large-sphere diameters
 SLAB_DIAMETERS = 2.0
+#: the projection axes of :func:`cell_view_figure` and, per axis, the plane's (horizontal,
+#: vertical) axes
+VIEW_AXES = {"x": (1, 2), "y": (0, 2), "z": (0, 1)}
 #: the largest g(r) drawn (the contact peaks, near-delta functions, go beyond; the legend
 #: gives their heights)
 G_CLIP = 6.0
@@ -59,33 +64,45 @@ def _title(packing: Packing) -> str:
             f" {counts['rattlers']} rattlers")
 
 
-def cell_view_figure(packing: Packing) -> plt.Figure:
-    """The cell projected along z with its contact network (module docstring).
+def cell_view_figure(packing: Packing, axis: str = "z") -> plt.Figure:
+    """The cell projected along ``axis`` with its contact network (module docstring).
 
     Parameters
     ----------
     packing : Packing
         A periodic packing (``packing.cell`` set).
+    axis : {"x", "y", "z"}
+        The projection axis (:data:`VIEW_AXES`: the plane's axes).
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValueError
+        For an ``axis`` not in :data:`VIEW_AXES`.
     """
+    if axis not in VIEW_AXES:
+        raise ValueError(f"axis must be one of {sorted(VIEW_AXES)}, got {axis!r}")
+    h, v = VIEW_AXES[axis]
+    a = "xyz".index(axis)
     cell = packing.cell
-    lx, ly, lz = (float(v) for v in cell.lengths)
+    lengths = [float(x) for x in cell.lengths]
+    lh, lv, la = lengths[h], lengths[v], lengths[a]
     pos = cell.wrap(packing.positions)
     rad = packing.radii
     c = packing.contacts
     rat = packing.rattlers
     t = SLAB_DIAMETERS * 2.0 * float(rad.max())
-    if lz < 2.0 * t:
-        z0, z1 = 0.0, lz
-        where = "whole cell seen along z"
+    if la < 2.0 * t:
+        z0, z1 = 0.0, la
+        where = f"whole cell seen along {axis}"
     else:
-        z0, z1 = 0.5 * (lz - t), 0.5 * (lz + t)
-        where = (f"slab {z0 * 1e3:.3g} < z < {z1 * 1e3:.3g} mm ({SLAB_DIAMETERS:g} large"
-                 " diameters), seen along z")
-    in_slab = (pos[:, 2] >= z0) & (pos[:, 2] <= z1)
+        z0, z1 = 0.5 * (la - t), 0.5 * (la + t)
+        where = (f"slab {z0 * 1e3:.3g} < {axis} < {z1 * 1e3:.3g} mm ({SLAB_DIAMETERS:g} large"
+                 f" diameters), seen along {axis}")
+    in_slab = (pos[:, a] >= z0) & (pos[:, a] <= z1)
     branch = c.normal * c.distance[:, None]
     fbar = float(c.force.mean()) if len(c) else 1.0
     rel = c.force / fbar
@@ -94,12 +111,12 @@ def cell_view_figure(packing: Packing) -> plt.Figure:
     ends = np.concatenate([pos[c.i] + branch, pos[c.j] - branch])
     weight = np.concatenate([rel, rel])
     keep = np.concatenate([in_slab[c.i], in_slab[c.j]])
-    segments = np.stack([starts[keep][:, :2], ends[keep][:, :2]], axis=1)
+    segments = np.stack([starts[keep][:, [h, v]], ends[keep][:, [h, v]]], axis=1)
     weight = weight[keep]
-    aspect = ly / lx
+    aspect = lv / lh
     fig, ax = plt.subplots(figsize=(7.0, min(10.0, max(4.0, 5.4 * aspect + 1.2))))
     small = rad <= rad.min() * (1 + 1e-9)
-    patches = [Circle((pos[k, 0], pos[k, 1]), rad[k]) for k in np.flatnonzero(in_slab)]
+    patches = [Circle((pos[k, h], pos[k, v]), rad[k]) for k in np.flatnonzero(in_slab)]
     faces = [SMALL if small[k] else LARGE for k in np.flatnonzero(in_slab)]
     ax.add_collection(PatchCollection(patches, facecolors=faces, edgecolors="#888888",
                                       linewidths=0.3, alpha=0.45, zorder=1))
@@ -111,15 +128,15 @@ def cell_view_figure(packing: Packing) -> plt.Figure:
     ax.add_collection(lines)
     r_idx = np.flatnonzero(in_slab & rat)
     if r_idx.size:
-        ax.add_collection(PatchCollection([Circle((pos[k, 0], pos[k, 1]), rad[k])
+        ax.add_collection(PatchCollection([Circle((pos[k, h], pos[k, v]), rad[k])
                                            for k in r_idx], facecolors="none",
                                           edgecolors="#d62728", linewidths=1.2, zorder=3))
-    ax.add_patch(Rectangle((0, 0), lx, ly, fill=False, lw=1.2, color="k", zorder=4))
-    ax.set_xlim(0.0, lx)
-    ax.set_ylim(0.0, ly)
+    ax.add_patch(Rectangle((0, 0), lh, lv, fill=False, lw=1.2, color="k", zorder=4))
+    ax.set_xlim(0.0, lh)
+    ax.set_ylim(0.0, lv)
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    ax.set_xlabel(f"{'xyz'[h]} (m)")
+    ax.set_ylabel(f"{'xyz'[v]} (m)")
     ax.set_title(f"{_title(packing)}\n{where}\nred circles: rattlers; blue, orange: small,"
                  " large spheres", fontsize=8.5)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
@@ -187,7 +204,8 @@ def structure_figure(packing: Packing) -> plt.Figure:
     return fig
 
 
-def periodic_figures(packing: Packing, folder: str | Path) -> list[Path]:
+def periodic_figures(packing: Packing, folder: str | Path, *,
+                     view_axis: str = "z") -> list[Path]:
     """Write ``cell_view.png`` and ``structure.png`` into ``folder``.
 
     Parameters
@@ -196,6 +214,8 @@ def periodic_figures(packing: Packing, folder: str | Path) -> list[Path]:
         A periodic packing.
     folder : path
         Existing folder.
+    view_axis : {"x", "y", "z"}
+        The projection axis of ``cell_view.png`` (:func:`cell_view_figure`).
 
     Returns
     -------
@@ -203,5 +223,5 @@ def periodic_figures(packing: Packing, folder: str | Path) -> list[Path]:
         The files written.
     """
     folder = Path(folder)
-    return [save_figure(cell_view_figure(packing), folder / "cell_view.png"),
+    return [save_figure(cell_view_figure(packing, view_axis), folder / "cell_view.png"),
             save_figure(structure_figure(packing), folder / "structure.png")]

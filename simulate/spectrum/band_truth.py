@@ -461,6 +461,37 @@ def band_warning(xi: float, counts: dict) -> str | None:
               "only the band's roots)")
 
 
+def window_depth(modes: BandModes, Bt: sp.sparray, xi: float,
+                 im_floor: float | None = None) -> float:
+    """How far below the real axis the band's Arnoldi windows look, −Im ω in rad/s.
+
+    Twice the first-order depth ξ B̃_nn / 2 of the band's and guard modes' underdamped
+    roots (which also bounds the overdamped roots of the single-mode equation, depth
+    ≤ ξ B̃_nn), never below the band's own radius hi: min(hi, ξ max B̃_nn); or the
+    user's floor.
+
+    Parameters
+    ----------
+    modes : BandModes
+    Bt : sparse, shape (3N, 3N)
+        Mass-normalised damping B̃ in (rad/s)².
+    xi : float
+        ξ in s.
+    im_floor : float, optional
+        The user's floor (``--im-floor``) in rad/s (< 0): the depth is −im_floor.
+
+    Returns
+    -------
+    float
+        The depth in rad/s (≥ 0; the windows cover Im ω ≥ −depth).
+    """
+    if im_floor is not None:
+        return -float(im_floor)
+    W = np.concatenate([modes.vectors, modes.guard_vectors], axis=1)
+    bnn_max = float(np.max(np.einsum("ij,ij->j", W, Bt @ W), initial=0.0))
+    return min(float(modes.band[1]), float(xi) * bnn_max)
+
+
 def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndarray,
                         xis: np.ndarray, band: tuple[float, float], *, unit: str,
                         quantity: str, n_windows: int, window_roots: int,
@@ -512,16 +543,9 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
     table = truth.table.copy()
     table["mode"] = modes.mode[table["mode"].to_numpy()]
     truth = replace(truth, table=table)
-    # how deep below the real axis the windows look: twice the first-order depth
-    # xi B~_nn / 2 of the band's and guard modes' underdamped roots, which also bounds the
-    # overdamped roots of the single-mode equation (depth <= xi B~_nn), and never below
-    # the band's own radius hi
-    W = np.concatenate([modes.vectors, modes.guard_vectors], axis=1)
-    bnn_max = float(np.max(np.einsum("ij,ij->j", W, Bt @ W), initial=0.0))
     spectra, matches, levels, warns = [], [], [], []
     for xi in xis:
-        depth = (min(float(band[1]), float(xi) * bnn_max) if im_floor is None
-                 else -float(im_floor))
+        depth = window_depth(modes, Bt, float(xi), im_floor)
         bs = band_roots(K, B, masses, float(xi), band, n_windows=n_windows, k=window_roots,
                         damping_ratio=damping_ratio, executor=executor, seed=seed,
                         im_floor=-depth if depth > 0 else None,
@@ -559,4 +583,4 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
 
 
 __all__ = ["GUARD", "MAX_PER_SLICE", "BandModes", "band_counts", "band_modes", "band_warning",
-           "inertia_below", "match_band_roots", "write_band_spectrum"]
+           "inertia_below", "match_band_roots", "window_depth", "write_band_spectrum"]
