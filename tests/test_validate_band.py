@@ -87,7 +87,9 @@ def runs(packing_dir, band, tmp_path_factory):
         """Save as the run does, and keep what the figure tests read back."""
         seen[Path(path).name] = {"xlim": [ax.get_xlim() for ax in fig.axes],
                                  "xlabel": [ax.get_xlabel() for ax in fig.axes],
-                                 "clipped": clipped_texts(fig)}
+                                 "clipped": clipped_texts(fig),
+                                 "legend": [legend_texts(ax) for ax in fig.axes],
+                                 "vlines": [dotted_vlines(ax) for ax in fig.axes]}
         return save_figure(fig, path, *args, **kw)
 
     with pytest.MonkeyPatch.context() as mp:
@@ -100,6 +102,33 @@ def runs(packing_dir, band, tmp_path_factory):
 
 
 BAND_FIGURES: dict[str, dict] = {}     # the band run's figures, as the runs fixture saw them
+
+
+def legend_texts(ax) -> list[str]:
+    """The texts of an axes' legend ([] without one)."""
+    leg = ax.get_legend()
+    return [] if leg is None else [t.get_text() for t in leg.get_texts()]
+
+
+def dotted_vlines(ax) -> list[float]:
+    """x of every dotted vertical line drawn on an axes (axvline: two equal x)."""
+    return [float(ln.get_xdata()[0]) for ln in ax.get_lines()
+            if ln.get_linestyle() == ":" and len(ln.get_xdata()) == 2
+            and ln.get_xdata()[0] == ln.get_xdata()[1]]
+
+
+def check_marks(legend: list[str], vlines: list[float], critical_khz: list[float],
+                lo: float, hi: float) -> None:
+    """Each 2/ξ̂ (kHz) inside the band's frame (± 5 %) is a dotted line at it; each one
+    outside is named in the legend with its value and its side; no line outside the frame."""
+    m = 0.05 * (hi - lo)
+    assert all(lo - m <= x <= hi + m for x in vlines)
+    for f in critical_khz:
+        if lo - m <= f <= hi + m:
+            assert any(abs(x - f) <= 1e-9 * f for x in vlines), (f, vlines)
+        else:
+            side = "above" if f > hi else "below"
+            assert any(f"2/ξ̂ = {f:.4g} kHz, {side} the band" in t for t in legend), (f, legend)
 
 
 def test_band_modes_against_eigh(dense, band):
@@ -231,6 +260,40 @@ def test_band_figures_zoom_every_frequency_axis_to_the_band(runs, band):
             zoomed += 1
     # Fig. 1: 2 planes, Figs. 2-5: 1 each, Fig. 6: one panel per level, truth: panel (c)
     assert zoomed == 2 + 4 + len(XI) + 1
+
+
+def test_band_fig2_says_where_2_over_xi_hat_lies(runs, band):
+    """Fig. 2 of the band run: 2/ξ̂ of every level (from validation.json's recovered ξ)
+    lies far above the band (2πξ ≤ 0.008 ms): no dotted line drawn outside the frame, the
+    legend names each value and says it is above the band."""
+    _, b = runs
+    lo, hi = (x / KHZ for x in band)
+    doc = json.loads((b / "validation.json").read_text())
+    crit = [2.0 / d["xi"]["recovered"] / KHZ for d in doc["datasets"]]
+    assert len(crit) == len(XI) and min(crit) > hi
+    fig2 = BAND_FIGURES["fig2_dos_underdamped.png"]
+    check_marks(fig2["legend"][0], fig2["vlines"][0], crit, lo, hi)
+    assert fig2["vlines"][0] == []
+
+
+def test_band_fig2_marks_inside_and_outside_the_band():
+    """A 2/ξ̂ inside the band is a dotted line at it, one below it a legend entry."""
+    rng = np.random.default_rng(0)
+    lo, hi = 8.0, 18.0                                            # kHz
+    w0 = rng.uniform(lo, hi, 60) * KHZ
+    table = pd.DataFrame({"dataset": np.repeat(["a", "b"], 60),
+                          "class": "underdamped", "omega0": np.concatenate([w0, w0])})
+    inside, below = 12.5 * KHZ, 3.0 * KHZ                         # 2/ξ̂ in rad/s
+    ds = [{"name": "a", "xi": {"true": 2 / inside, "recovered": 2 / inside}},
+          {"name": "b", "xi": {"true": 2 / below, "recovered": 2 / below}}]
+    fig = validation_plots.validation_dos(table, ds, "underdamped", band_khz=(lo, hi))
+    ax = fig.axes[0]
+    check_marks(legend_texts(ax), dotted_vlines(ax), [12.5, 3.0], lo, hi)
+    assert dotted_vlines(ax) == pytest.approx([12.5])
+    assert any("3 kHz, below the band (the band is overdamped" in t for t in legend_texts(ax))
+    # the dense figure (no band) keeps its own marks: both inside its bins, as lines
+    dense = validation_plots.validation_dos(table, ds, "underdamped")
+    assert sorted(dotted_vlines(dense.axes[0])) == pytest.approx([3.0, 12.5])
 
 
 def test_proportional_band_recovers_xi_and_omega0_to_rounding(packing_dir, band, tmp_path):

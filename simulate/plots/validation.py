@@ -37,7 +37,9 @@ What only a validation draws lives here:
 A band validation (``validate --method arnoldi --band LO HI``) draws the same
 figures with every frequency axis zoomed to the band (:func:`zoom_to_band`: f0 axes
 to LO..HI, the complex planes' Re f to ±HI, with a margin of :data:`BAND_MARGIN` of
-the band's width) and a second title line saying what was validated.
+the band's width) and a second title line saying what was validated; Fig. 2's marks of
+2/ξ̂ that fall outside the band are legend entries with their value and side
+(:func:`band_marks`) instead of lines outside the frame.
 
 Units on the axes as the paper: f in kHz, 2πξ in ms, ΔB̃ₙₙ/(2π)² in kHz²
 (the data come in SI: rad/s, s, (rad/s)²). Every function takes plain tables
@@ -227,8 +229,8 @@ _FIG_OF_PART = {"underdamped": "Fig. 2", "overdamped": "Fig. 3", "total": "Fig. 
 
 
 def validation_dos(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], part: str, *,
-                   truth_omega0: np.ndarray | None = None, edges: np.ndarray | None = None
-                   ) -> Figure:
+                   truth_omega0: np.ndarray | None = None, edges: np.ndarray | None = None,
+                   band_khz: tuple[float, float] | None = None) -> Figure:
     """Figs. 2-4 of a validation run (modes per kHz): :func:`invert.figures.dos_part_figure`.
 
     Parameters
@@ -244,6 +246,12 @@ def validation_dos(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], p
         True ω0 in rad/s, drawn as a grey filled histogram.
     edges : ndarray, optional
         Bin edges in kHz (default :func:`dos_edges`).
+    band_khz : (float, float), optional
+        A band validation's band in kHz: the frame is the band (:func:`band_limits`), and
+        Fig. 2's marks of 2/ξ̂ (the critical frequency of B = K, Eq. 9: overdamped above) are
+        drawn as lines only where they fall inside it; each level's mark outside the frame
+        is a legend entry inside it instead, giving 2/ξ̂ in kHz and on which side of the
+        band it lies (:func:`band_marks`).
 
     Returns
     -------
@@ -270,11 +278,64 @@ def validation_dos(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], p
              + (", the truth in grey" if truth_omega0 is not None else ""))
     if outside:
         title += f" ({outside} values outside the frame)"
-    return dos_part_figure(
+    marks = {n: 2.0 / xr for n, _, xr in levels} if part == "underdamped" else None
+    fig = dos_part_figure(
         dos, part, UNITS, norm="density", datasets=[n for n, _, _ in levels], labels=labels,
         truth_omega0=truth_omega0, truth_label="truth (eigenvalues of K̃)",
-        marks={n: 2.0 / xr for n, _, xr in levels} if part == "underdamped" else None,
+        marks=marks if band_khz is None else None,
         marks_label="2/ξ̂ (overdamped above)", title=title)
+    if band_khz is not None and marks:
+        band_marks(fig.axes[0], [(n, marks[n]) for n, _, _ in levels], band_khz)
+    return fig
+
+
+def band_marks(ax: Any, marks: Sequence[tuple[str, float]], band_khz: tuple[float, float]
+               ) -> dict[str, str]:
+    """Fig. 2's 2/ξ̂ marks in a band validation's frame (the band, :func:`band_limits`).
+
+    A mark inside the frame is a dotted vertical line of its level's colour; a mark
+    outside it, which the zoomed frame would not show, becomes a legend entry (an arrow
+    towards its side) saying ``2/ξ̂ = … kHz, above the band (the band is underdamped at
+    ξ̂)`` or ``below the band (… overdamped …)``, so the figure never hides it.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        Fig. 2's panel (kHz on x).
+    marks : sequence of (str, float)
+        (level name, 2/ξ̂ in rad/s), in the levels' colour order.
+    band_khz : (float, float)
+        The band in kHz.
+
+    Returns
+    -------
+    dict
+        Level name -> ``"inside"``, ``"above"`` or ``"below"``.
+    """
+    x0, x1 = band_limits(*band_khz)
+    where: dict[str, str] = {}
+    handles = []
+    for i, (name, x) in enumerate(marks):
+        if not np.isfinite(x):
+            continue
+        f = x / KHZ
+        c = level_color(i)
+        if x0 <= f <= x1:
+            where[name] = "inside"
+            ax.axvline(f, color=c, lw=0.7, ls=":")
+            continue
+        side = "above" if f > x1 else "below"
+        where[name] = side
+        says = "the band is underdamped at ξ̂" if side == "above" else \
+            "the band is overdamped at ξ̂"
+        (h,) = ax.plot([], [], ">" if side == "above" else "<", color=c, ms=5, ls="none",
+                       label=f"2/ξ̂ = {f:.4g} kHz, {side} the band ({says})")
+        handles.append(h)
+    if any(w == "inside" for w in where.values()):
+        ax.plot([], [], ":", color="0.3", lw=0.7, label="2/ξ̂ (overdamped above)")
+    if where:
+        ax.legend(fontsize=7.5, framealpha=0.9)
+    return where
 
 
 # --------------------------------------------------------------------------- Fig. 5
@@ -741,7 +802,7 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
         "fig1_complex_plane.png": validation_complex_plane(table, ds,
                                                            trajectories=trajectories),
         "fig2_dos_underdamped.png": validation_dos(table, ds, "underdamped", edges=edges,
-                                                   truth_omega0=w_true),
+                                                   truth_omega0=w_true, band_khz=band_khz),
         "fig3_dos_overdamped.png": validation_dos(table, ds, "overdamped", edges=edges),
         "fig4_dos_total.png": validation_dos(table, ds, "total", edges=edges,
                                              truth_omega0=w_true),
