@@ -378,6 +378,16 @@ def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, t
     (["--method", "dense", "--im-floor", "-1"], "--im-floor is only used by --method arnoldi"),
     (["--method", "arnoldi", "--band", "1", "2", "--im-floor", "0.5"],
      "--im-floor 0.5: must be finite and < 0"),
+    # an ensemble is dense only: refused before any packing is settled
+    (["--packings", "2", "--method", "arnoldi", "--band", "1", "2"],
+     "--band, --method arnoldi: an ensemble (--packings / --scheduler) validates every mode"),
+    (["--packings", "2", "--band", "1", "2"], "--band: an ensemble"),
+    (["--packings", "2", "--method", "arnoldi", "--band", "1", "2", "--im-floor", "-1"],
+     "--band, --im-floor, --method arnoldi: an ensemble"),
+    (["--scheduler", "tcp://127.0.0.1:1", "--method", "arnoldi", "--band", "1", "2"],
+     "takes one PACKING_DIR"),
+    (["--packings", "2", "--spheres", str(AUTO_DENSE_MAX_SPHERES + 1)],
+     f"> {AUTO_DENSE_MAX_SPHERES} with --method auto (a band validation"),
 ])
 def test_bad_band_options_exit_2_one_line(tmp_path, capsys, args, words):
     rc = validate.main([*args, "--out", str(tmp_path / "o"), "--quiet"])

@@ -21,7 +21,13 @@ from invert.common.errors import ParameterError
 from invert.common.units import DEFAULT_XI_UNIT, XI_UNITS
 from simulate.limits import check_packing_ranges, check_xi_seconds
 from simulate.model.material import PRESETS
-from simulate.spectrum.large import VALIDATE_METHODS, check_band, check_im_floor, choose_method
+from simulate.spectrum.large import (
+    AUTO_DENSE_MAX_SPHERES,
+    VALIDATE_METHODS,
+    check_band,
+    check_im_floor,
+    choose_method,
+)
 from simulate.spectrum.solvers import xi_to_seconds
 
 #: The paper's damping levels 2πξ in ms: 0.0008, 0.008, 0.08 (Fig. 6a) and 0.4 (Fig. 5)
@@ -277,7 +283,10 @@ class ValidationParams:
         Raises
         ------
         ParameterError
-            Naming the first bad one.
+            Naming the first bad one; also for the band options (``--band``,
+            ``--im-floor``, ``--method arnoldi``, or ``auto`` above
+            :data:`simulate.spectrum.large.AUTO_DENSE_MAX_SPHERES` spheres): an
+            ensemble's members are validated by the dense route only.
         """
         for flag, v in (("--packings", self.packings), ("--workers", self.workers)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -286,6 +295,18 @@ class ValidationParams:
             raise ParameterError(f"--packings {self.packings} settles {self.packings} packings "
                 f"of its own: it cannot be combined with PACKING_DIR {self.packing} (use "
                 "--packings 1 to validate one given packing)")
+        band_opts = [name for name, on in (("--band", self.band is not None),
+                                           ("--im-floor", self.im_floor is not None),
+                                           ("--method arnoldi", self.method == "arnoldi"))
+                     if on]
+        if band_opts or (self.method == "auto" and self.spheres > AUTO_DENSE_MAX_SPHERES):
+            what = (", ".join(band_opts) if band_opts else
+                    f"--spheres {self.spheres} > {AUTO_DENSE_MAX_SPHERES} with --method auto "
+                    "(a band validation; --method dense validates every mode)")
+            raise ParameterError(
+                f"{what}: an ensemble (--packings / --scheduler) validates every mode of each "
+                "member by the dense route; a band validation (--method arnoldi --band LO HI) "
+                "takes one PACKING_DIR (run it once per packing)")
         if self.scheduler is not None and self.workers != 1:
             raise ParameterError(f"--workers {self.workers} and --scheduler "
                                  "exclude each other (the scheduler's workers run the members)")
