@@ -39,6 +39,8 @@ from simulate.spectrum.band_truth import (
 from simulate.spectrum.damped_windows import BandSpectrum
 from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES
 from simulate.spectrum.matrices import damping_matrix, mass_normalise, stiffness_matrix
+from simulate.spectrum.solvers import DampedSolver
+from simulate.spectrum.trajectories import trajectories
 
 KHZ = 2e3 * np.pi
 XI = ("0.0008", "0.008")            # 2πξ in ms: every mode underdamped
@@ -260,6 +262,24 @@ def test_band_figures_zoom_every_frequency_axis_to_the_band(runs, band):
             zoomed += 1
     # Fig. 1: 2 planes, Figs. 2-5: 1 each, Fig. 6: one panel per level, truth: panel (c)
     assert zoomed == 2 + 4 + len(XI) + 1
+
+
+def test_band_xi_nc_by_continuation_is_a_coalescence_and_the_dense_value(runs, dense):
+    """The band run follows its Fig. 1 mode from the band's own eigenvector: its ξ_nc is
+    where the dense spectrum gains two overdamped roots, and the dense route's continuation
+    of the same mode (from numpy's eigenvector) gives the same ξ_nc; the report says so."""
+    _, b = runs
+    doc = json.loads((b / "validation.json").read_text())
+    (mode,), (xi_nc,) = doc["trajectories"]["modes"], doc["trajectories"]["xi_nc"]
+    assert doc["band"]["xi_nc"]["continuation"].startswith("the modes followed")
+    solver = DampedSolver.from_matrices(dense["K"], dense["B"], dense["pk"].masses)
+    below = solver.solve(xi_nc * (1 - 1e-4)).counts()["overdamped"]
+    assert solver.solve(xi_nc * (1 + 1e-4)).counts()["overdamped"] == below + 2
+    (ref,) = trajectories(dense["K"], dense["B"], dense["pk"].masses, modes=[mode])
+    assert ref.omega0 == pytest.approx(np.sqrt(dense["w"][mode]), rel=1e-10)
+    assert xi_nc == pytest.approx(ref.xi_nc, rel=1e-6)
+    md = (b / "validation.md").read_text()
+    assert "ξ_nc (critical damping, Eq. 7)" in md and f"modes {mode};" in md
 
 
 def test_band_fig2_says_where_2_over_xi_hat_lies(runs, band):

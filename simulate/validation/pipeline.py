@@ -232,6 +232,11 @@ def _band_entry(doc: dict, truth: pd.DataFrame) -> dict:
                     "against the true omega0 of the band's modes",
         "not_compared": "modes outside the band; the DOS outside the band; roots of the "
                         "band's modes that left it (counted in levels, modes_without_root)",
+        "xi_nc": {"truth_csv": "first order, 2 omega0 / B~_nn, for every band mode (as the "
+                               "dense validation's truth.csv)",
+                  "continuation": "the modes followed for Fig. 1 (--trajectories), from the "
+                                  "band's own eigenvectors (Eq. 7; no diagonalisation): "
+                                  "validation.json trajectories.xi_nc"},
     }
 
 

@@ -313,6 +313,14 @@ def _band_blocks(result: Mapping[str, Any]) -> list[Block]:
             f"{b['first_mode_index']}, {b['n_modes_below_band']} modes below it); the "
             f"eigensolver found {cc['found']}, the inertia count says {cc['inertia_count']} "
             f"({cc['how']}). Compared: {b['compared']}. Not compared: {b['not_compared']}.")
+    if b.get("xi_nc"):
+        tr = result.get("trajectories") or {}
+        followed = (f"modes {', '.join(str(m) for m in tr['modes'])}" if tr.get("modes")
+                    else "none followed in this run")
+        text += (" ξ_nc (critical damping, Eq. 7): truth.csv gives the first-order "
+                 "2ω0/B̃_nn for every band mode, as a dense validation does; the actual ξ_nc "
+                 "by continuation from the band's own eigenvectors for the modes followed "
+                 f"for Fig. 1 (`--trajectories`; {followed}; validation.json trajectories).")
     rows = [[num(2e3 * math.pi * lev["xi"], 4), str(lev["n_roots"]),
              str(lev["modes_without_root"]), str(lev["overdamped_modes_one_root"]),
              str(lev["roots_from_outside"]), _yn(lev["covered"]), str(lev["n_windows"])]
