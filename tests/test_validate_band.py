@@ -279,7 +279,7 @@ def test_band_xi_nc_by_continuation_is_a_coalescence_and_the_dense_value(runs, d
     assert ref.omega0 == pytest.approx(np.sqrt(dense["w"][mode]), rel=1e-10)
     assert xi_nc == pytest.approx(ref.xi_nc, rel=1e-6)
     md = (b / "validation.md").read_text()
-    assert "ξ_nc (critical damping, Eq. 7)" in md and f"modes {mode};" in md
+    assert "ξ_nc (critical damping, Eq. 7)" in md and f"mode {mode};" in md
 
 
 def test_band_fig2_says_where_2_over_xi_hat_lies(runs, band):

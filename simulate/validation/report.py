@@ -315,7 +315,8 @@ def _band_blocks(result: Mapping[str, Any]) -> list[Block]:
             f"({cc['how']}). Compared: {b['compared']}. Not compared: {b['not_compared']}.")
     if b.get("xi_nc"):
         tr = result.get("trajectories") or {}
-        followed = (f"modes {', '.join(str(m) for m in tr['modes'])}" if tr.get("modes")
+        ms = list(tr.get("modes") or [])
+        followed = (f"mode{'s' if len(ms) > 1 else ''} {', '.join(str(m) for m in ms)}" if ms
                     else "none followed in this run")
         text += (" ξ_nc (critical damping, Eq. 7): truth.csv gives the first-order "
                  "2ω0/B̃_nn for every band mode, as a dense validation does; the actual ξ_nc "
