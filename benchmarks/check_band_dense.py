@@ -152,6 +152,23 @@ def main(argv: list[str] | None = None) -> int:
         inside = np.isin(dm, bm.mode)
         bmode = bmatch.mode[ib]
         agree = np.where(inside, bmode == dm, bmode == -1)
+        # the roots whose two maps differ: each map's overlap, and the band root's squared
+        # overlaps with both candidate modes (near 1/2 each: a mixed pair, either is right)
+        pos = {int(m): k for k, m in enumerate(bm.mode)}
+        differ = []
+        for r in np.flatnonzero(~agree)[:20]:
+            x = bs.vectors[:, ib[r]]
+            pair = [int(dm[r]), int(bmode[r])]
+            ov = [float(abs(bm.vectors[:, pos[m]] @ x) ** 2 / np.vdot(x, x).real)
+                  if m in pos else None for m in pair]
+            differ.append({"omega": [float(bs.omega[ib[r]].real), float(bs.omega[ib[r]].imag)],
+                           "dense_mode": pair[0], "band_mode": pair[1],
+                           "dense_overlap": float(dmatch.overlap[d_idx][ia][r]),
+                           "band_overlap": float(bmatch.overlap[ib[r]]),
+                           "band_root_overlap_with_dense_mode": ov[0],
+                           "band_root_overlap_with_band_mode": ov[1],
+                           "omega0_of_the_two_modes": [float(w0[m]) if m >= 0 else None
+                                                       for m in pair]})
         lev = {"two_pi_xi_ms": two_pi_xi_ms, "xi_s": xi, "depth_rad_s": depth,
                "dense_roots_in_band": int(sel.sum()),
                "dense_roots_in_band_below_floor": int(np.sum(sel & ~covered)),
@@ -167,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
                "map_outside": int(np.sum(~inside)),
                "band_covered": bool(bs.covered), "n_windows": len(bs.windows),
                "band_inconsistent": int(bmatch.n_inconsistent),
-               "dense_s": t_dense, "band_s": t_band}
+               "map_differs": differ, "dense_s": t_dense, "band_s": t_band}
         out["levels"].append(lev)
         print(f"2πξ {two_pi_xi_ms:g} ms: dense {sel.sum()} roots in band "
               f"({lev['dense_roots_in_band_below_floor']} below the floor), band {bs.omega.size}, "
