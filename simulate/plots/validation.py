@@ -314,7 +314,6 @@ def band_marks(ax: Any, marks: Sequence[tuple[str, float]], band_khz: tuple[floa
     """
     x0, x1 = band_limits(*band_khz)
     where: dict[str, str] = {}
-    handles = []
     for i, (name, x) in enumerate(marks):
         if not np.isfinite(x):
             continue
@@ -328,9 +327,8 @@ def band_marks(ax: Any, marks: Sequence[tuple[str, float]], band_khz: tuple[floa
         where[name] = side
         says = "the band is underdamped at ξ̂" if side == "above" else \
             "the band is overdamped at ξ̂"
-        (h,) = ax.plot([], [], ">" if side == "above" else "<", color=c, ms=5, ls="none",
-                       label=f"2/ξ̂ = {f:.4g} kHz, {side} the band ({says})")
-        handles.append(h)
+        ax.plot([], [], ">" if side == "above" else "<", color=c, ms=5, ls="none",
+                label=f"2/ξ̂ = {f:.4g} kHz, {side} the band ({says})")
     if any(w == "inside" for w in where.values()):
         ax.plot([], [], ":", color="0.3", lw=0.7, label="2/ξ̂ (overdamped above)")
     if where:
