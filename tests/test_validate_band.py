@@ -39,6 +39,8 @@ from simulate.spectrum.band_truth import (
 from simulate.spectrum.damped_windows import BandSpectrum
 from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES
 from simulate.spectrum.matrices import damping_matrix, mass_normalise, stiffness_matrix
+from simulate.spectrum.solvers import DampedSolver
+from simulate.spectrum.trajectories import trajectories
 
 KHZ = 2e3 * np.pi
 XI = ("0.0008", "0.008")            # 2πξ in ms: every mode underdamped
@@ -87,7 +89,9 @@ def runs(packing_dir, band, tmp_path_factory):
         """Save as the run does, and keep what the figure tests read back."""
         seen[Path(path).name] = {"xlim": [ax.get_xlim() for ax in fig.axes],
                                  "xlabel": [ax.get_xlabel() for ax in fig.axes],
-                                 "clipped": clipped_texts(fig)}
+                                 "clipped": clipped_texts(fig),
+                                 "legend": [legend_texts(ax) for ax in fig.axes],
+                                 "vlines": [dotted_vlines(ax) for ax in fig.axes]}
         return save_figure(fig, path, *args, **kw)
 
     with pytest.MonkeyPatch.context() as mp:
@@ -100,6 +104,33 @@ def runs(packing_dir, band, tmp_path_factory):
 
 
 BAND_FIGURES: dict[str, dict] = {}     # the band run's figures, as the runs fixture saw them
+
+
+def legend_texts(ax) -> list[str]:
+    """The texts of an axes' legend ([] without one)."""
+    leg = ax.get_legend()
+    return [] if leg is None else [t.get_text() for t in leg.get_texts()]
+
+
+def dotted_vlines(ax) -> list[float]:
+    """x of every dotted vertical line drawn on an axes (axvline: two equal x)."""
+    return [float(ln.get_xdata()[0]) for ln in ax.get_lines()
+            if ln.get_linestyle() == ":" and len(ln.get_xdata()) == 2
+            and ln.get_xdata()[0] == ln.get_xdata()[1]]
+
+
+def check_marks(legend: list[str], vlines: list[float], critical_khz: list[float],
+                lo: float, hi: float) -> None:
+    """Each 2/ξ̂ (kHz) inside the band's frame (± 5 %) is a dotted line at it; each one
+    outside is named in the legend with its value and its side; no line outside the frame."""
+    m = 0.05 * (hi - lo)
+    assert all(lo - m <= x <= hi + m for x in vlines)
+    for f in critical_khz:
+        if lo - m <= f <= hi + m:
+            assert any(abs(x - f) <= 1e-9 * f for x in vlines), (f, vlines)
+        else:
+            side = "above" if f > hi else "below"
+            assert any(f"2/ξ̂ = {f:.4g} kHz, {side} the band" in t for t in legend), (f, legend)
 
 
 def test_band_modes_against_eigh(dense, band):
@@ -233,6 +264,58 @@ def test_band_figures_zoom_every_frequency_axis_to_the_band(runs, band):
     assert zoomed == 2 + 4 + len(XI) + 1
 
 
+def test_band_xi_nc_by_continuation_is_a_coalescence_and_the_dense_value(runs, dense):
+    """The band run follows its Fig. 1 mode from the band's own eigenvector: its ξ_nc is
+    where the dense spectrum gains two overdamped roots, and the dense route's continuation
+    of the same mode (from numpy's eigenvector) gives the same ξ_nc; the report says so."""
+    _, b = runs
+    doc = json.loads((b / "validation.json").read_text())
+    (mode,), (xi_nc,) = doc["trajectories"]["modes"], doc["trajectories"]["xi_nc"]
+    assert doc["band"]["xi_nc"]["continuation"].startswith("the modes followed")
+    solver = DampedSolver.from_matrices(dense["K"], dense["B"], dense["pk"].masses)
+    below = solver.solve(xi_nc * (1 - 1e-4)).counts()["overdamped"]
+    assert solver.solve(xi_nc * (1 + 1e-4)).counts()["overdamped"] == below + 2
+    (ref,) = trajectories(dense["K"], dense["B"], dense["pk"].masses, modes=[mode])
+    assert ref.omega0 == pytest.approx(np.sqrt(dense["w"][mode]), rel=1e-10)
+    assert xi_nc == pytest.approx(ref.xi_nc, rel=1e-6)
+    md = (b / "validation.md").read_text()
+    assert "ξ_nc (critical damping, Eq. 7)" in md and f"mode {mode};" in md
+
+
+def test_band_fig2_says_where_2_over_xi_hat_lies(runs, band):
+    """Fig. 2 of the band run: 2/ξ̂ of every level (from validation.json's recovered ξ)
+    lies far above the band (2πξ ≤ 0.008 ms): no dotted line drawn outside the frame, the
+    legend names each value and says it is above the band."""
+    _, b = runs
+    lo, hi = (x / KHZ for x in band)
+    doc = json.loads((b / "validation.json").read_text())
+    crit = [2.0 / d["xi"]["recovered"] / KHZ for d in doc["datasets"]]
+    assert len(crit) == len(XI) and min(crit) > hi
+    fig2 = BAND_FIGURES["fig2_dos_underdamped.png"]
+    check_marks(fig2["legend"][0], fig2["vlines"][0], crit, lo, hi)
+    assert fig2["vlines"][0] == []
+
+
+def test_band_fig2_marks_inside_and_outside_the_band():
+    """A 2/ξ̂ inside the band is a dotted line at it, one below it a legend entry."""
+    rng = np.random.default_rng(0)
+    lo, hi = 8.0, 18.0                                            # kHz
+    w0 = rng.uniform(lo, hi, 60) * KHZ
+    table = pd.DataFrame({"dataset": np.repeat(["a", "b"], 60),
+                          "class": "underdamped", "omega0": np.concatenate([w0, w0])})
+    inside, below = 12.5 * KHZ, 3.0 * KHZ                         # 2/ξ̂ in rad/s
+    ds = [{"name": "a", "xi": {"true": 2 / inside, "recovered": 2 / inside}},
+          {"name": "b", "xi": {"true": 2 / below, "recovered": 2 / below}}]
+    fig = validation_plots.validation_dos(table, ds, "underdamped", band_khz=(lo, hi))
+    ax = fig.axes[0]
+    check_marks(legend_texts(ax), dotted_vlines(ax), [12.5, 3.0], lo, hi)
+    assert dotted_vlines(ax) == pytest.approx([12.5])
+    assert any("3 kHz, below the band (the band is overdamped" in t for t in legend_texts(ax))
+    # the dense figure (no band) keeps its own marks: both inside its bins, as lines
+    dense = validation_plots.validation_dos(table, ds, "underdamped")
+    assert sorted(dotted_vlines(dense.axes[0])) == pytest.approx([3.0, 12.5])
+
+
 def test_proportional_band_recovers_xi_and_omega0_to_rounding(packing_dir, band, tmp_path):
     """B = K: |ω| = ω0 for every underdamped root (Eq. 9), ξ̂ = ξ and ω0 exact."""
     lo, hi = (repr(x / KHZ) for x in band)
@@ -315,6 +398,16 @@ def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, t
     (["--method", "dense", "--im-floor", "-1"], "--im-floor is only used by --method arnoldi"),
     (["--method", "arnoldi", "--band", "1", "2", "--im-floor", "0.5"],
      "--im-floor 0.5: must be finite and < 0"),
+    # an ensemble is dense only: refused before any packing is settled
+    (["--packings", "2", "--method", "arnoldi", "--band", "1", "2"],
+     "--band, --method arnoldi: an ensemble (--packings / --scheduler) validates every mode"),
+    (["--packings", "2", "--band", "1", "2"], "--band: an ensemble"),
+    (["--packings", "2", "--method", "arnoldi", "--band", "1", "2", "--im-floor", "-1"],
+     "--band, --im-floor, --method arnoldi: an ensemble"),
+    (["--scheduler", "tcp://127.0.0.1:1", "--method", "arnoldi", "--band", "1", "2"],
+     "takes one PACKING_DIR"),
+    (["--packings", "2", "--spheres", str(AUTO_DENSE_MAX_SPHERES + 1)],
+     f"> {AUTO_DENSE_MAX_SPHERES} with --method auto (a band validation"),
 ])
 def test_bad_band_options_exit_2_one_line(tmp_path, capsys, args, words):
     rc = validate.main([*args, "--out", str(tmp_path / "o"), "--quiet"])
