@@ -25,6 +25,7 @@ Usage::
     python benchmarks/bench_settle.py --sizes 314 1000 --seeds 1 2 --before /tmp/settle-before
     python benchmarks/bench_settle.py --sizes 314 1000 3000 10000 --json out.json
     python benchmarks/bench_settle.py --sizes 1000 3000 --fire-tols 1e-2 1e-4   # side by side
+    python benchmarks/bench_settle.py --sizes 1000 --before /tmp/settle-before --numba
 """
 
 from __future__ import annotations
@@ -123,10 +124,14 @@ def _worker(n: int, seed: int, tol: float, out: Path, fire_tol: float | None = N
 
 
 def run_one(tree: Path, n: int, seed: int, tol: float, timeout: float, workdir: Path,
-            fire_tol: float | None = None) -> dict:
-    """Settle in a fresh subprocess importing ``simulate`` from ``tree``; its record."""
-    out = workdir / f"{tree.name}_{n}_{seed}_{fire_tol}.json"
-    env = dict(os.environ, PYTHONPATH=str(tree))
+            fire_tol: float | None = None, kernel: str = "numpy") -> dict:
+    """Settle in a fresh subprocess importing ``simulate`` from ``tree``; its record.
+
+    ``kernel`` is passed as $GRANULAR_DOS_KERNEL (the force kernel of trees that have a
+    choice; older trees ignore it).
+    """
+    out = workdir / f"{tree.name}_{n}_{seed}_{fire_tol}_{kernel}.json"
+    env = dict(os.environ, PYTHONPATH=str(tree), GRANULAR_DOS_KERNEL=kernel)
     try:
         proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--_worker",
                                str(n), str(seed), repr(tol), str(out), repr(fire_tol)],
@@ -191,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fire-tols", type=float, nargs="+", default=None,
                     help="FIRE level tolerances (m g) to compare side by side, each a version"
                          " (default: PackingParams' fire_tol only)")
+    ap.add_argument("--numba", action="store_true",
+                    help="also settle with this tree's numba force kernel (pip install"
+                         " '.[fast]'), as the version 'numba'")
     ap.add_argument("--_worker", nargs=5, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args._worker:
@@ -202,10 +210,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--fire-tols: every tolerance must be a finite number > 0")
     base = [("after", AFTER)]
     if args.before is not None:
-        if not (args.before / "simulate" / "settle.py").exists():
+        if not (args.before / "simulate" / "packing" / "settle.py").exists():
             ap.error(f"--before {args.before}: no simulate/packing/settle.py there")
         base.insert(0, ("before", args.before.resolve()))
     # a version is a (tree, FIRE tolerance) pair; without --fire-tols the trees' defaults
+    if args.numba:
+        base.append(("numba", AFTER))
     trees = [(label if args.fire_tols is None else f"{label}@{ft:g}", tree, ft)
              for label, tree in base for ft in (args.fire_tols or [None])]
     print(f"# settle to {args.tol:g} m g; load average {os.getloadavg()[0]:.1f} on"
@@ -218,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         for n in args.sizes:
             for seed in args.seeds:
                 for label, tree, ftol in trees:
-                    r = run_one(tree, n, seed, args.tol, args.timeout, Path(tmp), ftol)
+                    kernel = "numba" if label.startswith("numba") else "numpy"
+                    r = run_one(tree, n, seed, args.tol, args.timeout, Path(tmp), ftol, kernel)
                     r["version"] = label
                     records.append(r)
                     print(_row(label, r), flush=True)

@@ -23,6 +23,7 @@ Two evaluation paths share the neighbour list:
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,7 @@ from scipy.spatial import cKDTree
 
 from simulate.model.contacts import FLOOR, WALL_HI, WALL_LO, Contacts
 from simulate.model.hertz import hertz_energy, hertz_force, hertz_stiffness
+from simulate.packing import kernel_numba
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,7 @@ class NeighbourList:
         self.i = np.zeros(0, dtype=np.intp)
         self.j = np.zeros(0, dtype=np.intp)
         self._anchor: np.ndarray | None = None
+        self._moved = self._moved2 = np.zeros(0)
 
     def build(self, positions: np.ndarray) -> None:
         """Rebuild the list around ``positions`` (N, 3) in m."""
@@ -118,6 +121,8 @@ class NeighbourList:
             lo = hi = np.zeros(0, dtype=np.intp)
         self.i, self.j = lo.astype(np.intp), hi.astype(np.intp)
         self._anchor = np.array(positions, dtype=float)
+        self._moved = np.empty_like(self._anchor)
+        self._moved2 = np.empty(len(self._anchor))
         self.builds += 1
 
     def update(self, positions: np.ndarray) -> bool:
@@ -125,11 +130,44 @@ class NeighbourList:
         if self._anchor is None:
             self.build(positions)
             return True
-        moved = positions - self._anchor
-        if np.einsum("ij,ij->i", moved, moved).max() > (0.5 * self.skin) ** 2:
+        moved = self._moved
+        if moved.shape != positions.shape:
+            moved = self._moved = np.empty_like(self._anchor)
+        np.subtract(positions, self._anchor, out=moved)
+        if row_sq_norms(moved, out=self._moved2).max() > (0.5 * self.skin) ** 2:
             self.build(positions)
             return True
         return False
+
+
+def row_sq_norms(a: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """|a_i|² of every row of an (M, 3) array, bit for bit as ``np.einsum("ij,ij->i", a, a)``.
+
+    numpy's einsum sums a row of three squares as (a₀² + a₂²) + a₁² (its SIMD
+    loop pairs the columns 0 and 2); the same order here, without einsum's per-row
+    overhead (≈ 4 × faster for 3 × 10⁴ rows), keeps every force, residual and
+    neighbour-list decision identical to the einsum versions, hence the packing a
+    seed gives (tests/test_settle.py checks the bits against einsum).
+
+    Parameters
+    ----------
+    a : ndarray, shape (M, 3)
+        Vectors (any unit u).
+    out : ndarray, shape (M,), optional
+        Where to write the result.
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        Squared norms in u².
+    """
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    out = np.multiply(a0, a0, out=out)
+    t = a2 * a2
+    out += t
+    np.multiply(a1, a1, out=t)
+    out += t
+    return out
 
 
 def _pair_separation(pos: np.ndarray, i: np.ndarray, j: np.ndarray, length: float) -> np.ndarray:
@@ -423,14 +461,58 @@ def hessian(state: ContactState, n: int, prestress: bool = True) -> sp.csr_matri
     return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
 
 
+#: environment variable that picks the force kernel of :class:`DynamicsKernel` by default
+KERNEL_ENV = "GRANULAR_DOS_KERNEL"
+#: the kernels: numpy (default, always there) and numba (``pip install "granular-dos[fast]"``)
+KERNELS = ("numpy", "numba")
+
+
+def kernel_backend(backend: str | None = None) -> str:
+    """The force kernel to use: ``backend`` if given, else $GRANULAR_DOS_KERNEL, else numpy.
+
+    Parameters
+    ----------
+    backend : {"numpy", "numba"}, optional
+        An explicit choice.
+
+    Returns
+    -------
+    str
+        ``"numpy"`` or ``"numba"``.
+
+    Raises
+    ------
+    ValueError
+        On a name that is not a kernel (naming the environment variable if it came from it).
+    """
+    if backend is None:
+        value = os.environ.get(KERNEL_ENV, "").strip().lower()
+        if value and value not in KERNELS:
+            raise ValueError(f"{KERNEL_ENV}={value!r}: expected one of {', '.join(KERNELS)}")
+        return value or "numpy"
+    if backend not in KERNELS:
+        raise ValueError(f"kernel {backend!r}: expected one of {', '.join(KERNELS)}")
+    return backend
+
+
 class DynamicsKernel:
     """Net forces for MD and FIRE, vectorised over the whole Verlet list (plain float64).
 
-    Keeps the sparse incidence matrix A (N × P, −1 at the first sphere of a list
-    pair, +1 at the second) so that separations are Aᵀx and pair forces are
-    scattered back with one sparse product; non-touching list pairs give zero
-    force. Optionally adds a normal dashpot 2ζ√(m* k) (approach speed) to every
-    contact, sphere-wall contacts included (deposition).
+    The separations x_j − x_i of the list pairs are gathered column by column
+    into a (3, P) array (struct of arrays: every later operation runs on
+    contiguous rows), the pair forces are scattered back with one
+    :func:`numpy.bincount` over the flattened (N, 3) force, and every temporary
+    of the per-step work is allocated once per rebuild. Non-touching list pairs
+    give zero force. Optionally adds a normal dashpot 2ζ√(m* k) (approach
+    speed) to every contact, sphere-wall contacts included (deposition).
+
+    The forces are bit for bit those of the earlier formulation with a sparse
+    incidence matrix (tests/test_settle.py keeps it as the reference): the
+    separations are the same subtractions, the squared distances are summed in
+    einsum's order (:func:`row_sq_norms`), and the scatter adds every sphere's
+    pair forces in the order the sparse product did (the pairs where the sphere
+    is the second, then those where it is the first, each in list order), so a
+    seed gives the same packing as before.
 
     Per-step work is kept to the minimum between two rebuilds of the Verlet list
     (no sphere moves more than skin/2 in between): the periodic image of every
@@ -448,34 +530,46 @@ class DynamicsKernel:
         Factor on the contact moduli.
     zeta : float, optional
         Damping ratio of the contact dashpot (0: none).
+    backend : {"numpy", "numba"}, optional
+        The pair loop: numpy (default, or $GRANULAR_DOS_KERNEL) or the compiled
+        loop of :mod:`simulate.packing.kernel_numba` (optional dependency numba;
+        the same forces bit for bit, several times faster).
     """
 
     def __init__(self, grains: Grains, skin: float, e_scale: float = 1.0,
-                 zeta: float = 0.0) -> None:
+                 zeta: float = 0.0, backend: str | None = None) -> None:
         self.grains = grains
         self.nl = NeighbourList(grains, skin)
         self.e_scale = float(e_scale)
         self.zeta = float(zeta)
+        self.backend = kernel_backend(backend)
+        self._jit = kernel_numba.compiled() if self.backend == "numba" else None
         r = grains.radii
         self._cw_all = (4.0 / 3.0) * e_scale * grains.e_wall * np.sqrt(r)
         self._fixed_image = grains.length >= 4.0 * float(r.max()) + 3.0 * self.nl.skin
 
     def _rebuild(self, x: np.ndarray) -> None:
         g, nl = self.grains, self.nl
-        p = nl.i.size
-        cols = np.concatenate([np.arange(p), np.arange(p)])
-        rows = np.concatenate([nl.i, nl.j])
-        vals = np.concatenate([-np.ones(p), np.ones(p)])
-        self.a = sp.csr_matrix((vals, (rows, cols)), shape=(g.n, p))
-        self.at = self.a.T.tocsr()
+        i, j = nl.i, nl.j
+        p = i.size
         r = g.radii
-        self._s = r[nl.i] + r[nl.j]
-        rs = r[nl.i] * r[nl.j] / self._s
+        self._s = r[i] + r[j]
+        rs = r[i] * r[j] / self._s
         self._cp = (4.0 / 3.0) * self.e_scale * g.e_pair * np.sqrt(rs)
-        mi, mj = g.masses[nl.i], g.masses[nl.j]
+        mi, mj = g.masses[i], g.masses[j]
         self._ms = mi * mj / (mi + mj)
         # periodic image of each pair, fixed until the next rebuild
-        self._shift = g.length * np.rint((x[nl.j, 1] - x[nl.i, 1]) / g.length)
+        self._shift = g.length * np.rint((x[j, 1] - x[i, 1]) / g.length)
+        self._d = np.empty((3, p))
+        self._t = np.empty(p)
+        if self._jit is None:
+            # scatter: force component c of sphere n is element 3n + c of the flattened net
+            # force; the pairs where n is second (+F n̂) come first, then those where it is
+            # first (−F n̂), each in list order: the sparse product's order of summation
+            self._scatter = np.concatenate([3 * j, 3 * j + 1, 3 * j + 2,
+                                            3 * i, 3 * i + 1, 3 * i + 2])
+            self._dv = np.empty((3, p)) if self.zeta > 0 else None
+            self._w = np.empty(6 * p)
         # wall candidates: a sphere farther than R + skin/2 cannot reach a wall before the
         # next rebuild; R + skin leaves a margin
         reach = r + self.nl.skin
@@ -502,30 +596,11 @@ class DynamicsKernel:
         rebuilt = self.nl.update(x)
         if rebuilt:
             self._rebuild(x)
-        d = self.at @ x
-        if self._fixed_image:
-            d[:, 1] -= self._shift
-        else:
-            d[:, 1] -= g.length * np.rint(d[:, 1] / g.length)
-        r = np.sqrt(np.einsum("ij,ij->i", d, d))
-        dl = self._s - r
-        np.maximum(dl, 0.0, out=dl)
-        sq = np.sqrt(dl)
         damped = v is not None and self.zeta > 0
-        if damped:
-            # dashpot 2ζ√(m* k), k = 1.5 c √δ, on the approach speed −(Δv·d)/r
-            w = np.einsum("ij,ij->i", self.at @ v, d)
-            w /= r
-            f = self._cp * dl * sq
-            f -= (2.0 * self.zeta) * np.sqrt(self._ms * 1.5 * self._cp * sq) * w
-            np.maximum(f, 0.0, out=f)
-            f /= r
+        if self._jit is not None:
+            net = self._jit_pairs(x, v if damped else None)
         else:
-            f = self._cp * sq
-            f *= dl
-            f /= r
-        d *= f[:, None]
-        net = self.a @ d
+            net = self._numpy_pairs(x, v if damped else None)
         net[:, 2] -= g.weights
         for idx, axis, sign, lo_side, rad, cw, cd in self._walls:
             if idx.size == 0:
@@ -540,6 +615,71 @@ class DynamicsKernel:
                 fw = np.where(dw > 0, np.maximum(fw, 0.0), 0.0)
             net[idx, axis] += sign * fw
         return net, rebuilt
+
+    def _numpy_pairs(self, x: np.ndarray, v: np.ndarray | None) -> np.ndarray:
+        """Σ of the pair forces on every sphere, (N, 3) in N (numpy, see the class notes)."""
+        g, i, j = self.grains, self.nl.i, self.nl.j
+        d, t, p = self._d, self._t, i.size
+        for c in range(3):
+            xc = x[:, c]
+            np.take(xc, j, out=d[c])
+            np.take(xc, i, out=t)
+            d[c] -= t
+        if self._fixed_image:
+            d[1] -= self._shift
+        else:
+            d[1] -= g.length * np.rint(d[1] / g.length)
+        # r² = (d₀² + d₂²) + d₁², einsum's order (row_sq_norms)
+        r = np.multiply(d[0], d[0])
+        np.multiply(d[2], d[2], out=t)
+        r += t
+        np.multiply(d[1], d[1], out=t)
+        r += t
+        np.sqrt(r, out=r)
+        dl = np.subtract(self._s, r)
+        np.maximum(dl, 0.0, out=dl)
+        sq = np.sqrt(dl)
+        if v is not None:
+            # dashpot 2ζ√(m* k), k = 1.5 c √δ, on the approach speed −(Δv·d)/r
+            dv = self._dv
+            for c in range(3):
+                vc = v[:, c]
+                np.take(vc, j, out=dv[c])
+                np.take(vc, i, out=t)
+                dv[c] -= t
+            w = np.multiply(dv[0], d[0])
+            np.multiply(dv[2], d[2], out=t)
+            w += t
+            np.multiply(dv[1], d[1], out=t)
+            w += t
+            w /= r
+            f = self._cp * dl * sq
+            f -= (2.0 * self.zeta) * np.sqrt(self._ms * 1.5 * self._cp * sq) * w
+            np.maximum(f, 0.0, out=f)
+            f /= r
+        else:
+            f = np.multiply(self._cp, sq, out=sq)
+            f *= dl
+            f /= r
+        w = self._w
+        np.multiply(d, f, out=w[:3 * p].reshape(3, p))
+        np.negative(w[:3 * p], out=w[3 * p:])
+        return np.bincount(self._scatter, weights=w, minlength=3 * g.n).reshape(g.n, 3)
+
+    def _jit_pairs(self, x: np.ndarray, v: np.ndarray | None) -> np.ndarray:
+        """Σ of the pair forces on every sphere, (N, 3) in N (the compiled loops)."""
+        g, nl, jit = self.grains, self.nl, self._jit
+        net = np.zeros((g.n, 3))
+        d, f = self._d, self._t
+        length = 0.0 if self._fixed_image else g.length
+        jit["separations"](np.ascontiguousarray(x), nl.i, nl.j, self._shift, length, d)
+        if v is None:
+            jit["hertz"](d, self._s, self._cp, f)
+        else:
+            jit["hertz_damped"](d, np.ascontiguousarray(v), nl.i, nl.j, self._s, self._cp,
+                                self._ms, 2.0 * self.zeta, f)
+        jit["scatter"](nl.i, nl.j, d, f, net)
+        return net
 
     def stiffness_bound(self, x: np.ndarray) -> float:
         """Gershgorin bound (rad/s) on the largest frequency of M⁻¹K at x (m)."""

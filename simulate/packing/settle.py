@@ -73,6 +73,7 @@ from simulate.packing.forces import (
     fast_contacts,
     hessian,
     precise_contacts,
+    row_sq_norms,
 )
 from simulate.packing.params import DEPOSITION_BED_SOFTENING, PackingParams
 from simulate.packing.placement import insert_spheres, sphere_radii
@@ -213,7 +214,7 @@ def _per_sphere(values: np.ndarray) -> np.ndarray | float:
 
 def _max_residual(net: np.ndarray, inv_w2: np.ndarray | float) -> float:
     """max_i |F_net,i| / (m_i g) from the net forces (N) and 1/(m_i g)² (per sphere or one)."""
-    sq = np.einsum("ij,ij->i", net, net)
+    sq = row_sq_norms(net)  # einsum("ij,ij->i")'s bits, faster
     if isinstance(inv_w2, float):
         return math.sqrt(float(sq.max()) * inv_w2)
     return math.sqrt(float((sq * inv_w2[:, 0]).max()))

@@ -1,0 +1,147 @@
+"""The pair loop of :class:`simulate.packing.forces.DynamicsKernel` compiled with numba (optional).
+
+The Hertz normal force of every touching list pair (the paper's Eq. 19,
+F = (4/3) E* √R* δ^{3/2} along the centre line), with the settler's optional
+normal dashpot, summed onto both spheres in one pass over the Verlet list.
+Every floating-point operation is the numpy kernel's, in the same order: the
+separation x_j − x_i minus the pair's periodic image, r² = (d₀² + d₂²) + d₁²,
+f = ((c √δ) δ)/r, and each sphere's forces added in list order (a sphere is the
+second of its earlier pairs and the first of its later ones, as in the numpy
+scatter), so both kernels give the same forces bit for bit
+(tests/test_force_kernels.py).
+
+numba is an optional dependency (``pip install "granular-dos[fast]"``): it is
+imported, and the loops compiled (cached on disk after the first run), only when
+:func:`compiled` is first called, i.e. when a kernel with ``backend="numba"`` is made.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+_COMPILED: dict[str, Any] = {}
+
+
+def _separations(x, i, j, shift, length, d):  # pragma: no cover - compiled
+    """d[:, p] = x_j − x_i of pair p, minus its periodic image along y (m)."""
+    for p in range(i.size):
+        a = i[p]
+        b = j[p]
+        d[0, p] = x[b, 0] - x[a, 0]
+        d1 = x[b, 1] - x[a, 1]
+        if length > 0.0:
+            d1 -= length * np.rint(d1 / length)
+        else:
+            d1 -= shift[p]
+        d[1, p] = d1
+        d[2, p] = x[b, 2] - x[a, 2]
+
+
+def _hertz(d, s, cp, f):  # pragma: no cover - compiled
+    """f[p] = F_p / r_p (N/m): the Hertz force over the distance, 0 where the pair is apart."""
+    d0, d1, d2 = d[0], d[1], d[2]
+    for p in range(s.size):
+        r = math.sqrt((d0[p] * d0[p] + d2[p] * d2[p]) + d1[p] * d1[p])
+        dl = s[p] - r
+        if dl < 0.0:  # NaN goes on, as np.maximum lets it
+            dl = 0.0
+        fp = cp[p] * math.sqrt(dl)
+        fp *= dl
+        f[p] = fp / r
+
+
+def _hertz_damped(d, v, i, j, s, cp, ms, two_zeta, f):  # pragma: no cover - compiled
+    """As :func:`_hertz` with the dashpot 2ζ√(m* k), k = 1.5 c √δ, on the approach speed."""
+    d0, d1, d2 = d[0], d[1], d[2]
+    for p in range(s.size):
+        a = i[p]
+        b = j[p]
+        r = math.sqrt((d0[p] * d0[p] + d2[p] * d2[p]) + d1[p] * d1[p])
+        dl = s[p] - r
+        if dl < 0.0:
+            dl = 0.0
+        sq = math.sqrt(dl)
+        w = (((v[b, 0] - v[a, 0]) * d0[p] + (v[b, 2] - v[a, 2]) * d2[p])
+             + (v[b, 1] - v[a, 1]) * d1[p])
+        w /= r
+        fp = cp[p] * dl * sq
+        fp -= two_zeta * math.sqrt(ms[p] * 1.5 * cp[p] * sq) * w
+        if fp < 0.0:
+            fp = 0.0
+        f[p] = fp / r
+
+
+def _scatter(i, j, d, f, net):  # pragma: no cover - compiled
+    """net[i] −= f d, net[j] += f d for every pair, in list order (pairs sorted by i, then j).
+
+    A sphere's pairs as the second come before its pairs as the first, so its sum
+    is continued in a register over the run of pairs that start at it.
+    """
+    d0, d1, d2 = d[0], d[1], d[2]
+    a_prev = -1
+    acc0 = acc1 = acc2 = 0.0
+    for p in range(i.size):
+        a = i[p]
+        b = j[p]
+        if a != a_prev:
+            if a_prev >= 0:
+                net[a_prev, 0] = acc0
+                net[a_prev, 1] = acc1
+                net[a_prev, 2] = acc2
+            acc0 = net[a, 0]
+            acc1 = net[a, 1]
+            acc2 = net[a, 2]
+            a_prev = a
+        fp = f[p]
+        f0 = d0[p] * fp
+        f1 = d1[p] * fp
+        f2 = d2[p] * fp
+        acc0 -= f0
+        acc1 -= f1
+        acc2 -= f2
+        net[b, 0] += f0
+        net[b, 1] += f1
+        net[b, 2] += f2
+    if a_prev >= 0:
+        net[a_prev, 0] = acc0
+        net[a_prev, 1] = acc1
+        net[a_prev, 2] = acc2
+
+
+def compiled() -> dict[str, Any]:
+    """The compiled loops: ``separations``, ``hertz``, ``hertz_damped`` and ``scatter``.
+
+    Three passes over the list (gather, arithmetic, scatter), so that the middle
+    one runs in SIMD registers: ``separations(x, i, j, shift, length, d)``
+    fills d (3, P) in m from the C-ordered (N, 3) positions, the list pairs
+    i < j sorted by (i, j) and the pairs' periodic shifts along y (m; used when
+    ``length`` is 0, else the nearest image in a period of ``length`` m);
+    ``hertz(d, s, cp, f)`` fills f = F/r (N/m) from the contact distances
+    R_i + R_j (m) and the Hertz factors (4/3) E* √R* (N/m^{3/2});
+    ``hertz_damped(d, v, i, j, s, cp, ms, two_zeta, f)`` adds the dashpot
+    (velocities in m/s, reduced masses in kg, 2ζ); ``scatter(i, j, d, f, net)``
+    adds the pair forces (N) into ``net``, a zeroed (N, 3) array.
+
+    Returns
+    -------
+    dict
+        The four compiled functions by name.
+
+    Raises
+    ------
+    ImportError
+        If numba is not installed (the message says how to install it).
+    """
+    if not _COMPILED:
+        try:
+            import numba
+        except ImportError as exc:
+            raise ImportError('the numba force kernel needs numba: pip install '
+                              '"granular-dos[fast]" (or use the default numpy kernel)') from exc
+        jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+        for fn in (_separations, _hertz, _hertz_damped, _scatter):
+            _COMPILED[fn.__name__[1:]] = jit(fn)
+    return _COMPILED
