@@ -94,6 +94,8 @@ class NeighbourList:
         self.j = np.zeros(0, dtype=np.intp)
         self._anchor: np.ndarray | None = None
         self._moved = self._moved2 = np.zeros(0)
+        #: optional compiled max_i |x_i − anchor_i|² (DynamicsKernel's numba backend sets it)
+        self.max_sq_moved = None
 
     def build(self, positions: np.ndarray) -> None:
         """Rebuild the list around ``positions`` (N, 3) in m."""
@@ -130,11 +132,13 @@ class NeighbourList:
         if self._anchor is None:
             self.build(positions)
             return True
-        moved = self._moved
-        if moved.shape != positions.shape:
-            moved = self._moved = np.empty_like(self._anchor)
-        np.subtract(positions, self._anchor, out=moved)
-        if row_sq_norms(moved, out=self._moved2).max() > (0.5 * self.skin) ** 2:
+        if self.max_sq_moved is not None:
+            moved2 = self.max_sq_moved(np.ascontiguousarray(positions, dtype=float),
+                                       self._anchor)
+        else:
+            np.subtract(positions, self._anchor, out=self._moved)
+            moved2 = row_sq_norms(self._moved, out=self._moved2).max()
+        if moved2 > (0.5 * self.skin) ** 2:
             self.build(positions)
             return True
         return False
@@ -544,6 +548,9 @@ class DynamicsKernel:
         self.zeta = float(zeta)
         self.backend = kernel_backend(backend)
         self._jit = kernel_numba.compiled() if self.backend == "numba" else None
+        if self._jit is not None:
+            self.nl.max_sq_moved = self._jit["max_sq_moved"]
+            self._no_weights = np.zeros(0)
         r = grains.radii
         self._cw_all = (4.0 / 3.0) * e_scale * grains.e_wall * np.sqrt(r)
         self._fixed_image = grains.length >= 4.0 * float(r.max()) + 3.0 * self.nl.skin
@@ -599,8 +606,15 @@ class DynamicsKernel:
         damped = v is not None and self.zeta > 0
         if self._jit is not None:
             net = self._jit_pairs(x, v if damped else None)
-        else:
-            net = self._numpy_pairs(x, v if damped else None)
+            xc = np.ascontiguousarray(x)
+            vc = np.ascontiguousarray(v) if damped else xc
+            weights = g.weights
+            for idx, axis, sign, lo_side, rad, cw, cd in self._walls:
+                self._jit["weights_and_walls"](xc, vc, weights, g.width, idx, axis, sign,
+                                               lo_side, rad, cw, cd, damped, net)
+                weights = self._no_weights
+            return net, rebuilt
+        net = self._numpy_pairs(x, v if damped else None)
         net[:, 2] -= g.weights
         for idx, axis, sign, lo_side, rad, cw, cd in self._walls:
             if idx.size == 0:

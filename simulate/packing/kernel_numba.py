@@ -111,8 +111,49 @@ def _scatter(i, j, d, f, net):  # pragma: no cover - compiled
         net[a_prev, 2] = acc2
 
 
+def _weights_and_walls(x, v, weights, width, idx, axis, sign, lo_side, rad, cw, cd,
+                       damped, net):  # pragma: no cover - compiled
+    """net[:, 2] −= m g (when ``weights`` is not empty), then one wall's Hertz force (and dashpot).
+
+    The wall's candidates ``idx`` (spheres near it at the rebuild), their radii,
+    Hertz factors (4/3) E* √R (N/m^{3/2}) and dashpot factors 2ζ√(1.5 m c) as in
+    the numpy kernel, with its operations in its order.
+    """
+    for n in range(weights.size):
+        net[n, 2] -= weights[n]
+    for k in range(idx.size):
+        n = idx[k]
+        xa = x[n, axis]
+        dw = rad[k] - xa if lo_side else rad[k] - (width - xa)
+        if dw < 0.0:
+            dw = 0.0
+        sw = math.sqrt(dw)
+        fw = cw[k] * dw * sw
+        if damped:
+            fw -= sign * cd[k] * math.sqrt(sw) * v[n, axis]
+            if dw > 0.0:
+                if fw < 0.0:
+                    fw = 0.0
+            else:
+                fw = 0.0
+        net[n, axis] += sign * fw
+
+
+def _max_sq_moved(x, anchor):  # pragma: no cover - compiled
+    """max_i |x_i − anchor_i|² (m²), each summed as (d₀² + d₂²) + d₁² (row_sq_norms' order)."""
+    best = 0.0
+    for n in range(x.shape[0]):
+        d0 = x[n, 0] - anchor[n, 0]
+        d1 = x[n, 1] - anchor[n, 1]
+        d2 = x[n, 2] - anchor[n, 2]
+        q = (d0 * d0 + d2 * d2) + d1 * d1
+        if q > best:
+            best = q
+    return best
+
+
 def compiled() -> dict[str, Any]:
-    """The compiled loops: ``separations``, ``hertz``, ``hertz_damped`` and ``scatter``.
+    """The compiled loops, by name (below).
 
     Three passes over the list (gather, arithmetic, scatter), so that the middle
     one runs in SIMD registers: ``separations(x, i, j, shift, length, d)``
@@ -123,7 +164,9 @@ def compiled() -> dict[str, Any]:
     R_i + R_j (m) and the Hertz factors (4/3) E* √R* (N/m^{3/2});
     ``hertz_damped(d, v, i, j, s, cp, ms, two_zeta, f)`` adds the dashpot
     (velocities in m/s, reduced masses in kg, 2ζ); ``scatter(i, j, d, f, net)``
-    adds the pair forces (N) into ``net``, a zeroed (N, 3) array.
+    adds the pair forces (N) into ``net``, a zeroed (N, 3) array;
+    ``weights_and_walls`` subtracts the weights and adds one wall's forces;
+    ``max_sq_moved(x, anchor)`` is the neighbour list's displacement check.
 
     Returns
     -------
@@ -142,6 +185,7 @@ def compiled() -> dict[str, Any]:
             raise ImportError('the numba force kernel needs numba: pip install '
                               '"granular-dos[fast]" (or use the default numpy kernel)') from exc
         jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-        for fn in (_separations, _hertz, _hertz_damped, _scatter):
+        for fn in (_separations, _hertz, _hertz_damped, _scatter, _weights_and_walls,
+                   _max_sq_moved):
             _COMPILED[fn.__name__[1:]] = jit(fn)
     return _COMPILED
