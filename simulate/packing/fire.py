@@ -167,8 +167,7 @@ def fire2(x: np.ndarray, forces: ForceCallback, omega_bound: Callable[[np.ndarra
         vn, fn = math.sqrt(flat_dot(v, v)), math.sqrt(flat_dot(f, f))
         if fn > 0:
             v *= 1.0 - alpha
-            acc[:] = f
-            acc *= alpha * vn / fn
+            np.multiply(f, alpha * vn / fn, out=acc)
             v += acc
         np.multiply(v, dt, out=acc)
         x += acc

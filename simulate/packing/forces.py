@@ -634,6 +634,8 @@ class DynamicsKernel:
         """Σ of the pair forces on every sphere, (N, 3) in N (numpy, see the class notes)."""
         g, i, j = self.grains, self.nl.i, self.nl.j
         d, t, p = self._d, self._t, i.size
+        if p == 0:
+            return np.zeros((g.n, 3))
         for c in range(3):
             xc = x[:, c]
             np.take(xc, j, out=d[c])
