@@ -283,3 +283,21 @@ def test_numba_kernel_against_the_independent_loop():
     got, _ = kernel.forces(pos)
     assert not kernel._fixed_image
     assert np.abs(got - ref).max() <= 1e-9 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_lone_sphere_pressed_into_the_floor_and_a_wall(backend):
+    """No pair in the list: the Hertz wall law (4/3) E* √R δ^{3/2} and the weight, analytically."""
+    if backend == "numba":
+        pytest.importorskip("numba")
+    radius, mass, e_wall = 1e-3, 1e-5, 3e10
+    grains = Grains(np.array([radius]), np.array([mass]), e_wall / 2, e_wall, 0.01, 0.01, 9.81)
+    d_floor, d_wall = 2e-7, 5e-8
+    pos = np.array([[radius - d_wall, 0.005, radius - d_floor]])
+    kernel = DynamicsKernel(grains, skin=1e-4, backend=backend)
+    net, rebuilt = kernel.forces(pos)
+    assert rebuilt and kernel.nl.i.size == 0
+    hertz = (4.0 / 3.0) * e_wall * math.sqrt(radius)
+    # float64 centres resolve δ to ~1e-16 R, i.e. ~3e-12 of δ = 5e-5 R
+    np.testing.assert_allclose(net[0], [hertz * d_wall ** 1.5, 0.0,
+                                        hertz * d_floor ** 1.5 - mass * 9.81], rtol=1e-10)
