@@ -246,6 +246,20 @@ def test_kernel_choice_by_argument_and_environment(monkeypatch):
         kernel_backend("c")
 
 
+def test_numba_kernel_without_numba_is_one_clear_error(monkeypatch):
+    import sys
+
+    from invert.common.errors import ParameterError
+    from simulate.packing import kernel_numba
+
+    monkeypatch.setattr(kernel_numba, "_COMPILED", {})
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
+    grains = Grains(np.array([1e-3]), np.array([1e-5]), 1e10, 2e10, 0.01, 0.01, 9.81)
+    with pytest.raises(ParameterError, match=r'needs numba: pip install "granular-dos\[fast\]"'):
+        DynamicsKernel(grains, skin=1e-4, backend="numba")
+    assert DynamicsKernel(grains, skin=1e-4).backend == "numpy"
+
+
 def test_numba_kernel_gives_the_numpy_kernels_forces(deposited):
     pytest.importorskip("numba")
     grains, x = deposited

@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from invert.common.errors import ParameterError
 from simulate.model.contacts import FLOOR, WALL_HI, WALL_LO, Contacts
 from simulate.model.hertz import hertz_energy, hertz_force, hertz_stiffness
 from simulate.packing import kernel_numba
@@ -486,16 +487,16 @@ def kernel_backend(backend: str | None = None) -> str:
 
     Raises
     ------
-    ValueError
+    ParameterError
         On a name that is not a kernel (naming the environment variable if it came from it).
     """
     if backend is None:
         value = os.environ.get(KERNEL_ENV, "").strip().lower()
         if value and value not in KERNELS:
-            raise ValueError(f"{KERNEL_ENV}={value!r}: expected one of {', '.join(KERNELS)}")
+            raise ParameterError(f"{KERNEL_ENV}={value!r}: expected one of {', '.join(KERNELS)}")
         return value or "numpy"
     if backend not in KERNELS:
-        raise ValueError(f"kernel {backend!r}: expected one of {', '.join(KERNELS)}")
+        raise ParameterError(f"kernel {backend!r}: expected one of {', '.join(KERNELS)}")
     return backend
 
 

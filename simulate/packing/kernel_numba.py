@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from invert.common.errors import ParameterError
+
 _COMPILED: dict[str, Any] = {}
 
 
@@ -175,15 +177,15 @@ def compiled() -> dict[str, Any]:
 
     Raises
     ------
-    ImportError
+    ParameterError
         If numba is not installed (the message says how to install it).
     """
     if not _COMPILED:
         try:
             import numba
         except ImportError as exc:
-            raise ImportError('the numba force kernel needs numba: pip install '
-                              '"granular-dos[fast]" (or use the default numpy kernel)') from exc
+            raise ParameterError('the numba force kernel needs numba: pip install '
+                                 '"granular-dos[fast]" (or use the default numpy kernel)') from exc
         jit = numba.njit(cache=True, nogil=True, error_model="numpy")
         for fn in (_separations, _hertz, _hertz_damped, _scatter, _weights_and_walls,
                    _max_sq_moved):
