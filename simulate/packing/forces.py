@@ -19,6 +19,10 @@ Two evaluation paths share the neighbour list:
   resolution 1e-16 of the coordinates) leaves the force with a relative error
   ~1e-10 — no better than the target tolerance. The precise path resolves δ to
   ~1e-16 relative, so Newton can reach 1e-10 m g and beyond.
+
+The per-step net forces of MD and FIRE come from :class:`DynamicsKernel` over
+the same list: numpy by default, or the compiled loops of
+:mod:`simulate.packing.kernel_numba` (optional numba), the same bits either way.
 """
 
 from __future__ import annotations
@@ -114,7 +118,7 @@ class NeighbourList:
         if pairs.size:
             lo = np.minimum(pairs[:, 0], pairs[:, 1])
             hi = np.maximum(pairs[:, 0], pairs[:, 1])
-            order = np.lexsort((hi, lo))
+            order = np.lexsort((hi, lo))  # sorted by (i, j): DynamicsKernel's sums rely on it
             lo, hi = lo[order], hi[order]
             if g.radii.min() != g.radii.max():  # drop pairs that cannot come within the skin
                 d = _pair_separation(positions, lo, hi, g.length)
@@ -152,7 +156,7 @@ def row_sq_norms(a: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     loop pairs the columns 0 and 2); the same order here, without einsum's per-row
     overhead (≈ 4 × faster for 3 × 10⁴ rows), keeps every force, residual and
     neighbour-list decision identical to the einsum versions, hence the packing a
-    seed gives (tests/test_settle.py checks the bits against einsum).
+    seed gives (tests/test_force_kernels.py checks the bits against einsum).
 
     Parameters
     ----------
@@ -512,7 +516,7 @@ class DynamicsKernel:
     speed) to every contact, sphere-wall contacts included (deposition).
 
     The forces are bit for bit those of the earlier formulation with a sparse
-    incidence matrix (tests/test_settle.py keeps it as the reference): the
+    incidence matrix (tests/test_force_kernels.py keeps it as the reference): the
     separations are the same subtractions, the squared distances are summed in
     einsum's order (:func:`row_sq_norms`), and the scatter adds every sphere's
     pair forces in the order the sparse product did (the pairs where the sphere
