@@ -2,7 +2,9 @@
 
 The Hertz normal force of every touching list pair (the paper's Eq. 19,
 F = (4/3) E* √R* δ^{3/2} along the centre line), with the settler's optional
-normal dashpot, summed onto both spheres in one pass over the Verlet list.
+normal dashpot, summed onto both spheres in three passes over the Verlet list
+(gather the separations, the Hertz arithmetic, scatter), then the weights and
+the sphere-wall forces, and the list's displacement check.
 Every floating-point operation is the numpy kernel's, in the same order: the
 separation x_j − x_i minus the pair's periodic image, r² = (d₀² + d₂²) + d₁²,
 f = ((c √δ) δ)/r, and each sphere's forces added in list order (a sphere is the
