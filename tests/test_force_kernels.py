@@ -8,7 +8,8 @@
   gives the packing it gave before.
 * The numba kernel against the numpy one (bit for bit, and to 1e-12 relative)
   and against the independent 40-digit force loop of tests/test_settle.py.
-* :func:`row_sq_norms` against einsum, bit for bit.
+* :func:`row_sq_norms` against exact sums, and against einsum bit for bit where this
+  platform's einsum sums in its order (else the bitwise checks become 1e-12 checks).
 """
 
 import math
@@ -31,6 +32,19 @@ from simulate.packing.forces import (
 from simulate.packing.params import PackingParams
 from simulate.packing.placement import insert_spheres, sphere_radii
 from simulate.packing.settle import StageLog, _Monitor, auto_softening, deposit, make_grains
+
+_PROBE = np.random.default_rng(0).normal(size=(4096, 3))
+#: Whether this platform's einsum sums three squares in the order row_sq_norms uses
+#: ((a0² + a2²) + a1²): only then can the kernel match the einsum formulation bit for bit.
+EINSUM_ORDER = bool(np.array_equal(row_sq_norms(_PROBE), np.einsum("ij,ij->i", _PROBE, _PROBE)))
+_NOT_EINSUM_ORDER = "this platform's einsum sums three squares in another order"
+
+
+def _same(got: np.ndarray, want: np.ndarray) -> bool:
+    """Bit for bit where einsum's order is row_sq_norms' (EINSUM_ORDER), else to rounding."""
+    if EINSUM_ORDER:
+        return bool(np.array_equal(got, want))
+    return bool(np.abs(got - want).max() <= 1e-12 * max(np.abs(want).max(), 1e-300))
 
 
 class SparseReference:
@@ -171,11 +185,11 @@ def test_numpy_kernel_gives_the_sparse_formulations_forces_bit_for_bit(deposited
             want, want_rebuilt = ref.forces(y)
             assert rebuilt == want_rebuilt
             flags.append(rebuilt)
-            assert np.array_equal(got, want)
+            assert _same(got, want)
             if zeta:
                 got, _ = new.forces(y, v)
                 want, _ = ref.forces(y, v)
-                assert np.array_equal(got, want)
+                assert _same(got, want)
         assert flags == [True, False, True]
         assert new.nl.i.size > 2000 and np.count_nonzero(np.abs(got[:, 0]) > 0) > 900
 
@@ -196,7 +210,7 @@ def test_numpy_kernel_with_per_step_periodic_images():
     for z in (pos, y):
         got, _ = new.forces(z)
         want, _ = ref.forces(z)
-        assert np.array_equal(got, want) and np.abs(got).max() > 0
+        assert _same(got, want) and np.abs(got).max() > 0
 
 
 def _fire_run(kernel, grains, x, steps):
@@ -211,6 +225,7 @@ def _fire_run(kernel, grains, x, steps):
                  steps)
 
 
+@pytest.mark.skipif(not EINSUM_ORDER, reason=_NOT_EINSUM_ORDER)
 def test_fire_takes_the_same_path_as_with_the_sparse_formulation(deposited):
     grains, x = deposited
     skin = 1e-3 * float(grains.radii.min())  # thin, so that the list is rebuilt on the way
@@ -226,12 +241,15 @@ def test_fire_takes_the_same_path_as_with_the_sparse_formulation(deposited):
 def test_row_sq_norms_is_einsums_sum_bit_for_bit():
     rng = np.random.default_rng(0)
     a = rng.normal(size=(50_000, 3)) * np.exp(rng.uniform(-30, 30, size=(50_000, 1)))
-    want = np.einsum("ij,ij->i", a, a)
-    assert np.array_equal(row_sq_norms(a), want)
+    got = row_sq_norms(a)
     out = np.empty(len(a))
-    assert row_sq_norms(a, out=out) is out and np.array_equal(out, want)
-    # and it is the sum of the squares (to rounding)
-    np.testing.assert_allclose(want, (a ** 2).sum(axis=1), rtol=4e-16 * 3)
+    assert row_sq_norms(a, out=out) is out and np.array_equal(out, got)
+    # it is the sum of the squares, to rounding (exact sums in long double)
+    exact = (a.astype(np.longdouble) ** 2).sum(axis=1)
+    np.testing.assert_allclose(got, exact.astype(float), rtol=4e-16 * 3)
+    if not EINSUM_ORDER:
+        pytest.skip(_NOT_EINSUM_ORDER)
+    assert np.array_equal(got, np.einsum("ij,ij->i", a, a))
 
 
 def test_kernel_choice_by_argument_and_environment(monkeypatch):
