@@ -20,7 +20,10 @@ settled packing instead.
 ``--lu-sizes`` repeats the KPM at those N with the zero-mode search forced to the
 sparse LU (``zero_method="lu"``) for the side-by-side ratio with the default
 (AMG-preconditioned LOBPCG above ``AMG_MIN_DOFS``); ``--colamd-sizes`` repeats the
-window with SuperLU's default COLAMD ordering instead of ``LU_OPTIONS``.
+window with SuperLU's default COLAMD ordering instead of ``LU_OPTIONS``; ``--mmd-sizes``
+repeats it with SuperLU's minimum degree (``--lu-ordering mmd``) beside the window's own
+``--lu-ordering`` (default ``auto``: METIS nested dissection when pymetis is installed).
+The window's time includes computing its ordering (once per band in ``band_roots``).
 """
 
 from __future__ import annotations
@@ -108,6 +111,7 @@ def one(kind: str, n: int, args) -> dict:
     from simulate.spectrum import damped_windows
     from simulate.spectrum.damped_windows import WindowTask, locus, solve_window
     from simulate.spectrum.matrices import mass_normalise
+    from simulate.spectrum.ordering import choose_ordering
     from simulate.spectrum.solvers import DampedSolver, isolated_dofs, undamped
     from simulate.spectrum.stochastic_dos import kpm_dos
 
@@ -128,18 +132,25 @@ def one(kind: str, n: int, args) -> dict:
         u = undamped(K, m, B=B)
         np.save(args.tmp / f"eigh_{n}.npy", u.omega0[u.nonzero])
         out.update(zero=u.zero_modes.count)
-    elif kind in ("window", "windowcolamd", "eig"):
+    elif kind in ("window", "windowcolamd", "windowmmd", "eig"):
         Kt, Bt = mass_normalise(K, m), mass_normalise(B, m)
         act = np.flatnonzero(~isolated_dofs(Kt, Bt))
         w_mid = float(np.sqrt(0.25 * np.abs(Kt).sum(axis=1).max()))      # ≈ mid-spectrum
         shift = complex(locus(np.array([w_mid]), xi)[0])
-        if kind in ("window", "windowcolamd"):
+        if kind in ("window", "windowcolamd", "windowmmd"):
+            method = args.lu_ordering if kind == "window" else "mmd"
             if kind == "windowcolamd":
                 damped_windows.LU_OPTIONS = {"permc_spec": "COLAMD"}
-            r = solve_window(WindowTask(Kt=Kt[act][:, act], Bt=Bt[act][:, act], xi=xi,
-                                        shift=shift, k=args.window_k))
+            Ka, Ba = Kt[act][:, act], Bt[act][:, act]
+            c1 = time.process_time()
+            order = choose_ordering(Ka + Ba, groups=act // 3, method=method)
+            out["ordering_cpu_s"] = time.process_time() - c1
+            r = solve_window(WindowTask(Kt=Ka, Bt=Ba, xi=xi, shift=shift, k=args.window_k,
+                                        ordering=order))
             np.save(args.tmp / f"{kind}_{n}.npy", r.omega)
-            out.update(k=args.window_k, radius=r.radius, berr=float(r.backward_error.max()))
+            out.update(k=args.window_k, radius=r.radius, berr=float(r.backward_error.max()),
+                       ordering=r.ordering if kind != "windowcolamd" else "colamd",
+                       lu_nnz=r.lu_nnz, fill_ratio=r.lu_nnz / (Ka + Ba).nnz)
         else:
             spec = DampedSolver.from_matrices(K, B, m).solve(xi)
             np.save(args.tmp / f"eig_{n}.npy", spec.omega)
@@ -154,7 +165,8 @@ def one(kind: str, n: int, args) -> dict:
 def run_child(kind, n, args) -> dict:
     cmd = [sys.executable, __file__, "--one", kind, str(n), "--tmp", str(args.tmp),
            "--moments", str(args.moments), "--vectors", str(args.vectors),
-           "--window-k", str(args.window_k), "--xi-2pi-ms", str(args.xi_2pi_ms)]
+           "--window-k", str(args.window_k), "--xi-2pi-ms", str(args.xi_2pi_ms),
+           "--lu-ordering", args.lu_ordering]
     if args.packing:
         cmd += ["--packing", args.packing]
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": str(args.threads)}
@@ -193,6 +205,10 @@ def main() -> int:
                    help="N where the KPM also runs with the zero-mode search forced to the LU")
     p.add_argument("--colamd-sizes", default="",
                    help="N where the window also runs with SuperLU's COLAMD ordering")
+    p.add_argument("--mmd-sizes", default="",
+                   help="N where the window also runs with SuperLU's minimum degree ordering")
+    p.add_argument("--lu-ordering", default="auto", choices=["auto", "nd", "mmd"],
+                   help="fill-reducing ordering of the window's LU (simulate.spectrum.ordering)")
     p.add_argument("--moments", type=int, default=256)
     p.add_argument("--vectors", type=int, default=16)
     p.add_argument("--window-k", type=int, default=40)
@@ -247,28 +263,33 @@ def main() -> int:
                   f"| — | — | — | — | {k['bound']:.1f} | — |", flush=True)
         results["undamped"].append(row)
         _save(args, results)
-    print("\n| N | DOF | window wall s | window CPU s | window traced MB | window maxrss MB | "
-          "eig wall s | eig CPU s | eig traced MB | eig maxrss MB | CPU ratio eig/window | "
+    print("\n| N | DOF | ordering | fill nnz(L+U) | window wall s | window CPU s | "
+          "window traced MB | window maxrss MB | eig wall s | eig CPU s | eig traced MB | "
+          "eig maxrss MB | CPU ratio eig/window | "
           "max rel. diff of the k roots | backward error |")
-    print("|" + "---|" * 13)
+    print("|" + "---|" * 15)
     for n in ints(args.window_sizes) + ints(args.window_only_sizes):
         wv = run_child("window", n, args)
         e = run_child("eig", n, args) if n in ints(args.window_sizes) else None
         row = {"window": wv, "eig": e}
         if n in ints(args.colamd_sizes):
             row["windowcolamd"] = run_child("windowcolamd", n, args)
+        if n in ints(args.mmd_sizes):
+            row["windowmmd"] = run_child("windowmmd", n, args)
         if e and not e.get("failed") and not wv.get("failed"):
             ro = np.load(args.tmp / f"window_{n}.npy")
             ref = np.load(args.tmp / f"eig_{n}.npy")
             d = np.abs(ro[:, None] - ref[None, :]).min(axis=1) / np.abs(ro)
             row["max_rel"] = float(d.max())
-            print(f"| {wv['N']} | {wv['dof']} | {wv['wall_s']:.2f} | {wv['cpu_s']:.2f} | "
+            print(f"| {wv['N']} | {wv['dof']} | {wv['ordering']} | {wv['lu_nnz']:.3g} | "
+                  f"{wv['wall_s']:.2f} | {wv['cpu_s']:.2f} | "
                   f"{wv['traced_peak_MB']:.0f} | {wv['maxrss_MB']:.0f} | {e['wall_s']:.1f} | "
                   f"{e['cpu_s']:.1f} | {e['traced_peak_MB']:.0f} | {e['maxrss_MB']:.0f} | "
                   f"{e['cpu_s'] / wv['cpu_s']:.1f} | {d.max():.1e} | {wv['berr']:.1e} |",
                   flush=True)
         elif not wv.get("failed"):
-            print(f"| {wv['N']} | {wv['dof']} | {wv['wall_s']:.2f} | {wv['cpu_s']:.2f} | "
+            print(f"| {wv['N']} | {wv['dof']} | {wv['ordering']} | {wv['lu_nnz']:.3g} | "
+                  f"{wv['wall_s']:.2f} | {wv['cpu_s']:.2f} | "
                   f"{wv['traced_peak_MB']:.0f} | {wv['maxrss_MB']:.0f} | — | — | — | — | — | — "
                   f"| {wv['berr']:.1e} |", flush=True)
         results["damped"].append(row)
@@ -304,29 +325,42 @@ def _row(label, r) -> str:
         why = f"stopped after {r['timeout_s']:.0f} s" if r and "timeout_s" in r else "failed"
         return f"{label} {why}"
     extra = f", {r['zero_method']}, {r['zero']} zero modes" if "zero_method" in r else ""
+    if "lu_nnz" in r:
+        extra = f", {r['ordering']}, fill {r['lu_nnz']:.3g} ({r['fill_ratio']:.1f} x nnz)"
     return (f"{label} CPU {r['cpu_s']:.1f} s, wall {r['wall_s']:.1f} s, traced "
             f"{r['traced_peak_MB']:.0f} MB, maxrss {r['maxrss_MB']:.0f} MB{extra}")
 
 
 def _comparisons(results) -> None:
-    """Side-by-side pairs (LU vs AMG zero search, COLAMD vs symmetric window LU), exponents."""
-    for key, base, alt in (("undamped", "kpm", "kpmlu"), ("damped", "window", "windowcolamd")):
+    """Side-by-side pairs (LU vs AMG zero search, COLAMD or MMD vs the window's own ordering)
+    and the growth exponents of every column measured at two N or more."""
+    for key, base, alt in (("undamped", "kpm", "kpmlu"), ("damped", "window", "windowcolamd"),
+                           ("damped", "window", "windowmmd")):
         for row in results[key]:
             if alt in row:
                 b, a = row[base], row[alt]
                 line = f"N = {b.get('N')}: {_row(base, b)} | {_row(alt, a)}"
                 if not b.get("failed") and not a.get("failed"):
                     line += f" | CPU ratio {alt}/{base} {a['cpu_s'] / b['cpu_s']:.1f}"
+                    if "lu_nnz" in b:
+                        line += (f", fill ratio {a['lu_nnz'] / b['lu_nnz']:.2f}, maxrss ratio "
+                                 f"{a['maxrss_MB'] / b['maxrss_MB']:.2f}")
                 print(line)
-        ok = [row[base] for row in results[key] if not row[base].get("failed")]
-        if len(ok) >= 2:
+    for key, cols in (("undamped", ("kpm", "kpmlu")),
+                      ("damped", ("window", "windowmmd", "windowcolamd"))):
+        for col in cols:
+            ok = [row[col] for row in results[key] if row.get(col) and not row[col].get("failed")]
+            if len(ok) < 2:
+                continue
             ns = [r["N"] for r in ok]
-            ex = {q: growth_exponent(ns, [r[q] for r in ok])
-                  for q in ("cpu_s", "wall_s", "maxrss_MB", "traced_peak_MB")}
-            results.setdefault("exponents", {})[base] = {"N": ns, **ex}
-            print(f"{base}: growth exponents over N = {ns}: CPU {ex['cpu_s']:.2f}, wall "
+            qs = ("cpu_s", "wall_s", "maxrss_MB", "traced_peak_MB") + (
+                ("lu_nnz",) if all("lu_nnz" in r for r in ok) else ())
+            ex = {q: growth_exponent(ns, [r[q] for r in ok]) for q in qs}
+            results.setdefault("exponents", {})[col] = {"N": ns, **ex}
+            fill = f", fill {ex['lu_nnz']:.2f}" if "lu_nnz" in ex else ""
+            print(f"{col}: growth exponents over N = {ns}: CPU {ex['cpu_s']:.2f}, wall "
                   f"{ex['wall_s']:.2f}, maxrss {ex['maxrss_MB']:.2f}, traced "
-                  f"{ex['traced_peak_MB']:.2f}")
+                  f"{ex['traced_peak_MB']:.2f}{fill}")
 
 
 if __name__ == "__main__":

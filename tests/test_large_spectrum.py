@@ -23,6 +23,7 @@ from simulate.spectrum.matrices import (
     random_network,
     stiffness_matrix,
 )
+from simulate.spectrum.ordering import have_metis
 from simulate.spectrum.solvers import DampedSolver, undamped
 from simulate.spectrum.stochastic_dos import (
     jackson_kernel,
@@ -203,6 +204,7 @@ def test_band_windows_equal_the_dense_roots(net, scale):
     d = np.abs(ref[:, None] - bs.omega[None, :]) / np.abs(ref)[:, None]
     assert d.min(axis=1).max() < 1e-8 and d.min(axis=0).max() < 1e-8
     assert pair_error(bs.omega, ref).max() < 1e-8
+    assert bs.summary()["lu_ordering"] == ("nd" if have_metis() else "mmd")    # the default
     if scale > 1:
         assert bs.summary()["counts"]["overdamped"] > 0
 

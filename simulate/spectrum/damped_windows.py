@@ -9,10 +9,12 @@ for (A − σI)(x, y) = (a, b),
 
     Q(σ) x = −b − (ξB̃ + σI) a,    y = a + σx,    Q(σ) = K̃ + σξB̃ + σ²I,
 
-one sparse LU of the 3N × 3N complex Q(σ) (``scipy.sparse.linalg.splu``, symmetric
-minimum-degree ordering, ``LU_OPTIONS``) per window. Since |λ − σ| = |ω − ω_s|, a
-window that returns the k nearest roots certifies that it holds *every* root
-within the disk |ω − ω_s| < r, r the distance of the farthest one it returned.
+one sparse LU of the 3N × 3N complex Q(σ) (``scipy.sparse.linalg.splu``) per window,
+ordered by nested dissection of the sphere graph (METIS, when pymetis is installed) or by
+SuperLU's symmetric minimum degree (``LU_OPTIONS``), :mod:`simulate.spectrum.ordering`;
+the ordering is computed once per band, Q(σ)'s pattern being the same for every σ.
+Since |λ − σ| = |ω − ω_s|, a window that returns the k nearest roots certifies that it
+holds *every* root within the disk |ω − ω_s| < r, r the distance of the farthest one it returned.
 
 A band lo ≤ |ω| ≤ hi (rad/s; |ω| = ω0 under Eq. 10) in the 4th quadrant and
 on the negative imaginary axis is covered by such disks. Where the roots can
@@ -46,14 +48,16 @@ import scipy.sparse.linalg as spla
 
 from invert.modes import OVERDAMPED, UNDERDAMPED
 from simulate.spectrum.matrices import mass_normalise
+from simulate.spectrum.ordering import OrderedLU, Ordering, choose_ordering
 from simulate.spectrum.solvers import AXIS_RTOL, _inf_norm, isolated_dofs, null_translations
 from simulate.validation.executor import LocalExecutor
 
 #: default roots per window
 WINDOW_K = 40
-#: SuperLU options of Q(σ): Q is complex symmetric, so a symmetric fill-reducing ordering
-#: (minimum degree on Qᵀ + Q) with pivots preferred on the diagonal; fill-in 18 × nnz(Q)
-#: instead of COLAMD's 26 ×, 2.2 × less time at N = 3000 (benchmarks/README.md).
+#: SuperLU options of Q(σ) with the ``"mmd"`` ordering (no pymetis): Q is complex symmetric,
+#: so a symmetric fill-reducing ordering (minimum degree on Qᵀ + Q) with pivots preferred on
+#: the diagonal; fill-in 18 × nnz(Q) instead of COLAMD's 26 ×, 2.2 × less time at N = 3000
+#: (benchmarks/README.md). The ``"nd"`` ordering keeps the same pivoting options.
 LU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.01,
               "options": {"SymmetricMode": True}}
 
@@ -83,6 +87,11 @@ class WindowTask:
         rad/s, far above every band asked for.
     vectors : bool
         Also return each root's displacement vector (for the root ↔ mode map).
+    ordering : Ordering or str
+        Fill-reducing ordering of Q(σ) (:mod:`simulate.spectrum.ordering`): an
+        :class:`~simulate.spectrum.ordering.Ordering` computed once for the band, or
+        ``"auto"``, ``"nd"``, ``"mmd"`` to compute it here (``"nd"`` then orders each
+        DOF as a vertex: pass an Ordering built with the spheres as groups instead).
     """
 
     Kt: sp.sparray
@@ -94,6 +103,7 @@ class WindowTask:
     nulls: np.ndarray | None = None
     null_shift: float = 0.0
     vectors: bool = False
+    ordering: Ordering | str = "auto"
 
 
 @dataclass(frozen=True)
@@ -116,6 +126,10 @@ class WindowResult:
         With ``task.vectors``: the displacement part x of each root's eigenvector
         (mass-normalised coordinates of the active DOFs, unit norm), column by column
         as ``omega``.
+    ordering : str
+        Ordering of the LU: ``"nd"`` (METIS nested dissection) or ``"mmd"``.
+    lu_nnz : int
+        Nonzeros of the LU factors L and U (the fill).
     """
 
     shift: complex
@@ -124,6 +138,8 @@ class WindowResult:
     backward_error: np.ndarray
     seconds: float
     vectors: np.ndarray | None = None
+    ordering: str = "mmd"
+    lu_nnz: int = 0
 
 
 def solve_window(task: WindowTask) -> WindowResult:
@@ -144,7 +160,10 @@ def solve_window(task: WindowTask) -> WindowResult:
     xi = float(task.xi)
     sigma = -1j * complex(task.shift)
     eye = sp.eye_array(m, dtype=complex, format="csc")
-    lu = spla.splu(sp.csc_array(Kt + (sigma * xi) * Bt + sigma ** 2 * eye), **LU_OPTIONS)
+    order = task.ordering
+    if isinstance(order, str):
+        order = choose_ordering(Kt + Bt, method=order)
+    lu = OrderedLU(Kt + (sigma * xi) * Bt + sigma ** 2 * eye, order, mmd_options=LU_OPTIONS)
     xiB = xi * Bt
     S = task.nulls if task.nulls is not None and task.nulls.size else None
     gamma = float(task.null_shift) ** 2
@@ -203,7 +222,8 @@ def solve_window(task: WindowTask) -> WindowResult:
     if task.vectors:
         vecs = x / np.maximum(np.linalg.norm(x, axis=0), np.finfo(float).tiny)[None, :]
     return WindowResult(shift=complex(task.shift), omega=omega, radius=radius,
-                        backward_error=berr, seconds=time.perf_counter() - t0, vectors=vecs)
+                        backward_error=berr, seconds=time.perf_counter() - t0, vectors=vecs,
+                        ordering=lu.ordering, lu_nnz=lu.nnz)
 
 
 def locus(omega0: np.ndarray, xi: float) -> np.ndarray:
@@ -265,7 +285,9 @@ class BandSpectrum:
                                                 default=0.0)),
                 "window_seconds": [w.seconds for w in self.windows],
                 "shifts_rad_s": [[w.shift.real, w.shift.imag] for w in self.windows],
-                "radii_rad_s": [w.radius for w in self.windows]}
+                "radii_rad_s": [w.radius for w in self.windows],
+                "lu_ordering": ",".join(sorted({w.ordering for w in self.windows})) or None,
+                "lu_nnz": [w.lu_nnz for w in self.windows]}
 
 
 def _samples(lo, hi, xi, beta, ratio, im_floor=None, n_r=48, n_a=96):
@@ -298,7 +320,8 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
                band: tuple[float, float], *, n_windows: int = 4, k: int = WINDOW_K,
                damping_ratio: float | None = None, im_floor: float | None = None,
                executor=None, max_rounds: int = 8,
-               seed: int = 0, progress: bool = False, vectors: bool = False) -> BandSpectrum:
+               seed: int = 0, progress: bool = False, vectors: bool = False,
+               ordering: str = "auto") -> BandSpectrum:
     """Every damped root with lo ≤ |ω| ≤ hi and Re ω ≥ 0, by shift-invert windows.
 
     Parameters
@@ -334,6 +357,10 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
         tqdm bar over the windows of each round.
     vectors : bool
         Also return the roots' displacement vectors (``BandSpectrum.vectors``).
+    ordering : {"auto", "nd", "mmd"}
+        Fill-reducing ordering of the windows' LU (:mod:`simulate.spectrum.ordering`),
+        computed once for all windows; ``"auto"``: METIS nested dissection of the
+        sphere graph when pymetis is installed, else SuperLU's minimum degree.
 
     Returns
     -------
@@ -356,6 +383,7 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
     nulls = (np.stack([t[active] for t, _, _ in trans], axis=1) if trans
              else np.zeros((active.size, 0)))
     null_shift = 10.0 * max(np.sqrt(_inf_norm(Kt)), hi)     # far above the band
+    lu_order = choose_ordering(Kt + Bt, groups=active // 3, method=ordering)
     if im_floor is not None and not (np.isfinite(im_floor) and im_floor < 0):
         raise ValueError(f"im_floor = {im_floor!r} rad/s must be finite and < 0")
     pts, half, depth = _samples(lo, hi, xi, beta, damping_ratio, im_floor)
@@ -367,7 +395,7 @@ def band_roots(K: sp.sparray, B: sp.sparray, masses: np.ndarray, xi: float,
     for rnd in range(max_rounds):
         tasks = [WindowTask(Kt=Kt, Bt=Bt, xi=float(xi), shift=complex(s), k=k,
                             seed=seed + len(windows) + q, nulls=nulls, null_shift=null_shift,
-                            vectors=vectors)
+                            vectors=vectors, ordering=lu_order)
                  for q, s in enumerate(shifts)]
         windows += ex.map(solve_window, tasks, desc=f"damped windows (round {rnd + 1})",
                           progress=progress)
