@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("invert", "simulate")
 #: Imports allowed inside a function: optional dependencies only.
-OPTIONAL = ("dask", "distributed", "PIL", "pyamg")
+OPTIONAL = ("dask", "distributed", "PIL", "pyamg", "pymetis")
 
 
 def _module_name(path: Path) -> str:

@@ -21,6 +21,7 @@ from simulate.packing.result import Packing
 from simulate.packing.settle import settle
 from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES, choose_method
 from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
+from simulate.spectrum.ordering import have_metis
 from simulate.spectrum.solvers import DampedSolver, undamped
 
 PAPER = Path(__file__).resolve().parents[1] / "sample_data" / "paper"
@@ -56,7 +57,8 @@ def test_kpm_files_and_cumulative_against_eigh(tmp_path):
     assert doc["undamped_dos"]["n_moments"] == 256 and doc["undamped_dos"]["n_vectors"] == 16
 
 
-def test_arnoldi_band_equals_dense_roots(small_dir, tmp_path):
+@pytest.mark.parametrize("lu_ordering", ["auto", "mmd"])
+def test_arnoldi_band_equals_dense_roots(small_dir, tmp_path, lu_ordering):
     pk = Packing.load(small_dir)
     K, B = stiffness_matrix(pk.contacts, pk.n), damping_matrix(pk.contacts, pk.n)
     w0 = undamped(K, pk.masses).omega0
@@ -65,9 +67,13 @@ def test_arnoldi_band_equals_dense_roots(small_dir, tmp_path):
     out = tmp_path / "arn"
     assert main([str(small_dir), "--method", "arnoldi", "--xi", repr(xi), "--xi-unit", "s",
                  "--band", repr(lo), repr(hi), "--window-roots", "10", "--windows", "2",
+                 "--lu-ordering", lu_ordering,
                  "--out", str(out), "--no-progress", "--no-figures"]) == 0
     doc = json.loads((out / "truth.json").read_text())
     assert doc["xi"][0]["band"]["covered"]
+    ran = "nd" if lu_ordering == "auto" and have_metis() else "mmd"
+    assert doc["xi"][0]["band"]["lu_ordering"] == ran
+    assert doc["arguments"]["lu_ordering"] == lu_ordering
     got = read_modes(out / "frequencies_xi0.csv").omega
     spec = DampedSolver.from_matrices(K, B, pk.masses).solve(xi)
     ref = spec.omega[spec.measured()]
@@ -88,6 +94,8 @@ def test_arnoldi_band_equals_dense_roots(small_dir, tmp_path):
      "--im-floor is only used by --method arnoldi (method dense)"),
     (["--method", "arnoldi", "--xi", "1e-6", "--band", "1", "5", "--im-floor", "0.5"],
      "--im-floor 0.5: must be finite and < 0"),
+    (["--method", "kpm", "--lu-ordering", "mmd"],
+     "--lu-ordering mmd: only used by --method arnoldi"),
 ])
 def test_refusals_exit_2(small_dir, tmp_path, capsys, argv, msg):
     out = tmp_path / "o"
@@ -141,6 +149,17 @@ def test_zero_method_amg_without_pyamg_exit_2(small_dir, tmp_path, capsys, monke
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert "--zero-method amg" in err and 'pip install ".[large]"' in err
+    assert not out.exists()
+
+
+def test_lu_ordering_nd_without_pymetis_exit_2(small_dir, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "pymetis", None)     # import fails
+    out = tmp_path / "o"
+    assert main([str(small_dir), "--method", "arnoldi", "--xi", "1e-6", "--band", "1", "5",
+                 "--lu-ordering", "nd", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "--lu-ordering nd" in err and 'pip install ".[large]"' in err
     assert not out.exists()
 
 

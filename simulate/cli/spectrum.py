@@ -37,6 +37,7 @@ from simulate.cli.common import (
     params_of,
 )
 from simulate.spectrum.build import COMMAND, KNOWN_UNITS, SpectrumParams, build_spectrum
+from simulate.spectrum.ordering import ORDERINGS
 from simulate.spectrum.stochastic_dos import AMG_MIN_DOFS, DENSE_ZERO_MAX, ZERO_METHODS
 
 __all__ = ["COMMAND", "KNOWN_UNITS", "PROG", "get_parser", "main", "params_from_args", "run"]
@@ -107,6 +108,13 @@ def get_parser() -> argparse.ArgumentParser:
                         f"{AMG_MIN_DOFS} DOFs on when pyamg is installed, else lu. Below "
                         f"{DENSE_ZERO_MAX} DOFs a dense eigh runs whatever the choice; "
                         "truth.json records the one that ran (undamped_dos.zero_method)")
+    g.add_argument("--lu-ordering", choices=ORDERINGS, default="auto",
+                   help="arnoldi: fill-reducing ordering of each window's sparse LU. nd: "
+                        "METIS nested dissection of the sphere graph (needs the optional "
+                        "pymetis: pip install \".[large]\"; half the fill and 3-6 x less "
+                        "time than mmd from 10^4 spheres on); mmd: SuperLU's minimum degree; "
+                        "auto (default): nd when pymetis is installed, else mmd. truth.json "
+                        "records the one that ran (xi[].band.lu_ordering)")
     g.add_argument("--windows", type=int, default=4,
                    help="arnoldi: windows of the first round (more are added until the band "
                         "is covered; default 4)")

@@ -59,6 +59,7 @@ from simulate.spectrum.matrices import (
     save_matrix,
     stiffness_matrix,
 )
+from simulate.spectrum.ordering import ORDERINGS, have_metis
 from simulate.spectrum.solvers import (
     AXIS_RTOL,
     NULL_RTOL,
@@ -138,6 +139,10 @@ class SpectrumParams:
         :func:`simulate.spectrum.stochastic_dos.kpm_dos`): sparse-LU shift-invert
         Lanczos, or AMG-preconditioned LOBPCG (needs the optional pyamg). Routes
         ``kpm`` and ``arnoldi`` only; ``dense`` refuses anything but ``auto``.
+    lu_ordering : {"auto", "nd", "mmd"}
+        Arnoldi: fill-reducing ordering of the windows' sparse LU (``--lu-ordering``;
+        :mod:`simulate.spectrum.ordering`): METIS nested dissection (needs the optional
+        pymetis) or SuperLU's minimum degree; ``auto`` is ``nd`` when pymetis is installed.
     windows, window_roots, workers : int
         Arnoldi: first-round windows (≥ 1), roots per window (≥ 2), local processes (≥ 1).
     scheduler : str or None
@@ -168,6 +173,7 @@ class SpectrumParams:
     vectors: int = 16
     seed: int = 0
     zero_method: str = "auto"
+    lu_ordering: str = "auto"
     windows: int = 4
     window_roots: int = 40
     workers: int = 1
@@ -487,6 +493,15 @@ def _check_large_params(params: SpectrumParams, method: str) -> None:
     if params.zero_method == "amg" and not have_pyamg():
         raise ParameterError('--zero-method amg needs the optional pyamg, which is not '
                              'installed: pip install ".[large]" (or use --zero-method lu)')
+    if params.lu_ordering not in ORDERINGS:
+        raise ParameterError(f"--lu-ordering must be one of {ORDERINGS}, "
+                             f"got {params.lu_ordering!r}")
+    if params.lu_ordering != "auto" and method != "arnoldi":
+        raise ParameterError(f"--lu-ordering {params.lu_ordering}: only used by --method "
+                             "arnoldi (the windows' LU)")
+    if params.lu_ordering == "nd" and not have_metis():
+        raise ParameterError('--lu-ordering nd needs the optional pymetis, which is not '
+                             'installed: pip install ".[large]" (or use --lu-ordering mmd)')
     check_band(params.band, params.unit)
 
 
@@ -518,6 +533,7 @@ def _run_large(params: SpectrumParams, arguments: dict, method: str, out: Path, 
                               n_vectors=params.vectors, seed=params.seed,
                               n_windows=params.windows, window_roots=params.window_roots,
                               im_floor=im_floor, zero_method=params.zero_method,
+                              lu_ordering=params.lu_ordering,
                               ratio=damping_ratio(pk.contacts, params.damping, params.mean_over),
                               executor=ex, figures=not params.no_figures,
                               progress=progress, meta={**meta, "warnings": []})

@@ -178,6 +178,7 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
                 unit: str, quantity: str, n_moments: int, n_vectors: int, seed: int,
                 n_windows: int, window_roots: int, ratio: float | None, executor,
                 im_floor: float | None = None, zero_method: str = "auto",
+                lu_ordering: str = "auto",
                 figures: bool, progress: bool, meta: dict) -> dict:
     """Write the files of the ``kpm`` and ``arnoldi`` routes; return truth.json's content.
 
@@ -206,6 +207,8 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
         rad/s: cover only Im ω ≥ im_floor (:func:`simulate.spectrum.damped_windows.band_roots`).
     zero_method : {"auto", "lu", "amg"}
         Zero-mode search of the KPM DOS (:func:`simulate.spectrum.stochastic_dos.kpm_dos`).
+    lu_ordering : {"auto", "nd", "mmd"}
+        Ordering of the windows' LU (:func:`simulate.spectrum.damped_windows.band_roots`).
     executor : Executor
         Runs the windows.
     figures, progress : bool
@@ -227,8 +230,7 @@ def write_large(out: str | os.PathLike, K: sp.sparray, B: sp.sparray, masses: np
         for k, xi in enumerate(xis):
             bs = band_roots(K, B, masses, float(xi), band, n_windows=n_windows, k=window_roots,
                             damping_ratio=ratio, im_floor=im_floor, executor=executor,
-                            seed=seed,
-                            progress=progress)
+                            seed=seed, ordering=lu_ordering, progress=progress)
             name = f"xi{k}"
             fname = f"frequencies_{name}.csv"
             write_modes_csv(out / fname, bs.omega, unit=unit, quantity=quantity, dataset=name,
