@@ -276,6 +276,11 @@ def main() -> int:
             row["windowcolamd"] = run_child("windowcolamd", n, args)
         if n in ints(args.mmd_sizes):
             row["windowmmd"] = run_child("windowmmd", n, args)
+            if not row["windowmmd"].get("failed") and not wv.get("failed"):
+                ro = np.load(args.tmp / f"window_{n}.npy")
+                rm = np.load(args.tmp / f"windowmmd_{n}.npy")
+                row["max_rel_vs_mmd"] = float(
+                    (np.abs(ro[:, None] - rm[None, :]).min(axis=1) / np.abs(ro)).max())
         if e and not e.get("failed") and not wv.get("failed"):
             ro = np.load(args.tmp / f"window_{n}.npy")
             ref = np.load(args.tmp / f"eig_{n}.npy")
@@ -345,6 +350,8 @@ def _comparisons(results) -> None:
                     if "lu_nnz" in b:
                         line += (f", fill ratio {a['lu_nnz'] / b['lu_nnz']:.2f}, maxrss ratio "
                                  f"{a['maxrss_MB'] / b['maxrss_MB']:.2f}")
+                    if "max_rel_vs_mmd" in row and alt == "windowmmd":
+                        line += f", roots differ by <= {row['max_rel_vs_mmd']:.1e} (relative)"
                 print(line)
     for key, cols in (("undamped", ("kpm", "kpmlu")),
                       ("damped", ("window", "windowmmd", "windowcolamd"))):
