@@ -227,3 +227,38 @@ def test_floppy_sphere_is_named():
     assert zm.count == 4 and zm.other == 1
     assert zm.other_spheres[0]["sphere"] == 3
     assert {o["sphere"] for o in zm.other_spheres} <= {2, 3}
+
+
+@pytest.mark.parametrize("xi_scale", [0.05, 1.0])
+def test_sparse_assignment_equals_the_dense_hungarian(net, monkeypatch, xi_scale):
+    """Above HUNGARIAN_MAX roots the map uses the sparse graph of the overlaps that matter:
+    here the same maximum total overlap (and the same map) as the Hungarian algorithm on all
+    of them (scipy's linear_sum_assignment on the dense overlaps, computed here)."""
+    import simulate.spectrum.truth as truth
+
+    contacts, masses, K, B, u = net
+    xi = xi_scale / np.median(u.omega0[u.nonzero])
+    spec = DampedSolver.from_matrices(K, B, masses).solve(xi, vectors=True)
+    dense = match_roots(u, spec)
+    assert dense.method == "hungarian"
+    # the dense optimum, independently: every mode twice, every nonzero root once
+    roots = np.flatnonzero(spec.cls != ZERO)
+    X = spec.vectors[:, roots]
+    ov = np.abs(u.vectors[:, u.nonzero].T @ X) ** 2 / np.sum(np.abs(X) ** 2, axis=0)
+    r_, c_ = linear_sum_assignment(np.repeat(ov, 2, axis=0), maximize=True)
+    best = ov[r_ // 2, c_].sum()
+    monkeypatch.setattr(truth, "HUNGARIAN_MAX", 0)
+    sparse = match_roots(u, spec)
+    assert sparse.method == "sparse"
+    assert sparse.overlap.sum() == pytest.approx(best, rel=1e-12)
+    assert dense.overlap.sum() == pytest.approx(best, rel=1e-12)
+    assert np.array_equal(sparse.mode, dense.mode)
+    assert sparse.n_inconsistent == dense.n_inconsistent
+    if xi_scale == 1.0:
+        # mixed roots (smallest assigned overlap ~0.04): with only each root's best mode
+        # in the graph there is no full matching, and the greedy assignment takes over
+        monkeypatch.setattr(truth, "SPARSE_TOP", 1)
+        monkeypatch.setattr(truth, "SPARSE_OVERLAP", 2.0)
+        fallback = match_roots(u, spec)
+        assert fallback.method == "greedy"
+        assert fallback.overlap.sum() <= best * (1 + 1e-12)

@@ -21,8 +21,11 @@ For every undamped mode n (ω_n0, ẽ_n0 of K̃, unit norm):
 Matching damped roots to undamped modes at one ξ: squared overlaps
 |ẽ_n0ᵀ ẽ_r|² of each root's (unit) displacement vector with every undamped
 mode; each nonzero mode takes two roots (a ± pair, or two overdamped roots),
-assigned by ``scipy.optimize.linear_sum_assignment`` on the overlaps (for
-more than ``HUNGARIAN_MAX`` roots a greedy assignment in decreasing overlap).
+assigned by ``scipy.optimize.linear_sum_assignment`` on the overlaps; for
+more than ``HUNGARIAN_MAX`` roots the same maximum-overlap assignment on the sparse
+graph of the overlaps that matter (``scipy.sparse.csgraph.min_weight_full_bipartite_matching``
+on every overlap ≥ ``SPARSE_OVERLAP`` and each root's ``SPARSE_TOP`` largest), and a
+greedy assignment in decreasing overlap only if that graph has no full matching.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 from scipy.optimize import linear_sum_assignment
+from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 from tqdm.auto import tqdm
 
 from invert.common.files import write_text
@@ -45,8 +49,48 @@ from invert.modes import OVERDAMPED, UNDERDAMPED, ZERO
 from simulate.spectrum.solvers import DampedSpectrum, UndampedSpectrum
 from simulate.spectrum.trajectories import follow_mode
 
-#: Largest number of roots matched by the Hungarian algorithm (else greedy).
+#: Largest number of roots matched by the Hungarian algorithm on the dense overlaps (else
+#: on the sparse graph of :data:`SPARSE_OVERLAP` and :data:`SPARSE_TOP`, else greedy).
 HUNGARIAN_MAX = 4000
+#: Overlaps kept in the sparse assignment: all at least this large ...
+SPARSE_OVERLAP = 1e-5
+#: ... and each root's this many largest. (A 700-sphere network, 4200 roots, Eq. 22 damping
+#: at ξ = 0.3/median ω0: the dense Hungarian's total overlap to 1e-12 in 5 s, where the
+#: greedy assignment lost 1 % of it; 6 and 1e-3 lost 7e-5.)
+SPARSE_TOP = 50
+
+
+def sparse_assignment(ov: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Maximum-overlap assignment of roots to modes (two roots per mode) on a sparse graph.
+
+    Parameters
+    ----------
+    ov : ndarray, shape (p, r)
+        Squared overlaps (dimensionless, in [0, 1]) of p modes with r roots.
+
+    Returns
+    -------
+    (modes, roots) : tuple of ndarray of int, or None
+        Mode index and root index of each assigned pair, with every root (or every
+        mode slot, if fewer) assigned and Σ overlaps maximal over the graph of the
+        overlaps ≥ :data:`SPARSE_OVERLAP` and each root's :data:`SPARSE_TOP` largest;
+        None if that graph has no full matching.
+    """
+    p, r = ov.shape
+    top = min(SPARSE_TOP, p)
+    best = np.argpartition(ov, p - top, axis=0)[p - top:]          # (top, r) mode indices
+    keep = ov >= SPARSE_OVERLAP
+    keep[best, np.arange(r)[None, :]] = True
+    m_, c_ = np.nonzero(keep)
+    w = np.maximum(ov[m_, c_], np.finfo(float).tiny)             # a kept edge is never 0
+    graph = sp.csr_array((np.concatenate([w, w]),
+                          (np.concatenate([2 * m_, 2 * m_ + 1]), np.concatenate([c_, c_]))),
+                         shape=(2 * p, r))
+    try:
+        rows, cols = min_weight_full_bipartite_matching(graph, maximize=True)
+    except ValueError:                                           # no full matching
+        return None
+    return rows // 2, cols
 
 
 def modal_damping(undamped: UndampedSpectrum, Bt: sp.sparray) -> np.ndarray:
@@ -163,7 +207,8 @@ class RootMatch:
         Modes whose two roots are neither a ± pair (ω₂ = −ω₁*) nor two
         overdamped roots.
     method : str
-        ``hungarian`` or ``greedy``.
+        ``hungarian`` (dense), ``sparse`` (the same on the sparse graph of the
+        overlaps that matter) or ``greedy``.
     """
 
     mode: np.ndarray
@@ -203,6 +248,9 @@ def match_roots(undamped: UndampedSpectrum, damped: DampedSpectrum, *,
         method = "hungarian"
         rows, cols = linear_sum_assignment(np.repeat(ov, 2, axis=0), maximize=True)
         assigned_mode = rows // 2
+    elif (found := sparse_assignment(ov)) is not None:
+        method = "sparse"
+        assigned_mode, cols = found
     else:
         method = "greedy"
         order = np.argsort(ov, axis=None)[::-1]
