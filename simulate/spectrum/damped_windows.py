@@ -48,7 +48,7 @@ import scipy.sparse.linalg as spla
 
 from invert.modes import OVERDAMPED, UNDERDAMPED
 from simulate.spectrum.matrices import mass_normalise
-from simulate.spectrum.ordering import OrderedLU, Ordering, choose_ordering
+from simulate.spectrum.ordering import MMD_OPTIONS, OrderedLU, Ordering, choose_ordering
 from simulate.spectrum.solvers import AXIS_RTOL, _inf_norm, isolated_dofs, null_translations
 from simulate.validation.executor import LocalExecutor
 
@@ -58,8 +58,7 @@ WINDOW_K = 40
 #: so a symmetric fill-reducing ordering (minimum degree on Qᵀ + Q) with pivots preferred on
 #: the diagonal; fill-in 18 × nnz(Q) instead of COLAMD's 26 ×, 2.2 × less time at N = 3000
 #: (benchmarks/README.md). The ``"nd"`` ordering keeps the same pivoting options.
-LU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.01,
-              "options": {"SymmetricMode": True}}
+LU_OPTIONS = dict(MMD_OPTIONS)
 
 
 @dataclass(frozen=True)

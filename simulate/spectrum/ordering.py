@@ -34,6 +34,8 @@ ORDERINGS = ("auto", "nd", "mmd")
 #: SuperLU options shared by both orderings (Q is complex symmetric: pivots preferred on
 #: the diagonal, threshold 0.01)
 PIVOT_OPTIONS = {"diag_pivot_thresh": 0.01, "options": {"SymmetricMode": True}}
+#: the ``splu`` keywords of the ``"mmd"`` ordering: SuperLU's minimum degree on Qᵀ + Q
+MMD_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", **PIVOT_OPTIONS}
 
 
 def _pymetis():
@@ -182,8 +184,7 @@ class OrderedLU:
         ``"nd"``: P Q Pᵀ is factorised with SuperLU's NATURAL column order;
         ``"mmd"``: Q with ``MMD_AT_PLUS_A``. Both with :data:`PIVOT_OPTIONS`.
     mmd_options : dict, optional
-        The ``splu`` keywords of the ``"mmd"`` route (default: ``MMD_AT_PLUS_A`` with
-        :data:`PIVOT_OPTIONS`).
+        The ``splu`` keywords of the ``"mmd"`` route (default :data:`MMD_OPTIONS`).
 
     Attributes
     ----------
@@ -197,8 +198,7 @@ class OrderedLU:
         self.ordering = ordering.method
         self.perm = ordering.perm
         if self.perm is None:
-            opts = mmd_options or {"permc_spec": "MMD_AT_PLUS_A", **PIVOT_OPTIONS}
-            self._lu = spla.splu(Q, **opts)
+            self._lu = spla.splu(Q, **(mmd_options or MMD_OPTIONS))
         else:
             if self.perm.shape != (Q.shape[0],):
                 raise ValueError(f"ordering of {self.perm.size} rows for a {Q.shape} matrix")
