@@ -9,6 +9,7 @@ band's roots), and with B = K the analytic facts of Eq. 9 (every underdamped roo
 from __future__ import annotations
 
 import json
+import sys
 import types
 from pathlib import Path
 
@@ -37,8 +38,10 @@ from simulate.spectrum.band_truth import (
     match_band_roots,
 )
 from simulate.spectrum.damped_windows import BandSpectrum
+from simulate.spectrum.first_order import pair_error
 from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES
 from simulate.spectrum.matrices import damping_matrix, mass_normalise, stiffness_matrix
+from simulate.spectrum.ordering import have_metis
 from simulate.spectrum.solvers import DampedSolver
 from simulate.spectrum.trajectories import trajectories
 
@@ -408,6 +411,11 @@ def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, t
      "takes one PACKING_DIR"),
     (["--packings", "2", "--spheres", str(AUTO_DENSE_MAX_SPHERES + 1)],
      f"> {AUTO_DENSE_MAX_SPHERES} with --method auto (a band validation"),
+    # --lu-ordering: the band route's windows only (the refusals of simulate spectrum)
+    (["--lu-ordering", "mmd"], "--lu-ordering mmd: only used by --method arnoldi"),
+    (["--method", "dense", "--lu-ordering", "nd"], "--lu-ordering nd: only used by --method"),
+    (["--lu-ordering", "amd"], "--lu-ordering: invalid choice: 'amd'"),
+    (["--packings", "2", "--lu-ordering", "mmd"], "--lu-ordering mmd: an ensemble"),
 ])
 def test_bad_band_options_exit_2_one_line(tmp_path, capsys, args, words):
     rc = validate.main([*args, "--out", str(tmp_path / "o"), "--quiet"])
@@ -450,3 +458,48 @@ def test_im_floor_is_passed_to_the_windows_and_recorded(packing_dir, band, runs,
         assert lev["im_floor_rule"] == "user (--im-floor)"
         assert r["im_floor_rad_s"] >= -band[1] and r["im_floor_rule"] != lev["im_floor_rule"]
         assert lev["n_roots"] == r["n_roots"] and lev["covered"]
+
+
+@pytest.mark.parametrize("extra", [[], ["--method", "arnoldi", "--band", "1", "2"]])
+def test_lu_ordering_nd_without_pymetis_exits_2(tmp_path, capsys, monkeypatch, extra):
+    """nd needs pymetis: refused in one line before any work, whatever the route."""
+    monkeypatch.setitem(sys.modules, "pymetis", None)               # import fails
+    rc = validate.main([*extra, "--lu-ordering", "nd", "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert "--lu-ordering nd" in err and 'pip install ".[large]"' in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(not have_metis(), reason="pymetis not installed")
+def test_lu_ordering_nd_and_mmd_give_the_same_band_roots_and_are_recorded(
+        packing_dir, band, runs, tmp_path):
+    """``validate --lu-ordering nd`` and ``mmd``: the windows' LU ordered by METIS nested
+    dissection or by SuperLU's minimum degree give the same band roots (to 1e-10), both equal
+    to the dense route's roots of the band (numpy's eigenvalues of the companion matrix);
+    truth.json and validation.json record the ordering that ran, as simulate spectrum does."""
+    d, _ = runs
+    lo, hi = (repr(b / KHZ) for b in band)
+    roots = {}
+    for order in ("nd", "mmd"):
+        out = tmp_path / order
+        assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                              "--lu-ordering", order, "--xi", *XI, "--n-boot", "0",
+                              "--trajectories", "0", "--no-figures", "--quiet",
+                              "--out", str(out)]) == 0
+        v = json.loads((out / "validation.json").read_text())
+        assert v["band"]["lu_ordering_given"] == order
+        assert [lev["lu_ordering"] for lev in v["band"]["levels"]] == [order] * len(XI)
+        doc = json.loads((out / "spectrum" / "truth.json").read_text())
+        assert [e["band"]["lu_ordering"] for e in doc["xi"]] == [order] * len(XI)
+        assert doc["arguments"]["lu_ordering"] == order
+        roots[order] = []
+        for k, _ in enumerate(XI):
+            rb = pd.read_csv(out / "spectrum" / f"roots_xi{k}.csv")
+            roots[order].append((rb["re"] + 1j * rb["im"]).to_numpy())
+    for k, _ in enumerate(XI):
+        a, b = roots["nd"][k], roots["mmd"][k]
+        assert a.size == b.size > 0
+        assert pair_error(a, b).max() < 1e-10
+        dense_band = _dense_band_rows(d, k, *band)["w"].to_numpy()
+        assert pair_error(b, dense_band).max() < 1e-10

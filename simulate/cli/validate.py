@@ -35,6 +35,7 @@ from simulate.cli.common import add_out_options, command_parser, progress_of
 from simulate.model.material import PRESETS
 from simulate.packing.settle import NotConvergedError
 from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES, VALIDATE_METHODS
+from simulate.spectrum.ordering import ORDERINGS
 from simulate.validation.ensemble import run_ensemble
 from simulate.validation.paper import apply_paper_preset
 from simulate.validation.params import CSV_UNITS, PAPER_TWO_PI_XI_MS, ValidationParams
@@ -156,6 +157,12 @@ def get_parser() -> argparse.ArgumentParser:
                    help="arnoldi: cover only Im omega >= this (< 0, unit of --unit); default: "
                         "-min(HI, xi max B~_nn) over the band's modes (twice their first-order "
                         "depth)")
+    g.add_argument("--lu-ordering", choices=ORDERINGS, default="auto",
+                   help="arnoldi: fill-reducing ordering of each window's sparse LU. nd: "
+                        "METIS nested dissection of the sphere graph (needs the optional "
+                        "pymetis: pip install \".[large]\"); mmd: SuperLU's minimum degree; "
+                        "auto (default): nd when pymetis is installed, else mmd. "
+                        "validation.json records the one that ran (band.levels[].lu_ordering)")
     return one_line_usage_errors(p)
 
 

@@ -497,7 +497,8 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
                         quantity: str, n_windows: int, window_roots: int,
                         damping_ratio: float | None, executor, seed: int, meta: dict,
                         progress: bool,
-                        im_floor: float | None = None) -> tuple[dict, BandModes]:
+                        im_floor: float | None = None,
+                        lu_ordering: str = "auto") -> tuple[dict, BandModes]:
     """The band's truth and roots, written as the dense route's files (module docstring).
 
     Parameters
@@ -529,6 +530,10 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
     im_floor : float, optional
         rad/s (< 0): the user's floor (``--im-floor``), the windows cover only
         Im ω ≥ it at every ξ; default ``-min(hi, ξ max B̃_nn)`` (below).
+    lu_ordering : {"auto", "nd", "mmd"}
+        Fill-reducing ordering of the windows' sparse LU
+        (:func:`simulate.spectrum.damped_windows.band_roots`); the one that ran is
+        recorded per ξ (``xi[].band.lu_ordering``, as ``simulate spectrum --method arnoldi``).
 
     Returns
     -------
@@ -548,10 +553,11 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
         depth = window_depth(modes, Bt, float(xi), im_floor)
         bs = band_roots(K, B, masses, float(xi), band, n_windows=n_windows, k=window_roots,
                         damping_ratio=damping_ratio, executor=executor, seed=seed,
-                        im_floor=-depth if depth > 0 else None,
+                        im_floor=-depth if depth > 0 else None, ordering=lu_ordering,
                         progress=progress, vectors=True)
         match = match_band_roots(modes, bs)
         counts = band_counts(modes, bs, match)
+        summary = bs.summary()
         spectra.append(DampedSpectrum(xi=float(xi), omega=bs.omega, cls=bs.cls, vectors=None,
                                       zero_atol=0.0, n_deflated=0))
         matches.append(match)
@@ -559,7 +565,7 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
                        "im_floor_rule": "-min(hi, xi max B~_nn) over the band's and guard "
                                         "modes (twice the first-order depth)"
                                         if im_floor is None else "user (--im-floor)",
-                       "windows": bs.summary()})
+                       "lu_ordering": summary["lu_ordering"], "windows": summary})
         w = band_warning(float(xi), counts)
         if w:
             warns.append(w)

@@ -48,6 +48,7 @@ from simulate.spectrum.effective_mass import (
 from simulate.spectrum.large import (
     check_band,
     check_im_floor,
+    check_lu_ordering,
     choose_method,
     damping_ratio,
     write_large,
@@ -59,7 +60,6 @@ from simulate.spectrum.matrices import (
     save_matrix,
     stiffness_matrix,
 )
-from simulate.spectrum.ordering import ORDERINGS, have_metis
 from simulate.spectrum.solvers import (
     AXIS_RTOL,
     NULL_RTOL,
@@ -493,15 +493,7 @@ def _check_large_params(params: SpectrumParams, method: str) -> None:
     if params.zero_method == "amg" and not have_pyamg():
         raise ParameterError('--zero-method amg needs the optional pyamg, which is not '
                              'installed: pip install ".[large]" (or use --zero-method lu)')
-    if params.lu_ordering not in ORDERINGS:
-        raise ParameterError(f"--lu-ordering must be one of {ORDERINGS}, "
-                             f"got {params.lu_ordering!r}")
-    if params.lu_ordering != "auto" and method != "arnoldi":
-        raise ParameterError(f"--lu-ordering {params.lu_ordering}: only used by --method "
-                             "arnoldi (the windows' LU)")
-    if params.lu_ordering == "nd" and not have_metis():
-        raise ParameterError('--lu-ordering nd needs the optional pymetis, which is not '
-                             'installed: pip install ".[large]" (or use --lu-ordering mmd)')
+    check_lu_ordering(params.lu_ordering, method)
     check_band(params.band, params.unit)
 
 
@@ -547,7 +539,8 @@ def band_truth_spectrum(packing_dir: str | Path, out: str | Path, *, xi: Sequenc
                         windows: int = 4, window_roots: int = 40, seed: int = 0,
                         workers: int = 1, progress: bool = True,
                         arguments: dict | None = None,
-                        im_floor: float | None = None) -> tuple[dict, Any]:
+                        im_floor: float | None = None,
+                        lu_ordering: str = "auto") -> tuple[dict, Any]:
     """The band's per-mode truth and damped roots, written into the existing folder ``out``.
 
     The files of the dense route restricted to one band
@@ -584,6 +577,10 @@ def band_truth_spectrum(packing_dir: str | Path, out: str | Path, *, xi: Sequenc
         ``--im-floor`` in ``unit`` (< 0): the windows cover only Im ω ≥ it at every ξ
         instead of the default depth of
         :func:`simulate.spectrum.band_truth.write_band_spectrum`.
+    lu_ordering : {"auto", "nd", "mmd"}
+        Fill-reducing ordering of the windows' sparse LU (``--lu-ordering``,
+        :mod:`simulate.spectrum.ordering`); the one that ran is recorded per ξ in
+        truth.json (``xi[].band.lu_ordering``).
 
     Returns
     -------
@@ -620,7 +617,8 @@ def band_truth_spectrum(packing_dir: str | Path, out: str | Path, *, xi: Sequenc
                 window_roots=window_roots,
                 damping_ratio=damping_ratio(pk.contacts, damping, "all"), executor=ex,
                 seed=seed, meta={**meta, "warnings": []}, progress=progress,
-                im_floor=None if im_floor is None else float(im_floor) * to_rad)
+                im_floor=None if im_floor is None else float(im_floor) * to_rad,
+                lu_ordering=lu_ordering)
     if caught:
         doc["warnings"] = doc.get("warnings", []) + [str(w.message) for w in caught]
     side = critical_damping_warning([e["counts"] for e in doc["xi"]], list(xis), xi_form)

@@ -30,6 +30,7 @@ from invert.io import write_modes_csv
 from simulate.plots.spectrum import complex_plane_figure, dos_curve_figure, save_figure
 from simulate.spectrum.damped_windows import band_roots
 from simulate.spectrum.matrices import damping_constants
+from simulate.spectrum.ordering import ORDERINGS, have_metis
 from simulate.spectrum.stochastic_dos import kpm_dos
 from simulate.spectrum.truth import TRUTH_SCHEMA, _json_default
 
@@ -140,6 +141,32 @@ def check_im_floor(im_floor: float | None, method: str, unit: str) -> None:
     if not (np.isfinite(im_floor) and im_floor < 0):
         raise ParameterError(f"--im-floor {im_floor:g}: must be finite and < 0 (Im omega, "
                              f"in --unit {unit})")
+
+
+def check_lu_ordering(lu_ordering: str, method: str) -> None:
+    """Refuse a bad ``--lu-ordering`` (the one message of ``simulate spectrum`` and ``validate``).
+
+    Parameters
+    ----------
+    lu_ordering : str
+        ``--lu-ordering`` (:data:`simulate.spectrum.ordering.ORDERINGS`).
+    method : str
+        The resolved route (``dense``, ``kpm`` or ``arnoldi``).
+
+    Raises
+    ------
+    ParameterError
+        An unknown ordering; ``nd`` or ``mmd`` with a route other than arnoldi (only the
+        Arnoldi windows factorise Q(σ)); ``nd`` without the optional pymetis.
+    """
+    if lu_ordering not in ORDERINGS:
+        raise ParameterError(f"--lu-ordering must be one of {ORDERINGS}, got {lu_ordering!r}")
+    if lu_ordering != "auto" and method != "arnoldi":
+        raise ParameterError(f"--lu-ordering {lu_ordering}: only used by --method arnoldi "
+                             "(the windows' LU)")
+    if lu_ordering == "nd" and not have_metis():
+        raise ParameterError('--lu-ordering nd needs the optional pymetis, which is not '
+                             'installed: pip install ".[large]" (or use --lu-ordering mmd)')
 
 
 def dos_table(est) -> pd.DataFrame:

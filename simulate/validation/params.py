@@ -26,6 +26,7 @@ from simulate.spectrum.large import (
     VALIDATE_METHODS,
     check_band,
     check_im_floor,
+    check_lu_ordering,
     choose_method,
 )
 from simulate.spectrum.solvers import xi_to_seconds
@@ -133,6 +134,10 @@ class ValidationParams:
     im_floor : float or None
         Arnoldi: ``--im-floor`` in ``unit`` (< 0), the windows cover only Im ω ≥ it
         (default: the depth rule of :func:`simulate.spectrum.band_truth.write_band_spectrum`).
+    lu_ordering : {"auto", "nd", "mmd"}
+        Arnoldi: fill-reducing ordering of the windows' sparse LU (``--lu-ordering``,
+        :mod:`simulate.spectrum.ordering`; ``auto``: ``nd`` when pymetis is installed,
+        else ``mmd``).
     """
 
     packing: str | None = None
@@ -166,6 +171,7 @@ class ValidationParams:
     windows: int = 4
     window_roots: int = 40
     im_floor: float | None = None
+    lu_ordering: str = "auto"
 
     def __post_init__(self) -> None:
         # lists from a command line or a dict become tuples (the dataclass is frozen)
@@ -239,6 +245,7 @@ class ValidationParams:
                                  f"{self.method!r}")
         check_band(self.band, self.unit)
         check_im_floor(self.im_floor, "arnoldi", self.unit)  # the route is checked later
+        check_lu_ordering(self.lu_ordering, "arnoldi")
         for option, value, least in (("--windows", self.windows, 1),
                                      ("--window-roots", self.window_roots, 2)):
             if value < least:
@@ -261,7 +268,8 @@ class ValidationParams:
             The one-line messages of ``simulate spectrum --method`` (``--band`` missing
             above :data:`simulate.spectrum.large.AUTO_DENSE_MAX_SPHERES` spheres or for
             ``--method arnoldi``, ``--band`` with dense), and ``--paper`` /
-            ``--poles-noise``, which need the dense route.
+            ``--poles-noise``, which need the dense route; ``--lu-ordering`` other than
+            ``auto`` with the dense route.
         """
         if self.method == "arnoldi" and self.band is None:
             raise ParameterError("--method arnoldi needs --band LO HI (the band of omega0 "
@@ -269,6 +277,7 @@ class ValidationParams:
         method = choose_method(self.method, int(n_spheres), True, self.band is not None,
                                kpm=False)
         check_im_floor(self.im_floor, method, self.unit)
+        check_lu_ordering(self.lu_ordering, method)
         if method == "arnoldi":
             for option, on in (("--paper", self.paper),
                                ("--poles-noise", self.poles_noise is not None)):
@@ -284,7 +293,7 @@ class ValidationParams:
         ------
         ParameterError
             Naming the first bad one; also for the band options (``--band``,
-            ``--im-floor``, ``--method arnoldi``, or ``auto`` above
+            ``--im-floor``, ``--lu-ordering``, ``--method arnoldi``, or ``auto`` above
             :data:`simulate.spectrum.large.AUTO_DENSE_MAX_SPHERES` spheres): an
             ensemble's members are validated by the dense route only.
         """
@@ -297,6 +306,8 @@ class ValidationParams:
                 "--packings 1 to validate one given packing)")
         band_opts = [name for name, on in (("--band", self.band is not None),
                                            ("--im-floor", self.im_floor is not None),
+                                           (f"--lu-ordering {self.lu_ordering}",
+                                            self.lu_ordering != "auto"),
                                            ("--method arnoldi", self.method == "arnoldi"))
                      if on]
         if band_opts or (self.method == "auto" and self.spheres > AUTO_DENSE_MAX_SPHERES):

@@ -197,12 +197,12 @@ def _spectrum(params: ValidationParams, method: str, packing_dir: Path, out: Pat
                      "xi": list(params.xi), "xi_form": params.xi_form,
                      "damping": params.damping, "windows": params.windows,
                      "window_roots": params.window_roots, "seed": params.seed,
-                     "im_floor": params.im_floor}
+                     "im_floor": params.im_floor, "lu_ordering": params.lu_ordering}
         return band_truth_spectrum(packing_dir, out, xi=params.xi, xi_form=params.xi_form,
                                    damping=params.damping, unit=params.unit, band=params.band,
                                    windows=params.windows, window_roots=params.window_roots,
                                    seed=params.seed, progress=progress, arguments=arguments,
-                                   im_floor=params.im_floor)
+                                   im_floor=params.im_floor, lu_ordering=params.lu_ordering)
     sp = SpectrumParams(xi=params.xi, xi_form=params.xi_form, damping=params.damping,
                         unit=params.unit, no_figures=True, no_progress=params.quiet,
                         method="dense")
@@ -221,9 +221,10 @@ def _band_entry(doc: dict, truth: pd.DataFrame) -> dict:
                         "how": b["count_check"]},
         "truth_route": b["truth_route"],
         "im_floor_given": (doc.get("arguments") or {}).get("im_floor"),
+        "lu_ordering_given": (doc.get("arguments") or {}).get("lu_ordering", "auto"),
         "levels": [{k: lev[k] for k in ("xi", "n_roots", "modes_without_root",
                                         "overdamped_modes_one_root", "roots_from_outside",
-                                        "im_floor_rad_s", "im_floor_rule")}
+                                        "im_floor_rad_s", "im_floor_rule", "lu_ordering")}
                    | {"covered": lev["windows"]["covered"],
                       "n_windows": lev["windows"]["n_windows"]}
                    for lev in doc["band_levels"]],
