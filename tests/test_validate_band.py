@@ -503,3 +503,100 @@ def test_lu_ordering_nd_and_mmd_give_the_same_band_roots_and_are_recorded(
         assert pair_error(a, b).max() < 1e-10
         dense_band = _dense_band_rows(d, k, *band)["w"].to_numpy()
         assert pair_error(b, dense_band).max() < 1e-10
+
+
+def _band_case(seed: int = 4):
+    """A band of 6 modes and 4 guard modes in R^16 (orthonormal), 40 roots whose vectors mix
+    them with weight outside both: close competitors, some roots best sent elsewhere."""
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.standard_normal((16, 16)))
+    modes = BandModes(band=(1.0, 2.0), omega0=np.linspace(1.1, 1.9, 6),
+                      omega0_sq=np.linspace(1.1, 1.9, 6) ** 2, vectors=Q[:, :6],
+                      mode=np.arange(20, 26), n_below=20, inertia_count=6, slices=[],
+                      max_residual=0.0, zero_threshold=0.0, undamped=types.SimpleNamespace(),
+                      guard_vectors=Q[:, 6:10], guard_omega0=np.linspace(2.05, 2.2, 4))
+    r = 40
+    mix = np.zeros((16, r), dtype=complex)
+    lead = rng.integers(0, 12, r)                       # 10, 11: outside band and guard
+    mix[lead, np.arange(r)] = 1.0
+    mix += 0.25 * (rng.standard_normal((16, r)) + 1j * rng.standard_normal((16, r)))
+    cls = np.where(rng.random(r) < 0.7, UNDERDAMPED, OVERDAMPED).astype(object)
+    omega = np.where(cls == UNDERDAMPED, 1.5 - 0.1j, -1.5j) + 0.01 * np.arange(r)
+    roots = BandSpectrum(xi=1e-3, band=(1.0, 2.0), omega=omega, cls=cls, windows=[],
+                         n_duplicates=0, max_duplicate_distance=0.0, covered=True,
+                         vectors=Q @ mix)
+    return modes, roots
+
+
+def _band_optimum(modes: BandModes, roots: BandSpectrum):
+    """The band map's optimum by scipy's Hungarian on the dense score built here: rows the
+    roots and the mirrors of the underdamped ones, columns two slots per band/guard mode and
+    one "elsewhere" column per row, all open to every row (weight 1 - sum of overlaps)."""
+    from scipy.optimize import linear_sum_assignment
+
+    W = np.concatenate([modes.vectors, modes.guard_vectors], axis=1)
+    X = roots.vectors
+    ov = np.abs(W.T @ X) ** 2 / np.sum(np.abs(X) ** 2, axis=0)
+    rest = np.clip(1 - ov.sum(axis=0), 0, 1)
+    src = np.concatenate([np.arange(X.shape[1]), np.flatnonzero(roots.cls == UNDERDAMPED)])
+    p, R = W.shape[1], src.size
+    score = np.zeros((R, 2 * p + R))
+    for i, j in enumerate(src):
+        score[i, :2 * p] = np.repeat(ov[:, j], 2)
+        score[i, 2 * p:] = rest[j]
+    rows, cols = linear_sum_assignment(score, maximize=True)
+    got = np.where(cols < 2 * p, cols // 2, -1)[np.argsort(rows)]
+    return float(score[rows, cols].sum()), got, ov, rest, src
+
+
+def test_band_map_above_hungarian_max_is_the_dense_optimum(monkeypatch):
+    """Above HUNGARIAN_MAX rows the band map runs on the sparse graph (``sparse_assignment``
+    with a private "elsewhere" slot per row): the same total score and the same map as
+    linear_sum_assignment on the dense score matrix built in the test, and the method says
+    so. With the thinnest graph (each row's best mode only) a full matching still exists
+    (every row has its elsewhere slot): no greedy fall-back, every row placed, the total
+    never above the optimum."""
+    import simulate.spectrum.band_truth as band_truth
+    import simulate.spectrum.truth as truth
+
+    modes, roots = _band_case()
+    best, got, ov, rest, src = _band_optimum(modes, roots)
+    p_band = modes.vectors.shape[1]
+    first = got[:roots.omega.size]
+    inb = (first >= 0) & (first < p_band)
+    expect = np.full(first.size, -1)
+    expect[inb] = modes.mode[first[inb]]
+    assert 0 < np.sum(expect >= 0) < expect.size            # both kinds present in the case
+    assert np.any(got == -1) and np.any(got >= p_band)      # elsewhere and guard both used
+    # no underdamped root split from its mirror (that would be a tie: either row may take
+    # the slot, so the map would not be unique)
+    ud = np.flatnonzero(roots.cls == UNDERDAMPED)
+    assert np.array_equal(got[ud], got[roots.omega.size:])
+
+    def score_of(assigned, rows):
+        return np.where(assigned >= 0, ov[np.clip(assigned, 0, None), src[rows]],
+                        rest[src[rows]])
+
+    hung = match_band_roots(modes, roots)
+    assert hung.method == "hungarian"
+    monkeypatch.setattr(band_truth, "HUNGARIAN_MAX", 0)
+    sparse = match_band_roots(modes, roots)
+    assert sparse.method == "sparse"
+    np.testing.assert_array_equal(sparse.mode, expect)
+    np.testing.assert_array_equal(hung.mode, expect)
+    np.testing.assert_allclose(sparse.overlap, hung.overlap, rtol=0, atol=1e-15)
+    assert sparse.n_inconsistent == hung.n_inconsistent
+    # the sparse assignment itself: every row placed, the dense optimum's total and choices
+    assigned, rows = truth.sparse_assignment(ov[:, src], rest=rest[src])
+    assert np.sort(rows).tolist() == list(range(src.size))
+    assert score_of(assigned, rows).sum() == pytest.approx(best, rel=1e-12)
+    np.testing.assert_array_equal(assigned[np.argsort(rows)], got)
+    # the thinnest graph: still a full matching (no fall-back), never above the optimum
+    monkeypatch.setattr(truth, "SPARSE_TOP", 1)
+    monkeypatch.setattr(truth, "SPARSE_OVERLAP", 2.0)
+    assert match_band_roots(modes, roots).method == "sparse"
+    assigned, rows = truth.sparse_assignment(ov[:, src], rest=rest[src])
+    assert np.sort(rows).tolist() == list(range(src.size))
+    assert score_of(assigned, rows).sum() <= best * (1 + 1e-12)
+    with pytest.raises(ValueError, match="rest has shape"):
+        truth.sparse_assignment(ov, rest=rest[:3])

@@ -66,6 +66,7 @@ from simulate.spectrum.truth import (
     RootMatch,
     _json_default,
     mode_truth,
+    sparse_assignment,
     write_spectrum_files,
 )
 
@@ -334,8 +335,12 @@ def match_band_roots(modes: BandModes, roots: BandSpectrum) -> RootMatch:
     underdamped root or up to two overdamped ones. The weight outside band and
     guard modes, 1 − Σ_n o_nr, competes as a choice "elsewhere" open to any number
     of roots. Hungarian assignment (``scipy.optimize.linear_sum_assignment``) up to
-    :data:`simulate.spectrum.truth.HUNGARIAN_MAX` rows, else greedy in decreasing
-    overlap.
+    :data:`simulate.spectrum.truth.HUNGARIAN_MAX` rows, else the same maximum-overlap
+    assignment on the sparse graph of the overlaps that matter
+    (:func:`simulate.spectrum.truth.sparse_assignment`, "elsewhere" a private dummy slot
+    of each row, so a full matching always exists and no greedy fall-back is needed).
+    ``method`` says which ran (``hungarian`` or ``sparse``; truth.json
+    ``xi[].matching.method``).
 
     Parameters
     ----------
@@ -373,19 +378,10 @@ def match_band_roots(modes: BandModes, roots: BandSpectrum) -> RootMatch:
                                 np.repeat(outside[src][:, None], R, axis=1)], axis=1)
         rows, cols = linear_sum_assignment(score, maximize=True)
         got[rows[cols < 2 * p]] = cols[cols < 2 * p] // 2
-    else:
-        method = "greedy"
-        cap = np.full(p, 2)
-        osrc = ov[:, src]
-        decided = np.zeros(R, dtype=bool)
-        for flat in np.argsort(osrc, axis=None)[::-1]:
-            n_, i = divmod(int(flat), R)
-            if decided[i] or cap[n_] == 0:
-                continue
-            decided[i] = True
-            if osrc[n_, i] >= outside[src[i]]:
-                got[i] = n_
-                cap[n_] -= 1
+    else:                       # "elsewhere" as one dummy slot per row: always a full matching
+        method = "sparse"
+        assigned, rows = sparse_assignment(ov[:, src], rest=outside[src])
+        got[rows] = assigned
     first = got[:r]
     inb = (first >= 0) & (first < p_band)
     mode[inb] = modes.mode[first[inb]]

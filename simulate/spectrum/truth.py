@@ -60,19 +60,29 @@ SPARSE_OVERLAP = 1e-5
 SPARSE_TOP = 50
 
 
-def sparse_assignment(ov: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def sparse_assignment(ov: np.ndarray, rest: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray] | None:
     """Maximum-overlap assignment of roots to modes (two roots per mode) on a sparse graph.
 
     Parameters
     ----------
     ov : ndarray, shape (p, r)
         Squared overlaps (dimensionless, in [0, 1]) of p modes with r roots.
+    rest : ndarray, shape (r,), optional
+        Score of a choice "elsewhere" open to every root and to any number of them (the
+        band map's weight outside the modes considered, in [0, 1]). It enters as one
+        private dummy mode slot per root, joined to that root alone: with shared,
+        unlimited capacity and a score depending only on the root, this has the same
+        optimum as the dense problem's r columns "elsewhere" open to every root, without
+        its r² edges. Every root then has an edge of its own, so a full matching always
+        exists and None is never returned.
 
     Returns
     -------
     (modes, roots) : tuple of ndarray of int, or None
-        Mode index and root index of each assigned pair, with every root (or every
-        mode slot, if fewer) assigned and Σ overlaps maximal over the graph of the
+        Mode index and root index of each assigned pair (mode −1: "elsewhere", only with
+        ``rest``), with every root (or every mode slot, if fewer) assigned and Σ overlaps
+        (+ Σ ``rest`` of the roots sent elsewhere) maximal over the graph of the
         overlaps ≥ :data:`SPARSE_OVERLAP` and each root's :data:`SPARSE_TOP` largest;
         None if that graph has no full matching.
     """
@@ -82,15 +92,24 @@ def sparse_assignment(ov: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     keep = ov >= SPARSE_OVERLAP
     keep[best, np.arange(r)[None, :]] = True
     m_, c_ = np.nonzero(keep)
-    w = np.maximum(ov[m_, c_], np.finfo(float).tiny)             # a kept edge is never 0
-    graph = sp.csr_array((np.concatenate([w, w]),
-                          (np.concatenate([2 * m_, 2 * m_ + 1]), np.concatenate([c_, c_]))),
-                         shape=(2 * p, r))
+    tiny = np.finfo(float).tiny
+    w = np.maximum(ov[m_, c_], tiny)                              # a kept edge is never 0
+    rows_e, cols_e, w_e = [2 * m_, 2 * m_ + 1], [c_, c_], [w, w]
+    if rest is not None:                                          # slot 2p + j: root j only
+        rest = np.asarray(rest, dtype=float)
+        if rest.shape != (r,):
+            raise ValueError(f"rest has shape {rest.shape}, expected ({r},)")
+        rows_e.append(2 * p + np.arange(r))
+        cols_e.append(np.arange(r))
+        w_e.append(np.maximum(rest, tiny))
+    graph = sp.csr_array((np.concatenate(w_e), (np.concatenate(rows_e),
+                                                np.concatenate(cols_e))),
+                         shape=(2 * p + (0 if rest is None else r), r))
     try:
         rows, cols = min_weight_full_bipartite_matching(graph, maximize=True)
     except ValueError:                                           # no full matching
         return None
-    return rows // 2, cols
+    return np.where(rows < 2 * p, rows // 2, -1), cols
 
 
 def modal_damping(undamped: UndampedSpectrum, Bt: sp.sparray) -> np.ndarray:
