@@ -110,9 +110,9 @@ BAND_FIGURES: dict[str, dict] = {}     # the band run's figures, as the runs fix
 
 
 def legend_texts(ax) -> list[str]:
-    """The texts of an axes' legend ([] without one)."""
-    leg = ax.get_legend()
-    return [] if leg is None else [t.get_text() for t in leg.get_texts()]
+    """The texts of an axes' legend and of its figure's legends ([] without one)."""
+    legs = [ax.get_legend(), *ax.figure.legends]
+    return [t.get_text() for leg in legs if leg is not None for t in leg.get_texts()]
 
 
 def dotted_vlines(ax) -> list[float]:
@@ -317,6 +317,75 @@ def test_band_fig2_marks_inside_and_outside_the_band():
     # the dense figure (no band) keeps its own marks: both inside its bins, as lines
     dense = validation_plots.validation_dos(table, ds, "underdamped")
     assert sorted(dotted_vlines(dense.axes[0])) == pytest.approx([3.0, 12.5])
+
+
+def _bar_boxes(ax) -> list:
+    """Display-space boxes of every histogram bar inside the frame: each bin of each
+    ``stairs`` (a StepPatch: values and edges in data units) from 0 to its height."""
+    from matplotlib.patches import StepPatch
+    from matplotlib.transforms import Bbox
+
+    x0, x1 = ax.get_xlim()
+    boxes = []
+    for patch in ax.patches:
+        if not isinstance(patch, StepPatch):
+            continue
+        d = patch.get_data()
+        for v, a, b in zip(d.values, d.edges[:-1], d.edges[1:], strict=True):
+            if not (np.isfinite(v) and v > 0 and b > x0 and a < x1):
+                continue
+            pts = ax.transData.transform([[max(a, x0), 0.0], [min(b, x1), v]])
+            boxes.append(Bbox(pts))
+    return boxes
+
+
+def test_band_fig2_legend_of_many_levels_covers_no_bar_and_is_not_clipped():
+    """Six levels, every 2/ξ̂ above the band (13 legend entries): the legend is drawn below
+    the axes, so its window extent overlaps no histogram bar (each bin's rectangle, from the
+    drawn figure's renderer) and lies wholly inside the canvas; the same entries in an
+    in-axes legend, as before, do overlap bars (the check can fail)."""
+    rng = np.random.default_rng(2)
+    lo, hi = 3.69, 4.13                                          # kHz
+    w0 = np.sort(rng.uniform(lo, hi, 120)) * KHZ
+    names = [f"xi{k}" for k in range(6)]
+    table = pd.DataFrame({"dataset": np.repeat(names, w0.size), "class": "underdamped",
+                          "omega0": np.concatenate([w0 * (1 + 2e-3 * k * rng.standard_normal(
+                              w0.size)) for k in range(6)])})
+    xis = np.geomspace(0.0008, 0.08, 6) / KHZ                     # s: 2/ξ ≥ 24 kHz > hi
+    ds = [{"name": n, "two_pi_xi_ms": KHZ * x, "xi": {"true": x, "recovered": 1.01 * x}}
+          for n, x in zip(names, xis, strict=True)]
+
+    def drawn(fig):
+        validation_plots.zoom_to_band(fig, lo, hi)
+        fig.suptitle(fig.get_suptitle() + "\nBAND validation (--method arnoldi)")
+        assert clipped_texts(fig) == []                           # draws as a save does
+        return fig.canvas.get_renderer()
+
+    fig = validation_plots.validation_dos(table, ds, "underdamped", truth_omega0=w0,
+                                          band_khz=(lo, hi), edges=np.linspace(0, 4.3, 200))
+    ax = fig.axes[0]
+    renderer = drawn(fig)
+    assert ax.get_legend() is None and len(fig.legends) == 1
+    leg = fig.legends[0]
+    texts = [t.get_text() for t in leg.get_texts()]
+    assert len(texts) == 13
+    check_marks(texts, dotted_vlines(ax), [2 / x / KHZ for x in 1.01 * xis], lo, hi)
+    box = leg.get_window_extent(renderer)
+    bars = _bar_boxes(ax)
+    assert len(bars) > 100
+    assert not any(box.overlaps(b) for b in bars)
+    assert 0 <= box.x0 and box.x1 <= fig.bbox.width and 0 <= box.y0
+    assert box.y1 <= ax.get_window_extent(renderer).y0             # under the axes
+    # the old placement (the same entries in the axes) covers bars: the check has teeth
+    old = validation_plots.validation_dos(table, ds, "underdamped", truth_omega0=w0,
+                                          band_khz=(lo, hi), edges=np.linspace(0, 4.3, 200))
+    handles, labels = old.legends[0].legend_handles, [t.get_text() for t in
+                                                      old.legends[0].get_texts()]
+    old.legends.clear()
+    oax = old.axes[0]
+    oax.legend(handles, labels, fontsize=7.5, framealpha=0.9)
+    obox = oax.get_legend().get_window_extent(drawn(old))
+    assert any(obox.overlaps(b) for b in _bar_boxes(oax))
 
 
 def test_proportional_band_recovers_xi_and_omega0_to_rounding(packing_dir, band, tmp_path):

@@ -250,8 +250,9 @@ def validation_dos(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], p
         A band validation's band in kHz: the frame is the band (:func:`band_limits`), and
         Fig. 2's marks of 2/ξ̂ (the critical frequency of B = K, Eq. 9: overdamped above) are
         drawn as lines only where they fall inside it; each level's mark outside the frame
-        is a legend entry inside it instead, giving 2/ξ̂ in kHz and on which side of the
-        band it lies (:func:`band_marks`).
+        is a legend entry instead, giving 2/ξ̂ in kHz and on which side of the band it
+        lies (:func:`band_marks`). With a band, every part's legend is below the axes
+        (:func:`legend_below`), not over the bars that fill the band's frame.
 
     Returns
     -------
@@ -286,7 +287,46 @@ def validation_dos(table: pd.DataFrame, datasets: Sequence[Mapping[str, Any]], p
         marks_label="2/ξ̂ (overdamped above)", title=title)
     if band_khz is not None and marks:
         band_marks(fig.axes[0], [(n, marks[n]) for n, _, _ in levels], band_khz)
+    if band_khz is not None:
+        legend_below(fig, fig.axes[0])
     return fig
+
+
+def legend_below(fig: Figure, ax: Any, *, ncol: int = 2) -> bool:
+    """Move ``ax``'s legend out of the axes, below them (a band validation's DOS figures).
+
+    A band validation's frame is the band, which its histograms fill, and Fig. 2 adds one
+    legend entry per level whose 2/ξ̂ lies outside it: an in-axes legend of that many
+    entries covers the bars. The entries go into a figure legend in ``ncol`` columns under
+    the axes instead (``loc="outside lower center"`` of the constrained layout, which makes
+    room for it: nothing covered, nothing clipped), the figure taller by the legend's rows
+    so that the axes keep their height.
+
+    Parameters
+    ----------
+    fig : Figure
+        With the constrained layout.
+    ax : matplotlib Axes
+        The panel whose legend is moved.
+    ncol : int
+        Columns of the moved legend.
+
+    Returns
+    -------
+    bool
+        Whether there was a legend to move.
+    """
+    handles, labels = ax.get_legend_handles_labels()
+    if ax.get_legend() is not None:
+        ax.get_legend().remove()
+    if not handles:
+        return False
+    ncol = min(ncol, len(handles))
+    rows = -(-len(handles) // ncol)
+    fig.set_figheight(fig.get_figheight() + 0.2 + rows * 7.5 * 1.5 / 72)   # the axes keep
+    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=7.5,
+               framealpha=0.9)
+    return True
 
 
 def band_marks(ax: Any, marks: Sequence[tuple[str, float]], band_khz: tuple[float, float]
@@ -332,7 +372,7 @@ def band_marks(ax: Any, marks: Sequence[tuple[str, float]], band_khz: tuple[floa
     if any(w == "inside" for w in where.values()):
         ax.plot([], [], ":", color="0.3", lw=0.7, label="2/ξ̂ (overdamped above)")
     if where:
-        ax.legend(fontsize=7.5, framealpha=0.9)
+        ax.legend(fontsize=7.5, framealpha=0.9)      # :func:`legend_below` moves it out
     return where
 
 
@@ -801,9 +841,10 @@ def make_validation_figures(folder: str | os.PathLike, analysis: Any, rows: pd.D
                                                            trajectories=trajectories),
         "fig2_dos_underdamped.png": validation_dos(table, ds, "underdamped", edges=edges,
                                                    truth_omega0=w_true, band_khz=band_khz),
-        "fig3_dos_overdamped.png": validation_dos(table, ds, "overdamped", edges=edges),
+        "fig3_dos_overdamped.png": validation_dos(table, ds, "overdamped", edges=edges,
+                                                  band_khz=band_khz),
         "fig4_dos_total.png": validation_dos(table, ds, "total", edges=edges,
-                                             truth_omega0=w_true),
+                                             truth_omega0=w_true, band_khz=band_khz),
         "fig5_delta_theta.png": delta_theta_figure(table, target, band_khz=band_khz),
         "fig6_deviation.png": validation_deviation(table, ds, rows),
         "fig_truth.png": truth_figure(rows, ds),
