@@ -2,7 +2,8 @@
 
 Settles N glass spheres (R = 1 mm, box of sides 0.02 m (N/314)^{1/3}, periodic
 along y; ``bench_settle.make_params``) to 10⁻¹⁰ m g with the force kernel chosen
-by ``GRANULAR_DOS_KERNEL`` (numpy by default, ``numba`` with the ``fast`` extra) and
+by ``GRANULAR_DOS_KERNEL`` (default ``auto``: numba from 200 spheres on when the ``fast``
+extra is installed; ``numpy`` or ``numba`` force one) and
 prints one JSON line: wall and CPU seconds, convergence, peak resident memory,
 each stage's steps and residuals and the stage seconds.
 
@@ -24,7 +25,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_settle import make_params  # noqa: E402
 
-from simulate.packing.forces import kernel_backend  # noqa: E402
 from simulate.packing.settle import settle  # noqa: E402
 
 
@@ -39,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     packing = settle(params, progress=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     timing = {k: v for k, v in packing.timing.items() if k != "history_seconds"}
-    print(json.dumps({"n": args.n, "seed": args.seed, "kernel": kernel_backend(),
+    kernel = next((s["force_kernel"] for s in packing.stages if "force_kernel" in s), None)
+    print(json.dumps({"n": args.n, "seed": args.seed, "kernel": kernel,
                       "wall_s": wall, "cpu_s": cpu, "converged": packing.converged,
                       "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                       "stages": packing.stages, "timing": timing}))

@@ -135,3 +135,26 @@ def test_relaxation_option_reaches_the_parameters_and_bad_values_exit_2(tmp_path
     err = capsys.readouterr().err.strip()
     assert "--relaxation" in err and "invalid choice" in err and len(err.splitlines()) == 1
     assert "Traceback" not in err and not (tmp_path / "x").exists()
+
+
+def test_bad_kernel_environment_variable_exits_2_with_one_line(tmp_path, capsys, monkeypatch):
+    """GRANULAR_DOS_KERNEL must be auto, numpy or numba: one line naming it, nothing written."""
+    monkeypatch.setenv("GRANULAR_DOS_KERNEL", "fortran")
+    out = tmp_path / "run"
+    assert main([*SMALL, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "GRANULAR_DOS_KERNEL='fortran': expected one of auto, numpy, numba" in err
+    assert "Traceback" not in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_packing_json_records_the_force_kernel(tmp_path, monkeypatch):
+    """The deposition and FIRE stages of packing.json name the kernel that ran and why
+    (12 spheres under auto: numpy, below the numba threshold)."""
+    monkeypatch.delenv("GRANULAR_DOS_KERNEL", raising=False)
+    out = tmp_path / "run"
+    assert main([*SMALL, "--out", str(out)]) == 0
+    stages = {s["name"]: s for s in json.loads((out / "packing.json").read_text())["stages"]}
+    for name in ("deposition", "FIRE"):
+        assert stages[name]["force_kernel"] == "numpy"
+        assert stages[name]["force_kernel_rule"].startswith("auto: N = 12 < ")

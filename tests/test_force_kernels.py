@@ -19,6 +19,7 @@ import pytest
 import scipy.sparse as sp
 from test_settle import GLASS, independent_net_forces
 
+import simulate.packing.forces as forces_mod
 from simulate.model.container import Container
 from simulate.packing.fire import fire2
 from simulate.packing.forces import (
@@ -260,8 +261,119 @@ def test_kernel_choice_by_argument_and_environment(monkeypatch):
     monkeypatch.setenv("GRANULAR_DOS_KERNEL", "fortran")
     with pytest.raises(ValueError, match="GRANULAR_DOS_KERNEL='fortran': expected one of"):
         kernel_backend()
-    with pytest.raises(ValueError, match="kernel 'c': expected one of numpy, numba"):
+    with pytest.raises(ValueError, match="kernel 'c': expected one of auto, numpy, numba"):
         kernel_backend("c")
+
+
+def _grains(n: int) -> Grains:
+    """n glass-like spheres of R = 1 mm (no positions: what DynamicsKernel's choice needs)."""
+    r = np.full(n, 1e-3)
+    return Grains(r, 2500.0 * (4.0 / 3.0) * np.pi * r ** 3, 3.1e10, 6.2e10, 0.02, 0.02, 9.81)
+
+
+def test_auto_picks_numba_from_the_threshold_when_it_passes_the_probe(monkeypatch):
+    """auto: numba from NUMBA_MIN_SPHERES spheres on (numba importable, probe passed), numpy
+    below without probing; an explicit choice or $GRANULAR_DOS_KERNEL still wins."""
+    pytest.importorskip("numba")
+    monkeypatch.delenv("GRANULAR_DOS_KERNEL", raising=False)
+    monkeypatch.setattr(forces_mod, "_PROBE", {})
+    n = forces_mod.NUMBA_MIN_SPHERES
+    assert forces_mod.numba_probe() is None                  # the kernels agree bit for bit
+    kernel, why = forces_mod.auto_kernel(n)
+    assert kernel == "numba" and f"N = {n} >= {n}" in why and "bit for bit" in why
+    assert kernel_backend(n_spheres=n) == "numba"
+    big = DynamicsKernel(_grains(n), skin=1e-4)
+    assert big.backend == "numba" and big.backend_rule == why
+    monkeypatch.setattr(forces_mod, "numba_probe", lambda: pytest.fail("probed below"))
+    kernel, why = forces_mod.auto_kernel(n - 1)
+    assert kernel == "numpy" and why == f"auto: N = {n - 1} < {n} spheres"
+    assert DynamicsKernel(_grains(n - 1), skin=1e-4).backend == "numpy"
+    assert kernel_backend() == "numpy"                       # N unknown: numpy
+    monkeypatch.setenv("GRANULAR_DOS_KERNEL", "numpy")
+    forced = DynamicsKernel(_grains(n), skin=1e-4)
+    assert forced.backend == "numpy" and forced.backend_rule == "GRANULAR_DOS_KERNEL=numpy"
+    monkeypatch.setenv("GRANULAR_DOS_KERNEL", "numba")
+    assert DynamicsKernel(_grains(2), skin=1e-4).backend == "numba"
+    assert DynamicsKernel(_grains(n), skin=1e-4, backend="numpy").backend_rule == \
+        "backend='numpy'"
+
+
+def test_auto_without_numba_or_with_a_probe_mismatch_is_numpy(monkeypatch):
+    """No numba (its import fails): auto is numpy above the threshold, and says why. A
+    numba kernel one ulp off the numpy one (its Hertz pass nudged): the probe sees it."""
+    import sys
+
+    from simulate.packing import kernel_numba
+
+    monkeypatch.delenv("GRANULAR_DOS_KERNEL", raising=False)
+    n = 10 * forces_mod.NUMBA_MIN_SPHERES
+    monkeypatch.setattr(kernel_numba, "_COMPILED", {})
+    monkeypatch.setattr(forces_mod, "_PROBE", {})
+    with monkeypatch.context() as m:
+        m.setitem(sys.modules, "numba", None)                # import numba now raises
+        assert forces_mod.auto_kernel(n) == ("numpy", "auto: numba is not installed")
+        assert DynamicsKernel(_grains(n), skin=1e-4).backend == "numpy"
+    pytest.importorskip("numba")
+    monkeypatch.setattr(forces_mod, "_PROBE", {})
+    jit = dict(kernel_numba.compiled())
+    hertz = jit["hertz"]
+
+    def nudged(d, s, cp, f):
+        hertz(d, s, cp, f)
+        on = f != 0
+        f[on] = np.nextafter(f[on], np.inf)
+
+    monkeypatch.setattr(kernel_numba, "_COMPILED", {**jit, "hertz": nudged})
+    kernel, why = forces_mod.auto_kernel(n)
+    assert kernel == "numpy" and "differ from the numpy kernel's" in why
+
+
+def test_numba_without_a_writable_cache_compiles_in_memory(monkeypatch):
+    """Where numba can write no cache (read-only install and home: it finds no cache
+    locator and refuses cache=True), the loops are compiled in memory: same forces."""
+    pytest.importorskip("numba")
+    import numba.core.caching as caching
+
+    from simulate.packing import kernel_numba
+
+    impls = [c for c in vars(caching).values() if isinstance(c, type)
+             and "_locator_classes" in vars(c)]          # CacheImpl (_CacheImpl before 0.60)
+    assert impls
+    for impl in impls:                                   # no cache locator anywhere
+        monkeypatch.setattr(impl, "_locator_classes", [])
+    monkeypatch.setattr(kernel_numba, "_COMPILED", {})
+    monkeypatch.setattr(kernel_numba, "CACHED", None)
+    monkeypatch.setattr(forces_mod, "_PROBE", {})
+    assert forces_mod.numba_probe() is None and kernel_numba.CACHED is False
+    assert "compiled in memory" in forces_mod.auto_kernel(10 ** 6)[1]
+
+
+def test_auto_settle_takes_the_numpy_path_bit_for_bit(monkeypatch):
+    """A short settle (60 spheres, the threshold lowered to 40) under auto runs numba and
+    gives the forced numpy kernel's packing bit for bit; packing.json's stages say which
+    kernel ran and why."""
+    pytest.importorskip("numba")
+    from simulate.packing.settle import settle
+
+    monkeypatch.setattr(forces_mod, "NUMBA_MIN_SPHERES", 40)
+    monkeypatch.setattr(forces_mod, "_PROBE", {})
+    if forces_mod.numba_probe() is not None:
+        pytest.skip("the numba kernel differs from the numpy one on this platform")
+    p = PackingParams(n_spheres=60, radius=1e-3, container=Container(0.007, 0.007), seed=3)
+    monkeypatch.delenv("GRANULAR_DOS_KERNEL", raising=False)
+    auto = settle(p, progress=False)
+    monkeypatch.setenv("GRANULAR_DOS_KERNEL", "numpy")
+    ref = settle(p, progress=False)
+    assert auto.converged and ref.converged
+    assert np.array_equal(auto.positions, ref.positions)
+    assert np.array_equal(auto.positions_lo, ref.positions_lo)
+    used = {s["name"]: (s.get("force_kernel"), s.get("force_kernel_rule")) for s in auto.stages}
+    assert used["deposition"][0] == used["FIRE"][0] == "numba"
+    assert used["FIRE"][1].startswith("auto: N = 60 >= 40 spheres")
+    assert [s.get("force_kernel") for s in ref.stages if s["name"] == "FIRE"] == ["numpy"]
+    assert [s.get("force_kernel_rule") for s in ref.stages if s["name"] == "FIRE"] == [
+        "GRANULAR_DOS_KERNEL=numpy"]
+    assert [s["steps"] for s in auto.stages] == [s["steps"] for s in ref.stages]
 
 
 def test_numba_kernel_without_numba_is_one_clear_error(monkeypatch):

@@ -21,8 +21,10 @@ Two evaluation paths share the neighbour list:
   ~1e-16 relative, so Newton can reach 1e-10 m g and beyond.
 
 The per-step net forces of MD and FIRE come from :class:`DynamicsKernel` over
-the same list: numpy by default, or the compiled loops of
-:mod:`simulate.packing.kernel_numba` (optional numba), the same bits either way.
+the same list: numpy, or the compiled loops of :mod:`simulate.packing.kernel_numba`
+(optional numba), the same bits either way; by default numba from
+:data:`NUMBA_MIN_SPHERES` spheres on when it is installed and a bitwise probe of both
+kernels agrees (:func:`auto_kernel`), ``GRANULAR_DOS_KERNEL=numpy|numba`` forces one.
 """
 
 from __future__ import annotations
@@ -472,17 +474,143 @@ def hessian(state: ContactState, n: int, prestress: bool = True) -> sp.csr_matri
 
 #: environment variable that picks the force kernel of :class:`DynamicsKernel` by default
 KERNEL_ENV = "GRANULAR_DOS_KERNEL"
-#: the kernels: numpy (default, always there) and numba (``pip install "granular-dos[fast]"``)
+#: the kernels: numpy (always there) and numba (``pip install "granular-dos[fast]"``)
 KERNELS = ("numpy", "numba")
+#: what a caller or $GRANULAR_DOS_KERNEL may ask for (``auto``, the default: :func:`auto_kernel`)
+KERNEL_CHOICES = ("auto", *KERNELS)
+#: ``auto`` runs the numba kernel from this many spheres on (benchmarks/README.md, "When the
+#: numba kernel pays"): from 200 spheres on each measured settle saved 3-24 × a first compile
+#: (2 s CPU; 0.5 s to load the cached loops later); below, the gain scattered around one
+#: compile (1.0-4.9 s at 20-100 spheres, a loss at 10), not worth numba's ~100 MB.
+NUMBA_MIN_SPHERES = 200
+
+#: the outcome of the bitwise probe of this process (None: not run yet), see :func:`numba_probe`
+_PROBE: dict[str, str | None] = {}
 
 
-def kernel_backend(backend: str | None = None) -> str:
-    """The force kernel to use: ``backend`` if given, else $GRANULAR_DOS_KERNEL, else numpy.
+def kernel_choice(backend: str | None = None) -> str:
+    """The kernel asked for: ``backend`` if given, else $GRANULAR_DOS_KERNEL, else ``auto``.
 
     Parameters
     ----------
-    backend : {"numpy", "numba"}, optional
+    backend : {"auto", "numpy", "numba"}, optional
         An explicit choice.
+
+    Returns
+    -------
+    str
+        One of :data:`KERNEL_CHOICES`.
+
+    Raises
+    ------
+    ParameterError
+        On a name that is not a choice (naming the environment variable if it came from it).
+    """
+    if backend is None:
+        value = os.environ.get(KERNEL_ENV, "").strip().lower()
+        if value and value not in KERNEL_CHOICES:
+            raise ParameterError(f"{KERNEL_ENV}={value!r}: expected one of "
+                                 f"{', '.join(KERNEL_CHOICES)}")
+        return value or "auto"
+    if backend not in KERNEL_CHOICES:
+        raise ParameterError(f"kernel {backend!r}: expected one of {', '.join(KERNEL_CHOICES)}")
+    return backend
+
+
+def _probe_case() -> tuple[Grains, float, np.ndarray, np.ndarray, np.ndarray]:
+    """A fixed small bed for :func:`numba_probe`: 27 glass-like spheres of radii 0.8-1.2 mm
+    on a jittered 3 × 3 × 3 lattice, pressed together, onto the floor and both side walls,
+    with velocities; its centres after a move of more than half the skin (a list rebuild)."""
+    rng = np.random.default_rng(20261217)
+    radii = 1e-3 * rng.uniform(0.8, 1.2, 27)
+    masses = 2500.0 * (4.0 / 3.0) * np.pi * radii ** 3
+    grid = np.stack(np.meshgrid(*[np.arange(3)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = 1.9e-3 * grid + 1.05e-3 + 1e-5 * rng.standard_normal((27, 3))
+    x[:, 0] -= 7e-5                                     # into the wall at x = 0 ...
+    x[:, 2] -= 6e-5                                     # ... and the floor
+    grains = Grains(radii, masses, 3.1e10, 6.2e10, 5.85e-3, 5.8e-3, 9.81)
+    v = 0.02 * rng.standard_normal((27, 3))
+    moved = x + 2e-4 * rng.standard_normal((27, 3))
+    return grains, 1e-4, x, v, moved
+
+
+def numba_probe() -> str | None:
+    """Whether the numba kernel gives the numpy kernel's forces bit for bit here.
+
+    Compiles (or loads from numba's cache) the loops of :mod:`simulate.packing.kernel_numba`
+    and compares both kernels' forces on :func:`_probe_case` bit for bit: plain and with
+    the dashpot, with the pairs' periodic images fixed at the rebuild and per step (a short
+    period), before and after a list rebuild. Run once per process.
+
+    Returns
+    -------
+    str or None
+        None when numba is importable and every force is the same bits; else why not.
+    """
+    if "outcome" not in _PROBE:
+        try:
+            kernel_numba.compiled()
+        except ParameterError:
+            _PROBE["outcome"] = "numba is not installed"
+            return _PROBE["outcome"]
+        grains, skin, x, v, moved = _probe_case()
+        narrow = Grains(grains.radii, grains.masses, grains.e_pair, grains.e_wall,
+                        grains.width, 4.5e-3, grains.gravity)      # per-step images
+        same = True
+        for g in (grains, narrow):
+            for zeta in (0.0, 0.3):
+                a = DynamicsKernel(g, skin, 1.0, zeta, backend="numba")
+                b = DynamicsKernel(g, skin, 1.0, zeta, backend="numpy")
+                for y in (x, x + 1e-6, moved):
+                    y = y.copy()
+                    y[:, 1] = np.mod(y[:, 1], g.length)
+                    for vel in ((None, v) if zeta else (None,)):
+                        fa, ra = a.forces(y, vel)
+                        fb, rb = b.forces(y, vel)
+                        same &= ra == rb and bool(np.array_equal(fa, fb))
+        _PROBE["outcome"] = None if same else ("the numba kernel's forces differ from the "
+                                               "numpy kernel's on the bitwise probe")
+    return _PROBE["outcome"]
+
+
+def auto_kernel(n_spheres: int | None) -> tuple[str, str]:
+    """The kernel ``auto`` picks for a bed of ``n_spheres``, and why.
+
+    numba when the bed has at least :data:`NUMBA_MIN_SPHERES` spheres, numba is importable
+    and its forces are the numpy kernel's bit for bit on :func:`numba_probe` (so a seed
+    gives the same packing whichever runs); numpy otherwise. Nothing is imported or
+    compiled below the threshold.
+
+    Parameters
+    ----------
+    n_spheres : int or None
+        Spheres of the bed (None: unknown, numpy).
+
+    Returns
+    -------
+    (kernel, reason) : tuple of str
+        ``"numpy"`` or ``"numba"``, and one sentence saying why.
+    """
+    if n_spheres is None or n_spheres < NUMBA_MIN_SPHERES:
+        return "numpy", f"auto: N = {n_spheres} < {NUMBA_MIN_SPHERES} spheres"
+    why_not = numba_probe()
+    if why_not is not None:
+        return "numpy", f"auto: {why_not}"
+    where = ("cached on disk" if kernel_numba.CACHED else
+             "compiled in memory: numba can write no cache here")
+    return "numba", (f"auto: N = {n_spheres} >= {NUMBA_MIN_SPHERES} spheres, numba importable, "
+                     f"its forces the numpy kernel's bit for bit on the probe (loops {where})")
+
+
+def kernel_backend(backend: str | None = None, n_spheres: int | None = None) -> str:
+    """The force kernel to run: ``backend``, else $GRANULAR_DOS_KERNEL, else ``auto``.
+
+    Parameters
+    ----------
+    backend : {"auto", "numpy", "numba"}, optional
+        An explicit choice.
+    n_spheres : int, optional
+        Spheres of the bed, for ``auto`` (:func:`auto_kernel`; None: numpy).
 
     Returns
     -------
@@ -492,16 +620,10 @@ def kernel_backend(backend: str | None = None) -> str:
     Raises
     ------
     ParameterError
-        On a name that is not a kernel (naming the environment variable if it came from it).
+        On a name that is not a choice (naming the environment variable if it came from it).
     """
-    if backend is None:
-        value = os.environ.get(KERNEL_ENV, "").strip().lower()
-        if value and value not in KERNELS:
-            raise ParameterError(f"{KERNEL_ENV}={value!r}: expected one of {', '.join(KERNELS)}")
-        return value or "numpy"
-    if backend not in KERNELS:
-        raise ParameterError(f"kernel {backend!r}: expected one of {', '.join(KERNELS)}")
-    return backend
+    choice = kernel_choice(backend)
+    return auto_kernel(n_spheres)[0] if choice == "auto" else choice
 
 
 class DynamicsKernel:
@@ -539,10 +661,19 @@ class DynamicsKernel:
         Factor on the contact moduli.
     zeta : float, optional
         Damping ratio of the contact dashpot (0: none).
-    backend : {"numpy", "numba"}, optional
-        The pair loop: numpy (default, or $GRANULAR_DOS_KERNEL) or the compiled
-        loop of :mod:`simulate.packing.kernel_numba` (optional dependency numba;
-        the same forces bit for bit, several times faster).
+    backend : {"auto", "numpy", "numba"}, optional
+        The pair loop: numpy or the compiled loop of :mod:`simulate.packing.kernel_numba`
+        (optional dependency numba; the same forces bit for bit, several times faster);
+        None: $GRANULAR_DOS_KERNEL, else ``auto`` (:func:`auto_kernel`: numba from
+        :data:`NUMBA_MIN_SPHERES` spheres on when it is importable and passes the
+        bitwise probe).
+
+    Attributes
+    ----------
+    backend : str
+        The kernel that runs, ``"numpy"`` or ``"numba"``.
+    backend_rule : str
+        Why: ``"GRANULAR_DOS_KERNEL=numba"``, ``"backend='numpy'"`` or ``auto``'s reason.
     """
 
     def __init__(self, grains: Grains, skin: float, e_scale: float = 1.0,
@@ -551,7 +682,13 @@ class DynamicsKernel:
         self.nl = NeighbourList(grains, skin)
         self.e_scale = float(e_scale)
         self.zeta = float(zeta)
-        self.backend = kernel_backend(backend)
+        choice = kernel_choice(backend)
+        if choice == "auto":
+            self.backend, self.backend_rule = auto_kernel(grains.n)
+        else:
+            self.backend = choice
+            self.backend_rule = (f"{KERNEL_ENV}={choice}" if backend is None
+                                 else f"backend={choice!r}")
         self._jit = kernel_numba.compiled() if self.backend == "numba" else None
         if self._jit is not None:
             self.nl.max_sq_moved = self._jit["max_sq_moved"]

@@ -13,8 +13,10 @@ scatter), so both kernels give the same forces bit for bit
 (tests/test_force_kernels.py).
 
 numba is an optional dependency (``pip install "granular-dos[fast]"``): it is
-imported, and the loops compiled (cached on disk after the first run), only when
-:func:`compiled` is first called, i.e. when a kernel with ``backend="numba"`` is made.
+imported, and the loops compiled (cached on disk after the first run, see
+:data:`CACHED`), only when :func:`compiled` is first called, i.e. when a kernel with
+``backend="numba"`` is made (``auto`` makes one from
+:data:`simulate.packing.forces.NUMBA_MIN_SPHERES` spheres on, after a bitwise probe).
 """
 
 from __future__ import annotations
@@ -27,6 +29,12 @@ import numpy as np
 from invert.common.errors import ParameterError
 
 _COMPILED: dict[str, Any] = {}
+#: whether the compiled loops are cached on disk (None: not compiled yet). numba caches
+#: next to this file, else in the user's cache folder (``~/.cache/numba``, or
+#: ``$NUMBA_CACHE_DIR``); where neither can be written (a read-only install and home) it
+#: refuses ``cache=True`` with a RuntimeError, and the loops are compiled in memory
+#: instead, in every process (≈ 2 s, benchmarks/README.md).
+CACHED: bool | None = None
 
 
 def _separations(x, i, j, shift, length, d):  # pragma: no cover - compiled
@@ -175,21 +183,32 @@ def compiled() -> dict[str, Any]:
     Returns
     -------
     dict
-        The four compiled functions by name.
+        The six compiled functions by name (cached on disk where numba can write a
+        cache, else compiled in memory: :data:`CACHED`).
 
     Raises
     ------
     ParameterError
         If numba is not installed (the message says how to install it).
     """
+    global CACHED
     if not _COMPILED:
         try:
             import numba
         except ImportError as exc:
             raise ParameterError('the numba force kernel needs numba: pip install '
-                                 '"granular-dos[fast]" (or use the default numpy kernel)') from exc
-        jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-        for fn in (_separations, _hertz, _hertz_damped, _scatter, _weights_and_walls,
-                   _max_sq_moved):
-            _COMPILED[fn.__name__[1:]] = jit(fn)
+                                 '"granular-dos[fast]" (or GRANULAR_DOS_KERNEL=numpy or '
+                                 'auto)') from exc
+        found = {}
+        for cache in (True, False):
+            jit = numba.njit(cache=cache, nogil=True, error_model="numpy")
+            try:
+                for fn in (_separations, _hertz, _hertz_damped, _scatter, _weights_and_walls,
+                           _max_sq_moved):
+                    found[fn.__name__[1:]] = jit(fn)
+            except RuntimeError:     # "cannot cache function ...: no locator available"
+                continue
+            CACHED = cache
+            break
+        _COMPILED.update(found)
     return _COMPILED

@@ -315,7 +315,8 @@ def deposit(pos: np.ndarray, grains: Grains, params: PackingParams, es: float,
     log.extra = {"simulated_time_s": t, "dt_s": dt, "dt_collision_s": dt_collision,
                  "free_fall_time_s": t_fall, "contact_damping_ratio": zeta,
                  "drag_per_s": drag, "softening": es, "neighbour_builds": kernel.nl.builds,
-                 "kinetic_energy_per_mgR": ke, "stopped_by": stop}
+                 "kinetic_energy_per_mgR": ke, "stopped_by": stop,
+                 "force_kernel": kernel.backend, "force_kernel_rule": kernel.backend_rule}
     return x
 
 
@@ -372,7 +373,8 @@ def fire(pos: np.ndarray, grains: Grains, tol: float, max_steps: int, e_scale: f
     stop = ("no progress (P <= 0 for N_P<0,max steps)" if run.stopped_by == "no progress"
             else run.stopped_by)
     log.extra = {"stopped_by": stop, "dt_md_s": run.dt_md, "neighbour_builds": kernel.nl.builds,
-                 "e_scale": e_scale}
+                 "e_scale": e_scale, "force_kernel": kernel.backend,
+                 "force_kernel_rule": kernel.backend_rule}
     return run.positions, run.residual
 
 
@@ -700,7 +702,8 @@ def settle(params: PackingParams, *, initial_positions: np.ndarray | None = None
                 log.residual_start = sub.residual_start
         x[:, 1] = np.mod(x[:, 1], params.container.length)
         log.steps, log.residual_end = fire_steps, res
-        log.extra = {"levels": per_level, "softening": es}
+        log.extra = {"levels": per_level, "softening": es,
+                     **{k: sub.extra[k] for k in ("force_kernel", "force_kernel_rule")}}
         timing["FIRE"] = log.seconds = time.perf_counter() - t0
         logs.append(log)
 
