@@ -669,3 +669,25 @@ def test_band_map_above_hungarian_max_is_the_dense_optimum(monkeypatch):
     assert score_of(assigned, rows).sum() <= best * (1 + 1e-12)
     with pytest.raises(ValueError, match="rest has shape"):
         truth.sparse_assignment(ov, rest=rest[:3])
+
+
+def test_band_run_above_hungarian_max_records_the_sparse_map(packing_dir, band, runs, tmp_path,
+                                                            monkeypatch):
+    """A whole band validation with the sparse map forced (HUNGARIAN_MAX 0): truth.json says
+    ``sparse`` per level, and every root's mode is the Hungarian run's (runs fixture)."""
+    import simulate.spectrum.band_truth as band_truth
+
+    monkeypatch.setattr(band_truth, "HUNGARIAN_MAX", 0)
+    lo, hi = (repr(b / KHZ) for b in band)
+    out = tmp_path / "sparse"
+    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                          "--xi", *XI, "--n-boot", "0", "--trajectories", "0", "--no-figures",
+                          "--quiet", "--out", str(out)]) == 0
+    doc = json.loads((out / "spectrum" / "truth.json").read_text())
+    ref = json.loads((runs[1] / "spectrum" / "truth.json").read_text())
+    assert [e["matching"]["method"] for e in doc["xi"]] == ["sparse"] * len(XI)
+    assert [e["matching"]["method"] for e in ref["xi"]] == ["hungarian"] * len(XI)
+    for k, _ in enumerate(XI):
+        a = pd.read_csv(out / "spectrum" / f"roots_xi{k}.csv")
+        b = pd.read_csv(runs[1] / "spectrum" / f"roots_xi{k}.csv")
+        np.testing.assert_array_equal(a["mode"], b["mode"])
