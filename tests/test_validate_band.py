@@ -9,6 +9,7 @@ band's roots), and with B = K the analytic facts of Eq. 9 (every underdamped roo
 from __future__ import annotations
 
 import json
+import sys
 import types
 from pathlib import Path
 
@@ -37,8 +38,10 @@ from simulate.spectrum.band_truth import (
     match_band_roots,
 )
 from simulate.spectrum.damped_windows import BandSpectrum
+from simulate.spectrum.first_order import pair_error
 from simulate.spectrum.large import AUTO_DENSE_MAX_SPHERES
 from simulate.spectrum.matrices import damping_matrix, mass_normalise, stiffness_matrix
+from simulate.spectrum.ordering import have_metis
 from simulate.spectrum.solvers import DampedSolver
 from simulate.spectrum.trajectories import trajectories
 
@@ -107,9 +110,9 @@ BAND_FIGURES: dict[str, dict] = {}     # the band run's figures, as the runs fix
 
 
 def legend_texts(ax) -> list[str]:
-    """The texts of an axes' legend ([] without one)."""
-    leg = ax.get_legend()
-    return [] if leg is None else [t.get_text() for t in leg.get_texts()]
+    """The texts of an axes' legend and of its figure's legends ([] without one)."""
+    legs = [ax.get_legend(), *ax.figure.legends]
+    return [t.get_text() for leg in legs if leg is not None for t in leg.get_texts()]
 
 
 def dotted_vlines(ax) -> list[float]:
@@ -316,6 +319,75 @@ def test_band_fig2_marks_inside_and_outside_the_band():
     assert sorted(dotted_vlines(dense.axes[0])) == pytest.approx([3.0, 12.5])
 
 
+def _bar_boxes(ax) -> list:
+    """Display-space boxes of every histogram bar inside the frame: each bin of each
+    ``stairs`` (a StepPatch: values and edges in data units) from 0 to its height."""
+    from matplotlib.patches import StepPatch
+    from matplotlib.transforms import Bbox
+
+    x0, x1 = ax.get_xlim()
+    boxes = []
+    for patch in ax.patches:
+        if not isinstance(patch, StepPatch):
+            continue
+        d = patch.get_data()
+        for v, a, b in zip(d.values, d.edges[:-1], d.edges[1:], strict=True):
+            if not (np.isfinite(v) and v > 0 and b > x0 and a < x1):
+                continue
+            pts = ax.transData.transform([[max(a, x0), 0.0], [min(b, x1), v]])
+            boxes.append(Bbox(pts))
+    return boxes
+
+
+def test_band_fig2_legend_of_many_levels_covers_no_bar_and_is_not_clipped():
+    """Six levels, every 2/ξ̂ above the band (13 legend entries): the legend is drawn below
+    the axes, so its window extent overlaps no histogram bar (each bin's rectangle, from the
+    drawn figure's renderer) and lies wholly inside the canvas; the same entries in an
+    in-axes legend, as before, do overlap bars (the check can fail)."""
+    rng = np.random.default_rng(2)
+    lo, hi = 3.69, 4.13                                          # kHz
+    w0 = np.sort(rng.uniform(lo, hi, 120)) * KHZ
+    names = [f"xi{k}" for k in range(6)]
+    table = pd.DataFrame({"dataset": np.repeat(names, w0.size), "class": "underdamped",
+                          "omega0": np.concatenate([w0 * (1 + 2e-3 * k * rng.standard_normal(
+                              w0.size)) for k in range(6)])})
+    xis = np.geomspace(0.0008, 0.08, 6) / KHZ                     # s: 2/ξ ≥ 24 kHz > hi
+    ds = [{"name": n, "two_pi_xi_ms": KHZ * x, "xi": {"true": x, "recovered": 1.01 * x}}
+          for n, x in zip(names, xis, strict=True)]
+
+    def drawn(fig):
+        validation_plots.zoom_to_band(fig, lo, hi)
+        fig.suptitle(fig.get_suptitle() + "\nBAND validation (--method arnoldi)")
+        assert clipped_texts(fig) == []                           # draws as a save does
+        return fig.canvas.get_renderer()
+
+    fig = validation_plots.validation_dos(table, ds, "underdamped", truth_omega0=w0,
+                                          band_khz=(lo, hi), edges=np.linspace(0, 4.3, 200))
+    ax = fig.axes[0]
+    renderer = drawn(fig)
+    assert ax.get_legend() is None and len(fig.legends) == 1
+    leg = fig.legends[0]
+    texts = [t.get_text() for t in leg.get_texts()]
+    assert len(texts) == 13
+    check_marks(texts, dotted_vlines(ax), [2 / x / KHZ for x in 1.01 * xis], lo, hi)
+    box = leg.get_window_extent(renderer)
+    bars = _bar_boxes(ax)
+    assert len(bars) > 100
+    assert not any(box.overlaps(b) for b in bars)
+    assert 0 <= box.x0 and box.x1 <= fig.bbox.width and 0 <= box.y0
+    assert box.y1 <= ax.get_window_extent(renderer).y0             # under the axes
+    # the old placement (the same entries in the axes) covers bars: the check has teeth
+    old = validation_plots.validation_dos(table, ds, "underdamped", truth_omega0=w0,
+                                          band_khz=(lo, hi), edges=np.linspace(0, 4.3, 200))
+    handles, labels = old.legends[0].legend_handles, [t.get_text() for t in
+                                                      old.legends[0].get_texts()]
+    old.legends.clear()
+    oax = old.axes[0]
+    oax.legend(handles, labels, fontsize=7.5, framealpha=0.9)
+    obox = oax.get_legend().get_window_extent(drawn(old))
+    assert any(obox.overlaps(b) for b in _bar_boxes(oax))
+
+
 def test_proportional_band_recovers_xi_and_omega0_to_rounding(packing_dir, band, tmp_path):
     """B = K: |ω| = ω0 for every underdamped root (Eq. 9), ξ̂ = ξ and ω0 exact."""
     lo, hi = (repr(x / KHZ) for x in band)
@@ -408,6 +480,11 @@ def test_band_modes_leaving_the_band_are_counted_and_warned(packing_dir, band, t
      "takes one PACKING_DIR"),
     (["--packings", "2", "--spheres", str(AUTO_DENSE_MAX_SPHERES + 1)],
      f"> {AUTO_DENSE_MAX_SPHERES} with --method auto (a band validation"),
+    # --lu-ordering: the band route's windows only (the refusals of simulate spectrum)
+    (["--lu-ordering", "mmd"], "--lu-ordering mmd: only used by --method arnoldi"),
+    (["--method", "dense", "--lu-ordering", "nd"], "--lu-ordering nd: only used by --method"),
+    (["--lu-ordering", "amd"], "--lu-ordering: invalid choice: 'amd'"),
+    (["--packings", "2", "--lu-ordering", "mmd"], "--lu-ordering mmd: an ensemble"),
 ])
 def test_bad_band_options_exit_2_one_line(tmp_path, capsys, args, words):
     rc = validate.main([*args, "--out", str(tmp_path / "o"), "--quiet"])
@@ -450,3 +527,167 @@ def test_im_floor_is_passed_to_the_windows_and_recorded(packing_dir, band, runs,
         assert lev["im_floor_rule"] == "user (--im-floor)"
         assert r["im_floor_rad_s"] >= -band[1] and r["im_floor_rule"] != lev["im_floor_rule"]
         assert lev["n_roots"] == r["n_roots"] and lev["covered"]
+
+
+@pytest.mark.parametrize("extra", [[], ["--method", "arnoldi", "--band", "1", "2"]])
+def test_lu_ordering_nd_without_pymetis_exits_2(tmp_path, capsys, monkeypatch, extra):
+    """nd needs pymetis: refused in one line before any work, whatever the route."""
+    monkeypatch.setitem(sys.modules, "pymetis", None)               # import fails
+    rc = validate.main([*extra, "--lu-ordering", "nd", "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert "--lu-ordering nd" in err and 'pip install ".[large]"' in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(not have_metis(), reason="pymetis not installed")
+def test_lu_ordering_nd_and_mmd_give_the_same_band_roots_and_are_recorded(
+        packing_dir, band, runs, tmp_path):
+    """``validate --lu-ordering nd`` and ``mmd``: the windows' LU ordered by METIS nested
+    dissection or by SuperLU's minimum degree give the same band roots (to 1e-10), both equal
+    to the dense route's roots of the band (numpy's eigenvalues of the companion matrix);
+    truth.json and validation.json record the ordering that ran, as simulate spectrum does."""
+    d, _ = runs
+    lo, hi = (repr(b / KHZ) for b in band)
+    roots = {}
+    for order in ("nd", "mmd"):
+        out = tmp_path / order
+        assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                              "--lu-ordering", order, "--xi", *XI, "--n-boot", "0",
+                              "--trajectories", "0", "--no-figures", "--quiet",
+                              "--out", str(out)]) == 0
+        v = json.loads((out / "validation.json").read_text())
+        assert v["band"]["lu_ordering_given"] == order
+        assert [lev["lu_ordering"] for lev in v["band"]["levels"]] == [order] * len(XI)
+        doc = json.loads((out / "spectrum" / "truth.json").read_text())
+        assert [e["band"]["lu_ordering"] for e in doc["xi"]] == [order] * len(XI)
+        assert doc["arguments"]["lu_ordering"] == order
+        roots[order] = []
+        for k, _ in enumerate(XI):
+            rb = pd.read_csv(out / "spectrum" / f"roots_xi{k}.csv")
+            roots[order].append((rb["re"] + 1j * rb["im"]).to_numpy())
+    for k, _ in enumerate(XI):
+        a, b = roots["nd"][k], roots["mmd"][k]
+        assert a.size == b.size > 0
+        assert pair_error(a, b).max() < 1e-10
+        dense_band = _dense_band_rows(d, k, *band)["w"].to_numpy()
+        assert pair_error(b, dense_band).max() < 1e-10
+
+
+def _band_case(seed: int = 4):
+    """A band of 6 modes and 4 guard modes in R^16 (orthonormal), 40 roots whose vectors mix
+    them with weight outside both: close competitors, some roots best sent elsewhere."""
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.standard_normal((16, 16)))
+    modes = BandModes(band=(1.0, 2.0), omega0=np.linspace(1.1, 1.9, 6),
+                      omega0_sq=np.linspace(1.1, 1.9, 6) ** 2, vectors=Q[:, :6],
+                      mode=np.arange(20, 26), n_below=20, inertia_count=6, slices=[],
+                      max_residual=0.0, zero_threshold=0.0, undamped=types.SimpleNamespace(),
+                      guard_vectors=Q[:, 6:10], guard_omega0=np.linspace(2.05, 2.2, 4))
+    r = 40
+    mix = np.zeros((16, r), dtype=complex)
+    lead = rng.integers(0, 12, r)                       # 10, 11: outside band and guard
+    mix[lead, np.arange(r)] = 1.0
+    mix += 0.25 * (rng.standard_normal((16, r)) + 1j * rng.standard_normal((16, r)))
+    cls = np.where(rng.random(r) < 0.7, UNDERDAMPED, OVERDAMPED).astype(object)
+    omega = np.where(cls == UNDERDAMPED, 1.5 - 0.1j, -1.5j) + 0.01 * np.arange(r)
+    roots = BandSpectrum(xi=1e-3, band=(1.0, 2.0), omega=omega, cls=cls, windows=[],
+                         n_duplicates=0, max_duplicate_distance=0.0, covered=True,
+                         vectors=Q @ mix)
+    return modes, roots
+
+
+def _band_optimum(modes: BandModes, roots: BandSpectrum):
+    """The band map's optimum by scipy's Hungarian on the dense score built here: rows the
+    roots and the mirrors of the underdamped ones, columns two slots per band/guard mode and
+    one "elsewhere" column per row, all open to every row (weight 1 - sum of overlaps)."""
+    from scipy.optimize import linear_sum_assignment
+
+    W = np.concatenate([modes.vectors, modes.guard_vectors], axis=1)
+    X = roots.vectors
+    ov = np.abs(W.T @ X) ** 2 / np.sum(np.abs(X) ** 2, axis=0)
+    rest = np.clip(1 - ov.sum(axis=0), 0, 1)
+    src = np.concatenate([np.arange(X.shape[1]), np.flatnonzero(roots.cls == UNDERDAMPED)])
+    p, R = W.shape[1], src.size
+    score = np.zeros((R, 2 * p + R))
+    for i, j in enumerate(src):
+        score[i, :2 * p] = np.repeat(ov[:, j], 2)
+        score[i, 2 * p:] = rest[j]
+    rows, cols = linear_sum_assignment(score, maximize=True)
+    got = np.where(cols < 2 * p, cols // 2, -1)[np.argsort(rows)]
+    return float(score[rows, cols].sum()), got, ov, rest, src
+
+
+def test_band_map_above_hungarian_max_is_the_dense_optimum(monkeypatch):
+    """Above HUNGARIAN_MAX rows the band map runs on the sparse graph (``sparse_assignment``
+    with a private "elsewhere" slot per row): the same total score and the same map as
+    linear_sum_assignment on the dense score matrix built in the test, and the method says
+    so. With the thinnest graph (each row's best mode only) a full matching still exists
+    (every row has its elsewhere slot): no greedy fall-back, every row placed, the total
+    never above the optimum."""
+    import simulate.spectrum.band_truth as band_truth
+    import simulate.spectrum.truth as truth
+
+    modes, roots = _band_case()
+    best, got, ov, rest, src = _band_optimum(modes, roots)
+    p_band = modes.vectors.shape[1]
+    first = got[:roots.omega.size]
+    inb = (first >= 0) & (first < p_band)
+    expect = np.full(first.size, -1)
+    expect[inb] = modes.mode[first[inb]]
+    assert 0 < np.sum(expect >= 0) < expect.size            # both kinds present in the case
+    assert np.any(got == -1) and np.any(got >= p_band)      # elsewhere and guard both used
+    # no underdamped root split from its mirror (that would be a tie: either row may take
+    # the slot, so the map would not be unique)
+    ud = np.flatnonzero(roots.cls == UNDERDAMPED)
+    assert np.array_equal(got[ud], got[roots.omega.size:])
+
+    def score_of(assigned, rows):
+        return np.where(assigned >= 0, ov[np.clip(assigned, 0, None), src[rows]],
+                        rest[src[rows]])
+
+    hung = match_band_roots(modes, roots)
+    assert hung.method == "hungarian"
+    monkeypatch.setattr(band_truth, "HUNGARIAN_MAX", 0)
+    sparse = match_band_roots(modes, roots)
+    assert sparse.method == "sparse"
+    np.testing.assert_array_equal(sparse.mode, expect)
+    np.testing.assert_array_equal(hung.mode, expect)
+    np.testing.assert_allclose(sparse.overlap, hung.overlap, rtol=0, atol=1e-15)
+    assert sparse.n_inconsistent == hung.n_inconsistent
+    # the sparse assignment itself: every row placed, the dense optimum's total and choices
+    assigned, rows = truth.sparse_assignment(ov[:, src], rest=rest[src])
+    assert np.sort(rows).tolist() == list(range(src.size))
+    assert score_of(assigned, rows).sum() == pytest.approx(best, rel=1e-12)
+    np.testing.assert_array_equal(assigned[np.argsort(rows)], got)
+    # the thinnest graph: still a full matching (no fall-back), never above the optimum
+    monkeypatch.setattr(truth, "SPARSE_TOP", 1)
+    monkeypatch.setattr(truth, "SPARSE_OVERLAP", 2.0)
+    assert match_band_roots(modes, roots).method == "sparse"
+    assigned, rows = truth.sparse_assignment(ov[:, src], rest=rest[src])
+    assert np.sort(rows).tolist() == list(range(src.size))
+    assert score_of(assigned, rows).sum() <= best * (1 + 1e-12)
+    with pytest.raises(ValueError, match="rest has shape"):
+        truth.sparse_assignment(ov, rest=rest[:3])
+
+
+def test_band_run_above_hungarian_max_records_the_sparse_map(packing_dir, band, runs, tmp_path,
+                                                            monkeypatch):
+    """A whole band validation with the sparse map forced (HUNGARIAN_MAX 0): truth.json says
+    ``sparse`` per level, and every root's mode is the Hungarian run's (runs fixture)."""
+    import simulate.spectrum.band_truth as band_truth
+
+    monkeypatch.setattr(band_truth, "HUNGARIAN_MAX", 0)
+    lo, hi = (repr(b / KHZ) for b in band)
+    out = tmp_path / "sparse"
+    assert validate.main([str(packing_dir), "--method", "arnoldi", "--band", lo, hi,
+                          "--xi", *XI, "--n-boot", "0", "--trajectories", "0", "--no-figures",
+                          "--quiet", "--out", str(out)]) == 0
+    doc = json.loads((out / "spectrum" / "truth.json").read_text())
+    ref = json.loads((runs[1] / "spectrum" / "truth.json").read_text())
+    assert [e["matching"]["method"] for e in doc["xi"]] == ["sparse"] * len(XI)
+    assert [e["matching"]["method"] for e in ref["xi"]] == ["hungarian"] * len(XI)
+    for k, _ in enumerate(XI):
+        a = pd.read_csv(out / "spectrum" / f"roots_xi{k}.csv")
+        b = pd.read_csv(runs[1] / "spectrum" / f"roots_xi{k}.csv")
+        np.testing.assert_array_equal(a["mode"], b["mode"])

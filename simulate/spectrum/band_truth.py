@@ -66,6 +66,7 @@ from simulate.spectrum.truth import (
     RootMatch,
     _json_default,
     mode_truth,
+    sparse_assignment,
     write_spectrum_files,
 )
 
@@ -334,8 +335,12 @@ def match_band_roots(modes: BandModes, roots: BandSpectrum) -> RootMatch:
     underdamped root or up to two overdamped ones. The weight outside band and
     guard modes, 1 − Σ_n o_nr, competes as a choice "elsewhere" open to any number
     of roots. Hungarian assignment (``scipy.optimize.linear_sum_assignment``) up to
-    :data:`simulate.spectrum.truth.HUNGARIAN_MAX` rows, else greedy in decreasing
-    overlap.
+    :data:`simulate.spectrum.truth.HUNGARIAN_MAX` rows, else the same maximum-overlap
+    assignment on the sparse graph of the overlaps that matter
+    (:func:`simulate.spectrum.truth.sparse_assignment`, "elsewhere" a private dummy slot
+    of each row, so a full matching always exists and no greedy fall-back is needed).
+    ``method`` says which ran (``hungarian`` or ``sparse``; truth.json
+    ``xi[].matching.method``).
 
     Parameters
     ----------
@@ -373,19 +378,10 @@ def match_band_roots(modes: BandModes, roots: BandSpectrum) -> RootMatch:
                                 np.repeat(outside[src][:, None], R, axis=1)], axis=1)
         rows, cols = linear_sum_assignment(score, maximize=True)
         got[rows[cols < 2 * p]] = cols[cols < 2 * p] // 2
-    else:
-        method = "greedy"
-        cap = np.full(p, 2)
-        osrc = ov[:, src]
-        decided = np.zeros(R, dtype=bool)
-        for flat in np.argsort(osrc, axis=None)[::-1]:
-            n_, i = divmod(int(flat), R)
-            if decided[i] or cap[n_] == 0:
-                continue
-            decided[i] = True
-            if osrc[n_, i] >= outside[src[i]]:
-                got[i] = n_
-                cap[n_] -= 1
+    else:                       # "elsewhere" as one dummy slot per row: always a full matching
+        method = "sparse"
+        assigned, rows = sparse_assignment(ov[:, src], rest=outside[src])
+        got[rows] = assigned
     first = got[:r]
     inb = (first >= 0) & (first < p_band)
     mode[inb] = modes.mode[first[inb]]
@@ -497,7 +493,8 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
                         quantity: str, n_windows: int, window_roots: int,
                         damping_ratio: float | None, executor, seed: int, meta: dict,
                         progress: bool,
-                        im_floor: float | None = None) -> tuple[dict, BandModes]:
+                        im_floor: float | None = None,
+                        lu_ordering: str = "auto") -> tuple[dict, BandModes]:
     """The band's truth and roots, written as the dense route's files (module docstring).
 
     Parameters
@@ -529,6 +526,10 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
     im_floor : float, optional
         rad/s (< 0): the user's floor (``--im-floor``), the windows cover only
         Im ω ≥ it at every ξ; default ``-min(hi, ξ max B̃_nn)`` (below).
+    lu_ordering : {"auto", "nd", "mmd"}
+        Fill-reducing ordering of the windows' sparse LU
+        (:func:`simulate.spectrum.damped_windows.band_roots`); the one that ran is
+        recorded per ξ (``xi[].band.lu_ordering``, as ``simulate spectrum --method arnoldi``).
 
     Returns
     -------
@@ -548,10 +549,11 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
         depth = window_depth(modes, Bt, float(xi), im_floor)
         bs = band_roots(K, B, masses, float(xi), band, n_windows=n_windows, k=window_roots,
                         damping_ratio=damping_ratio, executor=executor, seed=seed,
-                        im_floor=-depth if depth > 0 else None,
+                        im_floor=-depth if depth > 0 else None, ordering=lu_ordering,
                         progress=progress, vectors=True)
         match = match_band_roots(modes, bs)
         counts = band_counts(modes, bs, match)
+        summary = bs.summary()
         spectra.append(DampedSpectrum(xi=float(xi), omega=bs.omega, cls=bs.cls, vectors=None,
                                       zero_atol=0.0, n_deflated=0))
         matches.append(match)
@@ -559,7 +561,7 @@ def write_band_spectrum(out: Path, K: sp.sparray, B: sp.sparray, masses: np.ndar
                        "im_floor_rule": "-min(hi, xi max B~_nn) over the band's and guard "
                                         "modes (twice the first-order depth)"
                                         if im_floor is None else "user (--im-floor)",
-                       "windows": bs.summary()})
+                       "lu_ordering": summary["lu_ordering"], "windows": summary})
         w = band_warning(float(xi), counts)
         if w:
             warns.append(w)
