@@ -235,10 +235,12 @@ def test_bad_parameters_fail_before_any_work(kw, match):
 
 
 def test_fire_step_limit_grows_with_n_unless_given():
-    """Automatic: 10⁶ up to N = 3333, then 300 per sphere; an explicit limit is kept."""
-    assert small_params().fire_step_limit == 1_000_000
+    """Automatic: 4 × 10⁶ up to N = 10⁴, then 400 per sphere; an explicit limit is kept."""
+    assert small_params().fire_step_limit == 4_000_000
     big = PackingParams(n_spheres=10_000, container=Container(0.05, 0.05))
-    assert big.fire_step_limit == 3_000_000
+    assert big.fire_step_limit == 4_000_000
+    bigger = PackingParams(n_spheres=20_000, container=Container(0.07, 0.07))
+    assert bigger.fire_step_limit == 8_000_000
     assert small_params(max_fire_steps=1234).fire_step_limit == 1234
 
 

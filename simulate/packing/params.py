@@ -89,8 +89,9 @@ class PackingParams:
         Limit on the simulated deposition time in s (0: automatic, several free-fall times).
     max_fire_steps : int
         Limit on FIRE steps (all FIRE runs together); 0 (default): automatic,
-        :attr:`fire_step_limit` = max(10⁶, 300 N) — the bed's creep at the true
-        moduli needs ~1.4 × 10⁶ steps at N = 10 000 (benchmarks/README.md).
+        :attr:`fire_step_limit` = max(4 × 10⁶, 400 N) — the bed's creep at the true
+        moduli needs ~1.4 × 10⁶ steps at N = 10 000, and 1.5 × 10⁶ at N = 1000 for
+        seed 8 of benchmarks/README.md's geometry (which 10⁶ stopped, not converged).
     max_newton_steps : int
         Limit on Newton iterations (all Newton runs together).
     """
@@ -221,10 +222,10 @@ class PackingParams:
 
     @property
     def fire_step_limit(self) -> int:
-        """FIRE steps allowed in all (``max_fire_steps``, or max(10⁶, 300 N) when it is 0)."""
+        """FIRE steps allowed in all (``max_fire_steps``, or max(4 × 10⁶, 400 N) when it is 0)."""
         if self.max_fire_steps:
             return int(self.max_fire_steps)
-        return max(1_000_000, 300 * int(self.n_spheres))
+        return max(4_000_000, 400 * int(self.n_spheres))
 
     @property
     def max_radius_factor(self) -> float:
