@@ -51,6 +51,7 @@ from precon_relax import Preconditioner, precon_fire, precon_lbfgs  # noqa: E402
 from relax_trials import _ladder_state  # noqa: E402
 
 import simulate.packing.settle as settle_mod  # noqa: E402
+from invert.common.files import write_text  # noqa: E402
 from simulate.packing.forces import NeighbourList, fast_contacts  # noqa: E402
 
 METHODS = ("fire", "lbfgs-exp", "lbfgs-contact", "lbfgs-stiffness", "fire-stiffness")
@@ -198,9 +199,8 @@ def main(argv: list[str] | None = None) -> int:
                   + (f" (best {r['best_residual']:.1e} m g)" if '1e-06' not in mk else ""),
                   flush=True)
     if args.json is not None:
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"records": records, "loadavg": os.getloadavg()}, indent=1))
-        os.replace(tmp, args.json)
+        write_text(args.json, json.dumps({"records": records, "loadavg": os.getloadavg()},
+                                         indent=1))
     return 0
 
 

@@ -50,6 +50,7 @@ sys.path.insert(0, str(HERE.parent))
 from bench_settle import make_params  # noqa: E402
 
 import simulate.packing.settle as settle_mod  # noqa: E402
+from invert.common.files import write_text  # noqa: E402
 from simulate.packing.forces import (  # noqa: E402
     ContactState,
     Grains,
@@ -444,9 +445,8 @@ def main(argv: list[str] | None = None) -> int:
                   f" {row['cg_s']:.2f} s vs LU {row['lu_s']:.3f} s, max rel diff"
                   f" {row['rel_diff']:.1e}", flush=True)
     if args.json is not None:
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"records": records, "loadavg": os.getloadavg()}, indent=1))
-        os.replace(tmp, args.json)
+        write_text(args.json, json.dumps({"records": records, "loadavg": os.getloadavg()},
+                                         indent=1))
     return 0
 
 
