@@ -20,12 +20,25 @@ One time step h (s), velocities v (m/s), positions x (m):
     x += h v.
 
 The linearised gap g_c + h n̂·Δv is a lower bound of the true gap after the step
-(|r + h Δv| ≥ n̂·(r + h Δv)), so the spheres never overlap. The contacts dissipate
-(perfectly inelastic); the free motions (spheres rolling round each other) are
-damped by a global drag v ← v e^{−γh} and/or a FIRE-like quench (v = 0 when the
-power Σ F·v turns negative). The bed is at rest when max_i |Σ_c λ_c n̂_c / h −
-m_i g ẑ| / (m_i g) ≤ ``balance`` (the impulses balance every weight) and the
-kinetic energy is negligible.
+(|r + h Δv| ≥ n̂·(r + h Δv)), so the spheres never overlap beyond what unconverged
+sweeps leave (an overlap is corrected at ``beta``/h, default 0.1/h, so that it does not
+kick the spheres apart). The sweeps are over-relaxed (SOR ω = 1.5), the pairs taken
+top-down (the weights pass down the force chains within one sweep), at most 20 per
+step. The contacts dissipate (perfectly inelastic); the free motions (spheres rolling
+round each other) are damped by a global drag v ← v e^{−γh} (γ = 30/s) and/or a
+FIRE-like quench (v = 0 when the power Σ F·v turns negative; off by default).
+
+20 sweeps a step never balance the impulses to 10⁻⁶ m g (they stay at ~0.05–0.2 m g,
+the bed jitters by ~10⁻³ R per 1000 steps), so the dynamics stops once the bed is
+"quiet" (no sphere moved ``quiet`` = 0.02 R in the last 1000 steps) and the forces are
+polished by the hard-sphere SLP from there
+(:func:`simulate.packing.slp.relax_hard_spheres`: its LP duals balance every weight to
+10⁻⁶ m g, a few LPs from a bed at rest). Then the Hertz start, the stability test, and
+(unstable) a kick of 10⁻² R along the negative modes and the dynamics again, up to
+``--cycles`` (3) cycles; Newton then in any case.
+
+Timing: CPU seconds (``time.process_time()``) of the whole pipeline, placement
+included; the numba kernel is loaded (or compiled) before the first timing.
 
 Usage (CPU seconds, one run at a time, OPENBLAS_NUM_THREADS=1)::
 
@@ -61,7 +74,6 @@ from simulate.packing.slp import (  # noqa: E402
     relax_hard_spheres,
     unstable_modes,
 )
-
 
 # --- the numba kernel ----------------------------------------------------------------------
 
@@ -194,7 +206,7 @@ def _steps(x, v, inv_m, weights, radii, width, g, h, pi, pj, ps, order, lp, lw, 
                 v[i, k] *= damp
         _apply_pairs(v, inv_m, pi, pj, nrm, lp)
         _apply_walls(v, inv_m, lw)
-        for s in range(max_sweeps):
+        for _s in range(max_sweeps):
             big = _sweep(v, inv_m, pi, pj, nrm, gap, wgap, lp, lw, inv_h, order, omega)
             sweeps += 1
             if big <= sweep_tol * g * h:
@@ -364,6 +376,8 @@ def contact_dynamics(pos, grains, *, h=5e-4, skin=0.3, max_steps=200_000, max_sw
         max_overlap=max_overlap(x, grains),
         message="at rest" if res <= balance else "quiet" if quiet_stop else "step limit")
     stats = {"steps": steps, "sweeps": sweeps, "rebuilds": rebuilds, "imbalance": imb,
+             "list_pairs": int(pi.size), "contacts_pairs": int(on.sum()),
+             "contacts_walls": int(sum(p[0].size for p in parts)),
              "kinetic_energy_per_mgR": ke / e_unit, "max_overlap_m": hs.max_overlap,
              "message": hs.message, "moved_per_window_R": window}
     return hs, stats
@@ -399,7 +413,8 @@ def start_positions(params):
     return radii, pos
 
 
-def run_pgs(n, seed, *, h, max_cycles=3, kick=1e-2, polish=True, log=print, **kw):
+def run_pgs(n, seed, *, h, max_cycles=3, kick=1e-2, polish=True, slp_step=0.25, log=print,
+            **kw):
     """The whole PGS pipeline for one (N, seed); CPU seconds and statistics.
 
     ``polish``: the PGS bed (impulses balanced only to ~0.1 m g by the few sweeps per
@@ -422,7 +437,7 @@ def run_pgs(n, seed, *, h, max_cycles=3, kick=1e-2, polish=True, log=print, **kw
         if polish:
             ta = time.process_time()
             try:
-                hs = relax_hard_spheres(hs.positions, grains)
+                hs = relax_hard_spheres(hs.positions, grains, step=slp_step)
                 stats["slp_lps"] = hs.iterations
                 stats["slp_imbalance"] = hs.imbalance
                 stats["slp_message"] = hs.message
@@ -479,8 +494,19 @@ def run_default(n, seed):
     cpu = time.process_time() - t0
     stages = {s["name"]: s for s in p.stages}
     return {"n": n, "seed": seed, "cpu_s": cpu, "converged": bool(p.converged),
-            "residual": p.residual, "fire_steps": stages["FIRE"]["steps"],
+            "residual": p.residual, "residual_float64": p.residual_float64,
+            "max_hertz_overlap_m": max_overlap(p.positions, st.make_grains(p.params, p.radii)),
+            "fire_steps": stages["FIRE"]["steps"],
             "newton_its": stages["Newton"]["steps"]}
+
+
+def warm_up() -> float:
+    """Load (or compile) the numba kernel on 30 spheres, outside the timings; CPU seconds."""
+    t0 = time.process_time()
+    params = make_params(30, 1, 1e-10)
+    radii, pos = start_positions(params)
+    contact_dynamics(pos, st.make_grains(params, radii), max_steps=5, log=lambda s: None)
+    return time.process_time() - t0
 
 
 def main(argv=None):
@@ -500,17 +526,21 @@ def main(argv=None):
     ap.add_argument("--cycles", type=int, default=3, help="PGS/SLP/stability cycles at most")
     ap.add_argument("--quiet", type=float, default=2e-2,
                     help="PGS stops when no sphere moved this (mean radii) in 1000 steps")
+    ap.add_argument("--slp-step", type=float, default=0.25,
+                    help="the SLP polish's first box half-width (mean radii)")
     ap.add_argument("--no-polish", action="store_true", help="no SLP polish of the PGS bed")
     ap.add_argument("--default", action="store_true", help="also the default settle")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
+    print(f"numba kernel loaded/compiled in {warm_up():.2f} s CPU (not in the timings)")
     rows = []
     for n in a.sizes:
         for seed in a.seeds:
             row = run_pgs(n, seed, h=a.h, drag=a.drag, quench=a.quench,
                           max_sweeps=a.max_sweeps, max_steps=a.max_steps, omega=a.omega,
                           balance=a.balance, beta=a.beta, quiet=a.quiet,
-                          polish=not a.no_polish, max_cycles=a.cycles)
+                          polish=not a.no_polish, max_cycles=a.cycles,
+                          slp_step=a.slp_step)
             print({k: v for k, v in row.items() if k != "cycle_stats"}, flush=True)
             rows.append({"method": "pgs", **row})
             if a.default:
