@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -200,3 +201,53 @@ def test_lp_bed_with_the_penalty_has_no_overlap_and_balanced_duals(bed):
                                hs.pair_j, hs.pair_force, hs.wall_sphere, hs.wall_normal,
                                hs.wall_force)
     assert (np.linalg.norm(net, axis=1) / g.weights).max() < 1e-6
+
+
+def test_a_failed_lp_after_a_kick_hands_the_last_hertz_start_on(monkeypatch):
+    # an LP that fails in a later cycle (HiGHS once returned "model_status Unknown" on a
+    # kicked near-rest bed) must not end the settle: the first cycle's Hertz start goes on
+    import simulate.packing.slp as slp
+
+    real_modes, real_linprog = slp.unstable_modes, slp.linprog
+    calls = {"modes": 0, "lp_after_kick": 0}
+
+    def modes_once_unstable(pos, grains, k=6):
+        calls["modes"] += 1
+        vals, vecs = real_modes(pos, grains, k)
+        if calls["modes"] == 1:      # report the first Hertz start as a saddle
+            e = np.zeros((3 * grains.n, 1))
+            e[2, 0] = 1.0
+            return np.array([-1.0]), e
+        return vals, vecs
+
+    def failing_after_kick(*args, **kwargs):
+        if calls["modes"] >= 1:
+            calls["lp_after_kick"] += 1
+            return SimpleNamespace(status=4, message="numerical difficulties (forced)")
+        return real_linprog(*args, **kwargs)
+
+    monkeypatch.setattr(slp, "unstable_modes", modes_once_unstable)
+    monkeypatch.setattr(slp, "linprog", failing_after_kick)
+    p = small_params(n_spheres=40, seed=3, relaxation="slp")
+    pk = settle(p, progress=False)
+    assert calls["lp_after_kick"] == 1
+    stage = pk.stages[0]
+    assert stage["name"] == "SLP" and stage["stable"] is False
+    assert len(stage["cycles"]) == 2 and stage["cycles"][1]["lps"] is None
+    assert "HiGHS failed" in stage["cycles"][1]["message"]
+    assert "the last Hertz start handed on" in stage["message"]
+    assert pk.converged
+    c = p.container
+    net = independent_net_forces(pk.positions, pk.positions_lo, pk.radii, c.width, c.length,
+                                 p.gravity, GLASS)
+    weight = GLASS.density * 4 / 3 * math.pi * pk.radii ** 3 * p.gravity
+    assert (np.linalg.norm(net, axis=1) / weight).max() <= p.tol
+
+
+def test_a_failed_lp_in_the_first_cycle_is_an_error(monkeypatch):
+    import simulate.packing.slp as slp
+
+    monkeypatch.setattr(slp, "linprog",
+                        lambda *a, **k: SimpleNamespace(status=4, message="forced"))
+    with pytest.raises(RuntimeError, match="HiGHS failed at iteration 1: forced"):
+        settle(small_params(n_spheres=40, seed=3, relaxation="slp"), progress=False)

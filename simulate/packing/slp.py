@@ -523,7 +523,8 @@ def slp_stage(pos: np.ndarray, grains: Grains, monitor, log, max_cycles: int = 3
     Raises
     ------
     RuntimeError
-        If an LP fails.
+        If an LP of the first cycle fails (in a later cycle the last Hertz start is
+        handed on, and the cycle's record says why).
     """
     monitor.open("SLP", 10.0, 1e-8)
     x = np.array(pos, dtype=float)
@@ -534,7 +535,15 @@ def slp_stage(pos: np.ndarray, grains: Grains, monitor, log, max_cycles: int = 3
         def record(it: int, imb: float, done: int = lps) -> None:
             monitor.record("SLP", done + it, imb)
 
-        hs = relax_hard_spheres(x, grains, callback=record, penalty=SLP_PENALTY)
+        try:
+            hs = relax_hard_spheres(x, grains, callback=record, penalty=SLP_PENALTY)
+        except RuntimeError as exc:
+            if not cycles:
+                raise
+            # HiGHS failed on a kicked bed (seen once, from a near-rest bed with Hertz
+            # overlaps): the last Hertz start goes on to Newton, FIRE after a failed attempt
+            cycles.append({"lps": None, "message": f"{exc}; the last Hertz start handed on"})
+            break
         lps += hs.iterations
         xh, info = hertz_start(hs, grains)
         vals, vecs = unstable_modes(xh, grains, k=8 + grains.n // 100)
@@ -551,5 +560,6 @@ def slp_stage(pos: np.ndarray, grains: Grains, monitor, log, max_cycles: int = 3
     log.steps = lps
     log.residual_start = monitor.history[0][2] if monitor.history else math.nan
     log.residual_end = hs.imbalance
-    log.extra = {"message": hs.message, "cycles": cycles, "stable": bool(vals.size == 0)}
+    log.extra = {"message": cycles[-1]["message"], "cycles": cycles,
+                 "stable": bool(vals.size == 0 and cycles[-1]["lps"] is not None)}
     return xh
