@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from test_settle import GLASS, independent_net_forces, small_params
 
+import simulate.packing.slp as slp
 from simulate.model.container import Container
 from simulate.packing.params import PackingParams
 from simulate.packing.settle import make_grains, settle
@@ -206,8 +207,6 @@ def test_lp_bed_with_the_penalty_has_no_overlap_and_balanced_duals(bed):
 def test_a_failed_lp_after_a_kick_hands_the_last_hertz_start_on(monkeypatch):
     # an LP that fails in a later cycle (HiGHS once returned "model_status Unknown" on a
     # kicked near-rest bed) must not end the settle: the first cycle's Hertz start goes on
-    import simulate.packing.slp as slp
-
     real_modes, real_linprog = slp.unstable_modes, slp.linprog
     calls = {"modes": 0, "lp_after_kick": 0}
 
@@ -245,8 +244,6 @@ def test_a_failed_lp_after_a_kick_hands_the_last_hertz_start_on(monkeypatch):
 
 
 def test_a_failed_lp_in_the_first_cycle_is_an_error(monkeypatch):
-    import simulate.packing.slp as slp
-
     monkeypatch.setattr(slp, "linprog",
                         lambda *a, **k: SimpleNamespace(status=4, message="forced"))
     with pytest.raises(RuntimeError, match="HiGHS failed at iteration 1: forced"):
