@@ -7,12 +7,15 @@ dense eigenpairs of Eq. 23 (scipy.linalg.eig), and the energy balance.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 import scipy.linalg
 import scipy.sparse as sp
 
+from simulate.packing.result import Packing
 from simulate.spectrum.effective_mass import (
     EffectiveMass,
     effective_mass,
@@ -21,6 +24,7 @@ from simulate.spectrum.effective_mass import (
     vertical_unit,
     write_csv,
 )
+from simulate.spectrum.matrices import damping_matrix, stiffness_matrix
 
 
 def spring_network(n_nodes: int = 8, seed: int = 0, sigma: float = 0.3,
@@ -244,3 +248,20 @@ def test_lanczos_exact_on_one_sphere_and_high_frequency_limit():
     np.testing.assert_allclose(hi, limit, rtol=1e-3)
     with pytest.raises(ValueError, match="xi > 0"):
         effective_mass_lanczos(K, B, m, w_hi, 0.0)
+
+
+def test_lanczos_that_breaks_down_between_checkpoints_is_judged_against_the_last_one():
+    # a 10-sphere bed (tests/fixtures/lanczos_breakdown: seed 2 of test_cli_effective_mass's
+    # packing as a settle with another FIRE summation order made it) on which the indefinite
+    # process breaks down (ν = 0) at step 337, 137 steps after its first checkpoint: M~ has
+    # converged, and the result must say so (it said converged = False, change = inf)
+    pk = Packing.load(Path(__file__).parent / "fixtures" / "lanczos_breakdown")
+    n = pk.radii.size
+    K, B = stiffness_matrix(pk.contacts, n), damping_matrix(pk.contacts, n, "proportional")
+    w = 2 * np.pi * np.linspace(100.0, 5000.0, 5)
+    direct = effective_mass(K, B, pk.masses, w, 1e-5)
+    lz = effective_mass_lanczos(K, B, pk.masses, w, 1e-5)
+    assert lz.info["breakdown"]
+    err = np.abs(lz.mass - direct.mass).max() / np.abs(direct.mass).max()
+    assert err < 1e-6
+    assert lz.info["converged"] and lz.info["change"] <= lz.info["tol"]

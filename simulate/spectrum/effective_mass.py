@@ -297,7 +297,8 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
     EffectiveMass
         M̃ in kg; ``info`` holds ``steps``, ``change``, whether it ``converged``
         and whether the indefinite process broke down (``breakdown``; then the
-        result is that of the steps done).
+        result is that of the steps done, converged if it changed by at most
+        ``tol`` since the last checkpoint).
 
     Raises
     ------
@@ -377,6 +378,10 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
             next_check = step + int(max(check_every, 0.5 * step))
     bar.close()
     res = -rr * _continued_fraction(np.array(alphas), np.array(bbs[:len(alphas) - 1]), lam)
+    if breakdown and previous is not None:
+        # the process ended between two checkpoints: the last one against the end
+        change = float(np.max(np.abs(res - previous)) / max(np.max(np.abs(res)), 1e-300))
+        converged = change <= tol
     res = np.where(w == 0, grain, res)
     return EffectiveMass(w.real.copy() if np.all(w.imag == 0) else w.copy(), res, grain,
                          float(xi), {"method": "lanczos", "steps": len(alphas),
