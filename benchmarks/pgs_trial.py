@@ -63,6 +63,7 @@ sys.path.insert(0, str(HERE))
 
 from bench_settle import make_params  # noqa: E402
 
+from invert.common.files import write_text  # noqa: E402
 from simulate.packing import settle as st  # noqa: E402
 from simulate.packing.forces import NeighbourList, fast_contacts  # noqa: E402
 from simulate.packing.placement import insert_spheres, sphere_radii  # noqa: E402
@@ -548,9 +549,7 @@ def main(argv=None):
                 print(row, flush=True)
                 rows.append({"method": "default", **row})
             if a.json:
-                tmp = a.json.with_suffix(".tmp")
-                tmp.write_text(json.dumps(rows, indent=1))
-                tmp.replace(a.json)
+                write_text(a.json, json.dumps(rows, indent=1))
 
 
 if __name__ == "__main__":
