@@ -73,6 +73,7 @@ from simulate.packing.slp import (  # noqa: E402
     max_overlap,
     near_pairs,
     relax_hard_spheres,
+    saddle_kick,
     unstable_modes,
 )
 
@@ -456,10 +457,7 @@ def run_pgs(n, seed, *, h, max_cycles=3, kick=1e-2, polish=True, slp_step=0.25, 
         log(f" cycle {len(cycles)}: {stats}")
         if vals.size == 0:
             break
-        signs = np.where(grains.masses @ vecs.reshape(grains.n, 3, -1)[:, 2, :] > 0, -1.0, 1.0)
-        dv = (vecs * signs).sum(axis=1).reshape(-1, 3)
-        dv *= kick * unit / float(np.sqrt(np.einsum("ij,ij->i", dv, dv)).max())
-        x = hs.positions + dv
+        x = hs.positions + saddle_kick(vecs, grains, kick * unit)
     ta = time.process_time()
     monitor = st._Monitor(False, None, time.perf_counter())
     nr, fin = newton_finish(xh, grains, params, monitor)

@@ -490,6 +490,32 @@ def unstable_modes(pos: np.ndarray, grains: Grains, k: int = 6) -> tuple[np.ndar
     return vals[neg], vecs[:, neg]
 
 
+def saddle_kick(vecs: np.ndarray, grains: Grains, size: float) -> np.ndarray:
+    """The displacement that leaves a saddle along its unstable modes.
+
+    Each mode (most are one sphere on a saddle) is taken with the sign that lowers
+    the weights' energy, the modes are summed and the sum is scaled so that no
+    sphere moves by more than ``size``.
+
+    Parameters
+    ----------
+    vecs : ndarray, shape (3N, m)
+        Unit eigenvectors of the negative-curvature modes (:func:`unstable_modes`).
+    grains : Grains
+        The spheres.
+    size : float
+        Largest sphere displacement in m.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        Displacements in m.
+    """
+    signs = np.where(grains.masses @ vecs.reshape(grains.n, 3, -1)[:, 2, :] > 0, -1.0, 1.0)
+    v = (vecs * signs).sum(axis=1).reshape(-1, 3)
+    return v * (size / float(np.sqrt(np.einsum("ij,ij->i", v, v)).max()))
+
+
 def slp_stage(pos: np.ndarray, grains: Grains, monitor, log, max_cycles: int = 30,
               kick: float = 1e-2) -> np.ndarray:
     """The settler's SLP stage: hard-sphere relaxation, then the Hertz start for Newton.
@@ -552,11 +578,7 @@ def slp_stage(pos: np.ndarray, grains: Grains, monitor, log, max_cycles: int = 3
                        vals.tolist(), "hertz_start": info})
         if vals.size == 0:
             break
-        # each mode (most are one sphere on a saddle) the way its weight's energy falls
-        signs = np.where(grains.masses @ vecs.reshape(grains.n, 3, -1)[:, 2, :] > 0, -1.0, 1.0)
-        v = (vecs * signs).sum(axis=1).reshape(-1, 3)
-        v *= kick * unit / float(np.sqrt(np.einsum("ij,ij->i", v, v)).max())
-        x = hs.positions + v
+        x = hs.positions + saddle_kick(vecs, grains, kick * unit)
     log.steps = lps
     log.residual_start = monitor.history[0][2] if monitor.history else math.nan
     log.residual_end = hs.imbalance
