@@ -123,6 +123,12 @@ def _apply_pairs(v, inv_m, pi, pj, nrm, lp):
             v[b, k] += lam * nrm[c, k] * inv_m[b]
 
 
+#: the three walls of a sphere's columns k = 0, 1, 2 of ``wgap``/``lw``: the axis of their
+#: normal and its sign on the sphere (floor +z, x = 0 +x, x = width −x)
+_WALL_AXIS = np.array([2, 0, 0])
+_WALL_SIGN = np.array([1.0, 1.0, -1.0])
+
+
 @numba.njit(cache=True)
 def _sweep(v, inv_m, pi, pj, nrm, gap, wgap, lp, lw, inv_h, order, omega):
     """One projected Gauss–Seidel sweep (pairs in ``order``, then the walls); largest |Δλ|."""
@@ -145,31 +151,17 @@ def _sweep(v, inv_m, pi, pj, nrm, gap, wgap, lp, lw, inv_h, order, omega):
             if abs(dl) * inv_m[a] > big:
                 big = abs(dl) * inv_m[a]
     for i in range(v.shape[0]):
-        # floor (normal +z on the sphere), x = 0 (+x), x = width (−x)
-        u = wgap[i, 0] * inv_h + v[i, 2]
-        new = lw[i, 0] - omega * u / inv_m[i]
-        new = new if new > 0.0 else 0.0
-        dl = new - lw[i, 0]
-        if dl != 0.0:
-            lw[i, 0] = new
-            v[i, 2] += dl * inv_m[i]
-            big = max(big, abs(dl) * inv_m[i])
-        u = wgap[i, 1] * inv_h + v[i, 0]
-        new = lw[i, 1] - omega * u / inv_m[i]
-        new = new if new > 0.0 else 0.0
-        dl = new - lw[i, 1]
-        if dl != 0.0:
-            lw[i, 1] = new
-            v[i, 0] += dl * inv_m[i]
-            big = max(big, abs(dl) * inv_m[i])
-        u = wgap[i, 2] * inv_h - v[i, 0]
-        new = lw[i, 2] - omega * u / inv_m[i]
-        new = new if new > 0.0 else 0.0
-        dl = new - lw[i, 2]
-        if dl != 0.0:
-            lw[i, 2] = new
-            v[i, 0] -= dl * inv_m[i]
-            big = max(big, abs(dl) * inv_m[i])
+        for k in range(3):  # floor (+z on the sphere), x = 0 (+x), x = width (−x)
+            ax = _WALL_AXIS[k]
+            sg = _WALL_SIGN[k]
+            u = wgap[i, k] * inv_h + sg * v[i, ax]
+            new = lw[i, k] - omega * u / inv_m[i]
+            new = new if new > 0.0 else 0.0
+            dl = new - lw[i, k]
+            if dl != 0.0:
+                lw[i, k] = new
+                v[i, ax] += sg * dl * inv_m[i]
+                big = max(big, abs(dl) * inv_m[i])
     return big
 
 
