@@ -111,16 +111,12 @@ def run(n: int, seed: int) -> dict:
     from bench_settle import make_params
 
     import simulate.packing.settle as S
-    from simulate.packing.placement import sphere_radii
     params = make_params(n, seed, 1e-10)
     c = time.process_time()
     pk = S.settle(params, progress=False)
     settle_cpu = time.process_time() - c
     fire_steps = next(s for s in pk.stages if s["name"] == "FIRE")["steps"]
-    rng = np.random.default_rng(params.seed)
-    radii = sphere_radii(params.n_spheres, params.radius, params.polydispersity,
-                         params.size_distribution, rng)
-    grains = S.make_grains(params, radii)
+    grains = S.make_grains(params, np.asarray(pk.radii, dtype=float))
     x0 = np.array(pk.positions, dtype=float)
     rows = []
     for kind, amount in PERTURBATIONS:
