@@ -255,6 +255,11 @@ def _continued_fraction(alpha: np.ndarray, bb: np.ndarray, lam: np.ndarray) -> n
     return 1.0 / (alpha[0] + lam - f)
 
 
+def _relative_change(new: np.ndarray, old: np.ndarray) -> float:
+    """max |new − old| / max |new| (dimensionless): the Lanczos convergence measure."""
+    return float(np.max(np.abs(new - old)) / max(np.max(np.abs(new)), 1e-300))
+
+
 def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndarray,
                            masses: np.ndarray, omega: Sequence[complex] | np.ndarray,
                            xi: float, *, tol: float = 1e-10, check_every: int = 200,
@@ -369,8 +374,7 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
         if step >= next_check:
             current = -rr * _continued_fraction(np.array(alphas), np.array(bbs), lam)
             if previous is not None:
-                change = float(np.max(np.abs(current - previous))
-                               / max(np.max(np.abs(current)), 1e-300))
+                change = _relative_change(current, previous)
                 if change <= tol:
                     converged = True
                     break
@@ -380,7 +384,7 @@ def effective_mass_lanczos(K: sp.spmatrix | np.ndarray, B: sp.spmatrix | np.ndar
     res = -rr * _continued_fraction(np.array(alphas), np.array(bbs[:len(alphas) - 1]), lam)
     if breakdown and previous is not None:
         # the process ended between two checkpoints: the last one against the end
-        change = float(np.max(np.abs(res - previous)) / max(np.max(np.abs(res)), 1e-300))
+        change = _relative_change(res, previous)
         converged = change <= tol
     res = np.where(w == 0, grain, res)
     return EffectiveMass(w.real.copy() if np.all(w.imag == 0) else w.copy(), res, grain,
